@@ -1,0 +1,165 @@
+#pragma once
+// Binding templates for a controller and its closed loop over one model type, so every model
+// (built-in or generated) is exposed the same way.
+
+#include "common.hpp"
+
+#include <pi_robust/io_linearizing_controller.hpp>
+#include <pi_robust/simulation.hpp>
+
+namespace pi_robust::bindings {
+
+template <class Model, bool Integral>
+void bind_controller(py::module_& m, const char* name) {
+  using C = IoLinearizingController<Model, Integral>;
+  using Vec = Eigen::Ref<const Eigen::VectorXd>;
+  auto evaluation_dict = [](const typename C::Evaluation& ev) {
+    py::dict d;
+    d["u"] = Eigen::VectorXd(ev.u);
+    d["w"] = Eigen::VectorXd(ev.w);
+    d["x_hat"] = Eigen::VectorXd(ev.x_hat);
+    return d;
+  };
+  py::class_<C>(m, name)
+      .def(py::init([](const Model& model, const Vec& observer_gains, const Vec& feedback_gains, const Vec& reference) {
+             return C(model, sized<typename C::ObserverState>(observer_gains, "observer_gains"),
+                      sized<typename C::FeedbackGains>(feedback_gains, "feedback_gains"),
+                      sized<typename C::Output>(reference, "reference"));
+           }),
+           py::arg("model"), py::arg("observer_gains"), py::arg("feedback_gains"), py::arg("reference"))
+      .def_property_readonly_static("NZ", [](py::object) { return C::NZ; })
+      .def_property_readonly_static("NK", [](py::object) { return C::NK; })
+      .def_property_readonly_static("integral", [](py::object) { return C::integral; })
+      .def_property_readonly_static("observer_orders", [](py::object) { return C::layout.order; })
+      .def_property_readonly_static("observer_offsets", [](py::object) { return C::layout.offset; })
+      .def_property_readonly_static("observer_dims", [](py::object) { return C::layout.dim; })
+      .def_property_readonly_static("observer_coordinates", [](py::object) { return C::coordinate; })
+      .def_property_readonly("model", &C::model)
+      .def_property_readonly("observer_gains", [](const C& c) { return Eigen::VectorXd(c.observer_gains()); })
+      .def_property_readonly("feedback_gains", [](const C& c) { return Eigen::VectorXd(c.feedback_gains()); })
+      .def_property("reference", [](const C& c) { return Eigen::VectorXd(c.reference()); },
+                    [](C& c, const Vec& r) { c.set_reference(sized<typename C::Output>(r, "reference")); })
+      .def(
+          "set_discretization",
+          [](C& c, const Eigen::Ref<const Eigen::MatrixXd>& phi, const Vec& gv, const Vec& gy) {
+            c.set_discretization(sized_matrix<typename C::ObserverMatrix>(phi, "phi"),
+                                 sized<typename C::ObserverState>(gv, "gv"), sized<typename C::ObserverState>(gy, "gy"));
+          },
+          py::arg("phi"), py::arg("gv"), py::arg("gy"))
+      .def(
+          "law",
+          [evaluation_dict](const C& c, const Vec& y, const Vec& z) {
+            typename C::Evaluation ev;
+            c.law(sized<typename C::Measurement>(y, "y"), sized<typename C::ObserverState>(z, "z"), ev);
+            return evaluation_dict(ev);
+          },
+          py::arg("y"), py::arg("z"))
+      .def(
+          "observer_derivative",
+          [](const C& c, const Vec& y_in, const Vec& z_in) {
+            const auto y = sized<typename C::Measurement>(y_in, "y");
+            const auto z = sized<typename C::ObserverState>(z_in, "z");
+            typename C::Evaluation ev;
+            c.law(y, z, ev);
+            typename C::ObserverState dz;
+            c.observer_derivative(y, z, ev, dz);
+            return Eigen::VectorXd(dz);
+          },
+          py::arg("y"), py::arg("z"))
+      .def(
+          "disturbance_estimate",
+          [](const C& c, const Vec& z, const Vec& x_hat) {
+            typename Model::Disturbance d;
+            c.disturbance_estimate(sized<typename C::ObserverState>(z, "z"), sized<typename Model::State>(x_hat, "x_hat"),
+                                   d);
+            return Eigen::VectorXd(d);
+          },
+          py::arg("z"), py::arg("x_hat"))
+      .def(
+          "initial_observer_state",
+          [](const C& c, const Vec& y) {
+            return Eigen::VectorXd(c.initial_observer_state(sized<typename C::Measurement>(y, "y")));
+          },
+          py::arg("y"))
+      .def("reset", [](C& c, const Vec& y) { c.reset(sized<typename C::Measurement>(y, "y")); }, py::arg("y"))
+      .def_property(
+          "observer_state", [](const C& c) { return Eigen::VectorXd(c.observer_state()); },
+          [](C& c, const Vec& z) { c.set_observer_state(sized<typename C::ObserverState>(z, "z")); })
+      .def(
+          "step", [](C& c, const Vec& y) { return Eigen::VectorXd(c.step(sized<typename C::Measurement>(y, "y"))); },
+          py::arg("y"))
+      .def("last_evaluation", [evaluation_dict](const C& c) { return evaluation_dict(c.last_evaluation()); });
+}
+
+inline py::dict log_dict(SimulationLog&& log) {
+  py::dict d;
+  d["t"] = std::move(log.t);
+  d["x"] = std::move(log.x);
+  d["u"] = std::move(log.u);
+  d["y"] = std::move(log.y);
+  d["x_hat"] = std::move(log.x_hat);
+  d["d"] = std::move(log.d);
+  d["d_hat"] = std::move(log.d_hat);
+  d["z"] = std::move(log.z);
+  d["diverged"] = log.diverged;
+  d["failure_time"] = log.failure_time;
+  d["steps"] = log.steps;
+  d["message"] = log.message;
+  return d;
+}
+
+inline SimulationOptions make_options(double t_final, double dt, long sample_every, long record_every,
+                                      double max_abs_state) {
+  SimulationOptions o;
+  o.t_final = t_final;
+  o.dt = dt;
+  o.sample_every = sample_every;
+  o.record_every = record_every;
+  o.max_abs_state = max_abs_state;
+  return o;
+}
+
+template <class Model, bool Integral>
+void bind_closed_loop(py::module_& m) {
+  using C = IoLinearizingController<Model, Integral>;
+  using Vec = Eigen::Ref<const Eigen::VectorXd>;
+  m.def(
+      "simulate",
+      [](const Model& plant, const C& controller, const std::vector<Signal>& disturbance, const Vec& x0_in,
+         const Vec& z0_in, double t_final, double dt, long sample_every, long record_every, double max_abs_state) {
+        const auto x0 = sized<typename Model::State>(x0_in, "x0");
+        const auto z0 = sized<typename C::ObserverState>(z0_in, "z0");
+        const auto opt = make_options(t_final, dt, sample_every, record_every, max_abs_state);
+        SimulationLog log;
+        {
+          py::gil_scoped_release release;
+          log = simulate(plant, controller, disturbance, x0, z0, opt);
+        }
+        return log_dict(std::move(log));
+      },
+      py::arg("plant"), py::arg("controller"), py::arg("disturbance"), py::arg("x0"), py::arg("z0"),
+      py::arg("t_final"), py::arg("dt"), py::arg("sample_every") = 0, py::arg("record_every") = 1,
+      py::arg("max_abs_state") = 1e6);
+}
+
+template <class Model>
+void bind_open_loop(py::module_& m) {
+  using Vec = Eigen::Ref<const Eigen::VectorXd>;
+  m.def(
+      "simulate_open_loop",
+      [](const Model& plant, const std::vector<Signal>& input, const std::vector<Signal>& disturbance,
+         const Vec& x0_in, double t_final, double dt, long record_every, double max_abs_state) {
+        const auto x0 = sized<typename Model::State>(x0_in, "x0");
+        const auto opt = make_options(t_final, dt, 0, record_every, max_abs_state);
+        SimulationLog log;
+        {
+          py::gil_scoped_release release;
+          log = simulate_open_loop(plant, input, disturbance, x0, opt);
+        }
+        return log_dict(std::move(log));
+      },
+      py::arg("plant"), py::arg("input"), py::arg("disturbance"), py::arg("x0"), py::arg("t_final"), py::arg("dt"),
+      py::arg("record_every") = 1, py::arg("max_abs_state") = 1e6);
+}
+
+}  // namespace pi_robust::bindings

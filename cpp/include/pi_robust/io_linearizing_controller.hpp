@@ -1,0 +1,226 @@
+#pragma once
+// The generic controller of section 3: one observer per output chain (PI-observer, eq. 12, or
+// Luenberger), extra observers for the velocities no chain gives (eq. 30), state feedback with
+// disturbance rejection v_i = -K_i e_i - d^_i (eq. 15, 31, 32) and the linearizing law
+// u = Gamma(x^)^-1 (v - alpha(x^)) (eq. 3).
+
+#include <Eigen/Core>
+#include <Eigen/LU>
+
+#include <array>
+#include <cmath>
+
+#include "chain.hpp"
+#include "pi_observer.hpp"
+
+namespace pi_robust {
+
+namespace detail {
+template <class Model>
+constexpr std::array<int, Model::NY + Model::NE> observer_orders() {
+  std::array<int, Model::NY + Model::NE> orders{};
+  for (int i = 0; i < Model::NY; ++i) orders[i] = Model::relative_degree[i];
+  for (int j = 0; j < Model::NE; ++j) orders[Model::NY + j] = 2;  // q_j'' = a_j + eta_j
+  return orders;
+}
+template <class Model>
+constexpr std::array<int, Model::NY + Model::NE> observer_coordinates() {
+  std::array<int, Model::NY + Model::NE> coords{};
+  for (int i = 0; i < Model::NY; ++i) coords[i] = Model::output_coordinate[i];
+  for (int j = 0; j < Model::NE; ++j) coords[Model::NY + j] = Model::extra_coordinate[j];
+  return coords;
+}
+template <class Model>
+constexpr std::array<int, Model::NY> feedback_offsets() {
+  std::array<int, Model::NY> off{};
+  int s = 0;
+  for (int i = 0; i < Model::NY; ++i) {
+    off[i] = s;
+    s += Model::relative_degree[i];
+  }
+  return off;
+}
+template <class Model>
+constexpr int feedback_size() {
+  int s = 0;
+  for (int i = 0; i < Model::NY; ++i) s += Model::relative_degree[i];
+  return s;
+}
+}  // namespace detail
+
+/// Everything the law computes from one measurement and one observer state.
+template <class Model>
+struct ControlEvaluation {
+  Eigen::Matrix<double, Model::NU, 1> u;           ///< plant input
+  Eigen::Matrix<double, Model::NY + Model::NE, 1> w;  ///< observer inputs: v_i, then a_j
+  Eigen::Matrix<double, Model::NX, 1> x_hat;       ///< state as reconstructed
+};
+
+/// The IO-linearizing controller with observers, templated on the model (sizes fixed at compile
+/// time) and on the observer kind: Integral = true gives PI-observers, false plain Luenberger
+/// observers (the classical comparison of Fig. 3).
+///
+/// State layout: the observers' states are stacked in one vector z, output chains first (in
+/// output order), then the extra velocity observers. Chain i holds [y_i^, y_i^', ...,
+/// y_i^(r_i - 1)] (+ d^_i); an extra observer holds [q_j^, q_j^'] (+ eta^_j).
+///
+/// `step` (the sampled real-time use) allocates nothing and throws nothing.
+template <class Model, bool Integral = true>
+class IoLinearizingController {
+ public:
+  static constexpr int NQ = Model::NQ, NX = Model::NX, NU = Model::NU, NY = Model::NY;
+  static constexpr int ND = Model::ND, NE = Model::NE, NO = NY + NE;
+  static constexpr bool integral = Integral;
+  static constexpr ObserverBankLayout<NO> layout{detail::observer_orders<Model>(), Integral};
+  static constexpr std::array<int, NO> coordinate = detail::observer_coordinates<Model>();
+  static constexpr std::array<int, NY> feedback_offset = detail::feedback_offsets<Model>();
+  static constexpr int NZ = layout.size;
+  static constexpr int NK = detail::feedback_size<Model>();
+
+  using Measurement = Eigen::Matrix<double, NQ, 1>;
+  using State = Eigen::Matrix<double, NX, 1>;
+  using Input = Eigen::Matrix<double, NU, 1>;
+  using Output = Eigen::Matrix<double, NY, 1>;
+  using Disturbance = Eigen::Matrix<double, ND, 1>;
+  using ObserverState = Eigen::Matrix<double, NZ, 1>;
+  using ObserverMatrix = Eigen::Matrix<double, NZ, NZ>;
+  using FeedbackGains = Eigen::Matrix<double, NK, 1>;
+  using Evaluation = ControlEvaluation<Model>;
+
+  static_assert(NU == NY, "the method needs as many inputs as controlled outputs (l = m)");
+
+  /// `observer_gains`: the observers' L stacked in the layout of z; `feedback_gains`: the K_i
+  /// stacked, K_i = [K_1, ..., K_{r_i}] acting on [y_i - ref_i, y_i^', ..., y_i^(r_i - 1)].
+  IoLinearizingController(const Model& model, const ObserverState& observer_gains,
+                          const FeedbackGains& feedback_gains, const Output& reference)
+      : model_(model), gains_(observer_gains), feedback_(feedback_gains), reference_(reference) {
+    phi_.setIdentity();
+    gv_.setZero();
+    gy_.setZero();
+    z_.setZero();
+    last_.u.setZero();
+    last_.w.setZero();
+    last_.x_hat.setZero();
+  }
+
+  const Model& model() const noexcept { return model_; }
+  const ObserverState& observer_gains() const noexcept { return gains_; }
+  const FeedbackGains& feedback_gains() const noexcept { return feedback_; }
+  const Output& reference() const noexcept { return reference_; }
+  void set_reference(const Output& reference) noexcept { reference_ = reference; }
+
+  /// The exact ZOH discretization of the bank for the sampled mode: Phi block diagonal, g_v and
+  /// g_y stacked like z (pi_robust.design.discretize_observer, one block per observer).
+  void set_discretization(const ObserverMatrix& phi, const ObserverState& gv,
+                          const ObserverState& gy) noexcept {
+    phi_ = phi;
+    gv_ = gv;
+    gy_ = gy;
+  }
+
+  /// x^: measured positions, velocities from the observers (state 1 of each observer).
+  void reconstruct(const Measurement& y, const ObserverState& z, State& x_hat) const noexcept {
+    x_hat.template head<NQ>() = y;
+    x_hat.template tail<NQ>().setZero();
+    for (int k = 0; k < NO; ++k) x_hat(NQ + coordinate[k]) = z(layout.offset[k] + 1);
+  }
+
+  /// The law: x^, v = -K e - d^, u = Gamma(x^)^-1 (v - alpha(x^)), and the extra observers'
+  /// inputs a_j = [f(x^) + g(x^) u]_j.
+  void law(const Measurement& y, const ObserverState& z, Evaluation& ev) const noexcept {
+    reconstruct(y, z, ev.x_hat);
+    Output v;
+    for (int i = 0; i < NY; ++i) {
+      const int off = layout.offset[i], r = layout.order[i], koff = feedback_offset[i];
+      double acc = feedback_(koff) * (y(coordinate[i]) - reference_(i));
+      for (int j = 1; j < r; ++j) acc += feedback_(koff + j) * z(off + j);
+      if constexpr (Integral) acc += z(off + r);
+      v(i) = -acc;
+    }
+    Output alpha;
+    typename Model::Decoupling gamma;
+    model_.linearization(ev.x_hat, alpha, gamma);
+    ev.u = gamma.partialPivLu().solve(v - alpha);
+    ev.w.template head<NY>() = v;
+    if (NE > 0) {
+      Eigen::Matrix<double, NQ, 1> a;
+      model_.nominal_acceleration(ev.x_hat, ev.u, a);
+      for (int j = 0; j < NE; ++j) ev.w(NY + j) = a(coordinate[NY + j]);
+    }
+  }
+
+  /// Continuous-time observer derivative for the inputs of `ev` (from `law` at the same y, z).
+  void observer_derivative(const Measurement& y, const ObserverState& z, const Evaluation& ev,
+                           ObserverState& dz) const noexcept {
+    for (int k = 0; k < NO; ++k) {
+      const int off = layout.offset[k];
+      chain_observer_derivative(layout.order[k], Integral, gains_.data() + off, z.data() + off,
+                                ev.w(k), y(coordinate[k]), dz.data() + off);
+    }
+  }
+
+  /// Discrete observer update z_next = Phi z + g_v w + g_y y (exact for w, y held over Ts).
+  void observer_update(const Measurement& y, const ObserverState& z, const Evaluation& ev,
+                       ObserverState& z_next) const noexcept {
+    for (int k = 0; k < NO; ++k) {
+      const int off = layout.offset[k];
+      chain_observer_update(layout.dim[k], phi_.data() + off + off * NZ, NZ, gv_.data() + off,
+                            gy_.data() + off, z.data() + off, ev.w(k), y(coordinate[k]),
+                            z_next.data() + off);
+    }
+  }
+
+  /// The observers' lumped-input estimates (zero for Luenberger observers).
+  Eigen::Matrix<double, NO, 1> lumped_disturbance(const ObserverState& z) const noexcept {
+    Eigen::Matrix<double, NO, 1> eta;
+    for (int k = 0; k < NO; ++k) eta(k) = Integral ? z(layout.offset[k] + layout.order[k]) : 0.0;
+    return eta;
+  }
+
+  /// Disturbances in original coordinates (section 4.2), from z and the reconstructed state.
+  void disturbance_estimate(const ObserverState& z, const State& x_hat, Disturbance& d) const noexcept {
+    if (Integral) {
+      model_.disturbance_estimate(x_hat, lumped_disturbance(z), d);
+    } else {
+      d.setZero();
+    }
+  }
+
+  /// Observer state at rest at the measured positions: y^ = y, all derivatives and d^ zero.
+  ObserverState initial_observer_state(const Measurement& y) const noexcept {
+    ObserverState z = ObserverState::Zero();
+    for (int k = 0; k < NO; ++k) z(layout.offset[k]) = y(coordinate[k]);
+    return z;
+  }
+
+  // ---- the sampled real-time use: one call per sample ------------------------------------
+
+  void reset(const Measurement& y) noexcept { z_ = initial_observer_state(y); }
+  const ObserverState& observer_state() const noexcept { return z_; }
+  void set_observer_state(const ObserverState& z) noexcept { z_ = z; }
+
+  /// One sample: u_k from the current estimates and y_k; then the observers advance to k + 1.
+  /// Returns u_k, to be held until the next sample.
+  const Input& step(const Measurement& y) noexcept {
+    law(y, z_, last_);
+    ObserverState next;
+    observer_update(y, z_, last_, next);
+    z_ = next;
+    return last_.u;
+  }
+
+  /// What the last `step` computed (x^, observer inputs, u).
+  const Evaluation& last_evaluation() const noexcept { return last_; }
+
+ private:
+  Model model_;
+  ObserverState gains_;
+  FeedbackGains feedback_;
+  Output reference_;
+  ObserverMatrix phi_;
+  ObserverState gv_, gy_;
+  ObserverState z_;
+  Evaluation last_;
+};
+
+}  // namespace pi_robust

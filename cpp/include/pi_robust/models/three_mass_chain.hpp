@@ -1,0 +1,117 @@
+#pragma once
+// The paper's example (section 5, eq. 23-27): three masses in a chain joined by springs with a
+// linear and a cubic part, forces u1 on mass 1 and u2 on mass 2, outputs y1 = x1 and y2 = x3.
+//
+//   m x1'' = k(-2 x1 + x2)     + kp[-x1^3 + (x2 - x1)^3]        + u1 + d1
+//   m x2'' = k(x1 - 2 x2 + x3) + kp[(x3 - x2)^3 - (x2 - x1)^3]  + u2 + d2
+//   m x3'' = k(x2 - x3)        + kp (x2 - x3)^3                 + d3
+
+#include <Eigen/Core>
+
+#include <array>
+#include <stdexcept>
+#include <string>
+
+namespace pi_robust {
+
+/// A model of the mechanical class of eq. 19-22 for the controller and the simulation:
+/// fixed sizes, immutable parameters, dynamics written into output arguments.
+///
+/// What the controller needs of a model type M:
+///   NQ, NX = 2 NQ, NU, NY (= NU), ND, NE    sizes (NE: velocities no output chain gives)
+///   relative_degree, output_coordinate       per output: r_i, and the q index y_i measures
+///   extra_coordinate                         the q index of each extra velocity observer
+///   nominal_acceleration(x, u, a)            a = f(q, q') + g(q, q') u       (eq. 19, d = 0)
+///   linearization(x, alpha, gamma)           alpha = [L_f^{r_i} h_i], Gamma (eq. 3, 4)
+///   dynamics(x, u, d, dx)                    the true plant, disturbances included
+///   disturbance_estimate(x, eta, d)          eta (one per observer) -> d in original coordinates
+class ThreeMassChain {
+ public:
+  static constexpr int NQ = 3;
+  static constexpr int NX = 2 * NQ;
+  static constexpr int NU = 2;
+  static constexpr int NY = 2;
+  static constexpr int ND = 3;
+  static constexpr int NE = 1;
+  static constexpr std::array<int, NY> relative_degree{{2, 4}};
+  static constexpr std::array<int, NY> output_coordinate{{0, 2}};
+  static constexpr std::array<int, NE> extra_coordinate{{1}};
+
+  using State = Eigen::Matrix<double, NX, 1>;
+  using Position = Eigen::Matrix<double, NQ, 1>;
+  using Input = Eigen::Matrix<double, NU, 1>;
+  using Output = Eigen::Matrix<double, NY, 1>;
+  using Decoupling = Eigen::Matrix<double, NY, NU>;
+  using Disturbance = Eigen::Matrix<double, ND, 1>;
+  using Estimates = Eigen::Matrix<double, NY + NE, 1>;
+
+  explicit ThreeMassChain(double m = 0.5, double k = 217.0, double kp = 63.5)
+      : m_(m), k_(k), kp_(kp), inv_m_(1.0 / m) {
+    if (!(m > 0.0) || !(m < 1e300)) throw std::invalid_argument("m must be finite and > 0, got " + std::to_string(m));
+    if (!(k > 0.0) || !(k < 1e300))
+      throw std::invalid_argument("k must be finite and > 0 (the decoupling matrix is singular for k = 0), got " +
+                                  std::to_string(k));
+    if (!(kp >= 0.0) || !(kp < 1e300)) throw std::invalid_argument("kp must be finite and >= 0, got " + std::to_string(kp));
+  }
+
+  double m() const noexcept { return m_; }
+  double k() const noexcept { return k_; }
+  double kp() const noexcept { return kp_; }
+
+  /// Nominal accelerations f(q) (the right-hand sides with u = d = 0, divided by m).
+  void nominal_drift(const State& x, Position& f) const noexcept {
+    const double x1 = x(0), x2 = x(1), x3 = x(2);
+    const double d21 = x2 - x1, d32 = x3 - x2;
+    f(0) = inv_m_ * (k_ * (-2.0 * x1 + x2) + kp_ * (-x1 * x1 * x1 + d21 * d21 * d21));
+    f(1) = inv_m_ * (k_ * (x1 - 2.0 * x2 + x3) + kp_ * (d32 * d32 * d32 - d21 * d21 * d21));
+    f(2) = inv_m_ * (-k_ * d32 - kp_ * d32 * d32 * d32);
+  }
+
+  /// a = f(q) + g u: the nominal accelerations for the input u.
+  void nominal_acceleration(const State& x, const Input& u, Position& a) const noexcept {
+    nominal_drift(x, a);
+    a(0) += inv_m_ * u(0);
+    a(1) += inv_m_ * u(1);
+  }
+
+  /// True dynamics x' with disturbance forces d (eq. 23).
+  void dynamics(const State& x, const Input& u, const Disturbance& d, State& dx) const noexcept {
+    Position f;
+    nominal_drift(x, f);
+    dx.template head<NQ>() = x.template tail<NQ>();
+    dx(3) = f(0) + inv_m_ * (u(0) + d(0));
+    dx(4) = f(1) + inv_m_ * (u(1) + d(1));
+    dx(5) = f(2) + inv_m_ * d(2);
+  }
+
+  /// y1'' = alpha_1 + Gamma_11 u1 and y2'''' = alpha_2 + Gamma_22 u2 (eq. 24-27, NOTES.md).
+  void linearization(const State& x, Output& alpha, Decoupling& gamma) const noexcept {
+    Position f;
+    nominal_drift(x, f);
+    const double d23 = x(1) - x(2), w23 = x(4) - x(5);
+    const double c = inv_m_ * (k_ + 3.0 * kp_ * d23 * d23);  // d f3 / d x2
+    alpha(0) = f(0);
+    alpha(1) = 6.0 * kp_ * inv_m_ * d23 * w23 * w23 + c * (f(1) - f(2));
+    gamma(0, 0) = inv_m_;
+    gamma(0, 1) = 0.0;
+    gamma(1, 0) = 0.0;
+    gamma(1, 1) = c * inv_m_;
+  }
+
+  /// Disturbance forces from the observers' lumped inputs (section 4.2, Fig. 4):
+  /// d1 = m eta1, d2 = m eta3 (observer c on x2), d3 = d2 - eta2 / Gamma_22.
+  /// The last relation inverts eq. 25, which neglects the d3''/m term of eta2: for a sine of
+  /// frequency w the estimate of d3 is biased by the factor 1 + w^2 / (m Gamma_22).
+  void disturbance_estimate(const State& x, const Estimates& eta, Disturbance& d) const noexcept {
+    const double d23 = x(1) - x(2);
+    const double b = inv_m_ * inv_m_ * (k_ + 3.0 * kp_ * d23 * d23);
+    d(0) = m_ * eta(0);
+    d(1) = m_ * eta(2);
+    d(2) = d(1) - eta(1) / b;
+  }
+
+ private:
+  double m_, k_, kp_, inv_m_;
+};
+
+}  // namespace pi_robust

@@ -1,0 +1,97 @@
+#pragma once
+// The high-gain PI-observer of one integrator chain (eq. 12) and, as the special case without a
+// disturbance state, the plain Luenberger observer.
+//
+// For a chain y^(r) = v + d the extended observer state is z = [y^, y^', ..., y^(r-1), d^]:
+//
+//     z' = A_e z + B_e v + L (y - z_0),            A_e the (r+1)-shift, B_e = e_{r-1}
+//
+// and its exact zero-order-hold discretization over a sample time Ts (v and y held) is
+//
+//     z_{k+1} = Phi z_k + g_v v_k + g_y y_k,
+//
+// with Phi, g_v, g_y computed at design time (pi_robust.design.discretize_observer).
+
+#include <Eigen/Core>
+
+namespace pi_robust {
+
+/// Continuous derivative of one chain observer whose n = order + integral states start at z.
+/// The shift structure is used directly: no matrix product.
+inline void chain_observer_derivative(int order, bool integral, const double* gains,
+                                      const double* z, double v, double y, double* dz) noexcept {
+  const int n = order + (integral ? 1 : 0);
+  const double e = y - z[0];
+  for (int i = 0; i + 1 < n; ++i) dz[i] = z[i + 1] + gains[i] * e;
+  dz[n - 1] = gains[n - 1] * e;
+  dz[order - 1] += v;
+}
+
+/// Discrete update z_next = Phi z + g_v v + g_y y of one observer of n states. `phi` points at
+/// element (0, 0) of the observer's block inside a column-major matrix of leading dimension ld.
+inline void chain_observer_update(int n, const double* phi, int ld, const double* gv,
+                                  const double* gy, const double* z, double v, double y,
+                                  double* z_next) noexcept {
+  for (int i = 0; i < n; ++i) {
+    double acc = gv[i] * v + gy[i] * y;
+    for (int j = 0; j < n; ++j) acc += phi[i + j * ld] * z[j];
+    z_next[i] = acc;
+  }
+}
+
+/// A stand-alone chain observer of order R with its own state, for C++ users who need one
+/// observer rather than a whole controller. `Integral = false` is the Luenberger observer.
+template <int R, bool Integral = true>
+class PiObserver {
+  static_assert(R >= 1, "a chain has order >= 1");
+
+ public:
+  static constexpr int order = R;
+  static constexpr int size = R + (Integral ? 1 : 0);
+  using Vector = Eigen::Matrix<double, size, 1>;
+  using Matrix = Eigen::Matrix<double, size, size>;
+
+  explicit PiObserver(const Vector& gains) : gains_(gains) {
+    z_.setZero();
+    phi_.setIdentity();
+    gv_.setZero();
+    gy_.setZero();
+  }
+
+  /// Sets the exact ZOH discretization (from pi_robust.design.discretize_observer).
+  void set_discretization(const Matrix& phi, const Vector& gv, const Vector& gy) {
+    phi_ = phi;
+    gv_ = gv;
+    gy_ = gy;
+  }
+
+  /// z' for the given state, input v and measurement y.
+  void derivative(const Vector& z, double v, double y, Vector& dz) const noexcept {
+    chain_observer_derivative(R, Integral, gains_.data(), z.data(), v, y, dz.data());
+  }
+
+  /// One sample of the discrete observer on the internal state.
+  void update(double v, double y) noexcept {
+    Vector next;
+    chain_observer_update(size, phi_.data(), size, gv_.data(), gy_.data(), z_.data(), v, y,
+                          next.data());
+    z_ = next;
+  }
+
+  const Vector& state() const noexcept { return z_; }
+  void set_state(const Vector& z) noexcept { z_ = z; }
+  const Vector& gains() const noexcept { return gains_; }
+  /// The disturbance estimate d^ (zero for the Luenberger observer).
+  double disturbance() const noexcept { return Integral ? z_(size - 1) : 0.0; }
+
+ private:
+  Vector gains_;
+  Vector z_;
+  Matrix phi_;
+  Vector gv_, gy_;
+};
+
+template <int R>
+using LuenbergerObserver = PiObserver<R, false>;
+
+}  // namespace pi_robust

@@ -1,0 +1,268 @@
+#pragma once
+// The closed loop (DESIGN.md): plant integrated by fixed-step RK4 at dt, the controller either
+// in continuous time (observers integrated jointly with the plant, the law evaluated at every
+// RK4 stage) or sampled (every `sample_every` steps: read y_k, compute u_k, hold it, advance
+// the observers by their exact ZOH discretization). One controller type serves both.
+
+#include <Eigen/Core>
+
+#include <cmath>
+#include <cstdio>
+#include <limits>
+#include <stdexcept>
+#include <string>
+#include <vector>
+
+#include "io_linearizing_controller.hpp"
+#include "rk4.hpp"
+#include "signals.hpp"
+
+namespace pi_robust {
+
+struct SimulationOptions {
+  double t_final = 1.0;        ///< simulated time [s], an integer multiple of dt
+  double dt = 1e-4;            ///< RK4 step [s]
+  long sample_every = 0;       ///< controller sample time in RK4 steps; 0 = continuous time
+  long record_every = 1;       ///< log every this many RK4 steps
+  double max_abs_state = 1e6;  ///< |x_i| above this counts as divergence
+};
+
+/// The log: one column per recorded instant (signals x times). If the run diverged the columns
+/// hold everything recorded before, `diverged` is set and `message` says when and why.
+struct SimulationLog {
+  Eigen::VectorXd t;
+  Eigen::MatrixXd x, u, y, x_hat, d, d_hat, z;
+  bool diverged = false;
+  double failure_time = std::numeric_limits<double>::quiet_NaN();
+  long steps = 0;  ///< RK4 steps completed
+  std::string message;
+};
+
+namespace detail {
+
+inline long checked_steps(const SimulationOptions& o) {
+  if (!(o.dt > 0.0) || !std::isfinite(o.dt)) throw std::invalid_argument("dt must be finite and > 0");
+  if (!(o.t_final > 0.0) || !std::isfinite(o.t_final)) throw std::invalid_argument("t_final must be finite and > 0");
+  if (o.record_every < 1) throw std::invalid_argument("record_every must be >= 1");
+  if (o.sample_every < 0) throw std::invalid_argument("sample_every must be >= 0");
+  if (!(o.max_abs_state > 0.0)) throw std::invalid_argument("max_abs_state must be > 0");
+  const double n = std::round(o.t_final / o.dt);
+  if (n > 1e12) throw std::invalid_argument("t_final / dt is too large");
+  return static_cast<long>(n);
+}
+
+/// Disturbance values at time t, cached: RK4's two midpoint stages share one evaluation.
+template <int ND>
+class DisturbanceSource {
+ public:
+  explicit DisturbanceSource(const std::vector<Signal>& signals) : signals_(signals) {
+    if (static_cast<int>(signals_.size()) != ND)
+      throw std::invalid_argument("disturbance must have " + std::to_string(ND) + " signals, got " +
+                                  std::to_string(signals_.size()));
+    value_.setZero();
+  }
+  const Eigen::Matrix<double, ND, 1>& at(double t) noexcept {
+    if (t != t_) {
+      for (int i = 0; i < ND; ++i) value_(i) = signals_[static_cast<std::size_t>(i)](t);
+      t_ = t;
+    }
+    return value_;
+  }
+
+ private:
+  const std::vector<Signal>& signals_;
+  Eigen::Matrix<double, ND, 1> value_;
+  double t_ = std::numeric_limits<double>::quiet_NaN();
+};
+
+inline std::string describe_failure(double t, long step, long steps, const std::string& why) {
+  char head[160];
+  std::snprintf(head, sizeof head, "simulation diverged at t = %.9g s (RK4 step %ld of %ld): ", t, step, steps);
+  return head + why;
+}
+
+template <class V>
+std::string state_problem(const V& x, double bound, const char* what) {
+  if (!x.allFinite()) return std::string(what) + " became non-finite (NaN or inf)";
+  const double peak = x.cwiseAbs().maxCoeff();
+  if (peak > bound) {
+    char buf[200];
+    std::snprintf(buf, sizeof buf, "%s reached |x|_inf = %.3g, above max_abs_state = %.3g", what, peak, bound);
+    return buf;
+  }
+  return {};
+}
+
+inline void truncate(SimulationLog& log, Eigen::Index n) {
+  log.t.conservativeResize(n);
+  for (Eigen::MatrixXd* m : {&log.x, &log.u, &log.y, &log.x_hat, &log.d, &log.d_hat, &log.z})
+    m->conservativeResize(m->rows(), n);
+}
+
+}  // namespace detail
+
+/// Closed-loop simulation. The plant (the "true" system) may differ from the controller's
+/// nominal model, e.g. in its parameters. Never throws on divergence: the log says so.
+template <class Model, bool Integral>
+SimulationLog simulate(const Model& plant, const IoLinearizingController<Model, Integral>& controller,
+                       const std::vector<Signal>& disturbance, const typename Model::State& x0,
+                       const typename IoLinearizingController<Model, Integral>::ObserverState& z0,
+                       const SimulationOptions& opt) {
+  using Ctrl = IoLinearizingController<Model, Integral>;
+  constexpr int NX = Model::NX, NQ = Model::NQ, NZ = Ctrl::NZ, ND = Model::ND;
+  const long steps = detail::checked_steps(opt);
+  detail::DisturbanceSource<ND> dist(disturbance);
+
+  const Eigen::Index records = steps / opt.record_every + 1;
+  SimulationLog log;
+  log.t.resize(records);
+  log.x.resize(NX, records);
+  log.u.resize(Model::NU, records);
+  log.y.resize(NQ, records);
+  log.x_hat.resize(NX, records);
+  log.d.resize(ND, records);
+  log.d_hat.resize(ND, records);
+  log.z.resize(NZ, records);
+
+  Eigen::Index col = 0;
+  typename Model::Disturbance d_hat;
+  auto record = [&](double t, const typename Model::State& x, const typename Ctrl::ObserverState& z,
+                    const typename Ctrl::Evaluation& ev) {
+    log.t(col) = t;
+    log.x.col(col) = x;
+    log.u.col(col) = ev.u;
+    log.y.col(col) = x.template head<NQ>();
+    log.x_hat.col(col) = ev.x_hat;
+    log.d.col(col) = dist.at(t);
+    controller.disturbance_estimate(z, ev.x_hat, d_hat);
+    log.d_hat.col(col) = d_hat;
+    log.z.col(col) = z;
+    ++col;
+  };
+  auto fail = [&](double t, long i, const std::string& why) {
+    log.diverged = true;
+    log.failure_time = t;
+    log.steps = i;
+    log.message = detail::describe_failure(t, i, steps, why);
+    detail::truncate(log, col);
+    return log;
+  };
+
+  if (opt.sample_every == 0) {
+    // Continuous time: X = [x; z] is one ODE.
+    using Joint = Eigen::Matrix<double, NX + NZ, 1>;
+    Joint X;
+    X << x0, z0;
+    typename Ctrl::Evaluation ev;
+    auto rhs = [&](double t, const Joint& s, Joint& ds) {
+      const typename Model::State x = s.template head<NX>();
+      const typename Ctrl::ObserverState z = s.template tail<NZ>();
+      const typename Ctrl::Measurement y = x.template head<NQ>();
+      typename Ctrl::Evaluation e;
+      controller.law(y, z, e);
+      typename Ctrl::ObserverState dz;
+      controller.observer_derivative(y, z, e, dz);
+      typename Model::State dx;
+      plant.dynamics(x, e.u, dist.at(t), dx);
+      ds << dx, dz;
+    };
+    Rk4<NX + NZ> rk4;
+    for (long i = 0;; ++i) {
+      const double t = static_cast<double>(i) * opt.dt;
+      if (i % opt.record_every == 0) {
+        const typename Model::State x = X.template head<NX>();
+        const typename Ctrl::ObserverState z = X.template tail<NZ>();
+        controller.law(x.template head<NQ>(), z, ev);
+        record(t, x, z, ev);
+      }
+      if (i == steps) break;
+      rk4.step(rhs, t, opt.dt, X);
+      std::string why = detail::state_problem(X.template head<NX>(), opt.max_abs_state, "the plant state");
+      if (why.empty() && !X.template tail<NZ>().allFinite()) why = "the observer state became non-finite";
+      if (!why.empty()) return fail(static_cast<double>(i + 1) * opt.dt, i + 1, why);
+    }
+  } else {
+    // Sampled data: u_k held over sample_every RK4 steps of the plant.
+    Ctrl ctrl(controller);
+    ctrl.set_observer_state(z0);
+    typename Model::State x = x0;
+    typename Ctrl::ObserverState z_k = z0;
+    typename Model::Input u = Model::Input::Zero();
+    typename Ctrl::Evaluation ev;
+    auto rhs = [&](double t, const typename Model::State& s, typename Model::State& ds) {
+      plant.dynamics(s, u, dist.at(t), ds);
+    };
+    Rk4<NX> rk4;
+    for (long i = 0;; ++i) {
+      const double t = static_cast<double>(i) * opt.dt;
+      if (i % opt.sample_every == 0) {
+        z_k = ctrl.observer_state();
+        u = ctrl.step(x.template head<NQ>());
+        ev = ctrl.last_evaluation();
+        if (!u.allFinite() || !ctrl.observer_state().allFinite())
+          return fail(t, i, "the controller produced a non-finite input or observer state");
+      }
+      if (i % opt.record_every == 0) record(t, x, z_k, ev);
+      if (i == steps) break;
+      rk4.step(rhs, t, opt.dt, x);
+      const std::string why = detail::state_problem(x, opt.max_abs_state, "the plant state");
+      if (!why.empty()) return fail(static_cast<double>(i + 1) * opt.dt, i + 1, why);
+    }
+  }
+  log.steps = steps;
+  return log;
+}
+
+/// Open-loop simulation of the plant under given input signals: the check of the integrator
+/// against an independent solver. The log holds t, x, u, y and d.
+template <class Model>
+SimulationLog simulate_open_loop(const Model& plant, const std::vector<Signal>& input,
+                                 const std::vector<Signal>& disturbance, const typename Model::State& x0,
+                                 const SimulationOptions& opt) {
+  constexpr int NX = Model::NX, NQ = Model::NQ, NU = Model::NU, ND = Model::ND;
+  const long steps = detail::checked_steps(opt);
+  if (static_cast<int>(input.size()) != NU)
+    throw std::invalid_argument("input must have " + std::to_string(NU) + " signals, got " +
+                                std::to_string(input.size()));
+  detail::DisturbanceSource<ND> dist(disturbance);
+  detail::DisturbanceSource<NU> inp(input);
+  const Eigen::Index records = steps / opt.record_every + 1;
+  SimulationLog log;
+  log.t.resize(records);
+  log.x.resize(NX, records);
+  log.u.resize(NU, records);
+  log.y.resize(NQ, records);
+  log.d.resize(ND, records);
+  Eigen::Index col = 0;
+  typename Model::State x = x0;
+  auto rhs = [&](double t, const typename Model::State& s, typename Model::State& ds) {
+    plant.dynamics(s, inp.at(t), dist.at(t), ds);
+  };
+  Rk4<NX> rk4;
+  for (long i = 0;; ++i) {
+    const double t = static_cast<double>(i) * opt.dt;
+    if (i % opt.record_every == 0) {
+      log.t(col) = t;
+      log.x.col(col) = x;
+      log.u.col(col) = inp.at(t);
+      log.y.col(col) = x.template head<NQ>();
+      log.d.col(col) = dist.at(t);
+      ++col;
+    }
+    if (i == steps) break;
+    rk4.step(rhs, t, opt.dt, x);
+    const std::string why = detail::state_problem(x, opt.max_abs_state, "the plant state");
+    if (!why.empty()) {
+      log.diverged = true;
+      log.failure_time = static_cast<double>(i + 1) * opt.dt;
+      log.steps = i + 1;
+      log.message = detail::describe_failure(log.failure_time, i + 1, steps, why);
+      detail::truncate(log, col);
+      return log;
+    }
+  }
+  log.steps = steps;
+  return log;
+}
+
+}  // namespace pi_robust

@@ -1,0 +1,56 @@
+"""pi_robust: robust control of input-output linearizable nonlinear systems with high-gain
+PI-observers (Liu & Soeffker): exact IO linearization, one PI-observer per output chain that
+estimates the transformed states and the lumped unknown input, and state feedback with
+disturbance rejection v = -K x^ - d^. Design in Python (scipy), per-step work in C++."""
+
+from importlib.metadata import PackageNotFoundError, version as _version
+
+try:
+    from . import _core
+except ImportError as exc:  # pragma: no cover - depends on the installation
+    raise ImportError(
+        f"pi_robust: the compiled extension pi_robust._core failed to import ({exc}); "
+        "reinstall with `pip install .` from the source tree"
+    ) from exc
+
+from .controller import IoLinearizingController
+from .design import (
+    chain_feedback_gains,
+    discretize_observer,
+    luenberger_gains,
+    observer_poles,
+    pi_observer_gains,
+)
+from .examples import PAPER, paper_controller, paper_example
+from .models import ThreeMassChain
+from .result import SimulationResult
+from .signals import Constant, Signal, Sine, Sum, Table
+from .simulate import SimulationDiverged, simulate, simulate_open_loop
+
+try:
+    __version__ = _version("pi_robust")
+except PackageNotFoundError:  # pragma: no cover
+    __version__ = _core.__version__
+
+__all__ = [
+    "Constant",
+    "IoLinearizingController",
+    "PAPER",
+    "Signal",
+    "SimulationDiverged",
+    "SimulationResult",
+    "Sine",
+    "Sum",
+    "Table",
+    "ThreeMassChain",
+    "__version__",
+    "chain_feedback_gains",
+    "discretize_observer",
+    "luenberger_gains",
+    "observer_poles",
+    "paper_controller",
+    "paper_example",
+    "pi_observer_gains",
+    "simulate",
+    "simulate_open_loop",
+]

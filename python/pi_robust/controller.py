@@ -1,0 +1,238 @@
+"""The IO-linearizing controller with PI-observers (or Luenberger observers), as designed in Python
+and executed in C++."""
+
+from __future__ import annotations
+
+import numbers
+from typing import Optional, Sequence, Tuple
+
+import numpy as np
+from scipy.linalg import block_diag
+
+from . import design
+from ._validation import real, vector
+
+__all__ = ["IoLinearizingController", "OBSERVER_KINDS"]
+
+OBSERVER_KINDS = ("pi", "luenberger")
+
+#: Default observer bandwidth as a multiple of the fastest feedback pole's magnitude.
+DEFAULT_BANDWIDTH_RATIO = 10.0
+
+
+class IoLinearizingController:
+    """Exact IO linearization + one observer per output chain + state feedback (sections 3, 5).
+
+    For output i with relative degree r_i the law is (eq. 15, 31, 32)::
+
+        v_i = -K_i [y_i - ref_i, y_i^', ..., y_i^(r_i - 1)] - d_i^        (d_i^ = 0 for Luenberger)
+        u   = Gamma(x^)^-1 (v - alpha(x^))                                  (eq. 3)
+
+    with the measured y_i in the first term and observer estimates for the derivatives. x^ holds
+    the measured displacements and the velocities estimated by the observers: the output-chain
+    observers (eq. 28, 29) and one extra observer for every velocity no chain gives (eq. 30).
+
+    Parameters
+    ----------
+    plant : model (e.g. :class:`pi_robust.ThreeMassChain`)
+        The nominal model the law is built on.
+    feedback_poles : sequence of sequences
+        One tuple of r_i closed-loop poles per output chain, e.g. the paper's
+        ``[(-10, -10), (-50,) * 4]``; :func:`pi_robust.chain_feedback_gains` turns each into K_i.
+    observer : {"pi", "luenberger"}, default "pi"
+        PI-observers (states and lumped disturbance, eq. 12) or plain Luenberger observers (the
+        classical comparison of Fig. 3).
+    observer_bandwidth : float or sequence of float, optional
+        Bandwidth [rad/s] of every observer (one value) or of each (output chains in output
+        order, then the extra velocity observers): all poles of an observer on a circle of that
+        radius (:func:`pi_robust.pi_observer_gains`). Default when neither this nor
+        `observer_gains` is given: 10 times the largest feedback pole magnitude (500 rad/s for the
+        paper's poles).
+    observer_gains : sequence of array_like, optional
+        The explicit gains L of every observer, in the same order; each of length r + 1 (PI) or r
+        (Luenberger). Lets any design be injected. Exclusive with `observer_bandwidth`.
+    reference : array_like, optional
+        Constant reference of each controlled output; default zeros.
+
+    Raises
+    ------
+    ValueError
+        Wrong number or length of pole tuples, poles not in the open left half plane, gains of the
+        wrong length, non-finite or destabilizing gains, both `observer_bandwidth` and
+        `observer_gains` given, unknown `observer`.
+
+    Examples
+    --------
+    >>> import pi_robust as pr
+    >>> ctrl = pr.IoLinearizingController(pr.ThreeMassChain(), [(-10, -10), (-50,) * 4],
+    ...                                   observer_bandwidth=300.0, reference=(0.25, 0.3))
+    >>> ctrl.feedback_gains[1].tolist()
+    [6250000.0, 500000.0, 15000.0, 200.0]
+    """
+
+    def __init__(
+        self,
+        plant,
+        feedback_poles,
+        *,
+        observer: str = "pi",
+        observer_bandwidth=None,
+        observer_gains=None,
+        reference=None,
+    ) -> None:
+        cores = getattr(type(plant), "_core_controllers", None)
+        if cores is None:
+            raise TypeError(f"plant must be a pi_robust model (e.g. pi_robust.ThreeMassChain), got {type(plant).__name__}")
+        if not isinstance(observer, str) or observer not in OBSERVER_KINDS:
+            raise ValueError(f"observer must be one of {OBSERVER_KINDS}, got {observer!r}")
+        self._plant = plant
+        self._observer = observer
+        self._core_type = cores[observer]
+        integral = observer == "pi"
+
+        ny = plant.n_outputs
+        if isinstance(feedback_poles, (str, bytes)) or not isinstance(feedback_poles, Sequence):
+            raise TypeError(f"feedback_poles must be a sequence of {ny} pole tuples, got {feedback_poles!r}")
+        if len(feedback_poles) != ny:
+            raise ValueError(f"feedback_poles must hold one pole tuple per output ({ny}), got {len(feedback_poles)}")
+        gains_k = []
+        for i, (poles, r) in enumerate(zip(feedback_poles, plant.relative_degree)):
+            try:
+                k = design.chain_feedback_gains(poles)
+            except (TypeError, ValueError) as exc:
+                raise type(exc)(f"feedback_poles[{i}]: {exc}") from None
+            if k.size != r:
+                raise ValueError(
+                    f"feedback_poles[{i}] must hold {r} poles (the relative degree of output "
+                    f"{plant.output_names[i]}), got {k.size}"
+                )
+            gains_k.append(k)
+        self._feedback_poles = tuple(tuple(complex(p) if np.iscomplex(p) else float(np.real(p)) for p in ps)
+                                     for ps in feedback_poles)
+        self._feedback_gains = tuple(gains_k)
+
+        self._orders = tuple(plant.relative_degree) + (2,) * len(plant.extra_coordinates)
+        n_obs = len(self._orders)
+        gain_fn = design.pi_observer_gains if integral else design.luenberger_gains
+        if observer_gains is not None and observer_bandwidth is not None:
+            raise ValueError("give either observer_bandwidth or observer_gains, not both")
+        if observer_gains is not None:
+            if isinstance(observer_gains, (str, bytes)) or not isinstance(observer_gains, Sequence):
+                raise TypeError(f"observer_gains must be a sequence of {n_obs} gain arrays, got {observer_gains!r}")
+            if len(observer_gains) != n_obs:
+                raise ValueError(
+                    f"observer_gains must hold {n_obs} gain arrays (output chains, then extra velocity "
+                    f"observers), got {len(observer_gains)}"
+                )
+            gains_l = []
+            for j, (g, r) in enumerate(zip(observer_gains, self._orders)):
+                size = r + 1 if integral else r
+                g = vector(g, f"observer_gains[{j}]", size)
+                poles = design.observer_poles(g, integral=integral)
+                if not np.all(poles.real < 0):
+                    raise ValueError(
+                        f"observer_gains[{j}] gives an unstable observer (poles {np.round(poles, 6).tolist()}); "
+                        "all observer poles must lie in the open left half plane"
+                    )
+                gains_l.append(g)
+            self._bandwidth = None
+        else:
+            if observer_bandwidth is None:
+                fastest = max(abs(complex(p)) for ps in self._feedback_poles for p in ps)
+                observer_bandwidth = DEFAULT_BANDWIDTH_RATIO * fastest
+            if isinstance(observer_bandwidth, numbers.Real) or np.ndim(observer_bandwidth) == 0:
+                bw = (real(observer_bandwidth, "observer_bandwidth", positive=True),) * n_obs
+            else:
+                bw_arr = vector(observer_bandwidth, "observer_bandwidth", n_obs)
+                if np.any(bw_arr <= 0):
+                    raise ValueError(f"observer_bandwidth must be > 0, got {bw_arr.tolist()}")
+                bw = tuple(float(b) for b in bw_arr)
+            gains_l = [gain_fn(r, bandwidth=b) for r, b in zip(self._orders, bw)]
+            self._bandwidth = bw
+        self._observer_gains = tuple(gains_l)
+
+        ref = np.zeros(ny) if reference is None else vector(reference, "reference", ny)
+        self._reference = ref
+        for a in (*self._feedback_gains, *self._observer_gains, self._reference):
+            a.setflags(write=False)
+        self._discretizations = {}
+
+    # ---- read-only design ------------------------------------------------------------------
+    plant = property(lambda self: self._plant, doc="The nominal model.")
+    observer = property(lambda self: self._observer, doc='"pi" or "luenberger".')
+    feedback_poles = property(lambda self: self._feedback_poles, doc="Closed-loop poles per output chain.")
+    feedback_gains = property(lambda self: self._feedback_gains, doc="K_i per output chain (K_1 acts on y_i - ref_i).")
+    observer_gains = property(lambda self: self._observer_gains, doc="L of every observer (chains, then extras).")
+    observer_bandwidth = property(lambda self: self._bandwidth, doc="Bandwidth per observer, or None for explicit gains.")
+    observer_orders = property(lambda self: self._orders, doc="Chain order of every observer.")
+    reference = property(lambda self: self._reference, doc="Constant reference per output.")
+
+    @property
+    def integral(self) -> bool:
+        """True for PI-observers (with disturbance state)."""
+        return self._observer == "pi"
+
+    def observer_poles(self) -> Tuple[np.ndarray, ...]:
+        """Eigenvalues of every observer's error dynamics (eq. 13)."""
+        return tuple(design.observer_poles(g, integral=self.integral) for g in self._observer_gains)
+
+    def discretization(self, sample_time: float) -> Tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Exact ZOH discretization of the whole observer bank: (Phi block diagonal, g_v, g_y).
+
+        Computed once per sample time with :func:`pi_robust.design.discretize_observer` (scipy's
+        matrix exponential) and cached.
+        """
+        ts = real(sample_time, "sample_time", positive=True)
+        if ts not in self._discretizations:
+            blocks = [design.discretize_observer(g, ts, integral=self.integral) for g in self._observer_gains]
+            phi = block_diag(*[b[0] for b in blocks])
+            gv = np.concatenate([b[1] for b in blocks])
+            gy = np.concatenate([b[2] for b in blocks])
+            for a in (phi, gv, gy):
+                a.setflags(write=False)
+            self._discretizations[ts] = (phi, gv, gy)
+        return self._discretizations[ts]
+
+    def to_core(self, sample_time: Optional[float] = None):
+        """A fresh C++ controller (``pi_robust._core``) with this design.
+
+        With `sample_time`, its observers carry their exact discretization so ``step(y)`` can be
+        called once per sample: it returns u_k from y_k and advances the observers. This is the
+        object to drive a real loop from Python; a C++ user builds the same template directly.
+        """
+        core = self._core_type(
+            self._plant._core,
+            np.concatenate(self._observer_gains),
+            np.concatenate(self._feedback_gains),
+            self._reference,
+        )
+        if sample_time is not None:
+            core.set_discretization(*self.discretization(sample_time))
+        return core
+
+    def with_reference(self, reference) -> "IoLinearizingController":
+        """A copy of this design with another constant reference."""
+        new = object.__new__(IoLinearizingController)
+        new.__dict__.update(self.__dict__)
+        ref = vector(reference, "reference", self._plant.n_outputs)
+        ref.setflags(write=False)
+        new._reference = ref
+        return new
+
+    def describe(self) -> dict:
+        """The design as JSON-serialisable data (for result metadata)."""
+        return {
+            "observer": self._observer,
+            "feedback_poles": [[p if isinstance(p, float) else [p.real, p.imag] for p in ps] for ps in self._feedback_poles],
+            "feedback_gains": [k.tolist() for k in self._feedback_gains],
+            "observer_bandwidth": None if self._bandwidth is None else list(self._bandwidth),
+            "observer_gains": [g.tolist() for g in self._observer_gains],
+            "reference": self._reference.tolist(),
+            "nominal_model": {"type": type(self._plant).__name__, **self._plant.parameters},
+        }
+
+    def __repr__(self) -> str:
+        return (
+            f"IoLinearizingController({self._plant!r}, {list(self._feedback_poles)!r}, observer={self._observer!r}, "
+            f"observer_bandwidth={self._bandwidth!r}, reference={self._reference.tolist()!r})"
+        )

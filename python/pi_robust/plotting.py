@@ -1,0 +1,233 @@
+"""Figures in the style of the paper, with matplotlib's object-oriented API.
+
+Every function builds on a :class:`matplotlib.figure.Figure` made directly
+(never through :mod:`matplotlib.pyplot`), so it works headless, needs no
+particular backend and leaves pyplot's global state alone.  Save the
+returned figure with ``fig.savefig("name.png")``.
+
+- :func:`plot_tracking`: controlled outputs of one or more runs against the
+  reference (analogue of the paper's Fig. 3);
+- :func:`plot_disturbances`: true disturbances against their estimates
+  (analogue of Fig. 4);
+- :func:`plot_estimation`: true against reconstructed states (by default
+  the velocities).
+
+The functions accept any object with the attributes of
+:class:`pi_robust.result.SimulationResult` (``t``, ``output``,
+``reference``, ``d``, ``d_hat``, ``x``, ``x_hat``, ``info``).
+"""
+
+from __future__ import annotations
+
+import numbers
+from collections.abc import Mapping, Sequence
+from typing import Any
+
+import numpy as np
+
+__all__ = ["plot_tracking", "plot_disturbances", "plot_estimation"]
+
+
+def _check_result(obj: Any, name: str, fields: Sequence[str]) -> None:
+    missing = [f for f in ("t", "info", *fields) if not hasattr(obj, f)]
+    if missing:
+        raise TypeError(
+            f"{name} must be a SimulationResult, got {type(obj).__name__} "
+            f"(missing attribute(s) {', '.join(missing)})"
+        )
+    if not isinstance(obj.info, Mapping):
+        raise TypeError(f"{name}.info must be a dict, got {type(obj.info).__name__}")
+
+
+def _names(result: Any, key: str, prefix: str, count: int) -> list[str]:
+    names = result.info.get(key)
+    if isinstance(names, (list, tuple)) and len(names) == count:
+        return [str(n) for n in names]
+    return [f"{prefix}{i + 1}" for i in range(count)]
+
+
+def _prepare_figure(fig: Any, nrows: int, height: float) -> tuple[Any, list[Any]]:
+    from matplotlib.figure import Figure, FigureBase
+
+    if fig is None:
+        fig = Figure(figsize=(8.0, max(2.5, height * nrows)), layout="constrained")
+    elif not isinstance(fig, FigureBase):
+        raise TypeError(
+            f"fig must be a matplotlib Figure (or SubFigure) or None, got {type(fig).__name__}"
+        )
+    elif fig.axes:
+        raise ValueError(
+            f"fig must be empty, got a figure that already has {len(fig.axes)} axes"
+        )
+    axes = fig.subplots(nrows, 1, sharex=True, squeeze=False)[:, 0]
+    return fig, list(axes)
+
+
+def plot_tracking(results: Mapping[str, Any], *, fig: Any = None) -> Any:
+    """Controlled outputs of one or more runs and their reference.
+
+    Parameters
+    ----------
+    results : Mapping[str, SimulationResult]
+        Label -> result, e.g. ``{"PI-observer": r1, "classical
+        (Luenberger)": r2}``.  All results must have the same number of
+        controlled outputs.
+    fig : matplotlib.figure.Figure, optional
+        An empty figure to draw into; by default a new one is made.
+
+    Returns
+    -------
+    matplotlib.figure.Figure
+        One subplot per controlled output, holding one line per result plus
+        one dashed black line for the reference (taken from the first
+        result), a legend, ``t [s]`` on the bottom x axis and
+        ``<output name> [m]`` on each y axis.
+
+    Raises
+    ------
+    TypeError
+        If ``results`` is not a mapping, a label is not a string or a value
+        is not a result, or ``fig`` is not a Figure.
+    ValueError
+        If ``results`` is empty, the results disagree on the number of
+        outputs, there is no output, or ``fig`` already has axes.
+    """
+    if not isinstance(results, Mapping):
+        raise TypeError(
+            "results must be a Mapping label -> SimulationResult, got "
+            f"{type(results).__name__}"
+        )
+    if len(results) == 0:
+        raise ValueError("results must hold at least one SimulationResult, got an empty mapping")
+    items = list(results.items())
+    for label, res in items:
+        if not isinstance(label, str):
+            raise TypeError(f"results: labels must be strings, got {label!r}")
+        _check_result(res, f"results[{label!r}]", ("output", "reference"))
+    first_label, first = items[0]
+    ny = np.shape(first.output)[0]
+    if ny == 0:
+        raise ValueError(f"results[{first_label!r}] has no controlled output to plot")
+    for label, res in items[1:]:
+        if np.shape(res.output)[0] != ny:
+            raise ValueError(
+                f"results[{label!r}] has {np.shape(res.output)[0]} controlled outputs, "
+                f"but results[{first_label!r}] has {ny}"
+            )
+
+    fig, axes = _prepare_figure(fig, ny, 2.5)
+    names = _names(first, "output_names", "output", ny)
+    for i, ax in enumerate(axes):
+        for label, res in items:
+            ax.plot(res.t, res.output[i], label=label)
+        ax.plot(first.t, first.reference[i], "k--", linewidth=1.0, label="reference")
+        ax.set_ylabel(f"{names[i]} [m]")
+        ax.grid(True, alpha=0.3)
+        ax.legend(loc="best")
+    axes[-1].set_xlabel("t [s]")
+    return fig
+
+
+def plot_disturbances(result: Any, *, fig: Any = None) -> Any:
+    """True disturbances against their estimates.
+
+    Parameters
+    ----------
+    result : SimulationResult
+        The run to show.
+    fig : matplotlib.figure.Figure, optional
+        An empty figure to draw into; by default a new one is made.
+
+    Returns
+    -------
+    matplotlib.figure.Figure
+        One subplot per disturbance channel, each with two lines: the true
+        ``d`` (solid) and the estimate ``d_hat`` (dashed), a legend, ``t
+        [s]`` on the bottom x axis and the channel's name on the y axis.
+
+    Raises
+    ------
+    TypeError
+        If ``result`` is not a result or ``fig`` is not a Figure.
+    ValueError
+        If the result has no disturbance channel or ``fig`` has axes.
+    """
+    _check_result(result, "result", ("d", "d_hat"))
+    nd = np.shape(result.d)[0]
+    if nd == 0:
+        raise ValueError("result has no disturbance channel to plot")
+    fig, axes = _prepare_figure(fig, nd, 2.0)
+    names = _names(result, "disturbance_names", "d", nd)
+    for i, ax in enumerate(axes):
+        ax.plot(result.t, result.d[i], label=f"{names[i]} (true)")
+        ax.plot(result.t, result.d_hat[i], "--", label=f"{names[i]} (estimated)")
+        ax.set_ylabel(names[i])
+        ax.grid(True, alpha=0.3)
+        ax.legend(loc="best")
+    axes[-1].set_xlabel("t [s]")
+    observer = result.info.get("observer")
+    if observer is not None:
+        fig.suptitle(f"Disturbance estimation ({observer})")
+    return fig
+
+
+def plot_estimation(
+    result: Any, *, states: Sequence[int] | None = None, fig: Any = None
+) -> Any:
+    """True states against the controller's reconstruction.
+
+    Parameters
+    ----------
+    result : SimulationResult
+        The run to show.
+    states : sequence of int, optional
+        Indices of the states to show.  Default: the second half of the
+        state vector, i.e. the velocities of a mechanical plant ordered
+        (positions, velocities) such as the three-mass chain
+        ``(x1, x2, x3, x1', x2', x3')``.
+    fig : matplotlib.figure.Figure, optional
+        An empty figure to draw into; by default a new one is made.
+
+    Returns
+    -------
+    matplotlib.figure.Figure
+        One subplot per selected state with two lines: ``x`` (solid) and
+        ``x_hat`` (dashed).
+
+    Raises
+    ------
+    TypeError
+        If ``result`` is not a result, ``states`` holds a non-integer or
+        ``fig`` is not a Figure.
+    ValueError
+        If no state is selected, an index is out of range, or ``fig`` has
+        axes.
+    """
+    _check_result(result, "result", ("x", "x_hat"))
+    nx = np.shape(result.x)[0]
+    if states is None:
+        indices = list(range(nx // 2, nx))
+    else:
+        if isinstance(states, (str, bytes)) or not isinstance(states, Sequence):
+            raise TypeError(
+                f"states must be a sequence of integers, got {type(states).__name__}"
+            )
+        indices = []
+        for k, idx in enumerate(states):
+            if isinstance(idx, (bool, np.bool_)) or not isinstance(idx, numbers.Integral):
+                raise TypeError(f"states[{k}] must be an integer, got {idx!r}")
+            if not 0 <= int(idx) < nx:
+                raise ValueError(f"states[{k}] must be in [0, {nx}), got {int(idx)}")
+            indices.append(int(idx))
+    if not indices:
+        raise ValueError("states selects no state to plot")
+    fig, axes = _prepare_figure(fig, len(indices), 2.0)
+    names = _names(result, "state_names", "x", nx)
+    for ax, i in zip(axes, indices):
+        ax.plot(result.t, result.x[i], label=f"{names[i]} (true)")
+        ax.plot(result.t, result.x_hat[i], "--", label=f"{names[i]} (estimated)")
+        ax.set_ylabel(names[i])
+        ax.grid(True, alpha=0.3)
+        ax.legend(loc="best")
+    axes[-1].set_xlabel("t [s]")
+    return fig

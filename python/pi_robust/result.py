@@ -1,0 +1,512 @@
+"""The outcome of one closed-loop simulation.
+
+:class:`SimulationResult` holds every time series of a run as read-only
+float64 arrays shaped ``(signals, times)``, the convention of
+:func:`scipy.integrate.solve_ivp` and python-control's ``TimeResponseData``,
+plus JSON-serialisable metadata.  It computes summary metrics, plots the
+tracking behaviour and saves to / loads from a portable ``.npz`` file that
+needs no pickle.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+import math
+import numbers
+import os
+import secrets
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+__all__ = ["SimulationResult", "FORMAT_VERSION"]
+
+#: Version of the ``.npz`` layout written by :meth:`SimulationResult.save`.
+FORMAT_VERSION = 1
+
+#: The array fields, in order: name -> (row-count symbol, description).
+_ARRAY_FIELDS: dict[str, str] = {
+    "x": "nx",
+    "u": "nu",
+    "y": "nq",
+    "x_hat": "nx",
+    "d": "nd",
+    "d_hat": "nd",
+    "z": "nz",
+    "output": "ny",
+    "reference": "ny",
+}
+
+#: info key holding names -> (field whose row count it must match, prefix).
+_NAME_KEYS: dict[str, tuple[str, str]] = {
+    "state_names": ("x", "x"),
+    "input_names": ("u", "u"),
+    "measurement_names": ("y", "y"),
+    "output_names": ("output", "output"),
+    "disturbance_names": ("d", "d"),
+}
+
+
+def _json_default(obj: Any) -> Any:
+    """Make numpy scalars and arrays JSON-serialisable."""
+    if isinstance(obj, np.generic):
+        return obj.item()
+    if isinstance(obj, np.ndarray):
+        return obj.tolist()
+    raise TypeError(f"object of type {type(obj).__name__} is not JSON-serialisable")
+
+
+def _info_to_json(info: dict) -> str:
+    try:
+        return json.dumps(info, default=_json_default, sort_keys=True)
+    except (TypeError, ValueError) as exc:
+        raise TypeError(f"SimulationResult: info must be JSON-serialisable: {exc}") from exc
+
+
+def _as_float_array(name: str, value: Any) -> np.ndarray:
+    try:
+        arr = np.asarray(value)
+    except Exception as exc:  # pragma: no cover - exotic inputs
+        raise TypeError(f"SimulationResult: {name} must be an array of real numbers") from exc
+    if arr.dtype.kind not in "iuf":
+        raise TypeError(
+            f"SimulationResult: {name} must be an array of real numbers, "
+            f"got dtype {arr.dtype}"
+        )
+    arr = np.array(arr, dtype=np.float64, copy=True)
+    arr.setflags(write=False)
+    return arr
+
+
+@dataclass(frozen=True, eq=False, repr=False)
+class SimulationResult:
+    """Time series of one simulation, shaped ``(signals, times)``.
+
+    Parameters
+    ----------
+    t : array_like, shape (N,)
+        Sample times in seconds, finite and strictly increasing, N >= 1.
+    x : array_like, shape (nx, N)
+        True plant state.
+    u : array_like, shape (nu, N)
+        Applied input.
+    y : array_like, shape (nq, N)
+        Measurements.
+    x_hat : array_like, shape (nx, N)
+        State as the controller reconstructs it.
+    d : array_like, shape (nd, N)
+        True disturbances.
+    d_hat : array_like, shape (nd, N)
+        Disturbance estimates, in the plant's original coordinates.
+    z : array_like, shape (nz, N)
+        Raw observer states.
+    output : array_like, shape (ny, N)
+        Controlled outputs.
+    reference : array_like, shape (ny, N)
+        References of the controlled outputs.
+    info : dict, optional
+        JSON-serialisable metadata, e.g. ``"observer"``, ``"dt"``,
+        ``"sample_time"`` and the name lists ``"state_names"``,
+        ``"input_names"``, ``"measurement_names"``, ``"output_names"``,
+        ``"disturbance_names"``.  Missing name lists get generic names
+        (``x1``, ``u1``, ``y1``, ``output1``, ``d1``, ...).
+
+    Raises
+    ------
+    ValueError
+        If shapes are inconsistent, ``t`` is not 1-D, finite and strictly
+        increasing, or a name list in ``info`` has the wrong length; the
+        message names the field.
+    TypeError
+        If a field is not a real array or ``info`` is not a JSON-serialisable
+        dict.
+
+    Notes
+    -----
+    All arrays are float64 copies with ``writeable=False``; the dataclass is
+    frozen.  ``info`` is stored as a normalised copy (round-tripped through
+    JSON, so tuples become lists and numpy scalars Python numbers), which
+    makes :meth:`save` / :meth:`load` exact.  Instances compare by identity.
+    """
+
+    t: np.ndarray
+    x: np.ndarray
+    u: np.ndarray
+    y: np.ndarray
+    x_hat: np.ndarray
+    d: np.ndarray
+    d_hat: np.ndarray
+    z: np.ndarray
+    output: np.ndarray
+    reference: np.ndarray
+    info: dict = field(default_factory=dict)
+
+    # ------------------------------------------------------------------
+    def __post_init__(self) -> None:
+        t = _as_float_array("t", self.t)
+        if t.ndim != 1:
+            raise ValueError(f"SimulationResult: t must be 1-D, got shape {t.shape}")
+        if t.size == 0:
+            raise ValueError("SimulationResult: t must have at least 1 sample, got 0")
+        if not np.isfinite(t).all():
+            raise ValueError("SimulationResult: t must be finite")
+        if t.size > 1 and not (np.diff(t) > 0).all():
+            i = int(np.flatnonzero(np.diff(t) <= 0)[0])
+            raise ValueError(
+                "SimulationResult: t must be strictly increasing, got "
+                f"t[{i}]={float(t[i])!r} followed by t[{i + 1}]={float(t[i + 1])!r}"
+            )
+        object.__setattr__(self, "t", t)
+        n = t.size
+
+        rows: dict[str, int] = {}
+        for name, symbol in _ARRAY_FIELDS.items():
+            arr = _as_float_array(name, getattr(self, name))
+            if arr.ndim != 2:
+                raise ValueError(
+                    f"SimulationResult: {name} must be 2-D ({symbol}, N), "
+                    f"got shape {arr.shape}"
+                )
+            if arr.shape[1] != n:
+                raise ValueError(
+                    f"SimulationResult: {name} must have len(t) = {n} columns, "
+                    f"got shape {arr.shape}"
+                )
+            if symbol in rows and rows[symbol] != arr.shape[0]:
+                other = next(k for k, s in _ARRAY_FIELDS.items() if s == symbol)
+                raise ValueError(
+                    f"SimulationResult: {name} must have as many rows as {other} "
+                    f"({rows[symbol]}), got shape {arr.shape}"
+                )
+            rows.setdefault(symbol, arr.shape[0])
+            object.__setattr__(self, name, arr)
+
+        if not isinstance(self.info, dict):
+            raise TypeError(
+                f"SimulationResult: info must be a dict, got {type(self.info).__name__}"
+            )
+        info = json.loads(_info_to_json(self.info))
+        for key, (fname, prefix) in _NAME_KEYS.items():
+            count = getattr(self, fname).shape[0]
+            if key not in info or info[key] is None:
+                info[key] = [f"{prefix}{i + 1}" for i in range(count)]
+                continue
+            names = info[key]
+            if not isinstance(names, list) or not all(isinstance(s, str) for s in names):
+                raise TypeError(
+                    f"SimulationResult: info[{key!r}] must be a list of strings, got {names!r}"
+                )
+            if len(names) != count:
+                raise ValueError(
+                    f"SimulationResult: info[{key!r}] must have {count} names "
+                    f"(rows of {fname}), got {len(names)}"
+                )
+        object.__setattr__(self, "info", info)
+
+    # ------------------------------------------------------------------
+    def __repr__(self) -> str:
+        dims = ", ".join(
+            f"{sym}={getattr(self, name).shape[0]}"
+            for name, sym in _ARRAY_FIELDS.items()
+            if name in ("x", "u", "y", "d", "z", "output")
+        )
+        observer = self.info.get("observer")
+        extra = f", observer={observer!r}" if observer is not None else ""
+        return (
+            f"SimulationResult(N={self.t.size}, t=[{self.t[0]:g}, {self.t[-1]:g}], "
+            f"{dims}{extra})"
+        )
+
+    # ------------------------------------------------------------------
+    @property
+    def tracking_error(self) -> np.ndarray:
+        """numpy.ndarray, shape (ny, N): ``output - reference``."""
+        return self.output - self.reference
+
+    @property
+    def state_estimation_error(self) -> np.ndarray:
+        """numpy.ndarray, shape (nx, N): ``x_hat - x``."""
+        return self.x_hat - self.x
+
+    @property
+    def disturbance_estimation_error(self) -> np.ndarray:
+        """numpy.ndarray, shape (nd, N): ``d_hat - d``."""
+        return self.d_hat - self.d
+
+    # ------------------------------------------------------------------
+    def metrics(self, settling_time: float | None = None) -> dict[str, Any]:
+        """Summary figures of merit, JSON-serialisable.
+
+        Parameters
+        ----------
+        settling_time : float, optional
+            Length of the initial transient to ignore, in seconds after
+            ``t[0]``.  Default: half the run, ``(t[-1] - t[0]) / 2``.  The
+            window is ``t >= t[0] + settling_time`` (to within a few ulps).
+
+        Returns
+        -------
+        dict
+            ``"settling_time"`` (float, the value used) and lists of floats,
+            one entry per signal:
+
+            - ``"max_abs_tracking_error"``, ``"rms_tracking_error"``: over
+              the window, per controlled output;
+            - ``"rms_state_estimation_error"``: ``x_hat - x`` over the
+              window, per state;
+            - ``"rms_disturbance_estimation_error"``: ``d_hat - d`` over the
+              window, per disturbance channel;
+            - ``"max_abs_input"``: over the whole run, per input;
+            - ``"final_tracking_error"``: signed ``output - reference`` at
+              the last sample, per output.
+
+            RMS values are sample-based, ``sqrt(mean(e**2))`` over the
+            window's samples (not time-weighted).
+
+        Raises
+        ------
+        ValueError
+            If ``settling_time`` is negative or not finite, or leaves no
+            sample.
+        TypeError
+            If ``settling_time`` is not a real number.
+        """
+        t = self.t
+        if settling_time is None:
+            ts = float(0.5 * (t[-1] - t[0]))
+        else:
+            if isinstance(settling_time, (bool, np.bool_)) or not isinstance(
+                settling_time, numbers.Real
+            ):
+                raise TypeError(
+                    "metrics: settling_time must be a non-negative real number, "
+                    f"got {settling_time!r}"
+                )
+            ts = float(settling_time)
+            if not math.isfinite(ts) or ts < 0:
+                raise ValueError(
+                    f"metrics: settling_time must be finite and >= 0, got {ts!r}"
+                )
+        tol = 4 * np.finfo(float).eps * max(abs(t[0]), abs(t[-1]), ts, 1.0)
+        window = t >= t[0] + ts - tol
+        if not window.any():
+            raise ValueError(
+                f"metrics: settling_time={ts!r} leaves no samples "
+                f"(the run lasts {float(t[-1] - t[0])!r} s)"
+            )
+
+        def rms(e: np.ndarray) -> list[float]:
+            return np.sqrt(np.mean(e[:, window] ** 2, axis=1)).tolist()
+
+        def max_abs(e: np.ndarray) -> list[float]:
+            if e.shape[0] == 0:
+                return []
+            return np.max(np.abs(e), axis=1).tolist()
+
+        err = self.tracking_error
+        return {
+            "settling_time": float(ts),
+            "max_abs_tracking_error": max_abs(err[:, window]),
+            "rms_tracking_error": rms(err),
+            "rms_state_estimation_error": rms(self.state_estimation_error),
+            "rms_disturbance_estimation_error": rms(self.disturbance_estimation_error),
+            "max_abs_input": max_abs(self.u),
+            "final_tracking_error": err[:, -1].tolist(),
+        }
+
+    # ------------------------------------------------------------------
+    def plot(self, ax: Any = None) -> Any:
+        """Plot controlled outputs and their references versus time.
+
+        Parameters
+        ----------
+        ax : matplotlib.axes.Axes, optional
+            Axes to draw into.  If omitted, a new figure is made with
+            :func:`matplotlib.pyplot.subplots` (the caller closes it).
+
+        Returns
+        -------
+        matplotlib.axes.Axes
+            The Axes, holding ``2 * ny`` lines: each output (solid) and its
+            reference (dashed), labelled with ``info["output_names"]``.
+
+        Notes
+        -----
+        Never calls ``plt.show()``.
+        """
+        if ax is None:
+            import matplotlib.pyplot as plt
+
+            _, ax = plt.subplots()
+        names = self.info["output_names"]
+        for i, name in enumerate(names):
+            (line,) = ax.plot(self.t, self.output[i], label=name)
+            ax.plot(
+                self.t,
+                self.reference[i],
+                linestyle="--",
+                color=line.get_color(),
+                label=f"{name} reference",
+            )
+        ax.set_xlabel("t [s]")
+        ax.set_ylabel("output")
+        observer = self.info.get("observer")
+        if observer is not None:
+            ax.set_title(f"Tracking ({observer})")
+        if names:
+            ax.legend()
+        return ax
+
+    # ------------------------------------------------------------------
+    def save(self, path: str | os.PathLike) -> Path:
+        """Write the result to a portable ``.npz`` file, atomically.
+
+        Parameters
+        ----------
+        path : str or os.PathLike
+            Destination, used exactly as given (no ``.npz`` is appended).
+            An existing file is replaced.
+
+        Returns
+        -------
+        pathlib.Path
+            The path written.
+
+        Notes
+        -----
+        The archive holds every array field under its own name, ``info`` as
+        a JSON string (0-d unicode array) and an integer ``format_version``
+        (:data:`FORMAT_VERSION`); it loads with ``allow_pickle=False``.  The
+        data go to a temporary file in the same directory that is then
+        renamed over ``path`` with :func:`os.replace`, so a crash never
+        leaves a half-written file at ``path``.
+        """
+        dest = Path(os.fspath(path))
+        payload: dict[str, np.ndarray] = {"t": self.t}
+        for name in _ARRAY_FIELDS:
+            payload[name] = getattr(self, name)
+        payload["info"] = np.array(_info_to_json(self.info))
+        payload["format_version"] = np.array(FORMAT_VERSION, dtype=np.int64)
+
+        directory = dest.parent
+        while True:
+            tmp = directory / f".{dest.name}.{secrets.token_hex(6)}.tmp"
+            try:
+                # 0o666 lets the umask decide the mode, as for a plain open().
+                fd = os.open(tmp, os.O_WRONLY | os.O_CREAT | os.O_EXCL, 0o666)
+            except FileExistsError:  # pragma: no cover - astronomically rare
+                continue
+            break
+        try:
+            with os.fdopen(fd, "wb") as fh:
+                np.savez(fh, **payload)
+                fh.flush()
+                os.fsync(fh.fileno())
+            os.replace(tmp, dest)
+        except BaseException:
+            try:
+                os.unlink(tmp)
+            except FileNotFoundError:
+                pass
+            raise
+        return dest
+
+    @classmethod
+    def load(cls, path: str | os.PathLike) -> SimulationResult:
+        """Read a result written by :meth:`save`.
+
+        Parameters
+        ----------
+        path : str or os.PathLike
+            File to read (any name; no suffix is added).
+
+        Returns
+        -------
+        SimulationResult
+
+        Raises
+        ------
+        FileNotFoundError
+            If ``path`` does not exist.
+        ValueError
+            If the file is not a SimulationResult archive, lacks a field,
+            or was written by a newer pi_robust (``format_version`` greater
+            than :data:`FORMAT_VERSION`).
+        """
+        p = Path(os.fspath(path))
+        if not p.exists():
+            raise FileNotFoundError(f"SimulationResult.load: no such file: {str(p)!r}")
+        try:
+            data = np.load(p, allow_pickle=False)
+        except ValueError as exc:
+            raise ValueError(
+                f"SimulationResult.load: {str(p)!r} is not a SimulationResult .npz file ({exc})"
+            ) from exc
+        if not isinstance(data, np.lib.npyio.NpzFile):
+            raise ValueError(
+                f"SimulationResult.load: {str(p)!r} is not a SimulationResult .npz file"
+            )
+        with data:
+            files = set(data.files)
+            if "format_version" not in files:
+                raise ValueError(
+                    f"SimulationResult.load: {str(p)!r} has no 'format_version' field; "
+                    "not a SimulationResult file"
+                )
+            raw_version = data["format_version"]
+            if raw_version.shape != () or raw_version.dtype.kind not in "iu":
+                raise ValueError(
+                    f"SimulationResult.load: {str(p)!r} has an invalid format_version "
+                    f"{raw_version!r}"
+                )
+            version = int(raw_version)
+            if version > FORMAT_VERSION:
+                raise ValueError(
+                    f"SimulationResult.load: {str(p)!r} was written by a newer pi_robust "
+                    f"(format_version {version}, this version reads up to {FORMAT_VERSION})"
+                )
+            if version < 1:
+                raise ValueError(
+                    f"SimulationResult.load: {str(p)!r} has unsupported format_version {version}"
+                )
+            required = ["t", *_ARRAY_FIELDS, "info"]
+            missing = [name for name in required if name not in files]
+            if missing:
+                raise ValueError(
+                    f"SimulationResult.load: {str(p)!r} is missing field(s) {missing}"
+                )
+            arrays = {name: data[name] for name in ["t", *_ARRAY_FIELDS]}
+            raw_info = data["info"]
+        if raw_info.shape != () or raw_info.dtype.kind != "U":
+            raise ValueError(
+                f"SimulationResult.load: {str(p)!r} has an invalid info field (expected a JSON string)"
+            )
+        try:
+            info = json.loads(str(raw_info[()]))
+        except json.JSONDecodeError as exc:
+            raise ValueError(
+                f"SimulationResult.load: {str(p)!r} has an info field that is not valid JSON ({exc})"
+            ) from exc
+        if not isinstance(info, dict):
+            raise ValueError(
+                f"SimulationResult.load: {str(p)!r} has an info field that is not a JSON object"
+            )
+        return cls(**arrays, info=info)
+
+    # ------------------------------------------------------------------
+    def replace(self, **changes: Any) -> SimulationResult:
+        """Return a copy with some fields replaced (validated again).
+
+        Parameters
+        ----------
+        **changes
+            New values for fields, as for :func:`dataclasses.replace`.
+
+        Returns
+        -------
+        SimulationResult
+        """
+        return dataclasses.replace(self, **changes)

@@ -1,0 +1,193 @@
+"""The closed loop: plant (RK4 at dt) + controller (continuous, or sampled with ZOH), run in C++."""
+
+from __future__ import annotations
+
+from typing import Optional
+
+import numpy as np
+
+from . import _core
+from ._validation import integer, multiple_of, real, vector
+from .controller import IoLinearizingController
+from .result import SimulationResult
+from .signals import as_signals
+
+__all__ = ["simulate", "simulate_open_loop", "SimulationDiverged"]
+
+
+class SimulationDiverged(RuntimeError):
+    """A simulation stopped because its state became non-finite or left the allowed bound.
+
+    Attributes
+    ----------
+    time : float
+        Simulated time [s] at which the divergence was detected.
+    result : SimulationResult
+        Everything recorded before that instant (nothing is lost).
+    """
+
+    def __init__(self, message: str, time: float, result: Optional[SimulationResult]) -> None:
+        super().__init__(message)
+        self.time = time
+        self.result = result
+
+
+def _core_signals(signals):
+    out = []
+    for s in signals:
+        constant, sines, tables = s._components()
+        out.append(_core.Signal(constant, list(sines), [_core.Table(np.asarray(t), np.asarray(v)) for t, v in tables]))
+    return out
+
+
+def _steps(t_final, dt, sample_time, record_every):
+    dt = real(dt, "dt", positive=True)
+    t_final = real(t_final, "t_final", positive=True)
+    steps = multiple_of(t_final, dt, "t_final", "dt")
+    record_every = integer(record_every, "record_every", minimum=1)
+    sample_every = 0
+    if sample_time is not None:
+        sample_time = real(sample_time, "sample_time", positive=True)
+        sample_every = multiple_of(sample_time, dt, "sample_time", "dt")
+    return t_final, dt, steps, sample_time, sample_every, record_every
+
+
+def simulate(
+    plant,
+    controller: IoLinearizingController,
+    *,
+    t_final: float,
+    dt: float,
+    sample_time: Optional[float] = None,
+    disturbance=None,
+    x0=None,
+    record_every: int = 1,
+    max_abs_state: float = 1e6,
+) -> SimulationResult:
+    """Simulate the closed loop of `plant` and `controller` in C++ (the GIL is released).
+
+    Parameters
+    ----------
+    plant : model
+        The true system, of the same model type as ``controller.plant``; its parameters may differ
+        from the controller's nominal ones (model error).
+    controller : IoLinearizingController
+        The design to run.
+    t_final : float
+        Simulated time [s], a positive integer multiple of `dt`.
+    dt : float
+        RK4 step [s].
+    sample_time : float, optional
+        Without it the controller runs in continuous time (the paper's setting: observers
+        integrated jointly with the plant, the law evaluated at every RK4 stage). With it the loop
+        is sampled-data: every `sample_time` (an integer multiple of `dt`) the measurements are
+        read, u is computed and held (ZOH), and the observers advance by their exact
+        discretization.
+    disturbance : sequence of Signal or float, optional
+        One signal per disturbance channel (:mod:`pi_robust.signals`), e.g.
+        ``[Constant(5), Sine(10, 5), Sine(20, 10)]``; default no disturbance.
+    x0 : array_like, optional
+        Initial plant state (default zeros). The observers start at rest at the measured
+        initial displacements.
+    record_every : int, default 1
+        Log every this many RK4 steps.
+    max_abs_state : float, default 1e6
+        A plant state entry above this in magnitude counts as divergence.
+
+    Returns
+    -------
+    SimulationResult
+
+    Raises
+    ------
+    SimulationDiverged
+        If the state becomes non-finite or exceeds `max_abs_state`; the exception carries the
+        time and the partial result.
+    ValueError, TypeError
+        For invalid arguments (named in the message).
+
+    Examples
+    --------
+    >>> import pi_robust as pr
+    >>> plant = pr.ThreeMassChain()
+    >>> ctrl = pr.IoLinearizingController(plant, [(-10, -10), (-50,) * 4], reference=(0.25, 0.3))
+    >>> res = pr.simulate(plant, ctrl, t_final=0.5, dt=1e-4, disturbance=[pr.Constant(5), 0, 0])
+    >>> res.x.shape
+    (6, 5001)
+    """
+    if not isinstance(controller, IoLinearizingController):
+        raise TypeError(f"controller must be a pi_robust.IoLinearizingController, got {type(controller).__name__}")
+    if type(plant) is not type(controller.plant):
+        raise TypeError(
+            f"plant must be a {type(controller.plant).__name__} like the controller's model, got {type(plant).__name__}"
+        )
+    t_final, dt, steps, sample_time, sample_every, record_every = _steps(t_final, dt, sample_time, record_every)
+    max_abs_state = real(max_abs_state, "max_abs_state", positive=True)
+    signals = as_signals(disturbance, plant.n_disturbances, "disturbance")
+    x0 = np.zeros(plant.n_states) if x0 is None else vector(x0, "x0", plant.n_states)
+
+    core = controller.to_core(sample_time)
+    z0 = core.initial_observer_state(x0[: plant.n_measurements])
+    log = _core.simulate(
+        plant._core, core, _core_signals(signals), x0, z0, t_final, dt, sample_every, record_every, max_abs_state
+    )
+    info = {
+        "observer": controller.observer,
+        "state_names": list(plant.state_names),
+        "input_names": list(plant.input_names),
+        "measurement_names": list(plant.measurement_names),
+        "output_names": list(plant.output_names),
+        "disturbance_names": list(plant.disturbance_names),
+        "dt": dt,
+        "sample_time": sample_time,
+        "t_final": t_final,
+        "record_every": record_every,
+        "plant": {"type": type(plant).__name__, **plant.parameters},
+        "controller": controller.describe(),
+        "disturbance": [repr(s) for s in signals],
+        "x0": x0.tolist(),
+    }
+    result = _result(log, plant, controller.reference, info)
+    if log["diverged"]:
+        raise SimulationDiverged(log["message"], log["failure_time"], result)
+    return result
+
+
+def _result(log, plant, reference, info) -> Optional[SimulationResult]:
+    n = log["t"].size
+    if n == 0:
+        return None
+    output = log["x"][list(plant.output_coordinates), :]
+    return SimulationResult(
+        t=log["t"],
+        x=log["x"],
+        u=log["u"],
+        y=log["y"],
+        x_hat=log["x_hat"],
+        d=log["d"],
+        d_hat=log["d_hat"],
+        z=log["z"],
+        output=output,
+        reference=np.repeat(np.asarray(reference, dtype=float)[:, None], n, axis=1),
+        info=info,
+    )
+
+
+def simulate_open_loop(plant, *, t_final: float, dt: float, input=None, disturbance=None, x0=None,
+                       record_every: int = 1, max_abs_state: float = 1e6):
+    """Integrate the plant alone under given input signals with the same C++ RK4.
+
+    Returns ``(t, x)`` with ``x`` shaped (states, times). Raises :class:`SimulationDiverged` (with
+    ``result=None``) if the state leaves `max_abs_state`.
+    """
+    t_final, dt, steps, _, _, record_every = _steps(t_final, dt, None, record_every)
+    max_abs_state = real(max_abs_state, "max_abs_state", positive=True)
+    inputs = as_signals(input, plant.n_inputs, "input")
+    signals = as_signals(disturbance, plant.n_disturbances, "disturbance")
+    x0 = np.zeros(plant.n_states) if x0 is None else vector(x0, "x0", plant.n_states)
+    log = _core.simulate_open_loop(
+        plant._core, _core_signals(inputs), _core_signals(signals), x0, t_final, dt, record_every, max_abs_state
+    )
+    if log["diverged"]:
+        raise SimulationDiverged(log["message"], log["failure_time"], None)
+    return log["t"], log["x"]
