@@ -1,0 +1,71 @@
+"""The raw bindings (pi_robust._core) against the design-time matrices computed by scipy."""
+
+import numpy as np
+import pytest
+from scipy.linalg import expm
+
+import pi_robust as pr
+from pi_robust import _core
+from pi_robust.design import discretize_observer, extended_chain_matrices, chain_matrices
+
+
+@pytest.mark.parametrize("order", [1, 2, 3, 4, 5])
+@pytest.mark.parametrize("integral", [True, False])
+def test_observer_derivative_is_the_matrix_form(order, integral):
+    rng = np.random.default_rng(order)
+    A, B, C = extended_chain_matrices(order) if integral else chain_matrices(order)
+    n = A.shape[0]
+    L = rng.uniform(1, 10, size=n)
+    z = rng.normal(size=n)
+    v, y = rng.normal(), rng.normal()
+    expected = A @ z + B.ravel() * v + L * (y - C @ z)
+    np.testing.assert_allclose(_core.chain_observer_derivative(L, integral, z, v, y), expected, rtol=1e-14, atol=1e-14)
+
+
+@pytest.mark.parametrize("order", [2, 4])
+def test_observer_update_is_the_exact_discretization(order):
+    L = pr.pi_observer_gains(order, bandwidth=300.0)
+    ts = 1e-4
+    phi, gv, gy = discretize_observer(L, ts)
+    A, B, C = extended_chain_matrices(order)
+    F = A - np.outer(L, C)
+    np.testing.assert_allclose(phi, expm(F * ts), rtol=1e-12, atol=1e-12)
+    z = np.random.default_rng(0).normal(size=order + 1)
+    next_z = _core.chain_observer_update(phi, gv, gy, z, 0.7, -0.2)
+    np.testing.assert_allclose(next_z, phi @ z + gv * 0.7 + gy * -0.2, rtol=1e-13)
+
+
+def test_core_signal_matches_python_signal():
+    sig = pr.Constant(1.5) + pr.Sine(2.0, 3.0, 0.4) + pr.Table([0.0, 1.0, 2.0], [0.0, 4.0, -1.0])
+    from pi_robust.simulate import _core_signals
+
+    core = _core_signals([sig])[0]
+    t = np.linspace(-1, 3, 101)
+    np.testing.assert_allclose(core.evaluate(t), sig(t), rtol=1e-14, atol=1e-14)
+
+
+def test_core_table_rejects_bad_samples():
+    with pytest.raises(ValueError, match="strictly increasing"):
+        _core.Table([0.0, 0.0], [1.0, 2.0])
+    with pytest.raises(ValueError, match="same length"):
+        _core.Table([0.0, 1.0], [1.0])
+
+
+def test_core_controller_layout():
+    pi, lu = _core.ThreeMassChainPIController, _core.ThreeMassChainLuenbergerController
+    assert (pi.NZ, pi.NK, list(pi.observer_offsets), list(pi.observer_dims)) == (11, 6, [0, 3, 8], [3, 5, 3])
+    assert (lu.NZ, lu.NK, list(lu.observer_offsets), list(lu.observer_dims)) == (8, 6, [0, 2, 6], [2, 4, 2])
+    assert list(pi.observer_coordinates) == [0, 2, 1]
+
+
+def test_core_controller_rejects_wrong_sizes():
+    plant = _core.ThreeMassChain()
+    with pytest.raises(ValueError, match="observer_gains must have 11 entries"):
+        _core.ThreeMassChainPIController(plant, np.ones(10), np.ones(6), np.zeros(2))
+    with pytest.raises(ValueError, match="feedback_gains must have 6"):
+        _core.ThreeMassChainPIController(plant, np.ones(11), np.ones(5), np.zeros(2))
+    ctrl = _core.ThreeMassChainPIController(plant, np.ones(11), np.ones(6), np.zeros(2))
+    with pytest.raises(ValueError, match="y must have 3"):
+        ctrl.step(np.zeros(2))
+    with pytest.raises(ValueError, match=r"phi must have shape \(11, 11\)"):
+        ctrl.set_discretization(np.eye(3), np.zeros(11), np.zeros(11))
