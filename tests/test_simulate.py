@@ -183,7 +183,7 @@ def test_controller_and_plant_types_are_checked():
     with pytest.raises(TypeError, match="controller must be"):
         pr.simulate(plant, object(), t_final=0.01, dt=1e-4)
     ctrl = pr.IoLinearizingController(plant, POLES)
-    with pytest.raises(TypeError, match="plant must be a ThreeMassChain"):
+    with pytest.raises(TypeError, match="plant must be the same model"):
         pr.simulate("plant", ctrl, t_final=0.01, dt=1e-4)
 
 

@@ -91,6 +91,25 @@ void bind_controller(py::module_& m, const char* name) {
       .def("last_evaluation", [evaluation_dict](const C& c) { return evaluation_dict(c.last_evaluation()); });
 }
 
+/// A signal as plain data (constant, [(amplitude, omega, phase)], [(t, values)]): what Python
+/// hands to every closed-loop binding, so extensions built separately (generated models) need
+/// no shared pybind11 type registry.
+using SignalSpec = std::tuple<double, std::vector<std::tuple<double, double, double>>,
+                              std::vector<std::pair<std::vector<double>, std::vector<double>>>>;
+
+inline std::vector<Signal> make_signals(const std::vector<SignalSpec>& specs) {
+  std::vector<Signal> out;
+  out.reserve(specs.size());
+  for (const auto& [constant, sines, tables] : specs) {
+    std::vector<Sine> s;
+    for (const auto& [a, w, p] : sines) s.push_back(Sine{a, w, p});
+    std::vector<Table> t;
+    for (const auto& [times, values] : tables) t.emplace_back(times, values);
+    out.emplace_back(constant, std::move(s), std::move(t));
+  }
+  return out;
+}
+
 inline py::dict log_dict(SimulationLog&& log) {
   py::dict d;
   d["t"] = std::move(log.t);
@@ -125,8 +144,9 @@ void bind_closed_loop(py::module_& m) {
   using Vec = Eigen::Ref<const Eigen::VectorXd>;
   m.def(
       "simulate",
-      [](const Model& plant, const C& controller, const std::vector<Signal>& disturbance, const Vec& x0_in,
+      [](const Model& plant, const C& controller, const std::vector<SignalSpec>& disturbance_spec, const Vec& x0_in,
          const Vec& z0_in, double t_final, double dt, long sample_every, long record_every, double max_abs_state) {
+        const std::vector<Signal> disturbance = make_signals(disturbance_spec);
         const auto x0 = sized<typename Model::State>(x0_in, "x0");
         const auto z0 = sized<typename C::ObserverState>(z0_in, "z0");
         const auto opt = make_options(t_final, dt, sample_every, record_every, max_abs_state);
@@ -147,8 +167,9 @@ void bind_open_loop(py::module_& m) {
   using Vec = Eigen::Ref<const Eigen::VectorXd>;
   m.def(
       "simulate_open_loop",
-      [](const Model& plant, const std::vector<Signal>& input, const std::vector<Signal>& disturbance,
+      [](const Model& plant, const std::vector<SignalSpec>& input_spec, const std::vector<SignalSpec>& disturbance_spec,
          const Vec& x0_in, double t_final, double dt, long record_every, double max_abs_state) {
+        const std::vector<Signal> input = make_signals(input_spec), disturbance = make_signals(disturbance_spec);
         const auto x0 = sized<typename Model::State>(x0_in, "x0");
         const auto opt = make_options(t_final, dt, 0, record_every, max_abs_state);
         SimulationLog log;

@@ -80,7 +80,7 @@ class IoLinearizingController:
         observer_gains=None,
         reference=None,
     ) -> None:
-        cores = getattr(type(plant), "_core_controllers", None)
+        cores = getattr(plant, "_core_controllers", None)
         if cores is None:
             raise TypeError(f"plant must be a pi_robust model (e.g. pi_robust.ThreeMassChain), got {type(plant).__name__}")
         if not isinstance(observer, str) or observer not in OBSERVER_KINDS:

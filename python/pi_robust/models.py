@@ -57,6 +57,7 @@ class ThreeMassChain:
     n_measurements = 3
     n_disturbances = 3
 
+    _core_module = _core
     _core_controllers = {"pi": _core.ThreeMassChainPIController, "luenberger": _core.ThreeMassChainLuenbergerController}
 
     def __init__(self, m: float = 0.5, k: float = 217.0, kp: float = 63.5) -> None:

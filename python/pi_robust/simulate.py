@@ -40,6 +40,12 @@ def _core_signals(signals):
     return out
 
 
+def _signal_specs(signals):
+    """Signals as plain data for the C++ closed-loop bindings: (constant, sines, tables)."""
+    return [(float(c), [tuple(map(float, s)) for s in sines], [(np.asarray(t, float), np.asarray(v, float)) for t, v in tables])
+            for c, sines, tables in (s._components() for s in signals)]
+
+
 def _steps(t_final, dt, sample_time, record_every):
     dt = real(dt, "dt", positive=True)
     t_final = real(t_final, "t_final", positive=True)
@@ -117,9 +123,10 @@ def simulate(
     """
     if not isinstance(controller, IoLinearizingController):
         raise TypeError(f"controller must be a pi_robust.IoLinearizingController, got {type(controller).__name__}")
-    if type(plant) is not type(controller.plant):
+    if type(plant) is not type(controller.plant) or getattr(plant, "_core_module", None) is not controller.plant._core_module:
         raise TypeError(
-            f"plant must be a {type(controller.plant).__name__} like the controller's model, got {type(plant).__name__}"
+            f"plant must be the same model as the controller's ({controller.plant!r}, parameters may differ), "
+            f"got {plant!r}"
         )
     t_final, dt, steps, sample_time, sample_every, record_every = _steps(t_final, dt, sample_time, record_every)
     max_abs_state = real(max_abs_state, "max_abs_state", positive=True)
@@ -128,8 +135,8 @@ def simulate(
 
     core = controller.to_core(sample_time)
     z0 = core.initial_observer_state(x0[: plant.n_measurements])
-    log = _core.simulate(
-        plant._core, core, _core_signals(signals), x0, z0, t_final, dt, sample_every, record_every, max_abs_state
+    log = plant._core_module.simulate(
+        plant._core, core, _signal_specs(signals), x0, z0, t_final, dt, sample_every, record_every, max_abs_state
     )
     info = {
         "observer": controller.observer,
@@ -185,8 +192,8 @@ def simulate_open_loop(plant, *, t_final: float, dt: float, input=None, disturba
     inputs = as_signals(input, plant.n_inputs, "input")
     signals = as_signals(disturbance, plant.n_disturbances, "disturbance")
     x0 = np.zeros(plant.n_states) if x0 is None else vector(x0, "x0", plant.n_states)
-    log = _core.simulate_open_loop(
-        plant._core, _core_signals(inputs), _core_signals(signals), x0, t_final, dt, record_every, max_abs_state
+    log = plant._core_module.simulate_open_loop(
+        plant._core, _signal_specs(inputs), _signal_specs(signals), x0, t_final, dt, record_every, max_abs_state
     )
     if log["diverged"]:
         raise SimulationDiverged(log["message"], log["failure_time"], None)

@@ -1,0 +1,489 @@
+"""From sympy to the fast loop: generate a fixed-size C++ model header from an analysed
+:class:`~pi_robust.symbolic.ControlAffineSystem`, build it into a small extension against the
+package's installed headers, and load it as a model the controller and ``simulate`` accept.
+
+The generated header (``<name>.hpp``) has the same interface as the built-in
+``pi_robust::ThreeMassChain`` and depends only on Eigen and the pi_robust headers: a C++ user can
+drop it into their own controller (``IoLinearizingController<pi_robust::generated::Name>``).
+Builds are cached by a hash of everything that goes into them (code, compiler, flags, Python ABI)
+under ``$PI_ROBUST_CACHE_DIR`` or ``~/.cache/pi_robust``; the second build of the same model
+costs nothing.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import importlib.machinery
+import importlib.util
+import os
+import shlex
+import shutil
+import subprocess
+import sys
+import sysconfig
+import tempfile
+from pathlib import Path
+from typing import Dict, List, Optional, Sequence, Tuple
+
+import numpy as np
+import sympy as sp
+from sympy.printing.cxx import CXX17CodePrinter
+
+from ._validation import real, vector
+
+__all__ = ["CompilationError", "CompiledModel", "compile_system", "generate_header", "include_dirs"]
+
+_LOADED: Dict[str, object] = {}
+
+
+class CompilationError(RuntimeError):
+    """The generated model could not be built (no compiler, or the compiler failed)."""
+
+
+class _Printer(CXX17CodePrinter):
+    """C++17 printer writing small integer powers as products (std::pow is slow for them)."""
+
+    def _print_Pow(self, expr):
+        base, exp = expr.as_base_exp()
+        if exp.is_Integer and 2 <= abs(int(exp)) <= 5:
+            prod = "*".join([f"({self._print(base)})"] * abs(int(exp)))
+            return f"({prod})" if exp > 0 else f"(1.0/({prod}))"
+        if exp == -1:
+            return f"(1.0/({self._print(base)}))"
+        if exp == sp.Rational(1, 2):
+            return f"std::sqrt({self._print(base)})"
+        return super()._print_Pow(expr)
+
+
+def _cse_block(assignments: Sequence[Tuple[str, sp.Expr]], indent: str = "    ") -> str:
+    """C++ statements computing every (target, expression) with common subexpressions shared."""
+    targets = [t for t, _ in assignments]
+    exprs = [e for _, e in assignments]
+    replacements, reduced = sp.cse(exprs, symbols=sp.numbered_symbols("t_"), optimizations="basic")
+    printer = _Printer()
+    lines = [f"{indent}const double {sym} = {printer.doprint(val)};" for sym, val in replacements]
+    lines += [f"{indent}{t} = {printer.doprint(e)};" for t, e in zip(targets, reduced)]
+    return "\n".join(lines)
+
+
+class _Hoister:
+    """Replaces maximal parameter-only subexpressions by constants c_[i], computed once per model
+    instance (in the constructor) instead of once per evaluation: divisions by a mass, products
+    of parameters. Keeps the parameters runtime values (no rebuild for other values)."""
+
+    def __init__(self, params):
+        self.params = set(params)
+        self.table: Dict[sp.Expr, sp.Symbol] = {}
+
+    def _const(self, expr):
+        if expr not in self.table:
+            self.table[expr] = sp.Symbol(f"c_[{len(self.table)}]")
+        return self.table[expr]
+
+    def _param_only(self, expr) -> bool:
+        return bool(expr.free_symbols) and expr.free_symbols <= self.params
+
+    def __call__(self, expr):
+        expr = sp.sympify(expr)
+        if expr.is_Atom:
+            return expr
+        if self._param_only(expr):
+            return self._const(expr)
+        if isinstance(expr, (sp.Add, sp.Mul)):
+            is_fixed = [self._param_only(a) or a.is_Number for a in expr.args]
+            fixed = [a for a, f in zip(expr.args, is_fixed) if f]
+            if any(self._param_only(a) for a in fixed) and (len(fixed) > 1 or not fixed[0].is_Symbol):
+                rest = [self(a) for a, f in zip(expr.args, is_fixed) if not f]
+                return expr.func(self._const(expr.func(*fixed)), *rest)
+        return expr.func(*[self(a) for a in expr.args])
+
+
+def _layout(system):
+    mech = system._require_mechanical()
+    return mech, mech["n_positions"]
+
+
+def generate_header(system) -> str:
+    """The C++ model header for a mechanical-class system (see module docstring)."""
+    mech, nq = _layout(system)
+    system.check_operating_point()
+    name = system.name
+    nx, nu, ny, nd = system.n_states, system.n_inputs, system.n_outputs, system.n_disturbances
+    ne = len(mech["extra_coordinates"])
+    params = list(system.params)
+    x_sym = {s: sp.Symbol(f"x({i})") for i, s in enumerate(system.states)}
+    p_sym = {p: sp.Symbol(f"p_[{i}]") for i, p in enumerate(params)}
+    sub = {**x_sym, **p_sym}
+
+    hoist = _Hoister(params)
+
+    def raw(expr):  # before parameter substitution: the generated code keeps parameters symbolic
+        return hoist(sp.sympify(expr)).xreplace(sub)
+
+    f_raw = system.f
+    g_raw = system.g
+    gamma_raw = system._analysis[1]
+    alpha_raw = system._analysis[2]
+    # M(x) of the disturbance reconstruction, with parameters kept symbolic
+    qd = sp.Matrix(system.states[nq:])
+    m_rows = []
+    for i, r in enumerate(system.relative_degree):
+        top = system._analysis[3][i][r - 1]
+        m_rows.append(list(sp.Matrix([top]).jacobian(qd)))
+    for j in mech["extra_coordinates"]:
+        m_rows.append([1 if c == j else 0 for c in range(nq)])
+    E_a = system.E[nq:, :]
+
+    drift = _cse_block([(f"a({i})", raw(f_raw[nq + i])) for i in range(nq)])
+    gmat = _cse_block([(f"G({i}, {j})", raw(g_raw[nq + i, j])) for i in range(nq) for j in range(nu)])
+    lin = _cse_block([(f"alpha({i})", raw(alpha_raw[i])) for i in range(ny)]
+                     + [(f"gamma({i}, {j})", raw(gamma_raw[i, j])) for i in range(ny) for j in range(nu)])
+    dmap = _cse_block([(f"M({i}, {j})", raw(m_rows[i][j])) for i in range(ny + ne) for j in range(nq)])
+    emat = _cse_block([(f"Ea_({i}, {j})", raw(E_a[i, j])) for i in range(nq) for j in range(nd)])
+    consts = _cse_block([(str(sym), sp.sympify(expr).xreplace(sub)) for expr, sym in hoist.table.items()])
+    n_const = len(hoist.table)
+
+    def arr(values):
+        return ", ".join(str(v) for v in values)
+
+    defaults = ", ".join(repr(float(system.params[p])) for p in params) or ""
+    pnames = ", ".join(f'"{p}"' for p in params)
+    return f"""#pragma once
+// Generated by pi_robust.codegen from the sympy model "{name}"; do not edit.
+// Interface: as pi_robust::ThreeMassChain (see models/three_mass_chain.hpp), for the mechanical
+// class q'' = a(q, q') + G(q, q') u + E_a d with all displacements measured (eq. 19-22).
+// Use: pi_robust::IoLinearizingController<pi_robust::generated::{name}> ctrl(model, L, K, ref);
+
+#include <Eigen/Core>
+#include <Eigen/QR>
+
+#include <array>
+#include <cmath>
+
+namespace pi_robust {{
+namespace generated {{
+
+class {name} {{
+ public:
+  static constexpr int NQ = {nq};
+  static constexpr int NX = {nx};
+  static constexpr int NU = {nu};
+  static constexpr int NY = {ny};
+  static constexpr int ND = {nd};
+  static constexpr int NE = {ne};
+  static constexpr int NP = {len(params)};
+  static constexpr std::array<int, NY> relative_degree{{{{{arr(system.relative_degree)}}}}};
+  static constexpr std::array<int, NY> output_coordinate{{{{{arr(mech["output_coordinates"])}}}}};
+  static constexpr std::array<int, NE> extra_coordinate{{{{{arr(mech["extra_coordinates"])}}}}};
+  static constexpr std::array<const char*, NP> parameter_names{{{{{pnames}}}}};
+
+  using State = Eigen::Matrix<double, NX, 1>;
+  using Position = Eigen::Matrix<double, NQ, 1>;
+  using Input = Eigen::Matrix<double, NU, 1>;
+  using Output = Eigen::Matrix<double, NY, 1>;
+  using Decoupling = Eigen::Matrix<double, NY, NU>;
+  using Disturbance = Eigen::Matrix<double, ND, 1>;
+  using Estimates = Eigen::Matrix<double, NY + NE, 1>;
+  using Parameters = std::array<double, NP>;
+
+  static Parameters default_parameters() {{ return Parameters{{{{{defaults}}}}}; }}
+
+  explicit {name}(const Parameters& p = default_parameters()) : p_(p) {{
+{consts}
+{emat}
+    Ea_pinv_ = Ea_.completeOrthogonalDecomposition().pseudoInverse();
+  }}
+
+  const Parameters& parameters() const noexcept {{ return p_; }}
+
+  /// a(q, q'): the nominal accelerations with u = d = 0.
+  void nominal_drift(const State& x, Position& a) const noexcept {{
+    (void)x;
+{drift}
+  }}
+
+  /// G(q, q'): how the inputs enter the accelerations.
+  void input_matrix(const State& x, Eigen::Matrix<double, NQ, NU>& G) const noexcept {{
+    (void)x;
+{gmat}
+  }}
+
+  void nominal_acceleration(const State& x, const Input& u, Position& a) const noexcept {{
+    nominal_drift(x, a);
+    Eigen::Matrix<double, NQ, NU> G;
+    input_matrix(x, G);
+    a.noalias() += G * u;
+  }}
+
+  void dynamics(const State& x, const Input& u, const Disturbance& d, State& dx) const noexcept {{
+    Position a;
+    nominal_acceleration(x, u, a);
+    dx.template head<NQ>() = x.template tail<NQ>();
+    dx.template tail<NQ>() = a;
+    dx.template tail<NQ>().noalias() += Ea_ * d;
+  }}
+
+  /// y_i^(r_i) = alpha_i + Gamma_i u (eq. 3, 4).
+  void linearization(const State& x, Output& alpha, Decoupling& gamma) const noexcept {{
+    (void)x;
+{lin}
+  }}
+
+  /// d from the observers' lumped inputs: eta = M(x) E_a d (section 4.2), least squares.
+  void disturbance_estimate(const State& x, const Estimates& eta, Disturbance& d) const noexcept {{
+    (void)x;
+    Eigen::Matrix<double, NY + NE, NQ> M;
+{dmap}
+    const Position w = M.colPivHouseholderQr().solve(eta);
+    d.noalias() = Ea_pinv_ * w;
+  }}
+
+ private:
+  Parameters p_;
+  std::array<double, {max(n_const, 1)}> c_{{}};  // parameter-only subexpressions
+  Eigen::Matrix<double, NQ, ND> Ea_;
+  Eigen::Matrix<double, ND, NQ> Ea_pinv_;
+}};
+
+}}  // namespace generated
+}}  // namespace pi_robust
+"""
+
+
+def _module_source(system, header: str, module_name: str) -> str:
+    name = system.name
+    return f"""// Generated by pi_robust.codegen: the extension for model "{name}".
+#include "common.hpp"
+
+#include "controller_binding.hpp"
+#include "model_binding.hpp"
+
+{header}
+
+PYBIND11_MODULE({module_name}, m) {{
+  using Model = pi_robust::generated::{name};
+  using namespace pi_robust::bindings;
+  py::class_<Model> cls(m, "Model");
+  cls.def(py::init([](const std::vector<double>& p) {{
+            if (p.size() != static_cast<std::size_t>(Model::NP))
+              throw py::value_error("parameters must have " + std::to_string(Model::NP) + " entries");
+            Model::Parameters arr{{}};
+            for (int i = 0; i < Model::NP; ++i) arr[static_cast<std::size_t>(i)] = p[static_cast<std::size_t>(i)];
+            return Model(arr);
+          }}),
+          py::arg("parameters"))
+      .def_property_readonly("parameters", [](const Model& s) {{
+        return std::vector<double>(s.parameters().begin(), s.parameters().end());
+      }})
+      .def(py::pickle([](const Model& s) {{ return std::vector<double>(s.parameters().begin(), s.parameters().end()); }},
+                      [](const std::vector<double>& p) {{
+                        Model::Parameters arr{{}};
+                        for (int i = 0; i < Model::NP; ++i) arr[static_cast<std::size_t>(i)] = p.at(static_cast<std::size_t>(i));
+                        return Model(arr);
+                      }}));
+  bind_model_methods(cls);
+  bind_controller<Model, true>(m, "PIController");
+  bind_controller<Model, false>(m, "LuenbergerController");
+  bind_closed_loop<Model, true>(m);
+  bind_closed_loop<Model, false>(m);
+  bind_open_loop<Model>(m);
+}}
+"""
+
+
+def include_dirs() -> List[Path]:
+    """Header directories a generated model builds against: pi_robust's own (installed with the
+    package), its binding templates, pybind11's, Eigen's (cmeel-eigen wheel or the system) and
+    Python's."""
+    here = Path(__file__).resolve().parent
+    own = here / "include"
+    if not (own / "pi_robust" / "io_linearizing_controller.hpp").exists():
+        raise CompilationError(f"pi_robust's C++ headers are missing from {own}: reinstall the package")
+    dirs = [own, own / "pi_robust_bindings"]
+    try:
+        import pybind11
+    except ImportError:
+        raise CompilationError("pybind11 is needed to build a generated model: pip install pybind11") from None
+    dirs.append(Path(pybind11.get_include()))
+    eigen = None
+    for p in sys.path:
+        cand = Path(p) / "cmeel.prefix" / "include" / "eigen3"
+        if (cand / "Eigen" / "Core").exists():
+            eigen = cand
+            break
+    if eigen is None:
+        for cand in (Path("/usr/include/eigen3"), Path("/usr/local/include/eigen3")):
+            if (cand / "Eigen" / "Core").exists():
+                eigen = cand
+                break
+    if eigen is None:
+        raise CompilationError("Eigen headers not found: pip install cmeel-eigen (a dependency of pi_robust)")
+    dirs.append(eigen)
+    dirs.append(Path(sysconfig.get_paths()["include"]))
+    return dirs
+
+
+def _compiler() -> List[str]:
+    candidates = []
+    if os.environ.get("CXX"):
+        candidates.append(shlex.split(os.environ["CXX"]))
+    cfg = sysconfig.get_config_var("CXX")
+    if cfg:
+        candidates.append(shlex.split(cfg))
+    candidates += [["c++"], ["g++"], ["clang++"]]
+    for cmd in candidates:
+        if cmd and shutil.which(cmd[0]):
+            return cmd
+    raise CompilationError(
+        "no C++ compiler found (looked for $CXX, Python's configured CXX, c++, g++, clang++): "
+        "install a C++17 compiler to compile symbolic models"
+    )
+
+
+_FLAGS = ["-O3", "-std=c++17", "-shared", "-fPIC", "-fvisibility=hidden", "-DNDEBUG", "-DPI_ROBUST_VERSION=\"gen\""]
+
+
+def cache_dir(path=None) -> Path:
+    """Where builds are cached: `path`, else $PI_ROBUST_CACHE_DIR, else ~/.cache/pi_robust."""
+    if path is not None:
+        return Path(path)
+    env = os.environ.get("PI_ROBUST_CACHE_DIR")
+    return Path(env) if env else Path.home() / ".cache" / "pi_robust"
+
+
+def compile_system(system, *, cache_dir=None, verbose: bool = False) -> "CompiledModel":
+    """Generate, build (or reuse from the cache) and load the extension of `system`."""
+    from . import __version__
+
+    header = generate_header(system)
+    cxx = _compiler()
+    incs = include_dirs()
+    placeholder = "@MODULE@"
+    probe = _module_source(system, header, placeholder)
+    headers = sorted(p for d in incs[:2] for p in d.rglob("*.hpp"))
+    header_digest = hashlib.sha256(b"".join(p.read_bytes() for p in headers)).hexdigest()
+    key = hashlib.sha256(
+        "\n".join([probe, header_digest, " ".join(cxx), " ".join(_FLAGS), __version__, sys.version,
+                   sysconfig.get_config_var("EXT_SUFFIX") or ""]).encode()
+    ).hexdigest()[:20]
+    module_name = f"_pirobust_{system.name.lower()}_{key}"
+    out_dir = globals()["cache_dir"](cache_dir)
+    out_dir.mkdir(parents=True, exist_ok=True)
+    suffix = sysconfig.get_config_var("EXT_SUFFIX") or ".so"
+    target = out_dir / f"{module_name}{suffix}"
+    header_path = out_dir / f"{module_name}.hpp"
+    if not target.exists():
+        source = probe.replace(placeholder, module_name)
+        with tempfile.TemporaryDirectory(dir=out_dir) as tmp:
+            src = Path(tmp) / f"{module_name}.cpp"
+            src.write_text(source)
+            tmp_target = Path(tmp) / target.name
+            cmd = [*cxx, *_FLAGS, *[f"-I{d}" for d in incs], str(src), "-o", str(tmp_target)]
+            if verbose:
+                print(" ".join(shlex.quote(c) for c in cmd), file=sys.stderr)
+            try:
+                proc = subprocess.run(cmd, capture_output=True, text=True)
+            except OSError as exc:
+                raise CompilationError(f"could not run the C++ compiler {cxx[0]!r}: {exc}") from None
+            if proc.returncode != 0:
+                kept = out_dir / f"{module_name}.failed.cpp"
+                kept.write_text(source)
+                lines = proc.stderr.splitlines()
+                errors = [ln for ln in lines if "error" in ln][:10]
+                diag = "\n".join(errors or lines[:30])
+                raise CompilationError(
+                    f"the generated model {system.name!r} did not compile (source kept at {kept}); "
+                    f"compiler said:\n{diag}"
+                )
+            os.replace(tmp_target, target)
+        tmp_header = header_path.with_suffix(".hpp.tmp")
+        tmp_header.write_text(header)
+        os.replace(tmp_header, header_path)
+    module = _load(module_name, target)
+    return CompiledModel(system, module, header_path)
+
+
+def _load(module_name: str, path: Path):
+    key = str(path)
+    if key not in _LOADED:
+        loader = importlib.machinery.ExtensionFileLoader(module_name, key)
+        spec = importlib.util.spec_from_file_location(module_name, key, loader=loader)
+        module = importlib.util.module_from_spec(spec)
+        loader.exec_module(module)
+        _LOADED[key] = module
+    return _LOADED[key]
+
+
+class CompiledModel:
+    """A compiled symbolic model: what :class:`pi_robust.IoLinearizingController` and
+    :func:`pi_robust.simulate` take, exactly like :class:`pi_robust.ThreeMassChain`.
+
+    Attributes
+    ----------
+    system : ControlAffineSystem
+        The symbolic description it was generated from.
+    header_path : pathlib.Path
+        The generated C++ header (drop it into a C++ controller).
+    parameters : dict
+        The parameter values of this instance; :meth:`with_parameters` makes a plant with other
+        values from the same build (model error, Monte-Carlo).
+    """
+
+    def __init__(self, system, module, header_path: Path, parameters: Optional[dict] = None) -> None:
+        mech = system._require_mechanical()
+        self.system = system
+        self.header_path = header_path
+        self._core_module = module
+        self._core_controllers = {"pi": module.PIController, "luenberger": module.LuenbergerController}
+        names = [str(p) for p in system.params]
+        values = {str(p): v for p, v in system.params.items()}
+        if parameters:
+            for key, value in parameters.items():
+                if key not in values:
+                    raise ValueError(f"unknown parameter {key!r}; the model has {names}")
+                values[key] = real(value, key)
+        self._parameters = values
+        self._core = module.Model([values[n] for n in names])
+        nq = mech["n_positions"]
+        self.state_names = tuple(str(s) for s in system.states)
+        self.input_names = tuple(str(s) for s in system.inputs)
+        self.measurement_names = self.state_names[:nq]
+        self.output_names = tuple(str(e) for e in system.h)
+        self.disturbance_names = tuple(system.disturbance_names)
+        self.relative_degree = tuple(system.relative_degree)
+        self.output_coordinates = tuple(mech["output_coordinates"])
+        self.extra_coordinates = tuple(mech["extra_coordinates"])
+        self.n_states = system.n_states
+        self.n_inputs = system.n_inputs
+        self.n_outputs = system.n_outputs
+        self.n_measurements = nq
+        self.n_disturbances = system.n_disturbances
+
+    @property
+    def parameters(self) -> dict:
+        return dict(self._parameters)
+
+    def with_parameters(self, **values) -> "CompiledModel":
+        """The same compiled model with other parameter values (no rebuild)."""
+        return CompiledModel(self.system, self._core_module, self.header_path, {**self._parameters, **values})
+
+    def __repr__(self) -> str:
+        return f"CompiledModel({self.system.name!r}, parameters={self._parameters!r})"
+
+    def dynamics(self, x, u, d=None) -> np.ndarray:
+        d = np.zeros(self.n_disturbances) if d is None else vector(d, "d", self.n_disturbances)
+        return self._core.dynamics(vector(x, "x", self.n_states), vector(u, "u", self.n_inputs), d)
+
+    def linearization(self, x):
+        """(alpha(x), Gamma(x)) evaluated by the generated C++ code."""
+        return self._core.linearization(vector(x, "x", self.n_states))
+
+    def decoupling_matrix(self, x) -> np.ndarray:
+        return self.linearization(x)[1]
+
+    def nominal_acceleration(self, x, u) -> np.ndarray:
+        return self._core.nominal_acceleration(vector(x, "x", self.n_states), vector(u, "u", self.n_inputs))
+
+    def disturbance_estimate(self, x, eta) -> np.ndarray:
+        return self._core.disturbance_estimate(vector(x, "x", self.n_states),
+                                               vector(eta, "eta", self.n_outputs + len(self.extra_coordinates)))

@@ -1,0 +1,588 @@
+"""Symbolic analysis of input-output linearizable systems (sections 2-4 of the paper), by sympy.
+
+Describe a system x' = f(x) + g(x) u + E d, y = h(x) (eq. 1) with sympy expressions and numeric
+parameter values; :class:`ControlAffineSystem` derives what the method needs: relative degrees,
+decoupling matrix Gamma(x) (eq. 4), alpha(x) = [L_f^{r_i} h_i] (eq. 3), the transformed
+disturbance (eq. 5), the zero dynamics when r < n, where Gamma is (nearly) singular, and which
+disturbance components the observers can reconstruct (section 4.2). Systems of the mechanical
+class (eq. 19-22) compile to the same C++ loop as the built-in model (:meth:`compile`).
+
+Examples
+--------
+A mass on a cubic spring, force input, position measured and controlled:
+
+>>> import sympy as sp
+>>> from pi_robust.symbolic import mechanical_system
+>>> q, w, u = sp.symbols("q w u")
+>>> m, k = sp.symbols("m k")
+>>> sys = mechanical_system([q], [w], accelerations=[(-k * q**3 + u) / m], inputs=[u],
+...                         outputs=[q], params={m: 2.0, k: 5.0})
+>>> sys.relative_degree
+(2,)
+>>> sys.decoupling_matrix
+Matrix([[0.5]])
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import numbers
+from functools import cached_property
+from typing import Any, Dict, Mapping, Optional, Sequence, Tuple
+
+import numpy as np
+import sympy as sp
+
+__all__ = [
+    "ControlAffineSystem",
+    "RegularityReport",
+    "ZeroDynamics",
+    "mechanical_system",
+]
+
+_ZERO_TOL = 1e-10  # |value| / scale under which a numerically evaluated Lie derivative counts as 0
+
+
+def _symbol_list(items, name) -> Tuple[sp.Symbol, ...]:
+    if isinstance(items, (str, bytes)) or not isinstance(items, (Sequence, sp.MatrixBase)):
+        raise TypeError(f"{name} must be a sequence of sympy Symbols, got {items!r}")
+    out = tuple(items)
+    if not out:
+        raise ValueError(f"{name} must not be empty")
+    for s in out:
+        if not isinstance(s, sp.Symbol):
+            raise TypeError(f"{name} must hold sympy Symbols, got {s!r} of type {type(s).__name__}")
+    if len(set(out)) != len(out):
+        raise ValueError(f"{name} must hold distinct symbols, got {list(out)}")
+    return out
+
+
+def _matrix(value, shape, name) -> sp.Matrix:
+    try:
+        mat = sp.Matrix(value)
+    except (TypeError, ValueError, sp.SympifyError) as exc:
+        raise TypeError(f"{name} must be a matrix of sympy expressions ({exc})") from None
+    if shape[1] == 1 and mat.shape == (1, shape[0]):
+        mat = mat.T
+    if mat.shape != shape:
+        raise ValueError(f"{name} must have shape {shape}, got {mat.shape}")
+    return mat
+
+
+@dataclasses.dataclass(frozen=True)
+class RegularityReport:
+    """Where the decoupling matrix Gamma(x) is singular or ill-conditioned in a sampled box.
+
+    Attributes
+    ----------
+    samples : int
+        Number of sampled states.
+    condition_numbers : ndarray (samples,)
+        2-norm condition number of Gamma at each sample (inf where singular).
+    points : ndarray (samples, n)
+        The sampled states.
+    singular : ndarray (k, n)
+        Samples where Gamma is singular to working precision.
+    ill_conditioned : ndarray (j, n)
+        Samples whose condition number exceeds the limit or whose smallest singular value is
+        below `min_singular_value` (singular ones included).
+    condition_limit : float
+    smallest_singular_values : ndarray (samples,)
+        sigma_min(Gamma) per sample: for a single output the condition number is always 1, so
+        this is what tells a vanishing Gamma.
+    """
+
+    samples: int
+    condition_numbers: np.ndarray
+    points: np.ndarray
+    singular: np.ndarray
+    ill_conditioned: np.ndarray
+    condition_limit: float
+    smallest_singular_values: np.ndarray
+
+    @property
+    def regular(self) -> bool:
+        """True when no sample was singular or ill-conditioned."""
+        return self.ill_conditioned.shape[0] == 0
+
+    @property
+    def worst(self) -> Tuple[float, np.ndarray]:
+        """(largest condition number, the state where it occurs)."""
+        i = int(np.argmax(self.condition_numbers))
+        return float(self.condition_numbers[i]), self.points[i]
+
+    def __str__(self) -> str:
+        cond, x = self.worst
+        verdict = "regular" if self.regular else (
+            f"{self.singular.shape[0]} singular and {self.ill_conditioned.shape[0]} ill-conditioned samples")
+        return (f"Gamma over {self.samples} samples: {verdict}; worst condition number {cond:.3g} "
+                f"at x = {np.round(x, 6).tolist()} (limit {self.condition_limit:g})")
+
+
+@dataclasses.dataclass(frozen=True)
+class ZeroDynamics:
+    """The local (linearized) zero dynamics at an equilibrium.
+
+    Attributes
+    ----------
+    dimension : int
+        n - r.
+    matrix : ndarray (n - r, n - r)
+        The zero dynamics linearized at the equilibrium, in an orthonormal basis of the tangent
+        space of Z* = {x : y_i^(k) = 0, k < r_i}.
+    eigenvalues : ndarray
+    verdict : str
+        "stable" (all eigenvalues in the open left half plane: the method applies locally),
+        "unstable" (some in the right half plane: the method does not apply) or "critical"
+        (some on the imaginary axis: the linearization does not decide), or "none" (r = n).
+    """
+
+    dimension: int
+    matrix: np.ndarray
+    eigenvalues: np.ndarray
+    verdict: str
+
+
+class ControlAffineSystem:
+    """x' = f(x) + g(x) u + E d, y = h(x) (eq. 1), analysed symbolically.
+
+    Parameters
+    ----------
+    states : sequence of sympy.Symbol
+        The state x (n symbols).
+    inputs : sequence of sympy.Symbol
+        Names of the inputs u (l symbols; they must not appear in f, g, h).
+    f : sequence of expressions (n,)
+        Drift vector field.
+    g : matrix of expressions (n, l)
+        Input vector fields (columns).
+    h : sequence of expressions (m,)
+        Controlled outputs.
+    E : matrix (n, s), optional
+        Constant matrix through which the unknown inputs d enter (may contain parameters).
+        Default: the identity in the velocity rows of a mechanical system, otherwise identity.
+    params : mapping Symbol or str -> float, optional
+        Numeric values of every parameter symbol in f, g, h, E.
+    name : str, optional
+        A C++-identifier-like name for generated code (default "Model").
+
+    Raises
+    ------
+    TypeError, ValueError
+        For malformed input: wrong shapes, unknown free symbols, parameters without a finite
+        value, more outputs than inputs (the method needs l = m).
+    """
+
+    def __init__(self, states, inputs, f, g, h, *, E=None, params=None, name: str = "Model",
+                 disturbance_names: Optional[Sequence[str]] = None) -> None:
+        self.states = _symbol_list(states, "states")
+        self.inputs = _symbol_list(inputs, "inputs")
+        n, l = len(self.states), len(self.inputs)
+        self.f = _matrix(f, (n, 1), "f")
+        self.g = _matrix(g, (n, l), "g")
+        h_list = list(h) if not isinstance(h, sp.MatrixBase) else list(h)
+        if not h_list:
+            raise ValueError("h must hold at least one output")
+        self.h = _matrix(h_list, (len(h_list), 1), "h")
+        m = self.h.shape[0]
+        if m > l:
+            raise ValueError(
+                f"h has {m} outputs but there are only {l} inputs: the method needs as many inputs as "
+                "controlled outputs (l = m), otherwise the decoupling matrix cannot be inverted"
+            )
+        if m < l:
+            raise ValueError(
+                f"h has {m} outputs for {l} inputs: the method needs l = m (add outputs or drop inputs)"
+            )
+        if E is None:
+            E = sp.eye(n)
+        self.E = sp.Matrix(E)
+        if self.E.shape[0] != n:
+            raise ValueError(f"E must have {n} rows (one per state), got shape {self.E.shape}")
+        if not isinstance(name, str) or not name.isidentifier():
+            raise ValueError(f"name must be a valid identifier, got {name!r}")
+        self.name = name
+
+        values: Dict[sp.Symbol, float] = {}
+        for key, value in dict(params or {}).items():
+            sym = sp.Symbol(key) if isinstance(key, str) else key
+            if not isinstance(sym, sp.Symbol):
+                raise TypeError(f"params keys must be sympy Symbols or names, got {key!r}")
+            if isinstance(value, bool) or not isinstance(value, numbers.Real) or not np.isfinite(float(value)):
+                raise ValueError(f"params[{sym}] must be a finite real number, got {value!r}")
+            values[sym] = float(value)
+        self.params = values
+        allowed = set(self.states) | set(values)
+        for label, expr in (("f", self.f), ("g", self.g), ("h", self.h), ("E", self.E)):
+            free = expr.free_symbols - allowed
+            if set(self.inputs) & expr.free_symbols:
+                raise ValueError(f"{label} must not contain the input symbols {sorted(map(str, self.inputs))}: "
+                                 "u enters only through g (control-affine form)")
+            if free:
+                raise ValueError(
+                    f"{label} contains symbols {sorted(map(str, free))} that are neither states nor params "
+                    "(give their numeric values in params)"
+                )
+        if self.E.free_symbols - set(values):
+            raise ValueError("E must be constant: it may contain parameters but not states")
+        self.disturbance_names = tuple(disturbance_names) if disturbance_names is not None else tuple(
+            f"d{j + 1}" for j in range(self.E.shape[1]))
+        if len(self.disturbance_names) != self.E.shape[1]:
+            raise ValueError(f"disturbance_names must have {self.E.shape[1]} entries")
+
+    # ---- sizes ------------------------------------------------------------------------------
+    @property
+    def n_states(self) -> int:
+        return len(self.states)
+
+    @property
+    def n_inputs(self) -> int:
+        return len(self.inputs)
+
+    @property
+    def n_outputs(self) -> int:
+        return self.h.shape[0]
+
+    @property
+    def n_disturbances(self) -> int:
+        return self.E.shape[1]
+
+    def __repr__(self) -> str:
+        return (f"ControlAffineSystem(name={self.name!r}, n={self.n_states}, inputs={list(map(str, self.inputs))}, "
+                f"outputs={[str(e) for e in self.h]})")
+
+    # ---- Lie derivatives --------------------------------------------------------------------
+    def lie_derivative(self, phi, field) -> sp.Expr:
+        """L_field phi = (d phi / d x) field."""
+        x = sp.Matrix(self.states)
+        return (sp.Matrix([phi]).jacobian(x) * sp.Matrix(field))[0, 0]
+
+    @cached_property
+    def _numeric_points(self) -> np.ndarray:
+        rng = np.random.default_rng(12345)
+        return rng.uniform(-0.8, 0.8, size=(6, self.n_states))
+
+    def _is_zero(self, expr) -> bool:
+        """Exact zero by sympy, else decided numerically at random states (robust to simplify)."""
+        expr = sp.sympify(expr).subs(self.params)
+        if expr == 0:
+            return True
+        fn = sp.lambdify([self.states], expr, "numpy")
+        vals = np.array([complex(fn(p)) for p in self._numeric_points])
+        return bool(np.all(np.abs(vals) <= _ZERO_TOL))
+
+    @cached_property
+    def _analysis(self):
+        n = self.n_states
+        degrees, rows, alphas, chains = [], [], [], []
+        for i in range(self.n_outputs):
+            phi = self.h[i]
+            chain = [phi]
+            for r in range(1, n + 1):
+                row = [self.lie_derivative(phi, self.g[:, j]) for j in range(self.n_inputs)]
+                if not all(self._is_zero(e) for e in row):
+                    degrees.append(r)
+                    rows.append([sp.simplify(e) for e in row])
+                    alphas.append(self.lie_derivative(phi, self.f))
+                    chains.append(chain)
+                    break
+                phi = self.lie_derivative(phi, self.f)
+                chain.append(phi)
+            else:
+                raise ValueError(
+                    f"output {i} (h = {self.h[i]}): the inputs never appear in its derivatives up to order "
+                    f"n = {n}, so its relative degree is not defined and the output cannot be linearized"
+                )
+        return tuple(degrees), sp.Matrix(rows), sp.Matrix(alphas), chains
+
+    @property
+    def relative_degree(self) -> Tuple[int, ...]:
+        """r_i: the smallest order of y_i's derivative in which an input appears."""
+        return self._analysis[0]
+
+    @property
+    def total_relative_degree(self) -> int:
+        """r = r_1 + ... + r_m."""
+        return sum(self.relative_degree)
+
+    @property
+    def zero_dynamics_dimension(self) -> int:
+        """n - r: the dimension of the internal dynamics (eq. 8)."""
+        return self.n_states - self.total_relative_degree
+
+    @property
+    def decoupling_matrix(self) -> sp.Matrix:
+        """Gamma(x) = [L_{g_j} L_f^{r_i - 1} h_i] (eq. 4), parameters substituted."""
+        return self._analysis[1].subs(self.params)
+
+    @property
+    def alpha(self) -> sp.Matrix:
+        """[L_f^{r_i} h_i] (eq. 3), parameters substituted."""
+        return self._analysis[2].subs(self.params)
+
+    def output_chain(self, i: int) -> Tuple[sp.Expr, ...]:
+        """(h_i, L_f h_i, ..., L_f^{r_i - 1} h_i): the transformed states of output i (eq. 6)."""
+        return tuple(e.subs(self.params) for e in self._analysis[3][i])
+
+    @cached_property
+    def transformed_disturbance(self) -> sp.Matrix:
+        """The lumped unknown input of each output chain (eq. 5), y_i^(r_i) = v_i + d~_i.
+
+        Computed exactly by differentiating y_i r_i times along f + E d(t) with d_j(t) unknown
+        functions of time, and subtracting L_f^{r_i} h_i: all terms of d and its derivatives that
+        reach y_i^(r_i), including those eq. 25 of the paper leaves out. Returned in terms of the
+        states and the functions d_j(t) (named like ``disturbance_names``).
+        """
+        t = sp.Symbol("t")
+        d = sp.Matrix([sp.Function(name)(t) for name in self.disturbance_names])
+        field = self.f + self.E * d
+        x = sp.Matrix(self.states)
+        out = []
+        for i, r in enumerate(self.relative_degree):
+            phi = self.h[i]
+            for _ in range(r):
+                phi = (sp.Matrix([phi]).jacobian(x) * field)[0, 0] + sp.diff(phi, t)
+            out.append(sp.simplify(sp.expand(phi - self._analysis[2][i]).subs(self.params)))
+        return sp.Matrix(out)
+
+    # ---- numeric evaluation ----------------------------------------------------------------
+    def lambdify(self, expr):
+        """A numpy function of the state vector for an expression of this system."""
+        return sp.lambdify([self.states], sp.sympify(expr).subs(self.params), "numpy")
+
+    def check_operating_point(self, x0=None) -> np.ndarray:
+        """Gamma at x0 (default the origin, the equilibrium eq. 1 assumes); ValueError if singular."""
+        x0 = np.zeros(self.n_states) if x0 is None else np.asarray(x0, dtype=float)
+        if x0.shape != (self.n_states,):
+            raise ValueError(f"x0 must have {self.n_states} entries, got shape {x0.shape}")
+        gamma = np.array(self.lambdify(self.decoupling_matrix)(x0), dtype=float).reshape(self.n_outputs, -1)
+        s = np.linalg.svd(gamma, compute_uv=False)
+        if s[-1] <= 1e-12 * max(s[0], 1e-300):
+            raise ValueError(
+                f"the decoupling matrix Gamma is singular at the operating point x0 = {x0.tolist()} "
+                f"(singular values {s.tolist()}): the linearizing law u = Gamma^-1 (v - alpha) is undefined there"
+            )
+        return gamma
+
+    def check_regularity(self, box, *, samples: int = 2000, seed: int = 0,
+                         condition_limit: float = 1e8, min_singular_value: float = 0.0) -> RegularityReport:
+        """Sample the box and report where Gamma(x) is singular or ill-conditioned.
+
+        Parameters
+        ----------
+        box : mapping state -> (low, high), or array_like (n, 2)
+            The region; states missing from a mapping are held at 0.
+        samples : int
+            Number of uniformly random samples (plus the box's center).
+        condition_limit : float
+            Condition numbers above this count as ill-conditioned.
+        min_singular_value : float
+            Smallest singular values below this count as ill-conditioned too (default 0: off).
+        """
+        n = self.n_states
+        bounds = np.zeros((n, 2))
+        if isinstance(box, Mapping):
+            for key, rng_ in box.items():
+                sym = sp.Symbol(key) if isinstance(key, str) else key
+                if sym not in self.states:
+                    raise ValueError(f"box: {key!r} is not a state of this system")
+                bounds[self.states.index(sym)] = rng_
+        else:
+            bounds = np.asarray(box, dtype=float)
+            if bounds.shape != (n, 2):
+                raise ValueError(f"box must be a mapping or an array of shape ({n}, 2), got {bounds.shape}")
+        if not np.all(np.isfinite(bounds)) or np.any(bounds[:, 0] > bounds[:, 1]):
+            raise ValueError("box bounds must be finite with low <= high")
+        if isinstance(samples, bool) or not isinstance(samples, numbers.Integral) or samples < 1:
+            raise ValueError(f"samples must be an integer >= 1, got {samples!r}")
+        rng = np.random.default_rng(seed)
+        pts = np.vstack([bounds.mean(axis=1), rng.uniform(bounds[:, 0], bounds[:, 1], size=(samples, n))])
+        fn = self.lambdify(self.decoupling_matrix)
+        conds = np.empty(pts.shape[0])
+        smin = np.empty(pts.shape[0])
+        singular = np.zeros(pts.shape[0], dtype=bool)
+        for i, p in enumerate(pts):
+            gamma = np.array(fn(p), dtype=float).reshape(self.n_outputs, -1)
+            s = np.linalg.svd(gamma, compute_uv=False)
+            singular[i] = s[-1] <= 1e-14 * max(s[0], 1e-300)
+            conds[i] = np.inf if singular[i] else s[0] / s[-1]
+            smin[i] = s[-1]
+        ill = (conds > condition_limit) | (smin < min_singular_value)
+        return RegularityReport(pts.shape[0], conds, pts, pts[singular], pts[ill], float(condition_limit), smin)
+
+    def zero_dynamics(self, equilibrium=None) -> ZeroDynamics:
+        """The zero dynamics linearized at an equilibrium (default the origin).
+
+        With u*(x) = -Gamma^-1 alpha the input that keeps all outputs at zero, the zero dynamics
+        are x' = f + g u* restricted to Z* = {x : L_f^k h_i = 0, k < r_i}; linearized, that is
+        A* = d(f + g u*)/dx restricted to the null space of the Jacobian of the output chains.
+        """
+        n = self.n_states
+        x0 = np.zeros(n) if equilibrium is None else np.asarray(equilibrium, dtype=float)
+        dim = self.zero_dynamics_dimension
+        if dim == 0:
+            return ZeroDynamics(0, np.zeros((0, 0)), np.zeros(0, dtype=complex), "none")
+        x = sp.Matrix(self.states)
+        subs = {s: float(v) for s, v in zip(self.states, x0)}
+        closed = self.f + self.g * (-(self._analysis[1].inv() * self._analysis[2]))
+        closed = closed.subs(self.params)
+        A = np.array(closed.jacobian(x).subs(subs).evalf(), dtype=float)
+        chains = sp.Matrix([e for i in range(self.n_outputs) for e in self.output_chain(i)])
+        T = np.array(chains.jacobian(x).subs(subs).evalf(), dtype=float)
+        _, s, vt = np.linalg.svd(T)
+        N = vt[len(s[s > 1e-10 * s[0]]):].T  # orthonormal basis of the null space
+        if N.shape[1] != dim:
+            raise ValueError("the output chains' Jacobian does not have full rank r at the equilibrium")
+        A_zd = N.T @ A @ N
+        eig = np.linalg.eigvals(A_zd)
+        tol = 1e-9 * max(1.0, np.abs(eig).max())
+        if np.any(eig.real > tol):
+            verdict = "unstable"
+        elif np.any(eig.real >= -tol):
+            verdict = "critical"
+        else:
+            verdict = "stable"
+        return ZeroDynamics(dim, A_zd, eig, verdict)
+
+    # ---- the mechanical class (eq. 19-22) and disturbance reconstruction (section 4.2) -------
+    @cached_property
+    def mechanical_structure(self) -> Optional[dict]:
+        """If the system is of the mechanical class of eq. 19-22 — states (q, q'), f = (q', a),
+        g = (0, G), E = (0, E_a), each output a displacement — the coordinates of outputs and
+        extra velocity observers; None otherwise."""
+        n = self.n_states
+        if n % 2:
+            return None
+        nq = n // 2
+        q, qd = self.states[:nq], self.states[nq:]
+        if any(sp.simplify(self.f[i] - qd[i]) != 0 for i in range(nq)):
+            return None
+        if any(self.g[i, j] != 0 for i in range(nq) for j in range(self.n_inputs)):
+            return None
+        if any(self.E[i, j] != 0 for i in range(nq) for j in range(self.n_disturbances)):
+            return None
+        coords = []
+        for e in self.h:
+            if e not in q:
+                return None
+            coords.append(q.index(e))
+        if len(set(coords)) != len(coords):
+            return None
+        extra = tuple(j for j in range(nq) if j not in coords)
+        return {"n_positions": nq, "output_coordinates": tuple(coords), "extra_coordinates": extra}
+
+    def _require_mechanical(self) -> dict:
+        mech = self.mechanical_structure
+        if mech is None:
+            raise ValueError(
+                "this system is not of the mechanical class of eq. 19-22 (states (q, q'), f = (q', a), "
+                "g and E zero in the q rows, every output a distinct displacement q_j): the C++ "
+                "controller reconstructs the state from measured displacements and observer velocities, "
+                "which needs that structure"
+            )
+        return mech
+
+    @cached_property
+    def disturbance_map(self) -> sp.Matrix:
+        """M(x) with eta ~= M(x) (E_a d): how each observer's lumped input sees the acceleration
+        disturbances (mechanical class). Rows: output chains, then the extra velocity observers.
+
+        A chain of relative degree 2 on q_j, or an extra observer on q_j, sees (E_a d)_j itself; a
+        chain of higher degree sees L_{E d} L_f^{r-1} h, the part of eq. 5 without derivatives of
+        d (which is what the paper's reconstruction, eq. 25, keeps).
+        """
+        mech = self._require_mechanical()
+        nq = mech["n_positions"]
+        qd = sp.Matrix(self.states[nq:])
+        rows = []
+        for i, r in enumerate(self.relative_degree):
+            top = self.output_chain(i)[r - 1]
+            rows.append(list(sp.Matrix([top]).jacobian(qd)))
+        for j in mech["extra_coordinates"]:
+            rows.append([1 if c == j else 0 for c in range(nq)])
+        return sp.Matrix(rows).applyfunc(sp.simplify)
+
+    def disturbance_identifiability(self, x=None) -> dict:
+        """Which disturbance components the observers determine, at state x (default origin).
+
+        Returns a dict with ``identifiable`` (tuple of bool per d component), ``rank`` and
+        ``unidentifiable_directions`` (an orthonormal basis of the d-directions no observer sees).
+        """
+        mech = self._require_mechanical()
+        nq = mech["n_positions"]
+        x = np.zeros(self.n_states) if x is None else np.asarray(x, dtype=float)
+        M = np.array(self.lambdify(self.disturbance_map)(x), dtype=float).reshape(-1, nq)
+        Ea = np.array(self.E[nq:, :].subs(self.params).evalf(), dtype=float)
+        ME = M @ Ea
+        _, s, vt = np.linalg.svd(ME)
+        rank = int(np.sum(s > 1e-10 * max(s.max() if s.size else 0.0, 1e-300)))
+        null = vt[rank:]
+        identifiable = tuple(bool(np.all(np.abs(null[:, j]) < 1e-10)) for j in range(self.n_disturbances))
+        return {"identifiable": identifiable, "rank": rank, "unidentifiable_directions": null}
+
+    def compile(self, *, cache_dir=None, verbose: bool = False):
+        """Generate the C++ model, build it against the installed headers and load it.
+
+        Returns a :class:`pi_robust.codegen.CompiledModel` that
+        :class:`pi_robust.IoLinearizingController` and :func:`pi_robust.simulate` accept exactly
+        like the built-in :class:`pi_robust.ThreeMassChain`. The build is cached by a hash of the
+        generated code, so the second call costs nothing. See :mod:`pi_robust.codegen`.
+        """
+        from .codegen import compile_system
+
+        return compile_system(self, cache_dir=cache_dir, verbose=verbose)
+
+
+def mechanical_system(q, qdot, accelerations, inputs, outputs, *, input_matrix=None, disturbance_matrix=None,
+                      params=None, name: str = "Model", disturbance_names=None) -> ControlAffineSystem:
+    """Build a system of the mechanical class q'' = a(q, q') + G(q, q') u + E_a d (eq. 19-22).
+
+    Parameters
+    ----------
+    q, qdot : sequence of sympy.Symbol
+        Displacements (all measured) and their velocities.
+    accelerations : sequence of expressions
+        q'' as expressions in q, qdot, the input symbols and params; must be affine in the inputs
+        (G is read off by differentiation unless `input_matrix` is given).
+    inputs : sequence of sympy.Symbol
+    outputs : sequence of sympy.Symbol
+        The controlled displacements (a subset of q), one per input.
+    input_matrix : matrix (len(q), len(inputs)), optional
+        G explicitly; then `accelerations` must not contain the inputs.
+    disturbance_matrix : matrix (len(q), s), optional
+        E_a; default the identity (a disturbance in every acceleration channel, eq. 19).
+    params : mapping, optional
+        Numeric parameter values.
+
+    Returns
+    -------
+    ControlAffineSystem
+        With states (q, qdot), f = (qdot, a), g = (0, G), E = (0, E_a), h = outputs.
+    """
+    q = _symbol_list(q, "q")
+    qdot = _symbol_list(qdot, "qdot")
+    if len(q) != len(qdot):
+        raise ValueError(f"q and qdot must have the same length, got {len(q)} and {len(qdot)}")
+    inputs_t = _symbol_list(inputs, "inputs")
+    acc = _matrix(list(accelerations), (len(q), 1), "accelerations")
+    if input_matrix is None:
+        G = acc.jacobian(sp.Matrix(inputs_t))
+        if G.free_symbols & set(inputs_t):
+            raise ValueError("accelerations must be affine in the inputs (G may not depend on u)")
+        a0 = acc.subs({u: 0 for u in inputs_t})
+    else:
+        G = _matrix(input_matrix, (len(q), len(inputs_t)), "input_matrix")
+        a0 = acc
+    outs = _symbol_list(outputs, "outputs")
+    for o in outs:
+        if o not in q:
+            raise ValueError(f"outputs must be displacements from q, got {o}")
+    nq = len(q)
+    Ea = sp.eye(nq) if disturbance_matrix is None else sp.Matrix(disturbance_matrix)
+    if Ea.shape[0] != nq:
+        raise ValueError(f"disturbance_matrix must have {nq} rows, got shape {Ea.shape}")
+    f = sp.Matrix([*qdot, *a0])
+    g = sp.Matrix.vstack(sp.zeros(nq, len(inputs_t)), G)
+    E = sp.Matrix.vstack(sp.zeros(nq, Ea.shape[1]), Ea)
+    return ControlAffineSystem([*q, *qdot], inputs_t, f, g, list(outs), E=E, params=params, name=name,
+                               disturbance_names=disturbance_names)

@@ -1,0 +1,197 @@
+"""Symbolic analysis (pi_robust.symbolic) and the generated C++ models (pi_robust.codegen)."""
+
+import numpy as np
+import pytest
+import sympy as sp
+
+import pi_robust as pr
+from pi_robust import codegen, systems
+from pi_robust.symbolic import ControlAffineSystem, mechanical_system
+
+
+@pytest.fixture(scope="module")
+def chain():
+    return systems.three_mass_chain()
+
+
+def test_three_mass_chain_analysis(chain):
+    assert chain.relative_degree == (2, 4)
+    assert chain.total_relative_degree == 6 and chain.zero_dynamics_dimension == 0
+    x2, x3 = sp.symbols("x2 x3")
+    gamma = chain.decoupling_matrix
+    assert sp.simplify(gamma[0, 0] - 2) == 0 and gamma[0, 1] == 0 and gamma[1, 0] == 0
+    assert sp.simplify(gamma[1, 1] - (217.0 + 3 * 63.5 * (x2 - x3) ** 2) / 0.25) == 0
+
+
+def test_transformed_disturbance_includes_the_term_eq25_leaves_out(chain):
+    t = sp.Symbol("t")
+    d1, d2, d3 = (sp.Function(n)(t) for n in ("d1", "d2", "d3"))
+    x2, x3 = sp.symbols("x2 x3")
+    b = (217.0 + 3 * 63.5 * (x2 - x3) ** 2) / 0.25
+    eta = chain.transformed_disturbance
+    assert sp.simplify(eta[0] - 2 * d1) == 0  # d1 / m
+    assert sp.simplify(eta[1] - (b * (d2 - d3) + 2 * sp.diff(d3, t, 2))) == 0  # + d3''/m
+
+
+def test_generic_control_affine_system_analysis():
+    """x1' = x2, x2' = -sin x1 + (2 + cos x1) u: r = 2, Gamma = 2 + cos x1, alpha = -x2... by hand."""
+    x1, x2, u = sp.symbols("x1 x2 u")
+    sys_ = ControlAffineSystem([x1, x2], [u], [x2, -sp.sin(x1)], [[0], [2 + sp.cos(x1)]], [x1])
+    assert sys_.relative_degree == (2,)
+    assert sp.simplify(sys_.decoupling_matrix[0, 0] - (2 + sp.cos(x1))) == 0
+    assert sp.simplify(sys_.alpha[0] + sp.sin(x1)) == 0
+    # output x2: relative degree 1
+    sys2 = ControlAffineSystem([x1, x2], [u], [x2, -sp.sin(x1)], [[0], [2 + sp.cos(x1)]], [x2])
+    assert sys2.relative_degree == (1,) and sys2.zero_dynamics_dimension == 1
+
+
+def test_undefined_relative_degree_is_explained():
+    x1, x2, x3, u = sp.symbols("x1 x2 x3 u")
+    sys_ = ControlAffineSystem([x1, x2, x3], [u], [x2, 0, -x3], [[0], [1], [0]], [x3])
+    with pytest.raises(ValueError, match="relative degree is not defined"):
+        sys_.relative_degree
+
+
+def test_more_outputs_than_inputs_is_rejected():
+    x1, x2, u = sp.symbols("x1 x2 u")
+    with pytest.raises(ValueError, match="l = m"):
+        ControlAffineSystem([x1, x2], [u], [x2, 0], [[0], [1]], [x1, x2])
+
+
+def test_unknown_symbols_and_missing_params_are_rejected():
+    x1, x2, u, k = sp.symbols("x1 x2 u k")
+    with pytest.raises(ValueError, match=r"\['k'\] that are neither states nor params"):
+        ControlAffineSystem([x1, x2], [u], [x2, -k * x1], [[0], [1]], [x1])
+    with pytest.raises(ValueError, match="must not contain the input"):
+        ControlAffineSystem([x1, x2], [u], [x2, -x1 * u], [[0], [1]], [x1])
+    with pytest.raises(ValueError, match=r"params\[k\] must be a finite"):
+        ControlAffineSystem([x1, x2], [u], [x2, -k * x1], [[0], [1]], [x1], params={k: float("nan")})
+
+
+def test_singular_decoupling_matrix_at_operating_point():
+    q, w, u = sp.symbols("q w u")
+    sys_ = mechanical_system([q], [w], [q * u], [u], [q])  # Gamma = q: singular at q = 0
+    with pytest.raises(ValueError, match="singular at the operating point"):
+        sys_.check_operating_point()
+    with pytest.raises(ValueError, match="singular at the operating point"):
+        sys_.compile()
+    assert sys_.check_operating_point([2.0, 0.0])[0, 0] == pytest.approx(2.0)
+
+
+def test_check_regularity_finds_where_gamma_vanishes():
+    q, w, u = sp.symbols("q w u")
+    sys_ = mechanical_system([q], [w], [(1 + q) * u], [u], [q])  # Gamma = 1 + q
+    bad = sys_.check_regularity({q: (-2.0, 0.0)}, samples=4000, min_singular_value=1e-2)
+    assert not bad.regular
+    assert np.all(np.abs(1 + bad.ill_conditioned[:, 0]) < 1e-2)  # exactly the samples near q = -1
+    np.testing.assert_allclose(bad.smallest_singular_values, np.abs(1 + bad.points[:, 0]), rtol=1e-12)
+    good = sys_.check_regularity({q: (0.0, 1.0)}, samples=500, min_singular_value=1e-2)
+    assert good.regular
+
+
+def test_check_regularity_condition_numbers():
+    q1, q2, w1, w2, u1, u2 = sp.symbols("q1 q2 w1 w2 u1 u2")
+    # G = [[1, q1], [q1, 1]]: singular where q1 = +-1, condition number (1 + |q1|) / |1 - |q1||
+    sys_ = mechanical_system([q1, q2], [w1, w2], [u1 + q1 * u2, q1 * u1 + u2], [u1, u2], [q1, q2])
+    rep = sys_.check_regularity({q1: (-0.5, 0.5)}, samples=300)
+    assert rep.regular
+    expected = (1 + np.abs(rep.points[:, 0])) / np.abs(1 - np.abs(rep.points[:, 0]))
+    np.testing.assert_allclose(rep.condition_numbers, expected, rtol=1e-9)
+    rep2 = sys_.check_regularity({q1: (0.9, 1.1)}, samples=2000, condition_limit=100.0)
+    assert not rep2.regular and np.all(np.abs(np.abs(rep2.ill_conditioned[:, 0]) - 1) < 0.03)
+    with pytest.raises(ValueError, match="not a state"):
+        sys_.check_regularity({"zz": (0, 1)})
+
+
+@pytest.mark.parametrize("c, verdict", [(2.0, "stable"), (0.0, "critical"), (-1.0, "unstable")])
+def test_zero_dynamics_of_damped_two_mass(c, verdict):
+    sys_ = systems.damped_two_mass(c=c)
+    zd = sys_.zero_dynamics()
+    assert zd.dimension == 2 and zd.verdict == verdict
+    np.testing.assert_allclose(np.sort_complex(zd.eigenvalues), np.sort_complex(np.roots([0.5, c, 20.0])), atol=1e-9)
+
+
+def test_disturbance_identifiability():
+    chain = systems.three_mass_chain()
+    assert chain.disturbance_identifiability()["identifiable"] == (True, True, True)
+    q1, q2, w1, w2, u1, u2 = sp.symbols("q1 q2 w1 w2 u1 u2")
+    sys_ = mechanical_system([q1, q2], [w1, w2], [u1, u2], [u1, u2], [q1, q2],
+                             disturbance_matrix=[[1, 1, 0], [0, 0, 1]])
+    info = sys_.disturbance_identifiability()
+    assert info["identifiable"] == (False, False, True) and info["rank"] == 2
+    np.testing.assert_allclose(np.abs(info["unidentifiable_directions"]), [[2**-0.5, 2**-0.5, 0.0]], atol=1e-12)
+
+
+def test_compile_rejects_non_mechanical_systems():
+    x1, x2, u = sp.symbols("x1 x2 u")
+    sys_ = ControlAffineSystem([x1, x2], [u], [x2 + x1, -x1], [[0], [1]], [x1])
+    with pytest.raises(ValueError, match="mechanical class"):
+        sys_.compile()
+
+
+def test_generated_three_mass_chain_matches_the_hand_written_model(compiled):
+    gen, ref = compiled["three_mass_chain"], pr.ThreeMassChain()
+    rng = np.random.default_rng(7)
+    for _ in range(500):
+        x = rng.normal(size=6)
+        a1, g1 = ref.linearization(x)
+        a2, g2 = gen.linearization(x)
+        np.testing.assert_allclose(a2, a1, rtol=1e-12, atol=1e-9)
+        np.testing.assert_allclose(g2, g1, rtol=1e-13)
+        u, d = rng.normal(size=2), rng.normal(size=3)
+        np.testing.assert_allclose(gen.dynamics(x, u, d), ref.dynamics(x, u, d), rtol=1e-12, atol=1e-12)
+        eta = rng.normal(size=3)
+        np.testing.assert_allclose(gen.disturbance_estimate(x, eta), ref.disturbance_estimate(x, eta), rtol=1e-10)
+
+
+def test_generated_model_simulation_matches_builtin_path(compiled):
+    gen = compiled["three_mass_chain"]
+    d = [pr.Constant(5), pr.Sine(10, 5), pr.Sine(20, 10)]
+    ref_ctrl = pr.paper_controller("pi")
+    gen_ctrl = pr.IoLinearizingController(gen, pr.PAPER["feedback_poles"], observer_bandwidth=500.0,
+                                          reference=pr.PAPER["reference"])
+    for ts in (None, 1e-4):
+        r1 = pr.simulate(pr.ThreeMassChain(), ref_ctrl, t_final=1.0, dt=1e-5 if ts else 1e-4, sample_time=ts,
+                         disturbance=d, record_every=10)
+        r2 = pr.simulate(gen, gen_ctrl, t_final=1.0, dt=1e-5 if ts else 1e-4, sample_time=ts, disturbance=d,
+                         record_every=10)
+        np.testing.assert_allclose(r2.x, r1.x, atol=1e-8)
+        np.testing.assert_allclose(r2.d_hat, r1.d_hat, atol=1e-5)
+
+
+def test_with_parameters_needs_no_rebuild(compiled):
+    gen = compiled["three_mass_chain"].with_parameters(k=250.0)
+    ref = pr.ThreeMassChain(k=250.0)
+    x = np.array([0.1, -0.2, 0.3, 0.4, -0.5, 0.6])
+    np.testing.assert_allclose(gen.linearization(x)[1], ref.linearization(x)[1], rtol=1e-13)
+    assert gen._core_module is compiled["three_mass_chain"]._core_module
+    with pytest.raises(ValueError, match="unknown parameter"):
+        compiled["three_mass_chain"].with_parameters(spring=1.0)
+
+
+def test_plant_and_controller_of_different_models_are_rejected(compiled):
+    ctrl = pr.IoLinearizingController(compiled["three_mass_chain"], pr.PAPER["feedback_poles"])
+    with pytest.raises(TypeError, match="same model"):
+        pr.simulate(pr.ThreeMassChain(), ctrl, t_final=0.01, dt=1e-4)
+
+
+def test_second_compile_is_cached(compiled, monkeypatch):
+    def no_build(*args, **kwargs):
+        raise AssertionError("the compiler ran although the model is cached")
+
+    monkeypatch.setattr(codegen.subprocess, "run", no_build)
+    again = systems.three_mass_chain().compile()
+    assert again._core_module is compiled["three_mass_chain"]._core_module
+
+
+def test_missing_compiler_is_a_clear_error(monkeypatch, tmp_path):
+    monkeypatch.setattr(codegen.shutil, "which", lambda name: None)
+    with pytest.raises(codegen.CompilationError, match="no C.. compiler found"):
+        systems.damped_two_mass(k=21.0).compile(cache_dir=tmp_path)
+
+
+def test_compiler_failure_is_a_clear_error(monkeypatch, tmp_path):
+    monkeypatch.setattr(codegen, "generate_header", lambda system: "#error deliberately broken model\n")
+    with pytest.raises(codegen.CompilationError, match="(?s)did not compile.*deliberately broken") as info:
+        systems.damped_two_mass(k=22.0).compile(cache_dir=tmp_path)
+    assert "source kept at" in str(info.value)
