@@ -39,6 +39,10 @@ void bind_controller(py::module_& m, const char* name) {
       .def_property_readonly("feedback_gains", [](const C& c) { return Eigen::VectorXd(c.feedback_gains()); })
       .def_property("reference", [](const C& c) { return Eigen::VectorXd(c.reference()); },
                     [](C& c, const Vec& r) { c.set_reference(sized<typename C::Output>(r, "reference")); })
+      .def_property_readonly_static("reference_offsets", [](py::object) { return C::reference_offset; })
+      .def_property(
+          "reference_state", [](const C& c) { return Eigen::VectorXd(c.reference_state()); },
+          [](C& c, const Vec& r) { c.set_reference_state(sized<typename C::ReferenceState>(r, "reference_state")); })
       .def(
           "set_discretization",
           [](C& c, const Eigen::Ref<const Eigen::MatrixXd>& phi, const Vec& gv, const Vec& gy) {
@@ -95,17 +99,20 @@ void bind_controller(py::module_& m, const char* name) {
 /// hands to every closed-loop binding, so extensions built separately (generated models) need
 /// no shared pybind11 type registry.
 using SignalSpec = std::tuple<double, std::vector<std::tuple<double, double, double>>,
-                              std::vector<std::pair<std::vector<double>, std::vector<double>>>>;
+                              std::vector<std::pair<std::vector<double>, std::vector<double>>>,
+                              std::vector<std::tuple<double, double, double, int>>>;
 
 inline std::vector<Signal> make_signals(const std::vector<SignalSpec>& specs) {
   std::vector<Signal> out;
   out.reserve(specs.size());
-  for (const auto& [constant, sines, tables] : specs) {
+  for (const auto& [constant, sines, tables, steps] : specs) {
     std::vector<Sine> s;
     for (const auto& [a, w, p] : sines) s.push_back(Sine{a, w, p});
     std::vector<Table> t;
     for (const auto& [times, values] : tables) t.emplace_back(times, values);
-    out.emplace_back(constant, std::move(s), std::move(t));
+    std::vector<Step> st;
+    for (const auto& [time, height, omega, order] : steps) st.push_back(Step{time, height, omega, order});
+    out.emplace_back(constant, std::move(s), std::move(t), std::move(st));
   }
   return out;
 }
@@ -120,6 +127,7 @@ inline py::dict log_dict(SimulationLog&& log) {
   d["d"] = std::move(log.d);
   d["d_hat"] = std::move(log.d_hat);
   d["z"] = std::move(log.z);
+  d["reference"] = std::move(log.reference);
   d["diverged"] = log.diverged;
   d["failure_time"] = log.failure_time;
   d["steps"] = log.steps;
@@ -145,21 +153,22 @@ void bind_closed_loop(py::module_& m) {
   m.def(
       "simulate",
       [](const Model& plant, const C& controller, const std::vector<SignalSpec>& disturbance_spec, const Vec& x0_in,
-         const Vec& z0_in, double t_final, double dt, long sample_every, long record_every, double max_abs_state) {
-        const std::vector<Signal> disturbance = make_signals(disturbance_spec);
+         const Vec& z0_in, double t_final, double dt, long sample_every, long record_every, double max_abs_state,
+         const std::vector<SignalSpec>& reference_spec) {
+        const std::vector<Signal> disturbance = make_signals(disturbance_spec), reference = make_signals(reference_spec);
         const auto x0 = sized<typename Model::State>(x0_in, "x0");
         const auto z0 = sized<typename C::ObserverState>(z0_in, "z0");
         const auto opt = make_options(t_final, dt, sample_every, record_every, max_abs_state);
         SimulationLog log;
         {
           py::gil_scoped_release release;
-          log = simulate(plant, controller, disturbance, x0, z0, opt);
+          log = simulate(plant, controller, disturbance, reference, x0, z0, opt);
         }
         return log_dict(std::move(log));
       },
       py::arg("plant"), py::arg("controller"), py::arg("disturbance"), py::arg("x0"), py::arg("z0"),
       py::arg("t_final"), py::arg("dt"), py::arg("sample_every") = 0, py::arg("record_every") = 1,
-      py::arg("max_abs_state") = 1e6);
+      py::arg("max_abs_state") = 1e6, py::arg("reference") = std::vector<SignalSpec>{});
 }
 
 template <class Model>

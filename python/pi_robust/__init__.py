@@ -24,7 +24,7 @@ from .design import (
 from .examples import PAPER, paper_controller, paper_example
 from .models import ThreeMassChain
 from .result import SimulationResult
-from .signals import Constant, Signal, Sine, Sum, Table
+from .signals import Constant, Signal, Sine, Step, Sum, Table
 from .simulate import SimulationDiverged, simulate, simulate_open_loop
 
 try:
@@ -40,6 +40,7 @@ __all__ = [
     "SimulationDiverged",
     "SimulationResult",
     "Sine",
+    "Step",
     "Sum",
     "Table",
     "ThreeMassChain",

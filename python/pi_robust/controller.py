@@ -11,6 +11,7 @@ from scipy.linalg import block_diag
 
 from . import design
 from ._validation import real, vector
+from .signals import Constant, Signal, Step, Sum, as_signals
 
 __all__ = ["IoLinearizingController", "OBSERVER_KINDS"]
 
@@ -51,8 +52,17 @@ class IoLinearizingController:
     observer_gains : sequence of array_like, optional
         The explicit gains L of every observer, in the same order; each of length r + 1 (PI) or r
         (Luenberger). Lets any design be injected. Exclusive with `observer_bandwidth`.
-    reference : array_like, optional
-        Constant reference of each controlled output; default zeros.
+    reference : array_like or sequence of Signal, optional
+        The reference of each controlled output: constants (default zeros) or signals
+        (:mod:`pi_robust.signals`). With signals the law tracks y_ref(t) with feed-forward of its
+        derivatives up to r_i: v_i = y_ref^(r_i) - K_i e_i - d^_i (sines are differentiated
+        exactly, tables once).
+    reference_shaper : float, optional
+        Bandwidth [rad/s] of a set-point shaper: every constant or :class:`~pi_robust.Step` of
+        the reference becomes a transition through omega^(r_i+1) / (s + omega)^(r_i+1) starting
+        from the initial output, so y_ref and all fed-forward derivatives are continuous and a
+        set-point change does not kick the high-gain observers. Only for piecewise-constant
+        references.
 
     Raises
     ------
@@ -79,6 +89,7 @@ class IoLinearizingController:
         observer_bandwidth=None,
         observer_gains=None,
         reference=None,
+        reference_shaper=None,
     ) -> None:
         cores = getattr(plant, "_core_controllers", None)
         if cores is None:
@@ -151,8 +162,27 @@ class IoLinearizingController:
             self._bandwidth = bw
         self._observer_gains = tuple(gains_l)
 
-        ref = np.zeros(ny) if reference is None else vector(reference, "reference", ny)
+        self._reference_signals = None
+        if reference is None:
+            ref = np.zeros(ny)
+        elif isinstance(reference, Signal) or (
+            isinstance(reference, Sequence) and not isinstance(reference, (str, bytes))
+            and any(isinstance(r, Signal) for r in reference)
+        ):
+            self._reference_signals = tuple(as_signals(reference, ny, "reference"))
+            ref = np.array([float(r(0.0)) for r in self._reference_signals])
+        else:
+            ref = vector(reference, "reference", ny)
         self._reference = ref
+        self._shaper = None if reference_shaper is None else real(reference_shaper, "reference_shaper", positive=True)
+        if self._shaper is not None:
+            for i, cmd in enumerate(self._reference_signals or ()):
+                _, sines, tables = cmd._components()
+                if sines or tables or any(order for *_, order in cmd._steps()):
+                    raise ValueError(
+                        f"reference[{i}]: the reference_shaper applies to piecewise-constant commands "
+                        f"(constants and raw Steps), got {cmd!r}"
+                    )
         for a in (*self._feedback_gains, *self._observer_gains, self._reference):
             a.setflags(write=False)
         self._discretizations = {}
@@ -165,7 +195,29 @@ class IoLinearizingController:
     observer_gains = property(lambda self: self._observer_gains, doc="L of every observer (chains, then extras).")
     observer_bandwidth = property(lambda self: self._bandwidth, doc="Bandwidth per observer, or None for explicit gains.")
     observer_orders = property(lambda self: self._orders, doc="Chain order of every observer.")
-    reference = property(lambda self: self._reference, doc="Constant reference per output.")
+    reference = property(lambda self: self._reference, doc="Reference per output (at t = 0 for signals).")
+    reference_shaper = property(lambda self: self._shaper, doc="Set-point shaper bandwidth, or None.")
+
+    def reference_signals(self, initial_output=None):
+        """The reference each output tracks, as signals for the loop; None for a constant
+        reference without shaper (the controller's own constant is used).
+
+        With the shaper, a constant c becomes ``y0 + Step(c - y0, 0, omega, r + 1)`` from the
+        initial output y0 (`initial_output`, default the reference itself: no transition) and
+        every raw step a shaped one of the same height and time.
+        """
+        if self._shaper is None:
+            return None if self._reference_signals is None else list(self._reference_signals)
+        y0 = self._reference if initial_output is None else vector(initial_output, "initial_output",
+                                                                   self._plant.n_outputs)
+        cmds = self._reference_signals or tuple(Constant(float(r)) for r in self._reference)
+        out = []
+        for i, (cmd, r) in enumerate(zip(cmds, self._plant.relative_degree)):
+            constant, _, _ = cmd._components()
+            terms = [Constant(float(y0[i])), Step(constant - float(y0[i]), 0.0, omega=self._shaper, order=r + 1)]
+            terms += [Step(h, t, omega=self._shaper, order=r + 1) for t, h, _, _ in cmd._steps()]
+            out.append(Sum(terms))
+        return out
 
     @property
     def integral(self) -> bool:
@@ -217,6 +269,7 @@ class IoLinearizingController:
         ref = vector(reference, "reference", self._plant.n_outputs)
         ref.setflags(write=False)
         new._reference = ref
+        new._reference_signals = None
         return new
 
     def describe(self) -> dict:
@@ -228,6 +281,8 @@ class IoLinearizingController:
             "observer_bandwidth": None if self._bandwidth is None else list(self._bandwidth),
             "observer_gains": [g.tolist() for g in self._observer_gains],
             "reference": self._reference.tolist(),
+            "reference_signals": None if self._reference_signals is None else [repr(r) for r in self._reference_signals],
+            "reference_shaper": self._shaper,
             "nominal_model": {"type": type(self._plant).__name__, **self._plant.parameters},
         }
 

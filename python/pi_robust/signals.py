@@ -34,6 +34,7 @@ from typing import Any
 import numpy as np
 
 __all__ = [
+    "Step",
     "Signal",
     "Constant",
     "Sine",
@@ -202,6 +203,10 @@ class Signal:
             Every table as read-only float64 arrays ``(t, values)``.
         """
         raise NotImplementedError  # pragma: no cover
+
+    def _steps(self) -> list[tuple[float, float, float, int]]:
+        """Every (shaped) step as ``(time, height, omega, order)``; none for most signals."""
+        return []
 
     # -- arithmetic ---------------------------------------------------------
     def __add__(self, other: Any) -> Sum:
@@ -465,8 +470,85 @@ class Sum(Signal):
             tables.extend(tab)
         return constant, sines, tables
 
+    def _steps(self):
+        return [st for term in self._terms for st in term._steps()]
+
     def __repr__(self) -> str:
         return "Sum([" + ", ".join(repr(term) for term in self._terms) + "])"
+
+
+class Step(Signal):
+    """A step of `height` at `time`, optionally shaped into a smooth set-point transition.
+
+    Parameters
+    ----------
+    height : float
+    time : float, default 0.0
+        The step happens at ``t = time`` (the value is `height` from then on).
+    omega : float, optional
+        With `omega` the step is passed through the set-point shaper omega^n / (s + omega)^n:
+        ``height * [1 - exp(-tau) sum_{j<n} tau^j / j!]``, tau = omega (t - time), which with its
+        first n - 1 derivatives is continuous. Give `order` too.
+    order : int, optional
+        n, 1 <= n <= 12; for a reference of an output of relative degree r use n = r + 1 so the
+        fed-forward y_ref^(r) is continuous too.
+
+    Notes
+    -----
+    A raw step has zero derivatives (the impulses are dropped); as a reference it therefore just
+    jumps the set-point, kicking the high-gain observers through the law. See
+    :class:`pi_robust.IoLinearizingController`'s `reference_shaper`, which builds shaped steps.
+    """
+
+    __slots__ = ("_height", "_time", "_omega", "_order")
+
+    def __init__(self, height: float, time: float = 0.0, *, omega: float | None = None,
+                 order: int | None = None) -> None:
+        self._height = _real(height, "Step: height")
+        self._time = _real(time, "Step: time")
+        if (omega is None) != (order is None):
+            raise ValueError("Step: give both omega and order for a shaped step, or neither")
+        if omega is None:
+            self._omega, self._order = 0.0, 0
+        else:
+            self._omega = _real(omega, "Step: omega")
+            if self._omega <= 0:
+                raise ValueError(f"Step: omega must be > 0, got {self._omega!r}")
+            if isinstance(order, bool) or not isinstance(order, (int, np.integer)) or not 1 <= order <= 12:
+                raise ValueError(f"Step: order must be an integer in [1, 12], got {order!r}")
+            self._order = int(order)
+
+    height = property(lambda self: self._height)
+    time = property(lambda self: self._time)
+    omega = property(lambda self: self._omega)
+    order = property(lambda self: self._order)
+
+    def _evaluate(self, t: np.ndarray) -> np.ndarray:
+        after = t >= self._time
+        if self._order == 0:
+            return np.where(after, self._height, 0.0)
+        tau = np.where(after, self._omega * (t - self._time), 0.0)
+        term = np.ones_like(tau)
+        total = np.ones_like(tau)
+        for j in range(1, self._order):
+            term = term * tau / j
+            total = total + term
+        return np.where(after, self._height * (1.0 - np.exp(-tau) * total), 0.0)
+
+    def _scaled(self, factor: float) -> "Step":
+        if self._order == 0:
+            return Step(self._height * factor, self._time)
+        return Step(self._height * factor, self._time, omega=self._omega, order=self._order)
+
+    def _components(self):
+        return 0.0, [], []
+
+    def _steps(self):
+        return [(self._time, self._height, self._omega, self._order)]
+
+    def __repr__(self) -> str:
+        shaped = f", omega={self._omega!r}, order={self._order!r}" if self._order else ""
+        return f"Step({self._height!r}, {self._time!r}{shaped})"
 
 
 # --------------------------------------------------------------------------

@@ -42,8 +42,13 @@ def _core_signals(signals):
 
 def _signal_specs(signals):
     """Signals as plain data for the C++ closed-loop bindings: (constant, sines, tables)."""
-    return [(float(c), [tuple(map(float, s)) for s in sines], [(np.asarray(t, float), np.asarray(v, float)) for t, v in tables])
-            for c, sines, tables in (s._components() for s in signals)]
+    specs = []
+    for sig in signals:
+        c, sines, tables = sig._components()
+        specs.append((float(c), [tuple(map(float, s)) for s in sines],
+                      [(np.asarray(t, float), np.asarray(v, float)) for t, v in tables],
+                      [(float(t), float(h), float(w), int(n)) for t, h, w, n in sig._steps()]))
+    return specs
 
 
 def _steps(t_final, dt, sample_time, record_every):
@@ -135,8 +140,10 @@ def simulate(
 
     core = controller.to_core(sample_time)
     z0 = core.initial_observer_state(x0[: plant.n_measurements])
+    references = controller.reference_signals(initial_output=x0[list(plant.output_coordinates)])
     log = plant._core_module.simulate(
-        plant._core, core, _signal_specs(signals), x0, z0, t_final, dt, sample_every, record_every, max_abs_state
+        plant._core, core, _signal_specs(signals), x0, z0, t_final, dt, sample_every, record_every, max_abs_state,
+        _signal_specs(references or []),
     )
     info = {
         "observer": controller.observer,
@@ -154,13 +161,14 @@ def simulate(
         "disturbance": [repr(s) for s in signals],
         "x0": x0.tolist(),
     }
-    result = _result(log, plant, controller.reference, info)
+    info["reference"] = None if references is None else [repr(r) for r in references]
+    result = _result(log, plant, info)
     if log["diverged"]:
         raise SimulationDiverged(log["message"], log["failure_time"], result)
     return result
 
 
-def _result(log, plant, reference, info) -> Optional[SimulationResult]:
+def _result(log, plant, info) -> Optional[SimulationResult]:
     n = log["t"].size
     if n == 0:
         return None
@@ -175,7 +183,7 @@ def _result(log, plant, reference, info) -> Optional[SimulationResult]:
         d_hat=log["d_hat"],
         z=log["z"],
         output=output,
-        reference=np.repeat(np.asarray(reference, dtype=float)[:, None], n, axis=1),
+        reference=log["reference"],
         info=info,
     )
 

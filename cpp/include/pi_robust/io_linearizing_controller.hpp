@@ -41,6 +41,22 @@ constexpr std::array<int, Model::NY> feedback_offsets() {
   return off;
 }
 template <class Model>
+constexpr std::array<int, Model::NY> reference_offsets() {
+  std::array<int, Model::NY> off{};
+  int s = 0;
+  for (int i = 0; i < Model::NY; ++i) {
+    off[i] = s;
+    s += Model::relative_degree[i] + 1;
+  }
+  return off;
+}
+template <class Model>
+constexpr bool mechanical_degrees() {
+  for (int i = 0; i < Model::NY; ++i)
+    if (Model::relative_degree[i] < 2) return false;
+  return true;
+}
+template <class Model>
 constexpr int feedback_size() {
   int s = 0;
   for (int i = 0; i < Model::NY; ++i) s += Model::relative_degree[i];
@@ -74,8 +90,10 @@ class IoLinearizingController {
   static constexpr ObserverBankLayout<NO> layout{detail::observer_orders<Model>(), Integral};
   static constexpr std::array<int, NO> coordinate = detail::observer_coordinates<Model>();
   static constexpr std::array<int, NY> feedback_offset = detail::feedback_offsets<Model>();
+  static constexpr std::array<int, NY> reference_offset = detail::reference_offsets<Model>();
   static constexpr int NZ = layout.size;
   static constexpr int NK = detail::feedback_size<Model>();
+  static constexpr int NR = NK + NY;  ///< the references and their derivatives up to r_i
 
   using Measurement = Eigen::Matrix<double, NQ, 1>;
   using State = Eigen::Matrix<double, NX, 1>;
@@ -85,15 +103,20 @@ class IoLinearizingController {
   using ObserverState = Eigen::Matrix<double, NZ, 1>;
   using ObserverMatrix = Eigen::Matrix<double, NZ, NZ>;
   using FeedbackGains = Eigen::Matrix<double, NK, 1>;
+  /// Per output i, at reference_offset[i]: [y_ref, y_ref', ..., y_ref^(r_i)].
+  using ReferenceState = Eigen::Matrix<double, NR, 1>;
   using Evaluation = ControlEvaluation<Model>;
 
   static_assert(NU == NY, "the method needs as many inputs as controlled outputs (l = m)");
+  static_assert(detail::mechanical_degrees<Model>(),
+                "outputs are displacements of the mechanical class: relative degrees >= 2");
 
   /// `observer_gains`: the observers' L stacked in the layout of z; `feedback_gains`: the K_i
   /// stacked, K_i = [K_1, ..., K_{r_i}] acting on [y_i - ref_i, y_i^', ..., y_i^(r_i - 1)].
   IoLinearizingController(const Model& model, const ObserverState& observer_gains,
                           const FeedbackGains& feedback_gains, const Output& reference)
-      : model_(model), gains_(observer_gains), feedback_(feedback_gains), reference_(reference) {
+      : model_(model), gains_(observer_gains), feedback_(feedback_gains) {
+    set_reference(reference);
     phi_.setIdentity();
     gv_.setZero();
     gy_.setZero();
@@ -106,8 +129,21 @@ class IoLinearizingController {
   const Model& model() const noexcept { return model_; }
   const ObserverState& observer_gains() const noexcept { return gains_; }
   const FeedbackGains& feedback_gains() const noexcept { return feedback_; }
-  const Output& reference() const noexcept { return reference_; }
-  void set_reference(const Output& reference) noexcept { reference_ = reference; }
+  /// The current reference values y_ref,i (without derivatives).
+  Output reference() const noexcept {
+    Output r;
+    for (int i = 0; i < NY; ++i) r(i) = reference_(reference_offset[i]);
+    return r;
+  }
+  /// A constant reference (all derivatives zero).
+  void set_reference(const Output& reference) noexcept {
+    reference_.setZero();
+    for (int i = 0; i < NY; ++i) reference_(reference_offset[i]) = reference(i);
+  }
+  /// A reference trajectory sample: values and derivatives up to r_i, for the feed-forward
+  /// v_i = y_ref^(r_i) - K_i e_i - d^_i. Call before each `step` in a tracking loop.
+  void set_reference_state(const ReferenceState& reference) noexcept { reference_ = reference; }
+  const ReferenceState& reference_state() const noexcept { return reference_; }
 
   /// The exact ZOH discretization of the bank for the sampled mode: Phi block diagonal, g_v and
   /// g_y stacked like z (pi_robust.design.discretize_observer, one block per observer).
@@ -125,17 +161,23 @@ class IoLinearizingController {
     for (int k = 0; k < NO; ++k) x_hat(NQ + coordinate[k]) = z(layout.offset[k] + 1);
   }
 
-  /// The law: x^, v = -K e - d^, u = Gamma(x^)^-1 (v - alpha(x^)), and the extra observers'
-  /// inputs a_j = [f(x^) + g(x^) u]_j.
+  /// The law with the controller's own reference (see `set_reference`, `set_reference_state`).
   void law(const Measurement& y, const ObserverState& z, Evaluation& ev) const noexcept {
+    law(y, z, reference_, ev);
+  }
+
+  /// The law: x^, v_i = y_ref^(r_i) - K_i e_i - d^_i with e_i = [y_i - y_ref, y^_i' - y_ref',
+  /// ...] (measured y, estimated derivatives), u = Gamma(x^)^-1 (v - alpha(x^)), and the extra
+  /// observers' inputs a_j = [f(x^) + g(x^) u]_j.
+  void law(const Measurement& y, const ObserverState& z, const ReferenceState& ref, Evaluation& ev) const noexcept {
     reconstruct(y, z, ev.x_hat);
     Output v;
     for (int i = 0; i < NY; ++i) {
-      const int off = layout.offset[i], r = layout.order[i], koff = feedback_offset[i];
-      double acc = feedback_(koff) * (y(coordinate[i]) - reference_(i));
-      for (int j = 1; j < r; ++j) acc += feedback_(koff + j) * z(off + j);
+      const int off = layout.offset[i], r = layout.order[i], koff = feedback_offset[i], roff = reference_offset[i];
+      double acc = feedback_(koff) * (y(coordinate[i]) - ref(roff));
+      for (int j = 1; j < r; ++j) acc += feedback_(koff + j) * (z(off + j) - ref(roff + j));
       if constexpr (Integral) acc += z(off + r);
-      v(i) = -acc;
+      v(i) = ref(roff + r) - acc;
     }
     Output alpha;
     typename Model::Decoupling gamma;
@@ -216,7 +258,7 @@ class IoLinearizingController {
   Model model_;
   ObserverState gains_;
   FeedbackGains feedback_;
-  Output reference_;
+  ReferenceState reference_;
   ObserverMatrix phi_;
   ObserverState gv_, gy_;
   ObserverState z_;

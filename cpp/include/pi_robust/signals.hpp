@@ -19,6 +19,20 @@ struct Sine {
   double phase = 0.0;
 };
 
+/// A step of `height` at `time`. With order n >= 1 and omega > 0 it is shaped by the filter
+/// omega^n / (s + omega)^n (a set-point shaper): the result and its first n - 1 derivatives are
+/// continuous, so a step command does not kick high-gain observers. Order 0 is the raw step.
+struct Step {
+  double time = 0.0;
+  double height = 0.0;
+  double omega = 0.0;
+  int order = 0;
+};
+
+/// Largest derivative order `Signal::derivatives` evaluates.
+inline constexpr int kMaxDerivative = 12;
+inline constexpr double kHalfPi = 1.57079632679489661923;
+
 /// Piecewise-linear interpolation of samples (t_i, v_i); outside [t_0, t_last] the end values
 /// are held (as numpy.interp).
 class Table {
@@ -34,6 +48,14 @@ class Table {
       if (i > 0 && !(t_[i] > t_[i - 1]))
         throw std::invalid_argument("Table: t must be strictly increasing (at sample " + std::to_string(i) + ")");
     }
+  }
+
+  /// Slope at t (right derivative at the samples; zero outside the range).
+  double slope(double t) const noexcept {
+    if (t < t_.front() || t >= t_.back() || t_.size() < 2) return 0.0;
+    const auto it = std::upper_bound(t_.begin(), t_.end(), t);
+    const std::size_t i = static_cast<std::size_t>(it - t_.begin());
+    return (v_[i] - v_[i - 1]) / (t_[i] - t_[i - 1]);
   }
 
   double operator()(double t) const noexcept {
@@ -52,33 +74,97 @@ class Table {
   std::vector<double> t_, v_;
 };
 
-/// constant + sum of sines + sum of tables.
+/// constant + sum of sines + sum of tables + sum of (shaped) steps.
 class Signal {
  public:
   Signal() = default;
-  explicit Signal(double constant, std::vector<Sine> sines = {}, std::vector<Table> tables = {})
-      : constant_(constant), sines_(std::move(sines)), tables_(std::move(tables)) {
+  explicit Signal(double constant, std::vector<Sine> sines = {}, std::vector<Table> tables = {},
+                  std::vector<Step> steps = {})
+      : constant_(constant), sines_(std::move(sines)), tables_(std::move(tables)), steps_(std::move(steps)) {
     if (!std::isfinite(constant_)) throw std::invalid_argument("Signal: constant must be finite");
     for (const Sine& s : sines_)
       if (!std::isfinite(s.amplitude) || !std::isfinite(s.omega) || !std::isfinite(s.phase))
         throw std::invalid_argument("Signal: sine amplitude, omega and phase must be finite");
+    for (const Step& s : steps_) {
+      if (!std::isfinite(s.time) || !std::isfinite(s.height))
+        throw std::invalid_argument("Signal: step time and height must be finite");
+      if (s.order < 0 || s.order > kMaxDerivative)
+        throw std::invalid_argument("Signal: step order must be in [0, " + std::to_string(kMaxDerivative) + "]");
+      if (s.order > 0 && !(s.omega > 0.0 && std::isfinite(s.omega)))
+        throw std::invalid_argument("Signal: a shaped step needs a finite omega > 0");
+    }
   }
 
   double operator()(double t) const noexcept {
     double value = constant_;
     for (const Sine& s : sines_) value += s.amplitude * std::sin(s.omega * t + s.phase);
     for (const Table& tab : tables_) value += tab(t);
+    for (const Step& s : steps_) value += step_value(s, t, 0);
     return value;
+  }
+
+  /// out[k] = k-th time derivative at t, k = 0..order (order <= kMaxDerivative). Sines are
+  /// differentiated exactly, tables once (piecewise-constant slope), raw steps not at all (their
+  /// impulses are dropped), shaped steps exactly.
+  void derivatives(double t, int order, double* out) const noexcept {
+    for (int k = 0; k <= order; ++k) out[k] = 0.0;
+    out[0] = constant_;
+    for (const Sine& s : sines_) {
+      double scale = s.amplitude;
+      for (int k = 0; k <= order; ++k) {
+        out[k] += scale * std::sin(s.omega * t + s.phase + kHalfPi * k);
+        scale *= s.omega;
+      }
+    }
+    for (const Table& tab : tables_) {
+      out[0] += tab(t);
+      if (order >= 1) out[1] += tab.slope(t);
+    }
+    for (const Step& s : steps_)
+      for (int k = 0; k <= order; ++k) out[k] += step_value(s, t, k);
   }
 
   double constant() const noexcept { return constant_; }
   const std::vector<Sine>& sines() const noexcept { return sines_; }
   const std::vector<Table>& tables() const noexcept { return tables_; }
+  const std::vector<Step>& steps() const noexcept { return steps_; }
+
+  /// k-th derivative of one (shaped) step at t. The shaped step is
+  /// h [1 - e^-tau sum_{j<n} tau^j / j!], tau = omega (t - t0); its derivative is
+  /// h omega e^-tau tau^(n-1) / (n-1)!, and each further one maps P e^-tau to (P' - P) e^-tau.
+  static double step_value(const Step& s, double t, int k) noexcept {
+    if (t < s.time) return 0.0;
+    if (s.order == 0) return k == 0 ? s.height : 0.0;
+    const int n = s.order;
+    const double tau = s.omega * (t - s.time);
+    const double decay = std::exp(-tau);
+    if (k == 0) {
+      double term = 1.0, sum = 1.0;
+      for (int j = 1; j < n; ++j) {
+        term *= tau / j;
+        sum += term;
+      }
+      return s.height * (1.0 - decay * sum);
+    }
+    double p[kMaxDerivative + 2] = {0.0};  // polynomial coefficients of P, degree <= n - 1 + k
+    double fact = 1.0;
+    for (int j = 2; j < n; ++j) fact *= j;
+    p[n - 1] = 1.0 / fact;
+    for (int step = 1; step < k; ++step) {  // P <- P' - P
+      double q[kMaxDerivative + 2] = {0.0};
+      for (int j = 0; j <= kMaxDerivative; ++j) q[j] = (j + 1 <= kMaxDerivative ? (j + 1) * p[j + 1] : 0.0) - p[j];
+      for (int j = 0; j <= kMaxDerivative; ++j) p[j] = q[j];
+    }
+    double value = 0.0;
+    for (int j = kMaxDerivative; j >= 0; --j) value = value * tau + p[j];
+    return s.height * std::pow(s.omega, k) * decay * value;
+  }
 
  private:
   double constant_ = 0.0;
   std::vector<Sine> sines_;
   std::vector<Table> tables_;
+  std::vector<Step> steps_;
 };
 
 }  // namespace pi_robust

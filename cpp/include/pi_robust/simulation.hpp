@@ -31,7 +31,7 @@ struct SimulationOptions {
 /// hold everything recorded before, `diverged` is set and `message` says when and why.
 struct SimulationLog {
   Eigen::VectorXd t;
-  Eigen::MatrixXd x, u, y, x_hat, d, d_hat, z;
+  Eigen::MatrixXd x, u, y, x_hat, d, d_hat, z, reference;
   bool diverged = false;
   double failure_time = std::numeric_limits<double>::quiet_NaN();
   long steps = 0;  ///< RK4 steps completed
@@ -75,6 +75,34 @@ class DisturbanceSource {
   double t_ = std::numeric_limits<double>::quiet_NaN();
 };
 
+/// The references of a controller at time t (values and derivatives up to r_i), cached; with no
+/// signals, the controller's constant reference.
+template <class Ctrl, class Model>
+class ReferenceSource {
+ public:
+  ReferenceSource(const std::vector<Signal>& signals, const Ctrl& controller) : signals_(signals) {
+    if (!signals_.empty() && static_cast<int>(signals_.size()) != Model::NY)
+      throw std::invalid_argument("reference must have " + std::to_string(Model::NY) + " signals, got " +
+                                  std::to_string(signals_.size()));
+    value_ = controller.reference_state();
+  }
+  bool varying() const noexcept { return !signals_.empty(); }
+  const typename Ctrl::ReferenceState& at(double t) noexcept {
+    if (varying() && t != t_) {
+      for (int i = 0; i < Model::NY; ++i)
+        signals_[static_cast<std::size_t>(i)].derivatives(t, Model::relative_degree[i],
+                                                         value_.data() + Ctrl::reference_offset[i]);
+      t_ = t;
+    }
+    return value_;
+  }
+
+ private:
+  const std::vector<Signal>& signals_;
+  typename Ctrl::ReferenceState value_;
+  double t_ = std::numeric_limits<double>::quiet_NaN();
+};
+
 inline std::string describe_failure(double t, long step, long steps, const std::string& why) {
   char head[160];
   std::snprintf(head, sizeof head, "simulation diverged at t = %.9g s (RK4 step %ld of %ld): ", t, step, steps);
@@ -95,23 +123,27 @@ std::string state_problem(const V& x, double bound, const char* what) {
 
 inline void truncate(SimulationLog& log, Eigen::Index n) {
   log.t.conservativeResize(n);
-  for (Eigen::MatrixXd* m : {&log.x, &log.u, &log.y, &log.x_hat, &log.d, &log.d_hat, &log.z})
+  for (Eigen::MatrixXd* m : {&log.x, &log.u, &log.y, &log.x_hat, &log.d, &log.d_hat, &log.z, &log.reference})
     m->conservativeResize(m->rows(), n);
 }
 
 }  // namespace detail
 
 /// Closed-loop simulation. The plant (the "true" system) may differ from the controller's
-/// nominal model, e.g. in its parameters. Never throws on divergence: the log says so.
+/// nominal model, e.g. in its parameters. `reference`: one signal per output (values and
+/// derivatives are fed forward), or empty for the controller's constant reference. Never throws
+/// on divergence: the log says so.
 template <class Model, bool Integral>
 SimulationLog simulate(const Model& plant, const IoLinearizingController<Model, Integral>& controller,
-                       const std::vector<Signal>& disturbance, const typename Model::State& x0,
+                       const std::vector<Signal>& disturbance, const std::vector<Signal>& reference,
+                       const typename Model::State& x0,
                        const typename IoLinearizingController<Model, Integral>::ObserverState& z0,
                        const SimulationOptions& opt) {
   using Ctrl = IoLinearizingController<Model, Integral>;
   constexpr int NX = Model::NX, NQ = Model::NQ, NZ = Ctrl::NZ, ND = Model::ND;
   const long steps = detail::checked_steps(opt);
   detail::DisturbanceSource<ND> dist(disturbance);
+  detail::ReferenceSource<Ctrl, Model> refs(reference, controller);
 
   const Eigen::Index records = steps / opt.record_every + 1;
   SimulationLog log;
@@ -123,6 +155,7 @@ SimulationLog simulate(const Model& plant, const IoLinearizingController<Model, 
   log.d.resize(ND, records);
   log.d_hat.resize(ND, records);
   log.z.resize(NZ, records);
+  log.reference.resize(Model::NY, records);
 
   Eigen::Index col = 0;
   typename Model::Disturbance d_hat;
@@ -137,6 +170,8 @@ SimulationLog simulate(const Model& plant, const IoLinearizingController<Model, 
     controller.disturbance_estimate(z, ev.x_hat, d_hat);
     log.d_hat.col(col) = d_hat;
     log.z.col(col) = z;
+    const typename Ctrl::ReferenceState& r = refs.at(t);
+    for (int i = 0; i < Model::NY; ++i) log.reference(i, col) = r(Ctrl::reference_offset[i]);
     ++col;
   };
   auto fail = [&](double t, long i, const std::string& why) {
@@ -159,7 +194,7 @@ SimulationLog simulate(const Model& plant, const IoLinearizingController<Model, 
       const typename Ctrl::ObserverState z = s.template tail<NZ>();
       const typename Ctrl::Measurement y = x.template head<NQ>();
       typename Ctrl::Evaluation e;
-      controller.law(y, z, e);
+      controller.law(y, z, refs.at(t), e);
       typename Ctrl::ObserverState dz;
       controller.observer_derivative(y, z, e, dz);
       typename Model::State dx;
@@ -172,7 +207,7 @@ SimulationLog simulate(const Model& plant, const IoLinearizingController<Model, 
       if (i % opt.record_every == 0) {
         const typename Model::State x = X.template head<NX>();
         const typename Ctrl::ObserverState z = X.template tail<NZ>();
-        controller.law(x.template head<NQ>(), z, ev);
+        controller.law(x.template head<NQ>(), z, refs.at(t), ev);
         record(t, x, z, ev);
       }
       if (i == steps) break;
@@ -197,6 +232,7 @@ SimulationLog simulate(const Model& plant, const IoLinearizingController<Model, 
       const double t = static_cast<double>(i) * opt.dt;
       if (i % opt.sample_every == 0) {
         z_k = ctrl.observer_state();
+        if (refs.varying()) ctrl.set_reference_state(refs.at(t));
         u = ctrl.step(x.template head<NQ>());
         ev = ctrl.last_evaluation();
         if (!u.allFinite() || !ctrl.observer_state().allFinite())
@@ -211,6 +247,15 @@ SimulationLog simulate(const Model& plant, const IoLinearizingController<Model, 
   }
   log.steps = steps;
   return log;
+}
+
+/// Closed-loop simulation with the controller's constant reference.
+template <class Model, bool Integral>
+SimulationLog simulate(const Model& plant, const IoLinearizingController<Model, Integral>& controller,
+                       const std::vector<Signal>& disturbance, const typename Model::State& x0,
+                       const typename IoLinearizingController<Model, Integral>::ObserverState& z0,
+                       const SimulationOptions& opt) {
+  return simulate(plant, controller, disturbance, std::vector<Signal>{}, x0, z0, opt);
 }
 
 /// Open-loop simulation of the plant under given input signals: the check of the integrator
