@@ -1,0 +1,28 @@
+"""The scripts under examples/ run and show what their docstrings claim."""
+
+import runpy
+from pathlib import Path
+
+import pytest
+
+EXAMPLES = Path(__file__).resolve().parent.parent / "examples"
+
+
+@pytest.mark.parametrize("script", ["flexible_joint_arm.py", "two_link_manipulator.py", "damped_two_mass.py"])
+def test_system_scripts_show_the_pi_advantage(compiled, script, capsys):
+    module = runpy.run_path(str(EXAMPLES / script), run_name="example")
+    rows = module["run"]()
+    pi = max(rows["pi"]["max_abs_tracking_error"])
+    classical = max(rows["luenberger"]["max_abs_tracking_error"])
+    assert classical > 5 * pi
+    assert "PI-observer" in capsys.readouterr().out
+
+
+def test_walkthrough(tmp_path, capsys):
+    module = runpy.run_path(str(EXAMPLES / "walkthrough.py"), run_name="example")
+    metrics = module["main"](tmp_path)
+    pi = metrics["PI-observer"]["max_abs_tracking_error"][0]
+    classical = metrics["classical"]["max_abs_tracking_error"][0]
+    assert pi < 1e-2 < classical
+    assert (tmp_path / "walkthrough_tracking.png").stat().st_size > 1000
+    assert "relative degree: (2,)" in capsys.readouterr().out
