@@ -18,6 +18,7 @@ void bind_controller(py::module_& m, const char* name) {
     d["u"] = Eigen::VectorXd(ev.u);
     d["w"] = Eigen::VectorXd(ev.w);
     d["x_hat"] = Eigen::VectorXd(ev.x_hat);
+    d["status"] = ev.status;
     return d;
   };
   py::class_<C>(m, name)
@@ -39,6 +40,22 @@ void bind_controller(py::module_& m, const char* name) {
       .def_property_readonly("feedback_gains", [](const C& c) { return Eigen::VectorXd(c.feedback_gains()); })
       .def_property("reference", [](const C& c) { return Eigen::VectorXd(c.reference()); },
                     [](C& c, const Vec& r) { c.set_reference(sized<typename C::Output>(r, "reference")); })
+      .def(
+          "set_input_limits",
+          [](C& c, const Vec& lo, const Vec& hi) {
+            const auto l = sized<typename C::Input>(lo, "u_min"), h = sized<typename C::Input>(hi, "u_max");
+            if ((l.array() > h.array()).any()) throw py::value_error("u_min must be <= u_max");
+            c.set_input_limits(l, h);
+          },
+          py::arg("u_min"), py::arg("u_max"))
+      .def_property_readonly("input_limits", [](const C& c) {
+        return py::make_tuple(Eigen::VectorXd(c.input_min()), Eigen::VectorXd(c.input_max()));
+      })
+      .def_property("min_rcond", &C::min_rcond, [](C& c, double r) {
+        if (!(r >= 0.0) || !std::isfinite(r)) throw py::value_error("min_rcond must be finite and >= 0");
+        c.set_min_rcond(r);
+      })
+      .def_property_readonly("consecutive_missing", &C::consecutive_missing)
       .def_property_readonly_static("reference_offsets", [](py::object) { return C::reference_offset; })
       .def_property(
           "reference_state", [](const C& c) { return Eigen::VectorXd(c.reference_state()); },
@@ -128,6 +145,7 @@ inline py::dict log_dict(SimulationLog&& log) {
   d["d_hat"] = std::move(log.d_hat);
   d["z"] = std::move(log.z);
   d["reference"] = std::move(log.reference);
+  d["status"] = std::move(log.status);
   d["diverged"] = log.diverged;
   d["failure_time"] = log.failure_time;
   d["steps"] = log.steps;
@@ -136,8 +154,13 @@ inline py::dict log_dict(SimulationLog&& log) {
 }
 
 inline SimulationOptions make_options(double t_final, double dt, long sample_every, long record_every,
-                                      double max_abs_state) {
+                                      double max_abs_state, std::vector<double> noise_std = {},
+                                      std::uint64_t noise_seed = 0,
+                                      const std::vector<std::tuple<double, double, int>>& dropouts = {}) {
   SimulationOptions o;
+  o.noise_std = std::move(noise_std);
+  o.noise_seed = noise_seed;
+  for (const auto& [start, end, channel] : dropouts) o.dropouts.push_back(MeasurementDropout{start, end, channel});
   o.t_final = t_final;
   o.dt = dt;
   o.sample_every = sample_every;
@@ -154,11 +177,13 @@ void bind_closed_loop(py::module_& m) {
       "simulate",
       [](const Model& plant, const C& controller, const std::vector<SignalSpec>& disturbance_spec, const Vec& x0_in,
          const Vec& z0_in, double t_final, double dt, long sample_every, long record_every, double max_abs_state,
-         const std::vector<SignalSpec>& reference_spec) {
+         const std::vector<SignalSpec>& reference_spec, std::vector<double> noise_std, std::uint64_t noise_seed,
+         const std::vector<std::tuple<double, double, int>>& dropouts) {
         const std::vector<Signal> disturbance = make_signals(disturbance_spec), reference = make_signals(reference_spec);
         const auto x0 = sized<typename Model::State>(x0_in, "x0");
         const auto z0 = sized<typename C::ObserverState>(z0_in, "z0");
-        const auto opt = make_options(t_final, dt, sample_every, record_every, max_abs_state);
+        const auto opt = make_options(t_final, dt, sample_every, record_every, max_abs_state, std::move(noise_std),
+                                      noise_seed, dropouts);
         SimulationLog log;
         {
           py::gil_scoped_release release;
@@ -168,7 +193,9 @@ void bind_closed_loop(py::module_& m) {
       },
       py::arg("plant"), py::arg("controller"), py::arg("disturbance"), py::arg("x0"), py::arg("z0"),
       py::arg("t_final"), py::arg("dt"), py::arg("sample_every") = 0, py::arg("record_every") = 1,
-      py::arg("max_abs_state") = 1e6, py::arg("reference") = std::vector<SignalSpec>{});
+      py::arg("max_abs_state") = 1e6, py::arg("reference") = std::vector<SignalSpec>{},
+      py::arg("noise_std") = std::vector<double>{}, py::arg("noise_seed") = 0,
+      py::arg("dropouts") = std::vector<std::tuple<double, double, int>>{});
 }
 
 template <class Model>

@@ -63,6 +63,14 @@ class IoLinearizingController:
         from the initial output, so y_ref and all fed-forward derivatives are continuous and a
         set-point change does not kick the high-gain observers. Only for piecewise-constant
         references.
+    input_limits : sequence of (low, high), optional
+        Actuator limits per input. u is clipped to them and the observers are driven by the input
+        really applied (v = Gamma u_sat + alpha): anti-windup, so the disturbance estimates do
+        not integrate the saturation deficit. Default unlimited.
+    min_rcond : float, default 1e-12
+        The law divides by Gamma(x^); where its reciprocal condition number falls below this the
+        controller holds its previous input and flags it, and :func:`pi_robust.simulate` stops
+        with :class:`~pi_robust.SimulationDiverged` saying so.
 
     Raises
     ------
@@ -90,6 +98,8 @@ class IoLinearizingController:
         observer_gains=None,
         reference=None,
         reference_shaper=None,
+        input_limits=None,
+        min_rcond: float = 1e-12,
     ) -> None:
         cores = getattr(plant, "_core_controllers", None)
         if cores is None:
@@ -175,6 +185,20 @@ class IoLinearizingController:
             ref = vector(reference, "reference", ny)
         self._reference = ref
         self._shaper = None if reference_shaper is None else real(reference_shaper, "reference_shaper", positive=True)
+        self._min_rcond = real(min_rcond, "min_rcond", nonnegative=True)
+        self._limits = None
+        if input_limits is not None:
+            try:
+                lim = np.array(input_limits, dtype=float)
+            except (TypeError, ValueError):
+                raise ValueError(f"input_limits must be a sequence of (low, high) per input, got {input_limits!r}") from None
+            if lim.shape != (plant.n_inputs, 2):
+                raise ValueError(f"input_limits must hold one (low, high) pair per input ({plant.n_inputs}), "
+                                 f"got shape {lim.shape}")
+            if np.any(np.isnan(lim)) or np.any(lim[:, 0] >= lim[:, 1]):
+                raise ValueError(f"input_limits must have low < high (inf allowed), got {lim.tolist()}")
+            lim.setflags(write=False)
+            self._limits = lim
         if self._shaper is not None:
             for i, cmd in enumerate(self._reference_signals or ()):
                 _, sines, tables = cmd._components()
@@ -197,6 +221,8 @@ class IoLinearizingController:
     observer_orders = property(lambda self: self._orders, doc="Chain order of every observer.")
     reference = property(lambda self: self._reference, doc="Reference per output (at t = 0 for signals).")
     reference_shaper = property(lambda self: self._shaper, doc="Set-point shaper bandwidth, or None.")
+    input_limits = property(lambda self: self._limits, doc="(low, high) per input, or None.")
+    min_rcond = property(lambda self: self._min_rcond, doc="Guard on the conditioning of Gamma(x^).")
 
     def reference_signals(self, initial_output=None):
         """The reference each output tracks, as signals for the loop; None for a constant
@@ -260,6 +286,9 @@ class IoLinearizingController:
         )
         if sample_time is not None:
             core.set_discretization(*self.discretization(sample_time))
+        if self._limits is not None:
+            core.set_input_limits(self._limits[:, 0], self._limits[:, 1])
+        core.min_rcond = self._min_rcond
         return core
 
     def with_reference(self, reference) -> "IoLinearizingController":
@@ -283,6 +312,8 @@ class IoLinearizingController:
             "reference": self._reference.tolist(),
             "reference_signals": None if self._reference_signals is None else [repr(r) for r in self._reference_signals],
             "reference_shaper": self._shaper,
+            "input_limits": None if self._limits is None else self._limits.tolist(),
+            "min_rcond": self._min_rcond,
             "nominal_model": {"type": type(self._plant).__name__, **self._plant.parameters},
         }
 

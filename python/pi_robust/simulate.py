@@ -15,6 +15,10 @@ from .signals import as_signals
 __all__ = ["simulate", "simulate_open_loop", "SimulationDiverged"]
 
 
+#: The controller's status flags (C++ ControlStatus), as counted in ``info["status_counts"]``.
+_STATUS_BITS = {"measurement_missing": 1, "saturated": 2, "singular_decoupling": 4, "non_finite_input": 8}
+
+
 class SimulationDiverged(RuntimeError):
     """A simulation stopped because its state became non-finite or left the allowed bound.
 
@@ -74,6 +78,9 @@ def simulate(
     x0=None,
     record_every: int = 1,
     max_abs_state: float = 1e6,
+    measurement_noise=None,
+    noise_seed: int = 0,
+    dropouts=None,
 ) -> SimulationResult:
     """Simulate the closed loop of `plant` and `controller` in C++ (the GIL is released).
 
@@ -104,6 +111,15 @@ def simulate(
         Log every this many RK4 steps.
     max_abs_state : float, default 1e6
         A plant state entry above this in magnitude counts as divergence.
+    measurement_noise : float or array_like, optional
+        Standard deviation of white Gaussian noise added to each measured displacement at every
+        sample (sampled mode only); reproducible through `noise_seed`.
+    noise_seed : int, default 0
+    dropouts : sequence of (start, end, channel), optional
+        Sensor dropouts (sampled mode only): measurement `channel` is missing (NaN) at the samples
+        with start <= t < end. The controller replaces a missing sample by its observer's
+        prediction (see ``IoLinearizingController``) and flags it; ``result.y`` shows the NaN it
+        received, ``result.info["status_counts"]`` how many logged samples were affected.
 
     Returns
     -------
@@ -137,13 +153,35 @@ def simulate(
     max_abs_state = real(max_abs_state, "max_abs_state", positive=True)
     signals = as_signals(disturbance, plant.n_disturbances, "disturbance")
     x0 = np.zeros(plant.n_states) if x0 is None else vector(x0, "x0", plant.n_states)
+    nq = plant.n_measurements
+    noise = []
+    if measurement_noise is not None:
+        noise = np.broadcast_to(np.asarray(measurement_noise, dtype=float), (nq,)) if np.ndim(measurement_noise) == 0 \
+            else vector(measurement_noise, "measurement_noise", nq)
+        if np.any(~np.isfinite(noise)) or np.any(noise < 0):
+            raise ValueError(f"measurement_noise must be finite and >= 0, got {np.asarray(noise).tolist()}")
+        noise = [float(v) for v in noise]
+    seed = integer(noise_seed, "noise_seed", minimum=0)
+    drops = []
+    for k, item in enumerate(dropouts or ()):
+        try:
+            start, end, channel = item
+        except (TypeError, ValueError):
+            raise ValueError(f"dropouts[{k}] must be (start, end, channel), got {item!r}") from None
+        start, end = real(start, f"dropouts[{k}] start"), real(end, f"dropouts[{k}] end")
+        channel = integer(channel, f"dropouts[{k}] channel", minimum=0)
+        if channel >= nq or end <= start:
+            raise ValueError(f"dropouts[{k}] must have start < end and channel in [0, {nq}), got {item!r}")
+        drops.append((start, end, channel))
+    if (noise or drops) and sample_time is None:
+        raise ValueError("measurement_noise and dropouts need the sampled mode: give sample_time")
 
     core = controller.to_core(sample_time)
     z0 = core.initial_observer_state(x0[: plant.n_measurements])
     references = controller.reference_signals(initial_output=x0[list(plant.output_coordinates)])
     log = plant._core_module.simulate(
         plant._core, core, _signal_specs(signals), x0, z0, t_final, dt, sample_every, record_every, max_abs_state,
-        _signal_specs(references or []),
+        _signal_specs(references or []), noise, seed, drops,
     )
     info = {
         "observer": controller.observer,
@@ -162,6 +200,10 @@ def simulate(
         "x0": x0.tolist(),
     }
     info["reference"] = None if references is None else [repr(r) for r in references]
+    info["measurement_noise"] = noise or None
+    info["dropouts"] = [list(d) for d in drops] or None
+    status = np.asarray(log["status"], dtype=np.int64)
+    info["status_counts"] = {name: int(np.count_nonzero(status & bit)) for name, bit in _STATUS_BITS.items()}
     result = _result(log, plant, info)
     if log["diverged"]:
         raise SimulationDiverged(log["message"], log["failure_time"], result)

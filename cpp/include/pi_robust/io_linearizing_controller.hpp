@@ -9,6 +9,7 @@
 
 #include <array>
 #include <cmath>
+#include <limits>
 
 #include "chain.hpp"
 #include "pi_observer.hpp"
@@ -64,12 +65,22 @@ constexpr int feedback_size() {
 }
 }  // namespace detail
 
+/// What happened in one evaluation of the law (bit flags; 0 = nominal).
+enum ControlStatus : unsigned {
+  kNominal = 0u,
+  kMeasurementMissing = 1u,   ///< a measurement was NaN/inf: replaced by the observer's prediction
+  kSaturated = 2u,            ///< u was clipped to the input limits
+  kSingularDecoupling = 4u,   ///< rcond(Gamma(x^)) below the limit: the previous input is held
+  kNonFiniteInput = 8u,       ///< the law gave a non-finite u: the previous input is held
+};
+
 /// Everything the law computes from one measurement and one observer state.
 template <class Model>
 struct ControlEvaluation {
-  Eigen::Matrix<double, Model::NU, 1> u;           ///< plant input
+  Eigen::Matrix<double, Model::NU, 1> u;           ///< plant input (after limits and guards)
   Eigen::Matrix<double, Model::NY + Model::NE, 1> w;  ///< observer inputs: v_i, then a_j
   Eigen::Matrix<double, Model::NX, 1> x_hat;       ///< state as reconstructed
+  unsigned status = kNominal;                      ///< ControlStatus flags
 };
 
 /// The IO-linearizing controller with observers, templated on the model (sizes fixed at compile
@@ -117,6 +128,9 @@ class IoLinearizingController {
                           const FeedbackGains& feedback_gains, const Output& reference)
       : model_(model), gains_(observer_gains), feedback_(feedback_gains) {
     set_reference(reference);
+    u_min_.setConstant(-std::numeric_limits<double>::infinity());
+    u_max_.setConstant(std::numeric_limits<double>::infinity());
+    held_u_.setZero();
     phi_.setIdentity();
     gv_.setZero();
     gy_.setZero();
@@ -144,6 +158,21 @@ class IoLinearizingController {
   /// v_i = y_ref^(r_i) - K_i e_i - d^_i. Call before each `step` in a tracking loop.
   void set_reference_state(const ReferenceState& reference) noexcept { reference_ = reference; }
   const ReferenceState& reference_state() const noexcept { return reference_; }
+
+  /// Actuator limits: u is clipped to [u_min, u_max]; the observers are then driven by the
+  /// input that is really applied (anti-windup: the disturbance states do not integrate the
+  /// saturation deficit). Default: unlimited.
+  void set_input_limits(const Input& u_min, const Input& u_max) noexcept {
+    u_min_ = u_min;
+    u_max_ = u_max;
+  }
+  const Input& input_min() const noexcept { return u_min_; }
+  const Input& input_max() const noexcept { return u_max_; }
+
+  /// Guard of the division by Gamma(x^): below this reciprocal condition number the previous
+  /// input is held and kSingularDecoupling is flagged. Default 1e-12.
+  void set_min_rcond(double r) noexcept { min_rcond_ = r; }
+  double min_rcond() const noexcept { return min_rcond_; }
 
   /// The exact ZOH discretization of the bank for the sampled mode: Phi block diagonal, g_v and
   /// g_y stacked like z (pi_robust.design.discretize_observer, one block per observer).
@@ -182,8 +211,28 @@ class IoLinearizingController {
     Output alpha;
     typename Model::Decoupling gamma;
     model_.linearization(ev.x_hat, alpha, gamma);
-    ev.u = gamma.partialPivLu().solve(v - alpha);
-    ev.w.template head<NY>() = v;
+    const Eigen::PartialPivLU<typename Model::Decoupling> lu(gamma);
+    unsigned status = kNominal;
+    Input u;
+    if (!(lu.rcond() >= min_rcond_)) {
+      status |= kSingularDecoupling;
+      u = held_u_;
+    } else {
+      u = lu.solve(v - alpha);
+      if (!u.allFinite()) {
+        status |= kNonFiniteInput;
+        u = held_u_;
+      }
+    }
+    ev.u = u.cwiseMax(u_min_).cwiseMin(u_max_);
+    if ((ev.u.array() != u.array()).any()) status |= kSaturated;
+    ev.status = status;
+    if (status == kNominal) {
+      ev.w.template head<NY>() = v;
+    } else {  // drive the observers with what really acts on the chains
+      ev.w.template head<NY>().noalias() = gamma * ev.u;
+      ev.w.template head<NY>() += alpha;
+    }
     if (NE > 0) {
       Eigen::Matrix<double, NQ, 1> a;
       model_.nominal_acceleration(ev.x_hat, ev.u, a);
@@ -237,19 +286,47 @@ class IoLinearizingController {
 
   // ---- the sampled real-time use: one call per sample ------------------------------------
 
-  void reset(const Measurement& y) noexcept { z_ = initial_observer_state(y); }
+  void reset(const Measurement& y) noexcept {
+    z_ = initial_observer_state(y);
+    held_u_.setZero();
+    consecutive_missing_ = 0;
+  }
   const ObserverState& observer_state() const noexcept { return z_; }
   void set_observer_state(const ObserverState& z) noexcept { z_ = z; }
 
   /// One sample: u_k from the current estimates and y_k; then the observers advance to k + 1.
-  /// Returns u_k, to be held until the next sample.
+  /// Returns u_k, to be held until the next sample; never a non-finite value.
+  ///
+  /// A non-finite entry of y (a missing or corrupt sample, a sensor dropout) is replaced by the
+  /// observer's own prediction of that displacement, so the observer coasts on its model for
+  /// that sample and the disturbance estimate is held; `last_evaluation().status` carries
+  /// kMeasurementMissing and `consecutive_missing()` counts the samples in a row.
   const Input& step(const Measurement& y) noexcept {
-    law(y, z_, last_);
+    Measurement y_used = y;
+    bool missing = false;
+    for (int k = 0; k < NO; ++k) {
+      const int j = coordinate[k];
+      if (!std::isfinite(y(j))) {
+        y_used(j) = z_(layout.offset[k]);
+        missing = true;
+      }
+    }
+    law(y_used, z_, last_);
+    if (missing) {
+      last_.status |= kMeasurementMissing;
+      ++consecutive_missing_;
+    } else {
+      consecutive_missing_ = 0;
+    }
     ObserverState next;
-    observer_update(y, z_, last_, next);
+    observer_update(y_used, z_, last_, next);
     z_ = next;
+    held_u_ = last_.u;
     return last_.u;
   }
+
+  /// Samples in a row with a missing measurement.
+  long consecutive_missing() const noexcept { return consecutive_missing_; }
 
   /// What the last `step` computed (x^, observer inputs, u).
   const Evaluation& last_evaluation() const noexcept { return last_; }
@@ -263,6 +340,10 @@ class IoLinearizingController {
   ObserverState gv_, gy_;
   ObserverState z_;
   Evaluation last_;
+  Input u_min_, u_max_;
+  Input held_u_;
+  double min_rcond_ = 1e-12;
+  long consecutive_missing_ = 0;
 };
 
 }  // namespace pi_robust

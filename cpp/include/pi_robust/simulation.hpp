@@ -7,7 +7,9 @@
 #include <Eigen/Core>
 
 #include <cmath>
+#include <cstdint>
 #include <cstdio>
+#include <random>
 #include <limits>
 #include <stdexcept>
 #include <string>
@@ -19,18 +21,30 @@
 
 namespace pi_robust {
 
+/// A sensor dropout: measurement `channel` is missing (NaN) for samples with t in [start, end).
+struct MeasurementDropout {
+  double start = 0.0;
+  double end = 0.0;
+  int channel = 0;
+};
+
 struct SimulationOptions {
   double t_final = 1.0;        ///< simulated time [s], an integer multiple of dt
   double dt = 1e-4;            ///< RK4 step [s]
   long sample_every = 0;       ///< controller sample time in RK4 steps; 0 = continuous time
   long record_every = 1;       ///< log every this many RK4 steps
   double max_abs_state = 1e6;  ///< |x_i| above this counts as divergence
+  // sampled mode only:
+  std::vector<double> noise_std;              ///< white Gaussian measurement noise per channel (empty: none)
+  std::uint64_t noise_seed = 0;               ///< seed of the noise generator (runs are reproducible)
+  std::vector<MeasurementDropout> dropouts;   ///< missing samples
 };
 
 /// The log: one column per recorded instant (signals x times). If the run diverged the columns
 /// hold everything recorded before, `diverged` is set and `message` says when and why.
 struct SimulationLog {
   Eigen::VectorXd t;
+  Eigen::VectorXi status;  ///< ControlStatus flags of the evaluation logged at each instant
   Eigen::MatrixXd x, u, y, x_hat, d, d_hat, z, reference;
   bool diverged = false;
   double failure_time = std::numeric_limits<double>::quiet_NaN();
@@ -123,6 +137,7 @@ std::string state_problem(const V& x, double bound, const char* what) {
 
 inline void truncate(SimulationLog& log, Eigen::Index n) {
   log.t.conservativeResize(n);
+  if (log.status.size() > 0) log.status.conservativeResize(n);
   for (Eigen::MatrixXd* m : {&log.x, &log.u, &log.y, &log.x_hat, &log.d, &log.d_hat, &log.z, &log.reference})
     m->conservativeResize(m->rows(), n);
 }
@@ -144,6 +159,13 @@ SimulationLog simulate(const Model& plant, const IoLinearizingController<Model, 
   const long steps = detail::checked_steps(opt);
   detail::DisturbanceSource<ND> dist(disturbance);
   detail::ReferenceSource<Ctrl, Model> refs(reference, controller);
+  if (opt.sample_every == 0 && (!opt.noise_std.empty() || !opt.dropouts.empty()))
+    throw std::invalid_argument("measurement noise and dropouts need the sampled mode (a sample time)");
+  if (!opt.noise_std.empty() && static_cast<int>(opt.noise_std.size()) != NQ)
+    throw std::invalid_argument("noise_std must have " + std::to_string(NQ) + " entries");
+  for (const MeasurementDropout& drop : opt.dropouts)
+    if (drop.channel < 0 || drop.channel >= NQ)
+      throw std::invalid_argument("dropout channel must be in [0, " + std::to_string(NQ) + ")");
 
   const Eigen::Index records = steps / opt.record_every + 1;
   SimulationLog log;
@@ -156,15 +178,17 @@ SimulationLog simulate(const Model& plant, const IoLinearizingController<Model, 
   log.d_hat.resize(ND, records);
   log.z.resize(NZ, records);
   log.reference.resize(Model::NY, records);
+  log.status.resize(records);
 
   Eigen::Index col = 0;
   typename Model::Disturbance d_hat;
   auto record = [&](double t, const typename Model::State& x, const typename Ctrl::ObserverState& z,
-                    const typename Ctrl::Evaluation& ev) {
+                    const typename Ctrl::Evaluation& ev, const typename Ctrl::Measurement& y) {
     log.t(col) = t;
+    log.status(col) = static_cast<int>(ev.status);
     log.x.col(col) = x;
     log.u.col(col) = ev.u;
-    log.y.col(col) = x.template head<NQ>();
+    log.y.col(col) = y;
     log.x_hat.col(col) = ev.x_hat;
     log.d.col(col) = dist.at(t);
     controller.disturbance_estimate(z, ev.x_hat, d_hat);
@@ -189,12 +213,14 @@ SimulationLog simulate(const Model& plant, const IoLinearizingController<Model, 
     Joint X;
     X << x0, z0;
     typename Ctrl::Evaluation ev;
+    unsigned stage_status = 0;
     auto rhs = [&](double t, const Joint& s, Joint& ds) {
       const typename Model::State x = s.template head<NX>();
       const typename Ctrl::ObserverState z = s.template tail<NZ>();
       const typename Ctrl::Measurement y = x.template head<NQ>();
       typename Ctrl::Evaluation e;
       controller.law(y, z, refs.at(t), e);
+      stage_status |= e.status;
       typename Ctrl::ObserverState dz;
       controller.observer_derivative(y, z, e, dz);
       typename Model::State dx;
@@ -208,12 +234,16 @@ SimulationLog simulate(const Model& plant, const IoLinearizingController<Model, 
         const typename Model::State x = X.template head<NX>();
         const typename Ctrl::ObserverState z = X.template tail<NZ>();
         controller.law(x.template head<NQ>(), z, refs.at(t), ev);
-        record(t, x, z, ev);
+        record(t, x, z, ev, x.template head<NQ>());
       }
       if (i == steps) break;
+      stage_status = 0;
       rk4.step(rhs, t, opt.dt, X);
       std::string why = detail::state_problem(X.template head<NX>(), opt.max_abs_state, "the plant state");
       if (why.empty() && !X.template tail<NZ>().allFinite()) why = "the observer state became non-finite";
+      if (why.empty() && (stage_status & (kSingularDecoupling | kNonFiniteInput)))
+        why = "the decoupling matrix Gamma(x^) became singular to working precision (rcond below min_rcond) "
+              "or the law gave a non-finite input";
       if (!why.empty()) return fail(static_cast<double>(i + 1) * opt.dt, i + 1, why);
     }
   } else {
@@ -228,17 +258,27 @@ SimulationLog simulate(const Model& plant, const IoLinearizingController<Model, 
       plant.dynamics(s, u, dist.at(t), ds);
     };
     Rk4<NX> rk4;
+    std::mt19937_64 rng(opt.noise_seed);
+    std::normal_distribution<double> gauss(0.0, 1.0);
+    typename Ctrl::Measurement y_k = x.template head<NQ>();
     for (long i = 0;; ++i) {
       const double t = static_cast<double>(i) * opt.dt;
       if (i % opt.sample_every == 0) {
+        y_k = x.template head<NQ>();
+        for (std::size_t j = 0; j < opt.noise_std.size(); ++j) y_k(static_cast<Eigen::Index>(j)) += opt.noise_std[j] * gauss(rng);
+        for (const MeasurementDropout& drop : opt.dropouts)
+          if (t >= drop.start && t < drop.end) y_k(drop.channel) = std::numeric_limits<double>::quiet_NaN();
         z_k = ctrl.observer_state();
         if (refs.varying()) ctrl.set_reference_state(refs.at(t));
-        u = ctrl.step(x.template head<NQ>());
+        u = ctrl.step(y_k);
         ev = ctrl.last_evaluation();
-        if (!u.allFinite() || !ctrl.observer_state().allFinite())
-          return fail(t, i, "the controller produced a non-finite input or observer state");
+        if (!ctrl.observer_state().allFinite())
+          return fail(t, i, "the controller produced a non-finite observer state");
+        if (ev.status & (kSingularDecoupling | kNonFiniteInput))
+          return fail(t, i, "the decoupling matrix Gamma(x^) became singular to working precision (rcond below "
+                            "min_rcond) or the law gave a non-finite input");
       }
-      if (i % opt.record_every == 0) record(t, x, z_k, ev);
+      if (i % opt.record_every == 0) record(t, x, z_k, ev, y_k);
       if (i == steps) break;
       rk4.step(rhs, t, opt.dt, x);
       const std::string why = detail::state_problem(x, opt.max_abs_state, "the plant state");
