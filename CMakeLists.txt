@@ -6,6 +6,9 @@ else()
   project(pi_robust VERSION 0.1.0 LANGUAGES CXX)
 endif()
 
+include(GNUInstallDirs)
+include(CMakePackageConfigHelpers)
+
 if(DEFINED SKBUILD)
   set(_pi_robust_python_default ON)
 else()
@@ -16,16 +19,42 @@ option(PI_ROBUST_BUILD_TESTS "Build the C++ tests (ctest)" OFF)
 
 # Eigen: from the system, or (pip builds) from the cmeel-eigen wheel, whose CMake config lives
 # under <site-packages>/cmeel.prefix -- a prefix CMake does not search by itself.
+function(_pi_robust_add_cmeel_prefixes python)
+  execute_process(
+    COMMAND "${python}" -c
+            "import os, sys; print(';'.join(os.path.join(p, 'cmeel.prefix') for p in sys.path if os.path.isdir(os.path.join(p, 'cmeel.prefix'))))"
+    OUTPUT_VARIABLE _prefixes
+    OUTPUT_STRIP_TRAILING_WHITESPACE)
+  set(CMAKE_PREFIX_PATH ${CMAKE_PREFIX_PATH} ${_prefixes} PARENT_SCOPE)
+endfunction()
+
 if(PI_ROBUST_BUILD_PYTHON)
   find_package(Python 3.9 REQUIRED COMPONENTS Interpreter Development.Module)
-  execute_process(
-    COMMAND "${Python_EXECUTABLE}" -c
-            "import os, sys; print(';'.join(os.path.join(p, 'cmeel.prefix') for p in sys.path if os.path.isdir(os.path.join(p, 'cmeel.prefix'))))"
-    OUTPUT_VARIABLE _pi_robust_cmeel_prefixes
-    OUTPUT_STRIP_TRAILING_WHITESPACE)
-  list(APPEND CMAKE_PREFIX_PATH ${_pi_robust_cmeel_prefixes})
+  _pi_robust_add_cmeel_prefixes("${Python_EXECUTABLE}")
+  find_package(Eigen3 3.4 REQUIRED NO_MODULE)
+else()
+  # A C++-only build (tests, cmake --install): a system Eigen first; failing that, the
+  # cmeel-eigen wheel of the Python found on the system (e.g. an activated venv).
+  find_package(Eigen3 3.4 QUIET NO_MODULE)
+  if(NOT Eigen3_FOUND)
+    find_package(Python 3.9 COMPONENTS Interpreter)
+    if(Python_Interpreter_FOUND)
+      _pi_robust_add_cmeel_prefixes("${Python_EXECUTABLE}")
+    endif()
+    find_package(Eigen3 3.4 REQUIRED NO_MODULE)
+  endif()
 endif()
-find_package(Eigen3 3.4 REQUIRED NO_MODULE)
+
+# Where the C++ package is installed: the usual GNU layout for `cmake --install`; inside the
+# Python package for a wheel (scikit-build-core installs relative to the wheel's platlib), so a
+# pip install carries <site-packages>/pi_robust/include and .../pi_robust/share/cmake/pi_robust.
+if(DEFINED SKBUILD)
+  set(PI_ROBUST_INSTALL_INCLUDEDIR "pi_robust/include")
+  set(PI_ROBUST_INSTALL_CMAKEDIR "pi_robust/share/cmake/pi_robust")
+else()
+  set(PI_ROBUST_INSTALL_INCLUDEDIR "${CMAKE_INSTALL_INCLUDEDIR}")
+  set(PI_ROBUST_INSTALL_CMAKEDIR "${CMAKE_INSTALL_DATADIR}/cmake/pi_robust")
+endif()
 
 # The header-only core.
 add_library(pi_robust INTERFACE)
@@ -33,8 +62,29 @@ add_library(pi_robust::pi_robust ALIAS pi_robust)
 target_compile_features(pi_robust INTERFACE cxx_std_17)
 target_include_directories(pi_robust INTERFACE
   $<BUILD_INTERFACE:${CMAKE_CURRENT_SOURCE_DIR}/cpp/include>
-  $<INSTALL_INTERFACE:include>)
-target_link_libraries(pi_robust INTERFACE Eigen3::Eigen)
+  $<INSTALL_INTERFACE:${PI_ROBUST_INSTALL_INCLUDEDIR}>)
+find_package(Threads REQUIRED)  # the batch runner (batch.hpp) uses std::thread
+target_link_libraries(pi_robust INTERFACE Eigen3::Eigen Threads::Threads)
+
+# The installable CMake package: find_package(pi_robust) -> pi_robust::pi_robust.
+install(DIRECTORY cpp/include/pi_robust
+        DESTINATION "${PI_ROBUST_INSTALL_INCLUDEDIR}"
+        FILES_MATCHING PATTERN "*.hpp")
+install(TARGETS pi_robust EXPORT pi_robustTargets)
+install(EXPORT pi_robustTargets
+        NAMESPACE pi_robust::
+        FILE pi_robustTargets.cmake
+        DESTINATION "${PI_ROBUST_INSTALL_CMAKEDIR}")
+configure_package_config_file(cmake/pi_robustConfig.cmake.in
+  "${CMAKE_CURRENT_BINARY_DIR}/pi_robustConfig.cmake"
+  INSTALL_DESTINATION "${PI_ROBUST_INSTALL_CMAKEDIR}")
+write_basic_package_version_file("${CMAKE_CURRENT_BINARY_DIR}/pi_robustConfigVersion.cmake"
+  VERSION "${PROJECT_VERSION}"
+  COMPATIBILITY SameMinorVersion
+  ARCH_INDEPENDENT)
+install(FILES "${CMAKE_CURRENT_BINARY_DIR}/pi_robustConfig.cmake"
+              "${CMAKE_CURRENT_BINARY_DIR}/pi_robustConfigVersion.cmake"
+        DESTINATION "${PI_ROBUST_INSTALL_CMAKEDIR}")
 
 if(PI_ROBUST_BUILD_PYTHON)
   set(PYBIND11_FINDPYTHON ON)
@@ -47,6 +97,10 @@ if(PI_ROBUST_BUILD_PYTHON)
     target_compile_options(_core PRIVATE -O3 -Wall -Wextra)
   endif()
   install(TARGETS _core DESTINATION pi_robust)
+  # The binding templates, for models generated at run time (pi_robust.codegen).
+  install(DIRECTORY cpp/bindings/
+          DESTINATION "${PI_ROBUST_INSTALL_INCLUDEDIR}/pi_robust_bindings"
+          FILES_MATCHING PATTERN "*.hpp")
 endif()
 
 if(PI_ROBUST_BUILD_TESTS)

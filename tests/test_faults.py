@@ -111,3 +111,9 @@ def test_fault_arguments_are_validated(plant, kwargs, match):
 def test_input_limits_are_validated(plant, limits, match):
     with pytest.raises(ValueError, match=match):
         pr.IoLinearizingController(plant, POLES, input_limits=limits)
+
+
+def test_step_without_discretization_is_refused(plant):
+    core = pr.IoLinearizingController(plant, POLES).to_core()  # no sample_time
+    with pytest.raises(ValueError, match="needs the observers' discretization"):
+        core.step([0.0, 0.0, 0.0])

@@ -4,6 +4,7 @@
 
 #include "common.hpp"
 
+#include <pi_robust/batch.hpp>
 #include <pi_robust/io_linearizing_controller.hpp>
 #include <pi_robust/simulation.hpp>
 
@@ -107,7 +108,15 @@ void bind_controller(py::module_& m, const char* name) {
           "observer_state", [](const C& c) { return Eigen::VectorXd(c.observer_state()); },
           [](C& c, const Vec& z) { c.set_observer_state(sized<typename C::ObserverState>(z, "z")); })
       .def(
-          "step", [](C& c, const Vec& y) { return Eigen::VectorXd(c.step(sized<typename C::Measurement>(y, "y"))); },
+          "step",
+          [](C& c, const Vec& y_in) {
+            const auto y = sized<typename C::Measurement>(y_in, "y");
+            if (!c.discretized())
+              throw py::value_error(
+                  "step() needs the observers' discretization: build the controller with "
+                  "IoLinearizingController.to_core(sample_time=...) or call set_discretization first");
+            return Eigen::VectorXd(c.step(y));
+          },
           py::arg("y"))
       .def("last_evaluation", [evaluation_dict](const C& c) { return evaluation_dict(c.last_evaluation()); });
 }
@@ -217,6 +226,102 @@ void bind_open_loop(py::module_& m) {
       },
       py::arg("plant"), py::arg("input"), py::arg("disturbance"), py::arg("x0"), py::arg("t_final"), py::arg("dt"),
       py::arg("record_every") = 1, py::arg("max_abs_state") = 1e6);
+}
+
+/// `simulate_batch` for one model and observer type: written like bind_closed_loop (plain-data
+/// signals, no shared type registry needed) so that a generated model's extension can bind it too.
+template <class Model, bool Integral>
+void bind_closed_loop_batch(py::module_& m) {
+  using C = IoLinearizingController<Model, Integral>;
+  using Run = BatchRun<Model, Integral>;
+  m.def(
+      "simulate_batch",
+      [](std::vector<Model> plants, std::vector<C> controllers,
+         const std::vector<std::vector<SignalSpec>>& disturbances,
+         const std::vector<std::vector<SignalSpec>>& references, const std::vector<Eigen::VectorXd>& x0,
+         const std::vector<Eigen::VectorXd>& z0, const std::vector<long>& sample_every, double t_final, double dt,
+         double settling_time, long record_every, double max_abs_state, unsigned threads) {
+        const std::size_t n = plants.size();
+        auto same_length = [n](std::size_t size, const char* name) {
+          if (size != n) {
+            std::ostringstream os;
+            os << name << " must have one entry per plant (" << n << "), got " << size;
+            throw py::value_error(os.str());
+          }
+        };
+        same_length(controllers.size(), "controllers");
+        same_length(disturbances.size(), "disturbances");
+        same_length(references.size(), "references");
+        same_length(x0.size(), "x0");
+        same_length(z0.size(), "z0");
+        same_length(sample_every.size(), "sample_every");
+        if (record_every < 0) throw py::value_error("record_every must be >= 0 (0 = no trajectories)");
+
+        std::vector<Run> runs;
+        runs.reserve(n);
+        for (std::size_t i = 0; i < n; ++i) {
+          const std::string at = "[" + std::to_string(i) + "]";
+          runs.push_back(Run{std::move(plants[i]), std::move(controllers[i]), make_signals(disturbances[i]), make_signals(references[i]),
+                             sized<typename Model::State>(x0[i], ("x0" + at).c_str()),
+                             sized<typename C::ObserverState>(z0[i], ("z0" + at).c_str()),
+                             make_options(t_final, dt, sample_every[i], record_every > 0 ? record_every : 1,
+                                          max_abs_state)});
+        }
+        BatchOptions batch;
+        batch.settling_time = settling_time;
+        batch.threads = threads;
+        batch.keep_logs = record_every > 0;
+
+        std::vector<RunSummary<Model>> out;
+        {
+          py::gil_scoped_release release;
+          out = simulate_batch(runs, batch);
+        }
+        const auto rows = static_cast<Eigen::Index>(n);
+        py::array_t<bool> diverged(static_cast<py::ssize_t>(n));
+        Eigen::VectorXd failure_time(rows);
+        Eigen::Matrix<long long, Eigen::Dynamic, 1> steps(rows);
+        Eigen::MatrixXd max_e(rows, Model::NY), rms_e(rows, Model::NY), final_e(rows, Model::NY),
+            max_u(rows, Model::NU);
+        py::list messages, errors, logs;
+        auto flag = diverged.mutable_unchecked<1>();
+        for (std::size_t i = 0; i < n; ++i) {
+          const auto r = static_cast<Eigen::Index>(i);
+          RunSummary<Model>& s = out[i];
+          flag(static_cast<py::ssize_t>(i)) = s.diverged;
+          failure_time(r) = s.failure_time;
+          steps(r) = s.steps;
+          max_e.row(r) = s.max_abs_tracking_error.transpose();
+          rms_e.row(r) = s.rms_tracking_error.transpose();
+          final_e.row(r) = s.final_tracking_error.transpose();
+          max_u.row(r) = s.max_abs_input.transpose();
+          messages.append(s.message);
+          errors.append(s.error);
+          if (batch.keep_logs)
+            logs.append(log_dict(std::move(s.log)));
+          else
+            logs.append(py::none());
+        }
+        py::dict d;
+        d["diverged"] = diverged;
+        d["failure_time"] = std::move(failure_time);
+        d["steps"] = std::move(steps);
+        d["message"] = messages;
+        d["error"] = errors;
+        d["max_abs_tracking_error"] = std::move(max_e);
+        d["rms_tracking_error"] = std::move(rms_e);
+        d["final_tracking_error"] = std::move(final_e);
+        d["max_abs_input"] = std::move(max_u);
+        d["logs"] = logs;
+        return d;
+      },
+      py::arg("plants"), py::arg("controllers"), py::arg("disturbances"), py::arg("references"), py::arg("x0"),
+      py::arg("z0"),
+      py::arg("sample_every"), py::arg("t_final"), py::arg("dt"), py::arg("settling_time"),
+      py::arg("record_every") = 0, py::arg("max_abs_state") = 1e6, py::arg("threads") = 0,
+      "Runs many closed loops of one model and observer type on `threads` C++ threads (0 = all cores) with the "
+      "GIL released. Returns per-run metrics (rows = runs), per-run error messages (non-empty where the run raised) "
+      "and, with record_every > 0, each run's log.");
 }
 
 }  // namespace pi_robust::bindings

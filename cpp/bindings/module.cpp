@@ -9,4 +9,5 @@ PYBIND11_MODULE(_core, m) {
   bind_three_mass_chain(m);
   bind_io_linearizing_controller(m);
   bind_simulation(m);
+  bind_batch(m);
 }

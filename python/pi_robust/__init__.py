@@ -13,6 +13,7 @@ except ImportError as exc:  # pragma: no cover - depends on the installation
         "reinstall with `pip install .` from the source tree"
     ) from exc
 
+from .batch import BatchResult, Scenario, simulate_batch
 from .controller import IoLinearizingController
 from .design import (
     chain_feedback_gains,
@@ -33,6 +34,9 @@ except PackageNotFoundError:  # pragma: no cover
     __version__ = _core.__version__
 
 __all__ = [
+    "BatchResult",
+    "Scenario",
+    "simulate_batch",
     "Constant",
     "IoLinearizingController",
     "PAPER",

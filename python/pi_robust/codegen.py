@@ -287,6 +287,8 @@ PYBIND11_MODULE({module_name}, m) {{
   bind_closed_loop<Model, true>(m);
   bind_closed_loop<Model, false>(m);
   bind_open_loop<Model>(m);
+  bind_closed_loop_batch<Model, true>(m);
+  bind_closed_loop_batch<Model, false>(m);
 }}
 """
 

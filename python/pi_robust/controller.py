@@ -68,7 +68,8 @@ class IoLinearizingController:
         really applied (v = Gamma u_sat + alpha): anti-windup, so the disturbance estimates do
         not integrate the saturation deficit. Default unlimited.
     min_rcond : float, default 1e-12
-        The law divides by Gamma(x^); where its reciprocal condition number falls below this the
+        The law divides by Gamma(x^); where the pivot ratio min|U_ii| / max|U_ii| of its LU
+        factorization (a cheap estimate of the reciprocal condition number) falls below this the
         controller holds its previous input and flags it, and :func:`pi_robust.simulate` stops
         with :class:`~pi_robust.SimulationDiverged` saying so.
 

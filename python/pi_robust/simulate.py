@@ -16,7 +16,8 @@ __all__ = ["simulate", "simulate_open_loop", "SimulationDiverged"]
 
 
 #: The controller's status flags (C++ ControlStatus), as counted in ``info["status_counts"]``.
-_STATUS_BITS = {"measurement_missing": 1, "saturated": 2, "singular_decoupling": 4, "non_finite_input": 8}
+_STATUS_BITS = {"measurement_missing": 1, "saturated": 2, "singular_decoupling": 4, "non_finite_input": 8,
+                "not_discretized": 16}
 
 
 class SimulationDiverged(RuntimeError):
@@ -55,11 +56,21 @@ def _signal_specs(signals):
     return specs
 
 
-def _steps(t_final, dt, sample_time, record_every):
+#: Largest log simulate() allocates; a longer run needs a larger record_every.
+MAX_LOG_BYTES = 2 * 1024**3
+
+
+def _check_times(t_final, dt, sample_time, record_every, rows=64):
     dt = real(dt, "dt", positive=True)
     t_final = real(t_final, "t_final", positive=True)
     steps = multiple_of(t_final, dt, "t_final", "dt")
     record_every = integer(record_every, "record_every", minimum=1)
+    size = (steps // record_every + 1) * rows * 8
+    if size > MAX_LOG_BYTES:
+        raise ValueError(
+            f"the log of {steps} steps recorded every {record_every} would need {size / 1024**3:.1f} GiB; "
+            f"increase record_every to at least {-(-steps * rows * 8 // MAX_LOG_BYTES)}"
+        )
     sample_every = 0
     if sample_time is not None:
         sample_time = real(sample_time, "sample_time", positive=True)
@@ -149,7 +160,7 @@ def simulate(
             f"plant must be the same model as the controller's ({controller.plant!r}, parameters may differ), "
             f"got {plant!r}"
         )
-    t_final, dt, steps, sample_time, sample_every, record_every = _steps(t_final, dt, sample_time, record_every)
+    t_final, dt, steps, sample_time, sample_every, record_every = _check_times(t_final, dt, sample_time, record_every)
     max_abs_state = real(max_abs_state, "max_abs_state", positive=True)
     signals = as_signals(disturbance, plant.n_disturbances, "disturbance")
     x0 = np.zeros(plant.n_states) if x0 is None else vector(x0, "x0", plant.n_states)
@@ -237,7 +248,7 @@ def simulate_open_loop(plant, *, t_final: float, dt: float, input=None, disturba
     Returns ``(t, x)`` with ``x`` shaped (states, times). Raises :class:`SimulationDiverged` (with
     ``result=None``) if the state leaves `max_abs_state`.
     """
-    t_final, dt, steps, _, _, record_every = _steps(t_final, dt, None, record_every)
+    t_final, dt, steps, _, _, record_every = _check_times(t_final, dt, None, record_every)
     max_abs_state = real(max_abs_state, "max_abs_state", positive=True)
     inputs = as_signals(input, plant.n_inputs, "input")
     signals = as_signals(disturbance, plant.n_disturbances, "disturbance")

@@ -7,6 +7,7 @@
 #include <Eigen/Core>
 #include <Eigen/LU>
 
+#include <algorithm>
 #include <array>
 #include <cmath>
 #include <limits>
@@ -72,6 +73,7 @@ enum ControlStatus : unsigned {
   kSaturated = 2u,            ///< u was clipped to the input limits
   kSingularDecoupling = 4u,   ///< rcond(Gamma(x^)) below the limit: the previous input is held
   kNonFiniteInput = 8u,       ///< the law gave a non-finite u: the previous input is held
+  kNotDiscretized = 16u,      ///< `step` was called before `set_discretization`: observers not advanced
 };
 
 /// Everything the law computes from one measurement and one observer state.
@@ -169,8 +171,10 @@ class IoLinearizingController {
   const Input& input_min() const noexcept { return u_min_; }
   const Input& input_max() const noexcept { return u_max_; }
 
-  /// Guard of the division by Gamma(x^): below this reciprocal condition number the previous
-  /// input is held and kSingularDecoupling is flagged. Default 1e-12.
+  /// Guard of the division by Gamma(x^): where the LU factorization's pivot ratio
+  /// min|U_ii| / max|U_ii| (a cheap estimate of the reciprocal condition number, NY operations;
+  /// Eigen's rcond() costs 17 % of a whole RK4 step here) falls below this, the previous input is
+  /// held and kSingularDecoupling is flagged. Default 1e-12.
   void set_min_rcond(double r) noexcept { min_rcond_ = r; }
   double min_rcond() const noexcept { return min_rcond_; }
 
@@ -181,7 +185,9 @@ class IoLinearizingController {
     phi_ = phi;
     gv_ = gv;
     gy_ = gy;
+    discretized_ = true;
   }
+  bool discretized() const noexcept { return discretized_; }
 
   /// x^: measured positions, velocities from the observers (state 1 of each observer).
   void reconstruct(const Measurement& y, const ObserverState& z, State& x_hat) const noexcept {
@@ -214,7 +220,7 @@ class IoLinearizingController {
     const Eigen::PartialPivLU<typename Model::Decoupling> lu(gamma);
     unsigned status = kNominal;
     Input u;
-    if (!(lu.rcond() >= min_rcond_)) {
+    if (!(pivot_ratio(lu) >= min_rcond_)) {
       status |= kSingularDecoupling;
       u = held_u_;
     } else {
@@ -318,9 +324,13 @@ class IoLinearizingController {
     } else {
       consecutive_missing_ = 0;
     }
-    ObserverState next;
-    observer_update(y_used, z_, last_, next);
-    z_ = next;
+    if (discretized_) {
+      ObserverState next;
+      observer_update(y_used, z_, last_, next);
+      z_ = next;
+    } else {
+      last_.status |= kNotDiscretized;
+    }
     held_u_ = last_.u;
     return last_.u;
   }
@@ -344,6 +354,18 @@ class IoLinearizingController {
   Input held_u_;
   double min_rcond_ = 1e-12;
   long consecutive_missing_ = 0;
+  bool discretized_ = false;
+
+  template <class Lu>
+  static double pivot_ratio(const Lu& lu) noexcept {
+    double lo = std::abs(lu.matrixLU()(0, 0)), hi = lo;
+    for (int i = 1; i < NY; ++i) {
+      const double p = std::abs(lu.matrixLU()(i, i));
+      lo = std::min(lo, p);
+      hi = std::max(hi, p);
+    }
+    return hi > 0.0 ? lo / hi : 0.0;
+  }
 };
 
 }  // namespace pi_robust

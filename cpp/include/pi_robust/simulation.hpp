@@ -144,16 +144,31 @@ inline void truncate(SimulationLog& log, Eigen::Index n) {
 
 }  // namespace detail
 
-/// Closed-loop simulation. The plant (the "true" system) may differ from the controller's
-/// nominal model, e.g. in its parameters. `reference`: one signal per output (values and
-/// derivatives are fed forward), or empty for the controller's constant reference. Never throws
-/// on divergence: the log says so.
-template <class Model, bool Integral>
-SimulationLog simulate(const Model& plant, const IoLinearizingController<Model, Integral>& controller,
-                       const std::vector<Signal>& disturbance, const std::vector<Signal>& reference,
-                       const typename Model::State& x0,
-                       const typename IoLinearizingController<Model, Integral>::ObserverState& z0,
-                       const SimulationOptions& opt) {
+/// How a closed-loop run ended.
+struct LoopOutcome {
+  bool diverged = false;
+  double failure_time = std::numeric_limits<double>::quiet_NaN();
+  long steps = 0;  ///< RK4 steps completed
+  std::string message;
+};
+
+/// The closed loop, once for every consumer of it (the log of `simulate`, the online metrics of
+/// the batch). At every RK4 instant i (t = i dt, i = 0 .. steps) it asks `sink.wants(i)`; if so
+/// it calls `sink.add(t, x, z, ev, y, ref, d)` with the plant state, the observer state the
+/// evaluation used, the evaluation (u, x^, observer inputs, status), the measurement the
+/// controller received, the references (values and derivatives) and the disturbance. In
+/// continuous time an instant a sink wants costs one extra evaluation of the law.
+///
+/// The plant (the "true" system) may differ from the controller's nominal model, e.g. in its
+/// parameters. `reference`: one signal per output (values and derivatives are fed forward), or
+/// empty for the controller's constant reference. Throws std::invalid_argument for invalid
+/// options; never on divergence: the outcome says when and why.
+template <class Model, bool Integral, class Sink>
+LoopOutcome run_closed_loop(const Model& plant, const IoLinearizingController<Model, Integral>& controller,
+                            const std::vector<Signal>& disturbance, const std::vector<Signal>& reference,
+                            const typename Model::State& x0,
+                            const typename IoLinearizingController<Model, Integral>::ObserverState& z0,
+                            const SimulationOptions& opt, Sink& sink) {
   using Ctrl = IoLinearizingController<Model, Integral>;
   constexpr int NX = Model::NX, NQ = Model::NQ, NZ = Ctrl::NZ, ND = Model::ND;
   const long steps = detail::checked_steps(opt);
@@ -167,48 +182,20 @@ SimulationLog simulate(const Model& plant, const IoLinearizingController<Model, 
     if (drop.channel < 0 || drop.channel >= NQ)
       throw std::invalid_argument("dropout channel must be in [0, " + std::to_string(NQ) + ")");
 
-  const Eigen::Index records = steps / opt.record_every + 1;
-  SimulationLog log;
-  log.t.resize(records);
-  log.x.resize(NX, records);
-  log.u.resize(Model::NU, records);
-  log.y.resize(NQ, records);
-  log.x_hat.resize(NX, records);
-  log.d.resize(ND, records);
-  log.d_hat.resize(ND, records);
-  log.z.resize(NZ, records);
-  log.reference.resize(Model::NY, records);
-  log.status.resize(records);
-
-  Eigen::Index col = 0;
-  typename Model::Disturbance d_hat;
-  auto record = [&](double t, const typename Model::State& x, const typename Ctrl::ObserverState& z,
-                    const typename Ctrl::Evaluation& ev, const typename Ctrl::Measurement& y) {
-    log.t(col) = t;
-    log.status(col) = static_cast<int>(ev.status);
-    log.x.col(col) = x;
-    log.u.col(col) = ev.u;
-    log.y.col(col) = y;
-    log.x_hat.col(col) = ev.x_hat;
-    log.d.col(col) = dist.at(t);
-    controller.disturbance_estimate(z, ev.x_hat, d_hat);
-    log.d_hat.col(col) = d_hat;
-    log.z.col(col) = z;
-    const typename Ctrl::ReferenceState& r = refs.at(t);
-    for (int i = 0; i < Model::NY; ++i) log.reference(i, col) = r(Ctrl::reference_offset[i]);
-    ++col;
-  };
+  LoopOutcome out;
   auto fail = [&](double t, long i, const std::string& why) {
-    log.diverged = true;
-    log.failure_time = t;
-    log.steps = i;
-    log.message = detail::describe_failure(t, i, steps, why);
-    detail::truncate(log, col);
-    return log;
+    out.diverged = true;
+    out.failure_time = t;
+    out.steps = i;
+    out.message = detail::describe_failure(t, i, steps, why);
+    return out;
   };
+  static const char* const singular_message =
+      "the decoupling matrix Gamma(x^) became singular to working precision (rcond below min_rcond) or the law "
+      "gave a non-finite input";
 
   if (opt.sample_every == 0) {
-    // Continuous time: X = [x; z] is one ODE.
+    // Continuous time: X = [x; z] is one ODE, the law evaluated at every RK4 stage.
     using Joint = Eigen::Matrix<double, NX + NZ, 1>;
     Joint X;
     X << x0, z0;
@@ -230,24 +217,23 @@ SimulationLog simulate(const Model& plant, const IoLinearizingController<Model, 
     Rk4<NX + NZ> rk4;
     for (long i = 0;; ++i) {
       const double t = static_cast<double>(i) * opt.dt;
-      if (i % opt.record_every == 0) {
+      if (sink.wants(i)) {
         const typename Model::State x = X.template head<NX>();
         const typename Ctrl::ObserverState z = X.template tail<NZ>();
-        controller.law(x.template head<NQ>(), z, refs.at(t), ev);
-        record(t, x, z, ev, x.template head<NQ>());
+        const typename Ctrl::Measurement y = x.template head<NQ>();
+        controller.law(y, z, refs.at(t), ev);
+        sink.add(t, x, z, ev, y, refs.at(t), dist.at(t));
       }
       if (i == steps) break;
       stage_status = 0;
       rk4.step(rhs, t, opt.dt, X);
       std::string why = detail::state_problem(X.template head<NX>(), opt.max_abs_state, "the plant state");
       if (why.empty() && !X.template tail<NZ>().allFinite()) why = "the observer state became non-finite";
-      if (why.empty() && (stage_status & (kSingularDecoupling | kNonFiniteInput)))
-        why = "the decoupling matrix Gamma(x^) became singular to working precision (rcond below min_rcond) "
-              "or the law gave a non-finite input";
+      if (why.empty() && (stage_status & (kSingularDecoupling | kNonFiniteInput))) why = singular_message;
       if (!why.empty()) return fail(static_cast<double>(i + 1) * opt.dt, i + 1, why);
     }
   } else {
-    // Sampled data: u_k held over sample_every RK4 steps of the plant.
+    // Sampled data: y_k read (noise, dropouts), u_k computed and held over sample_every RK4 steps.
     Ctrl ctrl(controller);
     ctrl.set_observer_state(z0);
     typename Model::State x = x0;
@@ -265,28 +251,100 @@ SimulationLog simulate(const Model& plant, const IoLinearizingController<Model, 
       const double t = static_cast<double>(i) * opt.dt;
       if (i % opt.sample_every == 0) {
         y_k = x.template head<NQ>();
-        for (std::size_t j = 0; j < opt.noise_std.size(); ++j) y_k(static_cast<Eigen::Index>(j)) += opt.noise_std[j] * gauss(rng);
+        for (std::size_t j = 0; j < opt.noise_std.size(); ++j)
+          y_k(static_cast<Eigen::Index>(j)) += opt.noise_std[j] * gauss(rng);
         for (const MeasurementDropout& drop : opt.dropouts)
           if (t >= drop.start && t < drop.end) y_k(drop.channel) = std::numeric_limits<double>::quiet_NaN();
         z_k = ctrl.observer_state();
         if (refs.varying()) ctrl.set_reference_state(refs.at(t));
         u = ctrl.step(y_k);
         ev = ctrl.last_evaluation();
-        if (!ctrl.observer_state().allFinite())
-          return fail(t, i, "the controller produced a non-finite observer state");
-        if (ev.status & (kSingularDecoupling | kNonFiniteInput))
-          return fail(t, i, "the decoupling matrix Gamma(x^) became singular to working precision (rcond below "
-                            "min_rcond) or the law gave a non-finite input");
+        if (!ctrl.observer_state().allFinite()) return fail(t, i, "the controller produced a non-finite observer state");
+        if (ev.status & (kSingularDecoupling | kNonFiniteInput)) return fail(t, i, singular_message);
       }
-      if (i % opt.record_every == 0) record(t, x, z_k, ev, y_k);
+      if (sink.wants(i)) sink.add(t, x, z_k, ev, y_k, refs.at(t), dist.at(t));
       if (i == steps) break;
       rk4.step(rhs, t, opt.dt, x);
       const std::string why = detail::state_problem(x, opt.max_abs_state, "the plant state");
       if (!why.empty()) return fail(static_cast<double>(i + 1) * opt.dt, i + 1, why);
     }
   }
-  log.steps = steps;
-  return log;
+  out.steps = steps;
+  return out;
+}
+
+namespace detail {
+
+/// The sink of `simulate`: every record_every-th instant into a SimulationLog.
+template <class Model, bool Integral>
+class LogSink {
+ public:
+  using Ctrl = IoLinearizingController<Model, Integral>;
+
+  LogSink(const Ctrl& controller, long steps, long record_every) : controller_(controller), every_(record_every) {
+    const Eigen::Index records = steps / record_every + 1;
+    log.t.resize(records);
+    log.status.resize(records);
+    log.x.resize(Model::NX, records);
+    log.u.resize(Model::NU, records);
+    log.y.resize(Model::NQ, records);
+    log.x_hat.resize(Model::NX, records);
+    log.d.resize(Model::ND, records);
+    log.d_hat.resize(Model::ND, records);
+    log.z.resize(Ctrl::NZ, records);
+    log.reference.resize(Model::NY, records);
+  }
+
+  bool wants(long i) const noexcept { return i % every_ == 0; }
+
+  void add(double t, const typename Model::State& x, const typename Ctrl::ObserverState& z,
+           const typename Ctrl::Evaluation& ev, const typename Ctrl::Measurement& y,
+           const typename Ctrl::ReferenceState& ref, const typename Model::Disturbance& d) {
+    log.t(col_) = t;
+    log.status(col_) = static_cast<int>(ev.status);
+    log.x.col(col_) = x;
+    log.u.col(col_) = ev.u;
+    log.y.col(col_) = y;
+    log.x_hat.col(col_) = ev.x_hat;
+    log.d.col(col_) = d;
+    typename Model::Disturbance d_hat;
+    controller_.disturbance_estimate(z, ev.x_hat, d_hat);
+    log.d_hat.col(col_) = d_hat;
+    log.z.col(col_) = z;
+    for (int i = 0; i < Model::NY; ++i) log.reference(i, col_) = ref(Ctrl::reference_offset[i]);
+    ++col_;
+  }
+
+  /// The log, with the outcome; truncated to what was recorded if the run diverged.
+  SimulationLog finish(const LoopOutcome& outcome) {
+    log.diverged = outcome.diverged;
+    log.failure_time = outcome.failure_time;
+    log.steps = outcome.steps;
+    log.message = outcome.message;
+    if (outcome.diverged) truncate(log, col_);
+    return std::move(log);
+  }
+
+  SimulationLog log;
+
+ private:
+  const Ctrl& controller_;
+  long every_;
+  Eigen::Index col_ = 0;
+};
+
+}  // namespace detail
+
+/// Closed-loop simulation (see run_closed_loop) logged every `opt.record_every` RK4 steps.
+template <class Model, bool Integral>
+SimulationLog simulate(const Model& plant, const IoLinearizingController<Model, Integral>& controller,
+                       const std::vector<Signal>& disturbance, const std::vector<Signal>& reference,
+                       const typename Model::State& x0,
+                       const typename IoLinearizingController<Model, Integral>::ObserverState& z0,
+                       const SimulationOptions& opt) {
+  detail::LogSink<Model, Integral> sink(controller, detail::checked_steps(opt), opt.record_every);
+  const LoopOutcome outcome = run_closed_loop(plant, controller, disturbance, reference, x0, z0, opt, sink);
+  return sink.finish(outcome);
 }
 
 /// Closed-loop simulation with the controller's constant reference.

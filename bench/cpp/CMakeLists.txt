@@ -1,0 +1,43 @@
+# The raw C++ loop benchmark (no Python). bench/run.py configures it as
+#
+#   cmake -S bench/cpp -B build/bench-cpp -DCMAKE_BUILD_TYPE=Release -DCMAKE_PREFIX_PATH=<cmeel.prefix>
+#
+# Eigen: the system's, or the cmeel-eigen wheel's (pass its <site-packages>/cmeel.prefix as
+# CMAKE_PREFIX_PATH). The pi_robust headers are taken from this checkout (../../cpp/include).
+cmake_minimum_required(VERSION 3.18...3.31)
+project(pi_robust_bench_cpp LANGUAGES CXX)
+
+option(PI_ROBUST_BENCH_NATIVE "Compile with -march=native (off: the same flags as the Python extension)" OFF)
+
+if(NOT CMAKE_BUILD_TYPE AND NOT CMAKE_CONFIGURATION_TYPES)
+  set(CMAKE_BUILD_TYPE Release CACHE STRING "Build type" FORCE)
+endif()
+
+find_package(Eigen3 3.4 REQUIRED NO_MODULE)
+
+get_filename_component(PI_ROBUST_INCLUDE_DIR "${CMAKE_CURRENT_SOURCE_DIR}/../../cpp/include" ABSOLUTE)
+if(NOT EXISTS "${PI_ROBUST_INCLUDE_DIR}/pi_robust/simulation.hpp")
+  message(FATAL_ERROR "pi_robust headers not found in ${PI_ROBUST_INCLUDE_DIR}")
+endif()
+
+add_executable(bench_loop bench_loop.cpp)
+target_compile_features(bench_loop PRIVATE cxx_std_17)
+target_include_directories(bench_loop PRIVATE "${PI_ROBUST_INCLUDE_DIR}")
+target_link_libraries(bench_loop PRIVATE Eigen3::Eigen)
+
+# The Python extension _core is built in Release with -O3 (CMakeLists.txt at the top); the same
+# here, so the two numbers are comparable. -march=native only on request.
+string(TOUPPER "${CMAKE_BUILD_TYPE}" _bt)
+set(_flags "${CMAKE_CXX_FLAGS} ${CMAKE_CXX_FLAGS_${_bt}}")
+if(CMAKE_CXX_COMPILER_ID MATCHES "GNU|Clang")
+  target_compile_options(bench_loop PRIVATE -O3)
+  if(NOT _flags MATCHES "-O3")
+    string(APPEND _flags " -O3")
+  endif()
+  if(PI_ROBUST_BENCH_NATIVE)
+    target_compile_options(bench_loop PRIVATE -march=native)
+    string(APPEND _flags " -march=native")
+  endif()
+endif()
+string(STRIP "${_flags}" _flags)
+target_compile_definitions(bench_loop PRIVATE "PI_ROBUST_BENCH_FLAGS=\"${_flags}\"")

@@ -1,0 +1,428 @@
+// The raw C++ loop without Python: times pi_robust::simulate (continuous-time controller, the
+// paper's scenario) and IoLinearizingController::step() alone (the sampled real-time use),
+// plus the pieces a step is made of. Prints one JSON object on stdout.
+//
+//   bench_loop [--design FILE] [--t-final S] [--dt S] [--record-every N] [--min-time S] [--repeat N]
+//              [--only-simulate]
+//
+// --design FILE: the design written by bench/run.py (gains from pi_robust.pi_observer_gains, the
+// exact ZOH discretization from pi_robust.design.discretize_observer), so the numbers are the
+// ones every other implementation uses. Without it the same design is rebuilt here: observer
+// poles in the Butterworth pattern of radius 500 rad/s (what pi_observer_gains(r, bandwidth=500)
+// gives), feedback poles (-10, -10), (-50,)*4, and the discretization by Eigen's matrix
+// exponential of the augmented matrix (as pi_robust.design does with scipy).
+
+#include <pi_robust/io_linearizing_controller.hpp>
+#include <pi_robust/models/three_mass_chain.hpp>
+#include <pi_robust/simulation.hpp>
+
+#include <unsupported/Eigen/MatrixFunctions>
+
+#include <algorithm>
+#include <chrono>
+#include <cmath>
+#include <complex>
+#include <cstdio>
+#include <cstdlib>
+#include <fstream>
+#include <iostream>
+#include <limits>
+#include <map>
+#include <sstream>
+#include <string>
+#include <vector>
+
+using namespace pi_robust;
+using Ctrl = IoLinearizingController<ThreeMassChain, true>;
+using Clock = std::chrono::steady_clock;
+
+namespace {
+
+struct Design {
+  double m = 0.5, k = 217.0, kp = 63.5;
+  Ctrl::ObserverState L;
+  Ctrl::FeedbackGains K;
+  Ctrl::Output reference;
+  Ctrl::ObserverMatrix phi;
+  Ctrl::ObserverState gv, gy;
+  double sample_time = 1e-4;
+  std::string source;
+};
+
+// Coefficients c_1..c_n of prod_k (s - p_k) for the Butterworth poles of radius w.
+std::vector<double> butterworth(int n, double w) {
+  const double pi = 3.14159265358979323846;
+  std::vector<std::complex<double>> c{1.0};
+  for (int k = 1; k <= n; ++k) {
+    const double theta = pi / 2.0 + pi * (2.0 * k - 1.0) / (2.0 * n);
+    const std::complex<double> p = w * std::polar(1.0, theta);
+    std::vector<std::complex<double>> next(c.size() + 1, 0.0);
+    for (std::size_t i = 0; i < c.size(); ++i) {
+      next[i] += c[i];
+      next[i + 1] -= p * c[i];
+    }
+    c = next;
+  }
+  std::vector<double> out;
+  for (std::size_t i = 1; i < c.size(); ++i) out.push_back(c[i].real());
+  return out;
+}
+
+// Exact ZOH discretization of the observer bank (block by block), as design.discretize_observer.
+void discretize(Design& d) {
+  d.phi.setZero();
+  for (int k = 0; k < Ctrl::NO; ++k) {
+    const int off = Ctrl::layout.offset[k], n = Ctrl::layout.dim[k], r = Ctrl::layout.order[k];
+    Eigen::MatrixXd M = Eigen::MatrixXd::Zero(n + 2, n + 2);
+    for (int i = 0; i + 1 < n; ++i) M(i, i + 1) = 1.0;
+    for (int i = 0; i < n; ++i) {
+      M(i, 0) -= d.L(off + i);
+      M(i, n + 1) = d.L(off + i);
+    }
+    M(r - 1, n) = 1.0;
+    const Eigen::MatrixXd E = (M * d.sample_time).exp();
+    d.phi.block(off, off, n, n) = E.topLeftCorner(n, n);
+    d.gv.segment(off, n) = E.block(0, n, n, 1);
+    d.gy.segment(off, n) = E.block(0, n + 1, n, 1);
+  }
+}
+
+Design builtin_design() {
+  Design d;
+  for (int k = 0; k < Ctrl::NO; ++k) {
+    const std::vector<double> c = butterworth(Ctrl::layout.dim[k], 500.0);
+    for (int i = 0; i < Ctrl::layout.dim[k]; ++i) d.L(Ctrl::layout.offset[k] + i) = c[static_cast<std::size_t>(i)];
+  }
+  d.K << 100.0, 20.0, 6250000.0, 500000.0, 15000.0, 200.0;  // (s+10)^2, (s+50)^4
+  d.reference << 0.25, 0.3;
+  discretize(d);
+  d.source = "builtin (Butterworth gains, Eigen expm)";
+  return d;
+}
+
+// "name v1 v2 ..." per line.
+Design read_design(const std::string& path) {
+  std::ifstream in(path);
+  if (!in) throw std::runtime_error("cannot open design file " + path);
+  std::map<std::string, std::vector<double>> v;
+  std::string line;
+  while (std::getline(in, line)) {
+    std::istringstream ls(line);
+    std::string name;
+    if (!(ls >> name) || name[0] == '#') continue;
+    double x;
+    while (ls >> x) v[name].push_back(x);
+  }
+  auto get = [&](const char* name, std::size_t n) {
+    auto it = v.find(name);
+    if (it == v.end() || it->second.size() != n)
+      throw std::runtime_error(std::string("design file: '") + name + "' must hold " + std::to_string(n) + " numbers");
+    return it->second;
+  };
+  Design d;
+  const auto plant = get("plant", 3);
+  d.m = plant[0];
+  d.k = plant[1];
+  d.kp = plant[2];
+  const auto L = get("observer_gains", Ctrl::NZ);
+  const auto K = get("feedback_gains", Ctrl::NK);
+  const auto ref = get("reference", 2);
+  for (int i = 0; i < Ctrl::NZ; ++i) d.L(i) = L[static_cast<std::size_t>(i)];
+  for (int i = 0; i < Ctrl::NK; ++i) d.K(i) = K[static_cast<std::size_t>(i)];
+  d.reference << ref[0], ref[1];
+  d.sample_time = get("sample_time", 1)[0];
+  const auto phi = get("phi", Ctrl::NZ * Ctrl::NZ);  // row-major
+  const auto gv = get("gv", Ctrl::NZ), gy = get("gy", Ctrl::NZ);
+  for (int i = 0; i < Ctrl::NZ; ++i) {
+    d.gv(i) = gv[static_cast<std::size_t>(i)];
+    d.gy(i) = gy[static_cast<std::size_t>(i)];
+    for (int j = 0; j < Ctrl::NZ; ++j) d.phi(i, j) = phi[static_cast<std::size_t>(i * Ctrl::NZ + j)];
+  }
+  d.source = path;
+  return d;
+}
+
+volatile double g_sink = 0.0;  // defeats dead-code elimination
+
+// A timing over NaN or inf (or denormal-heavy garbage) would not be representative: stop.
+void check_finite(const char* what) {
+  if (!std::isfinite(g_sink)) {
+    std::cerr << "bench_loop: the " << what << " benchmark produced a non-finite value\n";
+    std::exit(1);
+  }
+}
+
+// Best over `repeat` batches of the seconds per call of f, each batch >= min_time.
+template <class F>
+double best_seconds_per_call(F&& f, double min_time, int repeat, long* calls_out) {
+  long calls = 1;
+  for (;;) {  // calibrate
+    const auto t0 = Clock::now();
+    for (long i = 0; i < calls; ++i) f();
+    const double el = std::chrono::duration<double>(Clock::now() - t0).count();
+    if (el >= min_time || calls > (1L << 40)) break;
+    calls = el <= 0.0 ? calls * 10 : std::max(calls * 2, static_cast<long>(calls * 1.2 * min_time / el));
+  }
+  double best = std::numeric_limits<double>::infinity();
+  for (int r = 0; r < repeat; ++r) {
+    const auto t0 = Clock::now();
+    for (long i = 0; i < calls; ++i) f();
+    best = std::min(best, std::chrono::duration<double>(Clock::now() - t0).count() / static_cast<double>(calls));
+  }
+  *calls_out = calls;
+  return best;
+}
+
+std::string num(double x, const char* fmt = "%.2f") {
+  if (!std::isfinite(x)) return "null";
+  char buf[64];
+  std::snprintf(buf, sizeof buf, fmt, x);
+  return buf;
+}
+
+std::string json_vec(const Eigen::Ref<const Eigen::VectorXd>& v) {
+  std::ostringstream os;
+  os.precision(17);
+  os << '[';
+  for (Eigen::Index i = 0; i < v.size(); ++i) os << (i ? ", " : "") << v(i);
+  os << ']';
+  return os.str();
+}
+
+}  // namespace
+
+int main(int argc, char** argv) {
+  std::string design_path;
+  double t_final = 2.0, dt = 1e-4, min_time = 0.2;
+  long record_every = 10;
+  int repeat = 5;
+  bool only_simulate = false;
+  for (int i = 1; i < argc; ++i) {
+    const std::string a = argv[i];
+    auto next = [&]() -> std::string {
+      if (i + 1 >= argc) {
+        std::cerr << "missing value after " << a << "\n";
+        std::exit(2);
+      }
+      return argv[++i];
+    };
+    if (a == "--design") design_path = next();
+    else if (a == "--t-final") t_final = std::stod(next());
+    else if (a == "--dt") dt = std::stod(next());
+    else if (a == "--record-every") record_every = std::stol(next());
+    else if (a == "--min-time") min_time = std::stod(next());
+    else if (a == "--repeat") repeat = std::stoi(next());
+    else if (a == "--only-simulate") only_simulate = true;
+    else {
+      std::cerr << "usage: bench_loop [--design FILE] [--t-final S] [--dt S] [--record-every N] [--min-time S] "
+                   "[--repeat N] [--only-simulate]\n";
+      return 2;
+    }
+  }
+
+  Design d;
+  try {
+    d = design_path.empty() ? builtin_design() : read_design(design_path);
+  } catch (const std::exception& e) {
+    std::cerr << "bench_loop: " << e.what() << "\n";
+    return 1;
+  }
+  const Design builtin = builtin_design();
+  const double gain_rel_diff =
+      ((d.L - builtin.L).cwiseAbs().array() / builtin.L.cwiseAbs().array()).maxCoeff();
+  // Phi of the companion-form observers has entries up to ~L_N Ts (~3e9 here): relative to the largest
+  const double phi_rel_diff = (d.phi - builtin.phi).cwiseAbs().maxCoeff() / builtin.phi.cwiseAbs().maxCoeff();
+
+  const ThreeMassChain plant(d.m, d.k, d.kp);
+  Ctrl ctrl(plant, d.L, d.K, d.reference);
+  ctrl.set_discretization(d.phi, d.gv, d.gy);
+  const std::vector<Signal> dist{Signal(5.0), Signal(0.0, {Sine{10.0, 5.0, 0.0}}), Signal(0.0, {Sine{20.0, 10.0, 0.0}})};
+  const ThreeMassChain::State x0 = ThreeMassChain::State::Zero();
+  const Ctrl::ObserverState z0 = ctrl.initial_observer_state(x0.head<3>());
+
+  SimulationOptions opt;
+  opt.t_final = t_final;
+  opt.dt = dt;
+  opt.record_every = record_every;
+
+  // 1. the whole closed loop, as pi_robust.simulate runs it (continuous-time controller)
+  SimulationLog log = simulate(plant, ctrl, dist, x0, z0, opt);
+  if (log.diverged) {
+    std::cerr << "bench_loop: " << log.message << "\n";
+    return 1;
+  }
+  long sim_calls = 0;
+  const double sim_s = best_seconds_per_call(
+      [&] {
+        SimulationLog l = simulate(plant, ctrl, dist, x0, z0, opt);
+        g_sink = g_sink + l.x(0, l.x.cols() - 1);
+      },
+      min_time, repeat, &sim_calls);
+  check_finite("sim");
+  const long steps = log.steps;
+  double e1 = 0.0, e3 = 0.0;
+  for (Eigen::Index c = 0; c < log.t.size(); ++c)
+    if (log.t(c) >= 1.0 - 1e-12) {
+      e1 = std::max(e1, std::abs(log.x(0, c) - d.reference(0)));
+      e3 = std::max(e3, std::abs(log.x(2, c) - d.reference(1)));
+    }
+  Eigen::VectorXd final_state(ThreeMassChain::NX + Ctrl::NZ);
+  final_state << log.x.col(log.x.cols() - 1), log.z.col(log.z.cols() - 1);
+
+  // Measurements along the simulated trajectory, replayed below so that step() and the pieces
+  // see realistic numbers.
+  const Eigen::Index ncol = log.y.cols();
+  std::vector<Ctrl::Measurement> ys(static_cast<std::size_t>(ncol));
+  std::vector<Ctrl::ObserverState> zs(static_cast<std::size_t>(ncol));
+  for (Eigen::Index c = 0; c < ncol; ++c) {
+    ys[static_cast<std::size_t>(c)] = log.y.col(c);
+    zs[static_cast<std::size_t>(c)] = log.z.col(c);
+  }
+
+  double step_s = NAN, law_s = NAN, obs_s = NAN, dyn_s = NAN, sin_s = NAN;
+  long step_calls = 0;
+  const long n_inner = 1000;
+  if (!only_simulate) {
+  // 2. IoLinearizingController::step(): law + exact discrete observer update (one sample).
+  // The controller alone is a nonlinear system (its extra observer's input depends on its own
+  // state), so it is replayed on the measurements of a sampled closed-loop run at its own sample
+  // time: from reset(y_0) the same y_k give exactly that run's controller trajectory.
+  SimulationOptions sopt = opt;
+  sopt.sample_every = std::max(1L, std::lround(d.sample_time / dt));
+  sopt.record_every = sopt.sample_every;
+  const SimulationLog slog = simulate(plant, ctrl, dist, x0, z0, sopt);
+  if (slog.diverged) {
+    std::cerr << "bench_loop: sampled run: " << slog.message << "\n";
+    return 1;
+  }
+  std::vector<Ctrl::Measurement> yk(static_cast<std::size_t>(slog.y.cols()));
+  for (Eigen::Index c = 0; c < slog.y.cols(); ++c) yk[static_cast<std::size_t>(c)] = slog.y.col(c);
+  Ctrl sampled(ctrl);
+  sampled.reset(yk[0]);
+  std::size_t k = 0;
+  step_s = best_seconds_per_call(
+                            [&] {
+                              double acc = 0.0;
+                              for (long j = 0; j < n_inner; ++j) {
+                                const Ctrl::Input& u = sampled.step(yk[k]);
+                                acc += u(0);
+                                if (++k == yk.size()) {
+                                  k = 0;
+                                  sampled.reset(yk[0]);
+                                }
+                              }
+                              g_sink = g_sink + acc;
+                            },
+                            min_time, repeat, &step_calls) /
+                        static_cast<double>(n_inner);
+  // the replay must reproduce the sampled run's inputs (same y_k, same controller)
+  {
+    Ctrl check(ctrl);
+    check.reset(yk[0]);
+    double du = 0.0;
+    for (std::size_t j = 0; j < yk.size(); ++j) {
+      const Ctrl::Input& u = check.step(yk[j]);
+      du = std::max(du, (u - slog.u.col(static_cast<Eigen::Index>(j))).cwiseAbs().maxCoeff());
+    }
+    if (!(du <= 1e-9 * (1.0 + slog.u.cwiseAbs().maxCoeff()))) {
+      std::cerr << "bench_loop: replaying step() does not reproduce the sampled run (max |du| = " << du << ")\n";
+      return 1;
+    }
+  }
+  std::size_t idx = 0;
+  check_finite("step");
+
+  // 3. the pieces of one continuous-time RK4 stage
+  Ctrl::Evaluation ev;
+  long law_calls = 0;
+  law_s = best_seconds_per_call(
+                           [&] {
+                             double acc = 0.0;
+                             for (long j = 0; j < n_inner; ++j) {
+                               ctrl.law(ys[idx], zs[idx], ev);
+                               acc += ev.u(1);
+                               if (++idx == ys.size()) idx = 0;
+                             }
+                             g_sink = g_sink + acc;
+                           },
+                           min_time, repeat, &law_calls) /
+                       static_cast<double>(n_inner);
+  check_finite("law");
+  Ctrl::ObserverState dz;
+  long obs_calls = 0;
+  obs_s = best_seconds_per_call(
+                           [&] {
+                             double acc = 0.0;
+                             for (long j = 0; j < n_inner; ++j) {
+                               ctrl.observer_derivative(ys[idx], zs[idx], ev, dz);
+                               acc += dz(7);
+                               if (++idx == ys.size()) idx = 0;
+                             }
+                             g_sink = g_sink + acc;
+                           },
+                           min_time, repeat, &obs_calls) /
+                       static_cast<double>(n_inner);
+  check_finite("obs");
+  ThreeMassChain::State xs, dx;
+  xs.setZero();
+  const ThreeMassChain::Input u0 = ev.u;
+  ThreeMassChain::Disturbance dv;
+  dv << 5.0, 1.0, 2.0;
+  long dyn_calls = 0;
+  dyn_s = best_seconds_per_call(
+                           [&] {
+                             double acc = 0.0;
+                             for (long j = 0; j < n_inner; ++j) {
+                               xs.head<3>() = ys[idx];
+                               plant.dynamics(xs, u0, dv, dx);
+                               acc += dx(4);
+                               if (++idx == ys.size()) idx = 0;
+                             }
+                             g_sink = g_sink + acc;
+                           },
+                           min_time, repeat, &dyn_calls) /
+                       static_cast<double>(n_inner);
+  check_finite("dyn");
+  long sin_calls = 0;
+  double tt = 0.0;
+  sin_s = best_seconds_per_call(
+                           [&] {
+                             double acc = 0.0;
+                             for (long j = 0; j < n_inner; ++j) {
+                               acc += dist[1](tt) + dist[2](tt);
+                               tt += 1e-4;
+                             }
+                             g_sink = g_sink + acc;
+                           },
+                           min_time, repeat, &sin_calls) /
+                       static_cast<double>(n_inner);
+  check_finite("sin");
+  }  // !only_simulate
+
+  std::printf("{\n");
+  std::printf("  \"design\": \"%s\",\n", d.source.c_str());
+  std::printf("  \"design_vs_builtin\": {\"observer_gains_max_rel_diff\": %s, \"phi_max_diff_rel_to_max\": %s},\n",
+              num(gain_rel_diff, "%.3e").c_str(), num(phi_rel_diff, "%.3e").c_str());
+#ifdef PI_ROBUST_BENCH_FLAGS
+  std::printf("  \"flags\": \"%s\",\n", PI_ROBUST_BENCH_FLAGS);
+#endif
+#if defined(__clang__)
+  std::printf("  \"compiler\": \"clang %s\",\n", __clang_version__);
+#elif defined(__GNUC__)
+  std::printf("  \"compiler\": \"g++ %s\",\n", __VERSION__);
+#endif
+  std::printf("  \"t_final\": %.17g, \"dt\": %.17g, \"record_every\": %ld, \"steps\": %ld,\n", t_final, dt,
+              record_every, steps);
+  std::printf("  \"simulate\": {\"seconds\": %.6e, \"ns_per_step\": %.2f, \"calls\": %ld},\n", sim_s,
+              1e9 * sim_s / static_cast<double>(steps), sim_calls);
+  std::printf("  \"step\": {\"ns_per_call\": %s, \"calls\": %ld, \"sample_time\": %.17g},\n",
+              num(1e9 * step_s).c_str(), step_calls * n_inner, d.sample_time);
+  std::printf("  \"law\": {\"ns_per_call\": %s},\n", num(1e9 * law_s).c_str());
+  std::printf("  \"observer_derivative\": {\"ns_per_call\": %s},\n", num(1e9 * obs_s).c_str());
+  std::printf("  \"plant_dynamics\": {\"ns_per_call\": %s},\n", num(1e9 * dyn_s).c_str());
+  std::printf("  \"two_sine_signals\": {\"ns_per_call\": %s},\n", num(1e9 * sin_s).c_str());
+  std::printf("  \"metrics\": [%.17g, %.17g],\n", e1, e3);
+  std::printf("  \"final_state\": %s\n", json_vec(final_state).c_str());
+  std::printf("}\n");
+  return 0;
+}

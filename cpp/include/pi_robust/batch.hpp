@@ -1,0 +1,278 @@
+#pragma once
+// Many closed-loop runs (Monte-Carlo robustness studies): a metrics-only run loop that computes
+// per-run figures of merit online, step by step, without keeping a trajectory, and a minimal
+// thread pool that runs a vector of such runs in parallel.
+//
+// The metrics run repeats the arithmetic of `simulate` (simulation.hpp) operation for operation:
+// the same RK4 over the same right-hand side in continuous time, the same `step` / ZOH sequence
+// in sampled time, the same divergence checks and messages. Its metrics therefore equal those
+// computed afterwards from a `simulate` log with record_every = 1 (up to the summation order of
+// the RMS), and `simulate` itself is what a run calls when its trajectory is asked for.
+//
+// Determinism: every run writes only its own output slot, and nothing a run computes depends on
+// which thread runs it or on the other runs, so the results are bit-identical whatever the
+// thread count.
+
+#include <Eigen/Core>
+
+#include <algorithm>
+#include <atomic>
+#include <cfloat>
+#include <cmath>
+#include <cstddef>
+#include <exception>
+#include <limits>
+#include <random>
+#include <stdexcept>
+#include <string>
+#include <system_error>
+#include <thread>
+#include <vector>
+
+#include "io_linearizing_controller.hpp"
+#include "rk4.hpp"
+#include "signals.hpp"
+#include "simulation.hpp"
+
+namespace pi_robust {
+
+/// One closed-loop run of a batch: the arguments of `simulate`, by value.
+template <class Model, bool Integral>
+struct BatchRun {
+  using Controller = IoLinearizingController<Model, Integral>;
+  Model plant;                                  ///< the true system
+  Controller controller;                        ///< the design (nominal model inside)
+  std::vector<Signal> disturbance;              ///< one signal per disturbance channel
+  std::vector<Signal> reference;                ///< one per output, or empty: the controller's own
+  typename Model::State x0;                     ///< initial plant state
+  typename Controller::ObserverState z0;        ///< initial observer state
+  SimulationOptions options;                    ///< t_final, dt, sample_every, ..., as for simulate
+};
+
+/// What every run of a batch shares besides its own data.
+struct BatchOptions {
+  double settling_time = 0.0;  ///< tracking metrics over t >= settling_time [s]
+  unsigned threads = 0;        ///< worker threads; 0 = std::thread::hardware_concurrency()
+  bool keep_logs = false;      ///< also keep each run's log (every options.record_every steps), same pass
+};
+
+/// The outcome of one run. The metrics are NaN when the run diverged or failed.
+template <class Model>
+struct RunSummary {
+  using OutputVector = Eigen::Matrix<double, Model::NY, 1>;
+  using InputVector = Eigen::Matrix<double, Model::NU, 1>;
+
+  bool diverged = false;
+  double failure_time = std::numeric_limits<double>::quiet_NaN();
+  long steps = 0;       ///< RK4 steps completed
+  std::string message;  ///< why and when the run diverged; empty otherwise
+  std::string error;    ///< what an exception caught in the worker said; empty otherwise
+
+  OutputVector max_abs_tracking_error;  ///< max |y_i - y_ref,i| over t >= settling_time
+  OutputVector rms_tracking_error;      ///< sqrt(mean (y_i - y_ref,i)^2) over the same samples
+  OutputVector final_tracking_error;    ///< y_i - y_ref,i at t_final (signed)
+  InputVector max_abs_input;            ///< max |u_j| over the whole run
+
+  SimulationLog log;  ///< the trajectory, only with BatchOptions::keep_logs
+
+  RunSummary() { set_nan(); }
+  void set_nan() {
+    const double nan = std::numeric_limits<double>::quiet_NaN();
+    max_abs_tracking_error.setConstant(nan);
+    rms_tracking_error.setConstant(nan);
+    final_tracking_error.setConstant(nan);
+    max_abs_input.setConstant(nan);
+  }
+};
+
+namespace detail {
+
+/// The metrics window t >= settling_time, with the tolerance SimulationResult.metrics uses.
+inline double window_start(double settling_time, long steps, double dt) {
+  const double t_last = static_cast<double>(steps) * dt;
+  const double tol = 4.0 * DBL_EPSILON * std::max(std::max(t_last, settling_time), 1.0);
+  return (0.0 + settling_time) - tol;
+}
+
+/// Online metrics, a sink of run_closed_loop: every RK4 instant, as if every step were recorded.
+template <class Ctrl, class Model>
+class MetricsAccumulator {
+ public:
+  explicit MetricsAccumulator(double window_start) : start_(window_start) {
+    max_e_.setZero();
+    sum_e2_.setZero();
+    last_e_.setZero();
+    max_u_.setZero();
+  }
+
+  bool wants(long) const noexcept { return true; }
+
+  void add(double t, const typename Model::State& x, const typename Ctrl::ObserverState&,
+           const typename Ctrl::Evaluation& ev, const typename Ctrl::Measurement&,
+           const typename Ctrl::ReferenceState& r, const typename Model::Disturbance&) noexcept {
+    const typename Model::Input& u = ev.u;
+    for (int i = 0; i < Model::NY; ++i) {
+      const auto k = static_cast<std::size_t>(i);
+      const double e = x(Model::output_coordinate[k]) - r(Ctrl::reference_offset[k]);
+      last_e_(i) = e;
+      if (t >= start_) {
+        max_e_(i) = std::max(max_e_(i), std::abs(e));
+        sum_e2_(i) += e * e;
+      }
+    }
+    if (t >= start_) ++count_;
+    max_u_ = max_u_.cwiseMax(u.cwiseAbs());
+  }
+
+  void finish(RunSummary<Model>& s) const {
+    s.max_abs_tracking_error = max_e_;
+    s.rms_tracking_error = (sum_e2_ / static_cast<double>(count_)).cwiseSqrt();
+    s.final_tracking_error = last_e_;
+    s.max_abs_input = max_u_;
+  }
+
+ private:
+  double start_;
+  typename Model::Output max_e_, sum_e2_, last_e_;
+  typename Model::Input max_u_;
+  long count_ = 0;
+};
+
+/// Feeds two sinks: the first at every instant it wants, the second where it wants.
+/// (run_closed_loop asks `wants(i)` right before the `add` of the same instant.)
+template <class A, class B>
+struct TeeSink {
+  A& first;
+  B& second;
+  long instant = 0;
+  bool wants(long i) noexcept {
+    instant = i;
+    return first.wants(i) || second.wants(i);
+  }
+  template <class... Args>
+  void add(const Args&... args) {
+    if (first.wants(instant)) first.add(args...);
+    if (second.wants(instant)) second.add(args...);
+  }
+};
+
+}  // namespace detail
+
+/// One closed-loop run that keeps no trajectory, only its metrics (RunSummary). The loop is
+/// `simulate`'s, operation for operation (the same arguments: `reference` one signal per output
+/// or empty for the controller's constant reference); `settling_time` starts the tracking-error
+/// window. Throws std::invalid_argument for invalid options or signals; never on divergence.
+template <class Model, bool Integral>
+RunSummary<Model> simulate_metrics(const Model& plant, const IoLinearizingController<Model, Integral>& controller,
+                                   const std::vector<Signal>& disturbance, const std::vector<Signal>& reference,
+                                   const typename Model::State& x0,
+                                   const typename IoLinearizingController<Model, Integral>::ObserverState& z0,
+                                   const SimulationOptions& opt, double settling_time, bool keep_log = false) {
+  using Ctrl = IoLinearizingController<Model, Integral>;
+  const long steps = detail::checked_steps(opt);
+  if (!std::isfinite(settling_time) || settling_time < 0.0)
+    throw std::invalid_argument("settling_time must be finite and >= 0");
+  const double start = detail::window_start(settling_time, steps, opt.dt);
+  if (!(static_cast<double>(steps) * opt.dt >= start))
+    throw std::invalid_argument("settling_time leaves no sample in the metrics window (it exceeds t_final)");
+  detail::MetricsAccumulator<Ctrl, Model> acc(start);
+
+  RunSummary<Model> out;
+  LoopOutcome outcome;
+  if (keep_log) {  // one pass: metrics at every instant, the log at every record_every-th
+    detail::LogSink<Model, Integral> log(controller, steps, opt.record_every);
+    detail::TeeSink<decltype(acc), decltype(log)> both{acc, log, 0};
+    outcome = run_closed_loop(plant, controller, disturbance, reference, x0, z0, opt, both);
+    out.log = log.finish(outcome);
+  } else {
+    outcome = run_closed_loop(plant, controller, disturbance, reference, x0, z0, opt, acc);
+  }
+  out.diverged = outcome.diverged;
+  out.failure_time = outcome.failure_time;
+  out.steps = outcome.steps;
+  out.message = outcome.message;
+  if (!outcome.diverged) acc.finish(out);
+  return out;
+}
+
+/// Runs fn(i) for i = 0 .. n-1 on up to `threads` threads (the calling thread is one of them):
+/// a shared atomic counter hands out the next index. `fn` must not throw. If the system refuses
+/// to start a thread the remaining ones (at least the calling thread) do all the work.
+template <class Fn>
+void parallel_for(std::size_t n, unsigned threads, Fn&& fn) {
+  if (n == 0) return;
+  if (threads == 0) threads = std::max(1u, std::thread::hardware_concurrency());
+  const std::size_t workers = std::min<std::size_t>(threads, n);
+  std::atomic<std::size_t> next{0};
+  auto work = [&]() noexcept {
+    for (;;) {
+      const std::size_t i = next.fetch_add(1, std::memory_order_relaxed);
+      if (i >= n) return;
+      fn(i);
+    }
+  };
+  std::vector<std::thread> pool;
+  pool.reserve(workers - 1);
+  for (std::size_t w = 1; w < workers; ++w) {
+    try {
+      pool.emplace_back(work);
+    } catch (const std::system_error&) {
+      break;
+    }
+  }
+  work();
+  for (std::thread& th : pool) th.join();
+}
+
+/// Runs every run of `runs` (metrics online, plus `simulate`'s log with keep_logs) in parallel
+/// and returns one RunSummary per run, in the same order. Everything is validated before any
+/// thread starts (std::invalid_argument naming the run); a diverged run is marked as such and
+/// does not affect the others; an exception inside a run (e.g. std::bad_alloc for a huge log)
+/// is caught and stored in that run's `error`, never propagated out of a worker thread.
+template <class Model, bool Integral>
+std::vector<RunSummary<Model>> simulate_batch(const std::vector<BatchRun<Model, Integral>>& runs,
+                                              const BatchOptions& batch) {
+  if (!std::isfinite(batch.settling_time) || batch.settling_time < 0.0)
+    throw std::invalid_argument("settling_time must be finite and >= 0");
+  for (std::size_t i = 0; i < runs.size(); ++i) {
+    const BatchRun<Model, Integral>& r = runs[i];
+    try {
+      const long steps = detail::checked_steps(r.options);
+      if (!(static_cast<double>(steps) * r.options.dt >=
+            detail::window_start(batch.settling_time, steps, r.options.dt)))
+        throw std::invalid_argument("settling_time leaves no sample in the metrics window (it exceeds t_final)");
+      if (static_cast<int>(r.disturbance.size()) != Model::ND)
+        throw std::invalid_argument("disturbance must have " + std::to_string(Model::ND) + " signals, got " +
+                                    std::to_string(r.disturbance.size()));
+      if (!r.reference.empty() && static_cast<int>(r.reference.size()) != Model::NY)
+        throw std::invalid_argument("reference must have " + std::to_string(Model::NY) + " signals or none, got " +
+                                    std::to_string(r.reference.size()));
+    } catch (const std::invalid_argument& e) {
+      throw std::invalid_argument("run " + std::to_string(i) + ": " + e.what());
+    }
+  }
+  std::vector<RunSummary<Model>> out(runs.size());
+  parallel_for(runs.size(), batch.threads, [&](std::size_t i) noexcept {
+    const BatchRun<Model, Integral>& r = runs[i];
+    RunSummary<Model>& s = out[i];
+    try {
+      s = simulate_metrics(r.plant, r.controller, r.disturbance, r.reference, r.x0, r.z0, r.options,
+                           batch.settling_time, batch.keep_logs);
+    } catch (const std::exception& e) {
+      try {
+        s = RunSummary<Model>();
+        s.error = e.what();
+      } catch (...) {
+      }
+    } catch (...) {
+      try {
+        s = RunSummary<Model>();
+        s.error = "unknown exception";
+      } catch (...) {
+      }
+    }
+  });
+  return out;
+}
+
+}  // namespace pi_robust

@@ -1,0 +1,31 @@
+# C++ unit tests (ctest), enabled by PI_ROBUST_BUILD_TESTS. Plain executables with the tiny
+# check helper of test_support.hpp; each prints "name: N passed, N failed" and exits non-zero on
+# any failed check. Run them all with tests/cpp/run.sh.
+
+# -O2 by default; tests/cpp/run.sh --sanitize uses -O1 (ASan's recommendation, and a sanitized
+# -O2 build of these Eigen-heavy files takes several times longer to compile).
+set(PI_ROBUST_TEST_OPTIMIZATION "-O2" CACHE STRING "Optimization flag of the C++ tests")
+set(_pi_robust_test_options ${PI_ROBUST_TEST_OPTIMIZATION})
+if(CMAKE_CXX_COMPILER_ID MATCHES "GNU|Clang")
+  list(APPEND _pi_robust_test_options -Wall -Wextra)
+endif()
+
+function(pi_robust_add_test name)
+  add_executable(${name} ${name}.cpp)
+  target_link_libraries(${name} PRIVATE pi_robust::pi_robust)
+  target_compile_options(${name} PRIVATE ${_pi_robust_test_options})
+  add_test(NAME ${name} COMMAND ${name})
+  set_tests_properties(${name} PROPERTIES TIMEOUT 120)
+endfunction()
+
+pi_robust_add_test(test_rk4)
+pi_robust_add_test(test_chain_observer)
+pi_robust_add_test(test_three_mass_chain)
+pi_robust_add_test(test_controller)
+pi_robust_add_test(test_simulation)
+
+# "No heap allocation in step": Eigen's runtime guard, which reports through eigen_assert, so
+# this target must keep assertions on whatever the build type (-UNDEBUG after -DNDEBUG).
+pi_robust_add_test(test_no_malloc)
+target_compile_definitions(test_no_malloc PRIVATE EIGEN_RUNTIME_NO_MALLOC)
+target_compile_options(test_no_malloc PRIVATE -UNDEBUG)

@@ -1,0 +1,180 @@
+// IoLinearizingController<ThreeMassChain, PI / Luenberger>: the observer layout, the law against
+// the paper's formulas (eq. 26, 27, 31, 32 and NOTES.md) written out here, the observer
+// derivative and update against per-block matrix products, step() = law + update, and the
+// helpers (initial state, lumped and original-coordinate disturbance estimates).
+
+#include <pi_robust/io_linearizing_controller.hpp>
+#include <pi_robust/models/three_mass_chain.hpp>
+
+#include <array>
+
+#include "test_support.hpp"
+
+namespace {
+
+using namespace pi_robust_test;
+using pi_robust::ThreeMassChain;
+
+const double kM = 0.5, kK = 217.0, kKp = 63.5;
+
+template <bool Integral>
+struct Expected {
+  VectorXd x_hat, w;
+  Eigen::Vector2d u;
+};
+
+/// The law by hand. Observer blocks: a on x1 (order 2), b on x3 (order 4), c on x2 (order 2).
+template <bool Integral>
+Expected<Integral> hand_law(const Eigen::Vector3d& y, const VectorXd& z, const VectorXd& K, const Eigen::Vector2d& ref) {
+  const int a = 0, b = Integral ? 3 : 2, c = Integral ? 8 : 6;
+  Expected<Integral> e;
+  e.x_hat = VectorXd(6);
+  e.x_hat << y(0), y(1), y(2), z(a + 1), z(c + 1), z(b + 1);
+  const double eta1 = Integral ? z(a + 2) : 0.0, eta2 = Integral ? z(b + 4) : 0.0;
+  const double v1 = -K(0) * (y(0) - ref(0)) - K(1) * z(a + 1) - eta1;
+  const double v2 = -K(2) * (y(2) - ref(1)) - K(3) * z(b + 1) - K(4) * z(b + 2) - K(5) * z(b + 3) - eta2;
+  const double x1 = y(0), x2 = y(1), x3 = y(2), w2 = e.x_hat(4), w3 = e.x_hat(5);
+  const double f1 = (kK * (-2 * x1 + x2) + kKp * (-x1 * x1 * x1 + std::pow(x2 - x1, 3))) / kM;
+  const double f2 = (kK * (x1 - 2 * x2 + x3) + kKp * (std::pow(x3 - x2, 3) - std::pow(x2 - x1, 3))) / kM;
+  const double f3 = (kK * (x2 - x3) + kKp * std::pow(x2 - x3, 3)) / kM;
+  // NOTES.md: f2 - f3 = [k (x1 - 3 x2 + 2 x3) + kp (2 (x3 - x2)^3 - (x2 - x1)^3)] / m
+  const double f23 = (kK * (x1 - 3 * x2 + 2 * x3) + kKp * (2 * std::pow(x3 - x2, 3) - std::pow(x2 - x1, 3))) / kM;
+  PR_CHECK_NEAR(f2 - f3, f23, 1e-10 * (1 + std::abs(f23)));
+  const double bb = (kK + 3 * kKp * (x2 - x3) * (x2 - x3)) / (kM * kM);
+  const double aa = 6 * kKp * (x2 - x3) * (w2 - w3) * (w2 - w3) / kM + (kK + 3 * kKp * (x2 - x3) * (x2 - x3)) / kM * f23;
+  e.u(0) = kM * (v1 - f1);
+  e.u(1) = (v2 - aa) / bb;
+  e.w = VectorXd(3);
+  e.w << v1, v2, f2 + e.u(1) / kM;
+  return e;
+}
+
+template <bool Integral>
+void check_controller() {
+  using Ctrl = pi_robust::IoLinearizingController<ThreeMassChain, Integral>;
+  constexpr int NZ = Ctrl::NZ;
+  // Layout.
+  PR_CHECK(NZ == (Integral ? 11 : 8));
+  PR_CHECK(Ctrl::NK == 6);
+  PR_CHECK(Ctrl::NO == 3);
+  const std::array<int, 3> offsets = Integral ? std::array<int, 3>{0, 3, 8} : std::array<int, 3>{0, 2, 6};
+  const std::array<int, 3> dims = Integral ? std::array<int, 3>{3, 5, 3} : std::array<int, 3>{2, 4, 2};
+  const std::array<int, 3> orders{2, 4, 2}, coords{0, 2, 1};
+  for (int k = 0; k < 3; ++k) {
+    PR_CHECK(Ctrl::layout.offset[k] == offsets[k]);
+    PR_CHECK(Ctrl::layout.dim[k] == dims[k]);
+    PR_CHECK(Ctrl::layout.order[k] == orders[k]);
+    PR_CHECK(Ctrl::coordinate[k] == coords[k]);
+  }
+  PR_CHECK(Ctrl::layout.size == NZ);
+  PR_CHECK(Ctrl::feedback_offset[0] == 0 && Ctrl::feedback_offset[1] == 2);
+
+  const ThreeMassChain model(kM, kK, kKp);
+  typename Ctrl::FeedbackGains K;
+  K << 100, 20, 6250000, 500000, 15000, 200;
+  typename Ctrl::ObserverState L;
+  {
+    const VectorXd la = butterworth_gains(dims[0], 500), lb = butterworth_gains(dims[1], 500);
+    L << la, lb, la;
+  }
+  const typename Ctrl::Output ref(0.25, 0.3);
+  Ctrl ctrl(model, L, K, ref);
+  PR_CHECK_MAT_NEAR(ctrl.observer_gains(), L, 0.0);
+  PR_CHECK_MAT_NEAR(ctrl.feedback_gains(), K, 0.0);
+  PR_CHECK_MAT_NEAR(ctrl.reference(), ref, 0.0);
+  PR_CHECK(ctrl.model().m() == kM);
+
+  // Block-diagonal random discretization (its values do not matter for the algebra).
+  typename Ctrl::ObserverMatrix phi = Ctrl::ObserverMatrix::Zero();
+  for (int k = 0; k < 3; ++k) phi.block(offsets[k], offsets[k], dims[k], dims[k]) = MatrixXd::Random(dims[k], dims[k]);
+  const typename Ctrl::ObserverState gv = random_vector(NZ), gy = random_vector(NZ);
+  ctrl.set_discretization(phi, gv, gy);
+
+  for (int trial = 0; trial < 20; ++trial) {
+    const Eigen::Vector3d y = random_vector(3, -0.5, 0.5);
+    typename Ctrl::ObserverState z = random_vector(NZ, -1, 1);
+    const Expected<Integral> e = hand_law<Integral>(y, z, K, ref);
+
+    typename Ctrl::Evaluation ev;
+    ctrl.law(y, z, ev);
+    PR_CHECK_MAT_NEAR(ev.x_hat, e.x_hat, 0.0);
+    PR_CHECK_MAT_NEAR(ev.u, e.u, 1e-9 * (1 + e.u.cwiseAbs().maxCoeff()));
+    PR_CHECK_MAT_NEAR(ev.w, e.w, 1e-9 * (1 + e.w.cwiseAbs().maxCoeff()));
+    typename Ctrl::State x_hat;
+    ctrl.reconstruct(y, z, x_hat);
+    PR_CHECK_MAT_NEAR(x_hat, e.x_hat, 0.0);
+
+    // The linearizing property at x^: alpha + Gamma u = v.
+    ThreeMassChain::Output alpha;
+    ThreeMassChain::Decoupling gamma;
+    model.linearization(ev.x_hat, alpha, gamma);
+    PR_CHECK_MAT_NEAR(alpha + gamma * ev.u, ev.w.template head<2>(), 1e-9 * (1 + ev.w.cwiseAbs().maxCoeff()));
+
+    // Observer derivative: per block (A - L C) z_k + B w_k + L y_coord.
+    typename Ctrl::ObserverState dz, dz_ref;
+    ctrl.observer_derivative(y, z, ev, dz);
+    typename Ctrl::ObserverState zn, zn_ref;
+    ctrl.observer_update(y, z, ev, zn);
+    for (int k = 0; k < 3; ++k) {
+      const ChainMatrices m = chain_matrices(orders[k], Integral, L.segment(offsets[k], dims[k]));
+      const VectorXd zk = z.segment(offsets[k], dims[k]);
+      const double yk = y(coords[k]);
+      dz_ref.segment(offsets[k], dims[k]) = m.F * zk + m.B * e.w(k) + m.L * yk;
+      zn_ref.segment(offsets[k], dims[k]) = phi.block(offsets[k], offsets[k], dims[k], dims[k]) * zk +
+                                            gv.segment(offsets[k], dims[k]) * e.w(k) + gy.segment(offsets[k], dims[k]) * yk;
+    }
+    PR_CHECK_MAT_NEAR(dz, dz_ref, 1e-9 * (1 + dz_ref.cwiseAbs().maxCoeff()));
+    PR_CHECK_MAT_NEAR(zn, zn_ref, 1e-12 * (1 + zn_ref.cwiseAbs().maxCoeff()));
+
+    // step() = law + observer_update on the internal state, returning u_k.
+    ctrl.set_observer_state(z);
+    PR_CHECK_MAT_NEAR(ctrl.observer_state(), z, 0.0);
+    const typename Ctrl::Input u = ctrl.step(y);
+    PR_CHECK_MAT_NEAR(u, ev.u, 0.0);
+    PR_CHECK_MAT_NEAR(ctrl.last_evaluation().u, ev.u, 0.0);
+    PR_CHECK_MAT_NEAR(ctrl.last_evaluation().w, ev.w, 0.0);
+    PR_CHECK_MAT_NEAR(ctrl.last_evaluation().x_hat, ev.x_hat, 0.0);
+    PR_CHECK_MAT_NEAR(ctrl.observer_state(), zn, 0.0);
+
+    // Disturbance estimates (section 4.2).
+    const Eigen::Vector3d eta = ctrl.lumped_disturbance(z);
+    typename Ctrl::Disturbance d;
+    ctrl.disturbance_estimate(z, e.x_hat, d);
+    if constexpr (Integral) {
+      PR_CHECK_MAT_NEAR(eta, Eigen::Vector3d(z(2), z(7), z(10)), 0.0);
+      const double d23 = e.x_hat(1) - e.x_hat(2);
+      const double bb = (kK + 3 * kKp * d23 * d23) / (kM * kM);
+      PR_CHECK_MAT_NEAR(d, Eigen::Vector3d(kM * z(2), kM * z(10), kM * z(10) - z(7) / bb), 1e-12);
+    } else {
+      PR_CHECK_MAT_NEAR(eta, Eigen::Vector3d::Zero(), 0.0);
+      PR_CHECK_MAT_NEAR(d, Eigen::Vector3d::Zero(), 0.0);
+    }
+
+    // Observers at rest at the measured positions.
+    const typename Ctrl::ObserverState z0 = ctrl.initial_observer_state(y);
+    typename Ctrl::ObserverState z0_ref = Ctrl::ObserverState::Zero();
+    z0_ref(offsets[0]) = y(0);
+    z0_ref(offsets[1]) = y(2);
+    z0_ref(offsets[2]) = y(1);
+    PR_CHECK_MAT_NEAR(z0, z0_ref, 0.0);
+    ctrl.reset(y);
+    PR_CHECK_MAT_NEAR(ctrl.observer_state(), z0_ref, 0.0);
+  }
+
+  // The reference enters only through the position error.
+  ctrl.set_reference(typename Ctrl::Output(0.1, -0.2));
+  const Eigen::Vector3d y(0.05, 0.02, -0.1);
+  const typename Ctrl::ObserverState z = random_vector(NZ, -1, 1);
+  typename Ctrl::Evaluation ev;
+  ctrl.law(y, z, ev);
+  const Expected<Integral> e = hand_law<Integral>(y, z, K, Eigen::Vector2d(0.1, -0.2));
+  PR_CHECK_MAT_NEAR(ev.u, e.u, 1e-9 * (1 + e.u.cwiseAbs().maxCoeff()));
+}
+
+}  // namespace
+
+int main() {
+  check_controller<true>();
+  check_controller<false>();
+  return pi_robust_test::finish("test_controller");
+}

@@ -1,0 +1,177 @@
+// "No heap allocation in step" (DESIGN.md, STYLE.md), proven with EIGEN_RUNTIME_NO_MALLOC:
+// while Eigen::internal::set_is_malloc_allowed(false) is in force, any Eigen heap allocation
+// trips eigen_assert and aborts. A counting global operator new catches non-Eigen allocations
+// (std::string, std::vector, ...) as well. A forked child first proves that the guard is live:
+// allocating an Eigen::VectorXd while disallowed must abort it.
+
+#ifndef EIGEN_RUNTIME_NO_MALLOC
+#error "this test must be compiled with -DEIGEN_RUNTIME_NO_MALLOC"
+#endif
+#ifdef NDEBUG
+#error "this test needs eigen_assert active: compile it without NDEBUG"
+#endif
+
+#include <pi_robust/io_linearizing_controller.hpp>
+#include <pi_robust/models/three_mass_chain.hpp>
+#include <pi_robust/pi_observer.hpp>
+#include <pi_robust/rk4.hpp>
+
+#include <sys/wait.h>
+#include <unistd.h>
+
+#include <atomic>
+#include <csignal>
+#include <cstdlib>
+#include <fcntl.h>
+#include <new>
+
+#include "test_support.hpp"
+
+// ---- a counting operator new (every C++ heap allocation of this process goes through it) ----
+namespace {
+std::atomic<long> g_news{0};
+void* counted_malloc(std::size_t n) {
+  ++g_news;
+  if (void* p = std::malloc(n == 0 ? 1 : n)) return p;
+  throw std::bad_alloc();
+}
+}  // namespace
+void* operator new(std::size_t n) { return counted_malloc(n); }
+void* operator new[](std::size_t n) { return counted_malloc(n); }
+void operator delete(void* p) noexcept { std::free(p); }
+void operator delete[](void* p) noexcept { std::free(p); }
+void operator delete(void* p, std::size_t) noexcept { std::free(p); }
+void operator delete[](void* p, std::size_t) noexcept { std::free(p); }
+
+namespace {
+
+using namespace pi_robust_test;
+using pi_robust::ThreeMassChain;
+
+/// Runs `body` in a forked child (stderr silenced); returns the child's wait status.
+template <class F>
+int in_child(F body) {
+  std::fflush(nullptr);
+  const pid_t pid = fork();
+  if (pid == 0) {
+    const int devnull = open("/dev/null", O_WRONLY);
+    if (devnull >= 0) dup2(devnull, 2);
+    body();
+    _exit(0);
+  }
+  int status = 0;
+  if (pid < 0 || waitpid(pid, &status, 0) != pid) return -1;
+  return status;
+}
+
+void guard_is_live() {
+  // Negative control: a dynamic-size Eigen vector while malloc is disallowed aborts.
+  const int bad = in_child([] {
+    Eigen::internal::set_is_malloc_allowed(false);
+    Eigen::VectorXd v(10);
+    v.setOnes();
+    volatile double sink = v.sum();
+    (void)sink;
+  });
+  PR_CHECK(bad != -1 && WIFSIGNALED(bad) && WTERMSIG(bad) == SIGABRT);
+  // Positive control: the same child with malloc allowed exits normally (the harness does not
+  // report every child as aborted).
+  const int good = in_child([] {
+    Eigen::VectorXd v(10);
+    v.setOnes();
+    volatile double sink = v.sum();
+    (void)sink;
+  });
+  PR_CHECK(good != -1 && WIFEXITED(good) && WEXITSTATUS(good) == 0);
+  // And the allocation counter counts.
+  const long before = g_news.load();
+  {
+    void* volatile p = ::operator new(24);  // an explicit call: not subject to new-elision
+    ::operator delete(p);
+  }
+  const long counted = g_news.load() - before;
+  std::printf("explicit operator new counted %ld time(s)\n", counted);
+  PR_CHECK(counted == 1);
+}
+
+template <bool Integral>
+void run_loop() {
+  using Ctrl = pi_robust::IoLinearizingController<ThreeMassChain, Integral>;
+  // Setup: allowed to allocate.
+  const ThreeMassChain model;
+  typename Ctrl::FeedbackGains K;
+  K << 100, 20, 6250000, 500000, 15000, 200;
+  const int na = Ctrl::layout.dim[0], nb = Ctrl::layout.dim[1];
+  typename Ctrl::ObserverState L;
+  L << butterworth_gains(na, 500), butterworth_gains(nb, 500), butterworth_gains(na, 500);
+  typename Ctrl::ObserverMatrix phi = Ctrl::ObserverMatrix::Zero();
+  typename Ctrl::ObserverState gv, gy;
+  for (int k = 0; k < Ctrl::NO; ++k) {
+    const int off = Ctrl::layout.offset[k], n = Ctrl::layout.dim[k];
+    const Discretization d = discretize_chain(Ctrl::layout.order[k], Integral, L.segment(off, n), 1e-4);
+    phi.block(off, off, n, n) = d.phi;
+    gv.segment(off, n) = d.gv;
+    gy.segment(off, n) = d.gy;
+  }
+  Ctrl reference_ctrl(model, L, K, typename Ctrl::Output(0.25, 0.3));
+  reference_ctrl.set_discretization(phi, gv, gy);
+  Ctrl ctrl(reference_ctrl);
+  using Obs = pi_robust::PiObserver<4, Integral>;
+  Obs observer{typename Obs::Vector(butterworth_gains(nb, 500))};
+  {
+    const Discretization d = discretize_chain(4, Integral, butterworth_gains(nb, 500), 1e-4);
+    observer.set_discretization(typename Obs::Matrix(d.phi), typename Obs::Vector(d.gv), typename Obs::Vector(d.gy));
+  }
+
+  // The loop a C++ user would run: plant (RK4, fixed size), controller step, plus the pieces the
+  // continuous-time mode calls. Identical inputs with malloc allowed first, as the reference.
+  auto loop = [&](Ctrl& c, int steps, double& checksum) {
+    ThreeMassChain::State x = ThreeMassChain::State::Zero();
+    ThreeMassChain::Input u = ThreeMassChain::Input::Zero();
+    pi_robust::Rk4<ThreeMassChain::NX> rk4;
+    c.reset(x.template head<3>());
+    typename Ctrl::Evaluation ev;
+    typename Ctrl::ObserverState dz, zn;
+    typename Obs::Vector oz;
+    checksum = 0.0;
+    for (int i = 0; i < steps; ++i) {
+      const double t = i * 1e-4;
+      const ThreeMassChain::Disturbance d(5.0, 10.0 * std::sin(5 * t), 20.0 * std::sin(10 * t));
+      const typename Ctrl::Measurement y = x.template head<3>();
+      u = c.step(y);
+      c.law(y, c.observer_state(), ev);
+      c.observer_derivative(y, c.observer_state(), ev, dz);
+      c.observer_update(y, c.observer_state(), ev, zn);
+      observer.update(ev.w(1), y(2));
+      observer.derivative(observer.state(), ev.w(1), y(2), oz);
+      auto rhs = [&](double, const ThreeMassChain::State& s, ThreeMassChain::State& ds) { model.dynamics(s, u, d, ds); };
+      for (int j = 0; j < 10; ++j) rk4.step(rhs, t + j * 1e-5, 1e-5, x);
+      checksum += u.sum() + dz.sum() + zn.sum() + oz.sum() + c.lumped_disturbance(zn).sum();
+    }
+    return x;
+  };
+  const int steps = 10000;
+  double ref_sum = 0.0, sum = 0.0;
+  const ThreeMassChain::State x_ref = loop(reference_ctrl, steps, ref_sum);
+  observer.set_state(Obs::Vector::Zero());
+
+  const long news_before = g_news.load();
+  Eigen::internal::set_is_malloc_allowed(false);
+  const ThreeMassChain::State x = loop(ctrl, steps, sum);
+  Eigen::internal::set_is_malloc_allowed(true);
+  const long news = g_news.load() - news_before;
+
+  PR_CHECK(news == 0);
+  PR_CHECK(std::isfinite(sum) && sum == ref_sum);  // the loop really ran, deterministically
+  PR_CHECK_MAT_NEAR(x, x_ref, 0.0);
+  PR_CHECK(std::abs(x(0) - 0.25) < (Integral ? 1e-3 : 0.2));  // and controlled the plant
+}
+
+}  // namespace
+
+int main() {
+  guard_is_live();
+  run_loop<true>();
+  run_loop<false>();
+  return pi_robust_test::finish("test_no_malloc");
+}

@@ -1,0 +1,246 @@
+// simulate(): the paper's scenario (section 5) in continuous time and sampled at 10 kHz tracks
+// x1 -> 0.25, x3 -> 0.3 to 1e-3 after 1 s; the classical Luenberger comparison settles at the
+// analytic x1 offset; a sampled run with a deliberately wrong discretization (Phi = 2 I) is
+// reported as diverged, not thrown or returned as NaN; simulate_open_loop matches the exact
+// solution of the linear chain (kp = 0); invalid options are rejected.
+
+#include <pi_robust/io_linearizing_controller.hpp>
+#include <pi_robust/models/three_mass_chain.hpp>
+#include <pi_robust/signals.hpp>
+#include <pi_robust/simulation.hpp>
+
+#include <chrono>
+#include <stdexcept>
+
+#include "test_support.hpp"
+
+namespace {
+
+using namespace pi_robust_test;
+using pi_robust::ThreeMassChain;
+
+std::vector<pi_robust::Signal> paper_disturbance() {
+  return {pi_robust::Signal(5.0), pi_robust::Signal(0.0, {pi_robust::Sine{10.0, 5.0, 0.0}}),
+          pi_robust::Signal(0.0, {pi_robust::Sine{20.0, 10.0, 0.0}})};
+}
+
+template <bool Integral>
+pi_robust::IoLinearizingController<ThreeMassChain, Integral> paper_controller(double ts) {
+  using Ctrl = pi_robust::IoLinearizingController<ThreeMassChain, Integral>;
+  typename Ctrl::FeedbackGains K;
+  K << 100, 20, 6250000, 500000, 15000, 200;
+  typename Ctrl::ObserverState L;
+  const int na = Ctrl::layout.dim[0], nb = Ctrl::layout.dim[1];
+  L << butterworth_gains(na, 500), butterworth_gains(nb, 500), butterworth_gains(na, 500);
+  Ctrl ctrl(ThreeMassChain(), L, K, typename Ctrl::Output(0.25, 0.3));
+  if (ts > 0) {
+    typename Ctrl::ObserverMatrix phi = Ctrl::ObserverMatrix::Zero();
+    typename Ctrl::ObserverState gv, gy;
+    for (int k = 0; k < Ctrl::NO; ++k) {
+      const int off = Ctrl::layout.offset[k], n = Ctrl::layout.dim[k];
+      const Discretization d = discretize_chain(Ctrl::layout.order[k], Integral, L.segment(off, n), ts);
+      phi.block(off, off, n, n) = d.phi;
+      gv.segment(off, n) = d.gv;
+      gy.segment(off, n) = d.gy;
+    }
+    ctrl.set_discretization(phi, gv, gy);
+  }
+  return ctrl;
+}
+
+/// max |x_i(t) - target| over recorded t >= t_from.
+double worst_after(const pi_robust::SimulationLog& log, int i, double target, double t_from) {
+  double worst = 0.0;
+  for (Eigen::Index c = 0; c < log.t.size(); ++c)
+    if (log.t(c) >= t_from) worst = std::max(worst, std::abs(log.x(i, c) - target));
+  return worst;
+}
+
+pi_robust::SimulationLog run(bool sampled, double dt, double t_final) {
+  const auto ctrl = paper_controller<true>(sampled ? 1e-4 : 0.0);
+  const ThreeMassChain::State x0 = ThreeMassChain::State::Zero();
+  pi_robust::SimulationOptions opt;
+  opt.t_final = t_final;
+  opt.dt = dt;
+  opt.sample_every = sampled ? std::lround(1e-4 / dt) : 0;
+  opt.record_every = std::lround(1e-3 / dt);
+  const auto t0 = std::chrono::steady_clock::now();
+  auto log = pi_robust::simulate(ThreeMassChain(), ctrl, paper_disturbance(), x0,
+                                 ctrl.initial_observer_state(x0.head<3>()), opt);
+  std::printf("%s run: %ld RK4 steps in %.3f s\n", sampled ? "sampled" : "continuous", log.steps,
+              std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count());
+  return log;
+}
+
+void paper_continuous_and_sampled() {
+  const pi_robust::SimulationLog cont = run(false, 1e-4, 2.0);
+  PR_CHECK(!cont.diverged);
+  PR_CHECK(cont.message.empty());
+  PR_CHECK(cont.steps == 20000);
+  PR_CHECK(cont.t.size() == 2001 && cont.x.cols() == 2001 && cont.z.rows() == 11);
+  PR_CHECK_NEAR(cont.t(cont.t.size() - 1), 2.0, 1e-12);
+  const double e1 = worst_after(cont, 0, 0.25, 1.0), e3 = worst_after(cont, 2, 0.3, 1.0);
+  std::printf("continuous: max |x1 - 0.25| = %.3g, max |x3 - 0.3| = %.3g for t >= 1\n", e1, e3);
+  PR_CHECK(e1 < 1e-3);
+  PR_CHECK(e3 < 1e-3);
+  // The constant d1 = 5 is estimated (section 4.2).
+  PR_CHECK_NEAR(cont.d_hat(0, cont.t.size() - 1), 5.0, 0.05);
+  // The transient is not trivially small: the check above is not vacuous.
+  PR_CHECK(worst_after(cont, 2, 0.3, 0.0) > 0.1);
+
+  const pi_robust::SimulationLog samp = run(true, 1e-5, 2.0);
+  PR_CHECK(!samp.diverged);
+  PR_CHECK(samp.steps == 200000);
+  const double s1 = worst_after(samp, 0, 0.25, 1.0), s3 = worst_after(samp, 2, 0.3, 1.0);
+  std::printf("sampled 10 kHz: max |x1 - 0.25| = %.3g, max |x3 - 0.3| = %.3g for t >= 1\n", s1, s3);
+  PR_CHECK(s1 < 1e-3);
+  PR_CHECK(s3 < 1e-3);
+  // After the transient, sampled and continuous loops agree closely (same recorded instants).
+  PR_CHECK(samp.t.size() == cont.t.size());
+  const Eigen::Index from = 500;  // t = 0.5 s
+  PR_CHECK_NEAR(samp.t(from), 0.5, 1e-12);
+  PR_CHECK_MAT_NEAR(samp.x.topRows(3).rightCols(samp.t.size() - from), cont.x.topRows(3).rightCols(cont.t.size() - from), 1e-3);
+}
+
+/// The sampled loop converges to the continuous one as Ts -> 0 (at least first order; the
+/// transient of the first 0.3 s, where the loops differ most).
+void sampled_converges_to_continuous() {
+  auto run_short = [](double ts) {
+    const auto ctrl = paper_controller<true>(ts);
+    const ThreeMassChain::State x0 = ThreeMassChain::State::Zero();
+    pi_robust::SimulationOptions opt;
+    opt.t_final = 0.3;
+    opt.dt = 1e-5;
+    opt.sample_every = ts > 0 ? std::lround(ts / opt.dt) : 0;
+    opt.record_every = 100;
+    return pi_robust::simulate(ThreeMassChain(), ctrl, paper_disturbance(), x0,
+                               ctrl.initial_observer_state(x0.head<3>()), opt);
+  };
+  const auto cont = run_short(0.0);
+  double previous = 0.0;
+  for (double ts : {1e-4, 5e-5, 2e-5}) {
+    const auto samp = run_short(ts);
+    if (!PR_CHECK(!samp.diverged && samp.t.size() == cont.t.size())) {
+      std::printf("%s (%ld vs %ld records)\n", samp.message.c_str(), static_cast<long>(samp.t.size()),
+                  static_cast<long>(cont.t.size()));
+      return;
+    }
+    const double diff = (samp.x.topRows(3) - cont.x.topRows(3)).cwiseAbs().maxCoeff();
+    std::printf("sampled Ts = %.2e: max |x_sampled - x_continuous| = %.3e over t <= 0.3\n", ts, diff);
+    if (previous > 0.0) PR_CHECK(diff < 0.5 * previous);
+    previous = diff;
+  }
+  PR_CHECK(previous < 2e-3);
+}
+
+/// Fig. 3's classical comparison: Luenberger observers, no disturbance rejection. x1'' = v1 + d1/m
+/// exactly, so in steady state v1 = -d1/m; the observer's velocity estimate is then biased by
+/// -L1 eta / L2, and x1 - ref = eta (1 + K_2 L1 / L2) / K_1 with eta = d1 / m = 10.
+void luenberger_offset() {
+  const auto ctrl = paper_controller<false>(0.0);
+  const ThreeMassChain::State x0 = ThreeMassChain::State::Zero();
+  pi_robust::SimulationOptions opt;
+  opt.t_final = 2.0;
+  opt.dt = 1e-4;
+  opt.record_every = 100;
+  const auto log = pi_robust::simulate(ThreeMassChain(), ctrl, paper_disturbance(), x0,
+                                       ctrl.initial_observer_state(x0.head<3>()), opt);
+  PR_CHECK(!log.diverged);
+  const double L1 = ctrl.observer_gains()(0), L2 = ctrl.observer_gains()(1);
+  const double offset = 10.0 * (1.0 + 20.0 * L1 / L2) / 100.0;
+  const double x1_final = log.x(0, log.t.size() - 1);
+  std::printf("luenberger: x1(2) - 0.25 = %.7f, analytic %.7f\n", x1_final - 0.25, offset);
+  PR_CHECK_NEAR(x1_final - 0.25, offset, 1e-5);
+  PR_CHECK(std::abs(x1_final - 0.35) > 1e-3);  // the bias term is visible
+  PR_CHECK_MAT_NEAR(log.d_hat.col(log.t.size() - 1), Eigen::Vector3d::Zero(), 0.0);
+}
+
+/// A sampled run with Phi = 2 I: the observer state doubles each sample, the log says so.
+void divergence_reported() {
+  auto ctrl = paper_controller<true>(1e-4);
+  using Ctrl = decltype(ctrl);
+  ctrl.set_discretization(2.0 * Ctrl::ObserverMatrix::Identity(), Ctrl::ObserverState::Zero(),
+                          Ctrl::ObserverState::Zero());
+  ThreeMassChain::State x0 = ThreeMassChain::State::Zero();
+  x0(0) = 0.01;
+  pi_robust::SimulationOptions opt;
+  opt.t_final = 2.0;
+  opt.dt = 1e-5;
+  opt.sample_every = 10;
+  opt.record_every = 10;
+  const auto log = pi_robust::simulate(ThreeMassChain(), ctrl, paper_disturbance(), x0,
+                                       ctrl.initial_observer_state(x0.head<3>()), opt);
+  std::printf("wrong discretization: %s\n", log.message.c_str());
+  PR_CHECK(log.diverged);
+  PR_CHECK(log.message.find("diverged at t =") != std::string::npos);
+  PR_CHECK(std::isfinite(log.failure_time) && log.failure_time > 0.0 && log.failure_time < opt.t_final);
+  PR_CHECK(log.steps > 0 && log.steps < 200000);
+  PR_CHECK(log.t.size() == log.x.cols() && log.t.size() == log.u.cols() && log.t.size() == log.z.cols());
+  PR_CHECK(log.t.size() >= 1 && log.t(log.t.size() - 1) <= log.failure_time);
+  PR_CHECK(log.x.allFinite());
+}
+
+/// kp = 0, u = d = 0: a linear chain x'' = -(k/m) S x whose exact solution is exp(A t) x0.
+void open_loop_linear() {
+  const double m = 0.5, k = 217.0;
+  const ThreeMassChain plant(m, k, 0.0);
+  ThreeMassChain::State x0;
+  x0 << 0.01, -0.02, 0.015, 0.0, 0.1, 0.0;
+  pi_robust::SimulationOptions opt;
+  opt.t_final = 0.5;
+  opt.dt = 1e-4;
+  opt.record_every = 1000;
+  const std::vector<pi_robust::Signal> zero2(2), zero3(3);
+  const auto log = pi_robust::simulate_open_loop(plant, zero2, zero3, x0, opt);
+  PR_CHECK(!log.diverged && log.t.size() == 6);
+  MatrixXd A = MatrixXd::Zero(6, 6);
+  A.topRightCorner(3, 3).setIdentity();
+  Eigen::Matrix3d S;
+  S << 2, -1, 0, -1, 2, -1, 0, -1, 1;
+  A.bottomLeftCorner(3, 3) = -(k / m) * S;
+  for (Eigen::Index c = 0; c < log.t.size(); ++c) {
+    const VectorXd exact = expm_taylor(A * log.t(c)) * VectorXd(x0);
+    PR_CHECK_MAT_NEAR(VectorXd(log.x.col(c)), exact, 1e-9);
+  }
+}
+
+void invalid_options() {
+  const auto ctrl = paper_controller<true>(0.0);
+  const ThreeMassChain::State x0 = ThreeMassChain::State::Zero();
+  auto throws = [&](pi_robust::SimulationOptions opt, std::vector<pi_robust::Signal> d) {
+    try {
+      pi_robust::simulate(ThreeMassChain(), ctrl, d, x0, ctrl.initial_observer_state(x0.head<3>()), opt);
+    } catch (const std::invalid_argument&) {
+      return true;
+    }
+    return false;
+  };
+  pi_robust::SimulationOptions ok;
+  ok.t_final = 1e-3;
+  PR_CHECK(!throws(ok, paper_disturbance()));
+  PR_CHECK(throws(ok, std::vector<pi_robust::Signal>(2)));
+  auto bad = ok;
+  bad.dt = 0.0;
+  PR_CHECK(throws(bad, paper_disturbance()));
+  bad = ok;
+  bad.t_final = -1.0;
+  PR_CHECK(throws(bad, paper_disturbance()));
+  bad = ok;
+  bad.record_every = 0;
+  PR_CHECK(throws(bad, paper_disturbance()));
+  bad = ok;
+  bad.sample_every = -1;
+  PR_CHECK(throws(bad, paper_disturbance()));
+}
+
+}  // namespace
+
+int main() {
+  paper_continuous_and_sampled();
+  sampled_converges_to_continuous();
+  luenberger_offset();
+  divergence_reported();
+  open_loop_linear();
+  invalid_options();
+  return pi_robust_test::finish("test_simulation");
+}
