@@ -540,3 +540,12 @@ def test_poles_left_half_plane_message():
 def test_poles_type_error():
     with pytest.raises(TypeError, match="poles"):
         chain_feedback_gains("-1, -2")
+
+
+def test_absurd_chain_order_is_refused_before_allocating():
+    from pi_robust.design import MAX_ORDER, luenberger_gains, pi_observer_gains
+
+    for fn in (pi_observer_gains, luenberger_gains):
+        with pytest.raises(ValueError, match="order must be at most"):
+            fn(10**6, bandwidth=1.0)
+    assert pi_observer_gains(MAX_ORDER, bandwidth=1.0).size == MAX_ORDER + 1

@@ -5,6 +5,7 @@
 #include "common.hpp"
 
 #include <pi_robust/batch.hpp>
+#include <pi_robust/design_io.hpp>
 #include <pi_robust/io_linearizing_controller.hpp>
 #include <pi_robust/simulation.hpp>
 
@@ -118,7 +119,21 @@ void bind_controller(py::module_& m, const char* name) {
             return Eigen::VectorXd(c.step(y));
           },
           py::arg("y"))
-      .def("last_evaluation", [evaluation_dict](const C& c) { return evaluation_dict(c.last_evaluation()); });
+      .def("last_evaluation", [evaluation_dict](const C& c) { return evaluation_dict(c.last_evaluation()); })
+      .def_property_readonly("discretization", [](const C& c) {
+        return py::make_tuple(Eigen::MatrixXd(c.discretization_matrix()), Eigen::VectorXd(c.discretization_gv()),
+                              Eigen::VectorXd(c.discretization_gy()));
+      })
+      .def_static(
+          "load_design",
+          [](const std::string& path, const Model& model) {
+            try {
+              return load_controller<Model, Integral>(path, model);
+            } catch (const std::runtime_error& e) {
+              throw py::value_error(e.what());
+            }
+          },
+          py::arg("path"), py::arg("model"), "The controller of a design file (pi_robust/design_io.hpp).");
 }
 
 /// A signal as plain data (constant, [(amplitude, omega, phase)], [(t, values)]): what Python

@@ -14,7 +14,7 @@ except ImportError as exc:  # pragma: no cover - depends on the installation
     ) from exc
 
 from .batch import BatchResult, Scenario, simulate_batch
-from .controller import IoLinearizingController
+from .controller import IoLinearizingController, load_design
 from .design import (
     chain_feedback_gains,
     discretize_observer,
@@ -27,6 +27,22 @@ from .models import ThreeMassChain
 from .result import SimulationResult
 from .signals import Constant, Signal, Sine, Step, Sum, Table
 from .simulate import SimulationDiverged, simulate, simulate_open_loop
+
+def get_include() -> str:
+    """The directory of the C++ headers installed with the package (``#include <pi_robust/...>``)."""
+    from pathlib import Path
+
+    return str(Path(__file__).resolve().parent / "include")
+
+
+def get_cmake_dir() -> str:
+    """The directory of ``pi_robustConfig.cmake``: pass it as ``-Dpi_robust_DIR=...`` (or put the
+    package folder on ``CMAKE_PREFIX_PATH``) so ``find_package(pi_robust)`` finds the headers a pip
+    install carries. Also printed by ``python -m pi_robust --cmakedir``."""
+    from pathlib import Path
+
+    return str(Path(__file__).resolve().parent / "share" / "cmake" / "pi_robust")
+
 
 try:
     __version__ = _version("pi_robust")
@@ -51,6 +67,9 @@ __all__ = [
     "__version__",
     "chain_feedback_gains",
     "discretize_observer",
+    "get_cmake_dir",
+    "get_include",
+    "load_design",
     "luenberger_gains",
     "observer_poles",
     "paper_controller",

@@ -60,7 +60,10 @@ def vector(value: Any, name: str, size: Optional[int] = None) -> np.ndarray:
 
 def multiple_of(value: float, step: float, value_name: str, step_name: str) -> int:
     """The integer n with value = n * step, or ValueError when value is not such a multiple."""
-    n = int(round(value / step))
+    ratio = value / step
+    if not np.isfinite(ratio) or ratio > 1e12:
+        raise ValueError(f"{value_name} / {step_name} = {ratio:g} is too large (at most 1e12 steps)")
+    n = int(round(ratio))
     if n < 1 or abs(n * step - value) > 1e-9 * max(abs(value), step):
         raise ValueError(
             f"{value_name} = {value!r} must be a positive integer multiple of {step_name} = {step!r} "

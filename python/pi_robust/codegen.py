@@ -293,6 +293,18 @@ PYBIND11_MODULE({module_name}, m) {{
 """
 
 
+def eigen_include() -> Path:
+    """Eigen's header directory: the cmeel-eigen wheel (a dependency of pi_robust), else the system's."""
+    for p in sys.path:
+        cand = Path(p) / "cmeel.prefix" / "include" / "eigen3"
+        if (cand / "Eigen" / "Core").exists():
+            return cand
+    for cand in (Path("/usr/include/eigen3"), Path("/usr/local/include/eigen3")):
+        if (cand / "Eigen" / "Core").exists():
+            return cand
+    raise CompilationError("Eigen headers not found: pip install cmeel-eigen (a dependency of pi_robust)")
+
+
 def include_dirs() -> List[Path]:
     """Header directories a generated model builds against: pi_robust's own (installed with the
     package), its binding templates, pybind11's, Eigen's (cmeel-eigen wheel or the system) and
@@ -307,19 +319,7 @@ def include_dirs() -> List[Path]:
     except ImportError:
         raise CompilationError("pybind11 is needed to build a generated model: pip install pybind11") from None
     dirs.append(Path(pybind11.get_include()))
-    eigen = None
-    for p in sys.path:
-        cand = Path(p) / "cmeel.prefix" / "include" / "eigen3"
-        if (cand / "Eigen" / "Core").exists():
-            eigen = cand
-            break
-    if eigen is None:
-        for cand in (Path("/usr/include/eigen3"), Path("/usr/local/include/eigen3")):
-            if (cand / "Eigen" / "Core").exists():
-                eigen = cand
-                break
-    if eigen is None:
-        raise CompilationError("Eigen headers not found: pip install cmeel-eigen (a dependency of pi_robust)")
+    eigen = eigen_include()
     dirs.append(eigen)
     dirs.append(Path(sysconfig.get_paths()["include"]))
     return dirs

@@ -13,9 +13,12 @@ from . import design
 from ._validation import real, vector
 from .signals import Constant, Signal, Step, Sum, as_signals
 
-__all__ = ["IoLinearizingController", "OBSERVER_KINDS"]
+__all__ = ["DESIGN_FORMAT_VERSION", "IoLinearizingController", "OBSERVER_KINDS", "load_design"]
 
 OBSERVER_KINDS = ("pi", "luenberger")
+
+#: Version of the design files written by :meth:`IoLinearizingController.export_design`.
+DESIGN_FORMAT_VERSION = 1
 
 #: Default observer bandwidth as a multiple of the fastest feedback pole's magnitude.
 DEFAULT_BANDWIDTH_RATIO = 10.0
@@ -292,6 +295,48 @@ class IoLinearizingController:
         core.min_rcond = self._min_rcond
         return core
 
+    def export_design(self, path, sample_time: float):
+        """Write this design for a C++ loop: gains, the exact discretization for `sample_time`,
+        references, limits and model parameters, as the small versioned text file that
+        ``pi_robust::load_controller<Model, Integral>(path, model)`` (``design_io.hpp``) reads.
+
+        Written atomically (a temporary file in the same directory, then renamed), so a crash
+        never leaves a half-written design. Returns the path. Only constant references are
+        exported (a C++ loop sets its own trajectory with ``set_reference_state``).
+        """
+        import os
+        import tempfile
+        from pathlib import Path
+
+        path = Path(path)
+        ts = real(sample_time, "sample_time", positive=True)
+        phi, gv, gy = self.discretization(ts)
+        name = getattr(getattr(self._plant, "system", None), "name", type(self._plant).__name__)
+
+        def line(key, values):
+            values = np.asarray(values, dtype=float).ravel()
+            return f"{key} {values.size} " + " ".join(repr(float(v)) for v in values)
+
+        lines = [f"pi_robust-design {DESIGN_FORMAT_VERSION}", f"model {name}", f"observer {self._observer}",
+                 f"sample_time {ts!r}", line("parameters", list(self._plant.parameters.values())),
+                 line("observer_gains", np.concatenate(self._observer_gains)),
+                 line("feedback_gains", np.concatenate(self._feedback_gains)), line("reference", self._reference),
+                 line("phi", phi), line("gv", gv), line("gy", gy), line("min_rcond", [self._min_rcond])]
+        if self._limits is not None:
+            lines += [line("u_min", self._limits[:, 0]), line("u_max", self._limits[:, 1])]
+        fd, tmp = tempfile.mkstemp(dir=path.parent if str(path.parent) else ".", prefix=f".{path.name}.", suffix=".tmp")
+        try:
+            with os.fdopen(fd, "w") as fh:
+                fh.write("\n".join(lines) + "\n")
+                fh.flush()
+                os.fsync(fh.fileno())
+            os.replace(tmp, path)
+        except BaseException:
+            if os.path.exists(tmp):
+                os.unlink(tmp)
+            raise
+        return path
+
     def with_reference(self, reference) -> "IoLinearizingController":
         """A copy of this design with another constant reference."""
         new = object.__new__(IoLinearizingController)
@@ -323,3 +368,48 @@ class IoLinearizingController:
             f"IoLinearizingController({self._plant!r}, {list(self._feedback_poles)!r}, observer={self._observer!r}, "
             f"observer_bandwidth={self._bandwidth!r}, reference={self._reference.tolist()!r})"
         )
+
+
+def load_design(path) -> dict:
+    """Read a design file written by :meth:`IoLinearizingController.export_design`.
+
+    Returns a dict with ``version``, ``model``, ``observer``, ``sample_time`` and one float array
+    per vector entry (``observer_gains``, ``feedback_gains``, ``reference``, ``phi`` reshaped to
+    a square matrix, ``gv``, ``gy``, ``parameters``, ...). Raises FileNotFoundError for a missing
+    file and ValueError for a malformed one or one written by a newer pi_robust.
+    """
+    from pathlib import Path
+
+    tokens = Path(path).read_text().split()
+    if len(tokens) < 2 or tokens[0] != "pi_robust-design":
+        raise ValueError(f"{path}: not a pi_robust design file")
+    try:
+        version = int(tokens[1])
+    except ValueError:
+        raise ValueError(f"{path}: bad format version {tokens[1]!r}") from None
+    if version > DESIGN_FORMAT_VERSION:
+        raise ValueError(f"{path}: format version {version} was written by a newer pi_robust "
+                         f"(this one reads up to {DESIGN_FORMAT_VERSION})")
+    out: dict = {"version": version}
+    i = 2
+    try:
+        while i < len(tokens):
+            key = tokens[i]
+            if key in ("model", "observer"):
+                out[key] = tokens[i + 1]
+                i += 2
+            elif key == "sample_time":
+                out[key] = float(tokens[i + 1])
+                i += 2
+            else:
+                n = int(tokens[i + 1])
+                out[key] = np.array([float(v) for v in tokens[i + 2:i + 2 + n]])
+                if out[key].size != n:
+                    raise ValueError(f"{path}: {key!r} has fewer than {n} values")
+                i += 2 + n
+    except (IndexError, ValueError) as exc:
+        raise ValueError(f"{path}: malformed design file ({exc})") from None
+    if "phi" in out:
+        nz = int(round(np.sqrt(out["phi"].size)))
+        out["phi"] = out["phi"].reshape(nz, nz)
+    return out

@@ -47,6 +47,9 @@ __all__ = [
 # Relative tolerances used by the validation helpers.
 _SYMMETRY_RTOL = 1e-10
 _PSD_RTOL = 1e-10
+#: Largest chain order the design functions accept.
+MAX_ORDER = 30
+
 _STABILITY_RTOL = 1e-9
 _RESIDUAL_RTOL = 1e-6
 _CONJUGATE_RTOL = 1e-9
@@ -68,6 +71,9 @@ def _check_order(order, name="order"):
         ) from None
     if value < 1:
         raise ValueError(f"{name} must be an integer >= 1, got {value}")
+    if value > MAX_ORDER:
+        raise ValueError(f"{name} must be at most {MAX_ORDER} (a chain that long is numerically meaningless: "
+                         f"its gains scale as bandwidth**order), got {value}")
     return value
 
 
@@ -604,11 +610,15 @@ def chain_feedback_gains(poles):
             raise ValueError(f"complex poles must come in conjugate pairs, got {p!r}")
 
     coeffs = np.array([1.0])
-    for q in real:
-        coeffs = np.convolve(coeffs, [1.0, -q])
-    for q in upper:
-        coeffs = np.convolve(coeffs, [1.0, -2.0 * q.real, abs(q) ** 2])
-    return coeffs[1:][::-1].copy()
+    with np.errstate(over="ignore", invalid="ignore"):  # overflow is reported below, as ValueError
+        for q in real:
+            coeffs = np.convolve(coeffs, [1.0, -q])
+        for q in upper:
+            coeffs = np.convolve(coeffs, [1.0, -2.0 * q.real, abs(q) ** 2])
+    gains = coeffs[1:][::-1].copy()
+    if not np.all(np.isfinite(gains)):
+        raise ValueError(f"poles are too large: the feedback gains overflow (poles {list(poles)!r})")
+    return gains
 
 
 # ---------------------------------------------------------------------------

@@ -378,9 +378,9 @@ class Table(Signal):
                 f"Table: values must have the same length as t ({tt.size}), "
                 f"got {vv.size}"
             )
-        steps = np.diff(tt)
-        if (steps <= 0).any():
-            i = int(np.flatnonzero(steps <= 0)[0])
+        increasing = tt[1:] > tt[:-1]  # a comparison: np.diff could overflow for huge times
+        if not increasing.all():
+            i = int(np.flatnonzero(~increasing)[0])
             raise ValueError(
                 "Table: t must be strictly increasing, got "
                 f"t[{i}]={float(tt[i])!r} followed by t[{i + 1}]={float(tt[i + 1])!r}"

@@ -188,6 +188,9 @@ class IoLinearizingController {
     discretized_ = true;
   }
   bool discretized() const noexcept { return discretized_; }
+  const ObserverMatrix& discretization_matrix() const noexcept { return phi_; }
+  const ObserverState& discretization_gv() const noexcept { return gv_; }
+  const ObserverState& discretization_gy() const noexcept { return gy_; }
 
   /// x^: measured positions, velocities from the observers (state 1 of each observer).
   void reconstruct(const Measurement& y, const ObserverState& z, State& x_hat) const noexcept {

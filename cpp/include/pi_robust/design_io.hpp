@@ -1,0 +1,112 @@
+#pragma once
+// A designed controller as a small text file: what Python designs with scipy (gains, the exact
+// ZOH discretization, references, limits) runs unchanged in a C++ loop.
+//
+//   pi_robust-design <version>
+//   model <name>
+//   observer pi|luenberger
+//   sample_time <Ts>
+//   <key> <count> <values...>      for parameters, observer_gains, feedback_gains, reference,
+//                                  phi (row-major), gv, gy, u_min, u_max, min_rcond
+//
+// Written by pi_robust.IoLinearizingController.export_design (atomically). Loading is not on the
+// per-step path: it allocates and throws std::runtime_error with the reason.
+
+#include <Eigen/Core>
+
+#include <fstream>
+#include <map>
+#include <sstream>
+#include <stdexcept>
+#include <string>
+#include <vector>
+
+#include "io_linearizing_controller.hpp"
+
+namespace pi_robust {
+
+inline constexpr int kDesignFormatVersion = 1;
+
+/// The parsed file: header fields and named vectors.
+struct DesignFile {
+  int version = 0;
+  std::string model;
+  std::string observer;
+  double sample_time = 0.0;
+  std::map<std::string, std::vector<double>> values;
+
+  const std::vector<double>& get(const std::string& key, std::size_t expected) const {
+    const auto it = values.find(key);
+    if (it == values.end()) throw std::runtime_error("design file: missing '" + key + "'");
+    if (it->second.size() != expected)
+      throw std::runtime_error("design file: '" + key + "' has " + std::to_string(it->second.size()) +
+                               " values, the model needs " + std::to_string(expected));
+    return it->second;
+  }
+};
+
+inline DesignFile read_design(std::istream& in) {
+  DesignFile f;
+  std::string magic;
+  if (!(in >> magic >> f.version) || magic != "pi_robust-design")
+    throw std::runtime_error("design file: not a pi_robust design (no 'pi_robust-design <version>' header)");
+  if (f.version > kDesignFormatVersion)
+    throw std::runtime_error("design file: format version " + std::to_string(f.version) +
+                             " was written by a newer pi_robust (this one reads up to " +
+                             std::to_string(kDesignFormatVersion) + ")");
+  std::string key;
+  while (in >> key) {
+    if (key == "model") {
+      in >> f.model;
+    } else if (key == "observer") {
+      in >> f.observer;
+    } else if (key == "sample_time") {
+      in >> f.sample_time;
+    } else {
+      std::size_t n = 0;
+      if (!(in >> n)) throw std::runtime_error("design file: '" + key + "' needs a count");
+      std::vector<double> v(n);
+      for (double& x : v)
+        if (!(in >> x)) throw std::runtime_error("design file: '" + key + "' has fewer than " + std::to_string(n) + " values");
+      f.values[key] = std::move(v);
+    }
+    if (!in) throw std::runtime_error("design file: malformed entry '" + key + "'");
+  }
+  if (!(f.sample_time > 0.0)) throw std::runtime_error("design file: sample_time must be > 0");
+  return f;
+}
+
+inline DesignFile read_design(const std::string& path) {
+  std::ifstream in(path);
+  if (!in) throw std::runtime_error("design file: cannot open '" + path + "'");
+  return read_design(in);
+}
+
+/// The controller of a design file for `model` (whose parameters the file does not change).
+template <class Model, bool Integral>
+IoLinearizingController<Model, Integral> load_controller(const DesignFile& f, const Model& model) {
+  using C = IoLinearizingController<Model, Integral>;
+  const std::string kind = Integral ? "pi" : "luenberger";
+  if (f.observer != kind)
+    throw std::runtime_error("design file: observer '" + f.observer + "', this controller type is '" + kind + "'");
+  const auto vec = [&f](const std::string& key, int n) {
+    const std::vector<double>& v = f.get(key, static_cast<std::size_t>(n));
+    return Eigen::Map<const Eigen::VectorXd>(v.data(), n);
+  };
+  C c(model, vec("observer_gains", C::NZ), vec("feedback_gains", C::NK), vec("reference", C::NY));
+  const std::vector<double>& phi = f.get("phi", static_cast<std::size_t>(C::NZ * C::NZ));
+  typename C::ObserverMatrix m;
+  for (int i = 0; i < C::NZ; ++i)
+    for (int j = 0; j < C::NZ; ++j) m(i, j) = phi[static_cast<std::size_t>(i * C::NZ + j)];
+  c.set_discretization(m, vec("gv", C::NZ), vec("gy", C::NZ));
+  if (f.values.count("u_min")) c.set_input_limits(vec("u_min", C::NU), vec("u_max", C::NU));
+  if (f.values.count("min_rcond")) c.set_min_rcond(f.get("min_rcond", 1)[0]);
+  return c;
+}
+
+template <class Model, bool Integral>
+IoLinearizingController<Model, Integral> load_controller(const std::string& path, const Model& model) {
+  return load_controller<Model, Integral>(read_design(path), model);
+}
+
+}  // namespace pi_robust

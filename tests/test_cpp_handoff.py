@@ -1,0 +1,79 @@
+"""Handing a design from Python to C++: the exported design file, the installed headers and CMake
+package, and a generated model in a plain C++ loop."""
+
+import runpy
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+import pi_robust as pr
+from pi_robust import _core
+
+POLES = [(-10, -10), (-50,) * 4]
+EXAMPLES = Path(__file__).resolve().parent.parent / "examples"
+
+
+@pytest.mark.parametrize("observer", ["pi", "luenberger"])
+def test_design_file_round_trip_through_the_cpp_loader(tmp_path, observer):
+    plant = pr.ThreeMassChain()
+    ctrl = pr.IoLinearizingController(plant, POLES, observer=observer, reference=(0.25, 0.3),
+                                      input_limits=[(-100, 100), (-900, 900)], min_rcond=1e-9)
+    path = ctrl.export_design(tmp_path / "design.txt", sample_time=1e-4)
+    cls = _core.ThreeMassChainPIController if observer == "pi" else _core.ThreeMassChainLuenbergerController
+    loaded = cls.load_design(str(path), plant._core)
+    reference = ctrl.to_core(sample_time=1e-4)
+    np.testing.assert_array_equal(loaded.observer_gains, reference.observer_gains)
+    np.testing.assert_array_equal(loaded.feedback_gains, reference.feedback_gains)
+    np.testing.assert_array_equal(loaded.reference, reference.reference)
+    for a, b in zip(loaded.discretization, reference.discretization):
+        np.testing.assert_array_equal(a, b)
+    for a, b in zip(loaded.input_limits, reference.input_limits):
+        np.testing.assert_array_equal(a, b)
+    assert loaded.min_rcond == 1e-9
+    # and the loaded controller computes exactly what the Python-built one does
+    y = np.array([0.01, -0.02, 0.03])
+    np.testing.assert_array_equal(loaded.step(y), reference.step(y))
+    back = pr.load_design(path)
+    assert back["observer"] == observer and back["sample_time"] == 1e-4 and back["model"] == "ThreeMassChain"
+    np.testing.assert_array_equal(back["phi"], ctrl.discretization(1e-4)[0])
+
+
+def test_design_file_errors(tmp_path):
+    plant = pr.ThreeMassChain()
+    ctrl = pr.IoLinearizingController(plant, POLES)
+    path = ctrl.export_design(tmp_path / "d.txt", sample_time=1e-4)
+    newer = tmp_path / "newer.txt"
+    newer.write_text(path.read_text().replace("pi_robust-design 1", "pi_robust-design 99"))
+    with pytest.raises(ValueError, match="newer pi_robust"):
+        pr.load_design(newer)
+    with pytest.raises(ValueError, match="newer pi_robust"):
+        _core.ThreeMassChainPIController.load_design(str(newer), plant._core)
+    with pytest.raises(ValueError, match="observer 'pi', this controller type is 'luenberger'"):
+        _core.ThreeMassChainLuenbergerController.load_design(str(path), plant._core)
+    truncated = tmp_path / "short.txt"
+    truncated.write_text(path.read_text().replace("observer_gains 11", "observer_gains 10"))
+    with pytest.raises(ValueError, match="observer_gains"):
+        _core.ThreeMassChainPIController.load_design(str(truncated), plant._core)
+    with pytest.raises(ValueError, match="cannot open"):
+        _core.ThreeMassChainPIController.load_design(str(tmp_path / "missing.txt"), plant._core)
+    assert not list(tmp_path.glob(".*.tmp"))  # the atomic write left nothing behind
+
+
+def test_installed_headers_and_cmake_package():
+    include = Path(pr.get_include())
+    assert (include / "pi_robust" / "io_linearizing_controller.hpp").exists()
+    assert (include / "pi_robust" / "design_io.hpp").exists()
+    cmake_dir = Path(pr.get_cmake_dir())
+    assert (cmake_dir / "pi_robustConfig.cmake").exists() and (cmake_dir / "pi_robustTargets.cmake").exists()
+    out = subprocess.run([sys.executable, "-m", "pi_robust", "--cmakedir"], capture_output=True, text=True, check=True)
+    assert out.stdout.strip() == str(cmake_dir)
+
+
+def test_generated_model_runs_in_a_plain_cpp_loop(compiled, tmp_path, capsys):
+    main = runpy.run_path(str(EXAMPLES / "generated_cpp" / "run.py"), run_name="example")["main"]
+    result = main(tmp_path)
+    assert result["max_tracking_error"] < 1e-3
+    assert "mean step latency" in capsys.readouterr().out
