@@ -69,3 +69,16 @@ def test_core_controller_rejects_wrong_sizes():
         ctrl.step(np.zeros(2))
     with pytest.raises(ValueError, match=r"phi must have shape \(11, 11\)"):
         ctrl.set_discretization(np.eye(3), np.zeros(11), np.zeros(11))
+
+
+def test_stubs_cover_the_extension():
+    """python/pi_robust/_core.pyi (pybind11-stubgen) names every public object of the extension."""
+    import ast
+    from pathlib import Path
+
+    stub = Path(pr.__file__).with_name("_core.pyi")
+    assert Path(pr.__file__).with_name("py.typed").exists()
+    tree = ast.parse(stub.read_text())
+    names = {n.name for n in tree.body if isinstance(n, (ast.ClassDef, ast.FunctionDef))}
+    public = {n for n in dir(_core) if not n.startswith("_")}
+    assert public <= names, sorted(public - names)

@@ -42,7 +42,7 @@ from ._validation import integer, multiple_of, real, vector
 from .controller import IoLinearizingController
 from .result import SimulationResult
 from .signals import as_signals
-from .simulate import _STATUS_BITS, _check_times, _result, _signal_specs
+from .simulate import _check_times, _result, _run_info, _signal_specs
 
 __all__ = ["BatchResult", "Scenario", "simulate_batch"]
 
@@ -195,29 +195,10 @@ class BatchResult:
 
 
 def _info(scenario: Scenario, signals, references, log, settings) -> dict:
-    """SimulationResult.info exactly as :func:`pi_robust.simulate` writes it (keep in step)."""
-    plant, controller = scenario.plant, scenario.controller
-    status = np.asarray(log["status"], dtype=np.int64)
-    return {
-        "observer": controller.observer,
-        "state_names": list(plant.state_names),
-        "input_names": list(plant.input_names),
-        "measurement_names": list(plant.measurement_names),
-        "output_names": list(plant.output_names),
-        "disturbance_names": list(plant.disturbance_names),
-        "dt": settings["dt"],
-        "sample_time": scenario.sample_time,
-        "t_final": settings["t_final"],
-        "record_every": settings["record_every"],
-        "plant": {"type": type(plant).__name__, **plant.parameters},
-        "controller": controller.describe(),
-        "disturbance": [repr(s) for s in signals],
-        "x0": scenario.x0.tolist(),
-        "reference": None if references is None else [repr(r) for r in references],
-        "measurement_noise": None,
-        "dropouts": None,
-        "status_counts": {name: int(np.count_nonzero(status & bit)) for name, bit in _STATUS_BITS.items()},
-    }
+    """SimulationResult.info exactly as :func:`pi_robust.simulate` writes it."""
+    return _run_info(scenario.plant, scenario.controller, signals, references, log, dt=settings["dt"],
+                     sample_time=scenario.sample_time, t_final=settings["t_final"],
+                     record_every=settings["record_every"], x0=scenario.x0)
 
 
 def _run_chunk(scenarios: Sequence[Scenario], settings: dict, threads: int, indices: Sequence[int]) -> dict:

@@ -194,7 +194,19 @@ def simulate(
         plant._core, core, _signal_specs(signals), x0, z0, t_final, dt, sample_every, record_every, max_abs_state,
         _signal_specs(references or []), noise, seed, drops,
     )
-    info = {
+    info = _run_info(plant, controller, signals, references, log, dt=dt, sample_time=sample_time, t_final=t_final,
+                     record_every=record_every, x0=x0, noise=noise, dropouts=drops)
+    result = _result(log, plant, info)
+    if log["diverged"]:
+        raise SimulationDiverged(log["message"], log["failure_time"], result)
+    return result
+
+
+def _run_info(plant, controller, signals, references, log, *, dt, sample_time, t_final, record_every, x0,
+              noise=(), dropouts=()) -> dict:
+    """SimulationResult.info of one run (simulate and simulate_batch write the same)."""
+    status = np.asarray(log["status"], dtype=np.int64)
+    return {
         "observer": controller.observer,
         "state_names": list(plant.state_names),
         "input_names": list(plant.input_names),
@@ -208,17 +220,12 @@ def simulate(
         "plant": {"type": type(plant).__name__, **plant.parameters},
         "controller": controller.describe(),
         "disturbance": [repr(s) for s in signals],
-        "x0": x0.tolist(),
+        "x0": np.asarray(x0).tolist(),
+        "reference": None if references is None else [repr(r) for r in references],
+        "measurement_noise": list(noise) or None,
+        "dropouts": [list(d) for d in dropouts] or None,
+        "status_counts": {name: int(np.count_nonzero(status & bit)) for name, bit in _STATUS_BITS.items()},
     }
-    info["reference"] = None if references is None else [repr(r) for r in references]
-    info["measurement_noise"] = noise or None
-    info["dropouts"] = [list(d) for d in drops] or None
-    status = np.asarray(log["status"], dtype=np.int64)
-    info["status_counts"] = {name: int(np.count_nonzero(status & bit)) for name, bit in _STATUS_BITS.items()}
-    result = _result(log, plant, info)
-    if log["diverged"]:
-        raise SimulationDiverged(log["message"], log["failure_time"], result)
-    return result
 
 
 def _result(log, plant, info) -> Optional[SimulationResult]:

@@ -14,6 +14,7 @@
 
 #include <Eigen/Core>
 
+#include <cctype>
 #include <fstream>
 #include <map>
 #include <sstream>
@@ -54,8 +55,13 @@ inline DesignFile read_design(std::istream& in) {
     throw std::runtime_error("design file: format version " + std::to_string(f.version) +
                              " was written by a newer pi_robust (this one reads up to " +
                              std::to_string(kDesignFormatVersion) + ")");
-  std::string key;
+  std::string key, previous = "the header";
   while (in >> key) {
+    if (!key.empty() && (std::isdigit(static_cast<unsigned char>(key[0])) || key[0] == '-' || key[0] == '+' ||
+                         key[0] == '.'))
+      throw std::runtime_error("design file: a value '" + key + "' where a key was expected: '" + previous +
+                               "' has more values than its count");
+    previous = key;
     if (key == "model") {
       in >> f.model;
     } else if (key == "observer") {

@@ -1,0 +1,209 @@
+"""
+pi_robust._core: the C++ core (raw bindings; use the pi_robust package instead)
+"""
+from __future__ import annotations
+import collections.abc
+import numpy
+import numpy.typing
+import typing
+__all__: list[str] = ['Signal', 'Table', 'ThreeMassChain', 'ThreeMassChainLuenbergerController', 'ThreeMassChainPIController', 'chain_observer_derivative', 'chain_observer_update', 'simulate', 'simulate_batch', 'simulate_open_loop']
+class Table:
+    def __call__(self, t: typing.SupportsFloat | typing.SupportsIndex) -> float:
+        ...
+    def __init__(self, t: collections.abc.Sequence[typing.SupportsFloat | typing.SupportsIndex], values: collections.abc.Sequence[typing.SupportsFloat | typing.SupportsIndex]) -> None:
+        ...
+    @property
+    def t(self) -> list[float]:
+        ...
+    @property
+    def values(self) -> list[float]:
+        ...
+class Signal:
+    def __call__(self, t: typing.SupportsFloat | typing.SupportsIndex) -> float:
+        ...
+    def __init__(self, constant: typing.SupportsFloat | typing.SupportsIndex = 0.0, sines: collections.abc.Sequence[tuple[typing.SupportsFloat | typing.SupportsIndex, typing.SupportsFloat | typing.SupportsIndex, typing.SupportsFloat | typing.SupportsIndex]] = [], tables: collections.abc.Sequence[Table] = [], steps: collections.abc.Sequence[tuple[typing.SupportsFloat | typing.SupportsIndex, typing.SupportsFloat | typing.SupportsIndex, typing.SupportsFloat | typing.SupportsIndex, typing.SupportsInt | typing.SupportsIndex]] = []) -> None:
+        ...
+    def derivatives(self, t: typing.SupportsFloat | typing.SupportsIndex, order: typing.SupportsInt | typing.SupportsIndex) -> typing.Annotated[numpy.typing.NDArray[numpy.float64], "[m, 1]"]:
+        ...
+    def evaluate(self, t: typing.Annotated[numpy.typing.NDArray[numpy.float64], "[m, 1]"]) -> typing.Annotated[numpy.typing.NDArray[numpy.float64], "[m, 1]"]:
+        ...
+    @property
+    def constant(self) -> float:
+        ...
+class ThreeMassChain:
+    ND: typing.ClassVar[int] = 3
+    NQ: typing.ClassVar[int] = 3
+    NU: typing.ClassVar[int] = 2
+    extra_coordinate: typing.ClassVar[list] = [1]
+    output_coordinate: typing.ClassVar[list] = [0, 2]
+    relative_degree: typing.ClassVar[list] = [2, 4]
+    def __getstate__(self) -> tuple[float, float, float]:
+        ...
+    def __init__(self, m: typing.SupportsFloat | typing.SupportsIndex = 0.5, k: typing.SupportsFloat | typing.SupportsIndex = 217.0, kp: typing.SupportsFloat | typing.SupportsIndex = 63.5) -> None:
+        ...
+    def __repr__(self) -> str:
+        ...
+    def __setstate__(self, arg0: tuple) -> None:
+        ...
+    def disturbance_estimate(self, x: typing.Annotated[numpy.typing.NDArray[numpy.float64], "[m, 1]"], eta: typing.Annotated[numpy.typing.NDArray[numpy.float64], "[m, 1]"]) -> typing.Annotated[numpy.typing.NDArray[numpy.float64], "[m, 1]"]:
+        ...
+    def dynamics(self, x: typing.Annotated[numpy.typing.NDArray[numpy.float64], "[m, 1]"], u: typing.Annotated[numpy.typing.NDArray[numpy.float64], "[m, 1]"], d: typing.Annotated[numpy.typing.NDArray[numpy.float64], "[m, 1]"]) -> typing.Annotated[numpy.typing.NDArray[numpy.float64], "[m, 1]"]:
+        ...
+    def linearization(self, x: typing.Annotated[numpy.typing.NDArray[numpy.float64], "[m, 1]"]) -> tuple[typing.Annotated[numpy.typing.NDArray[numpy.float64], "[m, 1]"], typing.Annotated[numpy.typing.NDArray[numpy.float64], "[m, n]"]]:
+        ...
+    def nominal_acceleration(self, x: typing.Annotated[numpy.typing.NDArray[numpy.float64], "[m, 1]"], u: typing.Annotated[numpy.typing.NDArray[numpy.float64], "[m, 1]"]) -> typing.Annotated[numpy.typing.NDArray[numpy.float64], "[m, 1]"]:
+        ...
+    @property
+    def k(self) -> float:
+        ...
+    @property
+    def kp(self) -> float:
+        ...
+    @property
+    def m(self) -> float:
+        ...
+class ThreeMassChainPIController:
+    NK: typing.ClassVar[int] = 6
+    NZ: typing.ClassVar[int] = 11
+    integral: typing.ClassVar[bool] = True
+    observer_coordinates: typing.ClassVar[list] = [0, 2, 1]
+    observer_dims: typing.ClassVar[list] = [3, 5, 3]
+    observer_offsets: typing.ClassVar[list] = [0, 3, 8]
+    observer_orders: typing.ClassVar[list] = [2, 4, 2]
+    reference_offsets: typing.ClassVar[list] = [0, 3]
+    observer_state: typing.Annotated[numpy.typing.NDArray[numpy.float64], "[m, 1]"]
+    reference: typing.Annotated[numpy.typing.NDArray[numpy.float64], "[m, 1]"]
+    reference_state: typing.Annotated[numpy.typing.NDArray[numpy.float64], "[m, 1]"]
+    @staticmethod
+    def load_design(path: str, model: ThreeMassChain) -> ThreeMassChainPIController:
+        """
+        The controller of a design file (pi_robust/design_io.hpp).
+        """
+    def __init__(self, model: ThreeMassChain, observer_gains: typing.Annotated[numpy.typing.NDArray[numpy.float64], "[m, 1]"], feedback_gains: typing.Annotated[numpy.typing.NDArray[numpy.float64], "[m, 1]"], reference: typing.Annotated[numpy.typing.NDArray[numpy.float64], "[m, 1]"]) -> None:
+        ...
+    def disturbance_estimate(self, z: typing.Annotated[numpy.typing.NDArray[numpy.float64], "[m, 1]"], x_hat: typing.Annotated[numpy.typing.NDArray[numpy.float64], "[m, 1]"]) -> typing.Annotated[numpy.typing.NDArray[numpy.float64], "[m, 1]"]:
+        ...
+    def initial_observer_state(self, y: typing.Annotated[numpy.typing.NDArray[numpy.float64], "[m, 1]"]) -> typing.Annotated[numpy.typing.NDArray[numpy.float64], "[m, 1]"]:
+        ...
+    def last_evaluation(self) -> dict:
+        ...
+    def law(self, y: typing.Annotated[numpy.typing.NDArray[numpy.float64], "[m, 1]"], z: typing.Annotated[numpy.typing.NDArray[numpy.float64], "[m, 1]"]) -> dict:
+        ...
+    def observer_derivative(self, y: typing.Annotated[numpy.typing.NDArray[numpy.float64], "[m, 1]"], z: typing.Annotated[numpy.typing.NDArray[numpy.float64], "[m, 1]"]) -> typing.Annotated[numpy.typing.NDArray[numpy.float64], "[m, 1]"]:
+        ...
+    def reset(self, y: typing.Annotated[numpy.typing.NDArray[numpy.float64], "[m, 1]"]) -> None:
+        ...
+    def set_discretization(self, phi: typing.Annotated[numpy.typing.NDArray[numpy.float64], "[m, n]", "flags.f_contiguous"], gv: typing.Annotated[numpy.typing.NDArray[numpy.float64], "[m, 1]"], gy: typing.Annotated[numpy.typing.NDArray[numpy.float64], "[m, 1]"]) -> None:
+        ...
+    def set_input_limits(self, u_min: typing.Annotated[numpy.typing.NDArray[numpy.float64], "[m, 1]"], u_max: typing.Annotated[numpy.typing.NDArray[numpy.float64], "[m, 1]"]) -> None:
+        ...
+    def step(self, y: typing.Annotated[numpy.typing.NDArray[numpy.float64], "[m, 1]"]) -> typing.Annotated[numpy.typing.NDArray[numpy.float64], "[m, 1]"]:
+        ...
+    @property
+    def consecutive_missing(self) -> int:
+        ...
+    @property
+    def discretization(self) -> tuple[typing.Annotated[numpy.typing.NDArray[numpy.float64], "[m, n]"], typing.Annotated[numpy.typing.NDArray[numpy.float64], "[m, 1]"], typing.Annotated[numpy.typing.NDArray[numpy.float64], "[m, 1]"]]:
+        ...
+    @property
+    def feedback_gains(self) -> typing.Annotated[numpy.typing.NDArray[numpy.float64], "[m, 1]"]:
+        ...
+    @property
+    def input_limits(self) -> tuple[typing.Annotated[numpy.typing.NDArray[numpy.float64], "[m, 1]"], typing.Annotated[numpy.typing.NDArray[numpy.float64], "[m, 1]"]]:
+        ...
+    @property
+    def min_rcond(self) -> float:
+        ...
+    @min_rcond.setter
+    def min_rcond(self, arg1: typing.SupportsFloat | typing.SupportsIndex) -> None:
+        ...
+    @property
+    def model(self) -> ThreeMassChain:
+        ...
+    @property
+    def observer_gains(self) -> typing.Annotated[numpy.typing.NDArray[numpy.float64], "[m, 1]"]:
+        ...
+class ThreeMassChainLuenbergerController:
+    NK: typing.ClassVar[int] = 6
+    NZ: typing.ClassVar[int] = 8
+    integral: typing.ClassVar[bool] = False
+    observer_coordinates: typing.ClassVar[list] = [0, 2, 1]
+    observer_dims: typing.ClassVar[list] = [2, 4, 2]
+    observer_offsets: typing.ClassVar[list] = [0, 2, 6]
+    observer_orders: typing.ClassVar[list] = [2, 4, 2]
+    reference_offsets: typing.ClassVar[list] = [0, 3]
+    observer_state: typing.Annotated[numpy.typing.NDArray[numpy.float64], "[m, 1]"]
+    reference: typing.Annotated[numpy.typing.NDArray[numpy.float64], "[m, 1]"]
+    reference_state: typing.Annotated[numpy.typing.NDArray[numpy.float64], "[m, 1]"]
+    @staticmethod
+    def load_design(path: str, model: ThreeMassChain) -> ThreeMassChainLuenbergerController:
+        """
+        The controller of a design file (pi_robust/design_io.hpp).
+        """
+    def __init__(self, model: ThreeMassChain, observer_gains: typing.Annotated[numpy.typing.NDArray[numpy.float64], "[m, 1]"], feedback_gains: typing.Annotated[numpy.typing.NDArray[numpy.float64], "[m, 1]"], reference: typing.Annotated[numpy.typing.NDArray[numpy.float64], "[m, 1]"]) -> None:
+        ...
+    def disturbance_estimate(self, z: typing.Annotated[numpy.typing.NDArray[numpy.float64], "[m, 1]"], x_hat: typing.Annotated[numpy.typing.NDArray[numpy.float64], "[m, 1]"]) -> typing.Annotated[numpy.typing.NDArray[numpy.float64], "[m, 1]"]:
+        ...
+    def initial_observer_state(self, y: typing.Annotated[numpy.typing.NDArray[numpy.float64], "[m, 1]"]) -> typing.Annotated[numpy.typing.NDArray[numpy.float64], "[m, 1]"]:
+        ...
+    def last_evaluation(self) -> dict:
+        ...
+    def law(self, y: typing.Annotated[numpy.typing.NDArray[numpy.float64], "[m, 1]"], z: typing.Annotated[numpy.typing.NDArray[numpy.float64], "[m, 1]"]) -> dict:
+        ...
+    def observer_derivative(self, y: typing.Annotated[numpy.typing.NDArray[numpy.float64], "[m, 1]"], z: typing.Annotated[numpy.typing.NDArray[numpy.float64], "[m, 1]"]) -> typing.Annotated[numpy.typing.NDArray[numpy.float64], "[m, 1]"]:
+        ...
+    def reset(self, y: typing.Annotated[numpy.typing.NDArray[numpy.float64], "[m, 1]"]) -> None:
+        ...
+    def set_discretization(self, phi: typing.Annotated[numpy.typing.NDArray[numpy.float64], "[m, n]", "flags.f_contiguous"], gv: typing.Annotated[numpy.typing.NDArray[numpy.float64], "[m, 1]"], gy: typing.Annotated[numpy.typing.NDArray[numpy.float64], "[m, 1]"]) -> None:
+        ...
+    def set_input_limits(self, u_min: typing.Annotated[numpy.typing.NDArray[numpy.float64], "[m, 1]"], u_max: typing.Annotated[numpy.typing.NDArray[numpy.float64], "[m, 1]"]) -> None:
+        ...
+    def step(self, y: typing.Annotated[numpy.typing.NDArray[numpy.float64], "[m, 1]"]) -> typing.Annotated[numpy.typing.NDArray[numpy.float64], "[m, 1]"]:
+        ...
+    @property
+    def consecutive_missing(self) -> int:
+        ...
+    @property
+    def discretization(self) -> tuple[typing.Annotated[numpy.typing.NDArray[numpy.float64], "[m, n]"], typing.Annotated[numpy.typing.NDArray[numpy.float64], "[m, 1]"], typing.Annotated[numpy.typing.NDArray[numpy.float64], "[m, 1]"]]:
+        ...
+    @property
+    def feedback_gains(self) -> typing.Annotated[numpy.typing.NDArray[numpy.float64], "[m, 1]"]:
+        ...
+    @property
+    def input_limits(self) -> tuple[typing.Annotated[numpy.typing.NDArray[numpy.float64], "[m, 1]"], typing.Annotated[numpy.typing.NDArray[numpy.float64], "[m, 1]"]]:
+        ...
+    @property
+    def min_rcond(self) -> float:
+        ...
+    @min_rcond.setter
+    def min_rcond(self, arg1: typing.SupportsFloat | typing.SupportsIndex) -> None:
+        ...
+    @property
+    def model(self) -> ThreeMassChain:
+        ...
+    @property
+    def observer_gains(self) -> typing.Annotated[numpy.typing.NDArray[numpy.float64], "[m, 1]"]:
+        ...
+def chain_observer_derivative(gains: typing.Annotated[numpy.typing.NDArray[numpy.float64], "[m, 1]"], integral: bool, z: typing.Annotated[numpy.typing.NDArray[numpy.float64], "[m, 1]"], v: typing.SupportsFloat | typing.SupportsIndex, y: typing.SupportsFloat | typing.SupportsIndex) -> typing.Annotated[numpy.typing.NDArray[numpy.float64], "[m, 1]"]:
+    ...
+def chain_observer_update(phi: typing.Annotated[numpy.typing.NDArray[numpy.float64], "[m, n]", "flags.f_contiguous"], gv: typing.Annotated[numpy.typing.NDArray[numpy.float64], "[m, 1]"], gy: typing.Annotated[numpy.typing.NDArray[numpy.float64], "[m, 1]"], z: typing.Annotated[numpy.typing.NDArray[numpy.float64], "[m, 1]"], v: typing.SupportsFloat | typing.SupportsIndex, y: typing.SupportsFloat | typing.SupportsIndex) -> typing.Annotated[numpy.typing.NDArray[numpy.float64], "[m, 1]"]:
+    ...
+@typing.overload
+def simulate(plant: ThreeMassChain, controller: ThreeMassChainPIController, disturbance: collections.abc.Sequence[tuple[typing.SupportsFloat | typing.SupportsIndex, collections.abc.Sequence[tuple[typing.SupportsFloat | typing.SupportsIndex, typing.SupportsFloat | typing.SupportsIndex, typing.SupportsFloat | typing.SupportsIndex]], collections.abc.Sequence[tuple[collections.abc.Sequence[typing.SupportsFloat | typing.SupportsIndex], collections.abc.Sequence[typing.SupportsFloat | typing.SupportsIndex]]], collections.abc.Sequence[tuple[typing.SupportsFloat | typing.SupportsIndex, typing.SupportsFloat | typing.SupportsIndex, typing.SupportsFloat | typing.SupportsIndex, typing.SupportsInt | typing.SupportsIndex]]]], x0: typing.Annotated[numpy.typing.NDArray[numpy.float64], "[m, 1]"], z0: typing.Annotated[numpy.typing.NDArray[numpy.float64], "[m, 1]"], t_final: typing.SupportsFloat | typing.SupportsIndex, dt: typing.SupportsFloat | typing.SupportsIndex, sample_every: typing.SupportsInt | typing.SupportsIndex = 0, record_every: typing.SupportsInt | typing.SupportsIndex = 1, max_abs_state: typing.SupportsFloat | typing.SupportsIndex = 1000000.0, reference: collections.abc.Sequence[tuple[typing.SupportsFloat | typing.SupportsIndex, collections.abc.Sequence[tuple[typing.SupportsFloat | typing.SupportsIndex, typing.SupportsFloat | typing.SupportsIndex, typing.SupportsFloat | typing.SupportsIndex]], collections.abc.Sequence[tuple[collections.abc.Sequence[typing.SupportsFloat | typing.SupportsIndex], collections.abc.Sequence[typing.SupportsFloat | typing.SupportsIndex]]], collections.abc.Sequence[tuple[typing.SupportsFloat | typing.SupportsIndex, typing.SupportsFloat | typing.SupportsIndex, typing.SupportsFloat | typing.SupportsIndex, typing.SupportsInt | typing.SupportsIndex]]]] = [], noise_std: collections.abc.Sequence[typing.SupportsFloat | typing.SupportsIndex] = [], noise_seed: typing.SupportsInt | typing.SupportsIndex = 0, dropouts: collections.abc.Sequence[tuple[typing.SupportsFloat | typing.SupportsIndex, typing.SupportsFloat | typing.SupportsIndex, typing.SupportsInt | typing.SupportsIndex]] = []) -> dict:
+    ...
+@typing.overload
+def simulate(plant: ThreeMassChain, controller: ThreeMassChainLuenbergerController, disturbance: collections.abc.Sequence[tuple[typing.SupportsFloat | typing.SupportsIndex, collections.abc.Sequence[tuple[typing.SupportsFloat | typing.SupportsIndex, typing.SupportsFloat | typing.SupportsIndex, typing.SupportsFloat | typing.SupportsIndex]], collections.abc.Sequence[tuple[collections.abc.Sequence[typing.SupportsFloat | typing.SupportsIndex], collections.abc.Sequence[typing.SupportsFloat | typing.SupportsIndex]]], collections.abc.Sequence[tuple[typing.SupportsFloat | typing.SupportsIndex, typing.SupportsFloat | typing.SupportsIndex, typing.SupportsFloat | typing.SupportsIndex, typing.SupportsInt | typing.SupportsIndex]]]], x0: typing.Annotated[numpy.typing.NDArray[numpy.float64], "[m, 1]"], z0: typing.Annotated[numpy.typing.NDArray[numpy.float64], "[m, 1]"], t_final: typing.SupportsFloat | typing.SupportsIndex, dt: typing.SupportsFloat | typing.SupportsIndex, sample_every: typing.SupportsInt | typing.SupportsIndex = 0, record_every: typing.SupportsInt | typing.SupportsIndex = 1, max_abs_state: typing.SupportsFloat | typing.SupportsIndex = 1000000.0, reference: collections.abc.Sequence[tuple[typing.SupportsFloat | typing.SupportsIndex, collections.abc.Sequence[tuple[typing.SupportsFloat | typing.SupportsIndex, typing.SupportsFloat | typing.SupportsIndex, typing.SupportsFloat | typing.SupportsIndex]], collections.abc.Sequence[tuple[collections.abc.Sequence[typing.SupportsFloat | typing.SupportsIndex], collections.abc.Sequence[typing.SupportsFloat | typing.SupportsIndex]]], collections.abc.Sequence[tuple[typing.SupportsFloat | typing.SupportsIndex, typing.SupportsFloat | typing.SupportsIndex, typing.SupportsFloat | typing.SupportsIndex, typing.SupportsInt | typing.SupportsIndex]]]] = [], noise_std: collections.abc.Sequence[typing.SupportsFloat | typing.SupportsIndex] = [], noise_seed: typing.SupportsInt | typing.SupportsIndex = 0, dropouts: collections.abc.Sequence[tuple[typing.SupportsFloat | typing.SupportsIndex, typing.SupportsFloat | typing.SupportsIndex, typing.SupportsInt | typing.SupportsIndex]] = []) -> dict:
+    ...
+@typing.overload
+def simulate_batch(plants: collections.abc.Sequence[ThreeMassChain], controllers: collections.abc.Sequence[ThreeMassChainPIController], disturbances: collections.abc.Sequence[collections.abc.Sequence[tuple[typing.SupportsFloat | typing.SupportsIndex, collections.abc.Sequence[tuple[typing.SupportsFloat | typing.SupportsIndex, typing.SupportsFloat | typing.SupportsIndex, typing.SupportsFloat | typing.SupportsIndex]], collections.abc.Sequence[tuple[collections.abc.Sequence[typing.SupportsFloat | typing.SupportsIndex], collections.abc.Sequence[typing.SupportsFloat | typing.SupportsIndex]]], collections.abc.Sequence[tuple[typing.SupportsFloat | typing.SupportsIndex, typing.SupportsFloat | typing.SupportsIndex, typing.SupportsFloat | typing.SupportsIndex, typing.SupportsInt | typing.SupportsIndex]]]]], references: collections.abc.Sequence[collections.abc.Sequence[tuple[typing.SupportsFloat | typing.SupportsIndex, collections.abc.Sequence[tuple[typing.SupportsFloat | typing.SupportsIndex, typing.SupportsFloat | typing.SupportsIndex, typing.SupportsFloat | typing.SupportsIndex]], collections.abc.Sequence[tuple[collections.abc.Sequence[typing.SupportsFloat | typing.SupportsIndex], collections.abc.Sequence[typing.SupportsFloat | typing.SupportsIndex]]], collections.abc.Sequence[tuple[typing.SupportsFloat | typing.SupportsIndex, typing.SupportsFloat | typing.SupportsIndex, typing.SupportsFloat | typing.SupportsIndex, typing.SupportsInt | typing.SupportsIndex]]]]], x0: collections.abc.Sequence[typing.Annotated[numpy.typing.ArrayLike, numpy.float64, "[m, 1]"]], z0: collections.abc.Sequence[typing.Annotated[numpy.typing.ArrayLike, numpy.float64, "[m, 1]"]], sample_every: collections.abc.Sequence[typing.SupportsInt | typing.SupportsIndex], t_final: typing.SupportsFloat | typing.SupportsIndex, dt: typing.SupportsFloat | typing.SupportsIndex, settling_time: typing.SupportsFloat | typing.SupportsIndex, record_every: typing.SupportsInt | typing.SupportsIndex = 0, max_abs_state: typing.SupportsFloat | typing.SupportsIndex = 1000000.0, threads: typing.SupportsInt | typing.SupportsIndex = 0) -> dict:
+    """
+    Runs many closed loops of one model and observer type on `threads` C++ threads (0 = all cores) with the GIL released. Returns per-run metrics (rows = runs), per-run error messages (non-empty where the run raised) and, with record_every > 0, each run's log.
+    """
+@typing.overload
+def simulate_batch(plants: collections.abc.Sequence[ThreeMassChain], controllers: collections.abc.Sequence[ThreeMassChainLuenbergerController], disturbances: collections.abc.Sequence[collections.abc.Sequence[tuple[typing.SupportsFloat | typing.SupportsIndex, collections.abc.Sequence[tuple[typing.SupportsFloat | typing.SupportsIndex, typing.SupportsFloat | typing.SupportsIndex, typing.SupportsFloat | typing.SupportsIndex]], collections.abc.Sequence[tuple[collections.abc.Sequence[typing.SupportsFloat | typing.SupportsIndex], collections.abc.Sequence[typing.SupportsFloat | typing.SupportsIndex]]], collections.abc.Sequence[tuple[typing.SupportsFloat | typing.SupportsIndex, typing.SupportsFloat | typing.SupportsIndex, typing.SupportsFloat | typing.SupportsIndex, typing.SupportsInt | typing.SupportsIndex]]]]], references: collections.abc.Sequence[collections.abc.Sequence[tuple[typing.SupportsFloat | typing.SupportsIndex, collections.abc.Sequence[tuple[typing.SupportsFloat | typing.SupportsIndex, typing.SupportsFloat | typing.SupportsIndex, typing.SupportsFloat | typing.SupportsIndex]], collections.abc.Sequence[tuple[collections.abc.Sequence[typing.SupportsFloat | typing.SupportsIndex], collections.abc.Sequence[typing.SupportsFloat | typing.SupportsIndex]]], collections.abc.Sequence[tuple[typing.SupportsFloat | typing.SupportsIndex, typing.SupportsFloat | typing.SupportsIndex, typing.SupportsFloat | typing.SupportsIndex, typing.SupportsInt | typing.SupportsIndex]]]]], x0: collections.abc.Sequence[typing.Annotated[numpy.typing.ArrayLike, numpy.float64, "[m, 1]"]], z0: collections.abc.Sequence[typing.Annotated[numpy.typing.ArrayLike, numpy.float64, "[m, 1]"]], sample_every: collections.abc.Sequence[typing.SupportsInt | typing.SupportsIndex], t_final: typing.SupportsFloat | typing.SupportsIndex, dt: typing.SupportsFloat | typing.SupportsIndex, settling_time: typing.SupportsFloat | typing.SupportsIndex, record_every: typing.SupportsInt | typing.SupportsIndex = 0, max_abs_state: typing.SupportsFloat | typing.SupportsIndex = 1000000.0, threads: typing.SupportsInt | typing.SupportsIndex = 0) -> dict:
+    """
+    Runs many closed loops of one model and observer type on `threads` C++ threads (0 = all cores) with the GIL released. Returns per-run metrics (rows = runs), per-run error messages (non-empty where the run raised) and, with record_every > 0, each run's log.
+    """
+def simulate_open_loop(plant: ThreeMassChain, input: collections.abc.Sequence[tuple[typing.SupportsFloat | typing.SupportsIndex, collections.abc.Sequence[tuple[typing.SupportsFloat | typing.SupportsIndex, typing.SupportsFloat | typing.SupportsIndex, typing.SupportsFloat | typing.SupportsIndex]], collections.abc.Sequence[tuple[collections.abc.Sequence[typing.SupportsFloat | typing.SupportsIndex], collections.abc.Sequence[typing.SupportsFloat | typing.SupportsIndex]]], collections.abc.Sequence[tuple[typing.SupportsFloat | typing.SupportsIndex, typing.SupportsFloat | typing.SupportsIndex, typing.SupportsFloat | typing.SupportsIndex, typing.SupportsInt | typing.SupportsIndex]]]], disturbance: collections.abc.Sequence[tuple[typing.SupportsFloat | typing.SupportsIndex, collections.abc.Sequence[tuple[typing.SupportsFloat | typing.SupportsIndex, typing.SupportsFloat | typing.SupportsIndex, typing.SupportsFloat | typing.SupportsIndex]], collections.abc.Sequence[tuple[collections.abc.Sequence[typing.SupportsFloat | typing.SupportsIndex], collections.abc.Sequence[typing.SupportsFloat | typing.SupportsIndex]]], collections.abc.Sequence[tuple[typing.SupportsFloat | typing.SupportsIndex, typing.SupportsFloat | typing.SupportsIndex, typing.SupportsFloat | typing.SupportsIndex, typing.SupportsInt | typing.SupportsIndex]]]], x0: typing.Annotated[numpy.typing.NDArray[numpy.float64], "[m, 1]"], t_final: typing.SupportsFloat | typing.SupportsIndex, dt: typing.SupportsFloat | typing.SupportsIndex, record_every: typing.SupportsInt | typing.SupportsIndex = 1, max_abs_state: typing.SupportsFloat | typing.SupportsIndex = 1000000.0) -> dict:
+    ...
+__version__: str = '0.1.0'
