@@ -104,7 +104,22 @@ def _layout(system):
 
 
 def generate_header(system) -> str:
-    """The C++ model header for a mechanical-class system (see module docstring)."""
+    """The C++ model header for a mechanical-class system (see the module docstring).
+
+    Parameters
+    ----------
+    system : ControlAffineSystem
+
+    Returns
+    -------
+    str
+        A self-contained header defining ``pi_robust::generated::<system.name>``.
+
+    Raises
+    ------
+    ValueError
+        Not of the mechanical class, or Gamma singular at the origin.
+    """
     mech, nq = _layout(system)
     system.check_operating_point()
     name = system.name
@@ -354,7 +369,28 @@ def cache_dir(path=None) -> Path:
 
 
 def compile_system(system, *, cache_dir=None, verbose: bool = False) -> "CompiledModel":
-    """Generate, build (or reuse from the cache) and load the extension of `system`."""
+    """Generate, build (or reuse from the cache) and load the extension of `system`.
+
+    Parameters
+    ----------
+    system : ControlAffineSystem
+        Of the mechanical class (eq. 19-22).
+    cache_dir : path, optional
+        Where builds are kept (default :func:`cache_dir`).
+    verbose : bool
+        Print the compiler command.
+
+    Returns
+    -------
+    CompiledModel
+
+    Raises
+    ------
+    ValueError
+        Not of the mechanical class, or Gamma singular at the origin.
+    CompilationError
+        No C++ compiler, missing headers, or the generated code did not compile.
+    """
     from . import __version__
 
     header = generate_header(system)
@@ -463,6 +499,7 @@ class CompiledModel:
 
     @property
     def parameters(self) -> dict:
+        """The parameter values of this instance, by name."""
         return dict(self._parameters)
 
     def with_parameters(self, **values) -> "CompiledModel":
@@ -473,6 +510,19 @@ class CompiledModel:
         return f"CompiledModel({self.system.name!r}, parameters={self._parameters!r})"
 
     def dynamics(self, x, u, d=None) -> np.ndarray:
+        """x' = f(x) + g(x) u + E d evaluated by the generated C++ code.
+
+        Parameters
+        ----------
+        x : array_like (n_states,)
+        u : array_like (n_inputs,)
+        d : array_like (n_disturbances,), optional
+            Default zero.
+
+        Returns
+        -------
+        ndarray (n_states,)
+        """
         d = np.zeros(self.n_disturbances) if d is None else vector(d, "d", self.n_disturbances)
         return self._core.dynamics(vector(x, "x", self.n_states), vector(u, "u", self.n_inputs), d)
 
@@ -481,11 +531,15 @@ class CompiledModel:
         return self._core.linearization(vector(x, "x", self.n_states))
 
     def decoupling_matrix(self, x) -> np.ndarray:
+        """Gamma(x) (eq. 4) at state `x`, by the generated code."""
         return self.linearization(x)[1]
 
     def nominal_acceleration(self, x, u) -> np.ndarray:
+        """a(q, q') + G(q, q') u, the nominal accelerations (the extra observers' input)."""
         return self._core.nominal_acceleration(vector(x, "x", self.n_states), vector(u, "u", self.n_inputs))
 
     def disturbance_estimate(self, x, eta) -> np.ndarray:
+        """d from the observers' lumped inputs `eta` (chains, then extra observers) at state `x`:
+        the least-squares solution of eta = M(x) E_a d (section 4.2)."""
         return self._core.disturbance_estimate(vector(x, "x", self.n_states),
                                                vector(eta, "eta", self.n_outputs + len(self.extra_coordinates)))

@@ -255,7 +255,13 @@ class IoLinearizingController:
         return self._observer == "pi"
 
     def observer_poles(self) -> Tuple[np.ndarray, ...]:
-        """Eigenvalues of every observer's error dynamics (eq. 13)."""
+        """Eigenvalues of every observer's error dynamics (eq. 13).
+
+        Returns
+        -------
+        tuple of ndarray
+            One complex array per observer (output chains, then extra velocity observers).
+        """
         return tuple(design.observer_poles(g, integral=self.integral) for g in self._observer_gains)
 
     def discretization(self, sample_time: float) -> Tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -338,7 +344,16 @@ class IoLinearizingController:
         return path
 
     def with_reference(self, reference) -> "IoLinearizingController":
-        """A copy of this design with another constant reference."""
+        """A copy of this design with another constant reference.
+
+        Parameters
+        ----------
+        reference : array_like (n_outputs,)
+
+        Returns
+        -------
+        IoLinearizingController
+        """
         new = object.__new__(IoLinearizingController)
         new.__dict__.update(self.__dict__)
         ref = vector(reference, "reference", self._plant.n_outputs)

@@ -68,14 +68,17 @@ class ThreeMassChain:
 
     @property
     def m(self) -> float:
+        """Mass of each body [kg]."""
         return self._m
 
     @property
     def k(self) -> float:
+        """Linear spring stiffness [N/m]."""
         return self._k
 
     @property
     def kp(self) -> float:
+        """Cubic spring coefficient [N/m^3]."""
         return self._kp
 
     @property
@@ -93,7 +96,26 @@ class ThreeMassChain:
         return hash(("ThreeMassChain", self._m, self._k, self._kp))
 
     def dynamics(self, x, u, d=None) -> np.ndarray:
-        """x' = f(x) + g(x) u + E d (eq. 23) for state ``x`` (6,), input ``u`` (2,), disturbance ``d`` (3,)."""
+        """The true dynamics x' = f(x) + g(x) u + E d (eq. 23), evaluated in C++.
+
+        Parameters
+        ----------
+        x : array_like (6,)
+            State (x1, x2, x3, x1', x2', x3').
+        u : array_like (2,)
+            Forces on masses 1 and 2 [N].
+        d : array_like (3,), optional
+            Disturbance forces [N]; default zero.
+
+        Returns
+        -------
+        ndarray (6,)
+
+        Raises
+        ------
+        ValueError
+            Wrong length or non-finite entries (the message names the argument).
+        """
         d = np.zeros(3) if d is None else vector(d, "d", 3)
         return self._core.dynamics(vector(x, "x", 6), vector(u, "u", 2), d)
 
@@ -110,11 +132,21 @@ class ThreeMassChain:
         return self._core.linearization(vector(x, "x", 6))
 
     def decoupling_matrix(self, x) -> np.ndarray:
-        """Gamma(x) of eq. 4."""
+        """The decoupling matrix Gamma(x) of eq. 4 at state `x` (6,); see :meth:`linearization`."""
         return self.linearization(x)[1]
 
     def nominal_acceleration(self, x, u) -> np.ndarray:
-        """f(q, q') + g u: the nominal accelerations (the input of the extra observer, eq. 30)."""
+        """The nominal accelerations f(q, q') + g u (the input of the extra observer, eq. 30).
+
+        Parameters
+        ----------
+        x : array_like (6,)
+        u : array_like (2,)
+
+        Returns
+        -------
+        ndarray (3,)
+        """
         return self._core.nominal_acceleration(vector(x, "x", 6), vector(u, "u", 2))
 
     def disturbance_estimate(self, x, eta) -> np.ndarray:
@@ -128,7 +160,22 @@ class ThreeMassChain:
         return self._core.disturbance_estimate(vector(x, "x", 6), vector(eta, "eta", 3))
 
     def d3_bias_factor(self, omega: float, x: Optional[np.ndarray] = None) -> float:
-        """1 + omega^2 / (m Gamma_22(x)): the amplitude factor of the d3 estimate for a sine."""
+        """The amplitude factor 1 + omega^2 / (m Gamma_22(x)) of the d3 estimate for d3 = a sin(omega t).
+
+        Eq. 25 neglects the d3''/m term of eta2, so d3 = d2 - eta2 / Gamma_22 overestimates a sine
+        of frequency `omega` by this factor (section 4.2; measured 1.229 in the paper's scenario).
+
+        Parameters
+        ----------
+        omega : float
+            Frequency [rad/s].
+        x : array_like (6,), optional
+            State at which Gamma_22 is taken (default the origin, where x2 = x3).
+
+        Returns
+        -------
+        float
+        """
         omega = real(omega, "omega")
         gamma22 = self.decoupling_matrix(np.zeros(6) if x is None else x)[1, 1]
         return 1.0 + omega**2 / (self._m * gamma22)

@@ -518,10 +518,10 @@ class Step(Signal):
                 raise ValueError(f"Step: order must be an integer in [1, 12], got {order!r}")
             self._order = int(order)
 
-    height = property(lambda self: self._height)
-    time = property(lambda self: self._time)
-    omega = property(lambda self: self._omega)
-    order = property(lambda self: self._order)
+    height = property(lambda self: self._height, doc="Height of the step.")
+    time = property(lambda self: self._time, doc="When the step happens [s].")
+    omega = property(lambda self: self._omega, doc="Shaper bandwidth [rad/s] (0 for a raw step).")
+    order = property(lambda self: self._order, doc="Shaper order n (0 for a raw step).")
 
     def _evaluate(self, t: np.ndarray) -> np.ndarray:
         after = t >= self._time

@@ -233,18 +233,22 @@ class ControlAffineSystem:
     # ---- sizes ------------------------------------------------------------------------------
     @property
     def n_states(self) -> int:
+        """n."""
         return len(self.states)
 
     @property
     def n_inputs(self) -> int:
+        """l."""
         return len(self.inputs)
 
     @property
     def n_outputs(self) -> int:
+        """m."""
         return self.h.shape[0]
 
     @property
     def n_disturbances(self) -> int:
+        """s, the columns of E."""
         return self.E.shape[1]
 
     def __repr__(self) -> str:
@@ -351,7 +355,22 @@ class ControlAffineSystem:
         return sp.lambdify([self.states], sp.sympify(expr).subs(self.params), "numpy")
 
     def check_operating_point(self, x0=None) -> np.ndarray:
-        """Gamma at x0 (default the origin, the equilibrium eq. 1 assumes); ValueError if singular."""
+        """Gamma at the operating point `x0`, checked for singularity.
+
+        Parameters
+        ----------
+        x0 : array_like (n,), optional
+            Default the origin, the equilibrium eq. 1 assumes.
+
+        Returns
+        -------
+        ndarray (m, l)
+
+        Raises
+        ------
+        ValueError
+            If Gamma is singular there (the linearizing law is undefined).
+        """
         x0 = np.zeros(self.n_states) if x0 is None else np.asarray(x0, dtype=float)
         if x0.shape != (self.n_states,):
             raise ValueError(f"x0 must have {self.n_states} entries, got shape {x0.shape}")

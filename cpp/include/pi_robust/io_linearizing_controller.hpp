@@ -71,7 +71,7 @@ enum ControlStatus : unsigned {
   kNominal = 0u,
   kMeasurementMissing = 1u,   ///< a measurement was NaN/inf: replaced by the observer's prediction
   kSaturated = 2u,            ///< u was clipped to the input limits
-  kSingularDecoupling = 4u,   ///< rcond(Gamma(x^)) below the limit: the previous input is held
+  kSingularDecoupling = 4u,   ///< Gamma(x^) near-singular (pivot ratio below min_rcond): previous input held
   kNonFiniteInput = 8u,       ///< the law gave a non-finite u: the previous input is held
   kNotDiscretized = 16u,      ///< `step` was called before `set_discretization`: observers not advanced
 };
@@ -171,10 +171,10 @@ class IoLinearizingController {
   const Input& input_min() const noexcept { return u_min_; }
   const Input& input_max() const noexcept { return u_max_; }
 
-  /// Guard of the division by Gamma(x^): where the LU factorization's pivot ratio
-  /// min|U_ii| / max|U_ii| (a cheap estimate of the reciprocal condition number, NY operations;
-  /// Eigen's rcond() costs 17 % of a whole RK4 step here) falls below this, the previous input is
-  /// held and kSingularDecoupling is flagged. Default 1e-12.
+  /// Guard of the division by Gamma(x^): where the pivot ratio min|U_ii| / max|U_ii| of its LU
+  /// factorization (a cheap estimate of the reciprocal condition number: NY operations, where
+  /// Eigen's rcond() was 17 % of the instructions of an RK4 step under callgrind) falls below
+  /// this, the previous input is held and kSingularDecoupling is flagged. Default 1e-12.
   void set_min_rcond(double r) noexcept { min_rcond_ = r; }
   double min_rcond() const noexcept { return min_rcond_; }
 
