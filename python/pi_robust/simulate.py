@@ -6,7 +6,6 @@ from typing import Optional
 
 import numpy as np
 
-from . import _core
 from ._validation import integer, multiple_of, real, vector
 from .controller import IoLinearizingController
 from .result import SimulationResult
@@ -35,14 +34,6 @@ class SimulationDiverged(RuntimeError):
         super().__init__(message)
         self.time = time
         self.result = result
-
-
-def _core_signals(signals):
-    out = []
-    for s in signals:
-        constant, sines, tables = s._components()
-        out.append(_core.Signal(constant, list(sines), [_core.Table(np.asarray(t), np.asarray(v)) for t, v in tables]))
-    return out
 
 
 def _signal_specs(signals):

@@ -28,7 +28,7 @@ from __future__ import annotations
 import dataclasses
 import numbers
 from functools import cached_property
-from typing import Any, Dict, Mapping, Optional, Sequence, Tuple
+from typing import Dict, Mapping, Optional, Sequence, Tuple
 
 import numpy as np
 import sympy as sp
