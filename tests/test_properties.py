@@ -138,7 +138,9 @@ def test_signals(amplitude, omega, phase, t):
     except OK:
         return
     value = sig(t)
-    assert isinstance(value, float) and math.isfinite(value) or math.isnan(value) is False
+    assert isinstance(value, float)
+    if abs(float(amplitude)) <= 1e300:  # no overflow possible: the value must be finite
+        assert math.isfinite(value)
 
 
 @SETTINGS
