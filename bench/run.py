@@ -269,21 +269,9 @@ def build_cpp(native: bool, log):
 
 
 def write_design(b: Bench, path: Path):
-    phi, gv, gy = b.ctrl.discretization(DT)
-    rows = {
-        "plant": [b.p.m, b.p.k, b.p.kp],
-        "observer_gains": np.concatenate(b.ctrl.observer_gains),
-        "feedback_gains": np.concatenate(b.ctrl.feedback_gains),
-        "reference": b.ctrl.reference,
-        "sample_time": [DT],
-        "phi": np.asarray(phi).ravel(order="C"),
-        "gv": gv,
-        "gy": gy,
-    }
-    with open(path, "w") as f:
-        f.write("# written by bench/run.py from pi_robust's design functions\n")
-        for k, v in rows.items():
-            f.write(k + " " + " ".join(repr(float(x)) for x in np.asarray(v, float).ravel()) + "\n")
+    """The design for the raw C++ benchmark, in the library's own hand-off format
+    (IoLinearizingController.export_design, read there by design_io.hpp)."""
+    b.ctrl.export_design(path, DT)
 
 
 def best_of_cpp(rounds):
@@ -588,7 +576,22 @@ def main(argv=None):
                                                        for _ in range(n)]})
             s1, s2 = tm["simulate"][0], tm["paper_example"][0]
             c_n.append({"runs": n, "simulate_s": s1, "paper_example_s": s2})
-        data["scaling"] = {"t_final": c_t, "runs": c_n}
+        # (c3) the batch API: the same scenarios on 1 and on 2 C++ threads, interleaved
+        say("(c3) batch on 1 and 2 threads ...")
+        rng = np.random.default_rng(4)
+        n_batch = 8 if quick else 32
+        scenarios = [pr.Scenario(pr.ThreeMassChain(m=0.5 * f), b.ctrl, disturbance=b.dist)
+                     for f in rng.uniform(0.9, 1.1, n_batch)]
+        batch = {f"threads={k}": (lambda k=k: pr.simulate_batch(scenarios, t_final=T_FINAL, dt=DT, threads=k,
+                                                                progress=False)) for k in (1, 2)}
+        tm = timer.many(batch)
+        one, two = tm["threads=1"], tm["threads=2"]
+        for name in one[2].table:
+            require(np.array_equal(np.asarray(one[2].table[name]), np.asarray(two[2].table[name])),
+                    f"simulate_batch: column {name!r} differs between 1 and 2 threads")
+        data["scaling"] = {"t_final": c_t, "runs": c_n,
+                           "batch": {"runs": n_batch, "one_thread_s": one[0], "two_threads_s": two[0],
+                                     "cpu_count": os.cpu_count(), "timing": {"1": one[1], "2": two[1]}}}
     except Disagreement as exc:
         data["status"] = "disagreement"
         data["error"] = str(exc)
@@ -724,6 +727,16 @@ def tables(data, md):
                       ["runs", "pr.simulate total ms", "per run ms", "pr.paper_example total ms", "per run ms"],
                       rows, ["pr.simulate reuses one controller object; pr.paper_example builds plant and "
                              "controller on every call"], md))
+    bt = data["scaling"].get("batch")
+    if bt:
+        steps = bt["runs"] * round(T_FINAL / DT)
+        rows = [[str(k), str(bt["runs"]), fnum(1e3 * s), fnum(1e9 * s / steps), fratio(bt["one_thread_s"] / s)]
+                for k, s in ((1, bt["one_thread_s"]), (2, bt["two_threads_s"]))]
+        out.append(render("(c3) pr.simulate_batch: the same runs on 1 and 2 C++ threads",
+                          ["threads", "runs", "total ms", "ns per RK4 step", "speed-up"], rows,
+                          [f"paper scenario with m perturbed by up to 10 %, 2 s each, dt = 1e-4, metrics only; "
+                           f"the tables of both thread counts are checked bit-identical; machine: "
+                           f"{bt['cpu_count']} logical CPUs"], md))
     return "\n".join(out)
 
 

@@ -51,7 +51,9 @@ def test_feed_forward_tracks_a_sine_exactly_with_exact_estimates():
     np.testing.assert_allclose(res.output[0], 0.1 * np.sin(2 * t) - 0.2 * t * np.exp(-10 * t), atol=1e-9)
     s = 50 * t
     np.testing.assert_allclose(res.output[1], 0.3 * (1 - np.exp(-s) * (1 + s + s**2 / 2 + s**3 / 6)), atol=1e-9)
-    np.testing.assert_allclose(res.reference[0], 0.1 * np.sin(2 * t), rtol=1e-14)
+    # the loop carries the sine by rotations on the RK4 half-step grid (SignalGrid): equal to
+    # rounding of the amplitude, 0.1 * (64 eps + 4 eps * 2 * 2) = 1.8e-15 (test_fast_path.py)
+    np.testing.assert_allclose(res.reference[0], 0.1 * np.sin(2 * t), rtol=0, atol=1.8e-15)
 
 
 def test_feed_forward_tracks_under_disturbances_in_both_modes():

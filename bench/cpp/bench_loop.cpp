@@ -12,6 +12,7 @@
 // gives), feedback poles (-10, -10), (-50,)*4, and the discretization by Eigen's matrix
 // exponential of the augmented matrix (as pi_robust.design does with scipy).
 
+#include <pi_robust/design_io.hpp>
 #include <pi_robust/io_linearizing_controller.hpp>
 #include <pi_robust/models/three_mass_chain.hpp>
 #include <pi_robust/simulation.hpp>
@@ -27,7 +28,6 @@
 #include <fstream>
 #include <iostream>
 #include <limits>
-#include <map>
 #include <sstream>
 #include <string>
 #include <vector>
@@ -100,44 +100,26 @@ Design builtin_design() {
   return d;
 }
 
-// "name v1 v2 ..." per line.
-Design read_design(const std::string& path) {
-  std::ifstream in(path);
-  if (!in) throw std::runtime_error("cannot open design file " + path);
-  std::map<std::string, std::vector<double>> v;
-  std::string line;
-  while (std::getline(in, line)) {
-    std::istringstream ls(line);
-    std::string name;
-    if (!(ls >> name) || name[0] == '#') continue;
-    double x;
-    while (ls >> x) v[name].push_back(x);
-  }
-  auto get = [&](const char* name, std::size_t n) {
-    auto it = v.find(name);
-    if (it == v.end() || it->second.size() != n)
-      throw std::runtime_error(std::string("design file: '") + name + "' must hold " + std::to_string(n) + " numbers");
-    return it->second;
-  };
+// The design file run.py writes with IoLinearizingController.export_design, read by the
+// library's own parser (design_io.hpp), so the benchmark exercises the C++ user's hand-off.
+Design read_design_file(const std::string& path) {
+  const DesignFile f = pi_robust::read_design(path);
+  if (f.model != "ThreeMassChain" || f.observer != "pi")
+    throw std::runtime_error("design file " + path + ": written for model '" + f.model + "', observer '" +
+                             f.observer + "'; this benchmark needs ThreeMassChain with PI-observers");
   Design d;
-  const auto plant = get("plant", 3);
+  const auto& plant = f.get("parameters", 3);
   d.m = plant[0];
   d.k = plant[1];
   d.kp = plant[2];
-  const auto L = get("observer_gains", Ctrl::NZ);
-  const auto K = get("feedback_gains", Ctrl::NK);
-  const auto ref = get("reference", 2);
-  for (int i = 0; i < Ctrl::NZ; ++i) d.L(i) = L[static_cast<std::size_t>(i)];
-  for (int i = 0; i < Ctrl::NK; ++i) d.K(i) = K[static_cast<std::size_t>(i)];
-  d.reference << ref[0], ref[1];
-  d.sample_time = get("sample_time", 1)[0];
-  const auto phi = get("phi", Ctrl::NZ * Ctrl::NZ);  // row-major
-  const auto gv = get("gv", Ctrl::NZ), gy = get("gy", Ctrl::NZ);
-  for (int i = 0; i < Ctrl::NZ; ++i) {
-    d.gv(i) = gv[static_cast<std::size_t>(i)];
-    d.gy(i) = gy[static_cast<std::size_t>(i)];
-    for (int j = 0; j < Ctrl::NZ; ++j) d.phi(i, j) = phi[static_cast<std::size_t>(i * Ctrl::NZ + j)];
-  }
+  const Ctrl c = load_controller<ThreeMassChain, true>(f, ThreeMassChain(d.m, d.k, d.kp));
+  d.L = c.observer_gains();
+  d.K = c.feedback_gains();
+  d.reference = c.reference();
+  d.sample_time = f.sample_time;
+  d.phi = c.discretization_matrix();
+  d.gv = c.discretization_gv();
+  d.gy = c.discretization_gy();
   d.source = path;
   return d;
 }
@@ -222,7 +204,7 @@ int main(int argc, char** argv) {
 
   Design d;
   try {
-    d = design_path.empty() ? builtin_design() : read_design(design_path);
+    d = design_path.empty() ? builtin_design() : read_design_file(design_path);
   } catch (const std::exception& e) {
     std::cerr << "bench_loop: " << e.what() << "\n";
     return 1;

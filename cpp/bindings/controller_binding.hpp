@@ -158,18 +158,30 @@ inline std::vector<Signal> make_signals(const std::vector<SignalSpec>& specs) {
   return out;
 }
 
+/// A freshly cast array made read-only (the results are records, not buffers to write into).
+inline py::object readonly(py::object obj) {
+  py::detail::array_proxy(obj.ptr())->flags &= ~py::detail::npy_api::NPY_ARRAY_WRITEABLE_;
+  return obj;
+}
+
 inline py::dict log_dict(SimulationLog&& log) {
   py::dict d;
-  d["t"] = std::move(log.t);
-  d["x"] = std::move(log.x);
-  d["u"] = std::move(log.u);
-  d["y"] = std::move(log.y);
-  d["x_hat"] = std::move(log.x_hat);
-  d["d"] = std::move(log.d);
-  d["d_hat"] = std::move(log.d_hat);
-  d["z"] = std::move(log.z);
-  d["reference"] = std::move(log.reference);
-  d["status"] = std::move(log.status);
+  d["t"] = readonly(py::cast(std::move(log.t)));
+  d["x"] = readonly(py::cast(std::move(log.x)));
+  d["u"] = readonly(py::cast(std::move(log.u)));
+  d["y"] = readonly(py::cast(std::move(log.y)));
+  d["x_hat"] = readonly(py::cast(std::move(log.x_hat)));
+  d["d"] = readonly(py::cast(std::move(log.d)));
+  d["d_hat"] = readonly(py::cast(std::move(log.d_hat)));
+  d["z"] = readonly(py::cast(std::move(log.z)));
+  d["output"] = readonly(py::cast(std::move(log.output)));
+  d["reference"] = readonly(py::cast(std::move(log.reference)));
+  // per ControlStatus bit (1, 2, 4, 8, 16): how many recorded instants carry it
+  long counts[5] = {0, 0, 0, 0, 0};
+  for (Eigen::Index i = 0; i < log.status.size(); ++i)
+    for (int b = 0; b < 5; ++b) counts[b] += (log.status(i) >> b) & 1;
+  d["status_counts"] = py::make_tuple(counts[0], counts[1], counts[2], counts[3], counts[4]);
+  d["status"] = readonly(py::cast(std::move(log.status)));
   d["diverged"] = log.diverged;
   d["failure_time"] = log.failure_time;
   d["steps"] = log.steps;

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import math
 import numbers
 import operator
 from typing import Any, Optional
@@ -11,12 +12,15 @@ import numpy as np
 
 def real(value: Any, name: str, *, positive: bool = False, nonnegative: bool = False) -> float:
     """``value`` as a finite float (optionally > 0 or >= 0), else TypeError/ValueError naming it."""
-    if isinstance(value, (bool, np.bool_)) or not (
+    if type(value) is float or type(value) is int:  # the common case, without the ABC checks
+        x = float(value)
+    elif isinstance(value, (bool, np.bool_)) or not (
         isinstance(value, numbers.Real) or (isinstance(value, np.ndarray) and value.ndim == 0 and value.dtype.kind in "iuf")
     ):
         raise TypeError(f"{name} must be a real number, got {value!r} of type {type(value).__name__}")
-    x = float(value)
-    if not np.isfinite(x):
+    else:
+        x = float(value)
+    if not math.isfinite(x):
         raise ValueError(f"{name} must be finite, got {x!r}")
     if positive and not x > 0.0:
         raise ValueError(f"{name} must be > 0, got {x!r}")
@@ -27,12 +31,15 @@ def real(value: Any, name: str, *, positive: bool = False, nonnegative: bool = F
 
 def integer(value: Any, name: str, *, minimum: int) -> int:
     """``value`` as an int >= minimum (bool rejected, numpy integers accepted)."""
-    if isinstance(value, (bool, np.bool_)):
+    if type(value) is int:  # the common case
+        n = value
+    elif isinstance(value, (bool, np.bool_)):
         raise TypeError(f"{name} must be an integer >= {minimum}, got the bool {value!r}")
-    try:
-        n = operator.index(value)
-    except TypeError:
-        raise TypeError(f"{name} must be an integer >= {minimum}, got {value!r} of type {type(value).__name__}") from None
+    else:
+        try:
+            n = operator.index(value)
+        except TypeError:
+            raise TypeError(f"{name} must be an integer >= {minimum}, got {value!r} of type {type(value).__name__}") from None
     if n < minimum:
         raise ValueError(f"{name} must be an integer >= {minimum}, got {n}")
     return n
@@ -61,7 +68,7 @@ def vector(value: Any, name: str, size: Optional[int] = None) -> np.ndarray:
 def multiple_of(value: float, step: float, value_name: str, step_name: str) -> int:
     """The integer n with value = n * step, or ValueError when value is not such a multiple."""
     ratio = value / step
-    if not np.isfinite(ratio) or ratio > 1e12:
+    if not math.isfinite(ratio) or ratio > 1e12:
         raise ValueError(f"{value_name} / {step_name} = {ratio:g} is too large (at most 1e12 steps)")
     n = int(round(ratio))
     if n < 1 or abs(n * step - value) > 1e-9 * max(abs(value), step):

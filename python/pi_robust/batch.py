@@ -218,7 +218,7 @@ def _run_chunk(scenarios: Sequence[Scenario], settings: dict, threads: int, indi
         )
     plants, cores, signals, refs, ref_specs, x0s, z0s, sample_every = [], [], [], [], [], [], [], []
     for s in scenarios:
-        core = s.controller.to_core(s.sample_time)
+        core = s.controller._core_for(s.sample_time)
         x0 = np.asarray(s.x0)
         plants.append(s.plant._core)
         cores.append(core)

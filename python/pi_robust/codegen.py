@@ -153,6 +153,10 @@ def generate_header(system) -> str:
     gmat = _cse_block([(f"G({i}, {j})", raw(g_raw[nq + i, j])) for i in range(nq) for j in range(nu)])
     lin = _cse_block([(f"alpha({i})", raw(alpha_raw[i])) for i in range(ny)]
                      + [(f"gamma({i}, {j})", raw(gamma_raw[i, j])) for i in range(ny) for j in range(nu)])
+    joint = _cse_block([(f"alpha({i})", raw(alpha_raw[i])) for i in range(ny)]
+                       + [(f"gamma({i}, {j})", raw(gamma_raw[i, j])) for i in range(ny) for j in range(nu)]
+                       + [(f"a({i})", raw(f_raw[nq + i])) for i in range(nq)]
+                       + [(f"G({i}, {j})", raw(g_raw[nq + i, j])) for i in range(nq) for j in range(nu)])
     dmap = _cse_block([(f"M({i}, {j})", raw(m_rows[i][j])) for i in range(ny + ne) for j in range(nq)])
     emat = _cse_block([(f"Ea_({i}, {j})", raw(E_a[i, j])) for i in range(nq) for j in range(nd)])
     consts = _cse_block([(str(sym), sp.sympify(expr).xreplace(sub)) for expr, sym in hoist.table.items()])
@@ -242,6 +246,14 @@ class {name} {{
   void linearization(const State& x, Output& alpha, Decoupling& gamma) const noexcept {{
     (void)x;
 {lin}
+  }}
+
+  /// The same, with the drift a(q, q') and input matrix G(q, q') of the accelerations, all from
+  /// one block of shared subexpressions (the controller's law needs all four at one point).
+  void linearization(const State& x, Output& alpha, Decoupling& gamma, Position& a,
+                     Eigen::Matrix<double, NQ, NU>& G) const noexcept {{
+    (void)x;
+{joint}
   }}
 
   /// d from the observers' lumped inputs: eta = M(x) E_a d (section 4.2), least squares.

@@ -301,6 +301,20 @@ class IoLinearizingController:
         core.min_rcond = self._min_rcond
         return core
 
+    def __getstate__(self) -> dict:
+        state = dict(self.__dict__)
+        state.pop("_cores", None)  # C++ objects: rebuilt where needed (e.g. on a dask worker)
+        return state
+
+    def _core_for(self, sample_time: Optional[float]):
+        """The C++ controller of this design for `sample_time`, built once and kept: the loops
+        take it by const reference (the sampled loop works on a copy), so runs can share it."""
+        cache = self.__dict__.setdefault("_cores", {})
+        core = cache.get(sample_time)
+        if core is None:
+            core = cache[sample_time] = self.to_core(sample_time)
+        return core
+
     def export_design(self, path, sample_time: float):
         """Write this design for a C++ loop: gains, the exact discretization for `sample_time`,
         references, limits and model parameters, as the small versioned text file that
@@ -356,6 +370,7 @@ class IoLinearizingController:
         """
         new = object.__new__(IoLinearizingController)
         new.__dict__.update(self.__dict__)
+        new.__dict__.pop("_cores", None)  # built for the old reference
         ref = vector(reference, "reference", self._plant.n_outputs)
         ref.setflags(write=False)
         new._reference = ref

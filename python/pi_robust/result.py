@@ -206,6 +206,21 @@ class SimulationResult:
                 )
         object.__setattr__(self, "info", info)
 
+    @classmethod
+    def _from_core(cls, info: dict, **arrays: np.ndarray) -> "SimulationResult":
+        """A result from the arrays the C++ loop has just returned, without the checks and
+        copies of the public constructor: they are fresh float64 arrays owned by nobody else,
+        with the shapes of the layout by construction, already read-only (the binding clears
+        their WRITEABLE flag), and `info` (from ``simulate._run_info``) holds JSON types and
+        every name list already. Internal: the overhead of a short simulation was dominated by
+        what the public constructor checks."""
+        self = object.__new__(cls)
+        setattr_ = object.__setattr__
+        for name in ("t", *_ARRAY_FIELDS):
+            setattr_(self, name, arrays[name])
+        object.__setattr__(self, "info", info)
+        return self
+
     # ------------------------------------------------------------------
     def __repr__(self) -> str:
         dims = ", ".join(

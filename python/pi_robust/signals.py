@@ -158,7 +158,7 @@ class Signal:
     Signals compare by identity; they are immutable.
     """
 
-    __slots__ = ()
+    __slots__ = ("_spec_cache", "_repr_cache")
     __array_ufunc__ = None
 
     # -- evaluation ---------------------------------------------------------
@@ -207,6 +207,31 @@ class Signal:
     def _steps(self) -> list[tuple[float, float, float, int]]:
         """Every (shaped) step as ``(time, height, omega, order)``; none for most signals."""
         return []
+
+    def _repr(self) -> str:
+        """repr(self), computed once (signals are immutable): result metadata records it per run."""
+        try:
+            return self._repr_cache
+        except AttributeError:
+            self._repr_cache = text = repr(self)
+            return text
+
+    def _spec(self) -> tuple:
+        """The signal as plain data for the C++ bindings, ``(constant, sines, tables, steps)``.
+
+        Computed once and kept (signals are immutable), so repeated simulations of the same
+        signals do not convert them again.
+        """
+        try:
+            return self._spec_cache
+        except AttributeError:
+            pass
+        c, sines, tables = self._components()
+        spec = (float(c), [tuple(map(float, s)) for s in sines],
+                [(np.asarray(t, float), np.asarray(v, float)) for t, v in tables],
+                [(float(t), float(h), float(w), int(n)) for t, h, w, n in self._steps()])
+        self._spec_cache = spec
+        return spec
 
     # -- arithmetic ---------------------------------------------------------
     def __add__(self, other: Any) -> Sum:
@@ -303,17 +328,29 @@ class Sine(Signal):
     amplitude : float
         Finite real amplitude (may be negative).
     omega : float
-        Finite angular frequency in rad/s.
+        Angular frequency in rad/s, ``|omega| <= 1e15``.
     phase : float, optional
-        Finite phase in rad, default 0.
+        Phase in rad, ``|phase| <= 1e15``, default 0.
+
+    Raises
+    ------
+    ValueError
+        For a non-finite value, or omega or phase beyond 1e15 in magnitude (where
+        ``omega * t + phase`` would lose every digit of the phase, or overflow).
     """
 
     __slots__ = ("_amplitude", "_omega", "_phase")
+
+    #: Largest |omega| and |phase| a Sine accepts.
+    MAX_ARGUMENT = 1e15
 
     def __init__(self, amplitude: float, omega: float, phase: float = 0.0) -> None:
         self._amplitude = _real(amplitude, "Sine: amplitude")
         self._omega = _real(omega, "Sine: omega")
         self._phase = _real(phase, "Sine: phase")
+        for name, value in (("omega", self._omega), ("phase", self._phase)):
+            if abs(value) > self.MAX_ARGUMENT:
+                raise ValueError(f"Sine: {name} must satisfy |{name}| <= {self.MAX_ARGUMENT:g}, got {value!r}")
 
     @property
     def amplitude(self) -> float:
@@ -613,6 +650,9 @@ def as_signals(obj: Any, count: int, name: str) -> list[Signal]:
     ValueError
         If the length differs from ``count``.
     """
+    if (type(obj) is list or type(obj) is tuple) and type(count) is int and len(obj) == count >= 0 \
+            and all(isinstance(item, Signal) for item in obj):
+        return list(obj)  # the common case: already signals
     if isinstance(count, (bool, np.bool_)) or not isinstance(count, numbers.Integral) or count < 0:
         raise ValueError(f"as_signals: count must be a non-negative integer, got {count!r}")
     count = int(count)

@@ -37,15 +37,11 @@ class SimulationDiverged(RuntimeError):
 
 
 def _signal_specs(signals):
-    """Signals as plain data for the C++ closed-loop bindings: (constant, sines, tables)."""
-    specs = []
-    for sig in signals:
-        c, sines, tables = sig._components()
-        specs.append((float(c), [tuple(map(float, s)) for s in sines],
-                      [(np.asarray(t, float), np.asarray(v, float)) for t, v in tables],
-                      [(float(t), float(h), float(w), int(n)) for t, h, w, n in sig._steps()]))
-    return specs
+    """Signals as plain data for the C++ closed-loop bindings: (constant, sines, tables, steps)."""
+    return [sig._spec() for sig in signals]
 
+
+_RESULT_ARRAYS = ("t", "x", "u", "y", "x_hat", "d", "d_hat", "z", "output", "reference")
 
 #: Largest log simulate() allocates; a longer run needs a larger record_every.
 MAX_LOG_BYTES = 2 * 1024**3
@@ -178,9 +174,10 @@ def simulate(
     if (noise or drops) and sample_time is None:
         raise ValueError("measurement_noise and dropouts need the sampled mode: give sample_time")
 
-    core = controller.to_core(sample_time)
+    core = controller._core_for(sample_time)
     z0 = core.initial_observer_state(x0[: plant.n_measurements])
-    references = controller.reference_signals(initial_output=x0[list(plant.output_coordinates)])
+    references = controller.reference_signals() if controller.reference_shaper is None else \
+        controller.reference_signals(initial_output=x0[list(plant.output_coordinates)])
     log = plant._core_module.simulate(
         plant._core, core, _signal_specs(signals), x0, z0, t_final, dt, sample_every, record_every, max_abs_state,
         _signal_specs(references or []), noise, seed, drops,
@@ -195,8 +192,9 @@ def simulate(
 
 def _run_info(plant, controller, signals, references, log, *, dt, sample_time, t_final, record_every, x0,
               noise=(), dropouts=()) -> dict:
-    """SimulationResult.info of one run (simulate and simulate_batch write the same)."""
-    status = np.asarray(log["status"], dtype=np.int64)
+    """SimulationResult.info of one run (simulate and simulate_batch write the same), made of
+    JSON types only (lists, str, float, int, bool, None), as SimulationResult normalizes it."""
+    counts = log["status_counts"]
     return {
         "observer": controller.observer,
         "state_names": list(plant.state_names),
@@ -210,33 +208,19 @@ def _run_info(plant, controller, signals, references, log, *, dt, sample_time, t
         "record_every": record_every,
         "plant": {"type": type(plant).__name__, **plant.parameters},
         "controller": controller.describe(),
-        "disturbance": [repr(s) for s in signals],
-        "x0": np.asarray(x0).tolist(),
-        "reference": None if references is None else [repr(r) for r in references],
+        "disturbance": [s._repr() for s in signals],
+        "x0": x0.tolist(),
+        "reference": None if references is None else [r._repr() for r in references],
         "measurement_noise": list(noise) or None,
         "dropouts": [list(d) for d in dropouts] or None,
-        "status_counts": {name: int(np.count_nonzero(status & bit)) for name, bit in _STATUS_BITS.items()},
+        "status_counts": dict(zip(_STATUS_BITS, counts)),
     }
 
 
 def _result(log, plant, info) -> Optional[SimulationResult]:
-    n = log["t"].size
-    if n == 0:
+    if log["t"].size == 0:
         return None
-    output = log["x"][list(plant.output_coordinates), :]
-    return SimulationResult(
-        t=log["t"],
-        x=log["x"],
-        u=log["u"],
-        y=log["y"],
-        x_hat=log["x_hat"],
-        d=log["d"],
-        d_hat=log["d_hat"],
-        z=log["z"],
-        output=output,
-        reference=log["reference"],
-        info=info,
-    )
+    return SimulationResult._from_core(info, **{name: log[name] for name in _RESULT_ARRAYS})
 
 
 def simulate_open_loop(plant, *, t_final: float, dt: float, input=None, disturbance=None, x0=None,

@@ -5,6 +5,8 @@
 #include <Eigen/Core>
 
 #include <array>
+#include <type_traits>
+#include <utility>
 
 namespace pi_robust {
 
@@ -59,5 +61,20 @@ struct ObserverBankLayout {
     }
   }
 };
+
+namespace detail {
+template <class F, int... K>
+constexpr void static_for_impl(F&& f, std::integer_sequence<int, K...>) {
+  (f(std::integral_constant<int, K>{}), ...);
+}
+}  // namespace detail
+
+/// Calls f(std::integral_constant<int, K>{}) for K = 0 .. N-1: a loop over the observers of a
+/// bank whose index is a compile-time constant, so `layout.order[K]` etc. are constants in the
+/// body and the per-observer loops have fixed trip counts (the compiler unrolls them).
+template <int N, class F>
+constexpr void static_for(F&& f) {
+  detail::static_for_impl(f, std::make_integer_sequence<int, N>{});
+}
 
 }  // namespace pi_robust

@@ -5,12 +5,13 @@
 // u = Gamma(x^)^-1 (v - alpha(x^)) (eq. 3).
 
 #include <Eigen/Core>
-#include <Eigen/LU>
 
 #include <algorithm>
 #include <array>
 #include <cmath>
 #include <limits>
+#include <type_traits>
+#include <utility>
 
 #include "chain.hpp"
 #include "pi_observer.hpp"
@@ -63,6 +64,67 @@ constexpr int feedback_size() {
   int s = 0;
   for (int i = 0; i < Model::NY; ++i) s += Model::relative_degree[i];
   return s;
+}
+
+/// Whether the model offers the optional joint evaluation
+/// `linearization(x, alpha, gamma, drift, G)`: alpha and Gamma together with the nominal drift
+/// a(x) and input matrix G(x) of the accelerations, sharing their common subexpressions.
+template <class M, class = void>
+struct has_joint_linearization : std::false_type {};
+template <class M>
+struct has_joint_linearization<
+    M, std::void_t<decltype(std::declval<const M&>().linearization(
+           std::declval<const typename M::State&>(), std::declval<typename M::Output&>(),
+           std::declval<typename M::Decoupling&>(), std::declval<Eigen::Matrix<double, M::NQ, 1>&>(),
+           std::declval<Eigen::Matrix<double, M::NQ, M::NU>&>()))>> : std::true_type {};
+
+/// Solves A u = b in place (b becomes u) for a small fixed-size A by Gaussian elimination with
+/// partial pivoting (the algorithm of Eigen's PartialPivLU, written out for a compile-time size
+/// so that it unrolls: for the 2 x 2 of the paper it is a few flops instead of a blocked
+/// factorization). Each pivot's reciprocal is formed once and multiplied, so the chain of
+/// dependent operations from A to u holds one division per pivot rather than two (the law sits
+/// on the critical path of every RK4 stage). Returns the pivot ratio min|U_ii| / max|U_ii|, 0
+/// for a zero pivot (b is then left unusable).
+template <int N>
+inline double solve_partial_pivot(const Eigen::Matrix<double, N, N>& matrix, Eigen::Matrix<double, N, 1>& b) noexcept {
+  double a[N][N + 1];  // [A | b], rows permuted through `row` (nothing is moved)
+  double inv[N];       // 1 / U_kk
+  int row[N];
+  for (int i = 0; i < N; ++i) {
+    row[i] = i;
+    for (int j = 0; j < N; ++j) a[i][j] = matrix(i, j);
+    a[i][N] = b(i);
+  }
+  double lo = std::numeric_limits<double>::infinity(), hi = 0.0;
+  for (int k = 0; k < N; ++k) {
+    int p = k;
+    double best = std::abs(a[row[k]][k]);
+    for (int i = k + 1; i < N; ++i) {
+      const double v = std::abs(a[row[i]][k]);
+      if (v > best) {
+        best = v;
+        p = i;
+      }
+    }
+    std::swap(row[k], row[p]);
+    if (best == 0.0) return 0.0;
+    lo = std::min(lo, best);
+    hi = std::max(hi, best);
+    const double* pivot = a[row[k]];
+    inv[k] = 1.0 / pivot[k];
+    for (int i = k + 1; i < N; ++i) {
+      double* r = a[row[i]];
+      const double l = r[k] * inv[k];
+      for (int j = k + 1; j <= N; ++j) r[j] -= l * pivot[j];
+    }
+  }
+  for (int k = N - 1; k >= 0; --k) {
+    const double* r = a[row[k]];
+    double acc = r[N];
+    for (int j = k + 1; j < N; ++j) acc -= r[j] * b(j);
+    b(k) = acc * inv[k];
+  }
+  return lo / hi;
 }
 }  // namespace detail
 
@@ -167,14 +229,18 @@ class IoLinearizingController {
   void set_input_limits(const Input& u_min, const Input& u_max) noexcept {
     u_min_ = u_min;
     u_max_ = u_max;
+    limited_ = (u_min_.array() > -std::numeric_limits<double>::infinity()).any() ||
+               (u_max_.array() < std::numeric_limits<double>::infinity()).any();
   }
   const Input& input_min() const noexcept { return u_min_; }
   const Input& input_max() const noexcept { return u_max_; }
 
   /// Guard of the division by Gamma(x^): where the pivot ratio min|U_ii| / max|U_ii| of its LU
-  /// factorization (a cheap estimate of the reciprocal condition number: NY operations, where
-  /// Eigen's rcond() was 17 % of the instructions of an RK4 step under callgrind) falls below
-  /// this, the previous input is held and kSingularDecoupling is flagged. Default 1e-12.
+  /// factorization with partial pivoting (a cheap estimate of the reciprocal condition number:
+  /// NY operations, where Eigen's rcond() was 17 % of the instructions of an RK4 step under
+  /// callgrind) falls below this, the previous input is held and kSingularDecoupling is
+  /// flagged. A NaN in u (from a NaN in Gamma or alpha) is caught as kNonFiniteInput. Default
+  /// 1e-12.
   void set_min_rcond(double r) noexcept { min_rcond_ = r; }
   double min_rcond() const noexcept { return min_rcond_; }
 
@@ -196,7 +262,10 @@ class IoLinearizingController {
   void reconstruct(const Measurement& y, const ObserverState& z, State& x_hat) const noexcept {
     x_hat.template head<NQ>() = y;
     x_hat.template tail<NQ>().setZero();
-    for (int k = 0; k < NO; ++k) x_hat(NQ + coordinate[k]) = z(layout.offset[k] + 1);
+    static_for<NO>([&](auto index) {
+      constexpr int k = decltype(index)::value;
+      x_hat(NQ + coordinate[k]) = z(layout.offset[k] + 1);
+    });
   }
 
   /// The law with the controller's own reference (see `set_reference`, `set_reference_state`).
@@ -210,31 +279,38 @@ class IoLinearizingController {
   void law(const Measurement& y, const ObserverState& z, const ReferenceState& ref, Evaluation& ev) const noexcept {
     reconstruct(y, z, ev.x_hat);
     Output v;
-    for (int i = 0; i < NY; ++i) {
-      const int off = layout.offset[i], r = layout.order[i], koff = feedback_offset[i], roff = reference_offset[i];
+    static_for<NY>([&](auto index) {
+      constexpr int i = decltype(index)::value, off = layout.offset[i], r = layout.order[i];
+      constexpr int koff = feedback_offset[i], roff = reference_offset[i];
       double acc = feedback_(koff) * (y(coordinate[i]) - ref(roff));
       for (int j = 1; j < r; ++j) acc += feedback_(koff + j) * (z(off + j) - ref(roff + j));
       if constexpr (Integral) acc += z(off + r);
       v(i) = ref(roff + r) - acc;
-    }
+    });
     Output alpha;
     typename Model::Decoupling gamma;
-    model_.linearization(ev.x_hat, alpha, gamma);
-    const Eigen::PartialPivLU<typename Model::Decoupling> lu(gamma);
+    [[maybe_unused]] Eigen::Matrix<double, NQ, 1> drift;
+    [[maybe_unused]] Eigen::Matrix<double, NQ, NU> input_matrix;
+    if constexpr (detail::has_joint_linearization<Model>::value && NE > 0) {
+      model_.linearization(ev.x_hat, alpha, gamma, drift, input_matrix);
+    } else {
+      model_.linearization(ev.x_hat, alpha, gamma);
+    }
     unsigned status = kNominal;
-    Input u;
-    if (!(pivot_ratio(lu) >= min_rcond_)) {
+    Input u = v - alpha;
+    if (!(detail::solve_partial_pivot<NY>(gamma, u) >= min_rcond_)) {
       status |= kSingularDecoupling;
       u = held_u_;
-    } else {
-      u = lu.solve(v - alpha);
-      if (!u.allFinite()) {
-        status |= kNonFiniteInput;
-        u = held_u_;
-      }
+    } else if (!u.allFinite()) {
+      status |= kNonFiniteInput;
+      u = held_u_;
     }
-    ev.u = u.cwiseMax(u_min_).cwiseMin(u_max_);
-    if ((ev.u.array() != u.array()).any()) status |= kSaturated;
+    if (limited_) {
+      ev.u = u.cwiseMax(u_min_).cwiseMin(u_max_);
+      if ((ev.u.array() != u.array()).any()) status |= kSaturated;
+    } else {
+      ev.u = u;
+    }
     ev.status = status;
     if (status == kNominal) {
       ev.w.template head<NY>() = v;
@@ -242,9 +318,14 @@ class IoLinearizingController {
       ev.w.template head<NY>().noalias() = gamma * ev.u;
       ev.w.template head<NY>() += alpha;
     }
-    if (NE > 0) {
+    if constexpr (NE > 0) {
       Eigen::Matrix<double, NQ, 1> a;
-      model_.nominal_acceleration(ev.x_hat, ev.u, a);
+      if constexpr (detail::has_joint_linearization<Model>::value) {
+        a = drift;
+        a.noalias() += input_matrix * ev.u;
+      } else {
+        model_.nominal_acceleration(ev.x_hat, ev.u, a);
+      }
       for (int j = 0; j < NE; ++j) ev.w(NY + j) = a(coordinate[NY + j]);
     }
   }
@@ -252,22 +333,21 @@ class IoLinearizingController {
   /// Continuous-time observer derivative for the inputs of `ev` (from `law` at the same y, z).
   void observer_derivative(const Measurement& y, const ObserverState& z, const Evaluation& ev,
                            ObserverState& dz) const noexcept {
-    for (int k = 0; k < NO; ++k) {
-      const int off = layout.offset[k];
-      chain_observer_derivative(layout.order[k], Integral, gains_.data() + off, z.data() + off,
-                                ev.w(k), y(coordinate[k]), dz.data() + off);
-    }
+    static_for<NO>([&](auto index) {
+      constexpr int k = decltype(index)::value, off = layout.offset[k];
+      chain_observer_derivative(layout.order[k], Integral, gains_.data() + off, z.data() + off, ev.w(k),
+                                y(coordinate[k]), dz.data() + off);
+    });
   }
 
   /// Discrete observer update z_next = Phi z + g_v w + g_y y (exact for w, y held over Ts).
   void observer_update(const Measurement& y, const ObserverState& z, const Evaluation& ev,
                        ObserverState& z_next) const noexcept {
-    for (int k = 0; k < NO; ++k) {
-      const int off = layout.offset[k];
-      chain_observer_update(layout.dim[k], phi_.data() + off + off * NZ, NZ, gv_.data() + off,
-                            gy_.data() + off, z.data() + off, ev.w(k), y(coordinate[k]),
-                            z_next.data() + off);
-    }
+    static_for<NO>([&](auto index) {
+      constexpr int k = decltype(index)::value, off = layout.offset[k];
+      chain_observer_update(layout.dim[k], phi_.data() + off + off * NZ, NZ, gv_.data() + off, gy_.data() + off,
+                            z.data() + off, ev.w(k), y(coordinate[k]), z_next.data() + off);
+    });
   }
 
   /// The observers' lumped-input estimates (zero for Luenberger observers).
@@ -358,17 +438,7 @@ class IoLinearizingController {
   double min_rcond_ = 1e-12;
   long consecutive_missing_ = 0;
   bool discretized_ = false;
-
-  template <class Lu>
-  static double pivot_ratio(const Lu& lu) noexcept {
-    double lo = std::abs(lu.matrixLU()(0, 0)), hi = lo;
-    for (int i = 1; i < NY; ++i) {
-      const double p = std::abs(lu.matrixLU()(i, i));
-      lo = std::min(lo, p);
-      hi = std::max(hi, p);
-    }
-    return hi > 0.0 ? lo / hi : 0.0;
-  }
+  bool limited_ = false;  ///< some input limit is finite (else the clipping is skipped)
 };
 
 }  // namespace pi_robust

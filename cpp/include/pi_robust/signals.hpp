@@ -98,6 +98,12 @@ class Signal {
   double operator()(double t) const noexcept {
     double value = constant_;
     for (const Sine& s : sines_) value += s.amplitude * std::sin(s.omega * t + s.phase);
+    return value + tables_and_steps(t);
+  }
+
+  /// The tables and steps alone at t (the part that is not constant + sines).
+  double tables_and_steps(double t) const noexcept {
+    double value = 0.0;
     for (const Table& tab : tables_) value += tab(t);
     for (const Step& s : steps_) value += step_value(s, t, 0);
     return value;
@@ -110,18 +116,32 @@ class Signal {
     for (int k = 0; k <= order; ++k) out[k] = 0.0;
     out[0] = constant_;
     for (const Sine& s : sines_) {
-      double scale = s.amplitude;
-      for (int k = 0; k <= order; ++k) {
-        out[k] += scale * std::sin(s.omega * t + s.phase + kHalfPi * k);
-        scale *= s.omega;
-      }
+      const double theta = s.omega * t + s.phase;
+      add_sine_derivatives(s.amplitude, s.omega, std::sin(theta), std::cos(theta), order, out);
     }
+    add_tables_and_steps_derivatives(t, order, out);
+  }
+
+  /// out[k] += k-th derivative of the tables and steps alone at t, k = 0..order.
+  void add_tables_and_steps_derivatives(double t, int order, double* out) const noexcept {
     for (const Table& tab : tables_) {
       out[0] += tab(t);
       if (order >= 1) out[1] += tab.slope(t);
     }
     for (const Step& s : steps_)
       for (int k = 0; k <= order; ++k) out[k] += step_value(s, t, k);
+  }
+
+  /// out[k] += d^k/dt^k of amplitude sin(theta(t)), theta' = omega, k = 0..order, from
+  /// sin_theta and cos_theta: amplitude omega^k sin(theta + k pi/2) cycles through s, c, -s, -c.
+  static void add_sine_derivatives(double amplitude, double omega, double sin_theta, double cos_theta, int order,
+                                   double* out) noexcept {
+    const double cycle[4] = {sin_theta, cos_theta, -sin_theta, -cos_theta};
+    double scale = amplitude;
+    for (int k = 0; k <= order; ++k) {
+      out[k] += scale * cycle[k & 3];
+      scale *= omega;
+    }
   }
 
   double constant() const noexcept { return constant_; }
@@ -165,6 +185,122 @@ class Signal {
   std::vector<Sine> sines_;
   std::vector<Table> tables_;
   std::vector<Step> steps_;
+};
+
+/// Signals sampled on the half-step grid of a fixed-step RK4 loop, t_j = (j / 2) dt for even j
+/// and (j / 2) dt + dt / 2 for odd j (the stage times t_i, t_i + dt/2, t_{i+1} of step i, computed
+/// as the loops compute them), visited in order. A sine's phase is carried from one grid point
+/// to the next by a rotation (four multiplications instead of a call of sin) and re-anchored on
+/// std::sin / std::cos every `anchor_every` points, so the values differ from direct evaluation
+/// only by the rounding of at most that many rotations (a few 1e-15 of the amplitude). Tables
+/// and steps are evaluated directly at t_j. Construction may allocate; `seek` and the getters do
+/// not.
+class SignalGrid {
+ public:
+  static constexpr long anchor_every = 32;
+
+  SignalGrid(const std::vector<Signal>& signals, double dt) : signals_(signals), dt_(dt), half_(0.5 * dt) {
+    for (std::size_t c = 0; c < signals.size(); ++c) {
+      Channel ch;
+      ch.constant = signals[c].constant();
+      ch.first = static_cast<int>(osc_.size());
+      for (const Sine& s : signals[c].sines()) {
+        Oscillator o;
+        o.amplitude = s.amplitude;
+        o.omega = s.omega;
+        o.phase = s.phase;
+        o.rot_sin = std::sin(s.omega * half_);
+        o.rot_cos = std::cos(s.omega * half_);
+        o.channel = c;
+        osc_.push_back(o);
+      }
+      ch.last = static_cast<int>(osc_.size());
+      ch.direct = !signals[c].tables().empty() || !signals[c].steps().empty();
+      if (ch.direct) direct_.push_back(c);
+      channels_.push_back(ch);
+    }
+    values_.resize(channels_.size());
+    anchor(0);
+    evaluate();
+  }
+
+  std::size_t size() const noexcept { return channels_.size(); }
+  long index() const noexcept { return j_; }
+  double time() const noexcept { return t_; }
+
+  /// Moves to grid point j: one rotation from the previous point, else an exact anchoring.
+  void seek(long j) noexcept {
+    if (j == j_) return;
+    if (j == j_ + 1 && j % anchor_every != 0) {
+      j_ = j;
+      t_ = time_of(j);
+      for (Oscillator& o : osc_) {
+        const double s = o.sin * o.rot_cos + o.cos * o.rot_sin;
+        const double c = o.cos * o.rot_cos - o.sin * o.rot_sin;
+        o.sin = s;
+        o.cos = c;
+      }
+    } else {
+      anchor(j);
+    }
+    evaluate();
+  }
+
+  /// Value of channel c at the current grid point.
+  double value(std::size_t c) const noexcept { return values_[c]; }
+
+  /// out[k] = k-th derivative of channel c at the current grid point, k = 0..order (see
+  /// Signal::derivatives).
+  void derivatives(std::size_t c, int order, double* out) const noexcept {
+    const Channel& ch = channels_[c];
+    for (int k = 0; k <= order; ++k) out[k] = 0.0;
+    out[0] = ch.constant;
+    if (ch.direct) signals_[c].add_tables_and_steps_derivatives(t_, order, out);
+    for (int k = ch.first; k < ch.last; ++k) {
+      const Oscillator& o = osc_[static_cast<std::size_t>(k)];
+      Signal::add_sine_derivatives(o.amplitude, o.omega, o.sin, o.cos, order, out);
+    }
+  }
+
+ private:
+  struct Oscillator {
+    double amplitude = 0.0, omega = 0.0, phase = 0.0;
+    double rot_sin = 0.0, rot_cos = 1.0;  // rotation by omega dt / 2
+    double sin = 0.0, cos = 1.0;          // of the phase at the current point
+    std::size_t channel = 0;
+  };
+  struct Channel {
+    double constant = 0.0;
+    int first = 0, last = 0;  // its oscillators
+    bool direct = false;      // has tables or steps
+  };
+
+  void evaluate() noexcept {
+    for (std::size_t c = 0; c < channels_.size(); ++c) values_[c] = channels_[c].constant;
+    for (const Oscillator& o : osc_) values_[o.channel] += o.amplitude * o.sin;
+    for (std::size_t c : direct_) values_[c] += signals_[c].tables_and_steps(t_);
+  }
+  double time_of(long j) const noexcept {
+    const double t = static_cast<double>(j / 2) * dt_;
+    return (j % 2 == 0) ? t : t + half_;
+  }
+  void anchor(long j) noexcept {
+    j_ = j;
+    t_ = time_of(j);
+    for (Oscillator& o : osc_) {
+      const double theta = o.omega * t_ + o.phase;
+      o.sin = std::sin(theta);
+      o.cos = std::cos(theta);
+    }
+  }
+  const std::vector<Signal>& signals_;
+  double dt_, half_;
+  std::vector<Oscillator> osc_;
+  std::vector<Channel> channels_;
+  std::vector<double> values_;       // of every channel at the current point
+  std::vector<std::size_t> direct_;  // the channels with tables or steps
+  long j_ = 0;
+  double t_ = 0.0;
 };
 
 }  // namespace pi_robust

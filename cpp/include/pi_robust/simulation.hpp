@@ -45,7 +45,7 @@ struct SimulationOptions {
 struct SimulationLog {
   Eigen::VectorXd t;
   Eigen::VectorXi status;  ///< ControlStatus flags of the evaluation logged at each instant
-  Eigen::MatrixXd x, u, y, x_hat, d, d_hat, z, reference;
+  Eigen::MatrixXd x, u, y, x_hat, d, d_hat, z, output, reference;  ///< output: the controlled outputs y_i (rows of x)
   bool diverged = false;
   double failure_time = std::numeric_limits<double>::quiet_NaN();
   long steps = 0;  ///< RK4 steps completed
@@ -89,32 +89,61 @@ class DisturbanceSource {
   double t_ = std::numeric_limits<double>::quiet_NaN();
 };
 
-/// The references of a controller at time t (values and derivatives up to r_i), cached; with no
-/// signals, the controller's constant reference.
-template <class Ctrl, class Model>
-class ReferenceSource {
+/// The disturbances of a fixed-step loop on its half-step grid (SignalGrid): point j is t_j.
+template <int ND>
+class GridDisturbance {
  public:
-  ReferenceSource(const std::vector<Signal>& signals, const Ctrl& controller) : signals_(signals) {
-    if (!signals_.empty() && static_cast<int>(signals_.size()) != Model::NY)
-      throw std::invalid_argument("reference must have " + std::to_string(Model::NY) + " signals, got " +
-                                  std::to_string(signals_.size()));
-    value_ = controller.reference_state();
-  }
-  bool varying() const noexcept { return !signals_.empty(); }
-  const typename Ctrl::ReferenceState& at(double t) noexcept {
-    if (varying() && t != t_) {
-      for (int i = 0; i < Model::NY; ++i)
-        signals_[static_cast<std::size_t>(i)].derivatives(t, Model::relative_degree[i],
-                                                         value_.data() + Ctrl::reference_offset[i]);
-      t_ = t;
+  GridDisturbance(const std::vector<Signal>& signals, double dt) : grid_(check(signals), dt) {}
+  const Eigen::Matrix<double, ND, 1>& at(long j) noexcept {
+    if (j != j_) {
+      grid_.seek(j);
+      for (int i = 0; i < ND; ++i) value_(i) = grid_.value(static_cast<std::size_t>(i));
+      j_ = j;
     }
     return value_;
   }
 
  private:
-  const std::vector<Signal>& signals_;
+  static const std::vector<Signal>& check(const std::vector<Signal>& signals) {
+    if (static_cast<int>(signals.size()) != ND)
+      throw std::invalid_argument("disturbance must have " + std::to_string(ND) + " signals, got " +
+                                  std::to_string(signals.size()));
+    return signals;
+  }
+  SignalGrid grid_;
+  Eigen::Matrix<double, ND, 1> value_ = Eigen::Matrix<double, ND, 1>::Zero();
+  long j_ = -1;
+};
+
+/// The references of a controller (values and derivatives up to r_i) on the half-step grid of
+/// a fixed-step loop; with no signals, the controller's constant reference.
+template <class Ctrl, class Model>
+class GridReference {
+ public:
+  GridReference(const std::vector<Signal>& signals, const Ctrl& controller, double dt)
+      : grid_(check(signals), dt), value_(controller.reference_state()) {}
+  bool varying() const noexcept { return grid_.size() > 0; }
+  const typename Ctrl::ReferenceState& at(long j) noexcept {
+    if (varying() && j != j_) {
+      grid_.seek(j);
+      for (int i = 0; i < Model::NY; ++i)
+        grid_.derivatives(static_cast<std::size_t>(i), Model::relative_degree[static_cast<std::size_t>(i)],
+                          value_.data() + Ctrl::reference_offset[static_cast<std::size_t>(i)]);
+      j_ = j;
+    }
+    return value_;
+  }
+
+ private:
+  static const std::vector<Signal>& check(const std::vector<Signal>& signals) {
+    if (!signals.empty() && static_cast<int>(signals.size()) != Model::NY)
+      throw std::invalid_argument("reference must have " + std::to_string(Model::NY) + " signals, got " +
+                                  std::to_string(signals.size()));
+    return signals;
+  }
+  SignalGrid grid_;
   typename Ctrl::ReferenceState value_;
-  double t_ = std::numeric_limits<double>::quiet_NaN();
+  long j_ = -1;
 };
 
 inline std::string describe_failure(double t, long step, long steps, const std::string& why) {
@@ -138,7 +167,7 @@ std::string state_problem(const V& x, double bound, const char* what) {
 inline void truncate(SimulationLog& log, Eigen::Index n) {
   log.t.conservativeResize(n);
   if (log.status.size() > 0) log.status.conservativeResize(n);
-  for (Eigen::MatrixXd* m : {&log.x, &log.u, &log.y, &log.x_hat, &log.d, &log.d_hat, &log.z, &log.reference})
+  for (Eigen::MatrixXd* m : {&log.x, &log.u, &log.y, &log.x_hat, &log.d, &log.d_hat, &log.z, &log.output, &log.reference})
     m->conservativeResize(m->rows(), n);
 }
 
@@ -172,8 +201,8 @@ LoopOutcome run_closed_loop(const Model& plant, const IoLinearizingController<Mo
   using Ctrl = IoLinearizingController<Model, Integral>;
   constexpr int NX = Model::NX, NQ = Model::NQ, NZ = Ctrl::NZ, ND = Model::ND;
   const long steps = detail::checked_steps(opt);
-  detail::DisturbanceSource<ND> dist(disturbance);
-  detail::ReferenceSource<Ctrl, Model> refs(reference, controller);
+  detail::GridDisturbance<ND> dist(disturbance, opt.dt);
+  detail::GridReference<Ctrl, Model> refs(reference, controller, opt.dt);
   if (opt.sample_every == 0 && (!opt.noise_std.empty() || !opt.dropouts.empty()))
     throw std::invalid_argument("measurement noise and dropouts need the sampled mode (a sample time)");
   if (!opt.noise_std.empty() && static_cast<int>(opt.noise_std.size()) != NQ)
@@ -195,78 +224,113 @@ LoopOutcome run_closed_loop(const Model& plant, const IoLinearizingController<Mo
       "gave a non-finite input";
 
   if (opt.sample_every == 0) {
-    // Continuous time: X = [x; z] is one ODE, the law evaluated at every RK4 stage.
-    using Joint = Eigen::Matrix<double, NX + NZ, 1>;
-    Joint X;
-    X << x0, z0;
-    typename Ctrl::Evaluation ev;
-    unsigned stage_status = 0;
-    auto rhs = [&](double t, const Joint& s, Joint& ds) {
-      const typename Model::State x = s.template head<NX>();
-      const typename Ctrl::ObserverState z = s.template tail<NZ>();
-      const typename Ctrl::Measurement y = x.template head<NQ>();
-      typename Ctrl::Evaluation e;
-      controller.law(y, z, refs.at(t), e);
-      stage_status |= e.status;
-      typename Ctrl::ObserverState dz;
-      controller.observer_derivative(y, z, e, dz);
-      typename Model::State dx;
-      plant.dynamics(x, e.u, dist.at(t), dx);
-      ds << dx, dz;
+    // Continuous time: [x; z] is one ODE, integrated by the classical RK4 (the formulas of
+    // Rk4<N>, written out here over x and z side by side so nothing is packed or copied), with
+    // the law evaluated at every stage. The first stage of step i is the evaluation at instant
+    // i, so a sink gets it without an extra law evaluation. Signals come from the half-step
+    // grid (SignalGrid): the last stage is at t_{i+1} = (i + 1) dt (not t_i + dt, which may
+    // differ in the last bit), shared with the next step's first stage.
+    using State = typename Model::State;
+    using ObserverState = typename Ctrl::ObserverState;
+    using Disturbance = typename Model::Disturbance;
+    using ReferenceState = typename Ctrl::ReferenceState;
+    const double h = opt.dt, half = 0.5 * opt.dt, sixth = opt.dt / 6.0;
+    State x = x0, xs, k1x, k2x, k3x, k4x;
+    ObserverState z = z0, zs, k1z, k2z, k3z, k4z;
+    typename Ctrl::Evaluation ev, e;
+    Disturbance d0 = dist.at(0), dm, d1;
+    ReferenceState r0 = refs.at(0), rm, r1;
+    unsigned status = 0;
+    auto stage = [&](const State& xk, const ObserverState& zk, const Disturbance& d, const ReferenceState& r,
+                     typename Ctrl::Evaluation& out, State& dx, ObserverState& dz) {
+      const typename Ctrl::Measurement y = xk.template head<NQ>();
+      controller.law(y, zk, r, out);
+      status |= out.status;
+      controller.observer_derivative(y, zk, out, dz);
+      plant.dynamics(xk, out.u, d, dx);
     };
-    Rk4<NX + NZ> rk4;
     for (long i = 0;; ++i) {
-      const double t = static_cast<double>(i) * opt.dt;
-      if (sink.wants(i)) {
-        const typename Model::State x = X.template head<NX>();
-        const typename Ctrl::ObserverState z = X.template tail<NZ>();
-        const typename Ctrl::Measurement y = x.template head<NQ>();
-        controller.law(y, z, refs.at(t), ev);
-        sink.add(t, x, z, ev, y, refs.at(t), dist.at(t));
+      const double t = static_cast<double>(i) * h;
+      const typename Ctrl::Measurement y = x.template head<NQ>();
+      if (i == steps) {
+        if (sink.wants(i)) {
+          controller.law(y, z, r0, ev);
+          sink.add(t, x, z, ev, y, r0, d0);
+        }
+        break;
       }
-      if (i == steps) break;
-      stage_status = 0;
-      rk4.step(rhs, t, opt.dt, X);
-      std::string why = detail::state_problem(X.template head<NX>(), opt.max_abs_state, "the plant state");
-      if (why.empty() && !X.template tail<NZ>().allFinite()) why = "the observer state became non-finite";
-      if (why.empty() && (stage_status & (kSingularDecoupling | kNonFiniteInput))) why = singular_message;
-      if (!why.empty()) return fail(static_cast<double>(i + 1) * opt.dt, i + 1, why);
+      status = 0;
+      stage(x, z, d0, r0, ev, k1x, k1z);
+      if (sink.wants(i)) sink.add(t, x, z, ev, y, r0, d0);
+      dm = dist.at(2 * i + 1);
+      rm = refs.at(2 * i + 1);
+      xs = x + half * k1x;
+      zs = z + half * k1z;
+      stage(xs, zs, dm, rm, e, k2x, k2z);
+      xs = x + half * k2x;
+      zs = z + half * k2z;
+      stage(xs, zs, dm, rm, e, k3x, k3z);
+      const double t_next = static_cast<double>(i + 1) * h;
+      d1 = dist.at(2 * i + 2);
+      r1 = refs.at(2 * i + 2);
+      xs = x + h * k3x;
+      zs = z + h * k3z;
+      stage(xs, zs, d1, r1, e, k4x, k4z);
+      x += sixth * (k1x + 2.0 * (k2x + k3x) + k4x);
+      z += sixth * (k1z + 2.0 * (k2z + k3z) + k4z);
+      d0 = d1;
+      r0 = r1;
+      if (!((x.array().abs() <= opt.max_abs_state).all() && z.allFinite()) ||
+          (status & (kSingularDecoupling | kNonFiniteInput))) {
+        std::string why = detail::state_problem(x, opt.max_abs_state, "the plant state");
+        if (why.empty() && !z.allFinite()) why = "the observer state became non-finite";
+        if (why.empty()) why = singular_message;
+        return fail(t_next, i + 1, why);
+      }
     }
   } else {
     // Sampled data: y_k read (noise, dropouts), u_k computed and held over sample_every RK4 steps.
+    using State = typename Model::State;
     Ctrl ctrl(controller);
     ctrl.set_observer_state(z0);
-    typename Model::State x = x0;
+    State x = x0, xs, k1, k2, k3, k4;
     typename Ctrl::ObserverState z_k = z0;
     typename Model::Input u = Model::Input::Zero();
     typename Ctrl::Evaluation ev;
-    auto rhs = [&](double t, const typename Model::State& s, typename Model::State& ds) {
-      plant.dynamics(s, u, dist.at(t), ds);
-    };
-    Rk4<NX> rk4;
+    const double h = opt.dt, half = 0.5 * opt.dt, sixth = opt.dt / 6.0;
     std::mt19937_64 rng(opt.noise_seed);
     std::normal_distribution<double> gauss(0.0, 1.0);
     typename Ctrl::Measurement y_k = x.template head<NQ>();
+    long next_sample = 0;
     for (long i = 0;; ++i) {
-      const double t = static_cast<double>(i) * opt.dt;
-      if (i % opt.sample_every == 0) {
+      const double t = static_cast<double>(i) * h;
+      if (i == next_sample) {
+        next_sample += opt.sample_every;
         y_k = x.template head<NQ>();
         for (std::size_t j = 0; j < opt.noise_std.size(); ++j)
           y_k(static_cast<Eigen::Index>(j)) += opt.noise_std[j] * gauss(rng);
         for (const MeasurementDropout& drop : opt.dropouts)
           if (t >= drop.start && t < drop.end) y_k(drop.channel) = std::numeric_limits<double>::quiet_NaN();
         z_k = ctrl.observer_state();
-        if (refs.varying()) ctrl.set_reference_state(refs.at(t));
+        if (refs.varying()) ctrl.set_reference_state(refs.at(2 * i));
         u = ctrl.step(y_k);
         ev = ctrl.last_evaluation();
         if (!ctrl.observer_state().allFinite()) return fail(t, i, "the controller produced a non-finite observer state");
         if (ev.status & (kSingularDecoupling | kNonFiniteInput)) return fail(t, i, singular_message);
       }
-      if (sink.wants(i)) sink.add(t, x, z_k, ev, y_k, refs.at(t), dist.at(t));
+      if (sink.wants(i)) sink.add(t, x, z_k, ev, y_k, refs.at(2 * i), dist.at(2 * i));
       if (i == steps) break;
-      rk4.step(rhs, t, opt.dt, x);
-      const std::string why = detail::state_problem(x, opt.max_abs_state, "the plant state");
-      if (!why.empty()) return fail(static_cast<double>(i + 1) * opt.dt, i + 1, why);
+      // RK4 over the plant with u held (the formulas of Rk4<N>, stages on the signal grid)
+      plant.dynamics(x, u, dist.at(2 * i), k1);
+      xs = x + half * k1;
+      plant.dynamics(xs, u, dist.at(2 * i + 1), k2);
+      xs = x + half * k2;
+      plant.dynamics(xs, u, dist.at(2 * i + 1), k3);
+      xs = x + h * k3;
+      plant.dynamics(xs, u, dist.at(2 * i + 2), k4);
+      x += sixth * (k1 + 2.0 * (k2 + k3) + k4);
+      if (!(x.array().abs() <= opt.max_abs_state).all())
+        return fail(static_cast<double>(i + 1) * h, i + 1, detail::state_problem(x, opt.max_abs_state, "the plant state"));
     }
   }
   out.steps = steps;
@@ -292,10 +356,11 @@ class LogSink {
     log.d.resize(Model::ND, records);
     log.d_hat.resize(Model::ND, records);
     log.z.resize(Ctrl::NZ, records);
+    log.output.resize(Model::NY, records);
     log.reference.resize(Model::NY, records);
   }
 
-  bool wants(long i) const noexcept { return i % every_ == 0; }
+  bool wants(long i) const noexcept { return i == next_; }  // every_-th instants, without a division
 
   void add(double t, const typename Model::State& x, const typename Ctrl::ObserverState& z,
            const typename Ctrl::Evaluation& ev, const typename Ctrl::Measurement& y,
@@ -311,8 +376,12 @@ class LogSink {
     controller_.disturbance_estimate(z, ev.x_hat, d_hat);
     log.d_hat.col(col_) = d_hat;
     log.z.col(col_) = z;
-    for (int i = 0; i < Model::NY; ++i) log.reference(i, col_) = ref(Ctrl::reference_offset[i]);
+    for (int i = 0; i < Model::NY; ++i) {
+      log.output(i, col_) = x(Model::output_coordinate[static_cast<std::size_t>(i)]);
+      log.reference(i, col_) = ref(Ctrl::reference_offset[static_cast<std::size_t>(i)]);
+    }
     ++col_;
+    next_ += every_;
   }
 
   /// The log, with the outcome; truncated to what was recorded if the run diverged.
@@ -330,6 +399,7 @@ class LogSink {
  private:
   const Ctrl& controller_;
   long every_;
+  long next_ = 0;  ///< the next instant to record
   Eigen::Index col_ = 0;
 };
 

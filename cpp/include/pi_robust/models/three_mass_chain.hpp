@@ -23,6 +23,9 @@ namespace pi_robust {
 ///   extra_coordinate                         the q index of each extra velocity observer
 ///   nominal_acceleration(x, u, a)            a = f(q, q') + g(q, q') u       (eq. 19, d = 0)
 ///   linearization(x, alpha, gamma)           alpha = [L_f^{r_i} h_i], Gamma (eq. 3, 4)
+///   linearization(x, alpha, gamma, a, G)     optional: the same and the drift a(x) and input
+///                                            matrix G(x) of the accelerations (a + G u), sharing
+///                                            their common work; the controller uses it if present
 ///   dynamics(x, u, d, dx)                    the true plant, disturbances included
 ///   disturbance_estimate(x, eta, d)          eta (one per observer) -> d in original coordinates
 class ThreeMassChain {
@@ -44,9 +47,10 @@ class ThreeMassChain {
   using Decoupling = Eigen::Matrix<double, NY, NU>;
   using Disturbance = Eigen::Matrix<double, ND, 1>;
   using Estimates = Eigen::Matrix<double, NY + NE, 1>;
+  using InputMatrix = Eigen::Matrix<double, NQ, NU>;
 
   explicit ThreeMassChain(double m = 0.5, double k = 217.0, double kp = 63.5)
-      : m_(m), k_(k), kp_(kp), inv_m_(1.0 / m) {
+      : m_(m), k_(k), kp_(kp), inv_m_(1.0 / m), k_m_(k / m), kp_m_(kp / m) {
     if (!(m > 0.0) || !(m < 1e300)) throw std::invalid_argument("m must be finite and > 0, got " + std::to_string(m));
     if (!(k > 0.0) || !(k < 1e300))
       throw std::invalid_argument("k must be finite and > 0 (the decoupling matrix is singular for k = 0), got " +
@@ -62,9 +66,10 @@ class ThreeMassChain {
   void nominal_drift(const State& x, Position& f) const noexcept {
     const double x1 = x(0), x2 = x(1), x3 = x(2);
     const double d21 = x2 - x1, d32 = x3 - x2;
-    f(0) = inv_m_ * (k_ * (-2.0 * x1 + x2) + kp_ * (-x1 * x1 * x1 + d21 * d21 * d21));
-    f(1) = inv_m_ * (k_ * (x1 - 2.0 * x2 + x3) + kp_ * (d32 * d32 * d32 - d21 * d21 * d21));
-    f(2) = inv_m_ * (-k_ * d32 - kp_ * d32 * d32 * d32);
+    const double c21 = d21 * d21 * d21, c32 = d32 * d32 * d32;
+    f(0) = k_m_ * (-2.0 * x1 + x2) + kp_m_ * (c21 - x1 * x1 * x1);
+    f(1) = k_m_ * (x1 - 2.0 * x2 + x3) + kp_m_ * (c32 - c21);
+    f(2) = -(k_m_ * d32 + kp_m_ * c32);
   }
 
   /// a = f(q) + g u: the nominal accelerations for the input u.
@@ -88,14 +93,17 @@ class ThreeMassChain {
   void linearization(const State& x, Output& alpha, Decoupling& gamma) const noexcept {
     Position f;
     nominal_drift(x, f);
-    const double d23 = x(1) - x(2), w23 = x(4) - x(5);
-    const double c = inv_m_ * (k_ + 3.0 * kp_ * d23 * d23);  // d f3 / d x2
-    alpha(0) = f(0);
-    alpha(1) = 6.0 * kp_ * inv_m_ * d23 * w23 * w23 + c * (f(1) - f(2));
-    gamma(0, 0) = inv_m_;
-    gamma(0, 1) = 0.0;
-    gamma(1, 0) = 0.0;
-    gamma(1, 1) = c * inv_m_;
+    linearization_from_drift(x, f, alpha, gamma);
+  }
+
+  /// The same, and the drift f and the input matrix G (a = f + G u) the law needs for the extra
+  /// velocity observer, from one evaluation of f.
+  void linearization(const State& x, Output& alpha, Decoupling& gamma, Position& f, InputMatrix& g) const noexcept {
+    nominal_drift(x, f);
+    linearization_from_drift(x, f, alpha, gamma);
+    g.setZero();
+    g(0, 0) = inv_m_;
+    g(1, 1) = inv_m_;
   }
 
   /// Disturbance forces from the observers' lumped inputs (section 4.2, Fig. 4):
@@ -111,7 +119,18 @@ class ThreeMassChain {
   }
 
  private:
-  double m_, k_, kp_, inv_m_;
+  double m_, k_, kp_, inv_m_, k_m_, kp_m_;  // k_m_ = k / m, kp_m_ = kp / m
+
+  void linearization_from_drift(const State& x, const Position& f, Output& alpha, Decoupling& gamma) const noexcept {
+    const double d23 = x(1) - x(2), w23 = x(4) - x(5);
+    const double c = k_m_ + 3.0 * kp_m_ * d23 * d23;  // d f3 / d x2
+    alpha(0) = f(0);
+    alpha(1) = 6.0 * kp_m_ * d23 * w23 * w23 + c * (f(1) - f(2));
+    gamma(0, 0) = inv_m_;
+    gamma(0, 1) = 0.0;
+    gamma(1, 0) = 0.0;
+    gamma(1, 1) = c * inv_m_;
+  }
 };
 
 }  // namespace pi_robust
