@@ -587,8 +587,9 @@ def main(argv=None):
         tm = timer.many(batch)
         one, two = tm["threads=1"], tm["threads=2"]
         for name in one[2].table:
-            require(np.array_equal(np.asarray(one[2].table[name]), np.asarray(two[2].table[name])),
-                    f"simulate_batch: column {name!r} differs between 1 and 2 threads")
+            c1, c2 = np.asarray(one[2].table[name]), np.asarray(two[2].table[name])
+            same = np.array_equal(c1, c2, equal_nan=True) if c1.dtype.kind == "f" else c1.tolist() == c2.tolist()
+            require(same, f"simulate_batch: column {name!r} differs between 1 and 2 threads")
         data["scaling"] = {"t_final": c_t, "runs": c_n,
                            "batch": {"runs": n_batch, "one_thread_s": one[0], "two_threads_s": two[0],
                                      "cpu_count": os.cpu_count(), "timing": {"1": one[1], "2": two[1]}}}

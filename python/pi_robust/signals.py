@@ -657,7 +657,7 @@ def as_signals(obj: Any, count: int, name: str) -> list[Signal]:
         raise ValueError(f"as_signals: count must be a non-negative integer, got {count!r}")
     count = int(count)
     if obj is None:
-        return [Constant(0.0) for _ in range(count)]
+        return [_ZERO] * count
     if (
         isinstance(obj, (Signal, str, bytes, Mapping))
         or not isinstance(obj, Iterable)
@@ -673,3 +673,8 @@ def as_signals(obj: Any, count: int, name: str) -> list[Signal]:
             f"{name} must have exactly {count} items, got {len(items)}"
         )
     return [as_signal(item, f"{name}[{i}]") for i, item in enumerate(items)]
+
+
+#: The zero signal of ``as_signals(None, n, ...)``: one immutable object shared by every run, so
+#: its conversion for the C++ core (``Signal._spec``) is made once.
+_ZERO = Constant(0.0)

@@ -87,6 +87,31 @@ struct has_joint_linearization<
 /// for a zero pivot (b is then left unusable).
 template <int N>
 inline double solve_partial_pivot(const Eigen::Matrix<double, N, N>& matrix, Eigen::Matrix<double, N, 1>& b) noexcept {
+  if constexpr (N == 1) {
+    const double p = std::abs(matrix(0, 0));
+    if (p == 0.0) return 0.0;
+    b(0) = b(0) * (1.0 / matrix(0, 0));
+    return 1.0;
+  } else if constexpr (N == 2) {  // the same steps in scalars, so that nothing goes through memory
+    double a00 = matrix(0, 0), a01 = matrix(0, 1), a10 = matrix(1, 0), a11 = matrix(1, 1);
+    double b0 = b(0), b1 = b(1);
+    if (std::abs(a10) > std::abs(a00)) {
+      std::swap(a00, a10);
+      std::swap(a01, a11);
+      std::swap(b0, b1);
+    }
+    const double p0 = std::abs(a00);
+    if (p0 == 0.0) return 0.0;
+    const double inv0 = 1.0 / a00;
+    const double l = a10 * inv0;
+    const double u11 = a11 - l * a01;
+    const double p1 = std::abs(u11);
+    if (p1 == 0.0) return 0.0;
+    const double u1 = (b1 - l * b0) * (1.0 / u11);
+    b(1) = u1;
+    b(0) = (b0 - a01 * u1) * inv0;
+    return std::min(p0, p1) / std::max(p0, p1);
+  }
   double a[N][N + 1];  // [A | b], rows permuted through `row` (nothing is moved)
   double inv[N];       // 1 / U_kk
   int row[N];

@@ -31,7 +31,6 @@ struct Step {
 
 /// Largest derivative order `Signal::derivatives` evaluates.
 inline constexpr int kMaxDerivative = 12;
-inline constexpr double kHalfPi = 1.57079632679489661923;
 
 /// Piecewise-linear interpolation of samples (t_i, v_i); outside [t_0, t_last] the end values
 /// are held (as numpy.interp).
