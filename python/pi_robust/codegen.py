@@ -150,6 +150,14 @@ def generate_header(system) -> str:
     E_a = system.E[nq:, :]
 
     drift = _cse_block([(f"a({i})", raw(f_raw[nq + i])) for i in range(nq)])
+    # the accelerations with u (and d) as symbols: the products with G and E_a are multiplied
+    # out symbolically, so structural zeros cost nothing (no dense G u, E_a d at run time)
+    u_sym = [sp.Symbol(f"u({j})") for j in range(nu)]
+    d_sym = [sp.Symbol(f"d({k})") for k in range(nd)]
+    accel_u = [f_raw[nq + i] + sum(g_raw[nq + i, j] * u_sym[j] for j in range(nu)) for i in range(nq)]
+    accel = _cse_block([(f"a({i})", raw(accel_u[i])) for i in range(nq)])
+    dyn = _cse_block([(f"dx({nq + i})", raw(accel_u[i] + sum(system.E[nq + i, k] * d_sym[k] for k in range(nd))))
+                      for i in range(nq)])
     gmat = _cse_block([(f"G({i}, {j})", raw(g_raw[nq + i, j])) for i in range(nq) for j in range(nu)])
     lin = _cse_block([(f"alpha({i})", raw(alpha_raw[i])) for i in range(ny)]
                      + [(f"gamma({i}, {j})", raw(gamma_raw[i, j])) for i in range(ny) for j in range(nu)])
@@ -227,19 +235,19 @@ class {name} {{
 {gmat}
   }}
 
+  /// a(q, q') + G(q, q') u.
   void nominal_acceleration(const State& x, const Input& u, Position& a) const noexcept {{
-    nominal_drift(x, a);
-    Eigen::Matrix<double, NQ, NU> G;
-    input_matrix(x, G);
-    a.noalias() += G * u;
+    (void)x;
+    (void)u;
+{accel}
   }}
 
+  /// x' = [q'; a + G u + E_a d]: the true plant.
   void dynamics(const State& x, const Input& u, const Disturbance& d, State& dx) const noexcept {{
-    Position a;
-    nominal_acceleration(x, u, a);
+    (void)u;
+    (void)d;
     dx.template head<NQ>() = x.template tail<NQ>();
-    dx.template tail<NQ>() = a;
-    dx.template tail<NQ>().noalias() += Ea_ * d;
+{dyn}
   }}
 
   /// y_i^(r_i) = alpha_i + Gamma_i u (eq. 3, 4).
