@@ -367,19 +367,22 @@ class LogSink {
            const typename Ctrl::ReferenceState& ref, const typename Model::Disturbance& d) {
     log.t(col_) = t;
     log.status(col_) = static_cast<int>(ev.status);
-    log.x.col(col_) = x;
-    log.u.col(col_) = ev.u;
-    log.y.col(col_) = y;
-    log.x_hat.col(col_) = ev.x_hat;
-    log.d.col(col_) = d;
+    put<Model::NX>(log.x, x);
+    put<Model::NU>(log.u, ev.u);
+    put<Model::NQ>(log.y, y);
+    put<Model::NX>(log.x_hat, ev.x_hat);
+    put<Model::ND>(log.d, d);
     typename Model::Disturbance d_hat;
     controller_.disturbance_estimate(z, ev.x_hat, d_hat);
-    log.d_hat.col(col_) = d_hat;
-    log.z.col(col_) = z;
+    put<Model::ND>(log.d_hat, d_hat);
+    put<Ctrl::NZ>(log.z, z);
+    typename Model::Output output, reference;
     for (int i = 0; i < Model::NY; ++i) {
-      log.output(i, col_) = x(Model::output_coordinate[static_cast<std::size_t>(i)]);
-      log.reference(i, col_) = ref(Ctrl::reference_offset[static_cast<std::size_t>(i)]);
+      output(i) = x(Model::output_coordinate[static_cast<std::size_t>(i)]);
+      reference(i) = ref(Ctrl::reference_offset[static_cast<std::size_t>(i)]);
     }
+    put<Model::NY>(log.output, output);
+    put<Model::NY>(log.reference, reference);
     ++col_;
     next_ += every_;
   }
@@ -397,6 +400,14 @@ class LogSink {
   SimulationLog log;
 
  private:
+  /// Column col_ of m (N rows by construction) through a fixed-size map: the copy of a record
+  /// without the run-time size and alignment checks of a dynamic block (which cost more than
+  /// the copy itself when every RK4 step is logged).
+  template <int N, class V>
+  void put(Eigen::MatrixXd& m, const V& v) noexcept {
+    Eigen::Map<Eigen::Matrix<double, N, 1>>(m.data() + col_ * N) = v;
+  }
+
   const Ctrl& controller_;
   long every_;
   long next_ = 0;  ///< the next instant to record
