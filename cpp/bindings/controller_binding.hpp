@@ -9,6 +9,8 @@
 #include <pi_robust/io_linearizing_controller.hpp>
 #include <pi_robust/simulation.hpp>
 
+#include <optional>
+
 namespace pi_robust::bindings {
 
 template <class Model, bool Integral>
@@ -212,12 +214,14 @@ void bind_closed_loop(py::module_& m) {
   m.def(
       "simulate",
       [](const Model& plant, const C& controller, const std::vector<SignalSpec>& disturbance_spec, const Vec& x0_in,
-         const Vec& z0_in, double t_final, double dt, long sample_every, long record_every, double max_abs_state,
-         const std::vector<SignalSpec>& reference_spec, std::vector<double> noise_std, std::uint64_t noise_seed,
-         const std::vector<std::tuple<double, double, int>>& dropouts) {
+         const std::optional<Vec>& z0_in, double t_final, double dt, long sample_every, long record_every,
+         double max_abs_state, const std::vector<SignalSpec>& reference_spec, std::vector<double> noise_std,
+         std::uint64_t noise_seed, const std::vector<std::tuple<double, double, int>>& dropouts) {
         const std::vector<Signal> disturbance = make_signals(disturbance_spec), reference = make_signals(reference_spec);
         const auto x0 = sized<typename Model::State>(x0_in, "x0");
-        const auto z0 = sized<typename C::ObserverState>(z0_in, "z0");
+        // z0 = None: the observers at rest at the measured initial positions
+        const auto z0 = z0_in ? sized<typename C::ObserverState>(*z0_in, "z0")
+                              : controller.initial_observer_state(x0.template head<Model::NQ>());
         const auto opt = make_options(t_final, dt, sample_every, record_every, max_abs_state, std::move(noise_std),
                                       noise_seed, dropouts);
         SimulationLog log;

@@ -175,11 +175,10 @@ def simulate(
         raise ValueError("measurement_noise and dropouts need the sampled mode: give sample_time")
 
     core = controller._core_for(sample_time)
-    z0 = core.initial_observer_state(x0[: plant.n_measurements])
     references = controller.reference_signals() if controller.reference_shaper is None else \
         controller.reference_signals(initial_output=x0[list(plant.output_coordinates)])
     log = plant._core_module.simulate(
-        plant._core, core, _signal_specs(signals), x0, z0, t_final, dt, sample_every, record_every, max_abs_state,
+        plant._core, core, _signal_specs(signals), x0, None, t_final, dt, sample_every, record_every, max_abs_state,
         _signal_specs(references or []), noise, seed, drops,
     )
     info = _run_info(plant, controller, signals, references, log, dt=dt, sample_time=sample_time, t_final=t_final,

@@ -92,13 +92,15 @@ inline double solve_partial_pivot(const Eigen::Matrix<double, N, N>& matrix, Eig
     if (p == 0.0) return 0.0;
     b(0) = b(0) * (1.0 / matrix(0, 0));
     return 1.0;
-  } else if constexpr (N == 2) {  // the same steps in scalars, so that nothing goes through memory
+  } else if constexpr (N == 2) {
+    // The same factorization in scalars, turned into the inverse (U^-1 L^-1 P) before b is
+    // used: Gamma is known before b = v - alpha in the law, so the work on b's critical path
+    // is one 2 x 2 product instead of a forward and a back substitution.
     double a00 = matrix(0, 0), a01 = matrix(0, 1), a10 = matrix(1, 0), a11 = matrix(1, 1);
-    double b0 = b(0), b1 = b(1);
-    if (std::abs(a10) > std::abs(a00)) {
+    const bool swapped = std::abs(a10) > std::abs(a00);
+    if (swapped) {
       std::swap(a00, a10);
       std::swap(a01, a11);
-      std::swap(b0, b1);
     }
     const double p0 = std::abs(a00);
     if (p0 == 0.0) return 0.0;
@@ -107,9 +109,16 @@ inline double solve_partial_pivot(const Eigen::Matrix<double, N, N>& matrix, Eig
     const double u11 = a11 - l * a01;
     const double p1 = std::abs(u11);
     if (p1 == 0.0) return 0.0;
-    const double u1 = (b1 - l * b0) * (1.0 / u11);
-    b(1) = u1;
-    b(0) = (b0 - a01 * u1) * inv0;
+    const double inv1 = 1.0 / u11;
+    const double m01 = -a01 * inv0 * inv1;  // U^-1 = [[inv0, m01], [0, inv1]]
+    double i00 = inv0 - m01 * l, i01 = m01, i10 = -inv1 * l, i11 = inv1;  // U^-1 L^-1
+    if (swapped) {  // times P: the columns exchange
+      std::swap(i00, i01);
+      std::swap(i10, i11);
+    }
+    const double b0 = b(0), b1 = b(1);
+    b(0) = i00 * b0 + i01 * b1;
+    b(1) = i10 * b0 + i11 * b1;
     return std::min(p0, p1) / std::max(p0, p1);
   }
   double a[N][N + 1];  // [A | b], rows permuted through `row` (nothing is moved)
