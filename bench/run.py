@@ -277,14 +277,16 @@ def write_design(b: Bench, path: Path):
 def best_of_cpp(rounds):
     """Per quantity the best of several bench_loop runs (each one round of the interleaving)."""
     best = dict(rounds[-1])
-    for key, field in (("simulate", "seconds"), ("step", "ns_per_call"), ("law", "ns_per_call"),
+    for key, field in (("simulate", "seconds"), ("specialized_kernel", "seconds"), ("step", "ns_per_call"),
+                       ("law", "ns_per_call"),
                        ("observer_derivative", "ns_per_call"), ("plant_dynamics", "ns_per_call"),
                        ("two_sine_signals", "ns_per_call")):
         vals = [r[key][field] for r in rounds if r.get(key, {}).get(field) is not None]
         if vals:
             best[key] = {**rounds[-1][key], field: min(vals)}
-    if best["simulate"].get("seconds") is not None:
-        best["simulate"]["ns_per_step"] = 1e9 * best["simulate"]["seconds"] / best["steps"]
+    for key in ("simulate", "specialized_kernel"):
+        if best.get(key, {}).get("seconds") is not None:
+            best[key]["ns_per_step"] = 1e9 * best[key]["seconds"] / best["steps"]
     best["rounds"] = len(rounds)
     return best
 
@@ -650,6 +652,10 @@ def tables(data, md):
     if a.get("numba"):
         rows.append(["numba @njit RK4", fnum(a["numba"]["ns_per_step"]), fratio(a["numba"]["ns_per_step"] / base),
                      f"max diff {a['numba']['max_scaled_diff']:.0e}"])
+    if a.get("cpp", {}).get("specialized_kernel"):
+        k = a["cpp"]["specialized_kernel"]
+        rows.append(["hand-specialized C++ kernel (numba's kernel in C++)", fnum(k["ns_per_step"]),
+                     fratio(k["ns_per_step"] / base), f"final state {k['final_state_diff']:.0e}"])
     rows.append(["NumPy RK4", fnum(a["numpy"]["ns_per_step"]), fratio(a["numpy"]["ns_per_step"] / base),
                  f"max diff {a['numpy']['max_scaled_diff']:.0e}"])
     na = [f"dt = {DT:g} s, {T_FINAL:g} s simulated ({steps} RK4 steps, states logged every {GRID:g} s); "
@@ -660,6 +666,11 @@ def tables(data, md):
           f"pr.paper_example (builds the controller too): {fnum(1e3 * a['paper_example']['seconds'])} ms per call"]
     if a.get("numba"):
         na.append(f"numba compile time (first call, excluded above): {a['numba']['compile_s']:.2f} s")
+    if a.get("cpp", {}).get("specialized_kernel"):
+        na.append("hand-specialized C++ kernel: bench/loops.py's numba kernel written in plain C++ "
+                  "(bench/cpp/bench_loop.cpp: f shared by plant and law, Gamma's two divisions written out, no "
+                  "guards, sines at every stage as numba computes them): the floor of a hand-written loop, not "
+                  "a general method")
     if a.get("cpp"):
         c = a["cpp"]
         na.append(f"raw C++ pieces: IoLinearizingController::step() (sampled, one sample: law + exact ZOH "

@@ -124,6 +124,64 @@ Design read_design_file(const std::string& path) {
   return d;
 }
 
+// The floor of this loop: the numba kernel of bench/loops.py (make_numba_rk4) written in plain
+// C++ -- specialized to this plant and design by hand: one evaluation of f per stage shared by
+// plant and law (valid here because plant and model have the same parameters and f depends on
+// the positions only), the two divisions of the diagonal Gamma written out, no guards, no
+// limits, no status, sines evaluated at every stage as numba does, plain arrays. Not something a
+// library can do for an arbitrary model; it shows how far the generic loop is from a hand-written
+// one. Returns the final joint state [x; z].
+Eigen::Matrix<double, 17, 1> specialized_kernel(const Design& d, double dt, long steps) {
+  constexpr int n = 17;
+  const double inv_m = 1.0 / d.m, k = d.k, kp = d.kp, r1 = d.reference(0), r2 = d.reference(1);
+  const double* K = d.K.data();
+  const double* L = d.L.data();
+  auto rhs = [&](double t, const double* X, double* dX) {
+    const double y0 = X[0], y1 = X[1], y2 = X[2];
+    const double* z = X + 6;
+    const double v1 = -(K[0] * (y0 - r1) + K[1] * z[1] + z[2]);
+    const double v2 = -(K[2] * (y2 - r2) + K[3] * z[4] + K[4] * z[5] + K[5] * z[6] + z[7]);
+    const double d21 = y1 - y0, d32 = y2 - y1;
+    const double f0 = inv_m * (k * (-2.0 * y0 + y1) + kp * (-y0 * y0 * y0 + d21 * d21 * d21));
+    const double f1 = inv_m * (k * (y0 - 2.0 * y1 + y2) + kp * (d32 * d32 * d32 - d21 * d21 * d21));
+    const double f2 = inv_m * (-k * d32 - kp * d32 * d32 * d32);
+    const double d23 = y1 - y2, w23 = z[9] - z[4];
+    const double c = inv_m * (k + 3.0 * kp * d23 * d23);
+    const double alpha2 = 6.0 * kp * inv_m * d23 * w23 * w23 + c * (f1 - f2);
+    const double u0 = (v1 - f0) / inv_m, u1 = (v2 - alpha2) / (c * inv_m);
+    const double w[3] = {v1, v2, f1 + inv_m * u1};
+    dX[0] = X[3];
+    dX[1] = X[4];
+    dX[2] = X[5];
+    dX[3] = f0 + inv_m * (u0 + 5.0);
+    dX[4] = f1 + inv_m * (u1 + 10.0 * std::sin(5.0 * t));
+    dX[5] = f2 + inv_m * (20.0 * std::sin(10.0 * t));
+    const int off[3] = {0, 3, 8}, order[3] = {2, 4, 2};
+    const double yk[3] = {y0, y2, y1};
+    for (int o = 0; o < 3; ++o) {
+      const int b = off[o], r = order[o];
+      const double e = yk[o] - z[b];
+      for (int i = 0; i < r; ++i) dX[6 + b + i] = z[b + i + 1] + L[b + i] * e;
+      dX[6 + b + r] = L[b + r] * e;
+      dX[6 + b + r - 1] += w[o];
+    }
+  };
+  double X[n] = {0.0}, k1[n], k2[n], k3[n], k4[n], S[n];
+  const double h2 = 0.5 * dt;
+  for (long i = 0; i < steps; ++i) {
+    const double t = static_cast<double>(i) * dt;
+    rhs(t, X, k1);
+    for (int j = 0; j < n; ++j) S[j] = X[j] + h2 * k1[j];
+    rhs(t + h2, S, k2);
+    for (int j = 0; j < n; ++j) S[j] = X[j] + h2 * k2[j];
+    rhs(t + h2, S, k3);
+    for (int j = 0; j < n; ++j) S[j] = X[j] + dt * k3[j];
+    rhs(t + dt, S, k4);
+    for (int j = 0; j < n; ++j) X[j] += (dt / 6.0) * (k1[j] + 2.0 * (k2[j] + k3[j]) + k4[j]);
+  }
+  return Eigen::Map<Eigen::Matrix<double, n, 1>>(X);
+}
+
 volatile double g_sink = 0.0;  // defeats dead-code elimination
 
 // A timing over NaN or inf (or denormal-heavy garbage) would not be representative: stop.
@@ -250,6 +308,18 @@ int main(int argc, char** argv) {
     }
   Eigen::VectorXd final_state(ThreeMassChain::NX + Ctrl::NZ);
   final_state << log.x.col(log.x.cols() - 1), log.z.col(log.z.cols() - 1);
+
+  // 1b. the hand-specialized kernel, same scenario; it must end in the same state
+  const Eigen::Matrix<double, 17, 1> kernel_final = specialized_kernel(d, dt, steps);
+  const double kernel_diff = (kernel_final - final_state).cwiseAbs().maxCoeff() / std::max(1.0, final_state.cwiseAbs().maxCoeff());
+  if (!(kernel_diff <= 1e-9)) {
+    std::cerr << "bench_loop: the specialized kernel disagrees with pi_robust::simulate (" << kernel_diff << ")\n";
+    return 1;
+  }
+  long kernel_calls = 0;
+  const double kernel_s = best_seconds_per_call(
+      [&] { g_sink = g_sink + specialized_kernel(d, dt, steps)(0); }, min_time, repeat, &kernel_calls);
+  check_finite("kernel");
 
   // Measurements along the simulated trajectory, replayed below so that step() and the pieces
   // see realistic numbers.
@@ -397,6 +467,9 @@ int main(int argc, char** argv) {
               record_every, steps);
   std::printf("  \"simulate\": {\"seconds\": %.6e, \"ns_per_step\": %.2f, \"calls\": %ld},\n", sim_s,
               1e9 * sim_s / static_cast<double>(steps), sim_calls);
+  std::printf("  \"specialized_kernel\": {\"seconds\": %.6e, \"ns_per_step\": %.2f, \"calls\": %ld, "
+              "\"final_state_diff\": %.3e},\n",
+              kernel_s, 1e9 * kernel_s / static_cast<double>(steps), kernel_calls, kernel_diff);
   std::printf("  \"step\": {\"ns_per_call\": %s, \"calls\": %ld, \"sample_time\": %.17g},\n",
               num(1e9 * step_s).c_str(), step_calls * n_inner, d.sample_time);
   std::printf("  \"law\": {\"ns_per_call\": %s},\n", num(1e9 * law_s).c_str());
