@@ -40,6 +40,9 @@ _ARRAY_FIELDS: dict[str, str] = {
     "reference": "ny",
 }
 
+#: Every array field, in order (t first).
+_FIELDS = ("t", *_ARRAY_FIELDS)
+
 #: info key holding names -> (field whose row count it must match, prefix).
 _NAME_KEYS: dict[str, tuple[str, str]] = {
     "state_names": ("x", "x"),
@@ -207,7 +210,7 @@ class SimulationResult:
         object.__setattr__(self, "info", info)
 
     @classmethod
-    def _from_core(cls, info: dict, **arrays: np.ndarray) -> "SimulationResult":
+    def _from_core(cls, info: dict, arrays) -> "SimulationResult":
         """A result from the arrays the C++ loop has just returned, without the checks and
         copies of the public constructor: they are fresh float64 arrays owned by nobody else,
         with the shapes of the layout by construction, already read-only (the binding clears
@@ -215,10 +218,9 @@ class SimulationResult:
         every name list already. Internal: the overhead of a short simulation was dominated by
         what the public constructor checks."""
         self = object.__new__(cls)
-        setattr_ = object.__setattr__
-        for name in ("t", *_ARRAY_FIELDS):
-            setattr_(self, name, arrays[name])
-        object.__setattr__(self, "info", info)
+        fields = {name: arrays[name] for name in _FIELDS}  # `arrays`: any mapping, e.g. the C++ log
+        fields["info"] = info
+        self.__dict__.update(fields)  # what the frozen dataclass's __init__ would store
         return self
 
     # ------------------------------------------------------------------

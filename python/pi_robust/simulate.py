@@ -41,8 +41,6 @@ def _signal_specs(signals):
     return [sig._spec() for sig in signals]
 
 
-_RESULT_ARRAYS = ("t", "x", "u", "y", "x_hat", "d", "d_hat", "z", "output", "reference")
-
 #: Largest log simulate() allocates; a longer run needs a larger record_every.
 MAX_LOG_BYTES = 2 * 1024**3
 
@@ -219,7 +217,7 @@ def _run_info(plant, controller, signals, references, log, *, dt, sample_time, t
 def _result(log, plant, info) -> Optional[SimulationResult]:
     if log["t"].size == 0:
         return None
-    return SimulationResult._from_core(info, **{name: log[name] for name in _RESULT_ARRAYS})
+    return SimulationResult._from_core(info, log)
 
 
 def simulate_open_loop(plant, *, t_final: float, dt: float, input=None, disturbance=None, x0=None,
