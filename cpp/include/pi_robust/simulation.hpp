@@ -199,7 +199,7 @@ LoopOutcome run_closed_loop(const Model& plant, const IoLinearizingController<Mo
                             const typename IoLinearizingController<Model, Integral>::ObserverState& z0,
                             const SimulationOptions& opt, Sink& sink) {
   using Ctrl = IoLinearizingController<Model, Integral>;
-  constexpr int NX = Model::NX, NQ = Model::NQ, NZ = Ctrl::NZ, ND = Model::ND;
+  constexpr int NQ = Model::NQ, ND = Model::ND;
   const long steps = detail::checked_steps(opt);
   detail::GridDisturbance<ND> dist(disturbance, opt.dt);
   detail::GridReference<Ctrl, Model> refs(reference, controller, opt.dt);
