@@ -27,7 +27,12 @@ import sys
 import time
 from pathlib import Path
 
-import numpy as np
+# Every implementation compared here is single-threaded except simulate_batch's 2-thread run
+# (c3); BLAS worker threads left spinning after a NumPy/SciPy call would take a core from it.
+for _var in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS"):
+    os.environ.setdefault(_var, "1")
+
+import numpy as np  # noqa: E402
 
 HERE = Path(__file__).resolve().parent
 REPO = HERE.parent
