@@ -190,10 +190,11 @@ class Signal {
 /// and (j / 2) dt + dt / 2 for odd j (the stage times t_i, t_i + dt/2, t_{i+1} of step i, computed
 /// as the loops compute them), visited in order. A sine's phase is carried from one grid point
 /// to the next by a rotation (four multiplications instead of a call of sin) and re-anchored on
-/// std::sin / std::cos every `anchor_every` points, so the values differ from direct evaluation
-/// only by the rounding of at most that many rotations (a few 1e-15 of the amplitude). Tables
-/// and steps are evaluated directly at t_j. Construction may allocate; `seek` and the getters do
-/// not.
+/// std::sin / std::cos every `anchor_every` points, so the values agree with direct evaluation
+/// to rounding: that of at most `anchor_every` rotations and that of the argument omega t + phase
+/// (which direct evaluation makes too), a few ulps of amplitude * max(1, |omega| t) -- the bound
+/// tests/cpp/test_small_solve.cpp and tests/test_fast_path.py check. Tables and steps are
+/// evaluated directly at t_j. Construction may allocate; `seek` and the getters do not.
 class SignalGrid {
  public:
   static constexpr long anchor_every = 32;
