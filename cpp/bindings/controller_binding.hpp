@@ -166,7 +166,12 @@ inline py::object readonly(py::object obj) {
   return obj;
 }
 
-inline py::dict log_dict(SimulationLog&& log) {
+/// The log as a dict of read-only arrays, with the controlled outputs (rows of x) added.
+template <class Model>
+py::dict log_dict(SimulationLog&& log) {
+  Eigen::MatrixXd output(Model::NY, log.x.cols());
+  for (int i = 0; i < Model::NY; ++i)
+    output.row(i) = log.x.row(Model::output_coordinate[static_cast<std::size_t>(i)]);
   py::dict d;
   d["t"] = readonly(py::cast(std::move(log.t)));
   d["x"] = readonly(py::cast(std::move(log.x)));
@@ -176,13 +181,15 @@ inline py::dict log_dict(SimulationLog&& log) {
   d["d"] = readonly(py::cast(std::move(log.d)));
   d["d_hat"] = readonly(py::cast(std::move(log.d_hat)));
   d["z"] = readonly(py::cast(std::move(log.z)));
-  d["output"] = readonly(py::cast(std::move(log.output)));
+  d["output"] = readonly(py::cast(std::move(output)));
   d["reference"] = readonly(py::cast(std::move(log.reference)));
-  // per ControlStatus bit (1, 2, 4, 8, 16): how many recorded instants carry it
-  long counts[5] = {0, 0, 0, 0, 0};
+  // per ControlStatus bit, lowest first: how many recorded instants carry it
+  long counts[kControlStatusBits] = {};
   for (Eigen::Index i = 0; i < log.status.size(); ++i)
-    for (int b = 0; b < 5; ++b) counts[b] += (log.status(i) >> b) & 1;
-  d["status_counts"] = py::make_tuple(counts[0], counts[1], counts[2], counts[3], counts[4]);
+    for (int b = 0; b < kControlStatusBits; ++b) counts[b] += (log.status(i) >> b) & 1;
+  py::tuple status_counts(kControlStatusBits);
+  for (int b = 0; b < kControlStatusBits; ++b) status_counts[static_cast<std::size_t>(b)] = counts[b];
+  d["status_counts"] = status_counts;
   d["status"] = readonly(py::cast(std::move(log.status)));
   d["diverged"] = log.diverged;
   d["failure_time"] = log.failure_time;
@@ -229,7 +236,7 @@ void bind_closed_loop(py::module_& m) {
           py::gil_scoped_release release;
           log = simulate(plant, controller, disturbance, reference, x0, z0, opt);
         }
-        return log_dict(std::move(log));
+        return log_dict<Model>(std::move(log));
       },
       py::arg("plant"), py::arg("controller"), py::arg("disturbance"), py::arg("x0"), py::arg("z0"),
       py::arg("t_final"), py::arg("dt"), py::arg("sample_every") = 0, py::arg("record_every") = 1,
@@ -253,7 +260,7 @@ void bind_open_loop(py::module_& m) {
           py::gil_scoped_release release;
           log = simulate_open_loop(plant, input, disturbance, x0, opt);
         }
-        return log_dict(std::move(log));
+        return log_dict<Model>(std::move(log));
       },
       py::arg("plant"), py::arg("input"), py::arg("disturbance"), py::arg("x0"), py::arg("t_final"), py::arg("dt"),
       py::arg("record_every") = 1, py::arg("max_abs_state") = 1e6);
@@ -329,7 +336,7 @@ void bind_closed_loop_batch(py::module_& m) {
           messages.append(s.message);
           errors.append(s.error);
           if (batch.keep_logs)
-            logs.append(log_dict(std::move(s.log)));
+            logs.append(log_dict<Model>(std::move(s.log)));
           else
             logs.append(py::none());
         }

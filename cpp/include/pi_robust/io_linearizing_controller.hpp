@@ -171,6 +171,8 @@ enum ControlStatus : unsigned {
   kNonFiniteInput = 8u,       ///< the law gave a non-finite u: the previous input is held
   kNotDiscretized = 16u,      ///< `step` was called before `set_discretization`: observers not advanced
 };
+/// How many ControlStatus flags there are (bits 0 .. kControlStatusBits - 1).
+inline constexpr int kControlStatusBits = 5;
 
 /// Everything the law computes from one measurement and one observer state.
 template <class Model>

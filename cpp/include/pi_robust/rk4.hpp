@@ -22,13 +22,23 @@ class Rk4 {
   template <class F>
   void step(F&& f, double t, double h, Vector& x) {
     const double half = 0.5 * h;
-    f(t, x, k1_);
+    step_on_grid([&](int k, const Vector& s, Vector& ds) { f(k == 0 ? t : (k == 1 ? t + half : t + h), s, ds); },
+                 h, x);
+  }
+
+  /// The same step with the stage times passed as half-steps after the start of the step,
+  /// k = 0, 1, 1, 2 (`f(int k, const Vector& x, Vector& dx)`): a loop on a fixed grid looks its
+  /// signals up by index instead of by time (see SignalGrid).
+  template <class F>
+  void step_on_grid(F&& f, double h, Vector& x) {
+    const double half = 0.5 * h;
+    f(0, x, k1_);
     stage_ = x + half * k1_;
-    f(t + half, stage_, k2_);
+    f(1, stage_, k2_);
     stage_ = x + half * k2_;
-    f(t + half, stage_, k3_);
+    f(1, stage_, k3_);
     stage_ = x + h * k3_;
-    f(t + h, stage_, k4_);
+    f(2, stage_, k4_);
     x += (h / 6.0) * (k1_ + 2.0 * (k2_ + k3_) + k4_);
   }
 

@@ -45,7 +45,7 @@ struct SimulationOptions {
 struct SimulationLog {
   Eigen::VectorXd t;
   Eigen::VectorXi status;  ///< ControlStatus flags of the evaluation logged at each instant
-  Eigen::MatrixXd x, u, y, x_hat, d, d_hat, z, output, reference;  ///< output: the controlled outputs y_i (rows of x)
+  Eigen::MatrixXd x, u, y, x_hat, d, d_hat, z, reference;
   bool diverged = false;
   double failure_time = std::numeric_limits<double>::quiet_NaN();
   long steps = 0;  ///< RK4 steps completed
@@ -65,53 +65,30 @@ inline long checked_steps(const SimulationOptions& o) {
   return static_cast<long>(n);
 }
 
-/// Disturbance values at time t, cached: RK4's two midpoint stages share one evaluation.
-template <int ND>
-class DisturbanceSource {
+/// N signals of a fixed-step loop (disturbances, open-loop inputs) on its half-step grid
+/// (SignalGrid): point j is t_j. `what` names them in the size error.
+template <int N>
+class GridSignals {
  public:
-  explicit DisturbanceSource(const std::vector<Signal>& signals) : signals_(signals) {
-    if (static_cast<int>(signals_.size()) != ND)
-      throw std::invalid_argument("disturbance must have " + std::to_string(ND) + " signals, got " +
-                                  std::to_string(signals_.size()));
-    value_.setZero();
-  }
-  const Eigen::Matrix<double, ND, 1>& at(double t) noexcept {
-    if (t != t_) {
-      for (int i = 0; i < ND; ++i) value_(i) = signals_[static_cast<std::size_t>(i)](t);
-      t_ = t;
-    }
-    return value_;
-  }
-
- private:
-  const std::vector<Signal>& signals_;
-  Eigen::Matrix<double, ND, 1> value_;
-  double t_ = std::numeric_limits<double>::quiet_NaN();
-};
-
-/// The disturbances of a fixed-step loop on its half-step grid (SignalGrid): point j is t_j.
-template <int ND>
-class GridDisturbance {
- public:
-  GridDisturbance(const std::vector<Signal>& signals, double dt) : grid_(check(signals), dt) {}
-  const Eigen::Matrix<double, ND, 1>& at(long j) noexcept {
+  GridSignals(const std::vector<Signal>& signals, double dt, const char* what) : grid_(check(signals, what), dt) {}
+  const Eigen::Matrix<double, N, 1>& at(long j) noexcept {
     if (j != j_) {
       grid_.seek(j);
-      for (int i = 0; i < ND; ++i) value_(i) = grid_.value(static_cast<std::size_t>(i));
+      for (int i = 0; i < N; ++i) value_(i) = grid_.value(static_cast<std::size_t>(i));
       j_ = j;
     }
     return value_;
   }
 
  private:
-  static const std::vector<Signal>& check(const std::vector<Signal>& signals) {
-    if (static_cast<int>(signals.size()) != ND)
-      throw std::invalid_argument("disturbance must have " + std::to_string(ND) + " signals, got " +
+  static const std::vector<Signal>& check(const std::vector<Signal>& signals, const char* what) {
+    if (static_cast<int>(signals.size()) != N)
+      throw std::invalid_argument(std::string(what) + " must have " + std::to_string(N) + " signals, got " +
                                   std::to_string(signals.size()));
     return signals;
   }
   SignalGrid grid_;
-  Eigen::Matrix<double, ND, 1> value_ = Eigen::Matrix<double, ND, 1>::Zero();
+  Eigen::Matrix<double, N, 1> value_ = Eigen::Matrix<double, N, 1>::Zero();
   long j_ = -1;
 };
 
@@ -167,7 +144,7 @@ std::string state_problem(const V& x, double bound, const char* what) {
 inline void truncate(SimulationLog& log, Eigen::Index n) {
   log.t.conservativeResize(n);
   if (log.status.size() > 0) log.status.conservativeResize(n);
-  for (Eigen::MatrixXd* m : {&log.x, &log.u, &log.y, &log.x_hat, &log.d, &log.d_hat, &log.z, &log.output, &log.reference})
+  for (Eigen::MatrixXd* m : {&log.x, &log.u, &log.y, &log.x_hat, &log.d, &log.d_hat, &log.z, &log.reference})
     m->conservativeResize(m->rows(), n);
 }
 
@@ -201,7 +178,7 @@ LoopOutcome run_closed_loop(const Model& plant, const IoLinearizingController<Mo
   using Ctrl = IoLinearizingController<Model, Integral>;
   constexpr int NQ = Model::NQ, ND = Model::ND;
   const long steps = detail::checked_steps(opt);
-  detail::GridDisturbance<ND> dist(disturbance, opt.dt);
+  detail::GridSignals<ND> dist(disturbance, opt.dt, "disturbance");
   detail::GridReference<Ctrl, Model> refs(reference, controller, opt.dt);
   if (opt.sample_every == 0 && (!opt.noise_std.empty() || !opt.dropouts.empty()))
     throw std::invalid_argument("measurement noise and dropouts need the sampled mode (a sample time)");
@@ -293,11 +270,12 @@ LoopOutcome run_closed_loop(const Model& plant, const IoLinearizingController<Mo
     using State = typename Model::State;
     Ctrl ctrl(controller);
     ctrl.set_observer_state(z0);
-    State x = x0, xs, k1, k2, k3, k4;
+    State x = x0;
     typename Ctrl::ObserverState z_k = z0;
     typename Model::Input u = Model::Input::Zero();
     typename Ctrl::Evaluation ev;
-    const double h = opt.dt, half = 0.5 * opt.dt, sixth = opt.dt / 6.0;
+    const double h = opt.dt;
+    Rk4<Model::NX> rk4;
     std::mt19937_64 rng(opt.noise_seed);
     std::normal_distribution<double> gauss(0.0, 1.0);
     typename Ctrl::Measurement y_k = x.template head<NQ>();
@@ -320,15 +298,8 @@ LoopOutcome run_closed_loop(const Model& plant, const IoLinearizingController<Mo
       }
       if (sink.wants(i)) sink.add(t, x, z_k, ev, y_k, refs.at(2 * i), dist.at(2 * i));
       if (i == steps) break;
-      // RK4 over the plant with u held (the formulas of Rk4<N>, stages on the signal grid)
-      plant.dynamics(x, u, dist.at(2 * i), k1);
-      xs = x + half * k1;
-      plant.dynamics(xs, u, dist.at(2 * i + 1), k2);
-      xs = x + half * k2;
-      plant.dynamics(xs, u, dist.at(2 * i + 1), k3);
-      xs = x + h * k3;
-      plant.dynamics(xs, u, dist.at(2 * i + 2), k4);
-      x += sixth * (k1 + 2.0 * (k2 + k3) + k4);
+      // the plant over one step with u held, its disturbances on the signal grid
+      rk4.step_on_grid([&](int k, const State& s, State& ds) { plant.dynamics(s, u, dist.at(2 * i + k), ds); }, h, x);
       if (!(x.array().abs() <= opt.max_abs_state).all())
         return fail(static_cast<double>(i + 1) * h, i + 1, detail::state_problem(x, opt.max_abs_state, "the plant state"));
     }
@@ -356,7 +327,6 @@ class LogSink {
     log.d.resize(Model::ND, records);
     log.d_hat.resize(Model::ND, records);
     log.z.resize(Ctrl::NZ, records);
-    log.output.resize(Model::NY, records);
     log.reference.resize(Model::NY, records);
   }
 
@@ -376,12 +346,8 @@ class LogSink {
     controller_.disturbance_estimate(z, ev.x_hat, d_hat);
     put<Model::ND>(log.d_hat, d_hat);
     put<Ctrl::NZ>(log.z, z);
-    typename Model::Output output, reference;
-    for (int i = 0; i < Model::NY; ++i) {
-      output(i) = x(Model::output_coordinate[static_cast<std::size_t>(i)]);
-      reference(i) = ref(Ctrl::reference_offset[static_cast<std::size_t>(i)]);
-    }
-    put<Model::NY>(log.output, output);
+    typename Model::Output reference;
+    for (int i = 0; i < Model::NY; ++i) reference(i) = ref(Ctrl::reference_offset[static_cast<std::size_t>(i)]);
     put<Model::NY>(log.reference, reference);
     ++col_;
     next_ += every_;
@@ -445,11 +411,8 @@ SimulationLog simulate_open_loop(const Model& plant, const std::vector<Signal>& 
                                  const SimulationOptions& opt) {
   constexpr int NX = Model::NX, NQ = Model::NQ, NU = Model::NU, ND = Model::ND;
   const long steps = detail::checked_steps(opt);
-  if (static_cast<int>(input.size()) != NU)
-    throw std::invalid_argument("input must have " + std::to_string(NU) + " signals, got " +
-                                std::to_string(input.size()));
-  detail::DisturbanceSource<ND> dist(disturbance);
-  detail::DisturbanceSource<NU> inp(input);
+  detail::GridSignals<ND> dist(disturbance, opt.dt, "disturbance");
+  detail::GridSignals<NU> inp(input, opt.dt, "input");
   const Eigen::Index records = steps / opt.record_every + 1;
   SimulationLog log;
   log.t.resize(records);
@@ -459,22 +422,23 @@ SimulationLog simulate_open_loop(const Model& plant, const std::vector<Signal>& 
   log.d.resize(ND, records);
   Eigen::Index col = 0;
   typename Model::State x = x0;
-  auto rhs = [&](double t, const typename Model::State& s, typename Model::State& ds) {
-    plant.dynamics(s, inp.at(t), dist.at(t), ds);
-  };
   Rk4<NX> rk4;
   for (long i = 0;; ++i) {
     const double t = static_cast<double>(i) * opt.dt;
     if (i % opt.record_every == 0) {
       log.t(col) = t;
       log.x.col(col) = x;
-      log.u.col(col) = inp.at(t);
+      log.u.col(col) = inp.at(2 * i);
       log.y.col(col) = x.template head<NQ>();
-      log.d.col(col) = dist.at(t);
+      log.d.col(col) = dist.at(2 * i);
       ++col;
     }
     if (i == steps) break;
-    rk4.step(rhs, t, opt.dt, x);
+    rk4.step_on_grid(
+        [&](int k, const typename Model::State& s, typename Model::State& ds) {
+          plant.dynamics(s, inp.at(2 * i + k), dist.at(2 * i + k), ds);
+        },
+        opt.dt, x);
     const std::string why = detail::state_problem(x, opt.max_abs_state, "the plant state");
     if (!why.empty()) {
       log.diverged = true;
