@@ -223,7 +223,7 @@ def _run_chunk(scenarios: Sequence[Scenario], settings: dict, threads: int, indi
         plants.append(s.plant._core)
         cores.append(core)
         signals.append(_signal_specs(s.disturbance))
-        refs.append(s.controller.reference_signals(initial_output=x0[list(s.plant.output_coordinates)]))
+        refs.append(s.controller._loop_references(x0))
         ref_specs.append(_signal_specs(refs[-1] or []))
         x0s.append(x0)
         z0s.append(core.initial_observer_state(x0[: s.plant.n_measurements]))

@@ -156,7 +156,7 @@ def generate_header(system) -> str:
     d_sym = [sp.Symbol(f"d({k})") for k in range(nd)]
     accel_u = [f_raw[nq + i] + sum(g_raw[nq + i, j] * u_sym[j] for j in range(nu)) for i in range(nq)]
     accel = _cse_block([(f"a({i})", raw(accel_u[i])) for i in range(nq)])
-    dyn = _cse_block([(f"dx({nq + i})", raw(accel_u[i] + sum(system.E[nq + i, k] * d_sym[k] for k in range(nd))))
+    dyn = _cse_block([(f"dx({nq + i})", raw(accel_u[i] + sum(E_a[i, k] * d_sym[k] for k in range(nd))))
                       for i in range(nq)])
     gmat = _cse_block([(f"G({i}, {j})", raw(g_raw[nq + i, j])) for i in range(nq) for j in range(nu)])
     lin = _cse_block([(f"alpha({i})", raw(alpha_raw[i])) for i in range(ny)]

@@ -249,6 +249,13 @@ class IoLinearizingController:
             out.append(Sum(terms))
         return out
 
+    def _loop_references(self, x0):
+        """`reference_signals` for a run that starts from the plant state `x0`: the initial
+        output is read off `x0` only when the shaper needs it (simulate and simulate_batch)."""
+        if self._shaper is None:
+            return self.reference_signals()
+        return self.reference_signals(initial_output=np.asarray(x0)[list(self._plant.output_coordinates)])
+
     @property
     def integral(self) -> bool:
         """True for PI-observers (with disturbance state)."""

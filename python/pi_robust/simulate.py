@@ -173,8 +173,7 @@ def simulate(
         raise ValueError("measurement_noise and dropouts need the sampled mode: give sample_time")
 
     core = controller._core_for(sample_time)
-    references = controller.reference_signals() if controller.reference_shaper is None else \
-        controller.reference_signals(initial_output=x0[list(plant.output_coordinates)])
+    references = controller._loop_references(x0)
     log = plant._core_module.simulate(
         plant._core, core, _signal_specs(signals), x0, None, t_final, dt, sample_every, record_every, max_abs_state,
         _signal_specs(references or []), noise, seed, drops,
@@ -191,7 +190,7 @@ def _run_info(plant, controller, signals, references, log, *, dt, sample_time, t
               noise=(), dropouts=()) -> dict:
     """SimulationResult.info of one run (simulate and simulate_batch write the same), made of
     JSON types only (lists, str, float, int, bool, None), as SimulationResult normalizes it."""
-    counts = log["status_counts"]
+    counts = log["status_counts"]  # per ControlStatus bit, lowest first
     return {
         "observer": controller.observer,
         "state_names": list(plant.state_names),
@@ -210,7 +209,7 @@ def _run_info(plant, controller, signals, references, log, *, dt, sample_time, t
         "reference": None if references is None else [r._repr() for r in references],
         "measurement_noise": list(noise) or None,
         "dropouts": [list(d) for d in dropouts] or None,
-        "status_counts": dict(zip(_STATUS_BITS, counts)),
+        "status_counts": {name: counts[bit.bit_length() - 1] for name, bit in _STATUS_BITS.items()},
     }
 
 
