@@ -158,12 +158,167 @@ struct LoopOutcome {
   std::string message;
 };
 
+namespace detail {
+
+inline LoopOutcome failed(long steps, double t, long i, const std::string& why) {
+  LoopOutcome out;
+  out.diverged = true;
+  out.failure_time = t;
+  out.steps = i;
+  out.message = describe_failure(t, i, steps, why);
+  return out;
+}
+
+inline LoopOutcome completed(long steps) {
+  LoopOutcome out;
+  out.steps = steps;
+  return out;
+}
+
+constexpr const char* kSingularMessage =
+    "the decoupling matrix Gamma(x^) became singular to working precision (rcond below min_rcond) or the law "
+    "gave a non-finite input";
+
+// The two loops of run_closed_loop, each a function of its own, so that the continuous one can be
+// flattened (PI_ROBUST_FLATTEN) without inlining the sampled branch's generators into it. Measured
+// with the LogSink and a null sink in one program, pinned to one CPU: 156-164 ns a step without
+// flattening, 117-121 (null sink) and 127-131 (LogSink) with it.
+
+// Continuous time: [x; z] is one ODE, integrated by the classical RK4 (the formulas of
+// Rk4<N>, written out here over x and z side by side so nothing is packed or copied), with
+// the law evaluated at every stage. The first stage of step i is the evaluation at instant
+// i, so a sink gets it without an extra law evaluation. Signals come from the half-step
+// grid (SignalGrid): the last stage is at t_{i+1} = (i + 1) dt (not t_i + dt, which may
+// differ in the last bit), shared with the next step's first stage.
+template <class Model, bool Integral, class Sink>
+PI_ROBUST_FLATTEN LoopOutcome continuous_loop(
+    const Model& plant, const IoLinearizingController<Model, Integral>& controller, GridSignals<Model::ND>& dist,
+    GridReference<IoLinearizingController<Model, Integral>, Model>& refs, const typename Model::State& x0,
+    const typename IoLinearizingController<Model, Integral>::ObserverState& z0, const SimulationOptions& opt,
+    long steps, Sink& sink) {
+  using Ctrl = IoLinearizingController<Model, Integral>;
+  constexpr int NQ = Model::NQ;
+  using State = typename Model::State;
+  using ObserverState = typename Ctrl::ObserverState;
+  using Disturbance = typename Model::Disturbance;
+  using ReferenceState = typename Ctrl::ReferenceState;
+  const double h = opt.dt, half = 0.5 * opt.dt, sixth = opt.dt / 6.0;
+  State x = x0, xs, k1x, k2x, k3x, k4x;
+  ObserverState z = z0, zs, k1z, k2z, k3z, k4z;
+  typename Ctrl::Evaluation ev, e;
+  Disturbance d0 = dist.at(0), dm, d1;
+  ReferenceState r0 = refs.at(0), rm, r1;
+  unsigned status = 0;
+  auto stage = [&](const State& xk, const ObserverState& zk, const Disturbance& d, const ReferenceState& r,
+                   typename Ctrl::Evaluation& out, State& dx, ObserverState& dz) {
+    const typename Ctrl::Measurement y = xk.template head<NQ>();
+    controller.law(y, zk, r, out);
+    status |= out.status;
+    controller.observer_derivative(y, zk, out, dz);
+    plant.dynamics(xk, out.u, d, dx);
+  };
+  for (long i = 0;; ++i) {
+    const double t = static_cast<double>(i) * h;
+    const typename Ctrl::Measurement y = x.template head<NQ>();
+    if (i == steps) {
+      if (sink.wants(i)) {
+        controller.law(y, z, r0, ev);
+        sink.add(t, x, z, ev, y, r0, d0);
+      }
+      break;
+    }
+    status = 0;
+    stage(x, z, d0, r0, ev, k1x, k1z);
+    if (sink.wants(i)) sink.add(t, x, z, ev, y, r0, d0);
+    dm = dist.at(2 * i + 1);
+    rm = refs.at(2 * i + 1);
+    xs = x + half * k1x;
+    zs = z + half * k1z;
+    stage(xs, zs, dm, rm, e, k2x, k2z);
+    xs = x + half * k2x;
+    zs = z + half * k2z;
+    stage(xs, zs, dm, rm, e, k3x, k3z);
+    const double t_next = static_cast<double>(i + 1) * h;
+    d1 = dist.at(2 * i + 2);
+    r1 = refs.at(2 * i + 2);
+    xs = x + h * k3x;
+    zs = z + h * k3z;
+    stage(xs, zs, d1, r1, e, k4x, k4z);
+    x += sixth * (k1x + 2.0 * (k2x + k3x) + k4x);
+    z += sixth * (k1z + 2.0 * (k2z + k3z) + k4z);
+    d0 = d1;
+    r0 = r1;
+    if (!((x.array().abs() <= opt.max_abs_state).all() && z.allFinite()) ||
+        (status & (kSingularDecoupling | kNonFiniteInput))) {
+      std::string why = detail::state_problem(x, opt.max_abs_state, "the plant state");
+      if (why.empty() && !z.allFinite()) why = "the observer state became non-finite";
+      if (why.empty()) why = kSingularMessage;
+      return failed(steps, t_next, i + 1, why);
+    }
+  }
+  return completed(steps);
+}
+
+// Sampled data: y_k read (noise, dropouts), u_k computed and held over sample_every RK4 steps.
+template <class Model, bool Integral, class Sink>
+LoopOutcome sampled_loop(const Model& plant, const IoLinearizingController<Model, Integral>& controller,
+                         GridSignals<Model::ND>& dist,
+                         GridReference<IoLinearizingController<Model, Integral>, Model>& refs,
+                         const typename Model::State& x0,
+                         const typename IoLinearizingController<Model, Integral>::ObserverState& z0,
+                         const SimulationOptions& opt, long steps, Sink& sink) {
+  using Ctrl = IoLinearizingController<Model, Integral>;
+  constexpr int NQ = Model::NQ;
+  using State = typename Model::State;
+  Ctrl ctrl(controller);
+  ctrl.set_observer_state(z0);
+  State x = x0;
+  typename Ctrl::ObserverState z_k = z0;
+  typename Model::Input u = Model::Input::Zero();
+  typename Ctrl::Evaluation ev = ctrl.last_evaluation();  // set at the first sample (i = 0)
+  const double h = opt.dt;
+  Rk4<Model::NX> rk4;
+  std::mt19937_64 rng(opt.noise_seed);
+  std::normal_distribution<double> gauss(0.0, 1.0);
+  typename Ctrl::Measurement y_k = x.template head<NQ>();
+  long next_sample = 0;
+  for (long i = 0;; ++i) {
+    const double t = static_cast<double>(i) * h;
+    if (i == next_sample) {
+      next_sample += opt.sample_every;
+      y_k = x.template head<NQ>();
+      for (std::size_t j = 0; j < opt.noise_std.size(); ++j)
+        y_k(static_cast<Eigen::Index>(j)) += opt.noise_std[j] * gauss(rng);
+      for (const MeasurementDropout& drop : opt.dropouts)
+        if (t >= drop.start && t < drop.end) y_k(drop.channel) = std::numeric_limits<double>::quiet_NaN();
+      z_k = ctrl.observer_state();
+      if (refs.varying()) ctrl.set_reference_state(refs.at(2 * i));
+      u = ctrl.step(y_k);
+      ev = ctrl.last_evaluation();
+      if (!ctrl.observer_state().allFinite())
+        return failed(steps, t, i, "the controller produced a non-finite observer state");
+      if (ev.status & (kSingularDecoupling | kNonFiniteInput)) return failed(steps, t, i, kSingularMessage);
+    }
+    if (sink.wants(i)) sink.add(t, x, z_k, ev, y_k, refs.at(2 * i), dist.at(2 * i));
+    if (i == steps) break;
+    // the plant over one step with u held, its disturbances on the signal grid
+    rk4.step_on_grid([&](int k, const State& s, State& ds) { plant.dynamics(s, u, dist.at(2 * i + k), ds); }, h, x);
+    if (!(x.array().abs() <= opt.max_abs_state).all())
+      return failed(steps, static_cast<double>(i + 1) * h, i + 1,
+                    detail::state_problem(x, opt.max_abs_state, "the plant state"));
+  }
+  return completed(steps);
+}
+
+}  // namespace detail
+
 /// The closed loop, once for every consumer of it (the log of `simulate`, the online metrics of
 /// the batch). At every RK4 instant i (t = i dt, i = 0 .. steps) it asks `sink.wants(i)`; if so
 /// it calls `sink.add(t, x, z, ev, y, ref, d)` with the plant state, the observer state the
 /// evaluation used, the evaluation (u, x^, observer inputs, status), the measurement the
 /// controller received, the references (values and derivatives) and the disturbance. In
-/// continuous time an instant a sink wants costs one extra evaluation of the law.
+/// continuous time the evaluation handed over is the first RK4 stage's (no extra law
+/// evaluation), except at the final instant, which has no step after it.
 ///
 /// The plant (the "true" system) may differ from the controller's nominal model, e.g. in its
 /// parameters. `reference`: one signal per output (values and derivatives are fed forward), or
@@ -187,125 +342,8 @@ LoopOutcome run_closed_loop(const Model& plant, const IoLinearizingController<Mo
   for (const MeasurementDropout& drop : opt.dropouts)
     if (drop.channel < 0 || drop.channel >= NQ)
       throw std::invalid_argument("dropout channel must be in [0, " + std::to_string(NQ) + ")");
-
-  LoopOutcome out;
-  auto fail = [&](double t, long i, const std::string& why) {
-    out.diverged = true;
-    out.failure_time = t;
-    out.steps = i;
-    out.message = detail::describe_failure(t, i, steps, why);
-    return out;
-  };
-  static const char* const singular_message =
-      "the decoupling matrix Gamma(x^) became singular to working precision (rcond below min_rcond) or the law "
-      "gave a non-finite input";
-
-  if (opt.sample_every == 0) {
-    // Continuous time: [x; z] is one ODE, integrated by the classical RK4 (the formulas of
-    // Rk4<N>, written out here over x and z side by side so nothing is packed or copied), with
-    // the law evaluated at every stage. The first stage of step i is the evaluation at instant
-    // i, so a sink gets it without an extra law evaluation. Signals come from the half-step
-    // grid (SignalGrid): the last stage is at t_{i+1} = (i + 1) dt (not t_i + dt, which may
-    // differ in the last bit), shared with the next step's first stage.
-    using State = typename Model::State;
-    using ObserverState = typename Ctrl::ObserverState;
-    using Disturbance = typename Model::Disturbance;
-    using ReferenceState = typename Ctrl::ReferenceState;
-    const double h = opt.dt, half = 0.5 * opt.dt, sixth = opt.dt / 6.0;
-    State x = x0, xs, k1x, k2x, k3x, k4x;
-    ObserverState z = z0, zs, k1z, k2z, k3z, k4z;
-    typename Ctrl::Evaluation ev, e;
-    Disturbance d0 = dist.at(0), dm, d1;
-    ReferenceState r0 = refs.at(0), rm, r1;
-    unsigned status = 0;
-    auto stage = [&](const State& xk, const ObserverState& zk, const Disturbance& d, const ReferenceState& r,
-                     typename Ctrl::Evaluation& out, State& dx, ObserverState& dz) {
-      const typename Ctrl::Measurement y = xk.template head<NQ>();
-      controller.law(y, zk, r, out);
-      status |= out.status;
-      controller.observer_derivative(y, zk, out, dz);
-      plant.dynamics(xk, out.u, d, dx);
-    };
-    for (long i = 0;; ++i) {
-      const double t = static_cast<double>(i) * h;
-      const typename Ctrl::Measurement y = x.template head<NQ>();
-      if (i == steps) {
-        if (sink.wants(i)) {
-          controller.law(y, z, r0, ev);
-          sink.add(t, x, z, ev, y, r0, d0);
-        }
-        break;
-      }
-      status = 0;
-      stage(x, z, d0, r0, ev, k1x, k1z);
-      if (sink.wants(i)) sink.add(t, x, z, ev, y, r0, d0);
-      dm = dist.at(2 * i + 1);
-      rm = refs.at(2 * i + 1);
-      xs = x + half * k1x;
-      zs = z + half * k1z;
-      stage(xs, zs, dm, rm, e, k2x, k2z);
-      xs = x + half * k2x;
-      zs = z + half * k2z;
-      stage(xs, zs, dm, rm, e, k3x, k3z);
-      const double t_next = static_cast<double>(i + 1) * h;
-      d1 = dist.at(2 * i + 2);
-      r1 = refs.at(2 * i + 2);
-      xs = x + h * k3x;
-      zs = z + h * k3z;
-      stage(xs, zs, d1, r1, e, k4x, k4z);
-      x += sixth * (k1x + 2.0 * (k2x + k3x) + k4x);
-      z += sixth * (k1z + 2.0 * (k2z + k3z) + k4z);
-      d0 = d1;
-      r0 = r1;
-      if (!((x.array().abs() <= opt.max_abs_state).all() && z.allFinite()) ||
-          (status & (kSingularDecoupling | kNonFiniteInput))) {
-        std::string why = detail::state_problem(x, opt.max_abs_state, "the plant state");
-        if (why.empty() && !z.allFinite()) why = "the observer state became non-finite";
-        if (why.empty()) why = singular_message;
-        return fail(t_next, i + 1, why);
-      }
-    }
-  } else {
-    // Sampled data: y_k read (noise, dropouts), u_k computed and held over sample_every RK4 steps.
-    using State = typename Model::State;
-    Ctrl ctrl(controller);
-    ctrl.set_observer_state(z0);
-    State x = x0;
-    typename Ctrl::ObserverState z_k = z0;
-    typename Model::Input u = Model::Input::Zero();
-    typename Ctrl::Evaluation ev;
-    const double h = opt.dt;
-    Rk4<Model::NX> rk4;
-    std::mt19937_64 rng(opt.noise_seed);
-    std::normal_distribution<double> gauss(0.0, 1.0);
-    typename Ctrl::Measurement y_k = x.template head<NQ>();
-    long next_sample = 0;
-    for (long i = 0;; ++i) {
-      const double t = static_cast<double>(i) * h;
-      if (i == next_sample) {
-        next_sample += opt.sample_every;
-        y_k = x.template head<NQ>();
-        for (std::size_t j = 0; j < opt.noise_std.size(); ++j)
-          y_k(static_cast<Eigen::Index>(j)) += opt.noise_std[j] * gauss(rng);
-        for (const MeasurementDropout& drop : opt.dropouts)
-          if (t >= drop.start && t < drop.end) y_k(drop.channel) = std::numeric_limits<double>::quiet_NaN();
-        z_k = ctrl.observer_state();
-        if (refs.varying()) ctrl.set_reference_state(refs.at(2 * i));
-        u = ctrl.step(y_k);
-        ev = ctrl.last_evaluation();
-        if (!ctrl.observer_state().allFinite()) return fail(t, i, "the controller produced a non-finite observer state");
-        if (ev.status & (kSingularDecoupling | kNonFiniteInput)) return fail(t, i, singular_message);
-      }
-      if (sink.wants(i)) sink.add(t, x, z_k, ev, y_k, refs.at(2 * i), dist.at(2 * i));
-      if (i == steps) break;
-      // the plant over one step with u held, its disturbances on the signal grid
-      rk4.step_on_grid([&](int k, const State& s, State& ds) { plant.dynamics(s, u, dist.at(2 * i + k), ds); }, h, x);
-      if (!(x.array().abs() <= opt.max_abs_state).all())
-        return fail(static_cast<double>(i + 1) * h, i + 1, detail::state_problem(x, opt.max_abs_state, "the plant state"));
-    }
-  }
-  out.steps = steps;
-  return out;
+  if (opt.sample_every == 0) return detail::continuous_loop(plant, controller, dist, refs, x0, z0, opt, steps, sink);
+  return detail::sampled_loop(plant, controller, dist, refs, x0, z0, opt, steps, sink);
 }
 
 namespace detail {
