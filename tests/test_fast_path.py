@@ -71,6 +71,42 @@ def test_results_do_not_share_memory():
         np.testing.assert_array_equal(getattr(a, f), getattr(b, f))  # the cached controller is not mutated
 
 
+def test_info_built_on_first_access_is_the_runs_and_survives_pickle_and_copy():
+    """simulate builds `info` when it is first read: it must be the metadata of the run even if
+    the caller's x0, disturbance list and dropouts change in between, and pickling, copying and
+    dataclasses.replace must carry the metadata itself."""
+    import copy
+    import dataclasses
+
+    plant = pr.ThreeMassChain()
+    ctrl = pr.paper_controller()
+    x0 = np.array([0.01, 0, 0, 0, 0, 0])
+    dist = list(PAPER_D)
+    drops = [[0.01, 0.02, 1]]
+    kw = dict(t_final=0.02, dt=1e-4, sample_time=1e-4)
+    fresh = [pr.simulate(plant, ctrl, x0=x0, disturbance=dist, dropouts=drops, **kw) for _ in range(5)]
+    expected = pr.simulate(plant, ctrl, x0=x0, disturbance=dist, dropouts=drops, **kw).info  # read at once
+    assert "info" not in vars(fresh[0])  # not built yet
+    x0[0] = 0.5
+    dist[1] = pr.Constant(1.0)
+    drops[0][2] = 0
+    restored = [
+        fresh[0],
+        pickle.loads(pickle.dumps(fresh[1])),
+        copy.copy(fresh[2]),
+        copy.deepcopy(fresh[3]),
+        dataclasses.replace(fresh[4], x=fresh[4].x),
+    ]
+    for res in restored:
+        assert res.info == expected
+        assert res.info["x0"][0] == 0.01 and res.info["disturbance"][1] == repr(PAPER_D[1])
+        assert res.info["dropouts"] == [[0.01, 0.02, 1]]
+        assert "_info_builder" not in vars(res)
+    assert restored[0].info is restored[0].info  # built once
+    with pytest.raises(AttributeError, match="no attribute 'nonexistent'"):
+        fresh[0].nonexistent
+
+
 def rounding_bound(sines, t_max):
     """What two correct evaluations of sum A sin(w t + p) may differ by: the rounding of the
     argument w t + p (a few ulps of its size) and of 32 rotations, times the amplitude."""

@@ -196,9 +196,9 @@ class BatchResult:
 
 def _info(scenario: Scenario, signals, references, log, settings) -> dict:
     """SimulationResult.info exactly as :func:`pi_robust.simulate` writes it."""
-    return _run_info(scenario.plant, scenario.controller, signals, references, log, dt=settings["dt"],
+    return _run_info(scenario.plant, scenario.controller, signals, references, log["status_counts"], dt=settings["dt"],
                      sample_time=scenario.sample_time, t_final=settings["t_final"],
-                     record_every=settings["record_every"], x0=scenario.x0)
+                     record_every=settings["record_every"], x0=scenario.x0.tolist())
 
 
 def _run_chunk(scenarios: Sequence[Scenario], settings: dict, threads: int, indices: Sequence[int]) -> dict:
@@ -242,7 +242,7 @@ def _run_chunk(scenarios: Sequence[Scenario], settings: dict, threads: int, indi
         if log is None or log["diverged"]:
             results.append(None)
         else:
-            results.append(_result(log, s.plant, _info(s, s.disturbance, references, log, settings)))
+            results.append(_result(log, _info(s, s.disturbance, references, log, settings)))
     out["results"] = results
     return out
 

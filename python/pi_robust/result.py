@@ -210,18 +210,39 @@ class SimulationResult:
         object.__setattr__(self, "info", info)
 
     @classmethod
-    def _from_core(cls, info: dict, arrays) -> "SimulationResult":
+    def _from_core(cls, info, arrays) -> "SimulationResult":
         """A result from the arrays the C++ loop has just returned, without the checks and
         copies of the public constructor: they are fresh float64 arrays owned by nobody else,
         with the shapes of the layout by construction, already read-only (the binding clears
-        their WRITEABLE flag), and `info` (from ``simulate._run_info``) holds JSON types and
-        every name list already. Internal: the overhead of a short simulation was dominated by
-        what the public constructor checks."""
+        their WRITEABLE flag). `info` (``simulate._run_info``) holds JSON types and every name
+        list already; it may also be given as a function of no arguments that returns it, called
+        on the first access of ``info`` (building the metadata was a third of the cost of a
+        short simulation; its inputs must not change afterwards). Internal: the overhead of a
+        short simulation was dominated by what the public constructor checks."""
         self = object.__new__(cls)
         fields = {name: arrays[name] for name in _FIELDS}  # `arrays`: any mapping, e.g. the C++ log
-        fields["info"] = info
+        if callable(info):
+            fields["_info_builder"] = info
+        else:
+            fields["info"] = info
         self.__dict__.update(fields)  # what the frozen dataclass's __init__ would store
         return self
+
+    def __getattr__(self, name: str):
+        # Reached only for attributes not in the instance dict: `info` of a result whose metadata
+        # is built on first access (_from_core).
+        if name == "info":
+            d = self.__dict__
+            build = d.get("_info_builder")
+            if build is not None:
+                info = d.setdefault("info", build())
+                d.pop("_info_builder", None)
+                return info
+        raise AttributeError(f"{type(self).__name__!r} object has no attribute {name!r}")
+
+    def __getstate__(self) -> dict:
+        # pickle and copy see the metadata itself, never the function that builds it
+        return {name: getattr(self, name) for name in (*_FIELDS, "info")}
 
     # ------------------------------------------------------------------
     def __repr__(self) -> str:

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import functools
 from typing import Optional
 
 import numpy as np
@@ -178,19 +179,21 @@ def simulate(
         plant._core, core, _signal_specs(signals), x0, None, t_final, dt, sample_every, record_every, max_abs_state,
         _signal_specs(references or []), noise, seed, drops,
     )
-    info = _run_info(plant, controller, signals, references, log, dt=dt, sample_time=sample_time, t_final=t_final,
-                     record_every=record_every, x0=x0, noise=noise, dropouts=drops)
-    result = _result(log, plant, info)
+    # the metadata is built when first read: everything it needs is immutable or a fresh copy
+    info = functools.partial(_run_info, plant, controller, tuple(signals), references, log["status_counts"], dt=dt,
+                             sample_time=sample_time, t_final=t_final, record_every=record_every, x0=x0.tolist(),
+                             noise=noise, dropouts=drops)
+    result = _result(log, info)
     if log["diverged"]:
         raise SimulationDiverged(log["message"], log["failure_time"], result)
     return result
 
 
-def _run_info(plant, controller, signals, references, log, *, dt, sample_time, t_final, record_every, x0,
+def _run_info(plant, controller, signals, references, counts, *, dt, sample_time, t_final, record_every, x0,
               noise=(), dropouts=()) -> dict:
     """SimulationResult.info of one run (simulate and simulate_batch write the same), made of
-    JSON types only (lists, str, float, int, bool, None), as SimulationResult normalizes it."""
-    counts = log["status_counts"]  # per ControlStatus bit, lowest first
+    JSON types only (lists, str, float, int, bool, None), as SimulationResult normalizes it.
+    `counts`: the log's status_counts (per ControlStatus bit, lowest first); `x0` a list."""
     return {
         "observer": controller.observer,
         "state_names": list(plant.state_names),
@@ -205,7 +208,7 @@ def _run_info(plant, controller, signals, references, log, *, dt, sample_time, t
         "plant": {"type": type(plant).__name__, **plant.parameters},
         "controller": controller.describe(),
         "disturbance": [s._repr() for s in signals],
-        "x0": x0.tolist(),
+        "x0": list(x0),
         "reference": None if references is None else [r._repr() for r in references],
         "measurement_noise": list(noise) or None,
         "dropouts": [list(d) for d in dropouts] or None,
@@ -213,7 +216,7 @@ def _run_info(plant, controller, signals, references, log, *, dt, sample_time, t
     }
 
 
-def _result(log, plant, info) -> Optional[SimulationResult]:
+def _result(log, info) -> Optional[SimulationResult]:
     if log["t"].size == 0:
         return None
     return SimulationResult._from_core(info, log)
