@@ -104,7 +104,7 @@ def test_info_built_on_first_access_is_the_runs_and_survives_pickle_and_copy():
         assert "_info_builder" not in vars(res)
     assert restored[0].info is restored[0].info  # built once
     with pytest.raises(AttributeError, match="no attribute 'nonexistent'"):
-        fresh[0].nonexistent
+        _ = fresh[0].nonexistent
 
 
 def rounding_bound(sines, t_max):
