@@ -115,6 +115,23 @@ class Timer:
                                             "interleaved_with": [n for n in fns if n != name]}, results[name])
                 for name in fns}
 
+    @staticmethod
+    def rounds(fns: dict, rounds: int):
+        """Single calls of several functions, interleaved, best of `rounds` each: for calls that
+        need the whole machine (a 2-thread batch needs both CPUs free for all of its ~40 ms; in
+        batches of 5 calls it was hit by the other CPU's load far more often than the 1-thread
+        run, which needs one). Returns {name: (best, info, result)}."""
+        samples, results = {name: [] for name in fns}, {}
+        for _ in range(rounds):
+            for name, fn in fns.items():
+                t0 = time.perf_counter()
+                results[name] = fn()
+                samples[name].append(time.perf_counter() - t0)
+        return {name: (min(samples[name]), {"best_s": min(samples[name]), "number": 1, "repeats": rounds,
+                                            "first_call_s": samples[name][0],
+                                            "interleaved_with": [n for n in fns if n != name]}, results[name])
+                for name in fns}
+
 
 # ---- the implementations: each returns (t, X) with X = [x (6); z (11)] on the GRID ------------------
 class Bench:
@@ -591,7 +608,7 @@ def main(argv=None):
                      for f in rng.uniform(0.9, 1.1, n_batch)]
         batch = {f"threads={k}": (lambda k=k: pr.simulate_batch(scenarios, t_final=T_FINAL, dt=DT, threads=k,
                                                                 progress=False)) for k in (1, 2)}
-        tm = timer.many(batch)
+        tm = Timer.rounds(batch, 5 if quick else 15)
         one, two = tm["threads=1"], tm["threads=2"]
         for name in one[2].table:
             c1, c2 = np.asarray(one[2].table[name]), np.asarray(two[2].table[name])
