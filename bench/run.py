@@ -684,7 +684,7 @@ def tables(data, md):
           "ns per RK4 step = best whole-call time / steps; x = times slower than pi_robust (< 1: faster)",
           f"check: max over logged states of |X - X_pi_robust| / max(1, max|X_pi_robust|) (must be <= {EQUAL_DT_TOL:g})",
           f"pi_robust per-call Python overhead (1-step call): {fnum(1e6 * a['pi_robust_overhead_1_step']['seconds'])} us"
-          f" = {100 * a['pi_robust_overhead_1_step']['seconds'] / (base * steps * 1e-9):.0f} % of a 2 s run; "
+          f" = {100 * a['pi_robust_overhead_1_step']['seconds'] / (base * steps * 1e-9):.1f} % of a 2 s run; "
           f"pr.paper_example (builds the controller too): {fnum(1e3 * a['paper_example']['seconds'])} ms per call"]
     if a.get("numba"):
         na.append(f"numba compile time (first call, excluded above): {a['numba']['compile_s']:.2f} s")
