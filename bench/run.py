@@ -299,14 +299,15 @@ def write_design(b: Bench, path: Path):
 def best_of_cpp(rounds):
     """Per quantity the best of several bench_loop runs (each one round of the interleaving)."""
     best = dict(rounds[-1])
-    for key, field in (("simulate", "seconds"), ("specialized_kernel", "seconds"), ("step", "ns_per_call"),
+    for key, field in (("simulate", "seconds"), ("simulate_into", "seconds"), ("specialized_kernel", "seconds"),
+                       ("step", "ns_per_call"),
                        ("law", "ns_per_call"),
                        ("observer_derivative", "ns_per_call"), ("plant_dynamics", "ns_per_call"),
                        ("two_sine_signals", "ns_per_call")):
         vals = [r[key][field] for r in rounds if r.get(key, {}).get(field) is not None]
         if vals:
             best[key] = {**rounds[-1][key], field: min(vals)}
-    for key in ("simulate", "specialized_kernel"):
+    for key in ("simulate", "simulate_into", "specialized_kernel"):
         if best.get(key, {}).get("seconds") is not None:
             best[key]["ns_per_step"] = 1e9 * best[key]["seconds"] / best["steps"]
     best["rounds"] = len(rounds)
@@ -502,9 +503,10 @@ def main(argv=None):
             d = float(np.max(np.abs(np.asarray(cpp_b["final_state"]) - X_star[:, -1])
                              / np.maximum(1.0, np.max(np.abs(X_star), axis=1))))
             require(d <= EQUAL_DT_TOL, f"the raw C++ loop disagrees with pi_robust at dt = {dt_star}: {d:.3e}")
-            b_rows["cpp"] = {"setting": f"RK4 dt = {dt_star:g}", "seconds": cpp_b["simulate"]["seconds"],
-                             "metrics": cpp_b["metrics"], "rounds": len(cpp_rounds), "final_plant_abs_diff":
-                                 float(np.max(np.abs(np.asarray(cpp_b["final_state"][:6]) - ref["final"][:6])))}
+            for key, field in (("cpp", "simulate"), ("cpp_into", "simulate_into")):
+                b_rows[key] = {"setting": f"RK4 dt = {dt_star:g}", "seconds": cpp_b[field]["seconds"],
+                               "metrics": cpp_b["metrics"], "rounds": len(cpp_rounds), "final_plant_abs_diff":
+                                   float(np.max(np.abs(np.asarray(cpp_b["final_state"][:6]) - ref["final"][:6])))}
         if a.get("numba"):
             s, info, (tt, XX) = tm["numba"]
             d = equal_dt_diff(XX, X_star)
@@ -666,6 +668,9 @@ def tables(data, md):
         c = a["cpp"]
         rows.append(["pi_robust raw C++ simulate (no Python)", fnum(c["simulate"]["ns_per_step"]),
                      fratio(c["simulate"]["ns_per_step"] / base), f"final state {c['max_scaled_final_diff']:.0e}"])
+        if c.get("simulate_into"):
+            rows.append(["pi_robust raw C++ simulate_into (log reused)", fnum(c["simulate_into"]["ns_per_step"]),
+                         fratio(c["simulate_into"]["ns_per_step"] / base), "equal to simulate's log"])
     if a.get("cpp"):
         c = a["cpp"]
         rows.append(["raw C++ IoLinearizingController::step() alone (sampled: 1 sample)",
@@ -704,7 +709,8 @@ def tables(data, md):
                       rows, notes["a"] + na, md))
 
     ref_s = b_rows["pi_robust"]["seconds"]
-    labels = {"pi_robust": "pi_robust (Python API)", "cpp": "pi_robust raw C++", "numba": "numba @njit RK4",
+    labels = {"pi_robust": "pi_robust (Python API)", "cpp": "pi_robust raw C++",
+              "cpp_into": "pi_robust raw C++, log reused (simulate_into)", "numba": "numba @njit RK4",
               "numpy": "NumPy RK4", "solve_ivp_default": "solve_ivp, default settings",
               "solve_ivp_best": "solve_ivp, fastest setting found", "control_default": "python-control, default settings",
               "control_best": "python-control, fastest setting found"}

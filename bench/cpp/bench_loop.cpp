@@ -1,6 +1,7 @@
 // The raw C++ loop without Python: times pi_robust::simulate (continuous-time controller, the
-// paper's scenario) and IoLinearizingController::step() alone (the sampled real-time use),
-// plus the pieces a step is made of. Prints one JSON object on stdout.
+// paper's scenario; and simulate_into, the same into a reused log) and
+// IoLinearizingController::step() alone (the sampled real-time use), plus the pieces a step is
+// made of. Prints one JSON object on stdout.
 //
 //   bench_loop [--design FILE] [--t-final S] [--dt S] [--record-every N] [--min-time S] [--repeat N]
 //              [--only-simulate]
@@ -299,6 +300,22 @@ int main(int argc, char** argv) {
       },
       min_time, repeat, &sim_calls);
   check_finite("sim");
+  // 1a. the same into one log reused from call to call (simulate_into): no allocation and no page
+  // faults for the log after the first call
+  SimulationLog reused;
+  simulate_into(reused, plant, ctrl, dist, {}, x0, z0, opt);
+  if (!(reused.x == log.x && reused.z == log.z)) {
+    std::cerr << "bench_loop: simulate_into disagrees with simulate\n";
+    return 1;
+  }
+  long into_calls = 0;
+  const double into_s = best_seconds_per_call(
+      [&] {
+        simulate_into(reused, plant, ctrl, dist, {}, x0, z0, opt);
+        g_sink = g_sink + reused.x(0, reused.x.cols() - 1);
+      },
+      min_time, repeat, &into_calls);
+  check_finite("sim_into");
   const long steps = log.steps;
   double e1 = 0.0, e3 = 0.0;
   for (Eigen::Index c = 0; c < log.t.size(); ++c)
@@ -467,6 +484,8 @@ int main(int argc, char** argv) {
               record_every, steps);
   std::printf("  \"simulate\": {\"seconds\": %.6e, \"ns_per_step\": %.2f, \"calls\": %ld},\n", sim_s,
               1e9 * sim_s / static_cast<double>(steps), sim_calls);
+  std::printf("  \"simulate_into\": {\"seconds\": %.6e, \"ns_per_step\": %.2f, \"calls\": %ld},\n", into_s,
+              1e9 * into_s / static_cast<double>(steps), into_calls);
   std::printf("  \"specialized_kernel\": {\"seconds\": %.6e, \"ns_per_step\": %.2f, \"calls\": %ld, "
               "\"final_state_diff\": %.3e},\n",
               kernel_s, 1e9 * kernel_s / static_cast<double>(steps), kernel_calls, kernel_diff);

@@ -15,6 +15,7 @@
 #include <pi_robust/models/three_mass_chain.hpp>
 #include <pi_robust/pi_observer.hpp>
 #include <pi_robust/rk4.hpp>
+#include <pi_robust/simulation.hpp>
 
 #include <sys/wait.h>
 #include <unistd.h>
@@ -167,11 +168,57 @@ void run_loop() {
   PR_CHECK(std::abs(x(0) - 0.25) < (Integral ? 1e-3 : 0.2));  // and controlled the plant
 }
 
+/// simulate_into a log that already has the run's sizes allocates no Eigen storage (Eigen's
+/// resize to the same size keeps it) and gives what a fresh log gets, bit for bit; into a fresh
+/// log, with Eigen allocation disallowed, it aborts (the negative control, in a child).
+void simulate_into_reuses_the_log() {
+  using Ctrl = pi_robust::IoLinearizingController<ThreeMassChain, true>;
+  const ThreeMassChain plant;
+  typename Ctrl::FeedbackGains K;
+  K << 100, 20, 6250000, 500000, 15000, 200;
+  typename Ctrl::ObserverState L;
+  L << butterworth_gains(3, 500), butterworth_gains(5, 500), butterworth_gains(3, 500);
+  const Ctrl ctrl(plant, L, K, typename Ctrl::Output(0.25, 0.3));
+  const std::vector<pi_robust::Signal> dist{pi_robust::Signal(5.0),
+                                            pi_robust::Signal(0.0, {pi_robust::Sine{10.0, 5.0, 0.0}}),
+                                            pi_robust::Signal(0.0, {pi_robust::Sine{20.0, 10.0, 0.0}})};
+  const ThreeMassChain::State x0 = ThreeMassChain::State::Zero();
+  const typename Ctrl::ObserverState z0 = ctrl.initial_observer_state(x0.head<3>());
+  pi_robust::SimulationOptions opt;
+  opt.t_final = 0.2;
+  opt.dt = 1e-4;
+  opt.record_every = 1;
+
+  const pi_robust::SimulationLog fresh = pi_robust::simulate(plant, ctrl, dist, {}, x0, z0, opt);
+  pi_robust::SimulationLog log;
+  pi_robust::simulate_into(log, plant, ctrl, dist, {}, x0, z0, opt);  // sizes the log
+  log.x.setZero();
+  const double* storage = log.x.data();
+  Eigen::internal::set_is_malloc_allowed(false);
+  pi_robust::simulate_into(log, plant, ctrl, dist, {}, x0, z0, opt);
+  Eigen::internal::set_is_malloc_allowed(true);
+  PR_CHECK(!log.diverged && log.steps == 2000 && log.x.cols() == 2001);
+  PR_CHECK(log.x.data() == storage);
+  PR_CHECK_MAT_NEAR(log.x, fresh.x, 0.0);
+  PR_CHECK_MAT_NEAR(log.z, fresh.z, 0.0);
+  PR_CHECK_MAT_NEAR(log.d_hat, fresh.d_hat, 0.0);
+  // the loop ran and controlled the plant: x3 (poles -50) near 0.3 at t = 0.2 s (0.2968 in Python)
+  PR_CHECK(std::abs(log.x(2, 2000) - 0.3) < 1e-2);
+
+  const int aborted = in_child([&] {
+    pi_robust::SimulationLog empty;
+    Eigen::internal::set_is_malloc_allowed(false);
+    pi_robust::simulate_into(empty, plant, ctrl, dist, {}, x0, z0, opt);
+  });
+  PR_CHECK(aborted != -1 && WIFSIGNALED(aborted) && WTERMSIG(aborted) == SIGABRT);
+}
+
 }  // namespace
 
 int main() {
   guard_is_live();
   run_loop<true>();
   run_loop<false>();
+  simulate_into_reuses_the_log();
   return pi_robust_test::finish("test_no_malloc");
 }

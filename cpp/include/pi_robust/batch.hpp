@@ -180,10 +180,10 @@ RunSummary<Model> simulate_metrics(const Model& plant, const IoLinearizingContro
   RunSummary<Model> out;
   LoopOutcome outcome;
   if (keep_log) {  // one pass: metrics at every instant, the log at every record_every-th
-    detail::LogSink<Model, Integral> log(controller, steps, opt.record_every);
+    detail::LogSink<Model, Integral> log(controller, steps, opt.record_every, out.log);
     detail::TeeSink<decltype(acc), decltype(log)> both{acc, log, 0};
     outcome = run_closed_loop(plant, controller, disturbance, reference, x0, z0, opt, both);
-    out.log = log.finish(outcome);
+    log.finish(outcome);
   } else {
     outcome = run_closed_loop(plant, controller, disturbance, reference, x0, z0, opt, acc);
   }

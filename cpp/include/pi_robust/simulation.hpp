@@ -354,7 +354,10 @@ class LogSink {
  public:
   using Ctrl = IoLinearizingController<Model, Integral>;
 
-  LogSink(const Ctrl& controller, long steps, long record_every) : controller_(controller), every_(record_every) {
+  /// Records into `out`, sized for the run; storage of the same size is reused (Eigen's resize
+  /// keeps it), so a log simulated into again allocates nothing.
+  LogSink(const Ctrl& controller, long steps, long record_every, SimulationLog& out)
+      : log(out), controller_(controller), every_(record_every) {
     const Eigen::Index records = steps / record_every + 1;
     log.t.resize(records);
     log.status.resize(records);
@@ -391,17 +394,16 @@ class LogSink {
     next_ += every_;
   }
 
-  /// The log, with the outcome; truncated to what was recorded if the run diverged.
-  SimulationLog finish(const LoopOutcome& outcome) {
+  /// Completes the log with the outcome; truncated to what was recorded if the run diverged.
+  void finish(const LoopOutcome& outcome) {
     log.diverged = outcome.diverged;
     log.failure_time = outcome.failure_time;
     log.steps = outcome.steps;
     log.message = outcome.message;
     if (outcome.diverged) truncate(log, col_);
-    return std::move(log);
   }
 
-  SimulationLog log;
+  SimulationLog& log;
 
  private:
   /// Column col_ of m (N rows by construction) through a fixed-size map: the copy of a record
@@ -420,6 +422,21 @@ class LogSink {
 
 }  // namespace detail
 
+/// Closed-loop simulation (see run_closed_loop) logged every `opt.record_every` RK4 steps into
+/// `log`, whose storage is reused when it already has the run's sizes: a program that simulates
+/// again and again into one log allocates nothing for it after the first run (a fresh log of a
+/// long run can cost more in page faults than the loop, when the allocator returns it to the OS
+/// each time). Everything in `log` is overwritten. Throws like run_closed_loop.
+template <class Model, bool Integral>
+void simulate_into(SimulationLog& log, const Model& plant, const IoLinearizingController<Model, Integral>& controller,
+                   const std::vector<Signal>& disturbance, const std::vector<Signal>& reference,
+                   const typename Model::State& x0,
+                   const typename IoLinearizingController<Model, Integral>::ObserverState& z0,
+                   const SimulationOptions& opt) {
+  detail::LogSink<Model, Integral> sink(controller, detail::checked_steps(opt), opt.record_every, log);
+  sink.finish(run_closed_loop(plant, controller, disturbance, reference, x0, z0, opt, sink));
+}
+
 /// Closed-loop simulation (see run_closed_loop) logged every `opt.record_every` RK4 steps.
 template <class Model, bool Integral>
 SimulationLog simulate(const Model& plant, const IoLinearizingController<Model, Integral>& controller,
@@ -427,9 +444,9 @@ SimulationLog simulate(const Model& plant, const IoLinearizingController<Model, 
                        const typename Model::State& x0,
                        const typename IoLinearizingController<Model, Integral>::ObserverState& z0,
                        const SimulationOptions& opt) {
-  detail::LogSink<Model, Integral> sink(controller, detail::checked_steps(opt), opt.record_every);
-  const LoopOutcome outcome = run_closed_loop(plant, controller, disturbance, reference, x0, z0, opt, sink);
-  return sink.finish(outcome);
+  SimulationLog log;
+  simulate_into(log, plant, controller, disturbance, reference, x0, z0, opt);
+  return log;
 }
 
 /// Closed-loop simulation with the controller's constant reference.
