@@ -1,5 +1,7 @@
 """The raw bindings (pi_robust._core) against the design-time matrices computed by scipy."""
 
+import functools
+
 import numpy as np
 import pytest
 from scipy.linalg import expm
@@ -70,6 +72,25 @@ def test_core_controller_rejects_wrong_sizes():
         ctrl.step(np.zeros(2))
     with pytest.raises(ValueError, match=r"phi must have shape \(11, 11\)"):
         ctrl.set_discretization(np.eye(3), np.zeros(11), np.zeros(11))
+
+
+def test_the_sampled_loop_refuses_a_controller_discretized_for_another_sample_time():
+    plant = pr.ThreeMassChain()
+    design = pr.paper_controller()
+    assert design.to_core().sample_time is None
+    core = design.to_core(sample_time=2e-4)
+    assert core.sample_time == 2e-4
+    dist = [s._spec() for s in (pr.Constant(5.0), pr.Constant(0.0), pr.Constant(0.0))]
+    x0 = np.zeros(6)
+    run = functools.partial(plant._core_module.simulate, plant._core, core, dist, x0, None, 1e-3, 1e-4)
+    with pytest.raises(ValueError, match=r"discretized for a sample time of 0.0002 s, the loop samples every 0.0001 s"):
+        run(1, 1, 1e6)  # sample_every = 1: Ts = 1e-4
+    assert not run(2, 1, 1e6)["diverged"]  # sample_every = 2: the design's Ts
+    with pytest.raises(ValueError, match="sample_time must be finite and > 0"):
+        core.set_discretization(*design.discretization(1e-4), sample_time=-1.0)
+    # a discretization given without its sample time is trusted at any rate
+    core.set_discretization(*design.discretization(2e-4))
+    assert core.sample_time is None and not run(1, 1, 1e6)["diverged"]
 
 
 def test_stubs_cover_the_extension():

@@ -33,6 +33,7 @@ def test_design_file_round_trip_through_the_cpp_loader(tmp_path, observer):
     for a, b in zip(loaded.input_limits, reference.input_limits):
         np.testing.assert_array_equal(a, b)
     assert loaded.min_rcond == 1e-9
+    assert loaded.sample_time == reference.sample_time == 1e-4  # the loader keeps the design's Ts
     # and the loaded controller computes exactly what the Python-built one does
     y = np.array([0.01, -0.02, 0.03])
     np.testing.assert_array_equal(loaded.step(y), reference.step(y))

@@ -66,11 +66,21 @@ void bind_controller(py::module_& m, const char* name) {
           [](C& c, const Vec& r) { c.set_reference_state(sized<typename C::ReferenceState>(r, "reference_state")); })
       .def(
           "set_discretization",
-          [](C& c, const Eigen::Ref<const Eigen::MatrixXd>& phi, const Vec& gv, const Vec& gy) {
+          [](C& c, const Eigen::Ref<const Eigen::MatrixXd>& phi, const Vec& gv, const Vec& gy,
+             std::optional<double> sample_time) {
+            if (sample_time && !(*sample_time > 0.0 && std::isfinite(*sample_time)))
+              throw std::invalid_argument("sample_time must be finite and > 0 (or None), got " +
+                                          std::to_string(*sample_time));
             c.set_discretization(sized_matrix<typename C::ObserverMatrix>(phi, "phi"),
-                                 sized<typename C::ObserverState>(gv, "gv"), sized<typename C::ObserverState>(gy, "gy"));
+                                 sized<typename C::ObserverState>(gv, "gv"), sized<typename C::ObserverState>(gy, "gy"),
+                                 sample_time ? *sample_time : std::numeric_limits<double>::quiet_NaN());
           },
-          py::arg("phi"), py::arg("gv"), py::arg("gy"))
+          py::arg("phi"), py::arg("gv"), py::arg("gy"), py::arg("sample_time") = py::none())
+      .def_property_readonly("sample_time",
+                             [](const C& c) -> std::optional<double> {
+                               if (std::isfinite(c.sample_time())) return c.sample_time();
+                               return std::nullopt;
+                             })
       .def(
           "law",
           [evaluation_dict](const C& c, const Vec& y, const Vec& z) {

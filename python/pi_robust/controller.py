@@ -302,7 +302,7 @@ class IoLinearizingController:
             self._reference,
         )
         if sample_time is not None:
-            core.set_discretization(*self.discretization(sample_time))
+            core.set_discretization(*self.discretization(sample_time), sample_time=float(sample_time))
         if self._limits is not None:
             core.set_input_limits(self._limits[:, 0], self._limits[:, 1])
         core.min_rcond = self._min_rcond

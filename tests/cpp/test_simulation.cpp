@@ -43,7 +43,7 @@ pi_robust::IoLinearizingController<ThreeMassChain, Integral> paper_controller(do
       gv.segment(off, n) = d.gv;
       gy.segment(off, n) = d.gy;
     }
-    ctrl.set_discretization(phi, gv, gy);
+    ctrl.set_discretization(phi, gv, gy, ts);
   }
   return ctrl;
 }
@@ -233,6 +233,38 @@ void invalid_options() {
   PR_CHECK(throws(bad, paper_disturbance()));
 }
 
+/// A controller discretized for one sample time is refused by the sampled loop at another (it
+/// would run observers designed for Ts at a different rate); with the sample time unknown (NaN,
+/// the three-argument set_discretization) the loop trusts the caller.
+void sample_time_checked() {
+  const ThreeMassChain::State x0 = ThreeMassChain::State::Zero();
+  pi_robust::SimulationOptions opt;
+  opt.t_final = 2e-3;
+  opt.dt = 1e-5;
+  opt.sample_every = 10;  // Ts = 1e-4
+  auto run = [&](const auto& ctrl) {
+    return pi_robust::simulate(ThreeMassChain(), ctrl, paper_disturbance(), x0,
+                               ctrl.initial_observer_state(x0.head<3>()), opt);
+  };
+  const auto right = paper_controller<true>(1e-4);
+  PR_CHECK(right.sample_time() == 1e-4);
+  PR_CHECK(!run(right).diverged);
+  const auto wrong = paper_controller<true>(2e-4);
+  bool threw = false;
+  try {
+    run(wrong);
+  } catch (const std::invalid_argument& e) {
+    threw = std::string(e.what()).find("discretized for a sample time of 0.0002 s, the loop samples every 0.0001 s") !=
+            std::string::npos;
+  }
+  PR_CHECK(threw);
+  auto unknown = wrong;
+  unknown.set_discretization(wrong.discretization_matrix(), wrong.discretization_gv(), wrong.discretization_gy());
+  PR_CHECK(std::isnan(unknown.sample_time()));
+  PR_CHECK(!run(unknown).diverged);
+  PR_CHECK(std::isnan(paper_controller<true>(0.0).sample_time()));  // never discretized
+}
+
 }  // namespace
 
 int main() {
@@ -242,5 +274,6 @@ int main() {
   divergence_reported();
   open_loop_linear();
   invalid_options();
+  sample_time_checked();
   return pi_robust_test::finish("test_simulation");
 }

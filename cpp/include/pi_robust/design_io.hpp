@@ -104,7 +104,7 @@ IoLinearizingController<Model, Integral> load_controller(const DesignFile& f, co
   typename C::ObserverMatrix m;
   for (int i = 0; i < C::NZ; ++i)
     for (int j = 0; j < C::NZ; ++j) m(i, j) = phi[static_cast<std::size_t>(i * C::NZ + j)];
-  c.set_discretization(m, vec("gv", C::NZ), vec("gy", C::NZ));
+  c.set_discretization(m, vec("gv", C::NZ), vec("gy", C::NZ), f.sample_time);
   if (f.values.count("u_min")) c.set_input_limits(vec("u_min", C::NU), vec("u_max", C::NU));
   if (f.values.count("min_rcond")) c.set_min_rcond(f.get("min_rcond", 1)[0]);
   return c;

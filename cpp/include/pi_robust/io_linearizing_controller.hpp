@@ -282,14 +282,20 @@ class IoLinearizingController {
 
   /// The exact ZOH discretization of the bank for the sampled mode: Phi block diagonal, g_v and
   /// g_y stacked like z (pi_robust.design.discretize_observer, one block per observer).
-  void set_discretization(const ObserverMatrix& phi, const ObserverState& gv,
-                          const ObserverState& gy) noexcept {
+  /// `sample_time`: the Ts [s] it was computed for, if known (NaN: not given); it is kept so
+  /// that a loop can check that it calls `step` at that rate (the sampled `simulate` refuses
+  /// another one, and `load_controller` sets it from the design file).
+  void set_discretization(const ObserverMatrix& phi, const ObserverState& gv, const ObserverState& gy,
+                          double sample_time = std::numeric_limits<double>::quiet_NaN()) noexcept {
     phi_ = phi;
     gv_ = gv;
     gy_ = gy;
+    sample_time_ = sample_time;
     discretized_ = true;
   }
   bool discretized() const noexcept { return discretized_; }
+  /// The sample time the discretization was computed for [s]; NaN if not given or not discretized.
+  double sample_time() const noexcept { return sample_time_; }
   const ObserverMatrix& discretization_matrix() const noexcept { return phi_; }
   const ObserverState& discretization_gv() const noexcept { return gv_; }
   const ObserverState& discretization_gy() const noexcept { return gy_; }
@@ -474,6 +480,7 @@ class IoLinearizingController {
   double min_rcond_ = 1e-12;
   long consecutive_missing_ = 0;
   bool discretized_ = false;
+  double sample_time_ = std::numeric_limits<double>::quiet_NaN();
   bool limited_ = false;  ///< some input limit is finite (else the clipping is skipped)
 };
 
