@@ -88,6 +88,11 @@ def test_the_sampled_loop_refuses_a_controller_discretized_for_another_sample_ti
     assert not run(2, 1, 1e6)["diverged"]  # sample_every = 2: the design's Ts
     with pytest.raises(ValueError, match="sample_time must be finite and > 0"):
         core.set_discretization(*design.discretization(1e-4), sample_time=-1.0)
+    # the batch refuses it before any run starts, naming the run
+    z0 = core.initial_observer_state(x0[:3])
+    with pytest.raises(ValueError, match=r"run 1: the controller was discretized for a sample time of 0.0002 s"):
+        plant._core_module.simulate_batch([plant._core] * 2, [core] * 2, [dist] * 2, [[], []], [x0] * 2, [z0] * 2,
+                                          [2, 1], 1e-3, 1e-4, 0.0, 0, 1e6, 1)
     # a discretization given without its sample time is trusted at any rate
     core.set_discretization(*design.discretization(2e-4))
     assert core.sample_time is None and not run(1, 1, 1e6)["diverged"]

@@ -244,6 +244,7 @@ std::vector<RunSummary<Model>> simulate_batch(const std::vector<BatchRun<Model, 
       if (static_cast<int>(r.disturbance.size()) != Model::ND)
         throw std::invalid_argument("disturbance must have " + std::to_string(Model::ND) + " signals, got " +
                                     std::to_string(r.disturbance.size()));
+      detail::check_sample_time(r.controller, r.options);
       if (!r.reference.empty() && static_cast<int>(r.reference.size()) != Model::NY)
         throw std::invalid_argument("reference must have " + std::to_string(Model::NY) + " signals or none, got " +
                                     std::to_string(r.reference.size()));

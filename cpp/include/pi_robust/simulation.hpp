@@ -141,6 +141,21 @@ std::string state_problem(const V& x, double bound, const char* what) {
   return {};
 }
 
+/// A sampled loop must call `step` at the rate the controller was discretized for, when known.
+template <class Ctrl>
+void check_sample_time(const Ctrl& controller, const SimulationOptions& opt) {
+  if (opt.sample_every <= 0 || !std::isfinite(controller.sample_time())) return;
+  const double ts = static_cast<double>(opt.sample_every) * opt.dt;
+  if (!(std::abs(controller.sample_time() - ts) <= 1e-8 * ts)) {  // looser than Python's multiple_of
+    char msg[200];
+    std::snprintf(msg, sizeof msg,
+                  "the controller was discretized for a sample time of %.9g s, the loop samples every %.9g s "
+                  "(sample_every * dt)",
+                  controller.sample_time(), ts);
+    throw std::invalid_argument(msg);
+  }
+}
+
 inline void truncate(SimulationLog& log, Eigen::Index n) {
   log.t.conservativeResize(n);
   if (log.status.size() > 0) log.status.conservativeResize(n);
@@ -342,17 +357,7 @@ LoopOutcome run_closed_loop(const Model& plant, const IoLinearizingController<Mo
   for (const MeasurementDropout& drop : opt.dropouts)
     if (drop.channel < 0 || drop.channel >= NQ)
       throw std::invalid_argument("dropout channel must be in [0, " + std::to_string(NQ) + ")");
-  if (opt.sample_every > 0 && std::isfinite(controller.sample_time())) {
-    const double ts = static_cast<double>(opt.sample_every) * opt.dt;
-    if (!(std::abs(controller.sample_time() - ts) <= 1e-8 * ts)) {  // looser than Python's multiple_of
-      char msg[200];
-      std::snprintf(msg, sizeof msg,
-                    "the controller was discretized for a sample time of %.9g s, the loop samples every %.9g s "
-                    "(sample_every * dt)",
-                    controller.sample_time(), ts);
-      throw std::invalid_argument(msg);
-    }
-  }
+  detail::check_sample_time(controller, opt);
   if (opt.sample_every == 0) return detail::continuous_loop(plant, controller, dist, refs, x0, z0, opt, steps, sink);
   return detail::sampled_loop(plant, controller, dist, refs, x0, z0, opt, steps, sink);
 }
