@@ -90,45 +90,33 @@ class Timer:
         best = min(samples)
         return best, {"best_s": best, "number": number, "repeats": len(samples), "first_call_s": first}, result
 
-    def many(self, fns: dict, extra=()):
+    def many(self, fns: dict, extra=(), *, number=None, repeat=None):
         """Like __call__ for several cheap functions, interleaved round by round, so that a
         transient load on the machine hits all of them alike. Each callable of `extra` (a
         benchmark that times itself, e.g. the C++ executable) is called once per round too.
+        `number` (calls per round; default: enough for `min_time`) and `repeat` (rounds) may be
+        fixed: single calls (number=1) suit calls that need the whole machine -- a 2-thread batch
+        needs both CPUs free for all of its ~40 ms, and in rounds of 5 calls it was hit by the
+        other CPU's load far more often than the 1-thread run, which needs one.
         Returns {name: (best, info, result)}."""
-        number, results, firsts = {}, {}, {}
+        repeat = self.repeat if repeat is None else repeat
+        counts, results, firsts = {}, {}, {}
         for name, fn in fns.items():
             t0 = time.perf_counter()
             results[name] = fn()
             firsts[name] = time.perf_counter() - t0
-            number[name] = max(1, math.ceil(self.min_time / max(firsts[name], 1e-9)))
+            counts[name] = number or max(1, math.ceil(self.min_time / max(firsts[name], 1e-9)))
         samples = {name: [] for name in fns}
-        for _ in range(self.repeat):
+        for _ in range(repeat):
             for name, fn in fns.items():
                 t0 = time.perf_counter()
-                for _ in range(number[name]):
+                for _ in range(counts[name]):
                     fn()
-                samples[name].append((time.perf_counter() - t0) / number[name])
+                samples[name].append((time.perf_counter() - t0) / counts[name])
             for fn in extra:
                 fn()
-        return {name: (min(samples[name]), {"best_s": min(samples[name]), "number": number[name],
-                                            "repeats": self.repeat, "first_call_s": firsts[name],
-                                            "interleaved_with": [n for n in fns if n != name]}, results[name])
-                for name in fns}
-
-    @staticmethod
-    def rounds(fns: dict, rounds: int):
-        """Single calls of several functions, interleaved, best of `rounds` each: for calls that
-        need the whole machine (a 2-thread batch needs both CPUs free for all of its ~40 ms; in
-        batches of 5 calls it was hit by the other CPU's load far more often than the 1-thread
-        run, which needs one). Returns {name: (best, info, result)}."""
-        samples, results = {name: [] for name in fns}, {}
-        for _ in range(rounds):
-            for name, fn in fns.items():
-                t0 = time.perf_counter()
-                results[name] = fn()
-                samples[name].append(time.perf_counter() - t0)
-        return {name: (min(samples[name]), {"best_s": min(samples[name]), "number": 1, "repeats": rounds,
-                                            "first_call_s": samples[name][0],
+        return {name: (min(samples[name]), {"best_s": min(samples[name]), "number": counts[name],
+                                            "repeats": repeat, "first_call_s": firsts[name],
                                             "interleaved_with": [n for n in fns if n != name]}, results[name])
                 for name in fns}
 
@@ -610,7 +598,7 @@ def main(argv=None):
                      for f in rng.uniform(0.9, 1.1, n_batch)]
         batch = {f"threads={k}": (lambda k=k: pr.simulate_batch(scenarios, t_final=T_FINAL, dt=DT, threads=k,
                                                                 progress=False)) for k in (1, 2)}
-        tm = Timer.rounds(batch, 5 if quick else 15)
+        tm = timer.many(batch, number=1, repeat=5 if quick else 15)
         one, two = tm["threads=1"], tm["threads=2"]
         for name in one[2].table:
             c1, c2 = np.asarray(one[2].table[name]), np.asarray(two[2].table[name])

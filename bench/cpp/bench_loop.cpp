@@ -276,7 +276,7 @@ int main(int argc, char** argv) {
 
   const ThreeMassChain plant(d.m, d.k, d.kp);
   Ctrl ctrl(plant, d.L, d.K, d.reference);
-  ctrl.set_discretization(d.phi, d.gv, d.gy);
+  ctrl.set_discretization(d.phi, d.gv, d.gy, d.sample_time);
   const std::vector<Signal> dist{Signal(5.0), Signal(0.0, {Sine{10.0, 5.0, 0.0}}), Signal(0.0, {Sine{20.0, 10.0, 0.0}})};
   const ThreeMassChain::State x0 = ThreeMassChain::State::Zero();
   const Ctrl::ObserverState z0 = ctrl.initial_observer_state(x0.head<3>());
@@ -359,7 +359,13 @@ int main(int argc, char** argv) {
   SimulationOptions sopt = opt;
   sopt.sample_every = std::max(1L, std::lround(d.sample_time / dt));
   sopt.record_every = sopt.sample_every;
-  const SimulationLog slog = simulate(plant, ctrl, dist, x0, z0, sopt);
+  SimulationLog slog;
+  try {  // e.g. --dt that does not divide the design's sample time
+    slog = simulate(plant, ctrl, dist, x0, z0, sopt);
+  } catch (const std::exception& e) {
+    std::cerr << "bench_loop: sampled run (use --only-simulate to skip it): " << e.what() << "\n";
+    return 1;
+  }
   if (slog.diverged) {
     std::cerr << "bench_loop: sampled run: " << slog.message << "\n";
     return 1;

@@ -199,8 +199,7 @@ py::dict log_dict(SimulationLog&& log) {
     for (int b = 0; b < kControlStatusBits; ++b) counts[b] += (log.status(i) >> b) & 1;
   py::tuple status_counts(kControlStatusBits);
   for (int b = 0; b < kControlStatusBits; ++b) status_counts[static_cast<std::size_t>(b)] = counts[b];
-  d["status_counts"] = status_counts;
-  d["status"] = readonly(py::cast(std::move(log.status)));
+  d["status_counts"] = status_counts;  // (the per-record flags themselves: read by nobody, not returned)
   d["diverged"] = log.diverged;
   d["failure_time"] = log.failure_time;
   d["steps"] = log.steps;

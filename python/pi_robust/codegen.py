@@ -159,11 +159,10 @@ def generate_header(system) -> str:
     dyn = _cse_block([(f"dx({nq + i})", raw(accel_u[i] + sum(E_a[i, k] * d_sym[k] for k in range(nd))))
                       for i in range(nq)])
     gmat = _cse_block([(f"G({i}, {j})", raw(g_raw[nq + i, j])) for i in range(nq) for j in range(nu)])
-    lin = _cse_block([(f"alpha({i})", raw(alpha_raw[i])) for i in range(ny)]
-                     + [(f"gamma({i}, {j})", raw(gamma_raw[i, j])) for i in range(ny) for j in range(nu)])
-    joint = _cse_block([(f"alpha({i})", raw(alpha_raw[i])) for i in range(ny)]
-                       + [(f"gamma({i}, {j})", raw(gamma_raw[i, j])) for i in range(ny) for j in range(nu)]
-                       + [(f"a({i})", raw(f_raw[nq + i])) for i in range(nq)]
+    lin_items = ([(f"alpha({i})", raw(alpha_raw[i])) for i in range(ny)]
+                 + [(f"gamma({i}, {j})", raw(gamma_raw[i, j])) for i in range(ny) for j in range(nu)])
+    lin = _cse_block(lin_items)
+    joint = _cse_block(lin_items + [(f"a({i})", raw(f_raw[nq + i])) for i in range(nq)]
                        + [(f"G({i}, {j})", raw(g_raw[nq + i, j])) for i in range(nq) for j in range(nu)])
     dmap = _cse_block([(f"M({i}, {j})", raw(m_rows[i][j])) for i in range(ny + ne) for j in range(nq)])
     emat = _cse_block([(f"Ea_({i}, {j})", raw(E_a[i, j])) for i in range(nq) for j in range(nd)])

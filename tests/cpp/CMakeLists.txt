@@ -24,6 +24,7 @@ pi_robust_add_test(test_three_mass_chain)
 pi_robust_add_test(test_controller)
 pi_robust_add_test(test_simulation)
 pi_robust_add_test(test_small_solve)
+pi_robust_add_test(test_signal_grid)
 
 # "No heap allocation in step": Eigen's runtime guard, which reports through eigen_assert, so
 # this target must keep assertions on whatever the build type (-UNDEBUG after -DNDEBUG).

@@ -1,17 +1,12 @@
-// The pieces the fast loop is built from, each against an independent computation:
-// detail::solve_partial_pivot<N> (the law's division by Gamma) against Eigen's PartialPivLU,
-// and SignalGrid (signals on the RK4 half-step grid, sines by rotation) against direct
-// evaluation of the same Signal.
+// detail::solve_partial_pivot<N> (the law's division by Gamma) against Eigen's PartialPivLU.
 
 #include <pi_robust/io_linearizing_controller.hpp>
-#include <pi_robust/signals.hpp>
 
 #include <Eigen/LU>
 
+#include <algorithm>
 #include <cmath>
-#include <limits>
 #include <random>
-#include <vector>
 
 #include "test_support.hpp"
 
@@ -61,55 +56,6 @@ void check_solve(std::mt19937_64& rng) {
   PR_CHECK_NEAR((perm * u - rhs).norm(), 0.0, 1e-15);
 }
 
-void check_signal_grid() {
-  using pi_robust::Signal;
-  using pi_robust::Sine;
-  using pi_robust::Step;
-  using pi_robust::Table;
-  const std::vector<Signal> signals{
-      Signal(5.0),
-      Signal(0.0, {Sine{10.0, 5.0, 0.0}}),
-      Signal(0.5, {Sine{20.0, 10.0, 0.3}, Sine{-1.5, 347.0, 1.0}}),
-      Signal(0.1, {Sine{2.0, 3.0, 0.0}}, {Table({0.0, 0.01, 0.02}, {0.0, 1.0, -1.0})}, {Step{0.005, 2.0, 300.0, 3}}),
-  };
-  const double dt = 1e-4;
-  pi_robust::SignalGrid grid(signals, dt);
-  PR_CHECK(grid.size() == signals.size());
-  // What two correct evaluations may differ by: the rounding of the argument w t + p (a few
-  // ulps of its size) and of 32 rotations, times the amplitude; derivative k scales by w^k.
-  const double eps = std::numeric_limits<double>::epsilon(), t_max = 3.0;
-  std::vector<double> bound(signals.size(), 0.0), omega_max(signals.size(), 1.0);
-  for (std::size_t c = 0; c < signals.size(); ++c)
-    for (const Sine& s : signals[c].sines()) {
-      bound[c] += std::abs(s.amplitude) * (64 * eps + 4 * eps * (std::abs(s.omega) * t_max + std::abs(s.phase)));
-      omega_max[c] = std::max(omega_max[c], std::abs(s.omega));
-    }
-  double worst = 0.0, worst_derivative = 0.0;  // error / bound
-  const int order = 4;
-  for (long j = 0; j <= 2 * 30000; ++j) {  // 3 s: 1875 anchorings, rotations in between
-    grid.seek(j);
-    const double t = (j % 2 == 0) ? static_cast<double>(j / 2) * dt : static_cast<double>(j / 2) * dt + 0.5 * dt;
-    PR_CHECK(grid.time() == t);
-    for (std::size_t c = 0; c < signals.size(); ++c) {
-      const double tol = bound[c] + 4 * eps * std::abs(signals[c](t));
-      worst = std::max(worst, std::abs(grid.value(c) - signals[c](t)) / tol);
-      double a[order + 1], b[order + 1];
-      grid.derivatives(c, order, a);
-      signals[c].derivatives(t, order, b);
-      for (int k = 0; k <= order; ++k)
-        worst_derivative =
-            std::max(worst_derivative, std::abs(a[k] - b[k]) / (std::pow(omega_max[c], k) * tol + 4 * eps * std::abs(b[k])));
-    }
-  }
-  PR_CHECK(worst <= 1.0);
-  PR_CHECK(worst_derivative <= 1.0);
-  PR_CHECK(bound[2] < 1e-11);  // the bound is tight enough to mean something
-  // a jump (not the next point) re-anchors exactly
-  grid.seek(12345);
-  const double t = 6172.0 * dt + 0.5 * dt;
-  PR_CHECK(grid.value(1) == signals[1](t));
-}
-
 }  // namespace
 
 int main() {
@@ -118,6 +64,5 @@ int main() {
   check_solve<2>(rng);
   check_solve<3>(rng);
   check_solve<5>(rng);
-  check_signal_grid();
   return pi_robust_test::finish("test_small_solve");
 }

@@ -173,6 +173,7 @@ enum ControlStatus : unsigned {
 };
 /// How many ControlStatus flags there are (bits 0 .. kControlStatusBits - 1).
 inline constexpr int kControlStatusBits = 5;
+static_assert(kNotDiscretized == 1u << (kControlStatusBits - 1), "kControlStatusBits must count every flag");
 
 /// Everything the law computes from one measurement and one observer state.
 template <class Model>

@@ -193,7 +193,7 @@ class Signal {
 /// std::sin / std::cos every `anchor_every` points, so the values agree with direct evaluation
 /// to rounding: that of at most `anchor_every` rotations and that of the argument omega t + phase
 /// (which direct evaluation makes too), a few ulps of amplitude * max(1, |omega| t) -- the bound
-/// tests/cpp/test_small_solve.cpp and tests/test_fast_path.py check. Tables and steps are
+/// tests/cpp/test_signal_grid.cpp and tests/test_fast_path.py check. Tables and steps are
 /// evaluated directly at t_j. Construction may allocate; `seek` and the getters do not.
 class SignalGrid {
  public:
@@ -225,7 +225,6 @@ class SignalGrid {
   }
 
   std::size_t size() const noexcept { return channels_.size(); }
-  long index() const noexcept { return j_; }
   double time() const noexcept { return t_; }
 
   /// Moves to grid point j: one rotation from the previous point, else an exact anchoring.
