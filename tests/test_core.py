@@ -74,6 +74,38 @@ def test_core_controller_rejects_wrong_sizes():
         ctrl.set_discretization(np.eye(3), np.zeros(11), np.zeros(11))
 
 
+def test_core_controller_rejects_non_finite_and_inconsistent_configuration():
+    """The checks live in the C++ core (a C++ user gets them too); they reach Python as ValueError."""
+    plant = _core.ThreeMassChain()
+    ok = (np.ones(11), np.ones(6), np.zeros(2))
+    with pytest.raises(ValueError, match="observer_gains must be finite; entry 3 is nan"):
+        _core.ThreeMassChainPIController(plant, np.where(np.arange(11) == 3, np.nan, 1.0), *ok[1:])
+    with pytest.raises(ValueError, match="feedback_gains must be finite; entry 0 is inf"):
+        _core.ThreeMassChainLuenbergerController(plant, np.ones(8), np.r_[np.inf, np.ones(5)], ok[2])
+    with pytest.raises(ValueError, match="reference must be finite"):
+        _core.ThreeMassChainPIController(plant, *ok[:2], np.array([0.1, np.nan]))
+    ctrl = _core.ThreeMassChainPIController(plant, *ok)
+    with pytest.raises(ValueError, match="u_min must be <= u_max; input 0"):
+        ctrl.set_input_limits([1.0, -1.0], [0.0, 1.0])
+    with pytest.raises(ValueError, match="must not be NaN"):
+        ctrl.set_input_limits([np.nan, -1.0], [1.0, 1.0])
+    ctrl.set_input_limits([-np.inf, -1.0], [1.0, np.inf])  # infinite bounds: no limit on that side
+    with pytest.raises(ValueError, match="min_rcond must be finite and >= 0"):
+        ctrl.min_rcond = -1.0
+    phi = np.eye(11)
+    phi[2, 5] = np.nan
+    with pytest.raises(ValueError, match=r"phi must be finite; entry \(2, 5\) is nan"):
+        ctrl.set_discretization(phi, np.zeros(11), np.zeros(11), sample_time=1e-4)
+    assert ctrl.sample_time is None
+    with pytest.raises(ValueError, match="z must be finite"):
+        ctrl.observer_state = np.full(11, np.inf)
+    x0, z0, dist = np.zeros(6), np.zeros(11), [[0.0, [], [], []]] * 3
+    simulate = pr.ThreeMassChain()._core_module.simulate
+    assert not simulate(plant, ctrl, dist, x0, z0, 1e-3, 1e-4, 0, 1, 1e6)["diverged"]
+    with pytest.raises(ValueError, match="z0 must be finite; entry 10 is nan"):
+        simulate(plant, ctrl, dist, x0, np.r_[z0[:10], np.nan], 1e-3, 1e-4, 0, 1, 1e6)
+
+
 def test_the_sampled_loop_refuses_a_controller_discretized_for_another_sample_time():
     plant = pr.ThreeMassChain()
     design = pr.paper_controller()

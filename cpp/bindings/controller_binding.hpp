@@ -47,18 +47,13 @@ void bind_controller(py::module_& m, const char* name) {
       .def(
           "set_input_limits",
           [](C& c, const Vec& lo, const Vec& hi) {
-            const auto l = sized<typename C::Input>(lo, "u_min"), h = sized<typename C::Input>(hi, "u_max");
-            if ((l.array() > h.array()).any()) throw py::value_error("u_min must be <= u_max");
-            c.set_input_limits(l, h);
+            c.set_input_limits(sized<typename C::Input>(lo, "u_min"), sized<typename C::Input>(hi, "u_max"));
           },
           py::arg("u_min"), py::arg("u_max"))
       .def_property_readonly("input_limits", [](const C& c) {
         return py::make_tuple(Eigen::VectorXd(c.input_min()), Eigen::VectorXd(c.input_max()));
       })
-      .def_property("min_rcond", &C::min_rcond, [](C& c, double r) {
-        if (!(r >= 0.0) || !std::isfinite(r)) throw py::value_error("min_rcond must be finite and >= 0");
-        c.set_min_rcond(r);
-      })
+      .def_property("min_rcond", &C::min_rcond, &C::set_min_rcond)
       .def_property_readonly("consecutive_missing", &C::consecutive_missing)
       .def_property_readonly_static("reference_offsets", [](py::object) { return C::reference_offset; })
       .def_property(

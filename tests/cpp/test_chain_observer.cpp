@@ -5,6 +5,8 @@
 
 #include <Eigen/LU>
 
+#include <limits>
+
 #include <pi_robust/chain.hpp>
 #include <pi_robust/pi_observer.hpp>
 #include <pi_robust/rk4.hpp>
@@ -119,7 +121,7 @@ void check_order() {
     typename Obs::Vector dz_obs;
     obs.derivative(typename Obs::Vector(z), v, y, dz_obs);
     PR_CHECK_MAT_NEAR(VectorXd(dz_obs), m.F * z + m.B * v + m.L * y, 1e-12 * (1.0 + (m.L * y).cwiseAbs().maxCoeff()));
-    obs.update(v, y);
+    PR_CHECK(obs.update(v, y));
     PR_CHECK_MAT_NEAR(VectorXd(obs.state()), reference, 1e-10);
     PR_CHECK_NEAR(obs.disturbance(), Integral ? obs.state()(n - 1) : 0.0, 0.0);
     // Two updates equal the discretization for 2 ts.
@@ -153,9 +155,40 @@ void check_paper_gains() {
   PR_CHECK_NEAR(balanced.determinant(), std::exp(-L(0) * ts), 1e-12);
 }
 
+/// PiObserver refuses non-finite gains, matrices and states and a bad sample time, and does
+/// not pretend to update before it has a discretization.
+template <bool Integral>
+void observer_checked() {
+  using Obs = pi_robust::PiObserver<2, Integral>;
+  const double nan = std::numeric_limits<double>::quiet_NaN();
+  typename Obs::Vector bad = Obs::Vector::Ones();
+  bad(1) = nan;
+  PR_CHECK(throws_invalid([&] { Obs o(bad); }, "gains must be finite; entry 1 is nan"));
+  Obs obs{typename Obs::Vector(Obs::Vector::Constant(4.0))};
+  PR_CHECK(!obs.discretized() && std::isnan(obs.sample_time()));
+  obs.set_state(Obs::Vector::Ones());
+  PR_CHECK(!obs.update(1.0, 2.0));  // no discretization yet: not advanced
+  PR_CHECK_MAT_NEAR(VectorXd(obs.state()), VectorXd::Ones(Obs::size), 0.0);
+  typename Obs::Matrix phi = 0.5 * Obs::Matrix::Identity();
+  const typename Obs::Vector g = Obs::Vector::Ones();
+  PR_CHECK(throws_invalid([&] { obs.set_discretization(phi, bad, g); }, "gv must be finite"));
+  PR_CHECK(throws_invalid([&] { obs.set_discretization(phi, g, bad); }, "gy must be finite"));
+  PR_CHECK(throws_invalid([&] { obs.set_discretization(phi, g, g, -1e-3); }, "sample_time must be finite and > 0"));
+  phi(0, 1) = std::numeric_limits<double>::infinity();
+  PR_CHECK(throws_invalid([&] { obs.set_discretization(phi, g, g); }, "phi must be finite; entry (0, 1) is inf"));
+  PR_CHECK(!obs.discretized());  // nothing taken from the refused calls
+  PR_CHECK(throws_invalid([&] { obs.set_state(bad); }, "z must be finite"));
+  obs.set_discretization(0.5 * Obs::Matrix::Identity(), g, g, 1e-3);
+  PR_CHECK(obs.discretized() && obs.sample_time() == 1e-3);
+  PR_CHECK(obs.update(1.0, 2.0));  // z = 0.5 z + g 1 + g 2 = 3.5
+  PR_CHECK_MAT_NEAR(VectorXd(obs.state()), VectorXd::Constant(Obs::size, 3.5), 0.0);
+}
+
 }  // namespace
 
 int main() {
+  observer_checked<true>();
+  observer_checked<false>();
   check_order<1, true>();
   check_order<2, true>();
   check_order<3, true>();

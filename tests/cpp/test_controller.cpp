@@ -7,6 +7,8 @@
 #include <pi_robust/models/three_mass_chain.hpp>
 
 #include <array>
+#include <cmath>
+#include <limits>
 
 #include "test_support.hpp"
 
@@ -171,10 +173,63 @@ void check_controller() {
   PR_CHECK_MAT_NEAR(ev.u, e.u, 1e-9 * (1 + e.u.cwiseAbs().maxCoeff()));
 }
 
+/// The constructor and the configuration setters refuse what would make the loop silently
+/// wrong, naming the argument; a refused call leaves the controller as it was.
+template <bool Integral>
+void configuration_checked() {
+  using Ctrl = pi_robust::IoLinearizingController<ThreeMassChain, Integral>;
+  const double nan = std::numeric_limits<double>::quiet_NaN(), inf = std::numeric_limits<double>::infinity();
+  const typename Ctrl::ObserverState L = Ctrl::ObserverState::Constant(3.0);
+  const typename Ctrl::FeedbackGains K = Ctrl::FeedbackGains::Constant(2.0);
+  const typename Ctrl::Output ref(0.25, 0.3);
+  typename Ctrl::ObserverState bad_l = L;
+  bad_l(4) = nan;
+  PR_CHECK(throws_invalid([&] { Ctrl c(ThreeMassChain(), bad_l, K, ref); }, "observer_gains must be finite; entry 4 is nan"));
+  typename Ctrl::FeedbackGains bad_k = K;
+  bad_k(1) = inf;
+  PR_CHECK(throws_invalid([&] { Ctrl c(ThreeMassChain(), L, bad_k, ref); }, "feedback_gains must be finite; entry 1 is inf"));
+  PR_CHECK(throws_invalid([&] { Ctrl c(ThreeMassChain(), L, K, typename Ctrl::Output(0.1, nan)); }, "reference must be finite"));
+
+  Ctrl c(ThreeMassChain(), L, K, ref);
+  // Limits: infinite bounds are fine, NaN or u_min > u_max is not.
+  c.set_input_limits(typename Ctrl::Input(-inf, -5.0), typename Ctrl::Input(10.0, inf));
+  PR_CHECK(throws_invalid([&] { c.set_input_limits(typename Ctrl::Input(-1.0, 3.0), typename Ctrl::Input(1.0, 2.0)); },
+                          "u_min must be <= u_max; input 1"));
+  PR_CHECK(throws_invalid([&] { c.set_input_limits(typename Ctrl::Input(nan, 0.0), typename Ctrl::Input(1.0, 2.0)); },
+                          "must not be NaN"));
+  PR_CHECK(c.input_min()(1) == -5.0 && c.input_max()(0) == 10.0);  // unchanged by the refused calls
+  // The guard.
+  c.set_min_rcond(2.0);  // > 1 is legal: every evaluation counts as singular
+  PR_CHECK(throws_invalid([&] { c.set_min_rcond(-1e-3); }, "min_rcond must be finite and >= 0"));
+  PR_CHECK(throws_invalid([&] { c.set_min_rcond(nan); }, "min_rcond"));
+  PR_CHECK(c.min_rcond() == 2.0);
+  // The discretization and its sample time.
+  typename Ctrl::ObserverMatrix phi = Ctrl::ObserverMatrix::Identity();
+  const typename Ctrl::ObserverState g = Ctrl::ObserverState::Zero();
+  phi(2, 1) = nan;
+  PR_CHECK(throws_invalid([&] { c.set_discretization(phi, g, g, 1e-4); }, "phi must be finite; entry (2, 1) is nan"));
+  typename Ctrl::ObserverState bad_g = g;
+  bad_g(0) = -inf;
+  PR_CHECK(throws_invalid([&] { c.set_discretization(Ctrl::ObserverMatrix::Identity(), bad_g, g); }, "gv must be finite"));
+  PR_CHECK(throws_invalid([&] { c.set_discretization(Ctrl::ObserverMatrix::Identity(), g, bad_g); }, "gy must be finite"));
+  PR_CHECK(throws_invalid([&] { c.set_discretization(Ctrl::ObserverMatrix::Identity(), g, g, 0.0); }, "sample_time must be finite and > 0"));
+  PR_CHECK(throws_invalid([&] { c.set_discretization(Ctrl::ObserverMatrix::Identity(), g, g, inf); }, "sample_time"));
+  PR_CHECK(!c.discretized());
+  c.set_discretization(Ctrl::ObserverMatrix::Identity(), g, g);  // sample time not known: NaN, accepted
+  PR_CHECK(c.discretized() && std::isnan(c.sample_time()));
+  // The observer state.
+  bad_l = L;
+  bad_l(Ctrl::NZ - 1) = nan;
+  PR_CHECK(throws_invalid([&] { c.set_observer_state(bad_l); }, "z must be finite"));
+  PR_CHECK(c.observer_state().allFinite());
+}
+
 }  // namespace
 
 int main() {
   check_controller<true>();
   check_controller<false>();
+  configuration_checked<true>();
+  configuration_checked<false>();
   return pi_robust_test::finish("test_controller");
 }

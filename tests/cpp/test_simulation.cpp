@@ -10,6 +10,7 @@
 #include <pi_robust/simulation.hpp>
 
 #include <chrono>
+#include <limits>
 #include <stdexcept>
 
 #include "test_support.hpp"
@@ -231,6 +232,25 @@ void invalid_options() {
   bad = ok;
   bad.sample_every = -1;
   PR_CHECK(throws(bad, paper_disturbance()));
+  // A non-finite start is refused up front (not reported as a divergence at t = 0).
+  ThreeMassChain::State x_bad = x0;
+  x_bad(4) = std::numeric_limits<double>::quiet_NaN();
+  auto z_bad = ctrl.initial_observer_state(x0.head<3>());
+  z_bad(2) = std::numeric_limits<double>::infinity();
+  const auto z_ok = ctrl.initial_observer_state(x0.head<3>());
+  auto sampled = ok;
+  sampled.sample_every = 1;
+  const auto ctrl_sampled = paper_controller<true>(ok.dt);
+  PR_CHECK(throws_invalid([&] { pi_robust::simulate(ThreeMassChain(), ctrl, paper_disturbance(), x_bad, z_ok, ok); },
+                          "x0 must be finite; entry 4 is nan"));
+  PR_CHECK(throws_invalid([&] { pi_robust::simulate(ThreeMassChain(), ctrl, paper_disturbance(), x0, z_bad, ok); },
+                          "z0 must be finite; entry 2 is inf"));
+  PR_CHECK(throws_invalid(
+      [&] { pi_robust::simulate(ThreeMassChain(), ctrl_sampled, paper_disturbance(), x0, z_bad, sampled); },
+      "z0 must be finite"));
+  PR_CHECK(throws_invalid(
+      [&] { pi_robust::simulate_open_loop(ThreeMassChain(), std::vector<pi_robust::Signal>(2), paper_disturbance(), x_bad, ok); },
+      "x0 must be finite"));
 }
 
 /// A controller discretized for one sample time is refused by the sampled loop at another (it

@@ -10,6 +10,7 @@
 #include <cstdio>
 #include <cstdlib>
 #include <random>
+#include <stdexcept>
 #include <string>
 #include <vector>
 
@@ -47,6 +48,21 @@ std::string fmt(const char* format, Args... args) {
   char buf[256];
   std::snprintf(buf, sizeof buf, format, args...);
   return buf;
+}
+
+/// True if fn() throws std::invalid_argument whose message contains `needle` (prints the
+/// message it got otherwise, to make a failed check readable).
+template <class F>
+bool throws_invalid(F&& fn, const std::string& needle) {
+  try {
+    fn();
+  } catch (const std::invalid_argument& e) {
+    if (std::string(e.what()).find(needle) != std::string::npos) return true;
+    std::fprintf(stderr, "invalid_argument without '%s': %s\n", needle.c_str(), e.what());
+    return false;
+  }
+  std::fprintf(stderr, "no invalid_argument (expected one with '%s')\n", needle.c_str());
+  return false;
 }
 
 /// Prints the closing line and returns the process exit code.

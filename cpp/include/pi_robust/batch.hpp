@@ -245,6 +245,8 @@ std::vector<RunSummary<Model>> simulate_batch(const std::vector<BatchRun<Model, 
         throw std::invalid_argument("disturbance must have " + std::to_string(Model::ND) + " signals, got " +
                                     std::to_string(r.disturbance.size()));
       detail::check_sample_time(r.controller, r.options);
+      detail::require_finite(r.x0, "x0");
+      detail::require_finite(r.z0, "z0");
       if (!r.reference.empty() && static_cast<int>(r.reference.size()) != Model::NY)
         throw std::invalid_argument("reference must have " + std::to_string(Model::NY) + " signals or none, got " +
                                     std::to_string(r.reference.size()));

@@ -14,6 +14,7 @@
 #include <utility>
 
 #include "chain.hpp"
+#include "checks.hpp"
 #include "pi_observer.hpp"
 
 namespace pi_robust {
@@ -192,7 +193,10 @@ struct ControlEvaluation {
 /// output order), then the extra velocity observers. Chain i holds [y_i^, y_i^', ...,
 /// y_i^(r_i - 1)] (+ d^_i); an extra observer holds [q_j^, q_j^'] (+ eta^_j).
 ///
-/// `step` (the sampled real-time use) allocates nothing and throws nothing.
+/// `step` (the sampled real-time use) allocates nothing and throws nothing. The constructor and
+/// the configuration setters (limits, guard, discretization, observer state) throw
+/// std::invalid_argument, naming the argument, for values that would make the loop silently
+/// wrong (non-finite gains or matrices, u_min > u_max, ...).
 template <class Model, bool Integral = true>
 class IoLinearizingController {
  public:
@@ -228,6 +232,9 @@ class IoLinearizingController {
   IoLinearizingController(const Model& model, const ObserverState& observer_gains,
                           const FeedbackGains& feedback_gains, const Output& reference)
       : model_(model), gains_(observer_gains), feedback_(feedback_gains) {
+    detail::require_finite(observer_gains, "observer_gains");
+    detail::require_finite(feedback_gains, "feedback_gains");
+    detail::require_finite(reference, "reference");
     set_reference(reference);
     u_min_.setConstant(-std::numeric_limits<double>::infinity());
     u_max_.setConstant(std::numeric_limits<double>::infinity());
@@ -262,8 +269,16 @@ class IoLinearizingController {
 
   /// Actuator limits: u is clipped to [u_min, u_max]; the observers are then driven by the
   /// input that is really applied (anti-windup: the disturbance states do not integrate the
-  /// saturation deficit). Default: unlimited.
-  void set_input_limits(const Input& u_min, const Input& u_max) noexcept {
+  /// saturation deficit). Default: unlimited. Each bound may be infinite, not NaN; u_min <= u_max.
+  void set_input_limits(const Input& u_min, const Input& u_max) {
+    for (int i = 0; i < NU; ++i) {
+      if (std::isnan(u_min(i)) || std::isnan(u_max(i)))
+        throw std::invalid_argument("u_min and u_max must not be NaN (use -inf / inf for no limit); input " +
+                                    std::to_string(i));
+      if (u_min(i) > u_max(i))
+        throw std::invalid_argument("u_min must be <= u_max; input " + std::to_string(i) + ": " +
+                                    std::to_string(u_min(i)) + " > " + std::to_string(u_max(i)));
+    }
     u_min_ = u_min;
     u_max_ = u_max;
     limited_ = (u_min_.array() > -std::numeric_limits<double>::infinity()).any() ||
@@ -277,8 +292,12 @@ class IoLinearizingController {
   /// NY operations, where Eigen's rcond() was 17 % of the instructions of an RK4 step under
   /// callgrind) falls below this, the previous input is held and kSingularDecoupling is
   /// flagged. A NaN in u (from a NaN in Gamma or alpha) is caught as kNonFiniteInput. Default
-  /// 1e-12.
-  void set_min_rcond(double r) noexcept { min_rcond_ = r; }
+  /// 1e-12; finite and >= 0 (above 1 every evaluation counts as singular).
+  void set_min_rcond(double r) {
+    if (!(r >= 0.0) || !std::isfinite(r))
+      throw std::invalid_argument("min_rcond must be finite and >= 0, got " + std::to_string(r));
+    min_rcond_ = r;
+  }
   double min_rcond() const noexcept { return min_rcond_; }
 
   /// The exact ZOH discretization of the bank for the sampled mode: Phi block diagonal, g_v and
@@ -287,7 +306,8 @@ class IoLinearizingController {
   /// that a loop can check that it calls `step` at that rate (the sampled `simulate` refuses
   /// another one, and `load_controller` sets it from the design file).
   void set_discretization(const ObserverMatrix& phi, const ObserverState& gv, const ObserverState& gy,
-                          double sample_time = std::numeric_limits<double>::quiet_NaN()) noexcept {
+                          double sample_time = std::numeric_limits<double>::quiet_NaN()) {
+    detail::require_discretization(phi, gv, gy, sample_time);
     phi_ = phi;
     gv_ = gv;
     gy_ = gy;
@@ -424,7 +444,10 @@ class IoLinearizingController {
     consecutive_missing_ = 0;
   }
   const ObserverState& observer_state() const noexcept { return z_; }
-  void set_observer_state(const ObserverState& z) noexcept { z_ = z; }
+  void set_observer_state(const ObserverState& z) {
+    detail::require_finite(z, "z");
+    z_ = z;
+  }
 
   /// One sample: u_k from the current estimates and y_k; then the observers advance to k + 1.
   /// Returns u_k, to be held until the next sample; never a non-finite value.

@@ -14,6 +14,10 @@
 
 #include <Eigen/Core>
 
+#include <limits>
+
+#include "checks.hpp"
+
 namespace pi_robust {
 
 /// Continuous derivative of one chain observer whose n = order + integral states start at z.
@@ -41,6 +45,8 @@ inline void chain_observer_update(int n, const double* phi, int ld, const double
 
 /// A stand-alone chain observer of order R with its own state, for C++ users who need one
 /// observer rather than a whole controller. `Integral = false` is the Luenberger observer.
+/// The constructor and `set_discretization` throw std::invalid_argument for non-finite values;
+/// `derivative` and `update` allocate nothing and throw nothing.
 template <int R, bool Integral = true>
 class PiObserver {
   static_assert(R >= 1, "a chain has order >= 1");
@@ -52,34 +58,49 @@ class PiObserver {
   using Matrix = Eigen::Matrix<double, size, size>;
 
   explicit PiObserver(const Vector& gains) : gains_(gains) {
+    detail::require_finite(gains, "gains");
     z_.setZero();
     phi_.setIdentity();
     gv_.setZero();
     gy_.setZero();
   }
 
-  /// Sets the exact ZOH discretization (from pi_robust.design.discretize_observer).
-  void set_discretization(const Matrix& phi, const Vector& gv, const Vector& gy) {
+  /// Sets the exact ZOH discretization (from pi_robust.design.discretize_observer) and the
+  /// sample time Ts [s] it was computed for, if known (NaN: not given).
+  void set_discretization(const Matrix& phi, const Vector& gv, const Vector& gy,
+                          double sample_time = std::numeric_limits<double>::quiet_NaN()) {
+    detail::require_discretization(phi, gv, gy, sample_time);
     phi_ = phi;
     gv_ = gv;
     gy_ = gy;
+    sample_time_ = sample_time;
+    discretized_ = true;
   }
+  bool discretized() const noexcept { return discretized_; }
+  /// The sample time the discretization was computed for [s]; NaN if not given or not discretized.
+  double sample_time() const noexcept { return sample_time_; }
 
   /// z' for the given state, input v and measurement y.
   void derivative(const Vector& z, double v, double y, Vector& dz) const noexcept {
     chain_observer_derivative(R, Integral, gains_.data(), z.data(), v, y, dz.data());
   }
 
-  /// One sample of the discrete observer on the internal state.
-  void update(double v, double y) noexcept {
+  /// One sample of the discrete observer on the internal state. Returns false, and leaves the
+  /// state as it is, before `set_discretization` (there is no update to apply yet).
+  bool update(double v, double y) noexcept {
+    if (!discretized_) return false;
     Vector next;
     chain_observer_update(size, phi_.data(), size, gv_.data(), gy_.data(), z_.data(), v, y,
                           next.data());
     z_ = next;
+    return true;
   }
 
   const Vector& state() const noexcept { return z_; }
-  void set_state(const Vector& z) noexcept { z_ = z; }
+  void set_state(const Vector& z) {
+    detail::require_finite(z, "z");
+    z_ = z;
+  }
   const Vector& gains() const noexcept { return gains_; }
   /// The disturbance estimate d^ (zero for the Luenberger observer).
   double disturbance() const noexcept { return Integral ? z_(size - 1) : 0.0; }
@@ -89,6 +110,8 @@ class PiObserver {
   Vector z_;
   Matrix phi_;
   Vector gv_, gy_;
+  double sample_time_ = std::numeric_limits<double>::quiet_NaN();
+  bool discretized_ = false;
 };
 
 template <int R>

@@ -338,7 +338,7 @@ LoopOutcome sampled_loop(const Model& plant, const IoLinearizingController<Model
 /// The plant (the "true" system) may differ from the controller's nominal model, e.g. in its
 /// parameters. `reference`: one signal per output (values and derivatives are fed forward), or
 /// empty for the controller's constant reference. Throws std::invalid_argument for invalid
-/// options; never on divergence: the outcome says when and why.
+/// options or a non-finite x0 / z0; never on divergence: the outcome says when and why.
 template <class Model, bool Integral, class Sink>
 LoopOutcome run_closed_loop(const Model& plant, const IoLinearizingController<Model, Integral>& controller,
                             const std::vector<Signal>& disturbance, const std::vector<Signal>& reference,
@@ -348,6 +348,8 @@ LoopOutcome run_closed_loop(const Model& plant, const IoLinearizingController<Mo
   using Ctrl = IoLinearizingController<Model, Integral>;
   constexpr int NQ = Model::NQ, ND = Model::ND;
   const long steps = detail::checked_steps(opt);
+  detail::require_finite(x0, "x0");
+  detail::require_finite(z0, "z0");
   detail::GridSignals<ND> dist(disturbance, opt.dt, "disturbance");
   detail::GridReference<Ctrl, Model> refs(reference, controller, opt.dt);
   if (opt.sample_every == 0 && (!opt.noise_std.empty() || !opt.dropouts.empty()))
@@ -482,6 +484,7 @@ SimulationLog simulate_open_loop(const Model& plant, const std::vector<Signal>& 
                                  const SimulationOptions& opt) {
   constexpr int NX = Model::NX, NQ = Model::NQ, NU = Model::NU, ND = Model::ND;
   const long steps = detail::checked_steps(opt);
+  detail::require_finite(x0, "x0");
   detail::GridSignals<ND> dist(disturbance, opt.dt, "disturbance");
   detail::GridSignals<NU> inp(input, opt.dt, "input");
   const Eigen::Index records = steps / opt.record_every + 1;
