@@ -169,6 +169,18 @@ def test_with_parameters_needs_no_rebuild(compiled):
         compiled["three_mass_chain"].with_parameters(spring=1.0)
 
 
+def test_generated_model_refuses_non_finite_parameters_in_cpp(compiled):
+    """The generated C++ constructor checks its parameters itself (for C++ users of the header),
+    naming the parameter."""
+    core = compiled["three_mass_chain"]._core_module
+    names = [str(p) for p in compiled["three_mass_chain"].system.params]
+    p = [1.0] * len(names)
+    core.Model(p)  # finite: accepted
+    p[names.index("k")] = float("nan")
+    with pytest.raises(ValueError, match="parameter 'k' must be finite, got nan"):
+        core.Model(p)
+
+
 def test_plant_and_controller_of_different_models_are_rejected(compiled):
     ctrl = pr.IoLinearizingController(compiled["three_mass_chain"], pr.PAPER["feedback_poles"])
     with pytest.raises(TypeError, match="same model"):

@@ -185,6 +185,8 @@ def generate_header(system) -> str:
 
 #include <array>
 #include <cmath>
+#include <stdexcept>
+#include <string>
 
 namespace pi_robust {{
 namespace generated {{
@@ -214,7 +216,14 @@ class {name} {{
 
   static Parameters default_parameters() {{ return Parameters{{{{{defaults}}}}}; }}
 
+  /// Throws std::invalid_argument for a non-finite parameter.
   explicit {name}(const Parameters& p = default_parameters()) : p_(p) {{
+    if constexpr (NP > 0) {{
+      for (std::size_t i = 0; i < p_.size(); ++i)
+        if (!std::isfinite(p_[i]))
+          throw std::invalid_argument(std::string("parameter '") + parameter_names[i] + "' must be finite, got " +
+                                      std::to_string(p_[i]));
+    }}
 {consts}
 {emat}
     Ea_pinv_ = Ea_.completeOrthogonalDecomposition().pseudoInverse();
