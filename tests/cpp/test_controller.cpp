@@ -222,6 +222,15 @@ void configuration_checked() {
   bad_l(Ctrl::NZ - 1) = nan;
   PR_CHECK(throws_invalid([&] { c.set_observer_state(bad_l); }, "z must be finite"));
   PR_CHECK(c.observer_state().allFinite());
+  // The per-sample reference is not checked, but a non-finite one never reaches the plant.
+  c.set_min_rcond(1e-12);
+  c.reset(Eigen::Vector3d(0.1, 0.2, 0.3));
+  typename Ctrl::ReferenceState r = Ctrl::ReferenceState::Zero();
+  r(Ctrl::reference_offset[1]) = nan;
+  c.set_reference_state(r);
+  const typename Ctrl::Input u = c.step(Eigen::Vector3d(0.1, 0.2, 0.3));
+  PR_CHECK((c.last_evaluation().status & pi_robust::kNonFiniteInput) != 0);
+  PR_CHECK(u.allFinite() && c.observer_state().allFinite());
 }
 
 }  // namespace

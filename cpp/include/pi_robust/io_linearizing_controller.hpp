@@ -263,7 +263,9 @@ class IoLinearizingController {
     for (int i = 0; i < NY; ++i) reference_(reference_offset[i]) = reference(i);
   }
   /// A reference trajectory sample: values and derivatives up to r_i, for the feed-forward
-  /// v_i = y_ref^(r_i) - K_i e_i - d^_i. Call before each `step` in a tracking loop.
+  /// v_i = y_ref^(r_i) - K_i e_i - d^_i. Call before each `step` in a tracking loop. Not
+  /// checked (a per-sample call, like `set_reference`): a non-finite entry makes u non-finite,
+  /// which `step` catches as kNonFiniteInput (the previous input held).
   void set_reference_state(const ReferenceState& reference) noexcept { reference_ = reference; }
   const ReferenceState& reference_state() const noexcept { return reference_; }
 

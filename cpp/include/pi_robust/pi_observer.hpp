@@ -45,7 +45,8 @@ inline void chain_observer_update(int n, const double* phi, int ld, const double
 
 /// A stand-alone chain observer of order R with its own state, for C++ users who need one
 /// observer rather than a whole controller. `Integral = false` is the Luenberger observer.
-/// The constructor and `set_discretization` throw std::invalid_argument for non-finite values;
+/// The constructor, `set_discretization` and `set_state` throw std::invalid_argument for
+/// non-finite values (or a sample time not > 0);
 /// `derivative` and `update` allocate nothing and throw nothing.
 template <int R, bool Integral = true>
 class PiObserver {
