@@ -72,7 +72,7 @@ std::vector<double> butterworth(int n, double w) {
 // Exact ZOH discretization of the observer bank (block by block), as design.discretize_observer.
 void discretize(Design& d) {
   d.phi.setZero();
-  for (int k = 0; k < Ctrl::NO; ++k) {
+  for (std::size_t k = 0; k < Ctrl::layout.dim.size(); ++k) {
     const int off = Ctrl::layout.offset[k], n = Ctrl::layout.dim[k], r = Ctrl::layout.order[k];
     Eigen::MatrixXd M = Eigen::MatrixXd::Zero(n + 2, n + 2);
     for (int i = 0; i + 1 < n; ++i) M(i, i + 1) = 1.0;
@@ -90,7 +90,7 @@ void discretize(Design& d) {
 
 Design builtin_design() {
   Design d;
-  for (int k = 0; k < Ctrl::NO; ++k) {
+  for (std::size_t k = 0; k < Ctrl::layout.dim.size(); ++k) {
     const std::vector<double> c = butterworth(Ctrl::layout.dim[k], 500.0);
     for (int i = 0; i < Ctrl::layout.dim[k]; ++i) d.L(Ctrl::layout.offset[k] + i) = c[static_cast<std::size_t>(i)];
   }
@@ -202,7 +202,7 @@ double best_seconds_per_call(F&& f, double min_time, int repeat, long* calls_out
     for (long i = 0; i < calls; ++i) f();
     const double el = std::chrono::duration<double>(Clock::now() - t0).count();
     if (el >= min_time || calls > (1L << 40)) break;
-    calls = el <= 0.0 ? calls * 10 : std::max(calls * 2, static_cast<long>(calls * 1.2 * min_time / el));
+    calls = el <= 0.0 ? calls * 10 : std::max(calls * 2, static_cast<long>(static_cast<double>(calls) * 1.2 * min_time / el));
   }
   double best = std::numeric_limits<double>::infinity();
   for (int r = 0; r < repeat; ++r) {

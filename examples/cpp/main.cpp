@@ -96,7 +96,7 @@ int main() {
   Controller::ObserverState L;
   Controller::ObserverMatrix phi = Controller::ObserverMatrix::Zero();
   Controller::ObserverState gv, gy;
-  for (int k = 0; k < Controller::NO; ++k) {
+  for (std::size_t k = 0; k < Controller::layout.dim.size(); ++k) {
     const int off = Controller::layout.offset[k], n = Controller::layout.dim[k];
     const VectorXd Lk = butterworth_gains(n, bandwidth);
     const Zoh d = discretize(Controller::layout.order[k], Lk, ts);

@@ -6,8 +6,15 @@
 # -O2 build of these Eigen-heavy files takes several times longer to compile).
 set(PI_ROBUST_TEST_OPTIMIZATION "-O2" CACHE STRING "Optimization flag of the C++ tests")
 set(_pi_robust_test_options ${PI_ROBUST_TEST_OPTIMIZATION})
+# The headers are compiled here as a user who includes them directly (not as a SYSTEM
+# directory) would, with the strict warnings such projects use; a warning fails the build
+# (PI_ROBUST_TEST_WERROR=OFF to only see them, e.g. with another compiler version).
+option(PI_ROBUST_TEST_WERROR "Treat warnings in the C++ tests (and the headers they include) as errors" ON)
 if(CMAKE_CXX_COMPILER_ID MATCHES "GNU|Clang")
-  list(APPEND _pi_robust_test_options -Wall -Wextra)
+  list(APPEND _pi_robust_test_options -Wall -Wextra -Wpedantic -Wshadow -Wconversion -Wsign-conversion)
+  if(PI_ROBUST_TEST_WERROR)
+    list(APPEND _pi_robust_test_options -Werror)
+  endif()
 endif()
 
 function(pi_robust_add_test name)

@@ -62,7 +62,7 @@ void check_controller() {
   const std::array<int, 3> offsets = Integral ? std::array<int, 3>{0, 3, 8} : std::array<int, 3>{0, 2, 6};
   const std::array<int, 3> dims = Integral ? std::array<int, 3>{3, 5, 3} : std::array<int, 3>{2, 4, 2};
   const std::array<int, 3> orders{2, 4, 2}, coords{0, 2, 1};
-  for (int k = 0; k < 3; ++k) {
+  for (std::size_t k = 0; k < 3; ++k) {
     PR_CHECK(Ctrl::layout.offset[k] == offsets[k]);
     PR_CHECK(Ctrl::layout.dim[k] == dims[k]);
     PR_CHECK(Ctrl::layout.order[k] == orders[k]);
@@ -88,7 +88,7 @@ void check_controller() {
 
   // Block-diagonal random discretization (its values do not matter for the algebra).
   typename Ctrl::ObserverMatrix phi = Ctrl::ObserverMatrix::Zero();
-  for (int k = 0; k < 3; ++k) phi.block(offsets[k], offsets[k], dims[k], dims[k]) = MatrixXd::Random(dims[k], dims[k]);
+  for (std::size_t k = 0; k < 3; ++k) phi.block(offsets[k], offsets[k], dims[k], dims[k]) = MatrixXd::Random(dims[k], dims[k]);
   const typename Ctrl::ObserverState gv = random_vector(NZ), gy = random_vector(NZ);
   ctrl.set_discretization(phi, gv, gy);
 
@@ -117,13 +117,14 @@ void check_controller() {
     ctrl.observer_derivative(y, z, ev, dz);
     typename Ctrl::ObserverState zn, zn_ref;
     ctrl.observer_update(y, z, ev, zn);
-    for (int k = 0; k < 3; ++k) {
+    for (std::size_t k = 0; k < 3; ++k) {
+      const double wk = e.w(static_cast<Eigen::Index>(k));
       const ChainMatrices m = chain_matrices(orders[k], Integral, L.segment(offsets[k], dims[k]));
       const VectorXd zk = z.segment(offsets[k], dims[k]);
       const double yk = y(coords[k]);
-      dz_ref.segment(offsets[k], dims[k]) = m.F * zk + m.B * e.w(k) + m.L * yk;
+      dz_ref.segment(offsets[k], dims[k]) = m.F * zk + m.B * wk + m.L * yk;
       zn_ref.segment(offsets[k], dims[k]) = phi.block(offsets[k], offsets[k], dims[k], dims[k]) * zk +
-                                            gv.segment(offsets[k], dims[k]) * e.w(k) + gy.segment(offsets[k], dims[k]) * yk;
+                                            gv.segment(offsets[k], dims[k]) * wk + gy.segment(offsets[k], dims[k]) * yk;
     }
     PR_CHECK_MAT_NEAR(dz, dz_ref, 1e-9 * (1 + dz_ref.cwiseAbs().maxCoeff()));
     PR_CHECK_MAT_NEAR(zn, zn_ref, 1e-12 * (1 + zn_ref.cwiseAbs().maxCoeff()));

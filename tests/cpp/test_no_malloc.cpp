@@ -107,7 +107,7 @@ void run_loop() {
   L << butterworth_gains(na, 500), butterworth_gains(nb, 500), butterworth_gains(na, 500);
   typename Ctrl::ObserverMatrix phi = Ctrl::ObserverMatrix::Zero();
   typename Ctrl::ObserverState gv, gy;
-  for (int k = 0; k < Ctrl::NO; ++k) {
+  for (std::size_t k = 0; k < Ctrl::layout.dim.size(); ++k) {
     const int off = Ctrl::layout.offset[k], n = Ctrl::layout.dim[k];
     const Discretization d = discretize_chain(Ctrl::layout.order[k], Integral, L.segment(off, n), 1e-4);
     phi.block(off, off, n, n) = d.phi;

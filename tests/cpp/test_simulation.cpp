@@ -37,7 +37,7 @@ pi_robust::IoLinearizingController<ThreeMassChain, Integral> paper_controller(do
   if (ts > 0) {
     typename Ctrl::ObserverMatrix phi = Ctrl::ObserverMatrix::Zero();
     typename Ctrl::ObserverState gv, gy;
-    for (int k = 0; k < Ctrl::NO; ++k) {
+    for (std::size_t k = 0; k < Ctrl::layout.dim.size(); ++k) {
       const int off = Ctrl::layout.offset[k], n = Ctrl::layout.dim[k];
       const Discretization d = discretize_chain(Ctrl::layout.order[k], Integral, L.segment(off, n), ts);
       phi.block(off, off, n, n) = d.phi;

@@ -23,15 +23,15 @@ namespace detail {
 template <class Model>
 constexpr std::array<int, Model::NY + Model::NE> observer_orders() {
   std::array<int, Model::NY + Model::NE> orders{};
-  for (int i = 0; i < Model::NY; ++i) orders[i] = Model::relative_degree[i];
-  for (int j = 0; j < Model::NE; ++j) orders[Model::NY + j] = 2;  // q_j'' = a_j + eta_j
+  for (int i = 0; i < Model::NY; ++i) at(orders, i) = at(Model::relative_degree, i);
+  for (int j = 0; j < Model::NE; ++j) at(orders, Model::NY + j) = 2;  // q_j'' = a_j + eta_j
   return orders;
 }
 template <class Model>
 constexpr std::array<int, Model::NY + Model::NE> observer_coordinates() {
   std::array<int, Model::NY + Model::NE> coords{};
-  for (int i = 0; i < Model::NY; ++i) coords[i] = Model::output_coordinate[i];
-  for (int j = 0; j < Model::NE; ++j) coords[Model::NY + j] = Model::extra_coordinate[j];
+  for (int i = 0; i < Model::NY; ++i) at(coords, i) = at(Model::output_coordinate, i);
+  for (int j = 0; j < Model::NE; ++j) at(coords, Model::NY + j) = at(Model::extra_coordinate, j);
   return coords;
 }
 template <class Model>
@@ -39,8 +39,8 @@ constexpr std::array<int, Model::NY> feedback_offsets() {
   std::array<int, Model::NY> off{};
   int s = 0;
   for (int i = 0; i < Model::NY; ++i) {
-    off[i] = s;
-    s += Model::relative_degree[i];
+    at(off, i) = s;
+    s += at(Model::relative_degree, i);
   }
   return off;
 }
@@ -49,21 +49,21 @@ constexpr std::array<int, Model::NY> reference_offsets() {
   std::array<int, Model::NY> off{};
   int s = 0;
   for (int i = 0; i < Model::NY; ++i) {
-    off[i] = s;
-    s += Model::relative_degree[i] + 1;
+    at(off, i) = s;
+    s += at(Model::relative_degree, i) + 1;
   }
   return off;
 }
 template <class Model>
 constexpr bool mechanical_degrees() {
   for (int i = 0; i < Model::NY; ++i)
-    if (Model::relative_degree[i] < 2) return false;
+    if (at(Model::relative_degree, i) < 2) return false;
   return true;
 }
 template <class Model>
 constexpr int feedback_size() {
   int s = 0;
-  for (int i = 0; i < Model::NY; ++i) s += Model::relative_degree[i];
+  for (int i = 0; i < Model::NY; ++i) s += at(Model::relative_degree, i);
   return s;
 }
 
@@ -122,9 +122,10 @@ inline double solve_partial_pivot(const Eigen::Matrix<double, N, N>& matrix, Eig
     b(1) = i10 * b0 + i11 * b1;
     return std::min(p0, p1) / std::max(p0, p1);
   }
-  double a[N][N + 1];  // [A | b], rows permuted through `row` (nothing is moved)
-  double inv[N];       // 1 / U_kk
-  int row[N];
+  constexpr std::size_t n = static_cast<std::size_t>(N);
+  double a[n][n + 1];  // [A | b], rows permuted through `row` (nothing is moved)
+  double inv[n];       // 1 / U_kk
+  int row[n];
   for (int i = 0; i < N; ++i) {
     row[i] = i;
     for (int j = 0; j < N; ++j) a[i][j] = matrix(i, j);
@@ -203,10 +204,10 @@ class IoLinearizingController {
   static constexpr int NQ = Model::NQ, NX = Model::NX, NU = Model::NU, NY = Model::NY;
   static constexpr int ND = Model::ND, NE = Model::NE, NO = NY + NE;
   static constexpr bool integral = Integral;
-  static constexpr ObserverBankLayout<NO> layout{detail::observer_orders<Model>(), Integral};
-  static constexpr std::array<int, NO> coordinate = detail::observer_coordinates<Model>();
-  static constexpr std::array<int, NY> feedback_offset = detail::feedback_offsets<Model>();
-  static constexpr std::array<int, NY> reference_offset = detail::reference_offsets<Model>();
+  static constexpr ObserverBankLayout<static_cast<std::size_t>(NO)> layout{detail::observer_orders<Model>(), Integral};
+  static constexpr std::array<int, static_cast<std::size_t>(NO)> coordinate = detail::observer_coordinates<Model>();
+  static constexpr std::array<int, static_cast<std::size_t>(NY)> feedback_offset = detail::feedback_offsets<Model>();
+  static constexpr std::array<int, static_cast<std::size_t>(NY)> reference_offset = detail::reference_offsets<Model>();
   static constexpr int NZ = layout.size;
   static constexpr int NK = detail::feedback_size<Model>();
   static constexpr int NR = NK + NY;  ///< the references and their derivatives up to r_i
@@ -254,13 +255,13 @@ class IoLinearizingController {
   /// The current reference values y_ref,i (without derivatives).
   Output reference() const noexcept {
     Output r;
-    for (int i = 0; i < NY; ++i) r(i) = reference_(reference_offset[i]);
+    for (int i = 0; i < NY; ++i) r(i) = reference_(at(reference_offset, i));
     return r;
   }
   /// A constant reference (all derivatives zero).
   void set_reference(const Output& reference) noexcept {
     reference_.setZero();
-    for (int i = 0; i < NY; ++i) reference_(reference_offset[i]) = reference(i);
+    for (int i = 0; i < NY; ++i) reference_(at(reference_offset, i)) = reference(i);
   }
   /// A reference trajectory sample: values and derivatives up to r_i, for the feed-forward
   /// v_i = y_ref^(r_i) - K_i e_i - d^_i. Call before each `step` in a tracking loop. Not
@@ -391,7 +392,7 @@ class IoLinearizingController {
       } else {
         model_.nominal_acceleration(ev.x_hat, ev.u, a);
       }
-      for (int j = 0; j < NE; ++j) ev.w(NY + j) = a(coordinate[NY + j]);
+      for (int j = 0; j < NE; ++j) ev.w(NY + j) = a(at(coordinate, NY + j));
     }
   }
 
@@ -418,7 +419,7 @@ class IoLinearizingController {
   /// The observers' lumped-input estimates (zero for Luenberger observers).
   Eigen::Matrix<double, NO, 1> lumped_disturbance(const ObserverState& z) const noexcept {
     Eigen::Matrix<double, NO, 1> eta;
-    for (int k = 0; k < NO; ++k) eta(k) = Integral ? z(layout.offset[k] + layout.order[k]) : 0.0;
+    for (int k = 0; k < NO; ++k) eta(k) = Integral ? z(at(layout.offset, k) + at(layout.order, k)) : 0.0;
     return eta;
   }
 
@@ -434,7 +435,7 @@ class IoLinearizingController {
   /// Observer state at rest at the measured positions: y^ = y, all derivatives and d^ zero.
   ObserverState initial_observer_state(const Measurement& y) const noexcept {
     ObserverState z = ObserverState::Zero();
-    for (int k = 0; k < NO; ++k) z(layout.offset[k]) = y(coordinate[k]);
+    for (int k = 0; k < NO; ++k) z(at(layout.offset, k)) = y(at(coordinate, k));
     return z;
   }
 
@@ -462,9 +463,9 @@ class IoLinearizingController {
     Measurement y_used = y;
     bool missing = false;
     for (int k = 0; k < NO; ++k) {
-      const int j = coordinate[k];
+      const int j = at(coordinate, k);
       if (!std::isfinite(y(j))) {
-        y_used(j) = z_(layout.offset[k]);
+        y_used(j) = z_(at(layout.offset, k));
         missing = true;
       }
     }
