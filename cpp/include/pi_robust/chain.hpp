@@ -87,6 +87,7 @@ constexpr void static_for(F&& f) {
   detail::static_for_impl(f, std::make_integer_sequence<int, N>{});
 }
 
+namespace detail {
 /// a[i] for an int index: sizes and layouts are int (as Eigen's), std::array wants size_t; one
 /// cast here keeps -Wsign-conversion quiet in the headers a user compiles.
 template <class T, std::size_t N>
@@ -97,5 +98,6 @@ template <class T, std::size_t N>
 constexpr T& at(std::array<T, N>& a, int i) noexcept {
   return a[static_cast<std::size_t>(i)];
 }
+}  // namespace detail
 
 }  // namespace pi_robust

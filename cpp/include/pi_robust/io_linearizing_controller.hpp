@@ -255,13 +255,13 @@ class IoLinearizingController {
   /// The current reference values y_ref,i (without derivatives).
   Output reference() const noexcept {
     Output r;
-    for (int i = 0; i < NY; ++i) r(i) = reference_(at(reference_offset, i));
+    for (int i = 0; i < NY; ++i) r(i) = reference_(detail::at(reference_offset, i));
     return r;
   }
   /// A constant reference (all derivatives zero).
   void set_reference(const Output& reference) noexcept {
     reference_.setZero();
-    for (int i = 0; i < NY; ++i) reference_(at(reference_offset, i)) = reference(i);
+    for (int i = 0; i < NY; ++i) reference_(detail::at(reference_offset, i)) = reference(i);
   }
   /// A reference trajectory sample: values and derivatives up to r_i, for the feed-forward
   /// v_i = y_ref^(r_i) - K_i e_i - d^_i. Call before each `step` in a tracking loop. Not
@@ -392,7 +392,7 @@ class IoLinearizingController {
       } else {
         model_.nominal_acceleration(ev.x_hat, ev.u, a);
       }
-      for (int j = 0; j < NE; ++j) ev.w(NY + j) = a(at(coordinate, NY + j));
+      for (int j = 0; j < NE; ++j) ev.w(NY + j) = a(detail::at(coordinate, NY + j));
     }
   }
 
@@ -419,7 +419,7 @@ class IoLinearizingController {
   /// The observers' lumped-input estimates (zero for Luenberger observers).
   Eigen::Matrix<double, NO, 1> lumped_disturbance(const ObserverState& z) const noexcept {
     Eigen::Matrix<double, NO, 1> eta;
-    for (int k = 0; k < NO; ++k) eta(k) = Integral ? z(at(layout.offset, k) + at(layout.order, k)) : 0.0;
+    for (int k = 0; k < NO; ++k) eta(k) = Integral ? z(detail::at(layout.offset, k) + detail::at(layout.order, k)) : 0.0;
     return eta;
   }
 
@@ -435,7 +435,7 @@ class IoLinearizingController {
   /// Observer state at rest at the measured positions: y^ = y, all derivatives and d^ zero.
   ObserverState initial_observer_state(const Measurement& y) const noexcept {
     ObserverState z = ObserverState::Zero();
-    for (int k = 0; k < NO; ++k) z(at(layout.offset, k)) = y(at(coordinate, k));
+    for (int k = 0; k < NO; ++k) z(detail::at(layout.offset, k)) = y(detail::at(coordinate, k));
     return z;
   }
 
@@ -463,9 +463,9 @@ class IoLinearizingController {
     Measurement y_used = y;
     bool missing = false;
     for (int k = 0; k < NO; ++k) {
-      const int j = at(coordinate, k);
+      const int j = detail::at(coordinate, k);
       if (!std::isfinite(y(j))) {
-        y_used(j) = z_(at(layout.offset, k));
+        y_used(j) = z_(detail::at(layout.offset, k));
         missing = true;
       }
     }
