@@ -176,7 +176,7 @@ template <class Model>
 py::dict log_dict(SimulationLog&& log) {
   Eigen::MatrixXd output(Model::NY, log.x.cols());
   for (int i = 0; i < Model::NY; ++i)
-    output.row(i) = log.x.row(Model::output_coordinate[static_cast<std::size_t>(i)]);
+    output.row(i) = log.x.row(detail::at(Model::output_coordinate, i));
   py::dict d;
   d["t"] = readonly(py::cast(std::move(log.t)));
   d["x"] = readonly(py::cast(std::move(log.x)));

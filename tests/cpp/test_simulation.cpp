@@ -4,6 +4,7 @@
 // reported as diverged, not thrown or returned as NaN; simulate_open_loop matches the exact
 // solution of the linear chain (kp = 0); invalid options are rejected.
 
+#include <pi_robust/batch.hpp>
 #include <pi_robust/io_linearizing_controller.hpp>
 #include <pi_robust/models/three_mass_chain.hpp>
 #include <pi_robust/signals.hpp>
@@ -251,6 +252,19 @@ void invalid_options() {
   PR_CHECK(throws_invalid(
       [&] { pi_robust::simulate_open_loop(ThreeMassChain(), std::vector<pi_robust::Signal>(2), paper_disturbance(), x_bad, ok); },
       "x0 must be finite"));
+  PR_CHECK(throws_invalid(
+      [&] { pi_robust::simulate(ThreeMassChain(), ctrl, paper_disturbance(), std::vector<pi_robust::Signal>(1), x0, z_ok, ok); },
+      "reference must have 2 signals or none, got 1"));
+  // The batch makes the same checks for every run before any thread starts, naming the run: a
+  // continuous-time run with measurement noise is refused, not reported as that run's error.
+  using Run = pi_robust::BatchRun<ThreeMassChain, true>;
+  auto noisy = ok;
+  noisy.noise_std = {1e-3, 1e-3, 1e-3};
+  const std::vector<Run> runs{Run{ThreeMassChain(), ctrl, paper_disturbance(), {}, x0, z_ok, ok},
+                              Run{ThreeMassChain(), ctrl, paper_disturbance(), {}, x0, z_ok, noisy}};
+  PR_CHECK(throws_invalid([&] { pi_robust::simulate_batch(runs, pi_robust::BatchOptions{}); },
+                          "run 1: measurement noise and dropouts need the sampled mode"));
+  PR_CHECK(pi_robust::simulate_batch(std::vector<Run>{runs[0]}, pi_robust::BatchOptions{}).front().error.empty());
 }
 
 /// A controller discretized for one sample time is refused by the sampled loop at another (it

@@ -94,6 +94,17 @@ inline double window_start(double settling_time, long steps, double dt) {
   return (0.0 + settling_time) - tol;
 }
 
+/// window_start for a settling time that is checked first: finite, >= 0, and leaving at least
+/// one instant of the run in the window.
+inline double checked_window_start(double settling_time, long steps, double dt) {
+  if (!std::isfinite(settling_time) || settling_time < 0.0)
+    throw std::invalid_argument("settling_time must be finite and >= 0");
+  const double start = window_start(settling_time, steps, dt);
+  if (!(static_cast<double>(steps) * dt >= start))
+    throw std::invalid_argument("settling_time leaves no sample in the metrics window (it exceeds t_final)");
+  return start;
+}
+
 /// Online metrics, a sink of run_closed_loop: every RK4 instant, as if every step were recorded.
 template <class Ctrl, class Model>
 class MetricsAccumulator {
@@ -170,11 +181,7 @@ RunSummary<Model> simulate_metrics(const Model& plant, const IoLinearizingContro
                                    const SimulationOptions& opt, double settling_time, bool keep_log = false) {
   using Ctrl = IoLinearizingController<Model, Integral>;
   const long steps = detail::checked_steps(opt);
-  if (!std::isfinite(settling_time) || settling_time < 0.0)
-    throw std::invalid_argument("settling_time must be finite and >= 0");
-  const double start = detail::window_start(settling_time, steps, opt.dt);
-  if (!(static_cast<double>(steps) * opt.dt >= start))
-    throw std::invalid_argument("settling_time leaves no sample in the metrics window (it exceeds t_final)");
+  const double start = detail::checked_window_start(settling_time, steps, opt.dt);
   detail::MetricsAccumulator<Ctrl, Model> acc(start);
 
   RunSummary<Model> out;
@@ -237,19 +244,8 @@ std::vector<RunSummary<Model>> simulate_batch(const std::vector<BatchRun<Model, 
   for (std::size_t i = 0; i < runs.size(); ++i) {
     const BatchRun<Model, Integral>& r = runs[i];
     try {
-      const long steps = detail::checked_steps(r.options);
-      if (!(static_cast<double>(steps) * r.options.dt >=
-            detail::window_start(batch.settling_time, steps, r.options.dt)))
-        throw std::invalid_argument("settling_time leaves no sample in the metrics window (it exceeds t_final)");
-      if (static_cast<int>(r.disturbance.size()) != Model::ND)
-        throw std::invalid_argument("disturbance must have " + std::to_string(Model::ND) + " signals, got " +
-                                    std::to_string(r.disturbance.size()));
-      detail::check_sample_time(r.controller, r.options);
-      detail::require_finite(r.x0, "x0");
-      detail::require_finite(r.z0, "z0");
-      if (!r.reference.empty() && static_cast<int>(r.reference.size()) != Model::NY)
-        throw std::invalid_argument("reference must have " + std::to_string(Model::NY) + " signals or none, got " +
-                                    std::to_string(r.reference.size()));
+      const long steps = detail::check_run(r.controller, r.disturbance, r.reference, r.x0, r.z0, r.options);
+      detail::checked_window_start(batch.settling_time, steps, r.options.dt);
     } catch (const std::invalid_argument& e) {
       throw std::invalid_argument("run " + std::to_string(i) + ": " + e.what());
     }

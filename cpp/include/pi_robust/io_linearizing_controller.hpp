@@ -253,9 +253,11 @@ class IoLinearizingController {
   const ObserverState& observer_gains() const noexcept { return gains_; }
   const FeedbackGains& feedback_gains() const noexcept { return feedback_; }
   /// The current reference values y_ref,i (without derivatives).
-  Output reference() const noexcept {
+  Output reference() const noexcept { return reference_values(reference_); }
+  /// The values y_ref,i of a reference state (its derivatives dropped).
+  static Output reference_values(const ReferenceState& reference) noexcept {
     Output r;
-    for (int i = 0; i < NY; ++i) r(i) = reference_(detail::at(reference_offset, i));
+    for (int i = 0; i < NY; ++i) r(i) = reference(detail::at(reference_offset, i));
     return r;
   }
   /// A constant reference (all derivatives zero).

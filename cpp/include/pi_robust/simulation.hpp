@@ -65,12 +65,19 @@ inline long checked_steps(const SimulationOptions& o) {
   return static_cast<long>(n);
 }
 
+/// Throws unless there are n signals (or none, if `or_none`); the message names `what`.
+inline void require_signal_count(const std::vector<Signal>& signals, int n, const char* what, bool or_none = false) {
+  if (static_cast<int>(signals.size()) == n || (or_none && signals.empty())) return;
+  throw std::invalid_argument(std::string(what) + " must have " + std::to_string(n) + " signals" +
+                              (or_none ? " or none" : "") + ", got " + std::to_string(signals.size()));
+}
+
 /// N signals of a fixed-step loop (disturbances, open-loop inputs) on its half-step grid
-/// (SignalGrid): point j is t_j. `what` names them in the size error.
+/// (SignalGrid): point j is t_j. The count is the caller's to check (require_signal_count).
 template <int N>
 class GridSignals {
  public:
-  GridSignals(const std::vector<Signal>& signals, double dt, const char* what) : grid_(check(signals, what), dt) {}
+  GridSignals(const std::vector<Signal>& signals, double dt) : grid_(signals, dt) {}
   const Eigen::Matrix<double, N, 1>& at(long j) noexcept {
     if (j != j_) {
       grid_.seek(j);
@@ -81,43 +88,32 @@ class GridSignals {
   }
 
  private:
-  static const std::vector<Signal>& check(const std::vector<Signal>& signals, const char* what) {
-    if (static_cast<int>(signals.size()) != N)
-      throw std::invalid_argument(std::string(what) + " must have " + std::to_string(N) + " signals, got " +
-                                  std::to_string(signals.size()));
-    return signals;
-  }
   SignalGrid grid_;
   Eigen::Matrix<double, N, 1> value_ = Eigen::Matrix<double, N, 1>::Zero();
   long j_ = -1;
 };
 
 /// The references of a controller (values and derivatives up to r_i) on the half-step grid of
-/// a fixed-step loop; with no signals, the controller's constant reference.
+/// a fixed-step loop; with no signals, the controller's constant reference. The count (NY or
+/// none) is the caller's to check (require_signal_count).
 template <class Ctrl, class Model>
 class GridReference {
  public:
   GridReference(const std::vector<Signal>& signals, const Ctrl& controller, double dt)
-      : grid_(check(signals), dt), value_(controller.reference_state()) {}
+      : grid_(signals, dt), value_(controller.reference_state()) {}
   bool varying() const noexcept { return grid_.size() > 0; }
   const typename Ctrl::ReferenceState& at(long j) noexcept {
     if (varying() && j != j_) {
       grid_.seek(j);
       for (int i = 0; i < Model::NY; ++i)
-        grid_.derivatives(static_cast<std::size_t>(i), Model::relative_degree[static_cast<std::size_t>(i)],
-                          value_.data() + Ctrl::reference_offset[static_cast<std::size_t>(i)]);
+        grid_.derivatives(static_cast<std::size_t>(i), detail::at(Model::relative_degree, i),
+                          value_.data() + detail::at(Ctrl::reference_offset, i));
       j_ = j;
     }
     return value_;
   }
 
  private:
-  static const std::vector<Signal>& check(const std::vector<Signal>& signals) {
-    if (!signals.empty() && static_cast<int>(signals.size()) != Model::NY)
-      throw std::invalid_argument("reference must have " + std::to_string(Model::NY) + " signals, got " +
-                                  std::to_string(signals.size()));
-    return signals;
-  }
   SignalGrid grid_;
   typename Ctrl::ReferenceState value_;
   long j_ = -1;
@@ -156,6 +152,30 @@ void check_sample_time(const Ctrl& controller, const SimulationOptions& opt) {
   }
 }
 
+/// Every argument check of a closed-loop run: run_closed_loop makes them, and simulate_batch
+/// makes them for each run before any thread starts. Returns the number of RK4 steps.
+template <class Model, bool Integral>
+long check_run(const IoLinearizingController<Model, Integral>& controller, const std::vector<Signal>& disturbance,
+               const std::vector<Signal>& reference, const typename Model::State& x0,
+               const typename IoLinearizingController<Model, Integral>::ObserverState& z0,
+               const SimulationOptions& opt) {
+  constexpr int NQ = Model::NQ;
+  const long steps = checked_steps(opt);
+  require_finite(x0, "x0");
+  require_finite(z0, "z0");
+  require_signal_count(disturbance, Model::ND, "disturbance");
+  require_signal_count(reference, Model::NY, "reference", true);
+  if (opt.sample_every == 0 && (!opt.noise_std.empty() || !opt.dropouts.empty()))
+    throw std::invalid_argument("measurement noise and dropouts need the sampled mode (a sample time)");
+  if (!opt.noise_std.empty() && static_cast<int>(opt.noise_std.size()) != NQ)
+    throw std::invalid_argument("noise_std must have " + std::to_string(NQ) + " entries");
+  for (const MeasurementDropout& drop : opt.dropouts)
+    if (drop.channel < 0 || drop.channel >= NQ)
+      throw std::invalid_argument("dropout channel must be in [0, " + std::to_string(NQ) + ")");
+  check_sample_time(controller, opt);
+  return steps;
+}
+
 inline void truncate(SimulationLog& log, Eigen::Index n) {
   log.t.conservativeResize(n);
   if (log.status.size() > 0) log.status.conservativeResize(n);
@@ -188,6 +208,15 @@ inline LoopOutcome completed(long steps) {
   LoopOutcome out;
   out.steps = steps;
   return out;
+}
+
+/// Completes a log with the outcome; truncated to the `recorded` records if the run diverged.
+inline void finish_log(SimulationLog& log, const LoopOutcome& outcome, Eigen::Index recorded) {
+  log.diverged = outcome.diverged;
+  log.failure_time = outcome.failure_time;
+  log.steps = outcome.steps;
+  log.message = outcome.message;
+  if (outcome.diverged) truncate(log, recorded);
 }
 
 constexpr const char* kSingularMessage =
@@ -346,20 +375,9 @@ LoopOutcome run_closed_loop(const Model& plant, const IoLinearizingController<Mo
                             const typename IoLinearizingController<Model, Integral>::ObserverState& z0,
                             const SimulationOptions& opt, Sink& sink) {
   using Ctrl = IoLinearizingController<Model, Integral>;
-  constexpr int NQ = Model::NQ, ND = Model::ND;
-  const long steps = detail::checked_steps(opt);
-  detail::require_finite(x0, "x0");
-  detail::require_finite(z0, "z0");
-  detail::GridSignals<ND> dist(disturbance, opt.dt, "disturbance");
+  const long steps = detail::check_run(controller, disturbance, reference, x0, z0, opt);
+  detail::GridSignals<Model::ND> dist(disturbance, opt.dt);
   detail::GridReference<Ctrl, Model> refs(reference, controller, opt.dt);
-  if (opt.sample_every == 0 && (!opt.noise_std.empty() || !opt.dropouts.empty()))
-    throw std::invalid_argument("measurement noise and dropouts need the sampled mode (a sample time)");
-  if (!opt.noise_std.empty() && static_cast<int>(opt.noise_std.size()) != NQ)
-    throw std::invalid_argument("noise_std must have " + std::to_string(NQ) + " entries");
-  for (const MeasurementDropout& drop : opt.dropouts)
-    if (drop.channel < 0 || drop.channel >= NQ)
-      throw std::invalid_argument("dropout channel must be in [0, " + std::to_string(NQ) + ")");
-  detail::check_sample_time(controller, opt);
   if (opt.sample_every == 0) return detail::continuous_loop(plant, controller, dist, refs, x0, z0, opt, steps, sink);
   return detail::sampled_loop(plant, controller, dist, refs, x0, z0, opt, steps, sink);
 }
@@ -405,21 +423,13 @@ class LogSink {
     controller_.disturbance_estimate(z, ev.x_hat, d_hat);
     put<Model::ND>(log.d_hat, d_hat);
     put<Ctrl::NZ>(log.z, z);
-    typename Model::Output reference;
-    for (int i = 0; i < Model::NY; ++i) reference(i) = ref(Ctrl::reference_offset[static_cast<std::size_t>(i)]);
-    put<Model::NY>(log.reference, reference);
+    put<Model::NY>(log.reference, Ctrl::reference_values(ref));
     ++col_;
     next_ += every_;
   }
 
   /// Completes the log with the outcome; truncated to what was recorded if the run diverged.
-  void finish(const LoopOutcome& outcome) {
-    log.diverged = outcome.diverged;
-    log.failure_time = outcome.failure_time;
-    log.steps = outcome.steps;
-    log.message = outcome.message;
-    if (outcome.diverged) truncate(log, col_);
-  }
+  void finish(const LoopOutcome& outcome) { finish_log(log, outcome, col_); }
 
   SimulationLog& log;
 
@@ -485,8 +495,10 @@ SimulationLog simulate_open_loop(const Model& plant, const std::vector<Signal>& 
   constexpr int NX = Model::NX, NQ = Model::NQ, NU = Model::NU, ND = Model::ND;
   const long steps = detail::checked_steps(opt);
   detail::require_finite(x0, "x0");
-  detail::GridSignals<ND> dist(disturbance, opt.dt, "disturbance");
-  detail::GridSignals<NU> inp(input, opt.dt, "input");
+  detail::require_signal_count(disturbance, ND, "disturbance");
+  detail::require_signal_count(input, NU, "input");
+  detail::GridSignals<ND> dist(disturbance, opt.dt);
+  detail::GridSignals<NU> inp(input, opt.dt);
   const Eigen::Index records = steps / opt.record_every + 1;
   SimulationLog log;
   log.t.resize(records);
@@ -513,17 +525,15 @@ SimulationLog simulate_open_loop(const Model& plant, const std::vector<Signal>& 
           plant.dynamics(s, inp.at(2 * i + k), dist.at(2 * i + k), ds);
         },
         opt.dt, x);
-    const std::string why = detail::state_problem(x, opt.max_abs_state, "the plant state");
-    if (!why.empty()) {
-      log.diverged = true;
-      log.failure_time = static_cast<double>(i + 1) * opt.dt;
-      log.steps = i + 1;
-      log.message = detail::describe_failure(log.failure_time, i + 1, steps, why);
-      detail::truncate(log, col);
+    if (!(x.array().abs() <= opt.max_abs_state).all()) {  // the message only when it is needed
+      detail::finish_log(log,
+                         detail::failed(steps, static_cast<double>(i + 1) * opt.dt, i + 1,
+                                        detail::state_problem(x, opt.max_abs_state, "the plant state")),
+                         col);
       return log;
     }
   }
-  log.steps = steps;
+  detail::finish_log(log, detail::completed(steps), col);
   return log;
 }
 
