@@ -2,13 +2,21 @@
 returns finite numbers, or raises ValueError/TypeError; nothing else, no hang, no silent NaN."""
 
 import math
+import os
 
 import numpy as np
 import pytest
-from hypothesis import HealthCheck, given, settings
+from hypothesis import HealthCheck, example, given, settings
 from hypothesis import strategies as st
 
 import pi_robust as pr
+
+# The same examples on every run by default, so a clean CI run cannot turn red on a draw the last
+# one did not make (one did: the overflow example of test_signals). To search afresh:
+# PI_ROBUST_HYPOTHESIS=explore python -m pytest tests/test_properties.py --hypothesis-seed=N
+settings.register_profile("fixed", derandomize=True)
+settings.register_profile("explore", derandomize=False)
+settings.load_profile(os.environ.get("PI_ROBUST_HYPOTHESIS", "fixed"))
 
 SETTINGS = settings(max_examples=400, deadline=None, suppress_health_check=[HealthCheck.too_slow])
 
@@ -132,6 +140,7 @@ def test_simulate_arguments(t_final, dt, sample_time, record_every, x0, disturba
 
 @SETTINGS
 @given(amplitude=hostile_number, omega=hostile_number, phase=hostile_number, t=st.floats(-1e3, 1e3))
+@example(amplitude=9.762266957737879e307, omega=0.0, phase=1.0, t=0.0)  # the terms' sum overflows: inf, no warning
 def test_signals(amplitude, omega, phase, t):
     try:
         sig = pr.Sine(amplitude, omega, phase) + pr.Constant(amplitude)

@@ -174,10 +174,13 @@ class Signal:
         -------
         float or numpy.ndarray
             A Python float for a scalar ``t``, otherwise a float64 array of
-            the same shape as ``t``.
+            the same shape as ``t``. A value beyond the double range (terms near
+            1.8e308 that add up past it) is +-inf, as in IEEE arithmetic, without a
+            RuntimeWarning; a simulation driven by it stops as diverged.
         """
         tt = _as_time(t)
-        values = np.asarray(self._evaluate(tt), dtype=np.float64)
+        with np.errstate(over="ignore"):
+            values = np.asarray(self._evaluate(tt), dtype=np.float64)
         if tt.ndim == 0:
             return float(values)
         return np.broadcast_to(values, tt.shape).copy()
