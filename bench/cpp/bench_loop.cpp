@@ -34,7 +34,7 @@
 #include <vector>
 
 using namespace pi_robust;
-using Ctrl = IoLinearizingController<ThreeMassChain, true>;
+using Ctrl = IoLinearizingController<ThreeMassChain, pi_robust::PiObservers>;
 using Clock = std::chrono::steady_clock;
 
 namespace {
@@ -113,7 +113,7 @@ Design read_design_file(const std::string& path) {
   d.m = plant[0];
   d.k = plant[1];
   d.kp = plant[2];
-  const Ctrl c = load_controller<ThreeMassChain, true>(f, ThreeMassChain(d.m, d.k, d.kp));
+  const Ctrl c = load_controller<ThreeMassChain, pi_robust::PiObservers>(f, ThreeMassChain(d.m, d.k, d.kp));
   d.L = c.observer_gains();
   d.K = c.feedback_gains();
   d.reference = c.reference();

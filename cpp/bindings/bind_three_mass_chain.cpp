@@ -2,7 +2,7 @@
 
 #include <pi_robust/models/three_mass_chain.hpp>
 
-#include "model_binding.hpp"
+#include "controller_binding.hpp"
 
 namespace pi_robust::bindings {
 
@@ -20,7 +20,7 @@ void bind_three_mass_chain(py::module_& m) {
         os << "_core.ThreeMassChain(m=" << s.m() << ", k=" << s.k() << ", kp=" << s.kp() << ")";
         return os.str();
       });
-  bind_model_methods(cls);
+  register_model(m, cls, "ThreeMassChain");
 }
 
 }  // namespace pi_robust::bindings

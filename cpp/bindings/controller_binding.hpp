@@ -4,6 +4,8 @@
 
 #include "common.hpp"
 
+#include "model_binding.hpp"
+
 #include <pi_robust/batch.hpp>
 #include <pi_robust/design_io.hpp>
 #include <pi_robust/io_linearizing_controller.hpp>
@@ -13,9 +15,9 @@
 
 namespace pi_robust::bindings {
 
-template <class Model, bool Integral>
+template <class Model, class Observers>
 void bind_controller(py::module_& m, const char* name) {
-  using C = IoLinearizingController<Model, Integral>;
+  using C = IoLinearizingController<Model, Observers>;
   using Vec = Eigen::Ref<const Eigen::VectorXd>;
   auto evaluation_dict = [](const typename C::Evaluation& ev) {
     py::dict d;
@@ -27,12 +29,15 @@ void bind_controller(py::module_& m, const char* name) {
   };
   py::class_<C>(m, name)
       .def(py::init([](const Model& model, const Vec& observer_gains, const Vec& feedback_gains, const Vec& reference) {
-             return C(model, sized<typename C::ObserverState>(observer_gains, "observer_gains"),
+             return C(model, sized<typename C::ObserverGains>(observer_gains, "observer_gains"),
                       sized<typename C::FeedbackGains>(feedback_gains, "feedback_gains"),
                       sized<typename C::Output>(reference, "reference"));
            }),
            py::arg("model"), py::arg("observer_gains"), py::arg("feedback_gains"), py::arg("reference"))
       .def_property_readonly_static("NZ", [](py::object) { return C::NZ; })
+      .def_property_readonly_static("NB", [](py::object) { return C::NB; })
+      .def_property_readonly_static("NZD", [](py::object) { return C::NZD; })
+      .def_property_readonly_static("kind", [](py::object) { return std::string(Observers::name); })
       .def_property_readonly_static("NK", [](py::object) { return C::NK; })
       .def_property_readonly_static("integral", [](py::object) { return C::integral; })
       .def_property_readonly_static("observer_orders", [](py::object) { return C::layout.order; })
@@ -67,7 +72,7 @@ void bind_controller(py::module_& m, const char* name) {
               throw std::invalid_argument("sample_time must be finite and > 0 (or None), got " +
                                           std::to_string(*sample_time));
             c.set_discretization(sized_matrix<typename C::ObserverMatrix>(phi, "phi"),
-                                 sized<typename C::ObserverState>(gv, "gv"), sized<typename C::ObserverState>(gy, "gy"),
+                                 sized<typename C::ObserverGains>(gv, "gv"), sized<typename C::ObserverGains>(gy, "gy"),
                                  sample_time ? *sample_time : std::numeric_limits<double>::quiet_NaN());
           },
           py::arg("phi"), py::arg("gv"), py::arg("gy"), py::arg("sample_time") = py::none())
@@ -79,7 +84,7 @@ void bind_controller(py::module_& m, const char* name) {
       .def(
           "law",
           [evaluation_dict](const C& c, const Vec& y, const Vec& z) {
-            typename C::Evaluation ev;
+            typename C::Evaluation ev = c.initial_evaluation();
             c.law(sized<typename C::Measurement>(y, "y"), sized<typename C::ObserverState>(z, "z"), ev);
             return evaluation_dict(ev);
           },
@@ -89,7 +94,7 @@ void bind_controller(py::module_& m, const char* name) {
           [](const C& c, const Vec& y_in, const Vec& z_in) {
             const auto y = sized<typename C::Measurement>(y_in, "y");
             const auto z = sized<typename C::ObserverState>(z_in, "z");
-            typename C::Evaluation ev;
+            typename C::Evaluation ev = c.initial_evaluation();
             c.law(y, z, ev);
             typename C::ObserverState dz;
             c.observer_derivative(y, z, ev, dz);
@@ -111,7 +116,7 @@ void bind_controller(py::module_& m, const char* name) {
             return Eigen::VectorXd(c.initial_observer_state(sized<typename C::Measurement>(y, "y")));
           },
           py::arg("y"))
-      .def("reset", [](C& c, const Vec& y) { c.reset(sized<typename C::Measurement>(y, "y")); }, py::arg("y"))
+      .def("reset", [](C& c, const Vec& y) { c.reset(sized<typename C::Measurement>(y, "y0")); }, py::arg("y0"))
       .def_property(
           "observer_state", [](const C& c) { return Eigen::VectorXd(c.observer_state()); },
           [](C& c, const Vec& z) { c.set_observer_state(sized<typename C::ObserverState>(z, "z")); })
@@ -135,7 +140,7 @@ void bind_controller(py::module_& m, const char* name) {
           "load_design",
           [](const std::string& path, const Model& model) {
             try {
-              return load_controller<Model, Integral>(path, model);
+              return load_controller<Model, Observers>(path, model);
             } catch (const std::runtime_error& e) {
               throw py::value_error(e.what());
             }
@@ -173,10 +178,13 @@ inline py::object readonly(py::object obj) {
 
 /// The log as a dict of read-only arrays, with the controlled outputs (rows of x) added.
 template <class Model>
-py::dict log_dict(SimulationLog&& log) {
+py::dict log_dict(const Model& plant, SimulationLog&& log) {
   Eigen::MatrixXd output(Model::NY, log.x.cols());
-  for (int i = 0; i < Model::NY; ++i)
-    output.row(i) = log.x.row(detail::at(Model::output_coordinate, i));
+  for (Eigen::Index j = 0; j < log.x.cols(); ++j) {
+    typename Model::Output y;
+    plant.output(log.x.col(j), y);
+    output.col(j) = y;
+  }
   py::dict d;
   d["t"] = readonly(py::cast(std::move(log.t)));
   d["x"] = readonly(py::cast(std::move(log.x)));
@@ -202,6 +210,13 @@ py::dict log_dict(SimulationLog&& log) {
   return d;
 }
 
+template <class Model>
+typename Model::Measurement measured(const Model& plant, const typename Model::State& x) {
+  typename Model::Measurement y;
+  plant.measure(x, y);
+  return y;
+}
+
 inline SimulationOptions make_options(double t_final, double dt, long sample_every, long record_every,
                                       double max_abs_state, std::vector<double> noise_std = {},
                                       std::uint64_t noise_seed = 0,
@@ -218,9 +233,9 @@ inline SimulationOptions make_options(double t_final, double dt, long sample_eve
   return o;
 }
 
-template <class Model, bool Integral>
+template <class Model, class Observers>
 void bind_closed_loop(py::module_& m) {
-  using C = IoLinearizingController<Model, Integral>;
+  using C = IoLinearizingController<Model, Observers>;
   using Vec = Eigen::Ref<const Eigen::VectorXd>;
   m.def(
       "simulate",
@@ -232,7 +247,7 @@ void bind_closed_loop(py::module_& m) {
         const auto x0 = sized<typename Model::State>(x0_in, "x0");
         // z0 = None: the observers at rest at the measured initial positions
         const auto z0 = z0_in ? sized<typename C::ObserverState>(*z0_in, "z0")
-                              : controller.initial_observer_state(x0.template head<Model::NQ>());
+                              : controller.initial_observer_state(measured(plant, x0));
         const auto opt = make_options(t_final, dt, sample_every, record_every, max_abs_state, std::move(noise_std),
                                       noise_seed, dropouts);
         SimulationLog log;
@@ -240,7 +255,7 @@ void bind_closed_loop(py::module_& m) {
           py::gil_scoped_release release;
           log = simulate(plant, controller, disturbance, reference, x0, z0, opt);
         }
-        return log_dict<Model>(std::move(log));
+        return log_dict(plant, std::move(log));
       },
       py::arg("plant"), py::arg("controller"), py::arg("disturbance"), py::arg("x0"), py::arg("z0"),
       py::arg("t_final"), py::arg("dt"), py::arg("sample_every") = 0, py::arg("record_every") = 1,
@@ -264,7 +279,7 @@ void bind_open_loop(py::module_& m) {
           py::gil_scoped_release release;
           log = simulate_open_loop(plant, input, disturbance, x0, opt);
         }
-        return log_dict<Model>(std::move(log));
+        return log_dict(plant, std::move(log));
       },
       py::arg("plant"), py::arg("input"), py::arg("disturbance"), py::arg("x0"), py::arg("t_final"), py::arg("dt"),
       py::arg("record_every") = 1, py::arg("max_abs_state") = 1e6);
@@ -272,10 +287,10 @@ void bind_open_loop(py::module_& m) {
 
 /// `simulate_batch` for one model and observer type: written like bind_closed_loop (plain-data
 /// signals, no shared type registry needed) so that a generated model's extension can bind it too.
-template <class Model, bool Integral>
+template <class Model, class Observers>
 void bind_closed_loop_batch(py::module_& m) {
-  using C = IoLinearizingController<Model, Integral>;
-  using Run = BatchRun<Model, Integral>;
+  using C = IoLinearizingController<Model, Observers>;
+  using Run = BatchRun<Model, Observers>;
   m.def(
       "simulate_batch",
       [](std::vector<Model> plants, std::vector<C> controllers,
@@ -340,7 +355,7 @@ void bind_closed_loop_batch(py::module_& m) {
           messages.append(s.message);
           errors.append(s.error);
           if (batch.keep_logs)
-            logs.append(log_dict<Model>(std::move(s.log)));
+            logs.append(log_dict(runs[i].plant, std::move(s.log)));
           else
             logs.append(py::none());
         }
@@ -364,6 +379,24 @@ void bind_closed_loop_batch(py::module_& m) {
       "Runs many closed loops of one model and observer type on `threads` C++ threads (0 = all cores) with the "
       "GIL released. Returns per-run metrics (rows = runs), per-run error messages (non-empty where the run raised) "
       "and, with record_every > 0, each run's log.");
+}
+
+/// Everything Python needs of one model type, in one call: the model's methods on `cls` (whose
+/// constructor and pickling the caller defines), its two controllers (`<prefix>PIController`,
+/// `<prefix>LuenbergerController`), the closed loops (`simulate`), the open loop
+/// (`simulate_open_loop`) and the batch (`simulate_batch`), overloaded on the model type. The
+/// built-in ThreeMassChain and every generated model are registered by it; a new observer kind
+/// is one more pair of lines here.
+template <class Model>
+void register_model(py::module_& m, py::class_<Model>& cls, const std::string& prefix) {
+  bind_model_methods(cls);
+  bind_controller<Model, PiObservers>(m, (prefix + "PIController").c_str());
+  bind_controller<Model, LuenbergerObservers>(m, (prefix + "LuenbergerController").c_str());
+  bind_closed_loop<Model, PiObservers>(m);
+  bind_closed_loop<Model, LuenbergerObservers>(m);
+  bind_open_loop<Model>(m);
+  bind_closed_loop_batch<Model, PiObservers>(m);
+  bind_closed_loop_batch<Model, LuenbergerObservers>(m);
 }
 
 }  // namespace pi_robust::bindings

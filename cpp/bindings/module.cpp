@@ -7,7 +7,4 @@ PYBIND11_MODULE(_core, m) {
   bind_signals(m);
   bind_pi_observer(m);
   bind_three_mass_chain(m);
-  bind_io_linearizing_controller(m);
-  bind_simulation(m);
-  bind_batch(m);
 }

@@ -84,7 +84,7 @@ VectorXd butterworth_gains(int n, double w) {
 
 int main() {
   using Model = pi_robust::ThreeMassChain;
-  using Controller = pi_robust::IoLinearizingController<Model, true>;
+  using Controller = pi_robust::IoLinearizingController<Model, pi_robust::PiObservers>;
   constexpr int NZ = Controller::NZ;
 
   // ---- design (once, may allocate) ------------------------------------------------------

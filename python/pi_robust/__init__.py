@@ -30,9 +30,9 @@ from .simulate import SimulationDiverged, simulate, simulate_open_loop
 
 def get_include() -> str:
     """The directory of the C++ headers installed with the package (``#include <pi_robust/...>``)."""
-    from pathlib import Path
+    from .codegen import _own_headers
 
-    return str(Path(__file__).resolve().parent / "include")
+    return str(_own_headers()[0])
 
 
 def get_cmake_dir() -> str:

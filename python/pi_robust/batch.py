@@ -42,7 +42,7 @@ from ._validation import integer, multiple_of, real, vector
 from .controller import IoLinearizingController
 from .result import SimulationResult
 from .signals import as_signals
-from .simulate import _check_times, _result, _run_info, _signal_specs
+from .simulate import _check_times, _default_state, _loop_plant, _result, _run_info, _signal_specs
 
 __all__ = ["BatchResult", "Scenario", "simulate_batch"]
 
@@ -99,15 +99,9 @@ class Scenario:
             raise TypeError(
                 f"Scenario: controller must be a pi_robust.IoLinearizingController, got {type(controller).__name__}"
             )
-        if type(plant) is not type(controller.plant) or getattr(plant, "_core_module", None) is not getattr(
-            controller.plant, "_core_module", None
-        ):
-            raise TypeError(
-                f"Scenario: plant must be the same model as the controller's ({controller.plant!r}, parameters may "
-                f"differ), got {plant!r} of type {type(plant).__name__}"
-            )
+        plant = _loop_plant(plant, controller, "Scenario: plant")
         signals = tuple(as_signals(disturbance, plant.n_disturbances, "Scenario: disturbance"))
-        x0 = np.zeros(plant.n_states) if x0 is None else vector(x0, "Scenario: x0", plant.n_states)
+        x0 = _default_state(plant) if x0 is None else vector(x0, "Scenario: x0", plant.n_states)
         x0.setflags(write=False)
         if sample_time is not None:
             sample_time = real(sample_time, "Scenario: sample_time", positive=True)
@@ -226,7 +220,7 @@ def _run_chunk(scenarios: Sequence[Scenario], settings: dict, threads: int, indi
         refs.append(s.controller._loop_references(x0))
         ref_specs.append(_signal_specs(refs[-1] or []))
         x0s.append(x0)
-        z0s.append(core.initial_observer_state(x0[: s.plant.n_measurements]))
+        z0s.append(core.initial_observer_state(s.plant.measure(x0)))
         sample_every.append(0 if s.sample_time is None else multiple_of(s.sample_time, settings["dt"], "sample_time", "dt"))
     record_every = settings["record_every"]
     out = run(

@@ -98,17 +98,46 @@ class _Hoister:
         return expr.func(*[self(a) for a in expr.args])
 
 
-def _layout(system):
-    mech = system._require_mechanical()
-    return mech, mech["n_positions"]
+STRUCTURES = ("auto", "mechanical", "general")
+RECONSTRUCTIONS = ("auto", "closed form", "newton")
 
 
-def generate_header(system) -> str:
-    """The C++ model header for a mechanical-class system (see the module docstring).
+def model_config(system, *, measured_states=None, reconstruction: str = "auto", structure: str = "auto") -> dict:
+    """What a compiled model of `system` is: its structure ("mechanical": all displacements
+    measured, extra velocity observers, eq. 19-22; "general": any system of eq. 1, the state
+    reconstructed from the output chains, measured states and integrated zero-dynamics
+    coordinates), and for the general structure its :class:`~pi_robust.symbolic.Reconstruction`.
+
+    Raises ValueError for an unknown option, a mechanical structure asked of a system that is
+    not mechanical, measured states with the mechanical structure (it measures every
+    displacement already), or what :meth:`ControlAffineSystem.reconstruction` refuses.
+    """
+    if structure not in STRUCTURES:
+        raise ValueError(f"structure must be one of {STRUCTURES}, got {structure!r}")
+    if reconstruction not in RECONSTRUCTIONS:
+        raise ValueError(f"reconstruction must be one of {RECONSTRUCTIONS}, got {reconstruction!r}")
+    measured = system._state_indices(measured_states, "measured_states")
+    mech = system.mechanical_structure
+    if structure == "mechanical" or (structure == "auto" and mech is not None and not measured):
+        if structure == "mechanical" and mech is None:
+            system._require_mechanical()
+        if measured:
+            raise ValueError("measured_states: the mechanical structure measures every displacement already; "
+                             "use structure='general' to choose the measured states yourself")
+        return {"structure": "mechanical", "mechanical": mech, "measured": (), "reconstruction": None}
+    rec = system.reconstruction(measured, method=reconstruction)
+    return {"structure": "general", "mechanical": None, "measured": rec.measured, "reconstruction": rec}
+
+
+def generate_header(system, *, measured_states=None, reconstruction: str = "auto", structure: str = "auto",
+                    config: Optional[dict] = None) -> str:
+    """The C++ model header of `system` (see the module docstring and :func:`model_config`).
 
     Parameters
     ----------
     system : ControlAffineSystem
+    measured_states, reconstruction, structure
+        As for :meth:`ControlAffineSystem.compile`.
 
     Returns
     -------
@@ -118,10 +147,19 @@ def generate_header(system) -> str:
     Raises
     ------
     ValueError
-        Not of the mechanical class, or Gamma singular at the origin.
+        Gamma singular at the operating point, or what :func:`model_config` refuses.
     """
-    mech, nq = _layout(system)
+    if config is None:
+        config = model_config(system, measured_states=measured_states, reconstruction=reconstruction,
+                              structure=structure)
     system.check_operating_point()
+    if config["structure"] == "general":
+        return _general_header(system, config["reconstruction"])
+    return _mechanical_header(system, config["mechanical"])
+
+
+def _mechanical_header(system, mech) -> str:
+    nq = mech["n_positions"]
     name = system.name
     nx, nu, ny, nd = system.n_states, system.n_inputs, system.n_outputs, system.n_disturbances
     ne = len(mech["extra_coordinates"])
@@ -188,6 +226,8 @@ def generate_header(system) -> str:
 #include <stdexcept>
 #include <string>
 
+#include <pi_robust/model.hpp>
+
 namespace pi_robust {{
 namespace generated {{
 
@@ -199,7 +239,10 @@ class {name} {{
   static constexpr int NY = {ny};
   static constexpr int ND = {nd};
   static constexpr int NE = {ne};
+  static constexpr int NM = NQ;  // the sensors: the displacements
+  static constexpr int NZD = 0;
   static constexpr int NP = {len(params)};
+  static constexpr int NC = {sum(system.relative_degree) + 2 * ne};
   static constexpr std::array<int, NY> relative_degree{{{{{arr(system.relative_degree)}}}}};
   static constexpr std::array<int, NY> output_coordinate{{{{{arr(mech["output_coordinates"])}}}}};
   static constexpr std::array<int, NE> extra_coordinate{{{{{arr(mech["extra_coordinates"])}}}}};
@@ -212,6 +255,9 @@ class {name} {{
   using Decoupling = Eigen::Matrix<double, NY, NU>;
   using Disturbance = Eigen::Matrix<double, ND, 1>;
   using Estimates = Eigen::Matrix<double, NY + NE, 1>;
+  using Measurement = Position;
+  using ZeroState = Eigen::Matrix<double, 0, 1>;
+  using Chains = Eigen::Matrix<double, NC, 1>;
   using Parameters = std::array<double, NP>;
 
   static Parameters default_parameters() {{ return Parameters{{{{{defaults}}}}}; }}
@@ -230,6 +276,19 @@ class {name} {{
   }}
 
   const Parameters& parameters() const noexcept {{ return p_; }}
+
+  /// The sensors: the displacements.
+  void measure(const State& x, Measurement& y) const noexcept {{ y = x.template head<NQ>(); }}
+
+  /// The controlled outputs (displacements).
+  void output(const State& x, Output& y) const noexcept {{
+    for (int i = 0; i < NY; ++i) y(i) = x(output_coordinate[static_cast<std::size_t>(i)]);
+  }}
+
+  /// x^: the measured displacements and the observers' velocity estimates (eq. 19-22).
+  bool reconstruct(const Measurement& y, const Chains& chains, const ZeroState&, State& x_hat) const noexcept {{
+    return mechanical_reconstruct<{name}>(y, chains, x_hat);
+  }}
 
   /// a(q, q'): the nominal accelerations with u = d = 0.
   void nominal_drift(const State& x, Position& a) const noexcept {{
@@ -293,13 +352,260 @@ class {name} {{
 """
 
 
+NEWTON_ITERATIONS = 12  #: the fixed iteration cap of a generated Newton reconstruction
+
+
+def _general_header(system, rec) -> str:
+    """The header of a system of eq. 1 outside the mechanical class (see the module docstring)."""
+    from .symbolic import chain_symbol
+
+    name = system.name
+    n, nu, ny, nd = system.n_states, system.n_inputs, system.n_outputs, system.n_disturbances
+    measured, zero, unknowns = rec.measured, rec.zero_coordinates, rec.unknowns
+    nm = ny + len(measured)
+    nzd = len(zero)
+    nc = sum(system.relative_degree)
+    nuk = len(unknowns)
+    params = list(system.params)
+    p_sym = {p: sp.Symbol(f"p_[{i}]") for i, p in enumerate(params)}
+    hoist = _Hoister(params)
+
+    def coded(expr, states_as="x"):
+        sub = {s: sp.Symbol(f"{states_as}({i})") for i, s in enumerate(system.states)}
+        return hoist(sp.sympify(expr)).xreplace({**sub, **p_sym})
+
+    offsets = np.concatenate([[0], np.cumsum(system.relative_degree)[:-1]]).astype(int)
+    chain_code = {chain_symbol(i, j): sp.Symbol(f"chains({offsets[i] + j})")
+                  for i, r in enumerate(system.relative_degree) for j in range(r)}
+    f_raw, g_raw, E = system.f, system.g, system.E
+    gamma_raw, alpha_raw = system._analysis[1], system._analysis[2]
+    chains_raw = system._analysis[3]
+    u_sym = [sp.Symbol(f"u({j})") for j in range(nu)]
+    d_sym = [sp.Symbol(f"d({k})") for k in range(nd)]
+    field_u = [f_raw[i] + sum(g_raw[i, j] * u_sym[j] for j in range(nu)) for i in range(n)]
+
+    dyn = _cse_block([(f"dx({i})", coded(field_u[i] + sum(E[i, k] * d_sym[k] for k in range(nd))))
+                      for i in range(n)])
+    lin = _cse_block([(f"alpha({i})", coded(alpha_raw[i])) for i in range(ny)]
+                     + [(f"gamma({i}, {j})", coded(gamma_raw[i, j])) for i in range(ny) for j in range(nu)])
+    meas = _cse_block([(f"y({i})", coded(system.h[i])) for i in range(ny)]
+                      + [(f"y({ny + j})", coded(system.states[k])) for j, k in enumerate(measured)])
+    outp = _cse_block([(f"y({i})", coded(system.h[i])) for i in range(ny)])
+    zrate = _cse_block([(f"dzeta({j})", coded(field_u[k])) for j, k in enumerate(zero)])
+    x = sp.Matrix(system.states)
+    m_rows = sp.Matrix([list(sp.Matrix([chains_raw[i][r - 1]]).jacobian(x)) for i, r in enumerate(system.relative_degree)])
+    ME = m_rows * E
+    dmap = _cse_block([(f"ME({i}, {k})", coded(ME[i, k])) for i in range(ny) for k in range(nd)])
+    known = [f"    s({k}) = y({ny + j});" for j, k in enumerate(measured)]
+    known += [f"    s({k}) = zeta({j});" for j, k in enumerate(zero)]
+    op = system.operating_point
+
+    if rec.solution is not None:
+        full: Dict[sp.Symbol, sp.Expr] = {}
+        items = []
+        for k, expr in rec.solution:
+            e = sp.sympify(expr).xreplace(full)
+            full[system.states[k]] = e
+            items.append((f"s({k})", coded(e.xreplace(chain_code), "s")))
+        solve_body = (_cse_block(items) + "\n    if (!s.allFinite()) return false;\n    x_hat = s;\n    return true;")
+        newton_fn = ""
+        method = "closed form (sympy)"
+    else:
+        items = []
+        for e_idx, (i, j) in enumerate(rec.equations):
+            chi = chains_raw[i][j]
+            items.append((f"r({e_idx})", coded(chi - chain_symbol(i, j), "s").xreplace(chain_code)))
+            for q, k in enumerate(unknowns):
+                items.append((f"J({e_idx}, {q})", coded(sp.diff(chi, system.states[k]), "s")))
+        update = "\n".join(f"      s({k}) -= r({q});" for q, k in enumerate(unknowns))
+        scale = " + ".join(f"std::abs(s({k}))" for k in unknowns)
+        step = " + ".join(f"std::abs(r({q}))" for q in range(nuk))
+        newton_fn = f"""
+  /// Newton's method on the chain equations for the unknown states, from s; at most
+  /// kNewtonIterations iterations, no heap. False on a singular or non-finite Jacobian or
+  /// without convergence.
+  bool newton(const Chains& chains, State& s) const noexcept {{
+    (void)chains;
+    for (int it = 0; it < kNewtonIterations; ++it) {{
+      Eigen::Matrix<double, {nuk}, 1> r;
+      Eigen::Matrix<double, {nuk}, {nuk}> J;
+{_cse_block(items, indent="      ")}
+      if (!(r.allFinite() && J.allFinite())) return false;
+      if (!(pi_robust::detail::solve_partial_pivot<{nuk}>(J, r) >= 1e-14)) return false;
+{update}
+      if ({step} <= 1e-12 * (1.0 + {scale})) return s.allFinite();
+    }}
+    return false;
+  }}
+"""
+        solve_body = """State start = s;
+    if (!newton(chains, s)) {  // once more from the operating point, the known entries kept
+      operating_point(s);
+""" + "\n".join("  " + line for line in known) + """
+      if (!newton(chains, s)) return false;
+    }
+    (void)start;
+    x_hat = s;
+    return true;"""
+        method = f"Newton's method (at most {NEWTON_ITERATIONS} iterations)"
+    consts = _cse_block([(str(sym), sp.sympify(expr).xreplace(p_sym)) for expr, sym in hoist.table.items()])
+    n_const = len(hoist.table)
+
+    def arr(values):
+        return ", ".join(str(v) for v in values)
+
+    defaults = ", ".join(repr(float(system.params[p])) for p in params) or ""
+    pnames = ", ".join(f'"{p}"' for p in params)
+    zero_init = "\n".join(f"    zeta({j}) = {float(op[k])!r};" for j, k in enumerate(zero))
+    op_init = "\n".join(f"    x({i}) = {float(v)!r};" for i, v in enumerate(op))
+    known_code = "\n".join(known)
+    state_list = ", ".join(str(sv) for sv in system.states)
+    return f"""#pragma once
+// Generated by pi_robust.codegen from the sympy model "{name}"; do not edit.
+// A model of eq. 1, x' = f(x) + g(x) u + E d, y = h(x), states ({state_list}), for the concept of
+// pi_robust/model.hpp. Sensors: the outputs, then the measured states {[str(system.states[k]) for k in measured]}.
+// Reconstruction x^ = Phi^-1(chains, measured states, zero-dynamics coordinates): {method};
+// zero-dynamics coordinates integrated by the controller: {[str(system.states[k]) for k in zero]}.
+// Use: pi_robust::IoLinearizingController<pi_robust::generated::{name}> ctrl(model, L, K, ref);
+
+#include <Eigen/Core>
+#include <Eigen/QR>
+
+#include <array>
+#include <cmath>
+#include <stdexcept>
+#include <string>
+
+#include <pi_robust/io_linearizing_controller.hpp>
+#include <pi_robust/model.hpp>
+
+namespace pi_robust {{
+namespace generated {{
+
+class {name} {{
+ public:
+  static constexpr int NX = {n};
+  static constexpr int NU = {nu};
+  static constexpr int NY = {ny};
+  static constexpr int ND = {nd};
+  static constexpr int NE = 0;
+  static constexpr int NM = {nm};
+  static constexpr int NZD = {nzd};
+  static constexpr int NP = {len(params)};
+  static constexpr int NC = {nc};
+  static constexpr int kNewtonIterations = {NEWTON_ITERATIONS};
+  static constexpr std::array<int, NY> relative_degree{{{{{arr(system.relative_degree)}}}}};
+  static constexpr std::array<int, NY> output_coordinate{{{{{arr(range(ny))}}}}};
+  static constexpr std::array<int, {len(measured)}> measured_state{{{{{arr(measured)}}}}};
+  static constexpr std::array<int, NZD> zero_coordinate{{{{{arr(zero)}}}}};
+  static constexpr std::array<const char*, NP> parameter_names{{{{{pnames}}}}};
+
+  using State = Eigen::Matrix<double, NX, 1>;
+  using Input = Eigen::Matrix<double, NU, 1>;
+  using Output = Eigen::Matrix<double, NY, 1>;
+  using Decoupling = Eigen::Matrix<double, NY, NU>;
+  using Disturbance = Eigen::Matrix<double, ND, 1>;
+  using Estimates = Eigen::Matrix<double, NY, 1>;
+  using Measurement = Eigen::Matrix<double, NM, 1>;
+  using ZeroState = Eigen::Matrix<double, NZD, 1>;
+  using Chains = Eigen::Matrix<double, NC, 1>;
+  using Parameters = std::array<double, NP>;
+
+  static Parameters default_parameters() {{ return Parameters{{{{{defaults}}}}}; }}
+
+  /// Throws std::invalid_argument for a non-finite parameter.
+  explicit {name}(const Parameters& p = default_parameters()) : p_(p) {{
+    if constexpr (NP > 0) {{
+      for (std::size_t i = 0; i < p_.size(); ++i)
+        if (!std::isfinite(p_[i]))
+          throw std::invalid_argument(std::string("parameter '") + parameter_names[i] + "' must be finite, got " +
+                                      std::to_string(p_[i]));
+    }}
+{consts}
+  }}
+
+  const Parameters& parameters() const noexcept {{ return p_; }}
+
+  /// The operating point the model was compiled for (the warm start of the reconstruction).
+  void operating_point(State& x) const noexcept {{
+{op_init}
+  }}
+
+  /// The sensors: y = h(x), then the measured states.
+  void measure(const State& x, Measurement& y) const noexcept {{
+    (void)x;
+{meas}
+  }}
+
+  /// The controlled outputs h(x).
+  void output(const State& x, Output& y) const noexcept {{
+    (void)x;
+{outp}
+  }}
+
+  /// x' = f(x) + g(x) u + E d: the true plant.
+  void dynamics(const State& x, const Input& u, const Disturbance& d, State& dx) const noexcept {{
+    (void)x;
+    (void)u;
+    (void)d;
+{dyn}
+  }}
+
+  /// y_i^(r_i) = alpha_i + Gamma_i u (eq. 3, 4).
+  void linearization(const State& x, Output& alpha, Decoupling& gamma) const noexcept {{
+    (void)x;
+{lin}
+  }}
+
+  /// x^ = Phi^-1(chains, measured states, zeta); x_hat holds the warm start on entry.
+  bool reconstruct(const Measurement& y, const Chains& chains, const ZeroState& zeta, State& x_hat) const noexcept {{
+    (void)y;
+    (void)chains;
+    (void)zeta;
+    State s = x_hat;
+    if (!s.allFinite()) operating_point(s);
+{known_code}
+    {solve_body}
+  }}
+
+  /// The nominal dynamics of the integrated zero-dynamics coordinates, [f(x) + g(x) u]_S.
+  void zero_dynamics_rate(const State& x, const Input& u, ZeroState& dzeta) const noexcept {{
+    (void)x;
+    (void)u;
+    (void)dzeta;
+{zrate}
+  }}
+
+  /// Their values at the operating point (the controller's initial estimate).
+  void nominal_zero_state(ZeroState& zeta) const noexcept {{
+    (void)zeta;
+{zero_init}
+  }}
+
+  /// d from the chains' lumped inputs: eta = M(x) E d (section 4.2), minimum-norm least squares.
+  void disturbance_estimate(const State& x, const Estimates& eta, Disturbance& d) const noexcept {{
+    (void)x;
+    Eigen::Matrix<double, NY, ND> ME;
+{dmap}
+    d = ME.completeOrthogonalDecomposition().solve(eta);
+  }}
+{newton_fn}
+ private:
+  Parameters p_;
+  std::array<double, {max(n_const, 1)}> c_{{}};  // parameter-only subexpressions
+}};
+
+}}  // namespace generated
+}}  // namespace pi_robust
+"""
+
+
 def _module_source(system, header: str, module_name: str) -> str:
     name = system.name
     return f"""// Generated by pi_robust.codegen: the extension for model "{name}".
 #include "common.hpp"
 
 #include "controller_binding.hpp"
-#include "model_binding.hpp"
 
 {header}
 
@@ -324,14 +630,7 @@ PYBIND11_MODULE({module_name}, m) {{
                         for (int i = 0; i < Model::NP; ++i) arr[static_cast<std::size_t>(i)] = p.at(static_cast<std::size_t>(i));
                         return Model(arr);
                       }}));
-  bind_model_methods(cls);
-  bind_controller<Model, true>(m, "PIController");
-  bind_controller<Model, false>(m, "LuenbergerController");
-  bind_closed_loop<Model, true>(m);
-  bind_closed_loop<Model, false>(m);
-  bind_open_loop<Model>(m);
-  bind_closed_loop_batch<Model, true>(m);
-  bind_closed_loop_batch<Model, false>(m);
+  register_model(m, cls, "");
 }}
 """
 
@@ -348,15 +647,24 @@ def eigen_include() -> Path:
     raise CompilationError("Eigen headers not found: pip install cmeel-eigen (a dependency of pi_robust)")
 
 
+def _own_headers() -> Tuple[Path, Path]:
+    """pi_robust's header directory and its binding templates: installed with the package, or
+    the source tree's for an editable install (which runs the Python files from there)."""
+    here = Path(__file__).resolve().parent
+    own = here / "include"
+    if (own / "pi_robust" / "io_linearizing_controller.hpp").exists():
+        return own, own / "pi_robust_bindings"
+    source = here.parent.parent / "cpp"
+    if (source / "include" / "pi_robust" / "io_linearizing_controller.hpp").exists():
+        return source / "include", source / "bindings"
+    raise CompilationError(f"pi_robust's C++ headers are missing from {own}: reinstall the package")
+
+
 def include_dirs() -> List[Path]:
     """Header directories a generated model builds against: pi_robust's own (installed with the
     package), its binding templates, pybind11's, Eigen's (cmeel-eigen wheel or the system) and
     Python's."""
-    here = Path(__file__).resolve().parent
-    own = here / "include"
-    if not (own / "pi_robust" / "io_linearizing_controller.hpp").exists():
-        raise CompilationError(f"pi_robust's C++ headers are missing from {own}: reinstall the package")
-    dirs = [own, own / "pi_robust_bindings"]
+    dirs = list(_own_headers())
     try:
         import pybind11
     except ImportError:
@@ -396,17 +704,27 @@ def cache_dir(path=None) -> Path:
     return Path(env) if env else Path.home() / ".cache" / "pi_robust"
 
 
-def compile_system(system, *, cache_dir=None, verbose: bool = False) -> "CompiledModel":
+def compile_system(system, *, measured_states=None, reconstruction: str = "auto", structure: str = "auto",
+                   cache_dir=None, verbose: bool = False, quiet: bool = False) -> "CompiledModel":
     """Generate, build (or reuse from the cache) and load the extension of `system`.
 
     Parameters
     ----------
     system : ControlAffineSystem
-        Of the mechanical class (eq. 19-22).
+        Any square system of eq. 1 with well-defined relative degrees.
+    measured_states : sequence of states, optional
+        States the sensors give besides the outputs (general structure only).
+    reconstruction : {"auto", "closed form", "newton"}
+        How the generated code inverts the chain map (general structure).
+    structure : {"auto", "mechanical", "general"}
+        "auto": the mechanical class of eq. 19-22 (displacements measured, extra velocity
+        observers) where the system has it and no measured states are given, else general.
     cache_dir : path, optional
         Where builds are kept (default :func:`cache_dir`).
     verbose : bool
         Print the compiler command.
+    quiet : bool
+        Do not announce a build (one line on stderr before the compiler starts).
 
     Returns
     -------
@@ -415,13 +733,16 @@ def compile_system(system, *, cache_dir=None, verbose: bool = False) -> "Compile
     Raises
     ------
     ValueError
-        Not of the mechanical class, or Gamma singular at the origin.
+        Gamma singular at the operating point, a reconstruction that is not possible, unstable
+        zero dynamics to integrate (see :func:`model_config`).
     CompilationError
         No C++ compiler, missing headers, or the generated code did not compile.
     """
     from . import __version__
 
-    header = generate_header(system)
+    config = model_config(system, measured_states=measured_states, reconstruction=reconstruction,
+                          structure=structure)
+    header = generate_header(system, config=config)
     cxx = _compiler()
     incs = include_dirs()
     placeholder = "@MODULE@"
@@ -440,6 +761,10 @@ def compile_system(system, *, cache_dir=None, verbose: bool = False) -> "Compile
     header_path = out_dir / f"{module_name}.hpp"
     if not target.exists():
         source = probe.replace(placeholder, module_name)
+        if not quiet:
+            print(f"pi_robust: compiling model {system.name!r} ({config['structure']} structure; about a minute, "
+                  f"once: the build is cached in {out_dir}; verbose=True shows the compiler command)",
+                  file=sys.stderr, flush=True)
         with tempfile.TemporaryDirectory(dir=out_dir) as tmp:
             src = Path(tmp) / f"{module_name}.cpp"
             src.write_text(source)
@@ -466,7 +791,7 @@ def compile_system(system, *, cache_dir=None, verbose: bool = False) -> "Compile
         tmp_header.write_text(header)
         os.replace(tmp_header, header_path)
     module = _load(module_name, target)
-    return CompiledModel(system, module, header_path)
+    return CompiledModel(system, module, header_path, config=config)
 
 
 def _load(module_name: str, path: Path):
@@ -493,12 +818,24 @@ class CompiledModel:
     parameters : dict
         The parameter values of this instance; :meth:`with_parameters` makes a plant with other
         values from the same build (model error, Monte-Carlo).
+    structure : str
+        "mechanical" (eq. 19-22) or "general" (eq. 1).
+    reconstruction : Reconstruction or None
+        How the general structure recovers x^ (None for the mechanical one).
+    measured_states : tuple of str
+        States measured besides the outputs (general structure).
+    measurement_names : tuple of str
+        The sensor vector the controller reads: the displacements (mechanical), or the outputs
+        then the measured states (general).
     """
 
-    def __init__(self, system, module, header_path: Path, parameters: Optional[dict] = None) -> None:
-        mech = system._require_mechanical()
+    def __init__(self, system, module, header_path: Path, parameters: Optional[dict] = None, *,
+                 config: Optional[dict] = None) -> None:
+        if config is None:
+            config = model_config(system)
         self.system = system
         self.header_path = header_path
+        self._config = config
         self._core_module = module
         self._core_controllers = {"pi": module.PIController, "luenberger": module.LuenbergerController}
         names = [str(p) for p in system.params]
@@ -510,20 +847,35 @@ class CompiledModel:
                 values[key] = real(value, key)
         self._parameters = values
         self._core = module.Model([values[n] for n in names])
-        nq = mech["n_positions"]
         self.state_names = tuple(str(s) for s in system.states)
         self.input_names = tuple(str(s) for s in system.inputs)
-        self.measurement_names = self.state_names[:nq]
         self.output_names = tuple(str(e) for e in system.h)
         self.disturbance_names = tuple(system.disturbance_names)
         self.relative_degree = tuple(system.relative_degree)
-        self.output_coordinates = tuple(mech["output_coordinates"])
-        self.extra_coordinates = tuple(mech["extra_coordinates"])
+        self.structure = config["structure"]
+        self.reconstruction = config["reconstruction"]
+        if self.structure == "mechanical":
+            mech = config["mechanical"]
+            nq = mech["n_positions"]
+            self.measurement_names = self.state_names[:nq]
+            self.output_coordinates = tuple(mech["output_coordinates"])
+            self.extra_coordinates = tuple(mech["extra_coordinates"])
+            self.measured_states = ()
+            self.zero_coordinates = ()
+        else:
+            rec = self.reconstruction
+            self.measured_states = tuple(self.state_names[k] for k in rec.measured)
+            self.measurement_names = self.output_names + self.measured_states
+            self.output_coordinates = tuple(range(system.n_outputs))
+            self.extra_coordinates = ()
+            self.zero_coordinates = tuple(self.state_names[k] for k in rec.zero_coordinates)
         self.n_states = system.n_states
         self.n_inputs = system.n_inputs
         self.n_outputs = system.n_outputs
-        self.n_measurements = nq
+        self.n_measurements = len(self.measurement_names)
         self.n_disturbances = system.n_disturbances
+        self.operating_point = np.array(system.operating_point)
+        self.operating_point.setflags(write=False)
 
     @property
     def parameters(self) -> dict:
@@ -532,10 +884,32 @@ class CompiledModel:
 
     def with_parameters(self, **values) -> "CompiledModel":
         """The same compiled model with other parameter values (no rebuild)."""
-        return CompiledModel(self.system, self._core_module, self.header_path, {**self._parameters, **values})
+        return CompiledModel(self.system, self._core_module, self.header_path, {**self._parameters, **values},
+                             config=self._config)
+
+    def with_measured_states(self, measured_states, *, reconstruction: str = "auto") -> "CompiledModel":
+        """The same system and parameters with another set of measured states (another sensor
+        vector and reconstruction: a build of its own, cached like any other)."""
+        model = compile_system(self.system, measured_states=measured_states, reconstruction=reconstruction,
+                               structure="general")
+        return model.with_parameters(**self._parameters)
+
+    @property
+    def default_state(self) -> np.ndarray:
+        """The initial state a simulation starts from by default: the operating point."""
+        return np.array(self.operating_point)
 
     def __repr__(self) -> str:
-        return f"CompiledModel({self.system.name!r}, parameters={self._parameters!r})"
+        extra = "" if not self.measured_states else f", measured_states={list(self.measured_states)!r}"
+        return f"CompiledModel({self.system.name!r}, parameters={self._parameters!r}{extra})"
+
+    def measure(self, x) -> np.ndarray:
+        """The sensor vector of state `x` (noise-free), by the generated code."""
+        return self._core.measure(vector(x, "x", self.n_states))
+
+    def output(self, x) -> np.ndarray:
+        """The controlled outputs h(x), by the generated code."""
+        return self._core.output(vector(x, "x", self.n_states))
 
     def dynamics(self, x, u, d=None) -> np.ndarray:
         """x' = f(x) + g(x) u + E d evaluated by the generated C++ code.
@@ -563,7 +937,10 @@ class CompiledModel:
         return self.linearization(x)[1]
 
     def nominal_acceleration(self, x, u) -> np.ndarray:
-        """a(q, q') + G(q, q') u, the nominal accelerations (the extra observers' input)."""
+        """a(q, q') + G(q, q') u, the nominal accelerations (the extra observers' input;
+        mechanical structure only)."""
+        if self.structure != "mechanical":
+            raise AttributeError("nominal_acceleration is defined for the mechanical structure only")
         return self._core.nominal_acceleration(vector(x, "x", self.n_states), vector(u, "u", self.n_inputs))
 
     def disturbance_estimate(self, x, eta) -> np.ndarray:

@@ -75,6 +75,12 @@ class IoLinearizingController:
         factorization (a cheap estimate of the reciprocal condition number) falls below this the
         controller holds its previous input and flags it, and :func:`pi_robust.simulate` stops
         with :class:`~pi_robust.SimulationDiverged` saying so.
+    measured_states : sequence of str, optional
+        States the sensors give besides the outputs (a coil current, a tank level), for a
+        compiled model of the general class: they are used directly in the state reconstruction
+        and the law. A plant compiled with other measured states is rebuilt with these
+        (:meth:`pi_robust.codegen.CompiledModel.with_measured_states`); ``simulate`` then runs
+        the true plant with this sensor vector. Default: the plant's own.
 
     Raises
     ------
@@ -104,10 +110,26 @@ class IoLinearizingController:
         reference_shaper=None,
         input_limits=None,
         min_rcond: float = 1e-12,
+        measured_states=None,
     ) -> None:
         cores = getattr(plant, "_core_controllers", None)
         if cores is None:
             raise TypeError(f"plant must be a pi_robust model (e.g. pi_robust.ThreeMassChain), got {type(plant).__name__}")
+        if measured_states is not None:
+            if isinstance(measured_states, str):
+                measured_states = [measured_states]
+            try:
+                wanted = tuple(str(m) for m in measured_states)
+            except TypeError:
+                raise TypeError(f"measured_states must be a sequence of state names, got {measured_states!r}") from None
+            if wanted != tuple(plant.measured_states):
+                if not hasattr(plant, "with_measured_states"):
+                    raise ValueError(
+                        f"measured_states: {type(plant).__name__} has a fixed sensor vector "
+                        f"{list(plant.measurement_names)}; measured states are chosen for compiled models of the "
+                        "general class (ControlAffineSystem(...).compile())")
+                plant = plant.with_measured_states(wanted)
+            cores = plant._core_controllers
         if not isinstance(observer, str) or observer not in OBSERVER_KINDS:
             raise ValueError(f"observer must be one of {OBSERVER_KINDS}, got {observer!r}")
         self._plant = plant
@@ -227,6 +249,8 @@ class IoLinearizingController:
     reference_shaper = property(lambda self: self._shaper, doc="Set-point shaper bandwidth, or None.")
     input_limits = property(lambda self: self._limits, doc="(low, high) per input, or None.")
     min_rcond = property(lambda self: self._min_rcond, doc="Guard on the conditioning of Gamma(x^).")
+    measured_states = property(lambda self: tuple(self._plant.measured_states),
+                               doc="States measured besides the outputs (general class).")
 
     def reference_signals(self, initial_output=None):
         """The reference each output tracks, as signals for the loop; None for a constant
@@ -254,7 +278,7 @@ class IoLinearizingController:
         output is read off `x0` only when the shaper needs it (simulate and simulate_batch)."""
         if self._shaper is None:
             return self.reference_signals()
-        return self.reference_signals(initial_output=np.asarray(x0)[list(self._plant.output_coordinates)])
+        return self.reference_signals(initial_output=self._plant.output(x0))
 
     @property
     def integral(self) -> bool:
@@ -397,6 +421,7 @@ class IoLinearizingController:
             "reference_shaper": self._shaper,
             "input_limits": None if self._limits is None else self._limits.tolist(),
             "min_rcond": self._min_rcond,
+            "measured_states": list(self._plant.measured_states),
             "nominal_model": {"type": type(self._plant).__name__, **self._plant.parameters},
         }
 

@@ -56,6 +56,9 @@ class ThreeMassChain:
     n_outputs = 2
     n_measurements = 3
     n_disturbances = 3
+    structure = "mechanical"
+    measured_states = ()
+    zero_coordinates = ()
 
     _core_module = _core
     _core_controllers = {"pi": _core.ThreeMassChainPIController, "luenberger": _core.ThreeMassChainLuenbergerController}
@@ -118,6 +121,19 @@ class ThreeMassChain:
         """
         d = np.zeros(3) if d is None else vector(d, "d", 3)
         return self._core.dynamics(vector(x, "x", 6), vector(u, "u", 2), d)
+
+    def measure(self, x) -> np.ndarray:
+        """The sensor vector of state `x` (6,): the displacements (x1, x2, x3), in C++."""
+        return self._core.measure(vector(x, "x", 6))
+
+    def output(self, x) -> np.ndarray:
+        """The controlled outputs (x1, x3) of state `x` (6,), in C++."""
+        return self._core.output(vector(x, "x", 6))
+
+    @property
+    def default_state(self) -> np.ndarray:
+        """The initial state a simulation starts from by default: at rest at the origin."""
+        return np.zeros(6)
 
     def linearization(self, x) -> Tuple[np.ndarray, np.ndarray]:
         """(alpha(x), Gamma(x)) with y^(r) = alpha + Gamma u for the nominal model (eq. 3, 4, 27).

@@ -17,7 +17,7 @@ __all__ = ["simulate", "simulate_open_loop", "SimulationDiverged"]
 
 #: The controller's status flags (C++ ControlStatus), as counted in ``info["status_counts"]``.
 _STATUS_BITS = {"measurement_missing": 1, "saturated": 2, "singular_decoupling": 4, "non_finite_input": 8,
-                "not_discretized": 16}
+                "not_discretized": 16, "reconstruction_failed": 32}
 
 
 class SimulationDiverged(RuntimeError):
@@ -102,8 +102,9 @@ def simulate(
         One signal per disturbance channel (:mod:`pi_robust.signals`), e.g.
         ``[Constant(5), Sine(10, 5), Sine(20, 10)]``; default no disturbance.
     x0 : array_like, optional
-        Initial plant state (default zeros). The observers start at rest at the measured
-        initial displacements.
+        Initial plant state (default the model's `default_state`: zeros for the mechanical
+        models, the operating point of a general one). The observers start at rest at the
+        initial measurements; integrated zero-dynamics coordinates at their nominal values.
     record_every : int, default 1
         Log every this many RK4 steps.
     max_abs_state : float, default 1e6
@@ -141,15 +142,11 @@ def simulate(
     """
     if not isinstance(controller, IoLinearizingController):
         raise TypeError(f"controller must be a pi_robust.IoLinearizingController, got {type(controller).__name__}")
-    if type(plant) is not type(controller.plant) or getattr(plant, "_core_module", None) is not controller.plant._core_module:
-        raise TypeError(
-            f"plant must be the same model as the controller's ({controller.plant!r}, parameters may differ), "
-            f"got {plant!r}"
-        )
+    plant = _loop_plant(plant, controller, "plant")
     t_final, dt, steps, sample_time, sample_every, record_every = _check_times(t_final, dt, sample_time, record_every)
     max_abs_state = real(max_abs_state, "max_abs_state", positive=True)
     signals = as_signals(disturbance, plant.n_disturbances, "disturbance")
-    x0 = np.zeros(plant.n_states) if x0 is None else vector(x0, "x0", plant.n_states)
+    x0 = _default_state(plant) if x0 is None else vector(x0, "x0", plant.n_states)
     nq = plant.n_measurements
     noise = []
     if measurement_noise is not None:
@@ -174,6 +171,7 @@ def simulate(
         raise ValueError("measurement_noise and dropouts need the sampled mode: give sample_time")
 
     core = controller._core_for(sample_time)
+    _check_start(plant, controller, core, x0)
     references = controller._loop_references(x0)
     log = plant._core_module.simulate(
         plant._core, core, _signal_specs(signals), x0, None, t_final, dt, sample_every, record_every, max_abs_state,
@@ -187,6 +185,48 @@ def simulate(
     if log["diverged"]:
         raise SimulationDiverged(log["message"], log["failure_time"], result)
     return result
+
+
+def _loop_plant(plant, controller, what: str):
+    """The true plant as the loop runs it: the controller's model type with the plant's
+    parameters. A plant of the same system compiled with other measured states (another sensor
+    vector) is converted, since the sensors belong to the loop; any other model is refused."""
+    nominal = controller.plant
+    if type(plant) is type(nominal) and getattr(plant, "_core_module", None) is nominal._core_module:
+        return plant
+    system = getattr(plant, "system", None)
+    if system is not None and system is getattr(nominal, "system", None):
+        return nominal.with_parameters(**plant.parameters)
+    raise TypeError(
+        f"{what} must be the same model as the controller's ({nominal!r}, parameters may differ), got {plant!r}"
+        + (f" of type {type(plant).__name__}" if what.startswith("Scenario") else "")
+    )
+
+
+def _check_start(plant, controller, core, x0) -> None:
+    """What can be known before the loop: the law at the initial state (the observers at rest
+    at the first measurement) must reconstruct the state, and Gamma must be regular there."""
+    y0 = plant.measure(x0)
+    ev = core.law(y0, core.initial_observer_state(y0))
+    if ev["status"] & _STATUS_BITS["reconstruction_failed"]:
+        raise ValueError(
+            f"x0: the state reconstruction fails at the initial state x0 = {np.round(x0, 9).tolist()} (measurements "
+            f"{np.round(y0, 9).tolist()}, the observers at rest): start inside the region where the chain map "
+            "can be inverted, e.g. at the model's operating point")
+    if ev["status"] & _STATUS_BITS["singular_decoupling"]:
+        gamma = np.atleast_2d(controller.plant.linearization(ev["x_hat"])[1])
+        sv = np.linalg.svd(gamma, compute_uv=False)
+        if not np.all(np.isfinite(sv)) or sv[-1] <= 1e-12 * max(sv[0], 1e-300):
+            raise ValueError(
+                f"x0: the decoupling matrix Gamma(x^) is singular at the initial state x0 = "
+                f"{np.round(x0, 9).tolist()} (singular values {sv.tolist()}): the linearizing law is undefined "
+                "there; start from another state")
+
+
+def _default_state(plant) -> np.ndarray:
+    """Where a run starts when no x0 is given: the model's default state (the origin for the
+    mechanical models, the operating point for the general class)."""
+    return np.array(getattr(plant, "default_state", np.zeros(plant.n_states)), dtype=float)
 
 
 def _run_info(plant, controller, signals, references, counts, *, dt, sample_time, t_final, record_every, x0,
@@ -233,7 +273,7 @@ def simulate_open_loop(plant, *, t_final: float, dt: float, input=None, disturba
     max_abs_state = real(max_abs_state, "max_abs_state", positive=True)
     inputs = as_signals(input, plant.n_inputs, "input")
     signals = as_signals(disturbance, plant.n_disturbances, "disturbance")
-    x0 = np.zeros(plant.n_states) if x0 is None else vector(x0, "x0", plant.n_states)
+    x0 = _default_state(plant) if x0 is None else vector(x0, "x0", plant.n_states)
     log = plant._core_module.simulate_open_loop(
         plant._core, _signal_specs(inputs), _signal_specs(signals), x0, t_final, dt, record_every, max_abs_state
     )

@@ -35,6 +35,7 @@ import sympy as sp
 
 __all__ = [
     "ControlAffineSystem",
+    "Reconstruction",
     "RegularityReport",
     "ZeroDynamics",
     "mechanical_system",
@@ -143,6 +144,59 @@ class ZeroDynamics:
     verdict: str
 
 
+@dataclasses.dataclass(frozen=True)
+class Reconstruction:
+    """How the controller recovers the state from what it estimates and measures (section 3):
+    x^ = Phi^-1(output chains, measured states, zero-dynamics coordinates).
+
+    The observers estimate each output chain chi_i = (y_i, y_i', ..., y_i^(r_i - 1)); the
+    measured states are read; the remaining n - r directions, if any, are states of the
+    system (the zero-dynamics coordinates) that the controller integrates with the nominal
+    dynamics. The other states (`unknowns`) are solved from as many chain equations
+    ``L_f^j h_i(x) = chi_i,j`` (`equations`, lowest derivatives first), in closed form where
+    sympy finds it (`solution`), else by Newton's method in the generated C++ code.
+
+    Attributes
+    ----------
+    measured : tuple of int
+        Indices of the measured states.
+    zero_coordinates : tuple of int
+        Indices of the states integrated as zero-dynamics coordinates (empty when r + measured
+        states determine x).
+    unknowns : tuple of int
+        Indices of the states solved from the chain equations.
+    equations : tuple of (int, int)
+        (output i, derivative j) of each chain equation used, one per unknown.
+    solution : tuple of (int, sympy.Expr) or None
+        The closed form, in solving order: state index and its expression in the chain symbols
+        ``chi_i_j``, the known states and the states solved before it; None where Newton's
+        method is used.
+    error_dynamics : ndarray
+        Eigenvalues of the linearized estimation-error dynamics of the integrated coordinates at
+        the operating point (empty without zero-dynamics coordinates).
+    zero_dynamics : ZeroDynamics or None
+        The zero dynamics at the operating point when coordinates are integrated.
+    """
+
+    measured: Tuple[int, ...]
+    zero_coordinates: Tuple[int, ...]
+    unknowns: Tuple[int, ...]
+    equations: Tuple[Tuple[int, int], ...]
+    solution: Optional[Tuple[Tuple[int, sp.Expr], ...]]
+    error_dynamics: np.ndarray
+    zero_dynamics: Optional["ZeroDynamics"]
+
+    @property
+    def method(self) -> str:
+        """"closed form" or "newton"."""
+        return "newton" if self.solution is None else "closed form"
+
+
+def chain_symbol(i: int, j: int) -> sp.Symbol:
+    """The symbol of the estimate of y_i^(j) in a closed-form reconstruction."""
+    return sp.Symbol(f"chi_{i}_{j}")
+
+
 class ControlAffineSystem:
     """x' = f(x) + g(x) u + E d, y = h(x) (eq. 1), analysed symbolically.
 
@@ -165,6 +219,14 @@ class ControlAffineSystem:
         Numeric values of every parameter symbol in f, g, h, E.
     name : str, optional
         A C++-identifier-like name for generated code (default "Model").
+    disturbance_names : sequence of str, optional
+        Names of the unknown inputs d (default d1, d2, ...).
+    operating_point : mapping state -> float, or array_like (n,), optional
+        Where the system is meant to run (states missing from a mapping are 0): the default of
+        :meth:`check_operating_point` and :meth:`zero_dynamics`, the point at which the state
+        reconstruction is chosen and its closed-form branch picked, the warm start of a Newton
+        reconstruction and the default initial state of a simulation. Default the origin (the
+        equilibrium eq. 1 assumes); a magnetic levitation, a tank or a motor needs its own.
 
     Raises
     ------
@@ -174,7 +236,7 @@ class ControlAffineSystem:
     """
 
     def __init__(self, states, inputs, f, g, h, *, E=None, params=None, name: str = "Model",
-                 disturbance_names: Optional[Sequence[str]] = None) -> None:
+                 disturbance_names: Optional[Sequence[str]] = None, operating_point=None) -> None:
         self.states = _symbol_list(states, "states")
         self.inputs = _symbol_list(inputs, "inputs")
         n, l = len(self.states), len(self.inputs)
@@ -229,6 +291,33 @@ class ControlAffineSystem:
             f"d{j + 1}" for j in range(self.E.shape[1]))
         if len(self.disturbance_names) != self.E.shape[1]:
             raise ValueError(f"disturbance_names must have {self.E.shape[1]} entries")
+        self.operating_point = self._state_vector(operating_point, "operating_point")
+
+    def _state_vector(self, value, name) -> np.ndarray:
+        """A state given as a mapping state -> value (others 0) or an array of n values."""
+        n = self.n_states
+        out = np.zeros(n)
+        if value is None:
+            return out
+        if isinstance(value, Mapping):
+            for key, v in value.items():
+                sym = sp.Symbol(key) if isinstance(key, str) else key
+                if sym not in self.states:
+                    raise ValueError(f"{name}: {key!r} is not a state of this system; states are "
+                                     f"{[str(x) for x in self.states]}")
+                if isinstance(v, bool) or not isinstance(v, numbers.Real) or not np.isfinite(float(v)):
+                    raise ValueError(f"{name}[{key}] must be a finite real number, got {v!r}")
+                out[self.states.index(sym)] = float(v)
+            return out
+        try:
+            arr = np.asarray(value, dtype=float)
+        except (TypeError, ValueError):
+            raise TypeError(f"{name} must be a mapping state -> value or {n} numbers, got {value!r}") from None
+        if arr.shape != (n,):
+            raise ValueError(f"{name} must have {n} entries (one per state), got shape {arr.shape}")
+        if not np.all(np.isfinite(arr)):
+            raise ValueError(f"{name} must be finite, got {arr.tolist()}")
+        return arr
 
     # ---- sizes ------------------------------------------------------------------------------
     @property
@@ -360,7 +449,7 @@ class ControlAffineSystem:
         Parameters
         ----------
         x0 : array_like (n,), optional
-            Default the origin, the equilibrium eq. 1 assumes.
+            Default the system's `operating_point` (the origin unless given).
 
         Returns
         -------
@@ -371,10 +460,14 @@ class ControlAffineSystem:
         ValueError
             If Gamma is singular there (the linearizing law is undefined).
         """
-        x0 = np.zeros(self.n_states) if x0 is None else np.asarray(x0, dtype=float)
+        x0 = self.operating_point if x0 is None else np.asarray(x0, dtype=float)
         if x0.shape != (self.n_states,):
             raise ValueError(f"x0 must have {self.n_states} entries, got shape {x0.shape}")
-        gamma = np.array(self.lambdify(self.decoupling_matrix)(x0), dtype=float).reshape(self.n_outputs, -1)
+        with np.errstate(all="ignore"):
+                gamma = np.array(self.lambdify(self.decoupling_matrix)(x0), dtype=float).reshape(self.n_outputs, -1)
+        if not np.all(np.isfinite(gamma)):
+            raise ValueError(f"the decoupling matrix Gamma is not finite at the operating point x0 = {x0.tolist()} "
+                             f"(Gamma = {gamma.tolist()}): choose an operating point inside the model's domain")
         s = np.linalg.svd(gamma, compute_uv=False)
         if s[-1] <= 1e-12 * max(s[0], 1e-300):
             raise ValueError(
@@ -430,14 +523,13 @@ class ControlAffineSystem:
         return RegularityReport(pts.shape[0], conds, pts, pts[singular], pts[ill], float(condition_limit), smin)
 
     def zero_dynamics(self, equilibrium=None) -> ZeroDynamics:
-        """The zero dynamics linearized at an equilibrium (default the origin).
+        """The zero dynamics linearized at an equilibrium (default the `operating_point`).
 
         With u*(x) = -Gamma^-1 alpha the input that keeps all outputs at zero, the zero dynamics
         are x' = f + g u* restricted to Z* = {x : L_f^k h_i = 0, k < r_i}; linearized, that is
         A* = d(f + g u*)/dx restricted to the null space of the Jacobian of the output chains.
         """
-        n = self.n_states
-        x0 = np.zeros(n) if equilibrium is None else np.asarray(equilibrium, dtype=float)
+        x0 = self.operating_point if equilibrium is None else self._state_vector(equilibrium, "equilibrium")
         dim = self.zero_dynamics_dimension
         if dim == 0:
             return ZeroDynamics(0, np.zeros((0, 0)), np.zeros(0, dtype=complex), "none")
@@ -462,6 +554,199 @@ class ControlAffineSystem:
         else:
             verdict = "stable"
         return ZeroDynamics(dim, A_zd, eig, verdict)
+
+    # ---- the state reconstruction of the general class ---------------------------------------
+    def _state_indices(self, names, what) -> Tuple[int, ...]:
+        if names is None:
+            return ()
+        if isinstance(names, (str, sp.Symbol)):
+            names = [names]
+        out = []
+        for item in names:
+            if isinstance(item, numbers.Integral) and not isinstance(item, bool) and 0 <= item < self.n_states:
+                item = self.states[int(item)]
+            sym = sp.Symbol(item) if isinstance(item, str) else item
+            if not isinstance(sym, sp.Symbol) or sym not in self.states:
+                raise ValueError(f"{what}: {item!r} is not a state of this system; states are "
+                                 f"{[str(x) for x in self.states]}")
+            k = self.states.index(sym)
+            if k in out:
+                raise ValueError(f"{what}: {item!r} is given twice")
+            out.append(k)
+        return tuple(out)
+
+    def _numeric(self, expr, x) -> np.ndarray:
+        fn = sp.lambdify([self.states], sp.Matrix(expr).subs(self.params), "numpy")
+        with np.errstate(all="ignore"):
+            return np.array(fn(np.asarray(x, dtype=float)), dtype=float)
+
+    @staticmethod
+    def _rank(a) -> int:
+        if a.size == 0:
+            return 0
+        s = np.linalg.svd(a, compute_uv=False)
+        return int(np.sum(s > 1e-9 * max(s[0], 1e-300)))
+
+    def reconstruction(self, measured_states=None, *, method: str = "auto") -> Reconstruction:
+        """How x^ is recovered from the chain estimates, the measured states and the
+        zero-dynamics coordinates (see :class:`Reconstruction`), chosen at `operating_point`.
+
+        Parameters
+        ----------
+        measured_states : sequence of state symbols or names, optional
+            States the sensors give besides the outputs (a coil current, a tank level).
+        method : {"auto", "closed form", "newton"}
+            "auto" tries the closed form (sympy, equation by equation) and falls back to Newton's
+            method; "newton" skips the closed form; "closed form" raises if there is none.
+
+        Raises
+        ------
+        ValueError
+            An unknown or repeated measured state; chain equations that do not determine the
+            state (singular Jacobian at the operating point); integrated zero dynamics that are
+            not stable (verdict and eigenvalues in the message), or whose estimation error would
+            not decay; no closed form where one was demanded.
+        """
+        if method not in ("auto", "closed form", "newton"):
+            raise ValueError(f"method must be 'auto', 'closed form' or 'newton', got {method!r}")
+        n = self.n_states
+        measured = self._state_indices(measured_states, "measured_states")
+        x0 = self.operating_point
+        x = sp.Matrix(self.states)
+        chain_list = [(i, j, e) for i in range(self.n_outputs) for j, e in enumerate(self.output_chain(i))]
+        # lowest derivatives first: they are the best estimated
+        chain_list.sort(key=lambda item: (item[1], item[0]))
+        J = self._numeric(sp.Matrix([e for _, _, e in chain_list]).jacobian(x), x0).reshape(len(chain_list), n)
+        if not np.all(np.isfinite(J)):
+            raise ValueError(f"the output chains' Jacobian is not finite at the operating point "
+                             f"{x0.tolist()}: choose an operating point inside the model's domain")
+        rows = [J] + [np.eye(n)[[k]] for k in measured]
+        known = np.vstack(rows)
+        rank = self._rank(known)
+        # zero-dynamics coordinates: states not fixed by the chains and the measurements,
+        # unactuated ones first (their estimation error then follows the zero dynamics)
+        g_zero = [all(self._is_zero(self.g[k, j]) for j in range(self.n_inputs)) for k in range(n)]
+        order = sorted((k for k in range(n) if k not in measured), key=lambda k: (not g_zero[k], k))
+        zero = []
+        for k in order:
+            if rank == n:
+                break
+            trial = np.vstack([known, np.eye(n)[[k]]])
+            if self._rank(trial) > rank:
+                known, rank = trial, rank + 1
+                zero.append(k)
+        if rank < n:
+            raise ValueError("the output chains, measured states and zero-dynamics coordinates do not determine the "
+                             f"state at the operating point {x0.tolist()}")
+        zero = tuple(sorted(zero))
+        unknowns = tuple(k for k in range(n) if k not in measured and k not in zero)
+        equations, sub = [], np.zeros((0, len(unknowns)))
+        for row_index, (i, j, _) in enumerate(chain_list):
+            if len(equations) == len(unknowns):
+                break
+            row = J[[row_index]][:, list(unknowns)]
+            trial = np.vstack([sub, row])
+            if self._rank(trial) > sub.shape[0]:
+                sub = trial
+                equations.append((i, j))
+        if len(equations) < len(unknowns):
+            raise ValueError("the chain equations do not determine the unmeasured states at the operating point "
+                             f"{x0.tolist()} (their Jacobian is singular there)")
+        equations = tuple(equations)
+
+        zd, err = None, np.zeros(0, dtype=complex)
+        if zero:
+            zd = self.zero_dynamics()
+            if zd.verdict != "stable":
+                raise ValueError(
+                    f"the zero dynamics are {zd.verdict} at the operating point (eigenvalues "
+                    f"{np.round(zd.eigenvalues, 6).tolist()}): the controller would integrate the unmeasured "
+                    f"states {[str(self.states[k]) for k in zero]} open loop, which only converges for stable zero "
+                    "dynamics; measure them (measured_states=...) or choose another output")
+            err = self._error_dynamics(zero, unknowns, equations)
+            if np.any(err.real >= 0):
+                raise ValueError(
+                    f"the estimates of the integrated states {[str(self.states[k]) for k in zero]} would not converge: "
+                    f"their error dynamics have eigenvalues {np.round(err, 6).tolist()} at the operating point; "
+                    "measure one of them (measured_states=...)")
+        solution = None
+        if method != "newton":
+            solution = self._closed_form(unknowns, equations)
+            if solution is None and method == "closed form":
+                raise ValueError("sympy found no closed-form inverse of the chain map: use method='newton'")
+        return Reconstruction(measured, zero, unknowns, equations, solution, err, zd)
+
+    def _chain_expr(self, i, j):
+        return self.output_chain(i)[j]
+
+    def _error_dynamics(self, zero, unknowns, equations) -> np.ndarray:
+        """Eigenvalues of d/dzeta [f + g u]_S at fixed chains, measured states and input."""
+        x = sp.Matrix(self.states)
+        x0 = self.operating_point
+        gamma = self._numeric(self.decoupling_matrix, x0).reshape(self.n_outputs, -1)
+        alpha = self._numeric(self.alpha, x0).ravel()
+        u0 = -np.linalg.solve(gamma, alpha)
+        field = self.f + self.g * sp.Matrix(u0)
+        F = self._numeric(field.jacobian(x), x0).reshape(self.n_states, self.n_states)
+        chi = sp.Matrix([self._chain_expr(i, j) for i, j in equations])
+        C = self._numeric(chi.jacobian(x), x0).reshape(len(equations), self.n_states)
+        S, U = list(zero), list(unknowns)
+        dU = -np.linalg.solve(C[:, U], C[:, S]) if U else np.zeros((0, len(S)))
+        A = F[np.ix_(S, S)] + (F[np.ix_(S, U)] @ dU if U else 0.0)
+        return np.linalg.eigvals(np.atleast_2d(A))
+
+    def _closed_form(self, unknowns, equations):
+        """Solve the chain equations one unknown at a time (sympy); None if it gets stuck. The
+        parameters stay symbols (the generated code keeps them run-time values); the branch is
+        the one that reproduces the operating point."""
+        x0 = self.operating_point
+        values = {s: float(v) for s, v in zip(self.states, x0)}
+        values.update(self.params)
+        chi_vals = {}
+        eqs = []
+        for i, j in equations:
+            expr = self._analysis[3][i][j]
+            c = chain_symbol(i, j)
+            chi_vals[c] = float(sp.sympify(expr).subs(values).evalf())
+            eqs.append(sp.expand(expr - c) if expr.is_polynomial(*self.states) else expr - c)
+        todo = [self.states[k] for k in unknowns]
+        solved: list = []
+        remaining = list(eqs)
+        while todo:
+            progress = False
+            for eq in list(remaining):
+                unk = [v for v in todo if v in eq.free_symbols]
+                if len(unk) != 1:
+                    continue
+                var = unk[0]
+                if sp.count_ops(eq) > 400:
+                    return None
+                try:
+                    candidates = sp.solve(eq, var, dict=False)
+                except (NotImplementedError, ValueError, TypeError):
+                    return None
+                best, best_err = None, np.inf
+                known = {**values, **chi_vals}
+                for cand in candidates:
+                    try:
+                        val = complex(cand.subs(known).evalf())
+                    except (TypeError, ValueError):
+                        continue
+                    err = abs(val - values[var])
+                    if not np.isfinite(err):
+                        continue
+                    if abs(val.imag) < 1e-9 * max(1.0, abs(val)) and err < best_err:
+                        best, best_err = cand, err
+                if best is None or best_err > 1e-6 * max(1.0, abs(values[var])):
+                    return None
+                solved.append((self.states.index(var), best))
+                todo.remove(var)
+                remaining.remove(eq)
+                progress = True
+                break
+            if not progress:
+                return None
+        return tuple(solved)
 
     # ---- the mechanical class (eq. 19-22) and disturbance reconstruction (section 4.2) -------
     @cached_property
@@ -503,14 +788,20 @@ class ControlAffineSystem:
 
     @cached_property
     def disturbance_map(self) -> sp.Matrix:
-        """M(x) with eta ~= M(x) (E_a d): how each observer's lumped input sees the acceleration
-        disturbances (mechanical class). Rows: output chains, then the extra velocity observers.
+        """M(x) with eta ~= M(x) E d: how each observer's lumped input sees the disturbances
+        (section 4.2), the part of eq. 5 without derivatives of d, which is what the paper's
+        reconstruction (eq. 25) keeps: row i is d(L_f^{r_i - 1} h_i)/dx for output chain i.
 
-        A chain of relative degree 2 on q_j, or an extra observer on q_j, sees (E_a d)_j itself; a
-        chain of higher degree sees L_{E d} L_f^{r-1} h, the part of eq. 5 without derivatives of
-        d (which is what the paper's reconstruction, eq. 25, keeps).
+        For the mechanical class the columns are the velocities and the rows continue with the
+        extra velocity observers (each sees (E_a d)_j itself): eta ~= M(x) (E_a d). Otherwise the
+        columns are all states: eta ~= M(x) E d.
         """
-        mech = self._require_mechanical()
+        mech = self.mechanical_structure
+        if mech is None:
+            x = sp.Matrix(self.states)
+            rows = [list(sp.Matrix([self.output_chain(i)[r - 1]]).jacobian(x))
+                    for i, r in enumerate(self.relative_degree)]
+            return sp.Matrix(rows).applyfunc(sp.simplify)
         nq = mech["n_positions"]
         qd = sp.Matrix(self.states[nq:])
         rows = []
@@ -522,34 +813,56 @@ class ControlAffineSystem:
         return sp.Matrix(rows).applyfunc(sp.simplify)
 
     def disturbance_identifiability(self, x=None) -> dict:
-        """Which disturbance components the observers determine, at state x (default origin).
+        """Which disturbance components the observers determine, at state x (default the
+        operating point).
 
         Returns a dict with ``identifiable`` (tuple of bool per d component), ``rank`` and
         ``unidentifiable_directions`` (an orthonormal basis of the d-directions no observer sees).
         """
-        mech = self._require_mechanical()
-        nq = mech["n_positions"]
-        x = np.zeros(self.n_states) if x is None else np.asarray(x, dtype=float)
-        M = np.array(self.lambdify(self.disturbance_map)(x), dtype=float).reshape(-1, nq)
-        Ea = np.array(self.E[nq:, :].subs(self.params).evalf(), dtype=float)
-        ME = M @ Ea
+        mech = self.mechanical_structure
+        x = self.operating_point if x is None else self._state_vector(x, "x")
+        if mech is None:
+            M = np.array(self.lambdify(self.disturbance_map)(x), dtype=float).reshape(-1, self.n_states)
+            E = np.array(self.E.subs(self.params).evalf(), dtype=float)
+        else:
+            nq = mech["n_positions"]
+            M = np.array(self.lambdify(self.disturbance_map)(x), dtype=float).reshape(-1, nq)
+            E = np.array(self.E[nq:, :].subs(self.params).evalf(), dtype=float)
+        ME = M @ E
         _, s, vt = np.linalg.svd(ME)
         rank = int(np.sum(s > 1e-10 * max(s.max() if s.size else 0.0, 1e-300)))
         null = vt[rank:]
         identifiable = tuple(bool(np.all(np.abs(null[:, j]) < 1e-10)) for j in range(self.n_disturbances))
         return {"identifiable": identifiable, "rank": rank, "unidentifiable_directions": null}
 
-    def compile(self, *, cache_dir=None, verbose: bool = False):
+    def compile(self, *, measured_states=None, reconstruction: str = "auto", structure: str = "auto",
+                cache_dir=None, verbose: bool = False, quiet: bool = False):
         """Generate the C++ model, build it against the installed headers and load it.
 
         Returns a :class:`pi_robust.codegen.CompiledModel` that
         :class:`pi_robust.IoLinearizingController` and :func:`pi_robust.simulate` accept exactly
         like the built-in :class:`pi_robust.ThreeMassChain`. The build is cached by a hash of the
-        generated code, so the second call costs nothing. See :mod:`pi_robust.codegen`.
+        generated code, so the second call costs nothing; the first prints one line saying that
+        it compiles (`quiet` silences it, `verbose` shows the compiler command).
+
+        Parameters
+        ----------
+        measured_states : sequence of states, optional
+            States the sensors give besides the outputs (a coil current, a tank level): used
+            directly in the reconstruction and the law.
+        reconstruction : {"auto", "closed form", "newton"}
+            How x^ = Phi^-1(...) is computed in C++ (see :meth:`reconstruction`).
+        structure : {"auto", "mechanical", "general"}
+            The mechanical class (eq. 19-22: displacements measured, extra velocity observers,
+            eq. 30) where the system has it and no measured states are given; otherwise the
+            general class of eq. 1.
+
+        See :mod:`pi_robust.codegen`.
         """
         from .codegen import compile_system
 
-        return compile_system(self, cache_dir=cache_dir, verbose=verbose)
+        return compile_system(self, measured_states=measured_states, reconstruction=reconstruction,
+                              structure=structure, cache_dir=cache_dir, verbose=verbose, quiet=quiet)
 
 
 def mechanical_system(q, qdot, accelerations, inputs, outputs, *, input_matrix=None, disturbance_matrix=None,

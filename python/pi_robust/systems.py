@@ -1,15 +1,19 @@
 """Symbolic descriptions of systems for the general method (:mod:`pi_robust.symbolic`): the
-paper's example and three it never saw. Each returns an analysed
+paper's example and systems it never saw, mechanical (eq. 19-22) and of the general class of
+eq. 1 (electro-mechanical, process, relative degree 1). Each returns an analysed
 :class:`~pi_robust.symbolic.ControlAffineSystem`; ``.compile()`` gives a plant for the C++ loop.
 """
 
 from __future__ import annotations
 
+import math
+
 import sympy as sp
 
 from .symbolic import ControlAffineSystem, mechanical_system
 
-__all__ = ["damped_two_mass", "flexible_joint_arm", "three_mass_chain", "two_link_manipulator"]
+__all__ = ["damped_two_mass", "field_controlled_dc_motor", "flexible_joint_arm", "magnetic_levitation",
+           "quadruple_tank", "three_mass_chain", "two_link_manipulator"]
 
 
 def three_mass_chain(m: float = 0.5, k: float = 217.0, kp: float = 63.5) -> ControlAffineSystem:
@@ -87,3 +91,110 @@ def damped_two_mass(m1: float = 1.0, m2: float = 0.5, k1: float = 40.0, k: float
            (K * (x1 - x2) + C * (w1 - w2) - KP * (x2 - x1) ** 3) / M2]
     return mechanical_system([x1, x2], [w1, w2], acc, [u], [x1], disturbance_matrix=sp.diag(1 / M1, 1 / M2),
                              params={M1: m1, M2: m2, K1: k1, K: k, C: c, KP: kp}, name="DampedTwoMass")
+
+
+def magnetic_levitation(mass: float = 0.05, gravity: float = 9.81, force_constant: float = 4.905e-5,
+                        resistance: float = 5.0, inductance: float = 0.1, gap: float = 0.01) -> ControlAffineSystem:
+    """A steel ball held below an electromagnet: the textbook benchmark of input-output
+    linearization. States gap y [m] (measured, controlled), velocity v [m/s], coil current
+    i [A]; input the coil voltage u [V]:
+
+    ``y' = v``, ``m v' = m g - k i^2 / y^2 + d``, ``L i' = -R i + u``.
+
+    r = n = 3 (no zero dynamics), Gamma = -2 k i / (m L y^2), singular at i = 0; the chain map
+    (y, y', y'') = (y, v, g - k i^2 / (m y^2)) has the closed-form inverse
+    i = y sqrt(m (g - y'') / k) (the branch i > 0). `gap` sets the operating point: the ball at
+    rest at y = gap with the current that holds it, i0 = gap sqrt(m g / k). The unknown input d
+    is a force on the ball [N].
+    """
+    y, v, i, u = sp.symbols("y v i u")
+    m, g, k, R, L = sp.symbols("m g k R L")
+    i0 = gap * math.sqrt(mass * gravity / force_constant)
+    return ControlAffineSystem(
+        [y, v, i], [u], [v, g - k * i**2 / (m * y**2), -R * i / L], [[0], [0], [1 / L]], [y],
+        E=[[0], [1 / m], [0]], params={m: mass, g: gravity, k: force_constant, R: resistance, L: inductance},
+        name="MagneticLevitation", disturbance_names=["force"], operating_point={y: gap, i: i0})
+
+
+#: Johansson's quadruple-tank process (IEEE TCST 8(3), 2000), Table I and the minimum-phase
+#: operating point P-: areas [cm^2], outlets [cm^2], pump gains [cm^3/(V s)], valve settings.
+QUADRUPLE_TANK = {"A1": 28.0, "A2": 32.0, "A3": 28.0, "A4": 32.0, "a1": 0.071, "a2": 0.057, "a3": 0.071,
+                  "a4": 0.057, "g": 981.0, "k1": 3.33, "k2": 3.35, "gamma1": 0.70, "gamma2": 0.60}
+
+
+def quadruple_tank(pump_voltages=(3.0, 3.0), **overrides) -> ControlAffineSystem:
+    """Johansson's quadruple-tank process: four tanks, two pumps, the two lower levels h1, h2
+    [cm] measured and controlled, the upper levels h3, h4 not measured:
+
+    ``A1 h1' = -a1 sqrt(2 g h1) + a3 sqrt(2 g h3) + gamma1 k1 v1 + d1``,
+    ``A2 h2' = -a2 sqrt(2 g h2) + a4 sqrt(2 g h4) + gamma2 k2 v2 + d2``,
+    ``A3 h3' = -a3 sqrt(2 g h3) + (1 - gamma2) k2 v2``,
+    ``A4 h4' = -a4 sqrt(2 g h4) + (1 - gamma1) k1 v1``,
+
+    with the published parameters (:data:`QUADRUPLE_TANK`; override any by name) in the
+    minimum-phase setting gamma1 = 0.70, gamma2 = 0.60. r = (1, 1): a process with relative
+    degree 1 in both outputs and a two-dimensional zero dynamics (the upper tanks), which the
+    controller integrates. d1, d2 are unknown inflows into the lower tanks [cm^3/s]. The
+    operating point is the equilibrium for the pump voltages `pump_voltages` [V] (3 V each:
+    h close to the paper's P-, 12.3, 12.8, 1.6, 1.4 cm).
+    """
+    p = dict(QUADRUPLE_TANK)
+    for key, value in overrides.items():
+        if key not in p:
+            raise ValueError(f"unknown quadruple-tank parameter {key!r}; valid: {sorted(p)}")
+        p[key] = float(value)
+    h = sp.symbols("h1 h2 h3 h4")
+    v = sp.symbols("v1 v2")
+    P = {name: sp.Symbol(name) for name in p}
+    A = [P["A1"], P["A2"], P["A3"], P["A4"]]
+    a = [P["a1"], P["a2"], P["a3"], P["a4"]]
+    q = [a[j] * sp.sqrt(2 * P["g"] * h[j]) for j in range(4)]
+    f = [(-q[0] + q[2]) / A[0], (-q[1] + q[3]) / A[1], -q[2] / A[2], -q[3] / A[3]]
+    G = [[P["gamma1"] * P["k1"] / A[0], 0], [0, P["gamma2"] * P["k2"] / A[1]],
+         [0, (1 - P["gamma2"]) * P["k2"] / A[2]], [(1 - P["gamma1"]) * P["k1"] / A[3], 0]]
+    # the equilibrium for the pump voltages: outflow = inflow in every tank
+    v1, v2 = (float(x) for x in pump_voltages)
+    if v1 <= 0 or v2 <= 0:
+        raise ValueError(f"pump_voltages must be > 0, got {pump_voltages!r}")
+    flow3 = (1 - p["gamma2"]) * p["k2"] * v2
+    flow4 = (1 - p["gamma1"]) * p["k1"] * v1
+    flow1 = p["gamma1"] * p["k1"] * v1 + flow3
+    flow2 = p["gamma2"] * p["k2"] * v2 + flow4
+    level = [(flow / p[name]) ** 2 / (2 * p["g"]) for flow, name in
+             ((flow1, "a1"), (flow2, "a2"), (flow3, "a3"), (flow4, "a4"))]
+    return ControlAffineSystem(
+        list(h), list(v), f, G, [h[0], h[1]], E=[[1 / A[0], 0], [0, 1 / A[1]], [0, 0], [0, 0]],
+        params={P[name]: value for name, value in p.items()}, name="QuadrupleTank",
+        disturbance_names=["inflow1", "inflow2"], operating_point=dict(zip(h, level)))
+
+
+def field_controlled_dc_motor(armature_resistance: float = 1.0, armature_inductance: float = 0.02,
+                              armature_voltage: float = 24.0, field_resistance: float = 20.0,
+                              field_inductance: float = 1.0, motor_constant: float = 0.8, inertia: float = 0.02,
+                              friction: float = 0.01, speed: float = 100.0) -> ControlAffineSystem:
+    """A DC motor controlled through its field (armature at a constant voltage): states field
+    current i_f, armature current i_a [A] and speed w [rad/s]; input the field voltage u [V];
+    output the speed:
+
+    ``L_f i_f' = -R_f i_f + u``, ``L_a i_a' = -R_a i_a - c i_f w + V_a``,
+    ``J w' = c i_f i_a - b w + d`` (d a load torque [N m]).
+
+    r = 2 < n = 3, Gamma = c i_a / (J L_f): a one-dimensional zero dynamics (in i_a) that the
+    armature-current sensor replaces (compile with ``measured_states=["i_a"]``). Operating point:
+    the equilibrium at speed `speed` on the branch of the larger armature current, where the
+    zero dynamics are stable (i_a^2 > b w^2 / R_a).
+    """
+    i_f, i_a, w, u = sp.symbols("i_f i_a w u")
+    Ra, La, Va, Rf, Lf, c, J, b = sp.symbols("R_a L_a V_a R_f L_f c J b")
+    disc = armature_voltage**2 - 4 * armature_resistance * friction * speed**2
+    if disc <= 0:
+        raise ValueError(f"speed = {speed} rad/s cannot be held with armature_voltage = {armature_voltage} V")
+    ia0 = (armature_voltage + math.sqrt(disc)) / (2 * armature_resistance)
+    if0 = friction * speed / (motor_constant * ia0)
+    return ControlAffineSystem(
+        [i_f, i_a, w], [u], [-Rf * i_f / Lf, (-Ra * i_a - c * i_f * w + Va) / La, (c * i_f * i_a - b * w) / J],
+        [[1 / Lf], [0], [0]], [w], E=[[0], [0], [1 / J]],
+        params={Ra: armature_resistance, La: armature_inductance, Va: armature_voltage, Rf: field_resistance,
+                Lf: field_inductance, c: motor_constant, J: inertia, b: friction},
+        name="FieldControlledDcMotor", disturbance_names=["load_torque"],
+        operating_point={i_f: if0, i_a: ia0, w: speed})

@@ -53,7 +53,7 @@ Expected<Integral> hand_law(const Eigen::Vector3d& y, const VectorXd& z, const V
 
 template <bool Integral>
 void check_controller() {
-  using Ctrl = pi_robust::IoLinearizingController<ThreeMassChain, Integral>;
+  using Ctrl = pi_robust::IoLinearizingController<ThreeMassChain, pi_robust::ObserverKindFor<Integral>>;
   constexpr int NZ = Ctrl::NZ;
   // Layout.
   PR_CHECK(NZ == (Integral ? 11 : 8));
@@ -178,7 +178,7 @@ void check_controller() {
 /// wrong, naming the argument; a refused call leaves the controller as it was.
 template <bool Integral>
 void configuration_checked() {
-  using Ctrl = pi_robust::IoLinearizingController<ThreeMassChain, Integral>;
+  using Ctrl = pi_robust::IoLinearizingController<ThreeMassChain, pi_robust::ObserverKindFor<Integral>>;
   const double nan = std::numeric_limits<double>::quiet_NaN(), inf = std::numeric_limits<double>::infinity();
   const typename Ctrl::ObserverState L = Ctrl::ObserverState::Constant(3.0);
   const typename Ctrl::FeedbackGains K = Ctrl::FeedbackGains::Constant(2.0);

@@ -97,7 +97,7 @@ void guard_is_live() {
 
 template <bool Integral>
 void run_loop() {
-  using Ctrl = pi_robust::IoLinearizingController<ThreeMassChain, Integral>;
+  using Ctrl = pi_robust::IoLinearizingController<ThreeMassChain, pi_robust::ObserverKindFor<Integral>>;
   // Setup: allowed to allocate.
   const ThreeMassChain model;
   typename Ctrl::FeedbackGains K;
@@ -172,7 +172,7 @@ void run_loop() {
 /// resize to the same size keeps it) and gives what a fresh log gets, bit for bit; into a fresh
 /// log, with Eigen allocation disallowed, it aborts (the negative control, in a child).
 void simulate_into_reuses_the_log() {
-  using Ctrl = pi_robust::IoLinearizingController<ThreeMassChain, true>;
+  using Ctrl = pi_robust::IoLinearizingController<ThreeMassChain, pi_robust::PiObservers>;
   const ThreeMassChain plant;
   typename Ctrl::FeedbackGains K;
   K << 100, 20, 6250000, 500000, 15000, 200;

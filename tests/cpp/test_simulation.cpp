@@ -27,8 +27,8 @@ std::vector<pi_robust::Signal> paper_disturbance() {
 }
 
 template <bool Integral>
-pi_robust::IoLinearizingController<ThreeMassChain, Integral> paper_controller(double ts) {
-  using Ctrl = pi_robust::IoLinearizingController<ThreeMassChain, Integral>;
+pi_robust::IoLinearizingController<ThreeMassChain, pi_robust::ObserverKindFor<Integral>> paper_controller(double ts) {
+  using Ctrl = pi_robust::IoLinearizingController<ThreeMassChain, pi_robust::ObserverKindFor<Integral>>;
   typename Ctrl::FeedbackGains K;
   K << 100, 20, 6250000, 500000, 15000, 200;
   typename Ctrl::ObserverState L;
@@ -257,7 +257,7 @@ void invalid_options() {
       "reference must have 2 signals or none, got 1"));
   // The batch makes the same checks for every run before any thread starts, naming the run: a
   // continuous-time run with measurement noise is refused, not reported as that run's error.
-  using Run = pi_robust::BatchRun<ThreeMassChain, true>;
+  using Run = pi_robust::BatchRun<ThreeMassChain, pi_robust::PiObservers>;
   auto noisy = ok;
   noisy.noise_std = {1e-3, 1e-3, 1e-3};
   const std::vector<Run> runs{Run{ThreeMassChain(), ctrl, paper_disturbance(), {}, x0, z_ok, ok},

@@ -37,9 +37,9 @@
 namespace pi_robust {
 
 /// One closed-loop run of a batch: the arguments of `simulate`, by value.
-template <class Model, bool Integral>
+template <class Model, class Observers>
 struct BatchRun {
-  using Controller = IoLinearizingController<Model, Integral>;
+  using Controller = IoLinearizingController<Model, Observers>;
   Model plant;                                  ///< the true system
   Controller controller;                        ///< the design (nominal model inside)
   std::vector<Signal> disturbance;              ///< one signal per disturbance channel
@@ -109,7 +109,7 @@ inline double checked_window_start(double settling_time, long steps, double dt) 
 template <class Ctrl, class Model>
 class MetricsAccumulator {
  public:
-  explicit MetricsAccumulator(double window_start) : start_(window_start) {
+  MetricsAccumulator(const Model& plant, double window_start) : plant_(plant), start_(window_start) {
     max_e_.setZero();
     sum_e2_.setZero();
     last_e_.setZero();
@@ -122,9 +122,11 @@ class MetricsAccumulator {
            const typename Ctrl::Evaluation& ev, const typename Ctrl::Measurement&,
            const typename Ctrl::ReferenceState& r, const typename Model::Disturbance&) noexcept {
     const typename Model::Input& u = ev.u;
+    typename Model::Output y;
+    plant_.output(x, y);
     for (int i = 0; i < Model::NY; ++i) {
       const auto k = static_cast<std::size_t>(i);
-      const double e = x(Model::output_coordinate[k]) - r(Ctrl::reference_offset[k]);
+      const double e = y(i) - r(Ctrl::reference_offset[k]);
       last_e_(i) = e;
       if (t >= start_) {
         max_e_(i) = std::max(max_e_(i), std::abs(e));
@@ -143,6 +145,7 @@ class MetricsAccumulator {
   }
 
  private:
+  const Model& plant_;
   double start_;
   typename Model::Output max_e_, sum_e2_, last_e_;
   typename Model::Input max_u_;
@@ -173,21 +176,21 @@ struct TeeSink {
 /// `simulate`'s, operation for operation (the same arguments: `reference` one signal per output
 /// or empty for the controller's constant reference); `settling_time` starts the tracking-error
 /// window. Throws std::invalid_argument for invalid options or signals; never on divergence.
-template <class Model, bool Integral>
-RunSummary<Model> simulate_metrics(const Model& plant, const IoLinearizingController<Model, Integral>& controller,
+template <class Model, class Observers>
+RunSummary<Model> simulate_metrics(const Model& plant, const IoLinearizingController<Model, Observers>& controller,
                                    const std::vector<Signal>& disturbance, const std::vector<Signal>& reference,
                                    const typename Model::State& x0,
-                                   const typename IoLinearizingController<Model, Integral>::ObserverState& z0,
+                                   const typename IoLinearizingController<Model, Observers>::ObserverState& z0,
                                    const SimulationOptions& opt, double settling_time, bool keep_log = false) {
-  using Ctrl = IoLinearizingController<Model, Integral>;
+  using Ctrl = IoLinearizingController<Model, Observers>;
   const long steps = detail::checked_steps(opt);
   const double start = detail::checked_window_start(settling_time, steps, opt.dt);
-  detail::MetricsAccumulator<Ctrl, Model> acc(start);
+  detail::MetricsAccumulator<Ctrl, Model> acc(plant, start);
 
   RunSummary<Model> out;
   LoopOutcome outcome;
   if (keep_log) {  // one pass: metrics at every instant, the log at every record_every-th
-    detail::LogSink<Model, Integral> log(controller, steps, opt.record_every, out.log);
+    detail::LogSink<Model, Observers> log(controller, steps, opt.record_every, out.log);
     detail::TeeSink<decltype(acc), decltype(log)> both{acc, log, 0};
     outcome = run_closed_loop(plant, controller, disturbance, reference, x0, z0, opt, both);
     log.finish(outcome);
@@ -236,13 +239,13 @@ void parallel_for(std::size_t n, unsigned threads, Fn&& fn) {
 /// thread starts (std::invalid_argument naming the run); a diverged run is marked as such and
 /// does not affect the others; an exception inside a run (e.g. std::bad_alloc for a huge log)
 /// is caught and stored in that run's `error`, never propagated out of a worker thread.
-template <class Model, bool Integral>
-std::vector<RunSummary<Model>> simulate_batch(const std::vector<BatchRun<Model, Integral>>& runs,
+template <class Model, class Observers>
+std::vector<RunSummary<Model>> simulate_batch(const std::vector<BatchRun<Model, Observers>>& runs,
                                               const BatchOptions& batch) {
   if (!std::isfinite(batch.settling_time) || batch.settling_time < 0.0)
     throw std::invalid_argument("settling_time must be finite and >= 0");
   for (std::size_t i = 0; i < runs.size(); ++i) {
-    const BatchRun<Model, Integral>& r = runs[i];
+    const BatchRun<Model, Observers>& r = runs[i];
     try {
       const long steps = detail::check_run(r.controller, r.disturbance, r.reference, r.x0, r.z0, r.options);
       detail::checked_window_start(batch.settling_time, steps, r.options.dt);
@@ -252,7 +255,7 @@ std::vector<RunSummary<Model>> simulate_batch(const std::vector<BatchRun<Model, 
   }
   std::vector<RunSummary<Model>> out(runs.size());
   parallel_for(runs.size(), batch.threads, [&](std::size_t i) noexcept {
-    const BatchRun<Model, Integral>& r = runs[i];
+    const BatchRun<Model, Observers>& r = runs[i];
     RunSummary<Model>& s = out[i];
     try {
       s = simulate_metrics(r.plant, r.controller, r.disturbance, r.reference, r.x0, r.z0, r.options,

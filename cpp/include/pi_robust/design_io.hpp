@@ -89,30 +89,30 @@ inline DesignFile read_design(const std::string& path) {
 }
 
 /// The controller of a design file for `model` (whose parameters the file does not change).
-template <class Model, bool Integral>
-IoLinearizingController<Model, Integral> load_controller(const DesignFile& f, const Model& model) {
-  using C = IoLinearizingController<Model, Integral>;
-  const std::string kind = Integral ? "pi" : "luenberger";
+template <class Model, class Observers = PiObservers>
+IoLinearizingController<Model, Observers> load_controller(const DesignFile& f, const Model& model) {
+  using C = IoLinearizingController<Model, Observers>;
+  const std::string kind = Observers::name;
   if (f.observer != kind)
     throw std::runtime_error("design file: observer '" + f.observer + "', this controller type is '" + kind + "'");
   const auto vec = [&f](const std::string& key, int n) {
     const std::vector<double>& v = f.get(key, static_cast<std::size_t>(n));
     return Eigen::Map<const Eigen::VectorXd>(v.data(), n);
   };
-  C c(model, vec("observer_gains", C::NZ), vec("feedback_gains", C::NK), vec("reference", C::NY));
-  const std::vector<double>& phi = f.get("phi", static_cast<std::size_t>(C::NZ * C::NZ));
+  C c(model, vec("observer_gains", C::NB), vec("feedback_gains", C::NK), vec("reference", C::NY));
+  const std::vector<double>& phi = f.get("phi", static_cast<std::size_t>(C::NB * C::NB));
   typename C::ObserverMatrix m;
-  for (int i = 0; i < C::NZ; ++i)
-    for (int j = 0; j < C::NZ; ++j) m(i, j) = phi[static_cast<std::size_t>(i * C::NZ + j)];
-  c.set_discretization(m, vec("gv", C::NZ), vec("gy", C::NZ), f.sample_time);
+  for (int i = 0; i < C::NB; ++i)
+    for (int j = 0; j < C::NB; ++j) m(i, j) = phi[static_cast<std::size_t>(i * C::NB + j)];
+  c.set_discretization(m, vec("gv", C::NB), vec("gy", C::NB), f.sample_time);
   if (f.values.count("u_min")) c.set_input_limits(vec("u_min", C::NU), vec("u_max", C::NU));
   if (f.values.count("min_rcond")) c.set_min_rcond(f.get("min_rcond", 1)[0]);
   return c;
 }
 
-template <class Model, bool Integral>
-IoLinearizingController<Model, Integral> load_controller(const std::string& path, const Model& model) {
-  return load_controller<Model, Integral>(read_design(path), model);
+template <class Model, class Observers = PiObservers>
+IoLinearizingController<Model, Observers> load_controller(const std::string& path, const Model& model) {
+  return load_controller<Model, Observers>(read_design(path), model);
 }
 
 }  // namespace pi_robust

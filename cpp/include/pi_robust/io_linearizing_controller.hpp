@@ -1,8 +1,10 @@
 #pragma once
 // The generic controller of section 3: one observer per output chain (PI-observer, eq. 12, or
-// Luenberger), extra observers for the velocities no chain gives (eq. 30), state feedback with
-// disturbance rejection v_i = -K_i e_i - d^_i (eq. 15, 31, 32) and the linearizing law
-// u = Gamma(x^)^-1 (v - alpha(x^)) (eq. 3).
+// Luenberger), extra observers for the velocities no chain gives (eq. 30, mechanical class), the
+// zero-dynamics coordinates integrated alongside (r < n, not measured), the state reconstructed
+// from the chains (x^ = Phi^-1), state feedback with disturbance rejection v_i = -K_i e_i - d^_i
+// (eq. 15, 31, 32) and the linearizing law u = Gamma(x^)^-1 (v - alpha(x^)) (eq. 3), for any
+// model of the concept in model.hpp.
 
 #include <Eigen/Core>
 
@@ -15,23 +17,16 @@
 
 #include "chain.hpp"
 #include "checks.hpp"
+#include "model.hpp"
 #include "pi_observer.hpp"
 
 namespace pi_robust {
 
 namespace detail {
 template <class Model>
-constexpr std::array<int, Model::NY + Model::NE> observer_orders() {
-  std::array<int, Model::NY + Model::NE> orders{};
-  for (int i = 0; i < Model::NY; ++i) at(orders, i) = at(Model::relative_degree, i);
-  for (int j = 0; j < Model::NE; ++j) at(orders, Model::NY + j) = 2;  // q_j'' = a_j + eta_j
-  return orders;
-}
-template <class Model>
 constexpr std::array<int, Model::NY + Model::NE> observer_coordinates() {
   std::array<int, Model::NY + Model::NE> coords{};
-  for (int i = 0; i < Model::NY; ++i) at(coords, i) = at(Model::output_coordinate, i);
-  for (int j = 0; j < Model::NE; ++j) at(coords, Model::NY + j) = at(Model::extra_coordinate, j);
+  for (int k = 0; k < Model::NY + Model::NE; ++k) at(coords, k) = observer_coordinate<Model>(k);
   return coords;
 }
 template <class Model>
@@ -55,29 +50,22 @@ constexpr std::array<int, Model::NY> reference_offsets() {
   return off;
 }
 template <class Model>
-constexpr bool mechanical_degrees() {
-  for (int i = 0; i < Model::NY; ++i)
-    if (at(Model::relative_degree, i) < 2) return false;
-  return true;
-}
-template <class Model>
 constexpr int feedback_size() {
   int s = 0;
   for (int i = 0; i < Model::NY; ++i) s += at(Model::relative_degree, i);
   return s;
 }
 
-/// Whether the model offers the optional joint evaluation
-/// `linearization(x, alpha, gamma, drift, G)`: alpha and Gamma together with the nominal drift
-/// a(x) and input matrix G(x) of the accelerations, sharing their common subexpressions.
-template <class M, class = void>
-struct has_joint_linearization : std::false_type {};
-template <class M>
-struct has_joint_linearization<
-    M, std::void_t<decltype(std::declval<const M&>().linearization(
-           std::declval<const typename M::State&>(), std::declval<typename M::Output&>(),
-           std::declval<typename M::Decoupling&>(), std::declval<Eigen::Matrix<double, M::NQ, 1>&>(),
-           std::declval<Eigen::Matrix<double, M::NQ, M::NU>&>()))>> : std::true_type {};
+/// What the law needs of the accelerations for the extra velocity observers (mechanical class,
+/// NE > 0): the drift a(x) and input matrix G(x) from the model's joint linearization. Empty
+/// for the other models.
+template <class Model, bool Extra = (Model::NE > 0)>
+struct ExtraObserverTerms {};
+template <class Model>
+struct ExtraObserverTerms<Model, true> {
+  Eigen::Matrix<double, Model::NQ, 1> drift;
+  Eigen::Matrix<double, Model::NQ, Model::NU> input_matrix;
+};
 
 /// Solves A u = b in place (b becomes u) for a small fixed-size A by Gaussian elimination with
 /// partial pivoting (the algorithm of Eigen's PartialPivLU, written out for a compile-time size
@@ -172,65 +160,77 @@ enum ControlStatus : unsigned {
   kSingularDecoupling = 4u,   ///< Gamma(x^) near-singular (pivot ratio below min_rcond): previous input held
   kNonFiniteInput = 8u,       ///< the law gave a non-finite u: the previous input is held
   kNotDiscretized = 16u,      ///< `step` was called before `set_discretization`: observers not advanced
+  kReconstructionFailed = 32u,  ///< x^ = Phi^-1(...) could not be computed (no convergence, singular
+                                ///< Jacobian): the previous x^ and the previous input are held
 };
 /// How many ControlStatus flags there are (bits 0 .. kControlStatusBits - 1).
-inline constexpr int kControlStatusBits = 5;
-static_assert(kNotDiscretized == 1u << (kControlStatusBits - 1), "kControlStatusBits must count every flag");
+inline constexpr int kControlStatusBits = 6;
+static_assert(kReconstructionFailed == 1u << (kControlStatusBits - 1), "kControlStatusBits must count every flag");
 
-/// Everything the law computes from one measurement and one observer state.
+/// Everything the law computes from one measurement and one observer state. `x_hat` is also
+/// the warm start of the next reconstruction that uses this evaluation (a Newton solve):
+/// start from IoLinearizingController::initial_evaluation().
 template <class Model>
 struct ControlEvaluation {
-  Eigen::Matrix<double, Model::NU, 1> u;           ///< plant input (after limits and guards)
-  Eigen::Matrix<double, Model::NY + Model::NE, 1> w;  ///< observer inputs: v_i, then a_j
-  Eigen::Matrix<double, Model::NX, 1> x_hat;       ///< state as reconstructed
-  unsigned status = kNominal;                      ///< ControlStatus flags
+  Eigen::Matrix<double, Model::NU, 1> u = Eigen::Matrix<double, Model::NU, 1>::Zero();  ///< plant input
+  Eigen::Matrix<double, Model::NY + Model::NE, 1> w =
+      Eigen::Matrix<double, Model::NY + Model::NE, 1>::Zero();  ///< observer inputs: v_i, then a_j
+  Eigen::Matrix<double, Model::NX, 1> x_hat = Eigen::Matrix<double, Model::NX, 1>::Zero();  ///< x^
+  unsigned status = kNominal;  ///< ControlStatus flags
 };
 
-/// The IO-linearizing controller with observers, templated on the model (sizes fixed at compile
-/// time) and on the observer kind: Integral = true gives PI-observers, false plain Luenberger
-/// observers (the classical comparison of Fig. 3).
+/// The IO-linearizing controller with observers, templated on the model (a type of the concept
+/// in model.hpp, sizes fixed at compile time) and on the observer kind (a policy type of
+/// pi_observer.hpp: PiObservers, the paper's; LuenbergerObservers, the classical comparison of
+/// Fig. 3).
 ///
 /// State layout: the observers' states are stacked in one vector z, output chains first (in
-/// output order), then the extra velocity observers. Chain i holds [y_i^, y_i^', ...,
-/// y_i^(r_i - 1)] (+ d^_i); an extra observer holds [q_j^, q_j^'] (+ eta^_j).
+/// output order), then the extra velocity observers (mechanical class), then the NZD
+/// zero-dynamics coordinates the controller integrates (r < n, not measured). Chain i holds
+/// [y_i^, y_i^', ..., y_i^(r_i - 1)] (+ d^_i); an extra observer holds [q_j^, q_j^'] (+ eta^_j).
+/// The first NB entries are the observer bank (gains, discretization); the last NZD entries
+/// are integrated with the nominal zero dynamics (continuously, or by RK4 over a sample).
 ///
 /// `step` (the sampled real-time use) allocates nothing and throws nothing. The constructor and
 /// the configuration setters (limits, guard, discretization, observer state) throw
 /// std::invalid_argument, naming the argument, for values that would make the loop silently
 /// wrong (non-finite gains or matrices, u_min > u_max, ...).
-template <class Model, bool Integral = true>
+template <class Model, class Observers = PiObservers>
 class IoLinearizingController {
+  static_assert(check_model<Model>(), "pi_robust: the model type does not satisfy the model concept (model.hpp)");
+
  public:
-  static constexpr int NQ = Model::NQ, NX = Model::NX, NU = Model::NU, NY = Model::NY;
-  static constexpr int ND = Model::ND, NE = Model::NE, NO = NY + NE;
-  static constexpr bool integral = Integral;
-  static constexpr ObserverBankLayout<static_cast<std::size_t>(NO)> layout{detail::observer_orders<Model>(), Integral};
+  static constexpr int NX = Model::NX, NU = Model::NU, NY = Model::NY, NM = Model::NM;
+  static constexpr int ND = Model::ND, NE = Model::NE, NO = NY + NE, NZD = Model::NZD;
+  static constexpr bool integral = Observers::integral;
+  using Kind = Observers;
+  using Chains = ChainLayout<Model>;
+  static constexpr ObserverBankLayout<static_cast<std::size_t>(NO)> layout{Chains::order, Observers::integral};
   static constexpr std::array<int, static_cast<std::size_t>(NO)> coordinate = detail::observer_coordinates<Model>();
   static constexpr std::array<int, static_cast<std::size_t>(NY)> feedback_offset = detail::feedback_offsets<Model>();
   static constexpr std::array<int, static_cast<std::size_t>(NY)> reference_offset = detail::reference_offsets<Model>();
-  static constexpr int NZ = layout.size;
+  static constexpr int NB = layout.size;  ///< the observer bank
+  static constexpr int NZ = NB + NZD;     ///< the bank and the integrated zero-dynamics coordinates
   static constexpr int NK = detail::feedback_size<Model>();
   static constexpr int NR = NK + NY;  ///< the references and their derivatives up to r_i
 
-  using Measurement = Eigen::Matrix<double, NQ, 1>;
+  using Measurement = Eigen::Matrix<double, NM, 1>;
   using State = Eigen::Matrix<double, NX, 1>;
   using Input = Eigen::Matrix<double, NU, 1>;
   using Output = Eigen::Matrix<double, NY, 1>;
   using Disturbance = Eigen::Matrix<double, ND, 1>;
   using ObserverState = Eigen::Matrix<double, NZ, 1>;
-  using ObserverMatrix = Eigen::Matrix<double, NZ, NZ>;
+  using ObserverGains = Eigen::Matrix<double, NB, 1>;  ///< the bank's L, and g_v, g_y, stacked like z
+  using ObserverMatrix = Eigen::Matrix<double, NB, NB>;
+  using ZeroState = typename Model::ZeroState;
   using FeedbackGains = Eigen::Matrix<double, NK, 1>;
   /// Per output i, at reference_offset[i]: [y_ref, y_ref', ..., y_ref^(r_i)].
   using ReferenceState = Eigen::Matrix<double, NR, 1>;
   using Evaluation = ControlEvaluation<Model>;
 
-  static_assert(NU == NY, "the method needs as many inputs as controlled outputs (l = m)");
-  static_assert(detail::mechanical_degrees<Model>(),
-                "outputs are displacements of the mechanical class: relative degrees >= 2");
-
-  /// `observer_gains`: the observers' L stacked in the layout of z; `feedback_gains`: the K_i
-  /// stacked, K_i = [K_1, ..., K_{r_i}] acting on [y_i - ref_i, y_i^', ..., y_i^(r_i - 1)].
-  IoLinearizingController(const Model& model, const ObserverState& observer_gains,
+  /// `observer_gains`: the observers' L stacked in the layout of the bank; `feedback_gains`: the
+  /// K_i stacked, K_i = [K_1, ..., K_{r_i}] acting on [y_i - ref_i, y_i^', ..., y_i^(r_i - 1)].
+  IoLinearizingController(const Model& model, const ObserverGains& observer_gains,
                           const FeedbackGains& feedback_gains, const Output& reference)
       : model_(model), gains_(observer_gains), feedback_(feedback_gains) {
     detail::require_finite(observer_gains, "observer_gains");
@@ -244,13 +244,12 @@ class IoLinearizingController {
     gv_.setZero();
     gy_.setZero();
     z_.setZero();
-    last_.u.setZero();
-    last_.w.setZero();
-    last_.x_hat.setZero();
+    held_y_.setZero();
+    last_ = initial_evaluation();
   }
 
   const Model& model() const noexcept { return model_; }
-  const ObserverState& observer_gains() const noexcept { return gains_; }
+  const ObserverGains& observer_gains() const noexcept { return gains_; }
   const FeedbackGains& feedback_gains() const noexcept { return feedback_; }
   /// The current reference values y_ref,i (without derivatives).
   Output reference() const noexcept { return reference_values(reference_); }
@@ -306,13 +305,18 @@ class IoLinearizingController {
   double min_rcond() const noexcept { return min_rcond_; }
 
   /// The exact ZOH discretization of the bank for the sampled mode: Phi block diagonal, g_v and
-  /// g_y stacked like z (pi_robust.design.discretize_observer, one block per observer).
+  /// g_y stacked like the bank (pi_robust.design.discretize_observer, one block per observer).
   /// `sample_time`: the Ts [s] it was computed for, if known (NaN: not given); it is kept so
   /// that a loop can check that it calls `step` at that rate (the sampled `simulate` refuses
-  /// another one, and `load_controller` sets it from the design file).
-  void set_discretization(const ObserverMatrix& phi, const ObserverState& gv, const ObserverState& gy,
+  /// another one, and `load_controller` sets it from the design file). A model with integrated
+  /// zero dynamics (NZD > 0) needs it: they are integrated over Ts at every sample.
+  void set_discretization(const ObserverMatrix& phi, const ObserverGains& gv, const ObserverGains& gy,
                           double sample_time = std::numeric_limits<double>::quiet_NaN()) {
     detail::require_discretization(phi, gv, gy, sample_time);
+    if (NZD > 0 && !std::isfinite(sample_time))
+      throw std::invalid_argument(
+          "sample_time must be given (finite, > 0) for a model whose zero dynamics the controller integrates "
+          "(NZD > 0)");
     phi_ = phi;
     gv_ = gv;
     gy_ = gy;
@@ -323,17 +327,36 @@ class IoLinearizingController {
   /// The sample time the discretization was computed for [s]; NaN if not given or not discretized.
   double sample_time() const noexcept { return sample_time_; }
   const ObserverMatrix& discretization_matrix() const noexcept { return phi_; }
-  const ObserverState& discretization_gv() const noexcept { return gv_; }
-  const ObserverState& discretization_gy() const noexcept { return gy_; }
+  const ObserverGains& discretization_gv() const noexcept { return gv_; }
+  const ObserverGains& discretization_gy() const noexcept { return gy_; }
 
-  /// x^: measured positions, velocities from the observers (state 1 of each observer).
-  void reconstruct(const Measurement& y, const ObserverState& z, State& x_hat) const noexcept {
-    x_hat.template head<NQ>() = y;
-    x_hat.template tail<NQ>().setZero();
+  /// The chain estimates of z with the measured y as each chain's first entry (ChainLayout).
+  void chain_estimates(const Measurement& y, const ObserverState& z, ChainEstimates<Model>& chains) const noexcept {
     static_for<NO>([&](auto index) {
-      constexpr int k = decltype(index)::value;
-      x_hat(NQ + coordinate[k]) = z(layout.offset[k] + 1);
+      constexpr int k = decltype(index)::value, off = layout.offset[k], r = layout.order[k];
+      constexpr int c = Chains::offset[k];
+      chains(c) = y(coordinate[k]);
+      for (int j = 1; j < r; ++j) chains(c + j) = z(off + j);
     });
+  }
+
+  /// x^ = Phi^-1(chains, measured states, zero-dynamics coordinates), by the model; `x_hat`
+  /// holds the warm start on entry. Returns false where the model cannot reconstruct (x_hat
+  /// unusable then).
+  bool reconstruct(const Measurement& y, const ObserverState& z, State& x_hat) const noexcept {
+    ChainEstimates<Model> chains;
+    chain_estimates(y, z, chains);
+    ZeroState zeta;
+    if constexpr (NZD > 0) zeta = z.template tail<NZD>();
+    return model_.reconstruct(y, chains, zeta, x_hat);
+  }
+
+  /// An evaluation to start a sequence of `law` calls from: zero input, x^ at the model's
+  /// operating point (the warm start of a Newton reconstruction), if it has one.
+  Evaluation initial_evaluation() const noexcept {
+    Evaluation ev;
+    if constexpr (detail::has_operating_point<Model>::value) model_.operating_point(ev.x_hat);
+    return ev;
   }
 
   /// The law with the controller's own reference (see `set_reference`, `set_reference_state`).
@@ -343,30 +366,36 @@ class IoLinearizingController {
 
   /// The law: x^, v_i = y_ref^(r_i) - K_i e_i - d^_i with e_i = [y_i - y_ref, y^_i' - y_ref',
   /// ...] (measured y, estimated derivatives), u = Gamma(x^)^-1 (v - alpha(x^)), and the extra
-  /// observers' inputs a_j = [f(x^) + g(x^) u]_j.
+  /// observers' inputs a_j = [f(x^) + g(x^) u]_j. `ev.x_hat` on entry is the reconstruction's
+  /// warm start (the previous evaluation's); where the reconstruction fails it is kept, and the
+  /// previous input is held (kReconstructionFailed).
   void law(const Measurement& y, const ObserverState& z, const ReferenceState& ref, Evaluation& ev) const noexcept {
-    reconstruct(y, z, ev.x_hat);
+    const State warm = ev.x_hat;
+    const bool reconstructed = reconstruct(y, z, ev.x_hat);
+    if (!reconstructed) ev.x_hat = warm;
     Output v;
     static_for<NY>([&](auto index) {
       constexpr int i = decltype(index)::value, off = layout.offset[i], r = layout.order[i];
       constexpr int koff = feedback_offset[i], roff = reference_offset[i];
       double acc = feedback_(koff) * (y(coordinate[i]) - ref(roff));
       for (int j = 1; j < r; ++j) acc += feedback_(koff + j) * (z(off + j) - ref(roff + j));
-      if constexpr (Integral) acc += z(off + r);
+      if constexpr (integral) acc += z(off + r);
       v(i) = ref(roff + r) - acc;
     });
     Output alpha;
     typename Model::Decoupling gamma;
-    [[maybe_unused]] Eigen::Matrix<double, NQ, 1> drift;
-    [[maybe_unused]] Eigen::Matrix<double, NQ, NU> input_matrix;
-    if constexpr (detail::has_joint_linearization<Model>::value && NE > 0) {
-      model_.linearization(ev.x_hat, alpha, gamma, drift, input_matrix);
+    [[maybe_unused]] detail::ExtraObserverTerms<Model> extra;
+    if constexpr (NE > 0 && detail::has_joint_linearization<Model>::value) {
+      model_.linearization(ev.x_hat, alpha, gamma, extra.drift, extra.input_matrix);
     } else {
       model_.linearization(ev.x_hat, alpha, gamma);
     }
     unsigned status = kNominal;
     Input u = v - alpha;
-    if (!(detail::solve_partial_pivot<NY>(gamma, u) >= min_rcond_)) {
+    if (!reconstructed) {
+      status |= kReconstructionFailed;
+      u = held_u_;
+    } else if (!(detail::solve_partial_pivot<NY>(gamma, u) >= min_rcond_)) {
       status |= kSingularDecoupling;
       u = held_u_;
     } else if (!u.allFinite()) {
@@ -387,10 +416,10 @@ class IoLinearizingController {
       ev.w.template head<NY>() += alpha;
     }
     if constexpr (NE > 0) {
-      Eigen::Matrix<double, NQ, 1> a;
+      Eigen::Matrix<double, Model::NQ, 1> a;
       if constexpr (detail::has_joint_linearization<Model>::value) {
-        a = drift;
-        a.noalias() += input_matrix * ev.u;
+        a = extra.drift;
+        a.noalias() += extra.input_matrix * ev.u;
       } else {
         model_.nominal_acceleration(ev.x_hat, ev.u, a);
       }
@@ -398,46 +427,61 @@ class IoLinearizingController {
     }
   }
 
-  /// Continuous-time observer derivative for the inputs of `ev` (from `law` at the same y, z).
+  /// Continuous-time observer derivative for the inputs of `ev` (from `law` at the same y, z):
+  /// the bank's (eq. 12) and the zero dynamics' at x^ and u.
   void observer_derivative(const Measurement& y, const ObserverState& z, const Evaluation& ev,
                            ObserverState& dz) const noexcept {
     static_for<NO>([&](auto index) {
       constexpr int k = decltype(index)::value, off = layout.offset[k];
-      chain_observer_derivative(layout.order[k], Integral, gains_.data() + off, z.data() + off, ev.w(k),
-                                y(coordinate[k]), dz.data() + off);
+      Observers::derivative(layout.order[k], gains_.data() + off, z.data() + off, ev.w(k), y(coordinate[k]),
+                            dz.data() + off);
     });
+    if constexpr (NZD > 0) {
+      ZeroState rate;
+      model_.zero_dynamics_rate(ev.x_hat, ev.u, rate);
+      dz.template tail<NZD>() = rate;
+    }
   }
 
-  /// Discrete observer update z_next = Phi z + g_v w + g_y y (exact for w, y held over Ts).
+  /// Discrete observer update: the bank by z_next = Phi z + g_v w + g_y y (exact for w, y held
+  /// over Ts), the zero-dynamics coordinates by one RK4 step over Ts of their nominal dynamics
+  /// with u held and the chain estimates of sample k.
   void observer_update(const Measurement& y, const ObserverState& z, const Evaluation& ev,
                        ObserverState& z_next) const noexcept {
     static_for<NO>([&](auto index) {
       constexpr int k = decltype(index)::value, off = layout.offset[k];
-      chain_observer_update(layout.dim[k], phi_.data() + off + off * NZ, NZ, gv_.data() + off, gy_.data() + off,
-                            z.data() + off, ev.w(k), y(coordinate[k]), z_next.data() + off);
+      Observers::update(layout.dim[k], phi_.data() + off + off * NB, NB, gv_.data() + off, gy_.data() + off,
+                        z.data() + off, ev.w(k), y(coordinate[k]), z_next.data() + off);
     });
+    if constexpr (NZD > 0) zero_dynamics_update(y, z, ev, z_next);
   }
 
   /// The observers' lumped-input estimates (zero for Luenberger observers).
   Eigen::Matrix<double, NO, 1> lumped_disturbance(const ObserverState& z) const noexcept {
     Eigen::Matrix<double, NO, 1> eta;
-    for (int k = 0; k < NO; ++k) eta(k) = Integral ? z(detail::at(layout.offset, k) + detail::at(layout.order, k)) : 0.0;
+    for (int k = 0; k < NO; ++k) eta(k) = integral ? z(detail::at(layout.offset, k) + detail::at(layout.order, k)) : 0.0;
     return eta;
   }
 
   /// Disturbances in original coordinates (section 4.2), from z and the reconstructed state.
   void disturbance_estimate(const ObserverState& z, const State& x_hat, Disturbance& d) const noexcept {
-    if (Integral) {
+    if (integral) {
       model_.disturbance_estimate(x_hat, lumped_disturbance(z), d);
     } else {
       d.setZero();
     }
   }
 
-  /// Observer state at rest at the measured positions: y^ = y, all derivatives and d^ zero.
+  /// Observer state at rest at the measurements: y^ = y, all derivatives and d^ zero; the
+  /// zero-dynamics coordinates (not measured) at the model's nominal values.
   ObserverState initial_observer_state(const Measurement& y) const noexcept {
     ObserverState z = ObserverState::Zero();
     for (int k = 0; k < NO; ++k) z(detail::at(layout.offset, k)) = y(detail::at(coordinate, k));
+    if constexpr (NZD > 0) {
+      ZeroState zeta;
+      model_.nominal_zero_state(zeta);
+      z.template tail<NZD>() = zeta;
+    }
     return z;
   }
 
@@ -446,6 +490,8 @@ class IoLinearizingController {
   void reset(const Measurement& y) noexcept {
     z_ = initial_observer_state(y);
     held_u_.setZero();
+    held_y_ = y;
+    last_ = initial_evaluation();
     consecutive_missing_ = 0;
   }
   const ObserverState& observer_state() const noexcept { return z_; }
@@ -458,8 +504,9 @@ class IoLinearizingController {
   /// Returns u_k, to be held until the next sample; never a non-finite value.
   ///
   /// A non-finite entry of y (a missing or corrupt sample, a sensor dropout) is replaced by the
-  /// observer's own prediction of that displacement, so the observer coasts on its model for
-  /// that sample and the disturbance estimate is held; `last_evaluation().status` carries
+  /// observer's own prediction of that signal where an observer watches it (so the observer
+  /// coasts on its model for that sample and the disturbance estimate is held), and by the
+  /// last good sample of it otherwise (a measured state); `last_evaluation().status` carries
   /// kMeasurementMissing and `consecutive_missing()` counts the samples in a row.
   const Input& step(const Measurement& y) noexcept {
     Measurement y_used = y;
@@ -471,6 +518,13 @@ class IoLinearizingController {
         missing = true;
       }
     }
+    for (int j = 0; j < NM; ++j) {
+      if (!std::isfinite(y_used(j))) {
+        y_used(j) = held_y_(j);
+        missing = true;
+      }
+    }
+    held_y_ = y_used;
     law(y_used, z_, last_);
     if (missing) {
       last_.status |= kMeasurementMissing;
@@ -496,16 +550,38 @@ class IoLinearizingController {
   const Evaluation& last_evaluation() const noexcept { return last_; }
 
  private:
+  /// RK4 over one sample of zeta' = [f(x^) + g(x^) u]_S, x^ reconstructed at each stage from
+  /// the chain estimates of sample k and the stage's zeta.
+  void zero_dynamics_update(const Measurement& y, const ObserverState& z, const Evaluation& ev,
+                            ObserverState& z_next) const noexcept {
+    const double h = sample_time_;
+    ChainEstimates<Model> chains;
+    chain_estimates(y, z, chains);
+    State x_hat = ev.x_hat;
+    auto rate = [&](const ZeroState& zeta, ZeroState& dzeta) {
+      if (!model_.reconstruct(y, chains, zeta, x_hat)) x_hat = ev.x_hat;
+      model_.zero_dynamics_rate(x_hat, ev.u, dzeta);
+    };
+    const ZeroState zeta0 = z.template tail<NZD>();
+    ZeroState k1, k2, k3, k4;
+    rate(zeta0, k1);
+    rate(zeta0 + 0.5 * h * k1, k2);
+    rate(zeta0 + 0.5 * h * k2, k3);
+    rate(zeta0 + h * k3, k4);
+    z_next.template tail<NZD>() = zeta0 + (h / 6.0) * (k1 + 2.0 * (k2 + k3) + k4);
+  }
+
   Model model_;
-  ObserverState gains_;
+  ObserverGains gains_;
   FeedbackGains feedback_;
   ReferenceState reference_;
   ObserverMatrix phi_;
-  ObserverState gv_, gy_;
+  ObserverGains gv_, gy_;
   ObserverState z_;
   Evaluation last_;
   Input u_min_, u_max_;
   Input held_u_;
+  Measurement held_y_;  ///< the last sample used (a missing measured state is held at it)
   double min_rcond_ = 1e-12;
   long consecutive_missing_ = 0;
   bool discretized_ = false;

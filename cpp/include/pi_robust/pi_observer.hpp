@@ -15,6 +15,7 @@
 #include <Eigen/Core>
 
 #include <limits>
+#include <type_traits>
 
 #include "checks.hpp"
 
@@ -42,6 +43,40 @@ inline void chain_observer_update(int n, const double* phi, int ld, const double
     z_next[i] = acc;
   }
 }
+
+namespace detail {
+/// The observer kinds that discretize the continuous chain observer exactly (ZOH): the state
+/// update is z_next = Phi z + g_v w + g_y y, the derivative that of eq. 12.
+template <bool Integral>
+struct ZohChainObservers {
+  static constexpr bool integral = Integral;  ///< carries a lumped-input (disturbance) state
+  /// States of one observer of a chain of this order.
+  static constexpr int dim(int order) noexcept { return order + (Integral ? 1 : 0); }
+  static void derivative(int order, const double* gains, const double* z, double w, double y, double* dz) noexcept {
+    chain_observer_derivative(order, Integral, gains, z, w, y, dz);
+  }
+  static void update(int n, const double* phi, int ld, const double* gv, const double* gy, const double* z, double w,
+                     double y, double* z_next) noexcept {
+    chain_observer_update(n, phi, ld, gv, gy, z, w, y, z_next);
+  }
+};
+}  // namespace detail
+
+/// Observer kinds: the policy types IoLinearizingController composes, one observer of the kind
+/// per chain. A kind states whether it estimates the lumped input (`integral`), how many states
+/// an observer of a chain of order r has (`dim`), its continuous derivative and its per-sample
+/// update; its Python name is `name`. A new kind (e.g. a discrete-time current form) is one
+/// more such type and one entry in Python's registry (pi_robust.controller.OBSERVER_KINDS).
+struct PiObservers : detail::ZohChainObservers<true> {
+  static constexpr const char* name = "pi";  ///< PI-observers (eq. 12): states and lumped input
+};
+/// The plain Luenberger observers of the classical comparison (Fig. 3): no disturbance state.
+struct LuenbergerObservers : detail::ZohChainObservers<false> {
+  static constexpr const char* name = "luenberger";
+};
+/// PiObservers (true) or LuenbergerObservers (false), for code that chooses by a flag.
+template <bool Integral>
+using ObserverKindFor = std::conditional_t<Integral, PiObservers, LuenbergerObservers>;
 
 /// A stand-alone chain observer of order R with its own state, for C++ users who need one
 /// observer rather than a whole controller. `Integral = false` is the Luenberger observer.

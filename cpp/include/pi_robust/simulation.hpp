@@ -154,12 +154,12 @@ void check_sample_time(const Ctrl& controller, const SimulationOptions& opt) {
 
 /// Every argument check of a closed-loop run: run_closed_loop makes them, and simulate_batch
 /// makes them for each run before any thread starts. Returns the number of RK4 steps.
-template <class Model, bool Integral>
-long check_run(const IoLinearizingController<Model, Integral>& controller, const std::vector<Signal>& disturbance,
+template <class Model, class Observers>
+long check_run(const IoLinearizingController<Model, Observers>& controller, const std::vector<Signal>& disturbance,
                const std::vector<Signal>& reference, const typename Model::State& x0,
-               const typename IoLinearizingController<Model, Integral>::ObserverState& z0,
+               const typename IoLinearizingController<Model, Observers>::ObserverState& z0,
                const SimulationOptions& opt) {
-  constexpr int NQ = Model::NQ;
+  constexpr int NM = Model::NM;
   const long steps = checked_steps(opt);
   require_finite(x0, "x0");
   require_finite(z0, "z0");
@@ -167,11 +167,11 @@ long check_run(const IoLinearizingController<Model, Integral>& controller, const
   require_signal_count(reference, Model::NY, "reference", true);
   if (opt.sample_every == 0 && (!opt.noise_std.empty() || !opt.dropouts.empty()))
     throw std::invalid_argument("measurement noise and dropouts need the sampled mode (a sample time)");
-  if (!opt.noise_std.empty() && static_cast<int>(opt.noise_std.size()) != NQ)
-    throw std::invalid_argument("noise_std must have " + std::to_string(NQ) + " entries");
+  if (!opt.noise_std.empty() && static_cast<int>(opt.noise_std.size()) != NM)
+    throw std::invalid_argument("noise_std must have " + std::to_string(NM) + " entries (one per measured signal)");
   for (const MeasurementDropout& drop : opt.dropouts)
-    if (drop.channel < 0 || drop.channel >= NQ)
-      throw std::invalid_argument("dropout channel must be in [0, " + std::to_string(NQ) + ")");
+    if (drop.channel < 0 || drop.channel >= NM)
+      throw std::invalid_argument("dropout channel must be in [0, " + std::to_string(NM) + ")");
   check_sample_time(controller, opt);
   return steps;
 }
@@ -219,9 +219,17 @@ inline void finish_log(SimulationLog& log, const LoopOutcome& outcome, Eigen::In
   if (outcome.diverged) truncate(log, recorded);
 }
 
-constexpr const char* kSingularMessage =
-    "the decoupling matrix Gamma(x^) became singular to working precision (rcond below min_rcond) or the law "
-    "gave a non-finite input";
+/// The evaluations that stop a simulated run: the law could not give an input (a real loop
+/// holds the previous one and goes on; a simulation says so and stops).
+constexpr unsigned kStopFlags = kSingularDecoupling | kNonFiniteInput | kReconstructionFailed;
+
+inline std::string stop_message(unsigned status) {
+  if (status & kReconstructionFailed)
+    return "the state reconstruction x^ = Phi^-1(chains, measured states, zero-dynamics coordinates) failed (no "
+           "convergence or a singular Jacobian): the estimates left the region where the chain map can be inverted";
+  return "the decoupling matrix Gamma(x^) became singular to working precision (rcond below min_rcond) or the law "
+         "gave a non-finite input";
+}
 
 // The two loops of run_closed_loop, each a function of its own, so that the continuous one can be
 // flattened (PI_ROBUST_FLATTEN) without inlining the sampled branch's generators into it. Measured
@@ -234,14 +242,13 @@ constexpr const char* kSingularMessage =
 // i, so a sink gets it without an extra law evaluation. Signals come from the half-step
 // grid (SignalGrid): the last stage is at t_{i+1} = (i + 1) dt (not t_i + dt, which may
 // differ in the last bit), shared with the next step's first stage.
-template <class Model, bool Integral, class Sink>
+template <class Model, class Observers, class Sink>
 PI_ROBUST_FLATTEN LoopOutcome continuous_loop(
-    const Model& plant, const IoLinearizingController<Model, Integral>& controller, GridSignals<Model::ND>& dist,
-    GridReference<IoLinearizingController<Model, Integral>, Model>& refs, const typename Model::State& x0,
-    const typename IoLinearizingController<Model, Integral>::ObserverState& z0, const SimulationOptions& opt,
+    const Model& plant, const IoLinearizingController<Model, Observers>& controller, GridSignals<Model::ND>& dist,
+    GridReference<IoLinearizingController<Model, Observers>, Model>& refs, const typename Model::State& x0,
+    const typename IoLinearizingController<Model, Observers>::ObserverState& z0, const SimulationOptions& opt,
     long steps, Sink& sink) {
-  using Ctrl = IoLinearizingController<Model, Integral>;
-  constexpr int NQ = Model::NQ;
+  using Ctrl = IoLinearizingController<Model, Observers>;
   using State = typename Model::State;
   using ObserverState = typename Ctrl::ObserverState;
   using Disturbance = typename Model::Disturbance;
@@ -249,13 +256,14 @@ PI_ROBUST_FLATTEN LoopOutcome continuous_loop(
   const double h = opt.dt, half = 0.5 * opt.dt, sixth = opt.dt / 6.0;
   State x = x0, xs, k1x, k2x, k3x, k4x;
   ObserverState z = z0, zs, k1z, k2z, k3z, k4z;
-  typename Ctrl::Evaluation ev, e;
+  typename Ctrl::Evaluation ev = controller.initial_evaluation(), e = ev;
   Disturbance d0 = dist.at(0), dm, d1;
   ReferenceState r0 = refs.at(0), rm, r1;
   unsigned status = 0;
   auto stage = [&](const State& xk, const ObserverState& zk, const Disturbance& d, const ReferenceState& r,
                    typename Ctrl::Evaluation& out, State& dx, ObserverState& dz) {
-    const typename Ctrl::Measurement y = xk.template head<NQ>();
+    typename Ctrl::Measurement y;
+    plant.measure(xk, y);
     controller.law(y, zk, r, out);
     status |= out.status;
     controller.observer_derivative(y, zk, out, dz);
@@ -263,7 +271,8 @@ PI_ROBUST_FLATTEN LoopOutcome continuous_loop(
   };
   for (long i = 0;; ++i) {
     const double t = static_cast<double>(i) * h;
-    const typename Ctrl::Measurement y = x.template head<NQ>();
+    typename Ctrl::Measurement y;
+    plant.measure(x, y);
     if (i == steps) {
       if (sink.wants(i)) {
         controller.law(y, z, r0, ev);
@@ -293,10 +302,10 @@ PI_ROBUST_FLATTEN LoopOutcome continuous_loop(
     d0 = d1;
     r0 = r1;
     if (!((x.array().abs() <= opt.max_abs_state).all() && z.allFinite()) ||
-        (status & (kSingularDecoupling | kNonFiniteInput))) {
+        (status & kStopFlags)) {
       std::string why = detail::state_problem(x, opt.max_abs_state, "the plant state");
       if (why.empty() && !z.allFinite()) why = "the observer state became non-finite";
-      if (why.empty()) why = kSingularMessage;
+      if (why.empty()) why = stop_message(status);
       return failed(steps, t_next, i + 1, why);
     }
   }
@@ -304,19 +313,21 @@ PI_ROBUST_FLATTEN LoopOutcome continuous_loop(
 }
 
 // Sampled data: y_k read (noise, dropouts), u_k computed and held over sample_every RK4 steps.
-template <class Model, bool Integral, class Sink>
-LoopOutcome sampled_loop(const Model& plant, const IoLinearizingController<Model, Integral>& controller,
+template <class Model, class Observers, class Sink>
+LoopOutcome sampled_loop(const Model& plant, const IoLinearizingController<Model, Observers>& controller,
                          GridSignals<Model::ND>& dist,
-                         GridReference<IoLinearizingController<Model, Integral>, Model>& refs,
+                         GridReference<IoLinearizingController<Model, Observers>, Model>& refs,
                          const typename Model::State& x0,
-                         const typename IoLinearizingController<Model, Integral>::ObserverState& z0,
+                         const typename IoLinearizingController<Model, Observers>::ObserverState& z0,
                          const SimulationOptions& opt, long steps, Sink& sink) {
-  using Ctrl = IoLinearizingController<Model, Integral>;
-  constexpr int NQ = Model::NQ;
+  using Ctrl = IoLinearizingController<Model, Observers>;
   using State = typename Model::State;
   Ctrl ctrl(controller);
-  ctrl.set_observer_state(z0);
   State x = x0;
+  typename Ctrl::Measurement y_k;
+  plant.measure(x, y_k);
+  ctrl.reset(y_k);  // a fresh start: held input zero, x^ at the model's warm start
+  ctrl.set_observer_state(z0);
   typename Ctrl::ObserverState z_k = z0;
   typename Model::Input u = Model::Input::Zero();
   typename Ctrl::Evaluation ev = ctrl.last_evaluation();  // set at the first sample (i = 0)
@@ -324,13 +335,12 @@ LoopOutcome sampled_loop(const Model& plant, const IoLinearizingController<Model
   Rk4<Model::NX> rk4;
   std::mt19937_64 rng(opt.noise_seed);
   std::normal_distribution<double> gauss(0.0, 1.0);
-  typename Ctrl::Measurement y_k = x.template head<NQ>();
   long next_sample = 0;
   for (long i = 0;; ++i) {
     const double t = static_cast<double>(i) * h;
     if (i == next_sample) {
       next_sample += opt.sample_every;
-      y_k = x.template head<NQ>();
+      plant.measure(x, y_k);
       for (std::size_t j = 0; j < opt.noise_std.size(); ++j)
         y_k(static_cast<Eigen::Index>(j)) += opt.noise_std[j] * gauss(rng);
       for (const MeasurementDropout& drop : opt.dropouts)
@@ -341,7 +351,7 @@ LoopOutcome sampled_loop(const Model& plant, const IoLinearizingController<Model
       ev = ctrl.last_evaluation();
       if (!ctrl.observer_state().allFinite())
         return failed(steps, t, i, "the controller produced a non-finite observer state");
-      if (ev.status & (kSingularDecoupling | kNonFiniteInput)) return failed(steps, t, i, kSingularMessage);
+      if (ev.status & kStopFlags) return failed(steps, t, i, stop_message(ev.status));
     }
     if (sink.wants(i)) sink.add(t, x, z_k, ev, y_k, refs.at(2 * i), dist.at(2 * i));
     if (i == steps) break;
@@ -368,13 +378,13 @@ LoopOutcome sampled_loop(const Model& plant, const IoLinearizingController<Model
 /// parameters. `reference`: one signal per output (values and derivatives are fed forward), or
 /// empty for the controller's constant reference. Throws std::invalid_argument for invalid
 /// options or a non-finite x0 / z0; never on divergence: the outcome says when and why.
-template <class Model, bool Integral, class Sink>
-LoopOutcome run_closed_loop(const Model& plant, const IoLinearizingController<Model, Integral>& controller,
+template <class Model, class Observers, class Sink>
+LoopOutcome run_closed_loop(const Model& plant, const IoLinearizingController<Model, Observers>& controller,
                             const std::vector<Signal>& disturbance, const std::vector<Signal>& reference,
                             const typename Model::State& x0,
-                            const typename IoLinearizingController<Model, Integral>::ObserverState& z0,
+                            const typename IoLinearizingController<Model, Observers>::ObserverState& z0,
                             const SimulationOptions& opt, Sink& sink) {
-  using Ctrl = IoLinearizingController<Model, Integral>;
+  using Ctrl = IoLinearizingController<Model, Observers>;
   const long steps = detail::check_run(controller, disturbance, reference, x0, z0, opt);
   detail::GridSignals<Model::ND> dist(disturbance, opt.dt);
   detail::GridReference<Ctrl, Model> refs(reference, controller, opt.dt);
@@ -385,10 +395,10 @@ LoopOutcome run_closed_loop(const Model& plant, const IoLinearizingController<Mo
 namespace detail {
 
 /// The sink of `simulate`: every record_every-th instant into a SimulationLog.
-template <class Model, bool Integral>
+template <class Model, class Observers>
 class LogSink {
  public:
-  using Ctrl = IoLinearizingController<Model, Integral>;
+  using Ctrl = IoLinearizingController<Model, Observers>;
 
   /// Records into `out`, sized for the run; storage of the same size is reused (Eigen's resize
   /// keeps it), so a log simulated into again allocates nothing.
@@ -399,7 +409,7 @@ class LogSink {
     log.status.resize(records);
     log.x.resize(Model::NX, records);
     log.u.resize(Model::NU, records);
-    log.y.resize(Model::NQ, records);
+    log.y.resize(Model::NM, records);
     log.x_hat.resize(Model::NX, records);
     log.d.resize(Model::ND, records);
     log.d_hat.resize(Model::ND, records);
@@ -416,7 +426,7 @@ class LogSink {
     log.status(col_) = static_cast<int>(ev.status);
     put<Model::NX>(log.x, x);
     put<Model::NU>(log.u, ev.u);
-    put<Model::NQ>(log.y, y);
+    put<Model::NM>(log.y, y);
     put<Model::NX>(log.x_hat, ev.x_hat);
     put<Model::ND>(log.d, d);
     typename Model::Disturbance d_hat;
@@ -455,22 +465,22 @@ class LogSink {
 /// again and again into one log allocates nothing for it after the first run (a fresh log of a
 /// long run can cost more in page faults than the loop, when the allocator returns it to the OS
 /// each time). Everything in `log` is overwritten. Throws like run_closed_loop.
-template <class Model, bool Integral>
-void simulate_into(SimulationLog& log, const Model& plant, const IoLinearizingController<Model, Integral>& controller,
+template <class Model, class Observers>
+void simulate_into(SimulationLog& log, const Model& plant, const IoLinearizingController<Model, Observers>& controller,
                    const std::vector<Signal>& disturbance, const std::vector<Signal>& reference,
                    const typename Model::State& x0,
-                   const typename IoLinearizingController<Model, Integral>::ObserverState& z0,
+                   const typename IoLinearizingController<Model, Observers>::ObserverState& z0,
                    const SimulationOptions& opt) {
-  detail::LogSink<Model, Integral> sink(controller, detail::checked_steps(opt), opt.record_every, log);
+  detail::LogSink<Model, Observers> sink(controller, detail::checked_steps(opt), opt.record_every, log);
   sink.finish(run_closed_loop(plant, controller, disturbance, reference, x0, z0, opt, sink));
 }
 
 /// Closed-loop simulation (see run_closed_loop) logged every `opt.record_every` RK4 steps.
-template <class Model, bool Integral>
-SimulationLog simulate(const Model& plant, const IoLinearizingController<Model, Integral>& controller,
+template <class Model, class Observers>
+SimulationLog simulate(const Model& plant, const IoLinearizingController<Model, Observers>& controller,
                        const std::vector<Signal>& disturbance, const std::vector<Signal>& reference,
                        const typename Model::State& x0,
-                       const typename IoLinearizingController<Model, Integral>::ObserverState& z0,
+                       const typename IoLinearizingController<Model, Observers>::ObserverState& z0,
                        const SimulationOptions& opt) {
   SimulationLog log;
   simulate_into(log, plant, controller, disturbance, reference, x0, z0, opt);
@@ -478,10 +488,10 @@ SimulationLog simulate(const Model& plant, const IoLinearizingController<Model, 
 }
 
 /// Closed-loop simulation with the controller's constant reference.
-template <class Model, bool Integral>
-SimulationLog simulate(const Model& plant, const IoLinearizingController<Model, Integral>& controller,
+template <class Model, class Observers>
+SimulationLog simulate(const Model& plant, const IoLinearizingController<Model, Observers>& controller,
                        const std::vector<Signal>& disturbance, const typename Model::State& x0,
-                       const typename IoLinearizingController<Model, Integral>::ObserverState& z0,
+                       const typename IoLinearizingController<Model, Observers>::ObserverState& z0,
                        const SimulationOptions& opt) {
   return simulate(plant, controller, disturbance, std::vector<Signal>{}, x0, z0, opt);
 }
@@ -492,7 +502,7 @@ template <class Model>
 SimulationLog simulate_open_loop(const Model& plant, const std::vector<Signal>& input,
                                  const std::vector<Signal>& disturbance, const typename Model::State& x0,
                                  const SimulationOptions& opt) {
-  constexpr int NX = Model::NX, NQ = Model::NQ, NU = Model::NU, ND = Model::ND;
+  constexpr int NX = Model::NX, NM = Model::NM, NU = Model::NU, ND = Model::ND;
   const long steps = detail::checked_steps(opt);
   detail::require_finite(x0, "x0");
   detail::require_signal_count(disturbance, ND, "disturbance");
@@ -504,7 +514,7 @@ SimulationLog simulate_open_loop(const Model& plant, const std::vector<Signal>& 
   log.t.resize(records);
   log.x.resize(NX, records);
   log.u.resize(NU, records);
-  log.y.resize(NQ, records);
+  log.y.resize(NM, records);
   log.d.resize(ND, records);
   Eigen::Index col = 0;
   typename Model::State x = x0;
@@ -515,7 +525,9 @@ SimulationLog simulate_open_loop(const Model& plant, const std::vector<Signal>& 
       log.t(col) = t;
       log.x.col(col) = x;
       log.u.col(col) = inp.at(2 * i);
-      log.y.col(col) = x.template head<NQ>();
+      typename Model::Measurement y;
+      plant.measure(x, y);
+      log.y.col(col) = y;
       log.d.col(col) = dist.at(2 * i);
       ++col;
     }

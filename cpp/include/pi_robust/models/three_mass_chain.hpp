@@ -12,22 +12,15 @@
 #include <stdexcept>
 #include <string>
 
+#include "../model.hpp"
+
 namespace pi_robust {
 
-/// A model of the mechanical class of eq. 19-22 for the controller and the simulation:
-/// fixed sizes, immutable parameters, dynamics written into output arguments.
-///
-/// What the controller needs of a model type M:
-///   NQ, NX = 2 NQ, NU, NY (= NU), ND, NE    sizes (NE: velocities no output chain gives)
-///   relative_degree, output_coordinate       per output: r_i, and the q index y_i measures
-///   extra_coordinate                         the q index of each extra velocity observer
-///   nominal_acceleration(x, u, a)            a = f(q, q') + g(q, q') u       (eq. 19, d = 0)
-///   linearization(x, alpha, gamma)           alpha = [L_f^{r_i} h_i], Gamma (eq. 3, 4)
-///   linearization(x, alpha, gamma, a, G)     optional: the same and the drift a(x) and input
-///                                            matrix G(x) of the accelerations (a + G u), sharing
-///                                            their common work; the controller uses it if present
-///   dynamics(x, u, d, dx)                    the true plant, disturbances included
-///   disturbance_estimate(x, eta, d)          eta (one per observer) -> d in original coordinates
+/// A model of the mechanical class of eq. 19-22 for the controller and the simulation, written
+/// by hand: fixed sizes, immutable parameters, dynamics written into output arguments. What a
+/// model must provide is stated (and checked at compile time) in model.hpp; this one measures
+/// the displacements (NM = NQ), gives x2' by an extra observer (NE = 1, eq. 30), has no zero
+/// dynamics (r = n) and offers the joint linearization the law uses.
 class ThreeMassChain {
  public:
   static constexpr int NQ = 3;
@@ -36,6 +29,8 @@ class ThreeMassChain {
   static constexpr int NY = 2;
   static constexpr int ND = 3;
   static constexpr int NE = 1;
+  static constexpr int NM = NQ;   ///< the sensors: the displacements x1, x2, x3
+  static constexpr int NZD = 0;   ///< r = n: no zero dynamics
   static constexpr std::array<int, NY> relative_degree{{2, 4}};
   static constexpr std::array<int, NY> output_coordinate{{0, 2}};
   static constexpr std::array<int, NE> extra_coordinate{{1}};
@@ -48,6 +43,9 @@ class ThreeMassChain {
   using Disturbance = Eigen::Matrix<double, ND, 1>;
   using Estimates = Eigen::Matrix<double, NY + NE, 1>;
   using InputMatrix = Eigen::Matrix<double, NQ, NU>;
+  using Measurement = Position;
+  using ZeroState = Eigen::Matrix<double, 0, 1>;
+  using Chains = Eigen::Matrix<double, 8, 1>;  ///< ChainEstimates<ThreeMassChain>: orders 2, 4, 2
 
   explicit ThreeMassChain(double m = 0.5, double k = 217.0, double kp = 63.5)
       : m_(m), k_(k), kp_(kp), inv_m_(1.0 / m), k_m_(k / m), kp_m_(kp / m) {
@@ -61,6 +59,20 @@ class ThreeMassChain {
   double m() const noexcept { return m_; }
   double k() const noexcept { return k_; }
   double kp() const noexcept { return kp_; }
+
+  /// The sensors: the displacements.
+  void measure(const State& x, Measurement& y) const noexcept { y = x.template head<NQ>(); }
+
+  /// The controlled outputs y1 = x1, y2 = x3.
+  void output(const State& x, Output& y) const noexcept {
+    y(0) = x(0);
+    y(1) = x(2);
+  }
+
+  /// x^: the measured displacements and the observers' velocity estimates (eq. 28-30).
+  bool reconstruct(const Measurement& y, const Chains& chains, const ZeroState&, State& x_hat) const noexcept {
+    return mechanical_reconstruct<ThreeMassChain>(y, chains, x_hat);
+  }
 
   /// Nominal accelerations f(q) (the right-hand sides with u = d = 0, divided by m).
   void nominal_drift(const State& x, Position& f) const noexcept {
@@ -132,5 +144,8 @@ class ThreeMassChain {
     gamma(1, 1) = c * inv_m_;
   }
 };
+
+static_assert(ChainLayout<ThreeMassChain>::NC == ThreeMassChain::Chains::RowsAtCompileTime,
+              "ThreeMassChain::Chains must be ChainEstimates<ThreeMassChain>");
 
 }  // namespace pi_robust
