@@ -1,0 +1,1100 @@
+"""Stability analysis of the closed loop: linearization at the equilibrium the loop settles to,
+the largest stable sample time, the robustness interval of each model parameter, and a design
+report that puts them together.
+
+Everything is computed from the same C++ models and controller code the simulated loop runs:
+the true plant's ``dynamics``, the controller core's ``law``, ``observer_derivative`` and (for
+the sampled loop) ``step``. Jacobians are central finite differences of those functions; the
+matrix exponential, root finding and eigenvalues come from scipy and numpy.
+
+The closed loop (continuous time, the paper's setting) is the joint system::
+
+    x' = f(x, u) + E d,                 the true plant (eq. 1), which may differ from the model
+    z' = observer_derivative(y(x), z),  the PI- (or Luenberger) observers (eq. 12, 30)
+    u  = law(y(x), z),                  eq. 3 and 15: u = Gamma(x^)^-1 (-K x^ - d^ - alpha(x^))
+
+and its sampled-data version holds u_k over one sample (ZOH) while the observers advance by their
+exact discretization, optionally with a computation delay: u_k reaches the plant `input_delay`
+seconds after the sample y_k was taken, and the previous input acts until then.
+"""
+
+from __future__ import annotations
+
+import argparse
+import math
+import numbers
+import sys
+from dataclasses import dataclass, field
+from typing import Optional, Sequence, Tuple
+
+import numpy as np
+import scipy.linalg
+
+from ._validation import integer, real, vector
+from .controller import IoLinearizingController
+from .signals import Constant
+
+__all__ = [
+    "ClosedLoopLinearization",
+    "DesignReport",
+    "StabilityInterval",
+    "closed_loop_linearization",
+    "design_report",
+    "main_analyze",
+    "max_stable_sample_time",
+    "stability_interval",
+]
+
+#: Relative step of the central finite differences of the plant (per coordinate: step * max(1, |value|)).
+FD_STEP = 1e-6
+#: The same for the law: u and w are linear in z with gains up to ~1e7 plus mild nonlinearities
+#: (alpha, Gamma), so a larger step keeps the rounding of the large terms small.
+LAW_FD_STEP = 1e-4
+#: A refined equilibrium is accepted when the last Newton correction of every coordinate is below
+#: this times max(1, |value|).
+EQUILIBRIUM_TOL = 1e-9
+#: A requested operating point must lie this close (times max(1, |value|)) to the equilibrium.
+OPERATING_POINT_TOL = 1e-5
+
+
+# ---- the few assumptions about models, each in one place -----------------------------------------
+
+def _measure(plant, x) -> np.ndarray:
+    """The measurement vector y of plant state `x` (what the controller's law and observers read).
+
+    The models measure their displacements, the first ``n_measurements`` states; a model with its
+    own ``measure`` method is asked instead. Every use of this assumption goes through here.
+    """
+    measure = getattr(plant, "measure", None)
+    if callable(measure):
+        return np.asarray(measure(x), dtype=float)
+    return np.asarray(x, dtype=float)[: plant.n_measurements]
+
+
+def _parameters(plant) -> dict:
+    params = getattr(plant, "parameters", None)
+    if not isinstance(params, dict):
+        raise TypeError(f"plant must be a pi_robust model with a parameters dict, got {type(plant).__name__}")
+    return params
+
+
+def _with_parameter(plant, name, value):
+    """`plant` with parameter `name` set to `value`, the others unchanged.
+
+    Generated models (:class:`pi_robust.codegen.CompiledModel`) change parameters without a
+    rebuild (``with_parameters``); hand-written ones (:class:`pi_robust.ThreeMassChain`) are
+    constructed anew from their parameter dict.
+    """
+    params = _parameters(plant)
+    if not isinstance(name, str) or name not in params:
+        raise ValueError(
+            f"parameter must be one of the model's parameters {sorted(params)} or ('input_gain', j) with "
+            f"0 <= j < {plant.n_inputs}, got {name!r}"
+        )
+    value = real(value, name)
+    if hasattr(plant, "with_parameters"):
+        return plant.with_parameters(**{name: value})
+    return type(plant)(**{**params, name: value})
+
+
+def _check_plant(plant, controller):
+    if not isinstance(controller, IoLinearizingController):
+        raise TypeError(f"controller must be a pi_robust.IoLinearizingController, got {type(controller).__name__}")
+    if plant is None:
+        return controller.plant
+    if type(plant) is not type(controller.plant) or getattr(plant, "_core_module", None) is not getattr(
+            controller.plant, "_core_module", None):
+        raise TypeError(
+            f"plant must be the same model as the controller's ({controller.plant!r}, parameters may differ), "
+            f"got {plant!r}"
+        )
+    return plant
+
+
+def _constant_reference(controller) -> np.ndarray:
+    """The constant reference the loop settles to, or ValueError for a time-varying one."""
+    refs = controller.reference_signals()
+    if refs is not None and controller.reference_shaper is None and not all(isinstance(r, Constant) for r in refs):
+        raise ValueError(
+            "controller: the analysis linearizes about an equilibrium, which needs a constant reference; "
+            f"this controller tracks {refs!r} (use controller.with_reference(constants))"
+        )
+    return np.asarray(controller.reference, dtype=float)
+
+
+def _disturbance(plant, disturbance) -> np.ndarray:
+    nd = plant.n_disturbances
+    if disturbance is None:
+        return np.zeros(nd)
+    if isinstance(disturbance, (str, bytes)) or not isinstance(disturbance, Sequence) and np.ndim(disturbance) != 1:
+        raise TypeError(f"disturbance must be {nd} constant values (floats or pi_robust.Constant), got {disturbance!r}")
+    values = []
+    for i, d in enumerate(disturbance):
+        if isinstance(d, Constant):
+            values.append(d.value)
+        elif isinstance(d, numbers.Real) or (isinstance(d, np.generic) and np.isrealobj(d)):
+            values.append(real(d, f"disturbance[{i}]"))
+        else:
+            raise TypeError(
+                f"disturbance[{i}] must be a constant (float or pi_robust.Constant): the analysis linearizes "
+                f"about an equilibrium, got {d!r}"
+            )
+    if len(values) != nd:
+        raise ValueError(f"disturbance must hold {nd} values (one per channel {plant.disturbance_names}), "
+                         f"got {len(values)}")
+    return np.array(values)
+
+
+def _input_gain(plant, input_gain) -> np.ndarray:
+    if input_gain is None:
+        return np.ones(plant.n_inputs)
+    g = vector(input_gain, "input_gain", plant.n_inputs)
+    if np.any(g == 0):
+        raise ValueError(f"input_gain must be nonzero for every input, got {g.tolist()}")
+    return g
+
+
+def _delay(input_delay, sample_time) -> float:
+    tau = real(input_delay, "input_delay", nonnegative=True)
+    if tau > 0 and sample_time is None:
+        raise ValueError(f"input_delay = {tau!r} needs the sampled-data loop: give sample_time (>= input_delay)")
+    if sample_time is not None and tau > sample_time * (1 + 1e-12):
+        raise ValueError(f"input_delay must satisfy 0 <= input_delay <= sample_time = {sample_time!r}, got {tau!r}")
+    return min(tau, sample_time) if sample_time is not None else 0.0
+
+
+def _observer_state_names(plant, controller) -> Tuple[str, ...]:
+    coords = tuple(plant.output_coordinates) + tuple(plant.extra_coordinates)
+    names = []
+    for coord, order in zip(coords, controller.observer_orders):
+        c = plant.state_names[coord]
+        names += [c + "'" * j + "^" for j in range(order)]
+        if controller.integral:
+            names.append(f"eta[{c}]^")
+    return tuple(names)
+
+
+def _jacobian(fun, v, step=None) -> np.ndarray:
+    """Central differences of `fun` at `v`, step `step` (default FD_STEP) times max(1, |v_i|) per
+    coordinate, made exactly representable so the quotient divides by the step really taken."""
+    v = np.asarray(v, dtype=float)
+    h = (FD_STEP if step is None else step) * np.maximum(1.0, np.abs(v))
+    h = (v + h) - v
+    cols = []
+    for i in range(v.size):
+        vp, vm = v.copy(), v.copy()
+        vp[i] += h[i]
+        vm[i] -= h[i]
+        cols.append((np.asarray(fun(vp), dtype=float) - np.asarray(fun(vm), dtype=float)) / (2.0 * h[i]))
+    jac = np.column_stack(cols)
+    if not np.all(np.isfinite(jac)):
+        raise ValueError("the closed loop's Jacobian is not finite at the operating point (the law or the "
+                         "model overflows there)")
+    return jac
+
+
+class _Loop:
+    """The continuous closed loop of a true plant (inputs scaled by `gain`) and a controller core.
+
+    The observers are linear in (z, w, y) with matrices known exactly from the design (eq. 12:
+    z' = (A_e - L C_e) z + B_e w + L y per observer, or its exact discretization), so only the
+    law (u and the observer inputs w, nonlinear through alpha and Gamma) and the true plant are
+    differentiated numerically. Differencing the observer update itself would not do: its rows
+    mix gains up to ~1e13 with entries of order one, and the rounding of the large terms swamps
+    the small ones (the spectral radius near the stability boundary moved by 1e-3 with the step).
+    The structure is checked against the C++ observer code at the operating point.
+    """
+
+    def __init__(self, plant, controller, disturbance, gain):
+        self.plant = plant
+        self.controller = controller
+        self.core = controller.to_core()
+        self.d = disturbance
+        self.gain = gain
+        self.n = plant.n_states
+        self.nz = int(self.core.NZ)
+        self.nu = plant.n_inputs
+        self.nq = plant.n_measurements
+        coords = tuple(plant.output_coordinates) + tuple(plant.extra_coordinates)
+        extra = 1 if controller.integral else 0
+        dims = [r + extra for r in controller.observer_orders]
+        if sum(dims) != self.nz or len(coords) != len(dims):
+            raise RuntimeError(f"the controller's observer layout (dimensions {dims}, NZ = {self.nz}) is not the "
+                               "one pi_robust.analysis assumes")
+        self.blocks = []  # (offset, dim, order, coordinate)
+        off = 0
+        for dim, r, c in zip(dims, controller.observer_orders, coords):
+            self.blocks.append((off, dim, r, c))
+            off += dim
+        self.obs_f = np.zeros((self.nz, self.nz))
+        self.obs_w = np.zeros((self.nz, len(dims)))
+        self.obs_y = np.zeros((self.nz, self.nq))
+        for k, ((off, dim, r, c), gains) in enumerate(zip(self.blocks, controller.observer_gains)):
+            blk = np.eye(dim, k=1)
+            blk[:, 0] -= gains
+            self.obs_f[off:off + dim, off:off + dim] = blk
+            self.obs_w[off + r - 1, k] = 1.0
+            self.obs_y[off:off + dim, c] = gains
+        self._discrete = {}
+
+    def split(self, v):
+        return v[: self.n], v[self.n:]
+
+    def plant_field(self, x, u):
+        return self.plant.dynamics(x, np.asarray(u) * self.gain, self.d)
+
+    def law(self, v):
+        x, z = self.split(v)
+        return self.core.law(_measure(self.plant, x), z)
+
+    def field(self, v):
+        x, z = self.split(v)
+        y = _measure(self.plant, x)
+        ev = self.core.law(y, z)
+        return np.concatenate([self.plant_field(x, ev["u"]), self.core.observer_derivative(y, z)])
+
+    def structural_guess(self, reference):
+        x = np.zeros(self.n)
+        x[list(self.plant.output_coordinates)] = reference
+        return np.concatenate([x, self.core.initial_observer_state(_measure(self.plant, x))])
+
+    def discrete_observer(self, ts):
+        """(Phi, G_w, G_y) with z_{k+1} = Phi z_k + G_w w_k + G_y y_k (the controller's exact ZOH)."""
+        if ts not in self._discrete:
+            phi, gv, gy = self.controller.discretization(ts)
+            g_w = np.zeros_like(self.obs_w)
+            g_y = np.zeros_like(self.obs_y)
+            for k, (off, dim, _r, c) in enumerate(self.blocks):
+                g_w[off:off + dim, k] = gv[off:off + dim]
+                g_y[off:off + dim, c] = gy[off:off + dim]
+            self._discrete[ts] = (np.asarray(phi), g_w, g_y)
+        return self._discrete[ts]
+
+    def pieces(self, v):
+        """Everything the linearizations are composed of, at loop state `v`."""
+        x, z = self.split(v)
+        y = _measure(self.plant, x)
+        ev = self.core.law(y, z)
+        u, w = np.asarray(ev["u"], dtype=float), np.asarray(ev["w"], dtype=float)
+        m_x = _jacobian(lambda xx: _measure(self.plant, xx), x)
+
+        def law_out(p):
+            e = self.core.law(p[: self.nq], p[self.nq:])
+            return np.concatenate([e["u"], e["w"]])
+
+        jl = _jacobian(law_out, np.concatenate([y, z]), step=LAW_FD_STEP)
+        nu = self.nu
+        return dict(x=x, z=z, y=y, u=u, w=w, status=ev["status"], m_x=m_x,
+                    u_y=jl[:nu, : self.nq], u_z=jl[:nu, self.nq:], w_y=jl[nu:, : self.nq], w_z=jl[nu:, self.nq:],
+                    a_p=_jacobian(lambda xx: self.plant_field(xx, u), x),
+                    b_p=_jacobian(lambda uu: self.plant_field(x, uu), u))
+
+    def check_observer(self, p, ts=None):
+        """The observer structure against the C++ code at the point (RuntimeError if they differ)."""
+        x, z, y, w = p["x"], p["z"], p["y"], p["w"]
+        if ts is None:
+            ours = self.obs_f @ z + self.obs_w @ w + self.obs_y @ y
+            size = np.abs(self.obs_f) @ np.abs(z) + np.abs(self.obs_w) @ np.abs(w) + np.abs(self.obs_y) @ np.abs(y)
+            theirs = self.core.observer_derivative(y, z)
+        else:
+            phi, g_w, g_y = self.discrete_observer(ts)
+            ours = phi @ z + g_w @ w + g_y @ y
+            size = np.abs(phi) @ np.abs(z) + np.abs(g_w) @ np.abs(w) + np.abs(g_y) @ np.abs(y)
+            core = self.controller.to_core(sample_time=ts)
+            core.observer_state = z
+            core.step(y)
+            theirs = core.observer_state
+        if np.any(np.abs(ours - theirs) > 1e-9 * (size + 1e-300)):
+            raise RuntimeError("the controller's observers do not follow the structure pi_robust.analysis assumes "
+                               f"(eq. 12): {ours.tolist()} != {theirs.tolist()}")
+
+    def jacobian(self, v, p=None):
+        """d(x', z')/d(x, z) of the continuous loop."""
+        p = self.pieces(v) if p is None else p
+        m_x, a_p, b_p = p["m_x"], p["a_p"], p["b_p"]
+        return np.block([[a_p + b_p @ p["u_y"] @ m_x, b_p @ p["u_z"]],
+                         [(self.obs_w @ p["w_y"] + self.obs_y) @ m_x, self.obs_f + self.obs_w @ p["w_z"]]])
+
+
+def _settled_guess(plant, controller, loop, reference, gain):
+    """The state the simulated continuous loop settles to (from rest, constant disturbances), or
+    None when it cannot be simulated (scaled inputs) or diverges."""
+    from .simulate import SimulationDiverged, simulate
+
+    if np.any(gain != 1.0):
+        return None
+    fastest = max([abs(complex(p)) for ps in controller.feedback_poles for p in ps]
+                  + [float(np.max(np.abs(p))) for p in controller.observer_poles()])
+    slowest = min(abs(complex(p)) for ps in controller.feedback_poles for p in ps)
+    dt = min(1e-4, 0.25 / fastest)
+    steps = int(math.ceil(15.0 / slowest / dt))
+    try:
+        res = simulate(plant, controller, t_final=steps * dt, dt=dt, disturbance=[Constant(v) for v in loop.d],
+                       record_every=steps)
+    except SimulationDiverged:
+        return None
+    return np.concatenate([res.x[:, -1], res.z[:, -1]])
+
+
+def _newton_step(loop, v):
+    jac = loop.jacobian(v)
+    f = loop.field(v)
+    scale = np.max(np.abs(jac), axis=1)
+    scale[scale == 0] = 1.0
+    try:
+        step = np.linalg.solve(jac / scale[:, None], f / scale)
+    except np.linalg.LinAlgError:
+        return None, jac
+    return step, jac
+
+
+def _equilibrium(loop, guess) -> np.ndarray:
+    """The equilibrium F(x, z) = 0 near `guess`: scipy's root (hybr, with the finite-difference
+    Jacobian), polished by Newton steps; ValueError when it does not converge."""
+    from scipy.optimize import root
+
+    v = np.asarray(guess, dtype=float)
+    with np.errstate(all="ignore"):
+        try:
+            sol = root(loop.field, v, jac=loop.jacobian, method="hybr")
+            if np.all(np.isfinite(sol.x)):
+                v = sol.x
+        except ValueError:
+            pass
+    for _ in range(4):
+        try:
+            step, _jac = _newton_step(loop, v)
+        except ValueError:
+            step = None
+        if step is None or not np.all(np.isfinite(step)):
+            break
+        v = v - step
+        if np.all(np.abs(step) <= EQUILIBRIUM_TOL * np.maximum(1.0, np.abs(v))):
+            return v
+    raise ValueError(
+        f"no equilibrium of the closed loop near {np.round(guess[:loop.n], 6).tolist()} (plant state) for "
+        f"reference {loop.controller.reference.tolist()} and disturbance {loop.d.tolist()}: root finding did not "
+        "converge"
+    )
+
+
+@dataclass(frozen=True)
+class ClosedLoopLinearization:
+    """The closed loop linearized at an equilibrium.
+
+    Attributes
+    ----------
+    A : ndarray (N, N)
+        Continuous time: the Jacobian of (x', z') with respect to (x, z). Sampled: the transition
+        matrix of (x_k, z_k[, u_{k-1}]) over one sample.
+    eigenvalues : ndarray (N,), complex
+        Of `A`, never NaN.
+    state_names : tuple of str
+        The plant's states, then the observer states (``x1^``, ``x1'^``, ..., ``eta[x1]^`` for
+        each observer), then with a delay the previous inputs (``u1[k-1]``, ...).
+    operating_point : ndarray (n_states + NZ,)
+        The equilibrium (x*, z*).
+    input : ndarray (n_inputs,)
+        The input u* at the equilibrium (as computed by the law, before any input gain).
+    sample_time : float or None
+        None for the continuous loop.
+    input_delay : float
+        Computation delay [s] of the sampled loop (0 when none or continuous).
+    stable : bool
+        Spectral abscissa < 0 (continuous) or spectral radius < 1 (sampled).
+    spectral_abscissa : float or None
+        max Re(eigenvalues) (continuous loop).
+    spectral_radius : float or None
+        max |eigenvalues| (sampled loop).
+    plant_matrices : (ndarray, ndarray)
+        (df/dx, df/du) of the true plant at the equilibrium (continuous time; u before the gain).
+    controller_jacobian : ndarray
+        Continuous: d u / d(x, z) of the law. Sampled: d (u_k, z_{k+1}) / d(x_k, z_k) of ``step``.
+    """
+
+    A: np.ndarray
+    eigenvalues: np.ndarray
+    state_names: Tuple[str, ...]
+    operating_point: np.ndarray
+    input: np.ndarray
+    sample_time: Optional[float]
+    input_delay: float
+    stable: bool
+    spectral_abscissa: Optional[float]
+    spectral_radius: Optional[float]
+    plant_matrices: Tuple[np.ndarray, np.ndarray] = field(repr=False)
+    controller_jacobian: np.ndarray = field(repr=False)
+
+    @property
+    def discrete(self) -> bool:
+        """True for the sampled-data loop."""
+        return self.sample_time is not None
+
+
+def _frozen(a):
+    a = np.array(a)
+    a.setflags(write=False)
+    return a
+
+
+def _resolve_point(loop, operating_point, controller, plant, reference):
+    n, nz = loop.n, loop.nz
+    if operating_point is None:
+        guess = _settled_guess(plant, controller, loop, reference, loop.gain)
+        if guess is None:
+            guess = loop.structural_guess(reference)
+        return _equilibrium(loop, guess)
+    req = vector(operating_point, "operating_point")
+    if req.size == n:
+        guess = np.concatenate([req, loop.core.initial_observer_state(_measure(plant, req))])
+        # the observer's disturbance and input states are not given: start from the settled loop
+        settled = _settled_guess(plant, controller, loop, reference, loop.gain)
+        if settled is not None:
+            guess[n:] = settled[n:]
+        compare = slice(0, n)
+    elif req.size == n + nz:
+        guess = req
+        compare = slice(0, n + nz)
+    else:
+        raise ValueError(
+            f"operating_point must hold the plant state ({n} entries: {list(plant.state_names)}) or the plant "
+            f"and observer state ({n + nz} entries), got {req.size}"
+        )
+    try:
+        v = _equilibrium(loop, guess)
+    except ValueError:
+        v = None
+    if v is None or np.any(np.abs(v[compare] - req[compare]) > OPERATING_POINT_TOL * np.maximum(1.0, np.abs(req[compare]))):
+        nearest = "" if v is None else f"; the nearest equilibrium is at x = {np.round(v[:n], 6).tolist()}"
+        raise ValueError(
+            f"no equilibrium of the closed loop at operating_point {np.round(req[:n], 6).tolist()} (reference "
+            f"{reference.tolist()}, disturbance {loop.d.tolist()}){nearest}; linearizing away from an "
+            "equilibrium says nothing about stability"
+        )
+    return v
+
+
+def _zoh(a, b, t):
+    """(expm(A t), int_0^t expm(A s) ds B) by one matrix exponential of [[A, B], [0, 0]] t."""
+    n, m = b.shape
+    blk = np.zeros((n + m, n + m))
+    blk[:n, :n], blk[:n, n:] = a, b
+    e = scipy.linalg.expm(blk * t)
+    return e[:n, :n], e[:n, n:]
+
+
+def _eigen(a, what):
+    if not np.all(np.isfinite(a)):
+        raise ValueError(f"the {what} matrix is not finite (the loop overflows at this operating point)")
+    eig = np.linalg.eigvals(a)
+    if not np.all(np.isfinite(eig)):
+        raise ValueError(f"the eigenvalues of the {what} matrix are not finite")
+    return eig
+
+
+def _linearize(loop, v, sample_time, delay, names):
+    plant, n, nz, nu = loop.plant, loop.n, loop.nz, loop.nu
+    p = loop.pieces(v)
+    if p["status"] != 0:
+        raise ValueError(
+            f"the law is not smooth at the operating point (controller status {p['status']}: singular "
+            "decoupling matrix, saturation or a non-finite input), so it cannot be linearized there"
+        )
+    u, a_p, b_p, m_x = p["u"], p["a_p"], p["b_p"], p["m_x"]
+    ux, uz = p["u_y"] @ m_x, p["u_z"]
+    loop.check_observer(p, sample_time)
+    if sample_time is None:
+        a = loop.jacobian(v, p)
+        eig = _eigen(a, "closed-loop")
+        abscissa = float(np.max(eig.real))
+        return ClosedLoopLinearization(
+            A=_frozen(a), eigenvalues=_frozen(eig), state_names=names, operating_point=_frozen(v), input=_frozen(u),
+            sample_time=None, input_delay=0.0, stable=abscissa < 0.0, spectral_abscissa=abscissa,
+            spectral_radius=None, plant_matrices=(_frozen(a_p), _frozen(b_p)),
+            controller_jacobian=_frozen(np.hstack([ux, uz])))
+
+    phi_o, g_w, g_y = loop.discrete_observer(sample_time)
+    zx = (g_w @ p["w_y"] + g_y) @ m_x
+    zz_ = phi_o + g_w @ p["w_z"]
+    ctrl_jac = np.block([[ux, uz], [zx, zz_]])
+    phi = scipy.linalg.expm(a_p * sample_time)
+    if delay <= 0.0:
+        _, gamma = _zoh(a_p, b_p, sample_time)
+        a = np.block([[phi + gamma @ ux, gamma @ uz], [zx, zz_]])
+    else:
+        phi_late, gamma0 = _zoh(a_p, b_p, sample_time - delay)   # u_k acts over [t_k + delay, t_k+1)
+        _, g_early = _zoh(a_p, b_p, delay)                        # u_{k-1} over [t_k, t_k + delay)
+        gamma1 = phi_late @ g_early
+        a = np.block([[phi + gamma0 @ ux, gamma0 @ uz, gamma1],
+                      [zx, zz_, np.zeros((nz, nu))],
+                      [ux, uz, np.zeros((nu, nu))]])
+        names = names + tuple(f"{s}[k-1]" for s in plant.input_names)
+    eig = _eigen(a, "sampled closed-loop")
+    radius = float(np.max(np.abs(eig)))
+    return ClosedLoopLinearization(
+        A=_frozen(a), eigenvalues=_frozen(eig), state_names=names, operating_point=_frozen(v), input=_frozen(u),
+        sample_time=float(sample_time), input_delay=float(delay), stable=radius < 1.0, spectral_abscissa=None,
+        spectral_radius=radius, plant_matrices=(_frozen(a_p), _frozen(b_p)), controller_jacobian=_frozen(ctrl_jac))
+
+
+def _setup(plant, controller, disturbance, input_gain):
+    plant = _check_plant(plant, controller)
+    reference = _constant_reference(controller)
+    d = _disturbance(plant, disturbance)
+    gain = _input_gain(plant, input_gain)
+    loop = _Loop(plant, controller, d, gain)
+    names = tuple(plant.state_names) + _observer_state_names(plant, controller)
+    if len(names) != loop.n + loop.nz:  # a layout this module does not know: plain names
+        names = tuple(plant.state_names) + tuple(f"z{i}" for i in range(loop.nz))
+    return plant, reference, loop, names
+
+
+def closed_loop_linearization(plant, controller, *, sample_time=None, operating_point=None, input_delay=0.0,
+                              disturbance=None, input_gain=None) -> ClosedLoopLinearization:
+    """The closed loop of `plant` and `controller` linearized at an equilibrium.
+
+    The loop is the true plant (eq. 1, its parameters may differ from the controller's model),
+    the observers (eq. 12, 30) and the law (eq. 3, 15). Without `sample_time` it is the paper's
+    continuous-time loop; with it, the exact sampled-data loop: the plant under a zero-order hold
+    (matrix exponential of the linearized plant), the observers' exact discretization as the C++
+    ``step`` applies it, and a computation delay if `input_delay` > 0.
+
+    Parameters
+    ----------
+    plant : model or None
+        The true plant, the same model type as ``controller.plant``; None for the nominal model.
+    controller : IoLinearizingController
+        The design; its reference must be constant (it defines the equilibrium).
+    sample_time : float, optional
+        Sample time Ts [s] > 0 of the sampled loop; default the continuous loop.
+    operating_point : array_like, optional
+        Default: the equilibrium the loop settles to for the controller's reference under the
+        constant `disturbance` (simulated from rest, then refined by root finding). Otherwise the
+        plant state x (n_states entries) or the full loop state (x, z) (n_states + NZ entries) at
+        which the loop must be in equilibrium; it is refined to the exact equilibrium near it, and
+        a point that is not one raises ValueError.
+    input_delay : float, default 0
+        Computation delay tau [s], 0 <= tau <= sample_time: u_k, computed from y_k, reaches the
+        plant at t_k + tau, and u_{k-1} acts until then. The state is augmented by u_{k-1}:
+        x_{k+1} = Phi x_k + Gamma_0 u_k + Gamma_1 u_{k-1} with Gamma_0 = int_0^{Ts - tau} e^{As} ds B
+        and Gamma_1 = e^{A (Ts - tau)} int_0^tau e^{As} ds B. tau = Ts is a one-sample delay.
+    disturbance : sequence of float, optional
+        Constant disturbance per channel (default zero); it moves the equilibrium.
+    input_gain : array_like (n_inputs,), optional
+        Factor on each input of the true plant (actuator gain mismatch), default ones. Only the
+        analysis can apply it (the simulated loop cannot).
+
+    Returns
+    -------
+    ClosedLoopLinearization
+
+    Raises
+    ------
+    ValueError
+        A sample time that is not > 0, a delay outside [0, sample_time], an operating point of the
+        wrong size or not at an equilibrium, no equilibrium found, a law that is singular or
+        saturated at the point, a non-finite Jacobian.
+    TypeError
+        A plant of another model type than the controller's, a time-varying disturbance.
+
+    Examples
+    --------
+    >>> import pi_robust as pr
+    >>> ctrl = pr.paper_controller()
+    >>> lin = closed_loop_linearization(None, ctrl)
+    >>> lin.stable, lin.A.shape
+    (True, (17, 17))
+    """
+    if sample_time is not None:
+        sample_time = real(sample_time, "sample_time", positive=True)
+    delay = _delay(input_delay, sample_time)
+    plant, reference, loop, names = _setup(plant, controller, disturbance, input_gain)
+    v = _resolve_point(loop, operating_point, controller, plant, reference)
+    return _linearize(loop, v, sample_time, delay, names)
+
+
+def _fastest_rate(controller) -> float:
+    return max([abs(complex(p)) for ps in controller.feedback_poles for p in ps]
+               + [float(np.max(np.abs(p))) for p in controller.observer_poles()])
+
+
+def max_stable_sample_time(plant, controller, *, upper=None, rtol=1e-3, input_delay=0.0, disturbance=None,
+                           operating_point=None, input_gain=None) -> float:
+    """The largest sample time at which the linearized sampled-data loop is stable [s].
+
+    The sampled loop of :func:`closed_loop_linearization` is evaluated on a geometric grid of
+    sample times (ratio 1.15) from 0.02 / w to `upper`, w the fastest observer or feedback pole
+    magnitude; between the last stable and the first unstable grid point the boundary is bisected
+    until the bracket is narrower than `rtol` times its lower end, which is returned (stable; the
+    boundary lies within ``[Ts, Ts (1 + rtol)]``). Only the first crossing is sought: a loop that
+    is unstable on an interval of sample times and stable again beyond it reports the first.
+
+    Parameters
+    ----------
+    plant, controller, disturbance, operating_point, input_gain
+        As for :func:`closed_loop_linearization` (`plant` None: the nominal model).
+    upper : float, optional
+        Largest sample time tried [s]; default 4 / w.
+    rtol : float, default 1e-3
+        Relative tolerance of the boundary, in (0, 0.5].
+    input_delay : float, default 0
+        Computation delay [s]; only sample times >= it are considered.
+
+    Returns
+    -------
+    float
+
+    Raises
+    ------
+    ValueError
+        If the loop is stable up to `upper` (raise `upper`), unstable at the smallest sample time
+        tried (is the continuous loop stable?), or for the errors of
+        :func:`closed_loop_linearization`.
+
+    Examples
+    --------
+    >>> import pi_robust as pr
+    >>> ts = max_stable_sample_time(None, pr.paper_controller(observer_bandwidth=500.0))
+    >>> 2e-4 < ts < 3e-4
+    True
+    """
+    rtol = real(rtol, "rtol", positive=True)
+    if rtol > 0.5:
+        raise ValueError(f"rtol must be in (0, 0.5], got {rtol!r}")
+    plant, reference, loop, names = _setup(plant, controller, disturbance, input_gain)
+    w = _fastest_rate(controller)
+    upper = 4.0 / w if upper is None else real(upper, "upper", positive=True)
+    tau = real(input_delay, "input_delay", nonnegative=True)
+    v = _resolve_point(loop, operating_point, controller, plant, reference)
+    lowest = max(0.02 / w, tau)
+    if upper <= lowest:
+        raise ValueError(f"upper must exceed the smallest sample time tried ({lowest:g} s), got {upper!r}")
+
+    def stable(ts):
+        return _linearize(loop, v, ts, min(tau, ts), names).stable
+
+    if not stable(lowest):
+        cont = _linearize(loop, v, None, 0.0, names)
+        raise ValueError(
+            f"the sampled loop is unstable already at sample_time = {lowest:g} s (the continuous loop is "
+            f"{'stable' if cont.stable else 'unstable'}, spectral abscissa {cont.spectral_abscissa:.4g})"
+        )
+    lo, hi = lowest, None
+    ts = lowest
+    while ts < upper:
+        ts = min(ts * 1.15, upper)
+        if stable(ts):
+            lo = ts
+        else:
+            hi = ts
+            break
+    if hi is None:
+        raise ValueError(f"the sampled loop is stable up to upper = {upper:g} s; give a larger upper")
+    while hi - lo > rtol * lo:
+        mid = math.sqrt(lo * hi)
+        if stable(mid):
+            lo = mid
+        else:
+            hi = mid
+    return lo
+
+
+@dataclass(frozen=True)
+class StabilityInterval:
+    """The interval of a true-plant parameter over which the linearized loop is stable.
+
+    Attributes
+    ----------
+    parameter : str or (str, int)
+        A model parameter name, or ``("input_gain", j)``.
+    nominal : float
+        The value the search starts from (the plant's; 1 for an input gain).
+    low, high : float
+        The ends of the stable interval containing `nominal`: the last stable values found, within
+        `rtol` (relative) of the boundary, or the bracket end when stable up to it.
+    low_reason, high_reason : str
+        "unstable" (an eigenvalue crosses), "no equilibrium" (none found beyond) or "bracket"
+        (stable up to the search bracket: the true end lies beyond).
+    bracket : (float, float)
+        The search bracket.
+    sample_time : float or None
+        None for the continuous loop.
+    """
+
+    parameter: object
+    nominal: float
+    low: float
+    high: float
+    low_reason: str
+    high_reason: str
+    bracket: Tuple[float, float]
+    sample_time: Optional[float]
+
+    def __contains__(self, value) -> bool:
+        return self.low <= value <= self.high
+
+    def __str__(self) -> str:
+        def end(value, reason, side):
+            mark = {"unstable": "", "no equilibrium": " (no equilibrium beyond)", "bracket": f" (stable to the {side} bracket end)"}
+            return f"{value:.6g}{mark[reason]}"
+
+        name = self.parameter if isinstance(self.parameter, str) else f"input gain u{self.parameter[1] + 1}"
+        return (f"{name}: [{end(self.low, self.low_reason, 'lower')}, {end(self.high, self.high_reason, 'upper')}] "
+                f"(nominal {self.nominal:.6g}; {self.low / self.nominal - 1:+.1%} / {self.high / self.nominal - 1:+.1%})"
+                if self.nominal != 0 else
+                f"{name}: [{end(self.low, self.low_reason, 'lower')}, {end(self.high, self.high_reason, 'upper')}] "
+                f"(nominal 0)")
+
+
+def _parse_parameter(plant, parameter):
+    """(kind, name or input index, nominal value)."""
+    if isinstance(parameter, tuple) and len(parameter) == 2 and parameter[0] == "input_gain":
+        j = integer(parameter[1], "parameter[1] (input index)", minimum=0)
+        if j >= plant.n_inputs:
+            raise ValueError(f"parameter ('input_gain', j) needs 0 <= j < {plant.n_inputs} (inputs "
+                             f"{list(plant.input_names)}), got j = {j}")
+        return "input_gain", j, 1.0
+    params = _parameters(plant)
+    if not isinstance(parameter, str) or parameter not in params:
+        raise ValueError(
+            f"parameter must be one of the model's parameters {sorted(params)} or ('input_gain', j) with "
+            f"0 <= j < {plant.n_inputs}, got {parameter!r}"
+        )
+    return "parameter", parameter, float(params[parameter])
+
+
+def _scan_points(nominal, end, count):
+    """`count` points from `nominal` (excluded) to `end` (included), dense near the nominal value:
+    quadratic spacing in log scale when both are > 0, else in linear scale."""
+    s = (np.arange(1, count + 1) / count) ** 2
+    if nominal > 0 and end > 0:
+        return nominal * (end / nominal) ** s
+    return nominal + (end - nominal) * s
+
+
+def stability_interval(controller, parameter, *, plant=None, sample_time=None, input_delay=0.0, bracket=None,
+                       rtol=1e-3, scan=16, disturbance=None) -> StabilityInterval:
+    """The interval of a parameter of the true plant over which the linearized loop is stable.
+
+    Every other parameter stays at its value in `plant`. For each candidate value the equilibrium
+    is found again (root finding from the neighbouring one) and the loop linearized there
+    (:func:`closed_loop_linearization`, continuous or sampled). From the nominal value the search
+    walks towards each end of `bracket` over `scan` points (dense near the nominal value); between
+    the last stable and the first unstable point the boundary is bisected to `rtol`.
+
+    Parameters
+    ----------
+    controller : IoLinearizingController
+    parameter : str or ("input_gain", j)
+        A name of ``plant.parameters`` (e.g. "m", "k", "kp" of the three-mass chain), or
+        ``("input_gain", j)``: input j of the true plant multiplied by a factor (nominal 1), an
+        actuator-gain mismatch only the analysis can apply.
+    plant : model, optional
+        The true plant around which to vary (default the controller's nominal model).
+    sample_time : float, optional
+        Analyse the sampled-data loop at this sample time; default the continuous loop.
+    input_delay : float, default 0
+        Computation delay of the sampled loop [s].
+    bracket : (float, float), optional
+        Search range (low < nominal < high); default (nominal / 100, 100 nominal), or (0.01, 100)
+        for an input gain. Values the model refuses raise its ValueError.
+    rtol : float, default 1e-3
+        Relative tolerance of each boundary.
+    scan : int, default 16
+        Points per side before the bisection; a narrower unstable pocket between them is missed.
+    disturbance : sequence of float, optional
+        Constant disturbances of the equilibrium (default zero).
+
+    Returns
+    -------
+    StabilityInterval
+
+    Raises
+    ------
+    ValueError
+        A parameter the model does not have, a bracket that does not contain the nominal value, a
+        loop unstable at the nominal value, and the errors of :func:`closed_loop_linearization`.
+
+    Examples
+    --------
+    >>> import pi_robust as pr
+    >>> iv = stability_interval(pr.paper_controller(), "m")
+    >>> 0.41 < iv.low < 0.42 < 0.7 < iv.high < 0.8
+    True
+    """
+    base = _check_plant(plant, controller)
+    kind, key, nominal = _parse_parameter(base, parameter)
+    if sample_time is not None:
+        sample_time = real(sample_time, "sample_time", positive=True)
+    delay = _delay(input_delay, sample_time)
+    rtol = real(rtol, "rtol", positive=True)
+    scan = integer(scan, "scan", minimum=1)
+    if bracket is None:
+        bracket = (0.01, 100.0) if kind == "input_gain" else (
+            (nominal / 100.0, nominal * 100.0) if nominal > 0 else (nominal - 1.0, nominal + 1.0) if nominal == 0
+            else (nominal * 100.0, nominal / 100.0))
+    try:
+        b_lo, b_hi = bracket
+    except (TypeError, ValueError):
+        raise ValueError(f"bracket must be (low, high), got {bracket!r}") from None
+    b_lo, b_hi = real(b_lo, "bracket[0]"), real(b_hi, "bracket[1]")
+    if not b_lo < nominal < b_hi:
+        raise ValueError(f"bracket must satisfy low < nominal ({nominal!r}) < high, got {bracket!r}")
+    d = _disturbance(base, disturbance)
+    reference = _constant_reference(controller)
+
+    def loop_at(value):
+        if kind == "input_gain":
+            gain = np.ones(base.n_inputs)
+            gain[key] = value
+            true = base
+        else:
+            gain = np.ones(base.n_inputs)
+            true = _with_parameter(base, key, value)
+        return _Loop(true, controller, d, gain)
+
+    names = tuple(base.state_names) + _observer_state_names(base, controller)
+    nominal_loop = loop_at(nominal)
+    if len(names) != nominal_loop.n + nominal_loop.nz:
+        names = tuple(base.state_names) + tuple(f"z{i}" for i in range(nominal_loop.nz))
+    v0 = _resolve_point(nominal_loop, None, controller, nominal_loop.plant, reference)
+    lin0 = _linearize(nominal_loop, v0, sample_time, delay, names)
+    if not lin0.stable:
+        raise ValueError(f"the loop is unstable at the nominal {parameter!r} = {nominal!r} "
+                         f"({'spectral radius' if lin0.discrete else 'spectral abscissa'} "
+                         f"{lin0.spectral_radius if lin0.discrete else lin0.spectral_abscissa:.4g}); no interval around it")
+
+    def evaluate(value, guess):
+        """(stable, equilibrium or None, reason)."""
+        loop = loop_at(value)
+        try:
+            v = _equilibrium(loop, guess)
+        except ValueError:
+            return False, None, "no equilibrium"
+        return _linearize(loop, v, sample_time, delay, names).stable, v, "unstable"
+
+    def side(end):
+        last, last_v = nominal, v0
+        for p in _scan_points(nominal, end, scan):
+            ok, v, reason = evaluate(p, last_v)
+            if ok:
+                last, last_v = p, v
+                continue
+            bad = p
+            while abs(bad - last) > rtol * max(abs(last), abs(bad)):
+                mid = math.sqrt(last * bad) if last > 0 and bad > 0 else 0.5 * (last + bad)
+                ok, v, why = evaluate(mid, last_v)
+                if ok:
+                    last, last_v = mid, v
+                else:
+                    bad, reason = mid, why
+            return last, reason
+        return last, "bracket"
+
+    low, low_reason = side(b_lo)
+    high, high_reason = side(b_hi)
+    return StabilityInterval(parameter=parameter, nominal=nominal, low=float(low), high=float(high),
+                             low_reason=low_reason, high_reason=high_reason, bracket=(b_lo, b_hi),
+                             sample_time=sample_time)
+
+
+@dataclass(frozen=True)
+class DesignReport:
+    """What :func:`design_report` found; ``str(report)`` is the readable printout.
+
+    Attributes
+    ----------
+    design : str
+        ``repr`` of the controller.
+    plant : str
+        ``repr`` of the true plant analysed.
+    feedback_poles : tuple
+        Per output chain (eq. 31, 32).
+    observer_poles : tuple of ndarray
+        Per observer: chains in output order, then extra velocity observers (eq. 13).
+    observer_names : tuple of str
+    linearization : ClosedLoopLinearization
+        At the equilibrium; sampled when a sample time was given.
+    continuous_abscissa : float
+        Spectral abscissa of the continuous loop.
+    max_sample_time : float or None
+        :func:`max_stable_sample_time` (None if it could not be bracketed; see `notes`).
+    intervals : tuple of StabilityInterval
+        Each model parameter, then the input gain of each input.
+    max_condition : float
+        The largest 2-norm condition number of the model's Gamma on the operating region.
+    max_condition_state : ndarray
+        Where it occurs.
+    region : str
+        What the operating region is.
+    notes : tuple of str
+    """
+
+    design: str
+    plant: str
+    feedback_poles: tuple
+    observer_poles: tuple
+    observer_names: Tuple[str, ...]
+    linearization: ClosedLoopLinearization
+    continuous_abscissa: float
+    max_sample_time: Optional[float]
+    intervals: Tuple[StabilityInterval, ...]
+    max_condition: float
+    max_condition_state: np.ndarray
+    region: str
+    sample_time: Optional[float]
+    input_delay: float
+    notes: Tuple[str, ...] = ()
+
+    def __str__(self) -> str:
+        def poles(ps):
+            ps = np.asarray(ps)
+            uniq = []
+            for p in ps:
+                text = f"{p.real:.4g}" if abs(p.imag) < 1e-9 * max(1.0, abs(p)) else f"{p.real:.4g}{p.imag:+.4g}j"
+                uniq.append(text)
+            return ", ".join(uniq)
+
+        lin = self.linearization
+        lines = ["pi_robust design report", "=" * 23, f"design: {self.design}", f"true plant: {self.plant}", ""]
+        lines.append("feedback poles (eq. 31, 32):")
+        for i, ps in enumerate(self.feedback_poles):
+            lines.append(f"  chain {i + 1}: {poles(np.array(ps, dtype=complex))}")
+        lines.append("observer poles (eq. 13):")
+        for name, ps in zip(self.observer_names, self.observer_poles):
+            lines.append(f"  {name}: {poles(ps)}  (|p| = {np.max(np.abs(ps)):.4g} rad/s)")
+        lines.append("")
+        x_eq = lin.operating_point[: len(lin.operating_point)]
+        lines.append("operating point: " + ", ".join(
+            f"{n} = {v:.6g}" for n, v in zip(lin.state_names, x_eq) if "^" not in n and "[k-1]" not in n)
+            + "; u = " + ", ".join(f"{v:.6g}" for v in lin.input))
+        lines.append(f"continuous closed loop: spectral abscissa {self.continuous_abscissa:.6g} 1/s "
+                     f"({'stable' if self.continuous_abscissa < 0 else 'UNSTABLE'})")
+        if self.sample_time is not None:
+            delay = f", input delay {self.input_delay:g} s" if self.input_delay else ""
+            lines.append(f"sampled loop at Ts = {self.sample_time:g} s{delay}: spectral radius "
+                         f"{lin.spectral_radius:.6g} ({'stable' if lin.stable else 'UNSTABLE'})")
+        if self.max_sample_time is not None:
+            lines.append(f"largest stable sample time (ZOH observers): {self.max_sample_time * 1e3:.4g} ms")
+        lines.append("")
+        where = "continuous loop" if self.sample_time is None else f"sampled loop, Ts = {self.sample_time:g} s"
+        lines.append(f"stability intervals of the true plant ({where}; the others at nominal):")
+        for iv in self.intervals:
+            lines.append(f"  {iv}")
+        lines.append("")
+        state = ", ".join(f"{v:.4g}" for v in self.max_condition_state)
+        lines.append(f"largest condition number of Gamma on {self.region}: {self.max_condition:.4g} at x = ({state})")
+        for note in self.notes:
+            lines.append(f"note: {note}")
+        return "\n".join(lines)
+
+
+def design_report(controller, plant=None, sample_time=None, *, input_delay=0.0, disturbance=None,
+                  t_final=None) -> DesignReport:
+    """Observer and feedback poles, the stability of the loop, its largest stable sample time,
+    the stability interval of every model parameter and input gain, and the conditioning of the
+    decoupling matrix, in one report (``print(report)``).
+
+    Parameters
+    ----------
+    controller : IoLinearizingController
+    plant : model, optional
+        The true plant (default the controller's nominal model).
+    sample_time : float, optional
+        Analyse the sampled loop at this sample time (default continuous).
+    input_delay : float, default 0
+        Computation delay of the sampled loop [s].
+    disturbance : sequence of float, optional
+        Constant disturbances of the equilibrium (default zero).
+    t_final : float, optional
+        Length [s] of the simulated run from rest whose states make the operating region for the
+        condition number of Gamma (eq. 4); default 15 over the slowest feedback pole magnitude.
+
+    Returns
+    -------
+    DesignReport
+    """
+    from .simulate import SimulationDiverged, simulate
+
+    plant = _check_plant(plant, controller)
+    if sample_time is not None:
+        sample_time = real(sample_time, "sample_time", positive=True)
+    delay = _delay(input_delay, sample_time)
+    notes = []
+    lin = closed_loop_linearization(plant, controller, sample_time=sample_time, input_delay=delay,
+                                    disturbance=disturbance)
+    cont = lin if sample_time is None else closed_loop_linearization(plant, controller, disturbance=disturbance)
+    try:
+        ts_max = max_stable_sample_time(plant, controller, input_delay=delay if sample_time is not None else 0.0,
+                                        disturbance=disturbance)
+    except ValueError as exc:
+        ts_max = None
+        notes.append(f"largest stable sample time: {exc}")
+    intervals = []
+    targets = list(_parameters(plant)) + [("input_gain", j) for j in range(plant.n_inputs)]
+    for target in targets:
+        try:
+            intervals.append(stability_interval(controller, target, plant=plant, sample_time=sample_time,
+                                                input_delay=delay, disturbance=disturbance))
+        except ValueError as exc:
+            notes.append(f"interval of {target!r}: {exc}")
+
+    slowest = min(abs(complex(p)) for ps in controller.feedback_poles for p in ps)
+    w = _fastest_rate(controller)
+    dt = min(1e-4, 0.25 / w)
+    t_final = 15.0 / slowest if t_final is None else real(t_final, "t_final", positive=True)
+    steps = max(1, int(math.ceil(t_final / dt)))
+    d = _disturbance(plant, disturbance)
+    states = [lin.operating_point[: plant.n_states]]
+    region = "the equilibrium"
+    try:
+        res = simulate(plant, controller, t_final=steps * dt, dt=dt, disturbance=[Constant(v) for v in d],
+                       record_every=max(1, steps // 2000))
+        states += list(res.x.T)
+        region = f"the continuous run from rest to the reference ({steps * dt:.3g} s) and the equilibrium"
+    except SimulationDiverged as exc:
+        notes.append(f"the continuous run from rest diverged ({exc}); Gamma evaluated at the equilibrium only")
+    conds = [np.linalg.cond(controller.plant.decoupling_matrix(x)) for x in states]
+    k = int(np.argmax(conds))
+
+    coords = tuple(controller.plant.output_coordinates) + tuple(controller.plant.extra_coordinates)
+    kinds = ["chain"] * controller.plant.n_outputs + ["extra velocity"] * len(controller.plant.extra_coordinates)
+    names = tuple(f"{kind} observer on {controller.plant.state_names[c]}" for kind, c in zip(kinds, coords))
+    return DesignReport(
+        design=repr(controller), plant=repr(plant), feedback_poles=controller.feedback_poles,
+        observer_poles=controller.observer_poles(), observer_names=names, linearization=lin,
+        continuous_abscissa=float(cont.spectral_abscissa), max_sample_time=ts_max, intervals=tuple(intervals),
+        max_condition=float(conds[k]), max_condition_state=_frozen(states[k]), region=region,
+        sample_time=sample_time, input_delay=delay, notes=tuple(notes))
+
+
+def main_analyze(argv: Optional[Sequence[str]] = None) -> int:
+    """``pi-robust analyze``: print the design report of the paper's design (section 5).
+
+    Returns the exit status (0, or 2 with the error on stderr for bad arguments).
+    """
+    parser = argparse.ArgumentParser(
+        prog="pi-robust analyze",
+        description="Stability analysis of the paper's design: poles, largest stable sample time, "
+                    "robustness intervals of m, k, kp and the input gains, conditioning of Gamma.")
+    parser.add_argument("--observer", choices=("pi", "luenberger"), default="pi")
+    parser.add_argument("--observer-bandwidth", type=float, default=None,
+                        help="observer bandwidth [rad/s] (default the paper design's 500)")
+    parser.add_argument("--sample-time", type=float, default=None,
+                        help="analyse the sampled loop at this sample time [s] (default continuous)")
+    parser.add_argument("--input-delay", type=float, default=0.0, help="computation delay of the sampled loop [s]")
+    args = parser.parse_args(argv)
+    from .examples import paper_controller
+
+    try:
+        overrides = {} if args.observer_bandwidth is None else {"observer_bandwidth": args.observer_bandwidth}
+        ctrl = paper_controller(args.observer, **overrides)
+        # the constant part of the paper's disturbance (d1 = 5; the sines have no equilibrium)
+        report = design_report(ctrl, sample_time=args.sample_time, input_delay=args.input_delay,
+                               disturbance=(5.0, 0.0, 0.0))
+    except (ValueError, TypeError) as exc:
+        print(f"pi-robust analyze: error: {exc}", file=sys.stderr)
+        return 2
+    print(report)
+    print("equilibrium with the constant part of the paper's disturbance, d = (5, 0, 0)")
+    return 0
