@@ -380,3 +380,29 @@ def test_with_parameter_handles_both_model_kinds(two_mass):
     assert analysis._with_parameter(plant, "c", 1.5).parameters["c"] == 1.5
     with pytest.raises(ValueError, match=r"one of the model's parameters \['c', 'k', 'k1', 'kp', 'm1', 'm2'\]"):
         analysis._with_parameter(plant, "stiffness", 1.0)
+
+
+# ---- the figures script --------------------------------------------------------------------------
+
+def test_analysis_figures_script_runs_and_its_points_agree(tmp_path):
+    import runpy
+    from pathlib import Path
+
+    script = Path(__file__).resolve().parent.parent / "examples" / "analysis_figures.py"
+    module = runpy.run_path(str(script), run_name="example")
+    out = module["main"](tmp_path / "figs", n_sample_times=3, n_bandwidths=2, n_masses=4, t_final=2.0)
+    for name, (path, _) in out.items():
+        assert path.name == f"{name}.png" and path.stat().st_size > 10_000
+    _, ts_data = out["tracking_vs_sample_time"]
+    assert set(ts_data) == {300.0, 500.0}
+    for bw, d in ts_data.items():
+        # grid 0.1, 0.36, 1.3 times the predicted limit: tracks well below it, diverges beyond
+        assert np.isfinite(d["errors"][:2]).all() and d["errors"][0] < 2 * d["continuous"]
+        assert not np.isfinite(d["errors"][-1])
+    _, region = out["stable_region"]
+    for m, bw, tracks in region["points"]:
+        k = list(region["bandwidths"]).index(bw)
+        low, high = region["low"][k], region["high"][k]
+        if m < 0.95 * low or m > 1.05 * high:
+            assert not tracks, (m, bw)
+    assert any(tracks for *_, tracks in region["points"])
