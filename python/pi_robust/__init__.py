@@ -27,6 +27,7 @@ from .models import ThreeMassChain
 from .result import SimulationResult
 from .signals import Constant, Signal, Sine, Step, Sum, Table
 from .simulate import SimulationDiverged, simulate, simulate_open_loop
+from . import analysis  # noqa: E402,F401  (pi_robust.analysis: stability analysis, issue 12)
 
 def get_include() -> str:
     """The directory of the C++ headers installed with the package (``#include <pi_robust/...>``)."""
