@@ -317,7 +317,7 @@ def test_design_report_of_the_paper_design(capsys):
     assert rep.max_condition >= 434.0
     text = str(rep)
     for piece in ("feedback poles", "observer poles", "largest stable sample time", "m: [0.416",
-                  "input gain u2", "condition number of Gamma", "chain observer on x3"):
+                  "input gain of u2", "condition number of Gamma", "chain observer on x3"):
         assert piece in text, piece
     assert analysis.main_analyze([]) == 0
     out = capsys.readouterr().out

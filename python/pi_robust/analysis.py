@@ -24,6 +24,7 @@ import argparse
 import math
 import numbers
 import sys
+import warnings
 from dataclasses import dataclass, field
 from typing import Optional, Sequence, Tuple
 
@@ -316,7 +317,7 @@ class _Loop:
                          [(self.obs_w @ p["w_y"] + self.obs_y) @ m_x, self.obs_f + self.obs_w @ p["w_z"]]])
 
 
-def _settled_guess(plant, controller, loop, reference, gain):
+def _settled_guess(plant, controller, loop, gain):
     """The state the simulated continuous loop settles to (from rest, constant disturbances), or
     None when it cannot be simulated (scaled inputs) or diverges."""
     from .simulate import SimulationDiverged, simulate
@@ -354,7 +355,10 @@ def _equilibrium(loop, guess) -> np.ndarray:
     from scipy.optimize import root
 
     v = np.asarray(guess, dtype=float)
-    with np.errstate(all="ignore"):
+    # convergence is checked below, by the size of a Newton correction: root's own warnings
+    # ("not making good progress") and floating-point warnings on the way say nothing more
+    with np.errstate(all="ignore"), warnings.catch_warnings():
+        warnings.simplefilter("ignore")
         try:
             sol = root(loop.field, v, jac=loop.jacobian, method="hybr")
             if np.all(np.isfinite(sol.x)):
@@ -440,7 +444,7 @@ def _frozen(a):
 def _resolve_point(loop, operating_point, controller, plant, reference):
     n, nz = loop.n, loop.nz
     if operating_point is None:
-        guess = _settled_guess(plant, controller, loop, reference, loop.gain)
+        guess = _settled_guess(plant, controller, loop, loop.gain)
         if guess is None:
             guess = loop.structural_guess(reference)
         return _equilibrium(loop, guess)
@@ -448,7 +452,7 @@ def _resolve_point(loop, operating_point, controller, plant, reference):
     if req.size == n:
         guess = np.concatenate([req, loop.core.initial_observer_state(_measure(plant, req))])
         # the observer's disturbance and input states are not given: start from the settled loop
-        settled = _settled_guess(plant, controller, loop, reference, loop.gain)
+        settled = _settled_guess(plant, controller, loop, loop.gain)
         if settled is not None:
             guess[n:] = settled[n:]
         compare = slice(0, n)
@@ -719,6 +723,8 @@ class StabilityInterval:
         The search bracket.
     sample_time : float or None
         None for the continuous loop.
+    label : str
+        The parameter as printed (``"m"``, ``"input gain of u2"``).
     """
 
     parameter: object
@@ -729,6 +735,7 @@ class StabilityInterval:
     high_reason: str
     bracket: Tuple[float, float]
     sample_time: Optional[float]
+    label: str = ""
 
     def __contains__(self, value) -> bool:
         return self.low <= value <= self.high
@@ -738,7 +745,7 @@ class StabilityInterval:
             mark = {"unstable": "", "no equilibrium": " (no equilibrium beyond)", "bracket": f" (stable to the {side} bracket end)"}
             return f"{value:.6g}{mark[reason]}"
 
-        name = self.parameter if isinstance(self.parameter, str) else f"input gain u{self.parameter[1] + 1}"
+        name = self.label or str(self.parameter)
         return (f"{name}: [{end(self.low, self.low_reason, 'lower')}, {end(self.high, self.high_reason, 'upper')}] "
                 f"(nominal {self.nominal:.6g}; {self.low / self.nominal - 1:+.1%} / {self.high / self.nominal - 1:+.1%})"
                 if self.nominal != 0 else
@@ -895,7 +902,8 @@ def stability_interval(controller, parameter, *, plant=None, sample_time=None, i
     high, high_reason = side(b_hi)
     return StabilityInterval(parameter=parameter, nominal=nominal, low=float(low), high=float(high),
                              low_reason=low_reason, high_reason=high_reason, bracket=(b_lo, b_hi),
-                             sample_time=sample_time)
+                             sample_time=sample_time,
+                             label=key if kind == "parameter" else f"input gain of {base.input_names[key]}")
 
 
 @dataclass(frozen=True)
@@ -964,9 +972,8 @@ class DesignReport:
         for name, ps in zip(self.observer_names, self.observer_poles):
             lines.append(f"  {name}: {poles(ps)}  (|p| = {np.max(np.abs(ps)):.4g} rad/s)")
         lines.append("")
-        x_eq = lin.operating_point[: len(lin.operating_point)]
         lines.append("operating point: " + ", ".join(
-            f"{n} = {v:.6g}" for n, v in zip(lin.state_names, x_eq) if "^" not in n and "[k-1]" not in n)
+            f"{n} = {v:.6g}" for n, v in zip(lin.state_names, lin.operating_point) if "^" not in n)
             + "; u = " + ", ".join(f"{v:.6g}" for v in lin.input))
         lines.append(f"continuous closed loop: spectral abscissa {self.continuous_abscissa:.6g} 1/s "
                      f"({'stable' if self.continuous_abscissa < 0 else 'UNSTABLE'})")
