@@ -184,8 +184,13 @@ def test_input_delay_of_one_sample_and_of_none():
     assert tiny.spectral_radius == pytest.approx(free.spectral_radius, abs=1e-6)
     half = analysis.closed_loop_linearization(None, ctrl, sample_time=ts, input_delay=0.5 * ts)
     assert free.spectral_radius < half.spectral_radius < full.spectral_radius
-    # a computation delay shortens the largest stable sample time
-    assert analysis.max_stable_sample_time(None, ctrl, input_delay=5e-5) < analysis.max_stable_sample_time(None, ctrl)
+    # the mode that goes unstable at the sample-time limit is slow (about 20 rad/s: the sampled
+    # observer-law loop, not the plant), so a computation delay of up to 0.1 ms barely moves it
+    limit = analysis.max_stable_sample_time(None, ctrl)
+    crit = analysis.closed_loop_linearization(None, ctrl, sample_time=limit).eigenvalues
+    crit = crit[np.argmax(np.abs(crit))]
+    assert 10 < abs(np.angle(crit)) / limit < 40
+    assert analysis.max_stable_sample_time(None, ctrl, input_delay=1e-4) == pytest.approx(limit, rel=2e-3)
 
 
 # ---- boundaries against simulation: the paper's system ---------------------------------------
