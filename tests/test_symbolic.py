@@ -122,11 +122,15 @@ def test_disturbance_identifiability():
     np.testing.assert_allclose(np.abs(info["unidentifiable_directions"]), [[2**-0.5, 2**-0.5, 0.0]], atol=1e-12)
 
 
-def test_compile_rejects_non_mechanical_systems():
+def test_the_mechanical_structure_is_refused_for_a_system_without_it():
+    """A system outside eq. 19-22 compiles with the general structure (tests/test_general_class.py);
+    asking for the mechanical one says why not."""
     x1, x2, u = sp.symbols("x1 x2 u")
     sys_ = ControlAffineSystem([x1, x2], [u], [x2 + x1, -x1], [[0], [1]], [x1])
     with pytest.raises(ValueError, match="mechanical class"):
-        sys_.compile()
+        sys_.compile(structure="mechanical")
+    with pytest.raises(ValueError, match="structure must be one of"):
+        sys_.compile(structure="electrical")
 
 
 def test_generated_three_mass_chain_matches_the_hand_written_model(compiled):
@@ -203,7 +207,7 @@ def test_missing_compiler_is_a_clear_error(monkeypatch, tmp_path):
 
 
 def test_compiler_failure_is_a_clear_error(monkeypatch, tmp_path):
-    monkeypatch.setattr(codegen, "generate_header", lambda system: "#error deliberately broken model\n")
+    monkeypatch.setattr(codegen, "generate_header", lambda system, **kw: "#error deliberately broken model\n")
     with pytest.raises(codegen.CompilationError, match="(?s)did not compile.*deliberately broken") as info:
         systems.damped_two_mass(k=22.0).compile(cache_dir=tmp_path)
     assert "source kept at" in str(info.value)

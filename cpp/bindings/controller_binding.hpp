@@ -27,7 +27,7 @@ void bind_controller(py::module_& m, const char* name) {
     d["status"] = ev.status;
     return d;
   };
-  py::class_<C>(m, name)
+  py::class_<C>(m, name, py::module_local())
       .def(py::init([](const Model& model, const Vec& observer_gains, const Vec& feedback_gains, const Vec& reference) {
              return C(model, sized<typename C::ObserverGains>(observer_gains, "observer_gains"),
                       sized<typename C::FeedbackGains>(feedback_gains, "feedback_gains"),

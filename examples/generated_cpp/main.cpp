@@ -17,6 +17,14 @@
 
 #include "model.hpp"  // the generated header; defines example::Model
 
+// At rest at the operating point, if the model has one (the general class), else at the origin.
+template <class M>
+typename M::State initial_state(const M& model) {
+  typename M::State x = M::State::Zero();
+  if constexpr (pi_robust::detail::has_operating_point<M>::value) model.operating_point(x);
+  return x;
+}
+
 int main(int argc, char** argv) {
   using Model = example::Model;
   if (argc != 3 && argc != 3 + Model::ND) {
@@ -28,8 +36,7 @@ int main(int argc, char** argv) {
   auto ctrl = pi_robust::load_controller<Model, pi_robust::PiObservers>(design, plant);
   const double ts = design.sample_time, dt = ts / 10.0, t_final = std::atof(argv[2]);
 
-  Model::State x = Model::State::Zero();  // at rest at the operating point, if the model has one
-  if constexpr (pi_robust::detail::has_operating_point<Model>::value) plant.operating_point(x);
+  Model::State x = initial_state(plant);
   Model::Input u = Model::Input::Zero();
   Model::Disturbance d = Model::Disturbance::Zero();
   for (int k = 0; k + 3 < argc; ++k) d(k) = std::atof(argv[3 + k]);

@@ -31,9 +31,14 @@ class Signal:
     def constant(self) -> float:
         ...
 class ThreeMassChain:
+    NC: typing.ClassVar[int] = 8
     ND: typing.ClassVar[int] = 3
+    NE: typing.ClassVar[int] = 1
+    NM: typing.ClassVar[int] = 3
     NQ: typing.ClassVar[int] = 3
     NU: typing.ClassVar[int] = 2
+    NX: typing.ClassVar[int] = 6
+    NZD: typing.ClassVar[int] = 0
     extra_coordinate: typing.ClassVar[list] = [1]
     output_coordinate: typing.ClassVar[list] = [0, 2]
     relative_degree: typing.ClassVar[list] = [2, 4]
@@ -51,8 +56,16 @@ class ThreeMassChain:
         ...
     def linearization(self, x: typing.Annotated[numpy.typing.NDArray[numpy.float64], "[m, 1]"]) -> tuple[typing.Annotated[numpy.typing.NDArray[numpy.float64], "[m, 1]"], typing.Annotated[numpy.typing.NDArray[numpy.float64], "[m, n]"]]:
         ...
+    def measure(self, x: typing.Annotated[numpy.typing.NDArray[numpy.float64], "[m, 1]"]) -> typing.Annotated[numpy.typing.NDArray[numpy.float64], "[m, 1]"]:
+        ...
     def nominal_acceleration(self, x: typing.Annotated[numpy.typing.NDArray[numpy.float64], "[m, 1]"], u: typing.Annotated[numpy.typing.NDArray[numpy.float64], "[m, 1]"]) -> typing.Annotated[numpy.typing.NDArray[numpy.float64], "[m, 1]"]:
         ...
+    def output(self, x: typing.Annotated[numpy.typing.NDArray[numpy.float64], "[m, 1]"]) -> typing.Annotated[numpy.typing.NDArray[numpy.float64], "[m, 1]"]:
+        ...
+    def reconstruct(self, y: typing.Annotated[numpy.typing.NDArray[numpy.float64], "[m, 1]"], chains: typing.Annotated[numpy.typing.NDArray[numpy.float64], "[m, 1]"], zeta: typing.Annotated[numpy.typing.NDArray[numpy.float64], "[m, 1]"], x_start: typing.Annotated[numpy.typing.NDArray[numpy.float64], "[m, 1]"]) -> tuple[typing.Annotated[numpy.typing.NDArray[numpy.float64], "[m, 1]"], bool]:
+        """
+        x^ from the measurements, the chain estimates (ChainLayout) and the zero-dynamics coordinates; returns (x, converged).
+        """
     @property
     def k(self) -> float:
         ...
@@ -63,9 +76,12 @@ class ThreeMassChain:
     def m(self) -> float:
         ...
 class ThreeMassChainPIController:
+    NB: typing.ClassVar[int] = 11
     NK: typing.ClassVar[int] = 6
     NZ: typing.ClassVar[int] = 11
+    NZD: typing.ClassVar[int] = 0
     integral: typing.ClassVar[bool] = True
+    kind: typing.ClassVar[str] = 'pi'
     observer_coordinates: typing.ClassVar[list] = [0, 2, 1]
     observer_dims: typing.ClassVar[list] = [3, 5, 3]
     observer_offsets: typing.ClassVar[list] = [0, 3, 8]
@@ -91,7 +107,7 @@ class ThreeMassChainPIController:
         ...
     def observer_derivative(self, y: typing.Annotated[numpy.typing.NDArray[numpy.float64], "[m, 1]"], z: typing.Annotated[numpy.typing.NDArray[numpy.float64], "[m, 1]"]) -> typing.Annotated[numpy.typing.NDArray[numpy.float64], "[m, 1]"]:
         ...
-    def reset(self, y: typing.Annotated[numpy.typing.NDArray[numpy.float64], "[m, 1]"]) -> None:
+    def reset(self, y0: typing.Annotated[numpy.typing.NDArray[numpy.float64], "[m, 1]"]) -> None:
         ...
     def set_discretization(self, phi: typing.Annotated[numpy.typing.NDArray[numpy.float64], "[m, n]", "flags.f_contiguous"], gv: typing.Annotated[numpy.typing.NDArray[numpy.float64], "[m, 1]"], gy: typing.Annotated[numpy.typing.NDArray[numpy.float64], "[m, 1]"], sample_time: typing.SupportsFloat | typing.SupportsIndex | None = None) -> None:
         ...
@@ -127,9 +143,12 @@ class ThreeMassChainPIController:
     def sample_time(self) -> float | None:
         ...
 class ThreeMassChainLuenbergerController:
+    NB: typing.ClassVar[int] = 8
     NK: typing.ClassVar[int] = 6
     NZ: typing.ClassVar[int] = 8
+    NZD: typing.ClassVar[int] = 0
     integral: typing.ClassVar[bool] = False
+    kind: typing.ClassVar[str] = 'luenberger'
     observer_coordinates: typing.ClassVar[list] = [0, 2, 1]
     observer_dims: typing.ClassVar[list] = [2, 4, 2]
     observer_offsets: typing.ClassVar[list] = [0, 2, 6]
@@ -155,7 +174,7 @@ class ThreeMassChainLuenbergerController:
         ...
     def observer_derivative(self, y: typing.Annotated[numpy.typing.NDArray[numpy.float64], "[m, 1]"], z: typing.Annotated[numpy.typing.NDArray[numpy.float64], "[m, 1]"]) -> typing.Annotated[numpy.typing.NDArray[numpy.float64], "[m, 1]"]:
         ...
-    def reset(self, y: typing.Annotated[numpy.typing.NDArray[numpy.float64], "[m, 1]"]) -> None:
+    def reset(self, y0: typing.Annotated[numpy.typing.NDArray[numpy.float64], "[m, 1]"]) -> None:
         ...
     def set_discretization(self, phi: typing.Annotated[numpy.typing.NDArray[numpy.float64], "[m, n]", "flags.f_contiguous"], gv: typing.Annotated[numpy.typing.NDArray[numpy.float64], "[m, 1]"], gy: typing.Annotated[numpy.typing.NDArray[numpy.float64], "[m, 1]"], sample_time: typing.SupportsFloat | typing.SupportsIndex | None = None) -> None:
         ...

@@ -103,13 +103,9 @@ def _check_plant(plant, controller):
         raise TypeError(f"controller must be a pi_robust.IoLinearizingController, got {type(controller).__name__}")
     if plant is None:
         return controller.plant
-    if type(plant) is not type(controller.plant) or getattr(plant, "_core_module", None) is not getattr(
-            controller.plant, "_core_module", None):
-        raise TypeError(
-            f"plant must be the same model as the controller's ({controller.plant!r}, parameters may differ), "
-            f"got {plant!r}"
-        )
-    return plant
+    from .simulate import _loop_plant
+
+    return _loop_plant(plant, controller, "plant")
 
 
 def _constant_reference(controller) -> np.ndarray:
@@ -168,7 +164,7 @@ def _observer_state_names(plant, controller) -> Tuple[str, ...]:
     coords = tuple(plant.output_coordinates) + tuple(plant.extra_coordinates)
     names = []
     for coord, order in zip(coords, controller.observer_orders):
-        c = plant.state_names[coord]
+        c = plant.measurement_names[coord]
         names += [c + "'" * j + "^" for j in range(order)]
         if controller.integral:
             names.append(f"eta[{c}]^")
@@ -219,6 +215,11 @@ class _Loop:
         coords = tuple(plant.output_coordinates) + tuple(plant.extra_coordinates)
         extra = 1 if controller.integral else 0
         dims = [r + extra for r in controller.observer_orders]
+        if tuple(getattr(plant, "zero_coordinates", ())):
+            raise ValueError(
+                f"plant: the analysis does not cover models whose zero dynamics the controller integrates "
+                f"({list(plant.zero_coordinates)} of {plant!r}); measure those states (measured_states=...) to "
+                "analyse the loop")
         if sum(dims) != self.nz or len(coords) != len(dims):
             raise RuntimeError(f"the controller's observer layout (dimensions {dims}, NZ = {self.nz}) is not the "
                                "one pi_robust.analysis assumes")
@@ -255,8 +256,9 @@ class _Loop:
         return np.concatenate([self.plant_field(x, ev["u"]), self.core.observer_derivative(y, z)])
 
     def structural_guess(self, reference):
-        x = np.zeros(self.n)
-        x[list(self.plant.output_coordinates)] = reference
+        x = np.array(getattr(self.plant, "default_state", np.zeros(self.n)), dtype=float)
+        if getattr(self.plant, "structure", "mechanical") == "mechanical":
+            x[list(self.plant.output_coordinates)] = reference
         return np.concatenate([x, self.core.initial_observer_state(_measure(self.plant, x))])
 
     def discrete_observer(self, ts):

@@ -612,7 +612,7 @@ def _module_source(system, header: str, module_name: str) -> str:
 PYBIND11_MODULE({module_name}, m) {{
   using Model = pi_robust::generated::{name};
   using namespace pi_robust::bindings;
-  py::class_<Model> cls(m, "Model");
+  py::class_<Model> cls(m, "Model", py::module_local());  // a model may be built more than once (other sensors)
   cls.def(py::init([](const std::vector<double>& p) {{
             if (p.size() != static_cast<std::size_t>(Model::NP))
               throw py::value_error("parameters must have " + std::to_string(Model::NP) + " entries");
@@ -837,7 +837,9 @@ class CompiledModel:
         self.header_path = header_path
         self._config = config
         self._core_module = module
-        self._core_controllers = {"pi": module.PIController, "luenberger": module.LuenbergerController}
+        from .controller import OBSERVERS
+
+        self._core_controllers = {name: getattr(module, kind.core) for name, kind in OBSERVERS.items()}
         names = [str(p) for p in system.params]
         values = {str(p): v for p, v in system.params.items()}
         if parameters:

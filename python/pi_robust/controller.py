@@ -4,7 +4,8 @@ and executed in C++."""
 from __future__ import annotations
 
 import numbers
-from typing import Optional, Sequence, Tuple
+from dataclasses import dataclass
+from typing import Callable, Optional, Sequence, Tuple
 
 import numpy as np
 from scipy.linalg import block_diag
@@ -13,9 +14,38 @@ from . import design
 from ._validation import real, vector
 from .signals import Constant, Signal, Step, Sum, as_signals
 
-__all__ = ["DESIGN_FORMAT_VERSION", "IoLinearizingController", "OBSERVER_KINDS", "load_design"]
+__all__ = ["DESIGN_FORMAT_VERSION", "IoLinearizingController", "OBSERVERS", "OBSERVER_KINDS", "ObserverKind",
+           "load_design"]
 
-OBSERVER_KINDS = ("pi", "luenberger")
+@dataclass(frozen=True)
+class ObserverKind:
+    """One observer kind: what Python needs of it, next to its C++ policy type
+    (``pi_robust::PiObservers`` etc. in ``pi_observer.hpp``).
+
+    Attributes
+    ----------
+    name : str
+        The ``observer=`` value; also the C++ policy's ``name`` (checked by ``load_design``).
+    integral : bool
+        It estimates the lumped input (a disturbance state per observer, eq. 12).
+    gains : callable
+        ``gains(order, bandwidth=w)``: the default gain design for a chain of that order.
+    core : str
+        The suffix of the bound controller class (``<Model>`` + core) in a model's extension.
+    """
+
+    name: str
+    integral: bool
+    gains: Callable
+    core: str
+
+
+#: The observer kinds, by name: a new kind is one entry here and one policy type in C++.
+OBSERVERS = {
+    "pi": ObserverKind("pi", True, design.pi_observer_gains, "PIController"),
+    "luenberger": ObserverKind("luenberger", False, design.luenberger_gains, "LuenbergerController"),
+}
+OBSERVER_KINDS = tuple(OBSERVERS)
 
 #: Version of the design files written by :meth:`IoLinearizingController.export_design`.
 DESIGN_FORMAT_VERSION = 1
@@ -134,8 +164,9 @@ class IoLinearizingController:
             raise ValueError(f"observer must be one of {OBSERVER_KINDS}, got {observer!r}")
         self._plant = plant
         self._observer = observer
+        kind = OBSERVERS[observer]
         self._core_type = cores[observer]
-        integral = observer == "pi"
+        integral = kind.integral
 
         ny = plant.n_outputs
         if isinstance(feedback_poles, (str, bytes)) or not isinstance(feedback_poles, Sequence):
@@ -160,7 +191,7 @@ class IoLinearizingController:
 
         self._orders = tuple(plant.relative_degree) + (2,) * len(plant.extra_coordinates)
         n_obs = len(self._orders)
-        gain_fn = design.pi_observer_gains if integral else design.luenberger_gains
+        gain_fn = kind.gains
         if observer_gains is not None and observer_bandwidth is not None:
             raise ValueError("give either observer_bandwidth or observer_gains, not both")
         if observer_gains is not None:
@@ -283,7 +314,7 @@ class IoLinearizingController:
     @property
     def integral(self) -> bool:
         """True for PI-observers (with disturbance state)."""
-        return self._observer == "pi"
+        return OBSERVERS[self._observer].integral
 
     def observer_poles(self) -> Tuple[np.ndarray, ...]:
         """Eigenvalues of every observer's error dynamics (eq. 13).
@@ -407,6 +438,14 @@ class IoLinearizingController:
         new._reference = ref
         new._reference_signals = None
         return new
+
+    def report(self, plant=None, sample_time=None, **kw):
+        """The design report (:func:`pi_robust.analysis.design_report`): observer and feedback
+        poles, the largest stable sample time, the stability interval of every model parameter
+        and input gain, the largest condition number of Gamma on the operating region. Print it."""
+        from .analysis import design_report
+
+        return design_report(self, plant, sample_time, **kw)
 
     def describe(self) -> dict:
         """The design as JSON-serialisable data (for result metadata)."""

@@ -213,9 +213,9 @@ def _check_start(plant, controller, core, x0) -> None:
             f"x0: the state reconstruction fails at the initial state x0 = {np.round(x0, 9).tolist()} (measurements "
             f"{np.round(y0, 9).tolist()}, the observers at rest): start inside the region where the chain map "
             "can be inverted, e.g. at the model's operating point")
-    if ev["status"] & _STATUS_BITS["singular_decoupling"]:
+    if ev["status"] & (_STATUS_BITS["singular_decoupling"] | _STATUS_BITS["non_finite_input"]):
         gamma = np.atleast_2d(controller.plant.linearization(ev["x_hat"])[1])
-        sv = np.linalg.svd(gamma, compute_uv=False)
+        sv = np.linalg.svd(gamma, compute_uv=False) if np.all(np.isfinite(gamma)) else np.full(gamma.shape[0], np.nan)
         if not np.all(np.isfinite(sv)) or sv[-1] <= 1e-12 * max(sv[0], 1e-300):
             raise ValueError(
                 f"x0: the decoupling matrix Gamma(x^) is singular at the initial state x0 = "

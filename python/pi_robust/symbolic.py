@@ -611,6 +611,7 @@ class ControlAffineSystem:
             raise ValueError(f"method must be 'auto', 'closed form' or 'newton', got {method!r}")
         n = self.n_states
         measured = self._state_indices(measured_states, "measured_states")
+        self.check_operating_point()  # Gamma regular there: the chains' differentials are independent
         x0 = self.operating_point
         x = sp.Matrix(self.states)
         chain_list = [(i, j, e) for i in range(self.n_outputs) for j, e in enumerate(self.output_chain(i))]

@@ -38,3 +38,9 @@ pi_robust_add_test(test_signal_grid)
 pi_robust_add_test(test_no_malloc)
 target_compile_definitions(test_no_malloc PRIVATE EIGEN_RUNTIME_NO_MALLOC)
 target_compile_options(test_no_malloc PRIVATE -UNDEBUG)
+
+# The general class (model.hpp) on a hand-written model with an integrated zero dynamics; it
+# also proves step() allocation-free there, so it needs the same guard.
+pi_robust_add_test(test_general_model)
+target_compile_definitions(test_general_model PRIVATE EIGEN_RUNTIME_NO_MALLOC)
+target_compile_options(test_general_model PRIVATE -UNDEBUG)
