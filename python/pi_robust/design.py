@@ -28,10 +28,11 @@ the characteristic polynomial ``s^N + L_1 s^(N-1) + ... + L_N``.
 from __future__ import annotations
 
 import functools
-import operator
 
 import numpy as np
 import scipy.linalg
+
+from ._validation import boolean, integer, real, real_array
 
 __all__ = [
     "chain_matrices",
@@ -59,67 +60,21 @@ _CONJUGATE_RTOL = 1e-9
 # validation helpers
 # ---------------------------------------------------------------------------
 def _check_order(order, name="order"):
-    """Return ``order`` as a Python int >= 1 or raise."""
-    if isinstance(order, (bool, np.bool_)):
-        raise TypeError(f"{name} must be an integer >= 1, got the bool {order!r}")
-    try:
-        value = operator.index(order)
-    except TypeError:
-        raise TypeError(
-            f"{name} must be an integer >= 1, got {order!r} "
-            f"of type {type(order).__name__}"
-        ) from None
-    if value < 1:
-        raise ValueError(f"{name} must be an integer >= 1, got {value}")
+    """Return ``order`` as a Python int in [1, MAX_ORDER] or raise."""
+    value = integer(order, name, minimum=1)
     if value > MAX_ORDER:
         raise ValueError(f"{name} must be at most {MAX_ORDER} (a chain that long is numerically meaningless: "
                          f"its gains scale as bandwidth**order), got {value}")
     return value
 
 
-def _check_bool(flag, name):
-    if not isinstance(flag, (bool, np.bool_)):
-        raise TypeError(f"{name} must be True or False, got {flag!r}")
-    return bool(flag)
-
-
-def _as_real_array(value, name):
-    """Convert ``value`` once to a float ndarray; reject non-numeric input."""
-    if isinstance(value, (str, bytes)):
-        raise TypeError(f"{name} must be a real number or array of real numbers, "
-                        f"got the string {value!r}")
-    try:
-        arr = np.asarray(value)
-    except (TypeError, ValueError) as exc:
-        raise ValueError(f"{name} must be a rectangular array of real numbers, "
-                         f"got {value!r} ({exc})") from None
-    kind = arr.dtype.kind
-    if kind == "c":
-        raise TypeError(f"{name} must be real, got the complex value {value!r}")
-    if kind == "b":
-        raise TypeError(f"{name} must contain real numbers, not bools, got {value!r}")
-    if kind not in "iuf" and kind != "O":
-        raise TypeError(f"{name} must contain real numbers, got {value!r} "
-                        f"of dtype {arr.dtype}")
-    try:
-        arr = np.asarray(arr, dtype=float)
-    except (TypeError, ValueError):
-        raise TypeError(f"{name} must contain real numbers, got {value!r}") from None
-    return arr
+_check_bool = boolean
+_as_real_array = real_array
 
 
 def _check_positive_scalar(value, name):
     """Return ``value`` as a finite float > 0 or raise."""
-    if isinstance(value, (bool, np.bool_)):
-        raise TypeError(f"{name} must be a finite number > 0, got the bool {value!r}")
-    arr = _as_real_array(value, name)
-    if arr.ndim != 0:
-        raise ValueError(f"{name} must be a scalar (finite number > 0), "
-                         f"got an array of shape {arr.shape}")
-    x = float(arr)
-    if not np.isfinite(x) or x <= 0.0:
-        raise ValueError(f"{name} must be a finite number > 0, got {x!r}")
-    return x
+    return real(value, name, positive=True)
 
 
 def _check_gains(gains, min_length, name="gains", what=""):

@@ -12,15 +12,14 @@ from __future__ import annotations
 
 import dataclasses
 import json
-import math
-import numbers
 import os
-import secrets
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
 import numpy as np
+
+from ._validation import real, real_array, write_atomic
 
 __all__ = ["SimulationResult", "FORMAT_VERSION"]
 
@@ -53,6 +52,36 @@ _NAME_KEYS: dict[str, tuple[str, str]] = {
 }
 
 
+#: array field -> the info key of its signal names (z has none: its rows are z1, z2, ...).
+_FIELD_NAMES: dict[str, str] = {
+    "x": "state_names",
+    "u": "input_names",
+    "y": "measurement_names",
+    "x_hat": "state_names",
+    "d": "disturbance_names",
+    "d_hat": "disturbance_names",
+    "output": "output_names",
+    "reference": "output_names",
+}
+
+#: array field -> the info key of its units, when a run records them (``info["units"]``).
+_FIELD_UNITS: dict[str, str] = {
+    "x": "x", "x_hat": "x", "u": "u", "y": "y", "d": "d", "d_hat": "d", "output": "output",
+    "reference": "output", "z": "z",
+}
+
+#: Units of the models whose signals are known, by ``info["plant"]["type"]``.
+_MODEL_UNITS: dict[str, dict[str, list[str]]] = {
+    "ThreeMassChain": {
+        "x": ["m", "m", "m", "m/s", "m/s", "m/s"],
+        "u": ["N", "N"],
+        "y": ["m", "m", "m"],
+        "d": ["N", "N", "N"],
+        "output": ["m", "m"],
+    },
+}
+
+
 def _json_default(obj: Any) -> Any:
     """Make numpy scalars and arrays JSON-serialisable."""
     if isinstance(obj, np.generic):
@@ -70,16 +99,7 @@ def _info_to_json(info: dict) -> str:
 
 
 def _as_float_array(name: str, value: Any) -> np.ndarray:
-    try:
-        arr = np.asarray(value)
-    except Exception as exc:  # pragma: no cover - exotic inputs
-        raise TypeError(f"SimulationResult: {name} must be an array of real numbers") from exc
-    if arr.dtype.kind not in "iuf":
-        raise TypeError(
-            f"SimulationResult: {name} must be an array of real numbers, "
-            f"got dtype {arr.dtype}"
-        )
-    arr = np.array(arr, dtype=np.float64, copy=True)
+    arr = np.array(real_array(value, f"SimulationResult: {name}"), dtype=np.float64, copy=True)
     arr.setflags(write=False)
     return arr
 
@@ -259,6 +279,150 @@ class SimulationResult:
         )
 
     # ------------------------------------------------------------------
+    @staticmethod
+    def _check_field(field: Any) -> str:
+        if not isinstance(field, str):
+            raise TypeError(f"field must be a str, one of {list(_ARRAY_FIELDS)}, got {field!r}")
+        if field not in _ARRAY_FIELDS:
+            raise ValueError(f"field must be one of {list(_ARRAY_FIELDS)}, got {field!r}")
+        return field
+
+    def names(self, field: str) -> list[str]:
+        """The signal names of an array field's rows.
+
+        Parameters
+        ----------
+        field : str
+            One of ``"x"``, ``"u"``, ``"y"``, ``"x_hat"``, ``"d"``, ``"d_hat"``, ``"z"``,
+            ``"output"``, ``"reference"``.
+
+        Returns
+        -------
+        list of str
+            From ``info`` (``x`` and ``x_hat`` share ``info["state_names"]``, ``d`` and ``d_hat``
+            the disturbance names, ``output`` and ``reference`` the output names); the observer
+            states are ``z1, z2, ...``.
+
+        Raises
+        ------
+        TypeError, ValueError
+            If `field` is not one of the array fields.
+        """
+        field = self._check_field(field)
+        key = _FIELD_NAMES.get(field)
+        if key is None:
+            return [f"z{i + 1}" for i in range(self.z.shape[0])]
+        return list(self.info[key])
+
+    def units(self, field: str) -> list[str]:
+        """The physical units of an array field's rows (``""`` where unknown).
+
+        Parameters
+        ----------
+        field : str
+            As for :meth:`names`.
+
+        Returns
+        -------
+        list of str
+            ``info["units"][key]`` when the run records units (a dict with the keys ``"x"``,
+            ``"u"``, ``"y"``, ``"d"``, ``"output"``, ``"z"``, each a list of one unit per row;
+            ``x_hat`` uses ``"x"``, ``d_hat`` ``"d"``, ``reference`` ``"output"``), else the
+            units of a known model (the three-mass chain: m, m/s, N), else empty strings.
+
+        Raises
+        ------
+        TypeError, ValueError
+            If `field` is not one of the array fields.
+        """
+        field = self._check_field(field)
+        rows = getattr(self, field).shape[0]
+        key = _FIELD_UNITS[field]
+        recorded = self.info.get("units")
+        if isinstance(recorded, dict) and isinstance(recorded.get(key), list) and len(recorded[key]) == rows:
+            return [str(u) for u in recorded[key]]
+        plant = self.info.get("plant")
+        model = plant.get("type") if isinstance(plant, dict) else None
+        known = _MODEL_UNITS.get(model, {}).get(key)
+        if known is not None and len(known) == rows:
+            return list(known)
+        return [""] * rows
+
+    def labels(self, field: str) -> list[str]:
+        """Axis and column labels of a field's rows: ``"name [unit]"`` (``"name"`` without a unit).
+
+        Parameters
+        ----------
+        field : str
+            As for :meth:`names`.
+
+        Returns
+        -------
+        list of str
+            ``x_hat``, ``d_hat`` rows are labelled ``"x1 estimate [m]"`` and so on, ``reference``
+            rows ``"x1 reference [m]"``.
+        """
+        suffix = {"x_hat": " estimate", "d_hat": " estimate", "reference": " reference"}.get(field, "")
+        return [f"{n}{suffix} [{u}]" if u else f"{n}{suffix}"
+                for n, u in zip(self.names(field), self.units(field))]
+
+    def to_pandas(self, fields: Any = None) -> Any:
+        """The time series as a :class:`pandas.DataFrame` indexed by time.
+
+        Parameters
+        ----------
+        fields : sequence of str, optional
+            Which array fields to include, in this order; default all of them
+            (x, u, y, x_hat, d, d_hat, z, output, reference).
+
+        Returns
+        -------
+        pandas.DataFrame
+            One row per sample, index ``t`` (seconds, named ``"t"``), columns a two-level
+            :class:`pandas.MultiIndex` ``(field, signal name)``, e.g. ``("x", "x1")`` or
+            ``("d_hat", "d3")``; ``df["u"]`` is the frame of the inputs.  ``df.attrs["units"]``
+            maps every column to its unit (``""`` where unknown) and ``df.attrs["info"]`` holds
+            ``info``.  The values are a copy.
+
+        Raises
+        ------
+        ImportError
+            If pandas is not installed (``pip install "pi_robust[pandas]"``).
+        TypeError, ValueError
+            If `fields` is not a sequence of field names, or names a field twice.
+        """
+        try:
+            import pandas as pd
+        except ImportError as exc:  # pragma: no cover - pandas is in the test extra
+            raise ImportError(
+                "SimulationResult.to_pandas needs pandas: pip install \"pi_robust[pandas]\"") from exc
+        if fields is None:
+            chosen = list(_ARRAY_FIELDS)
+        else:
+            if isinstance(fields, (str, bytes)) or not hasattr(fields, "__iter__"):
+                raise TypeError(f"fields must be a sequence of field names (e.g. ['x', 'u']), got {fields!r}")
+            chosen = [self._check_field(f) for f in fields]
+            if len(set(chosen)) != len(chosen):
+                raise ValueError(f"fields must name each field once, got {list(chosen)!r}")
+        columns, blocks, units = [], [], {}
+        for f in chosen:
+            names = self.names(f)
+            for name, unit in zip(names, self.units(f)):
+                columns.append((f, name))
+                units[(f, name)] = unit
+            blocks.append(getattr(self, f))
+        data = np.concatenate(blocks, axis=0).T if blocks else np.empty((self.t.size, 0))
+        df = pd.DataFrame(
+            np.array(data, dtype=float),
+            index=pd.Index(np.array(self.t), name="t"),
+            columns=pd.MultiIndex.from_tuples(columns, names=["field", "signal"]) if columns
+            else pd.MultiIndex.from_tuples([], names=["field", "signal"]),
+        )
+        df.attrs["units"] = units
+        df.attrs["info"] = json.loads(_info_to_json(self.info))
+        return df
+
+    # ------------------------------------------------------------------
     @property
     def tracking_error(self) -> np.ndarray:
         """numpy.ndarray, shape (ny, N): ``output - reference``."""
@@ -316,18 +480,7 @@ class SimulationResult:
         if settling_time is None:
             ts = float(0.5 * (t[-1] - t[0]))
         else:
-            if isinstance(settling_time, (bool, np.bool_)) or not isinstance(
-                settling_time, numbers.Real
-            ):
-                raise TypeError(
-                    "metrics: settling_time must be a non-negative real number, "
-                    f"got {settling_time!r}"
-                )
-            ts = float(settling_time)
-            if not math.isfinite(ts) or ts < 0:
-                raise ValueError(
-                    f"metrics: settling_time must be finite and >= 0, got {ts!r}"
-                )
+            ts = real(settling_time, "metrics: settling_time", nonnegative=True)
         tol = 4 * np.finfo(float).eps * max(abs(t[0]), abs(t[-1]), ts, 1.0)
         window = t >= t[0] + ts - tol
         if not window.any():
@@ -359,6 +512,8 @@ class SimulationResult:
     def plot(self, ax: Any = None) -> Any:
         """Plot controlled outputs and their references versus time.
 
+        The same as :func:`pi_robust.plotting.plot_outputs` ``(self, ax=ax)``.
+
         Parameters
         ----------
         ax : matplotlib.axes.Axes, optional
@@ -369,34 +524,16 @@ class SimulationResult:
         -------
         matplotlib.axes.Axes
             The Axes, holding ``2 * ny`` lines: each output (solid) and its
-            reference (dashed), labelled with ``info["output_names"]``.
+            reference (dashed), labelled with ``info["output_names"]``, and
+            the outputs' unit on the y axis when known.
 
         Notes
         -----
         Never calls ``plt.show()``.
         """
-        if ax is None:
-            import matplotlib.pyplot as plt
+        from .plotting import plot_outputs
 
-            _, ax = plt.subplots()
-        names = self.info["output_names"]
-        for i, name in enumerate(names):
-            (line,) = ax.plot(self.t, self.output[i], label=name)
-            ax.plot(
-                self.t,
-                self.reference[i],
-                linestyle="--",
-                color=line.get_color(),
-                label=f"{name} reference",
-            )
-        ax.set_xlabel("t [s]")
-        ax.set_ylabel("output")
-        observer = self.info.get("observer")
-        if observer is not None:
-            ax.set_title(f"Tracking ({observer})")
-        if names:
-            ax.legend()
-        return ax
+        return plot_outputs(self, ax=ax)
 
     # ------------------------------------------------------------------
     def save(self, path: str | os.PathLike) -> Path:
@@ -429,27 +566,7 @@ class SimulationResult:
         payload["info"] = np.array(_info_to_json(self.info))
         payload["format_version"] = np.array(FORMAT_VERSION, dtype=np.int64)
 
-        directory = dest.parent
-        while True:
-            tmp = directory / f".{dest.name}.{secrets.token_hex(6)}.tmp"
-            try:
-                # 0o666 lets the umask decide the mode, as for a plain open().
-                fd = os.open(tmp, os.O_WRONLY | os.O_CREAT | os.O_EXCL, 0o666)
-            except FileExistsError:  # pragma: no cover - astronomically rare
-                continue
-            break
-        try:
-            with os.fdopen(fd, "wb") as fh:
-                np.savez(fh, **payload)
-                fh.flush()
-                os.fsync(fh.fileno())
-            os.replace(tmp, dest)
-        except BaseException:
-            try:
-                os.unlink(tmp)
-            except FileNotFoundError:
-                pass
-            raise
+        write_atomic(dest, lambda fh: np.savez(fh, **payload))
         return dest
 
     @classmethod

@@ -33,6 +33,8 @@ from typing import Any
 
 import numpy as np
 
+from ._validation import is_real_scalar, real, vector
+
 __all__ = [
     "Step",
     "Signal",
@@ -48,76 +50,17 @@ __all__ = [
 # --------------------------------------------------------------------------
 # validation helpers
 # --------------------------------------------------------------------------
-def _is_real_scalar(value: Any) -> bool:
-    """Return True for a real scalar (Python or numpy), False for bool."""
-    if isinstance(value, (bool, np.bool_)):
-        return False
-    if isinstance(value, numbers.Real):
-        return True
-    return (
-        isinstance(value, np.ndarray)
-        and value.ndim == 0
-        and value.dtype.kind in "iuf"
-    )
+_is_real_scalar = is_real_scalar
 
 
 def _real(value: Any, what: str) -> float:
-    """Convert ``value`` to a finite float or raise naming ``what``.
-
-    Parameters
-    ----------
-    value : object
-        Candidate value.
-    what : str
-        Text that names the argument, e.g. ``"Sine: omega"``.
-
-    Returns
-    -------
-    float
-        The value as a Python float.
-
-    Raises
-    ------
-    TypeError
-        If ``value`` is not a real number (``bool`` is rejected).
-    ValueError
-        If ``value`` is not finite.
-    """
-    if not _is_real_scalar(value):
-        raise TypeError(
-            f"{what} must be a finite real number, got {value!r} "
-            f"of type {type(value).__name__}"
-        )
-    result = float(value)
-    if not np.isfinite(result):
-        raise ValueError(f"{what} must be finite, got {result!r}")
-    return result
+    """``value`` as a finite float, or TypeError/ValueError naming ``what`` (see ``_validation.real``)."""
+    return real(value, what)
 
 
 def _real_array(value: Any, what: str) -> np.ndarray:
-    """Convert ``value`` to a 1-D finite float64 array or raise."""
-    try:
-        arr = np.asarray(value)
-    except Exception as exc:  # pragma: no cover - exotic inputs
-        raise TypeError(f"{what} must be a 1-D array of real numbers, got {value!r}") from exc
-    if arr.dtype.kind not in "iuf":
-        raise TypeError(
-            f"{what} must be a 1-D array of real numbers, got dtype "
-            f"{arr.dtype} ({_short(value)})"
-        )
-    if arr.ndim != 1:
-        raise ValueError(
-            f"{what} must be 1-D, got an array of shape {arr.shape}"
-        )
-    arr = np.array(arr, dtype=np.float64, copy=True)
-    bad = ~np.isfinite(arr)
-    if bad.any():
-        i = int(np.flatnonzero(bad)[0])
-        raise ValueError(
-            f"{what} must be finite, got {float(arr[i])!r} at index {i}"
-        )
-    arr.setflags(write=False)
-    return arr
+    """``value`` as a read-only 1-D finite float64 copy, or TypeError/ValueError naming ``what``."""
+    return vector(value, what, readonly=True)
 
 
 def _short(value: Any, limit: int = 60) -> str:
