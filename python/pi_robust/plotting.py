@@ -5,6 +5,8 @@ Every function builds on a :class:`matplotlib.figure.Figure` made directly
 particular backend and leaves pyplot's global state alone.  Save the
 returned figure with ``fig.savefig("name.png")``.
 
+- :func:`plot_outputs`: controlled outputs of one run against their
+  references on one Axes (what :meth:`SimulationResult.plot` draws);
 - :func:`plot_tracking`: controlled outputs of one or more runs against the
   reference (analogue of the paper's Fig. 3);
 - :func:`plot_disturbances`: true disturbances against their estimates
@@ -14,7 +16,9 @@ returned figure with ``fig.savefig("name.png")``.
 
 The functions accept any object with the attributes of
 :class:`pi_robust.result.SimulationResult` (``t``, ``output``,
-``reference``, ``d``, ``d_hat``, ``x``, ``x_hat``, ``info``).
+``reference``, ``d``, ``d_hat``, ``x``, ``x_hat``, ``info``).  Axes carry
+the signals' names and units (:meth:`SimulationResult.units`; a signal
+whose unit is unknown is labelled by its name alone) and time in seconds.
 """
 
 from __future__ import annotations
@@ -25,7 +29,7 @@ from typing import Any
 
 import numpy as np
 
-__all__ = ["plot_tracking", "plot_disturbances", "plot_estimation"]
+__all__ = ["plot_outputs", "plot_tracking", "plot_disturbances", "plot_estimation"]
 
 
 def _check_result(obj: Any, name: str, fields: Sequence[str]) -> None:
@@ -44,6 +48,73 @@ def _names(result: Any, key: str, prefix: str, count: int) -> list[str]:
     if isinstance(names, (list, tuple)) and len(names) == count:
         return [str(n) for n in names]
     return [f"{prefix}{i + 1}" for i in range(count)]
+
+
+def _units(result: Any, field: str, count: int) -> list[str]:
+    units = getattr(result, "units", None)
+    if callable(units):
+        found = units(field)
+        if len(found) == count:
+            return list(found)
+    return [""] * count
+
+
+def _with_unit(text: str, unit: str) -> str:
+    return f"{text} [{unit}]" if unit else text
+
+
+def _common_unit(units: Sequence[str]) -> str:
+    return units[0] if units and all(u == units[0] for u in units) else ""
+
+
+def plot_outputs(result: Any, ax: Any = None) -> Any:
+    """Controlled outputs of one run and their references, on one Axes.
+
+    Parameters
+    ----------
+    result : SimulationResult
+        The run to show.
+    ax : matplotlib.axes.Axes, optional
+        Axes to draw into.  If omitted, a new figure is made with
+        :func:`matplotlib.pyplot.subplots` (the caller closes it).
+
+    Returns
+    -------
+    matplotlib.axes.Axes
+        ``2 * ny`` lines: each output (solid) and its reference (dashed, same
+        colour), a legend, ``t [s]`` on the x axis and ``output [unit]`` on
+        the y axis (the unit when all outputs share one).
+
+    Raises
+    ------
+    TypeError
+        If `result` is not a result or `ax` is not a matplotlib Axes.
+    """
+    _check_result(result, "result", ("output", "reference"))
+    if ax is None:
+        import matplotlib.pyplot as plt
+
+        _, ax = plt.subplots()
+    else:
+        from matplotlib.axes import Axes
+
+        if not isinstance(ax, Axes):
+            raise TypeError(f"ax must be a matplotlib Axes or None, got {type(ax).__name__}")
+    ny = np.shape(result.output)[0]
+    names = _names(result, "output_names", "output", ny)
+    units = _units(result, "output", ny)
+    for i, name in enumerate(names):
+        (line,) = ax.plot(result.t, result.output[i], label=name)
+        ax.plot(result.t, result.reference[i], linestyle="--", color=line.get_color(),
+                label=f"{name} reference")
+    ax.set_xlabel("t [s]")
+    ax.set_ylabel(_with_unit("output", _common_unit(units)))
+    observer = result.info.get("observer")
+    if observer is not None:
+        ax.set_title(f"Tracking ({observer})")
+    if names:
+        ax.legend()
+    return ax
 
 
 def _prepare_figure(fig: Any, nrows: int, height: float) -> tuple[Any, list[Any]]:
@@ -81,7 +152,8 @@ def plot_tracking(results: Mapping[str, Any], *, fig: Any = None) -> Any:
         One subplot per controlled output, holding one line per result plus
         one dashed black line for the reference (taken from the first
         result), a legend, ``t [s]`` on the bottom x axis and
-        ``<output name> [m]`` on each y axis.
+        ``<output name> [<unit>]`` on each y axis (the name alone when the
+        unit is unknown).
 
     Raises
     ------
@@ -117,18 +189,20 @@ def plot_tracking(results: Mapping[str, Any], *, fig: Any = None) -> Any:
 
     fig, axes = _prepare_figure(fig, ny, 2.5)
     names = _names(first, "output_names", "output", ny)
+    units = _units(first, "output", ny)
     for i, ax in enumerate(axes):
         for label, res in items:
             ax.plot(res.t, res.output[i], label=label)
         ax.plot(first.t, first.reference[i], "k--", linewidth=1.0, label="reference")
-        ax.set_ylabel(f"{names[i]} [m]")
+        ax.set_ylabel(_with_unit(names[i], units[i]))
         ax.grid(True, alpha=0.3)
         ax.legend(loc="best")
     axes[-1].set_xlabel("t [s]")
     return fig
 
 
-def plot_disturbances(result: Any, *, fig: Any = None) -> Any:
+def plot_disturbances(result: Any, *, fig: Any = None, transient: float | None = None,
+                      notes: Mapping[int, str] | None = None) -> Any:
     """True disturbances against their estimates.
 
     Parameters
@@ -137,33 +211,76 @@ def plot_disturbances(result: Any, *, fig: Any = None) -> Any:
         The run to show.
     fig : matplotlib.figure.Figure, optional
         An empty figure to draw into; by default a new one is made.
+    transient : float, optional
+        Length [s] of the observers' start-up, shaded grey.  With it each
+        y axis is scaled to the true disturbance over the whole run and the
+        estimate after the start-up, so a start-up spike of the estimate
+        (high-gain observers starting from rest) does not squash the rest;
+        the clipped spike is said in the legend.  Default: autoscale.
+    notes : mapping of int to str, optional
+        Channel index -> a note written above that subplot (e.g. why an
+        estimate is biased).
 
     Returns
     -------
     matplotlib.figure.Figure
         One subplot per disturbance channel, each with two lines: the true
         ``d`` (solid) and the estimate ``d_hat`` (dashed), a legend, ``t
-        [s]`` on the bottom x axis and the channel's name on the y axis.
+        [s]`` on the bottom x axis and the channel's name and unit on the y
+        axis.
 
     Raises
     ------
     TypeError
-        If ``result`` is not a result or ``fig`` is not a Figure.
+        If ``result`` is not a result, ``fig`` is not a Figure, ``transient``
+        is not a number or ``notes`` is not a mapping of int to str.
     ValueError
-        If the result has no disturbance channel or ``fig`` has axes.
+        If the result has no disturbance channel, ``fig`` has axes,
+        ``transient`` is negative or leaves no sample, or a note's channel
+        is out of range.
     """
+    from ._validation import integer, real
+
     _check_result(result, "result", ("d", "d_hat"))
     nd = np.shape(result.d)[0]
     if nd == 0:
         raise ValueError("result has no disturbance channel to plot")
+    t = np.asarray(result.t)
+    if transient is not None:
+        transient = real(transient, "transient", nonnegative=True)
+        if not (t >= t[0] + transient).any():
+            raise ValueError(f"transient={transient!r} leaves no sample (the run ends at t = {t[-1]:g} s)")
+    checked_notes: dict[int, str] = {}
+    if notes is not None:
+        if not isinstance(notes, Mapping):
+            raise TypeError(f"notes must be a mapping channel index -> str, got {type(notes).__name__}")
+        for key, text in notes.items():
+            k = integer(key, "notes: channel index", minimum=0, maximum=nd - 1)
+            if not isinstance(text, str):
+                raise TypeError(f"notes[{key!r}] must be a str, got {type(text).__name__}")
+            checked_notes[k] = text
     fig, axes = _prepare_figure(fig, nd, 2.0)
     names = _names(result, "disturbance_names", "d", nd)
+    units = _units(result, "d", nd)
     for i, ax in enumerate(axes):
-        ax.plot(result.t, result.d[i], label=f"{names[i]} (true)")
-        ax.plot(result.t, result.d_hat[i], "--", label=f"{names[i]} (estimated)")
-        ax.set_ylabel(names[i])
+        ax.plot(t, result.d[i], label=f"{names[i]} (true)")
+        estimate_label = f"{names[i]} (estimated)"
+        if transient is not None:
+            after = t >= t[0] + transient
+            values = np.concatenate([np.asarray(result.d[i]), np.asarray(result.d_hat[i])[after]])
+            lo, hi = float(np.min(values)), float(np.max(values))
+            pad = max(0.1 * (hi - lo), 0.1 * max(abs(lo), abs(hi)), 1e-12)
+            if (np.asarray(result.d_hat[i]) < lo - pad).any() or (np.asarray(result.d_hat[i]) > hi + pad).any():
+                estimate_label += ", start-up clipped"
+            ax.set_ylim(lo - pad, hi + pad)
+            if transient > 0:
+                ax.axvspan(t[0], t[0] + transient, color="0.9", zorder=0)
+        ax.plot(t, result.d_hat[i], "--", label=estimate_label)
+        ax.set_ylabel(_with_unit(names[i], units[i]))
         ax.grid(True, alpha=0.3)
-        ax.legend(loc="best")
+        ax.legend(loc="upper right", fontsize="small")
+        if i in checked_notes:
+            ax.set_title(checked_notes[i], fontsize="small", loc="left")
     axes[-1].set_xlabel("t [s]")
     observer = result.info.get("observer")
     if observer is not None:
@@ -192,7 +309,8 @@ def plot_estimation(
     -------
     matplotlib.figure.Figure
         One subplot per selected state with two lines: ``x`` (solid) and
-        ``x_hat`` (dashed).
+        ``x_hat`` (dashed), ``t [s]`` on the bottom x axis and the state's
+        name and unit on each y axis.
 
     Raises
     ------
@@ -223,10 +341,11 @@ def plot_estimation(
         raise ValueError("states selects no state to plot")
     fig, axes = _prepare_figure(fig, len(indices), 2.0)
     names = _names(result, "state_names", "x", nx)
+    units = _units(result, "x", nx)
     for ax, i in zip(axes, indices):
         ax.plot(result.t, result.x[i], label=f"{names[i]} (true)")
         ax.plot(result.t, result.x_hat[i], "--", label=f"{names[i]} (estimated)")
-        ax.set_ylabel(names[i])
+        ax.set_ylabel(_with_unit(names[i], units[i]))
         ax.grid(True, alpha=0.3)
         ax.legend(loc="best")
     axes[-1].set_xlabel("t [s]")
