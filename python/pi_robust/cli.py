@@ -1,41 +1,73 @@
-"""Command line: ``pi-robust paper --out DIR`` reproduces section 5 of the paper."""
+"""Command line: pi-robust paper --out DIR reproduces section 5 of the paper (Fig. 3, Fig. 4 and
+the metrics) into DIR."""
 
 from __future__ import annotations
 
 import argparse
 import json
 import os
+import shutil
 import sys
-import tempfile
 from pathlib import Path
 from typing import Optional, Sequence
 
-__all__ = ["main"]
+from ._validation import multiple_of, real, write_atomic
+
+__all__ = ["main", "run_paper"]
 
 
-def _write_atomic(path: Path, writer) -> None:
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
-    os.close(fd)
-    try:
-        writer(tmp)
-        umask = os.umask(0)
-        os.umask(umask)
-        os.chmod(tmp, 0o666 & ~umask)
-        os.replace(tmp, path)
-    except BaseException:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
-        raise
+def run_paper(out, *, sample_time: Optional[float] = None, observer_bandwidth: Optional[float] = None,
+              t_final: Optional[float] = None, save_results: bool = True, round_to_step: bool = False) -> dict:
+    """Run both controllers of Fig. 3 and write the paper's figures and metrics into `out`.
 
+    Parameters
+    ----------
+    out : str or os.PathLike
+        Output directory, created if needed (with its parents). When a run fails, nothing is left
+        behind: a directory created here is removed again.
+    sample_time : float, optional
+        Run the sampled-data loop with this sample time [s]; default the continuous-time loop.
+    observer_bandwidth : float, optional
+        Radius of every observer's poles [rad/s]; default ``PAPER["observer_bandwidth"]`` (500).
+    t_final : float, optional
+        Simulated time [s]; default ``PAPER["t_final"]`` (2). Must be a multiple of the step
+        ``PAPER["dt"]`` (1e-4 s) unless `round_to_step`.
+    save_results : bool, default True
+        Also write both runs as ``result_pi.npz`` and ``result_luenberger.npz``.
+    round_to_step : bool, default False
+        Take the nearest multiple of the step for a `t_final` that is not one; the metrics then
+        record the value asked for under ``"t_final_requested"``.
 
-def run_paper(out: Path, *, sample_time: Optional[float] = None, observer_bandwidth: Optional[float] = None,
-              t_final: Optional[float] = None, save_results: bool = True) -> dict:
-    """Run both controllers of Fig. 3, write fig3_tracking.png, fig4_disturbances.png,
-    fig_velocities.png, metrics.json (and the raw results as .npz) into `out`; return the metrics."""
+    Returns
+    -------
+    dict
+        The content of ``metrics.json``.
+
+    Raises
+    ------
+    TypeError, ValueError
+        For a bad argument, naming it.
+    pi_robust.SimulationDiverged
+        If a run diverges (e.g. a sample time too long for the observers).
+    """
     from .examples import PAPER, paper_example
     from .plotting import plot_disturbances, plot_estimation, plot_tracking
 
-    out.mkdir(parents=True, exist_ok=True)
+    if not isinstance(out, (str, os.PathLike)):
+        raise TypeError(f"out must be a path (str or os.PathLike), got {out!r} of type {type(out).__name__}")
+    out = Path(out)
+    round_to_step = bool(round_to_step)
+    requested = None
+    if t_final is not None:
+        t_final = real(t_final, "t_final", positive=True)
+        try:
+            multiple_of(t_final, PAPER["dt"], "t_final", "dt",
+                        hint=", or round_to_step=True to take the nearest")
+        except ValueError:
+            if not round_to_step:
+                raise
+            steps = multiple_of(t_final, PAPER["dt"], "t_final", "dt", rounding=True)
+            requested, t_final = t_final, steps * PAPER["dt"]
     overrides = {}
     if sample_time is not None:
         overrides["sample_time"] = sample_time
@@ -54,6 +86,8 @@ def run_paper(out: Path, *, sample_time: Optional[float] = None, observer_bandwi
         "settling_time": settling,
         "runs": {},
     }
+    if requested is not None:
+        metrics["t_final_requested"] = requested
     for label, res in runs.items():
         m = res.metrics(settling_time=settling)
         metrics["runs"][label] = m
@@ -69,16 +103,33 @@ def run_paper(out: Path, *, sample_time: Optional[float] = None, observer_bandwi
     }
     figures = {
         "fig3_tracking.png": plot_tracking(runs),
-        "fig4_disturbances.png": plot_disturbances(pi_run),
+        "fig4_disturbances.png": plot_disturbances(pi_run, transient=_STARTUP, notes={2: _d3_note(
+            metrics["analytic_checks"]["d3_estimate_amplitude_factor_predicted"])}),
         "fig_velocities.png": plot_estimation(pi_run),
     }
-    for name, fig in figures.items():
-        _write_atomic(out / name, lambda p, fig=fig: fig.savefig(p, dpi=120, format="png"))
-    _write_atomic(out / "metrics.json", lambda p: Path(p).write_text(json.dumps(metrics, indent=2) + "\n"))
-    if save_results:
-        runs["PI-observer (proposed)"].save(out / "result_pi.npz")
-        runs["Luenberger (classical)"].save(out / "result_luenberger.npz")
+    created = [p for p in [out, *out.parents] if not p.exists()]  # made here, removed on failure
+    try:
+        out.mkdir(parents=True, exist_ok=True)
+        for name, fig in figures.items():
+            write_atomic(out / name, lambda p, fig=fig: fig.savefig(p, dpi=120, format="png"), use_path=True)
+        write_atomic(out / "metrics.json", lambda fh: fh.write(json.dumps(metrics, indent=2) + "\n"), binary=False)
+        if save_results:
+            runs["PI-observer (proposed)"].save(out / "result_pi.npz")
+            runs["Luenberger (classical)"].save(out / "result_luenberger.npz")
+    except BaseException:
+        if created:
+            shutil.rmtree(created[-1], ignore_errors=True)
+        raise
     return metrics
+
+
+#: Start-up of the observers [s], shaded in Fig. 4 and left out of its y scale.
+_STARTUP = 0.1
+
+
+def _d3_note(factor: float) -> str:
+    return (f"d3 estimate = {factor:.3g} x d3 by construction: eq. 25 drops the d3''/m term of eta2,\n"
+            f"so a sin(wt) is reconstructed as a(1 + w^2/(m Gamma22)) sin(wt); the controller is unaffected")
 
 
 def _summary(metrics: dict) -> str:
@@ -94,25 +145,76 @@ def _summary(metrics: dict) -> str:
     return "\n".join(lines)
 
 
+class _HelpFormatter(argparse.RawDescriptionHelpFormatter):
+    """The default of every option that has one shown after its help (not for flags, required
+    options or help that already says its default); descriptions kept as written."""
+
+    def _get_help_string(self, action):
+        text = action.help or ""
+        if ("default" not in text and action.default not in (None, False, argparse.SUPPRESS)
+                and not action.required and action.option_strings):
+            text += " (default: %(default)s)"
+        return text
+
+
+def _parser() -> argparse.ArgumentParser:
+    from . import __version__
+    from .examples import PAPER
+
+    parser = argparse.ArgumentParser(
+        prog="pi-robust", formatter_class=_HelpFormatter,
+        description="Robust control of input-output linearizable systems with high-gain PI-observers "
+                    "(Liu & Soeffker).",
+        epilog="Example: pi-robust paper --out paper-results")
+    parser.add_argument("--version", action="version", version=f"%(prog)s {__version__}")
+    sub = parser.add_subparsers(dest="command", metavar="COMMAND", required=True)
+    paper = sub.add_parser(
+        "paper", formatter_class=_HelpFormatter,
+        help="reproduce section 5 of the paper: Fig. 3, Fig. 4 and the metrics",
+        description="Run the paper's example (section 5) with the proposed PI-observer design and the "
+                    "classical Luenberger design, and write fig3_tracking.png, fig4_disturbances.png, "
+                    "fig_velocities.png, metrics.json and both runs as .npz into the output directory.")
+    paper.add_argument("--out", type=Path, required=True, metavar="DIR",
+                       help="directory for figures, metrics.json and results (created if needed)")
+    paper.add_argument("--sample-time", type=float, default=None, metavar="TS",
+                       help="run the sampled-data loop with this sample time [s], a multiple of the "
+                            f"RK4 step {PAPER['dt']:g} s (default: continuous time)")
+    paper.add_argument("--observer-bandwidth", type=float, default=PAPER["observer_bandwidth"], metavar="W",
+                       help="radius of every observer's poles [rad/s]")
+    paper.add_argument("--t-final", type=float, default=PAPER["t_final"], metavar="T",
+                       help=f"simulated time [s], a multiple of the RK4 step {PAPER['dt']:g} s")
+    paper.add_argument("--round-to-step", action="store_true",
+                       help="take the nearest multiple of the step for a --t-final that is not one "
+                            "(the rounded value is printed)")
+    return parser
+
+
 def main(argv: Optional[Sequence[str]] = None) -> int:
-    parser = argparse.ArgumentParser(prog="pi-robust", description=__doc__)
-    sub = parser.add_subparsers(dest="command", required=True)
-    paper = sub.add_parser("paper", help="reproduce section 5 of the paper: Fig. 3, Fig. 4 and metrics")
-    paper.add_argument("--out", type=Path, required=True, help="directory for figures, metrics.json and results")
-    paper.add_argument("--sample-time", type=float, default=None,
-                       help="run the sampled-data loop with this sample time [s] (default: continuous time)")
-    paper.add_argument("--observer-bandwidth", type=float, default=None, help="observer bandwidth [rad/s]")
-    paper.add_argument("--t-final", type=float, default=None, help="simulated time [s]")
+    """Entry point of the ``pi-robust`` command; returns the exit status (0, or 2 on an error)."""
+    parser = _parser()
     args = parser.parse_args(argv)
 
+    from .examples import PAPER
     from .simulate import SimulationDiverged
 
+    if not args.round_to_step and args.t_final > 0 and args.t_final < float("inf"):
+        try:
+            multiple_of(args.t_final, PAPER["dt"], "--t-final", "the RK4 step",
+                        hint=", or add --round-to-step to take the nearest")
+        except ValueError as exc:
+            print(f"pi-robust: error: {str(exc).replace('--t-final=', '--t-final ')}", file=sys.stderr)
+            return 2
     try:
         metrics = run_paper(args.out, sample_time=args.sample_time, observer_bandwidth=args.observer_bandwidth,
-                            t_final=args.t_final)
-    except (ValueError, TypeError, SimulationDiverged) as exc:
+                            t_final=args.t_final, round_to_step=args.round_to_step)
+    except (ValueError, TypeError, OSError, SimulationDiverged) as exc:
         print(f"pi-robust: error: {exc}", file=sys.stderr)
         return 2
+    if "t_final_requested" in metrics:
+        t = metrics["scenario"]["t_final"]
+        print(f"pi-robust: note: --t-final {metrics['t_final_requested']:g} is not a multiple of the step "
+              f"dt = {metrics['scenario']['dt']:g} s; rounded to the nearest step, t_final = {t:.12g} s",
+              file=sys.stderr)
     print(_summary(metrics))
     print(f"wrote {args.out}/fig3_tracking.png, fig4_disturbances.png, fig_velocities.png, metrics.json")
     return 0
