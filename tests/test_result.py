@@ -50,6 +50,7 @@ def result():
         sample_time=None,
         output_names=["x1", "x3"],
         disturbance_names=["d1", "d2", "d3"],
+        plant={"type": "ThreeMassChain"},
     )
 
 
@@ -273,14 +274,14 @@ def test_plot_into_given_axes(result):
 
 
 def test_plot_tracking_figure(result, tmp_path):
-    other = _result(observer="Luenberger")
+    other = _result(observer="Luenberger", plant={"type": "ThreeMassChain"})
     fig = plot_tracking({"PI-observer": result, "classical (Luenberger)": other})
     assert isinstance(fig, Figure)
     assert len(fig.axes) == 2
     for ax in fig.axes:
         assert len(ax.get_lines()) == 3  # two results + one reference
         assert ax.get_legend() is not None
-        assert ax.get_ylabel().endswith("[m]")
+        assert ax.get_ylabel() in ("x1 [m]", "x3 [m]")
     assert [line.get_label() for line in fig.axes[0].get_lines()] == [
         "PI-observer",
         "classical (Luenberger)",

@@ -26,6 +26,7 @@ from .examples import PAPER, paper_controller, paper_example
 from .models import ThreeMassChain
 from .result import SimulationResult
 from .signals import Constant, Signal, Sine, Step, Sum, Table
+from . import interop  # python-control interop; imports python-control only when called
 from .simulate import SimulationDiverged, simulate, simulate_open_loop
 
 def get_include() -> str:
