@@ -29,3 +29,51 @@ def test_paper_command_reports_divergence(tmp_path, capsys):
 def test_paper_command_reports_bad_argument(tmp_path, capsys):
     assert main(["paper", "--out", str(tmp_path), "--t-final", "-1"]) == 2
     assert "t_final" in capsys.readouterr().err
+
+
+def test_version_and_help(capsys):
+    import pi_robust
+
+    with pytest.raises(SystemExit) as exit_:
+        main(["--version"])
+    assert exit_.value.code == 0
+    assert capsys.readouterr().out.strip() == f"pi-robust {pi_robust.__version__}"
+    with pytest.raises(SystemExit):
+        main(["paper", "--help"])
+    text = " ".join(capsys.readouterr().out.split())  # argparse wraps lines
+    assert "``" not in text and ":func:" not in text  # no reST markup
+    assert "(default: 500.0)" in text and "(default: 2.0)" in text
+    assert "(default: None)" not in text and "(default: False)" not in text
+
+
+def test_failed_run_leaves_no_output_folder(tmp_path, capsys):
+    out = tmp_path / "new" / "results"
+    assert main(["paper", "--out", str(out), "--sample-time", "1e-3", "--t-final", "0.3"]) == 2
+    assert "diverged" in capsys.readouterr().err
+    assert not (tmp_path / "new").exists()
+    existing = tmp_path / "existing"
+    existing.mkdir()
+    assert main(["paper", "--out", str(existing), "--t-final", "-1"]) == 2
+    assert existing.is_dir()  # a folder that was there stays
+
+
+def test_t_final_not_a_multiple_of_the_step(tmp_path, capsys):
+    out = tmp_path / "r"
+    assert main(["paper", "--out", str(out), "--t-final", "0.10004"]) == 2
+    err = capsys.readouterr().err
+    assert "use --t-final 0.1 (1000 steps) or --t-final 0.1001 (1001 steps), or add --round-to-step" in err
+    assert not out.exists()
+    assert main(["paper", "--out", str(out), "--t-final", "0.10004", "--round-to-step"]) == 0
+    assert "rounded to the nearest step, t_final = 0.1 s" in capsys.readouterr().err
+    metrics = json.loads((out / "metrics.json").read_text())
+    assert metrics["scenario"]["t_final"] == pytest.approx(0.1) and metrics["t_final_requested"] == 0.10004
+    from pi_robust import SimulationResult
+
+    assert SimulationResult.load(out / "result_pi.npz").t[-1] == pytest.approx(0.1)
+
+
+def test_run_paper_validates_out():
+    from pi_robust.cli import run_paper
+
+    with pytest.raises(TypeError, match=r"out must be a path"):
+        run_paper(3)

@@ -339,3 +339,93 @@ def test_plot_tracking_draws_into_given_figure(result):
     fig = Figure()
     assert plot_tracking({"PI": result}, fig=fig) is fig
     assert len(fig.axes) == 2
+
+
+# ---------------------------------------------------------------------------
+# names, units, labels, to_pandas, plot through the plotting module
+# ---------------------------------------------------------------------------
+def test_names_units_and_labels(result):
+    assert result.names("d_hat") == ["d1", "d2", "d3"]
+    assert result.names("z") == [f"z{i}" for i in range(1, 12)]
+    assert result.units("x") == ["m", "m", "m", "m/s", "m/s", "m/s"]  # the three-mass chain's
+    assert result.units("d_hat") == ["N"] * 3 and result.units("z") == [""] * 11
+    assert result.labels("x_hat")[3] == "x4 estimate [m/s]"
+    assert result.labels("reference") == ["x1 reference [m]", "x3 reference [m]"]
+    unknown = _result()  # no plant type: no units, names only
+    assert unknown.units("u") == ["", ""] and unknown.labels("u") == ["u1", "u2"]
+    recorded = _result(units={"u": ["V", "V"]})  # a run that records its units
+    assert recorded.labels("u") == ["u1 [V]", "u2 [V]"]
+    with pytest.raises(ValueError, match=r"field must be one of \['x', 'u'"):
+        result.units("speed")
+    with pytest.raises(TypeError, match=r"field must be a str"):
+        result.names(0)
+
+
+def test_to_pandas(result):
+    df = result.to_pandas()
+    assert df.shape == (N, 6 + 2 + 3 + 6 + 3 + 3 + 11 + 2 + 2)
+    assert df.index.name == "t"
+    np.testing.assert_array_equal(df.index.to_numpy(), result.t)
+    np.testing.assert_array_equal(df[("d_hat", "d2")].to_numpy(), result.d_hat[1])
+    np.testing.assert_array_equal(df["u"].to_numpy(), result.u.T)
+    assert list(df["output"].columns) == ["x1", "x3"]
+    assert df.attrs["units"][("x", "x4")] == "m/s" and df.attrs["info"]["observer"] == "PI"
+    df.iloc[0, 0] = 99.0  # a copy: the result stays as it was
+    assert result.x[0, 0] == 0.0
+    only = result.to_pandas(fields=["u", "x"])
+    assert list(only.columns.get_level_values(0).unique()) == ["u", "x"]
+    with pytest.raises(ValueError, match=r"fields must name each field once"):
+        result.to_pandas(fields=["u", "u"])
+    with pytest.raises(TypeError, match=r"fields must be a sequence of field names"):
+        result.to_pandas(fields="u")
+    with pytest.raises(ValueError, match=r"field must be one of"):
+        result.to_pandas(fields=["q"])
+
+
+def test_plot_is_plot_outputs_and_labels_units(result):
+    from pi_robust.plotting import plot_outputs
+
+    a, b = Figure().add_subplot(), Figure().add_subplot()
+    result.plot(ax=a)
+    plot_outputs(result, ax=b)
+    assert [ln.get_label() for ln in a.get_lines()] == [ln.get_label() for ln in b.get_lines()]
+    for la, lb in zip(a.get_lines(), b.get_lines()):
+        np.testing.assert_array_equal(la.get_ydata(), lb.get_ydata())
+    assert a.get_ylabel() == "output [m]" and a.get_xlabel() == "t [s]"
+    with pytest.raises(TypeError, match=r"ax must be a matplotlib Axes or None"):
+        result.plot(ax="axes")
+
+
+def test_every_axis_has_a_unit(result):
+    figs = [plot_tracking({"a": result}), plot_disturbances(result), plot_estimation(result)]
+    for fig in figs:
+        for ax in fig.axes:
+            assert ax.get_ylabel().endswith("]"), ax.get_ylabel()
+        assert fig.axes[-1].get_xlabel() == "t [s]"
+    assert [ax.get_ylabel() for ax in figs[2].axes] == ["x4 [m/s]", "x5 [m/s]", "x6 [m/s]"]
+
+
+def test_plot_disturbances_transient_scales_past_the_spike_and_notes():
+    a = _arrays()
+    a["d_hat"] = a["d"].copy()
+    a["d_hat"][2, :5] = 1e4  # a start-up spike of the estimate, t < 0.1
+    res = SimulationResult(**a, info={"plant": {"type": "ThreeMassChain"}})
+    auto = plot_disturbances(res)
+    assert auto.axes[2].get_ylim()[1] > 1e3  # autoscaled: squashed by the spike
+    fig = plot_disturbances(res, transient=0.1, notes={2: "d3 is biased"})
+    lo, hi = fig.axes[2].get_ylim()
+    d3 = a["d"][2]
+    assert lo < d3.min() and hi > d3.max() and hi < 2.0  # fits d3 (0..1), not the spike
+    assert fig.axes[2].get_title(loc="left") == "d3 is biased"
+    assert "start-up clipped" in fig.axes[2].get_lines()[1].get_label()
+    assert "clipped" not in fig.axes[0].get_lines()[1].get_label()
+    with pytest.raises(ValueError, match=r"transient must be finite and >= 0"):
+        plot_disturbances(res, transient=-1.0)
+    with pytest.raises(ValueError, match=r"transient=10.0 leaves no sample"):
+        plot_disturbances(res, transient=10.0)
+    with pytest.raises(ValueError, match=r"notes: channel index must be an integer in \[0, 2\], got 3"):
+        plot_disturbances(res, notes={3: "x"})
+    with pytest.raises(TypeError, match=r"notes\[0\] must be a str"):
+        plot_disturbances(res, notes={0: 1})
+    with pytest.raises(TypeError, match=r"notes must be a mapping"):
+        plot_disturbances(res, notes=["x"])

@@ -136,7 +136,7 @@ def real_array(value: Any, name: str) -> np.ndarray:
     if kind == "b":
         raise TypeError(f"{name} must be a 1-D array of real numbers, not bools, got {_short(value)}"
                         if arr.ndim == 1 else f"{name} must contain real numbers, not bools, got {_short(value)}")
-    if kind == "O" and not any(isinstance(item, (bool, np.bool_, str, bytes, complex, np.complexfloating))
+    if kind == "O" and not any(item is None or isinstance(item, (bool, np.bool_, str, bytes, complex, np.complexfloating))
                                for item in arr.flat):
         try:  # Decimal, Fraction, sympy numbers, ...: anything float() takes
             return arr.astype(float)
