@@ -287,7 +287,7 @@ class Sine(Signal):
 
     __slots__ = ("_amplitude", "_omega", "_phase")
 
-    #: Largest |omega| and |phase| a Sine accepts.
+    #: Largest absolute value of omega and of phase a Sine accepts.
     MAX_ARGUMENT = 1e15
 
     def __init__(self, amplitude: float, omega: float, phase: float = 0.0) -> None:
