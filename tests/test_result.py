@@ -104,7 +104,7 @@ def test_metrics_window_at_last_sample(result):
 
 
 def test_metrics_rejects_bad_settling_time(result):
-    with pytest.raises(ValueError, match=r"settling_time must be finite and >= 0, got -1\.0"):
+    with pytest.raises(ValueError, match=r"settling_time must be >= 0, got -1\.0"):
         result.metrics(settling_time=-1.0)
     with pytest.raises(ValueError, match=r"settling_time=4\.5 leaves no samples"):
         result.metrics(settling_time=4.5)
@@ -419,7 +419,7 @@ def test_plot_disturbances_transient_scales_past_the_spike_and_notes():
     assert fig.axes[2].get_title(loc="left") == "d3 is biased"
     assert "start-up clipped" in fig.axes[2].get_lines()[1].get_label()
     assert "clipped" not in fig.axes[0].get_lines()[1].get_label()
-    with pytest.raises(ValueError, match=r"transient must be finite and >= 0"):
+    with pytest.raises(ValueError, match=r"transient must be >= 0"):
         plot_disturbances(res, transient=-1.0)
     with pytest.raises(ValueError, match=r"transient=10.0 leaves no sample"):
         plot_disturbances(res, transient=10.0)

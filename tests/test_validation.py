@@ -66,7 +66,7 @@ def test_messages_name_the_argument_and_what_is_valid():
         v.real(True, "bandwidth", positive=True)
     with pytest.raises(ValueError, match=r"^bandwidth must be > 0, got -1.0$"):
         v.real(-1, "bandwidth", positive=True)
-    with pytest.raises(ValueError, match=r"^t must be finite and >= 0, got -0.5$"):
+    with pytest.raises(ValueError, match=r"^t must be >= 0, got -0.5$"):
         v.real(-0.5, "t", nonnegative=True)
     with pytest.raises(ValueError, match=r"^x must be a real number \(a scalar\), got an array of shape \(1,\)$"):
         v.real([1.0], "x")

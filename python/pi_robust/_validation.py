@@ -83,7 +83,7 @@ def real(value: Any, name: str, *, positive: bool = False, nonnegative: bool = F
     if positive and not x > 0.0:
         raise ValueError(f"{name} must be > 0, got {x!r}")
     if nonnegative and not x >= 0.0:
-        raise ValueError(f"{name} must be finite and >= 0, got {x!r}")
+        raise ValueError(f"{name} must be >= 0, got {x!r}")
     return x
 
 
