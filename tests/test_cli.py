@@ -77,3 +77,14 @@ def test_run_paper_validates_out():
 
     with pytest.raises(TypeError, match=r"out must be a path"):
         run_paper(3)
+
+
+def test_analyze_command_is_dispatched_and_validates(capsys):
+    from pi_robust.cli import main
+
+    assert main(["analyze", "--sample-time", "-1e-4"]) == 2
+    assert "sample_time" in capsys.readouterr().err
+    with pytest.raises(SystemExit) as info:
+        main(["--help"])
+    assert info.value.code == 0
+    assert "analyze" in capsys.readouterr().out

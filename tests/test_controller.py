@@ -51,7 +51,7 @@ def law_by_hand(plant, ctrl, y, z):
     u1 = m * (v1 - f1)  # eq. 26
     b = (k + 3 * kp * (x2 - x3) ** 2) / m**2
     a = 6 * kp * (x2 - x3) * (w2 - w3) ** 2 / m + (k + 3 * kp * (x2 - x3) ** 2) / m * (f2 - f3)
-    u2 = (v2 - a) / b  # eq. 27 (corrected, NOTES.md)
+    u2 = (v2 - a) / b  # eq. 27 (corrected, docs/paper_notes.rst)
     a_extra = f2 + u2 / m  # v3 of eq. 30
     return x_hat, np.array([u1, u2]), np.array([v1, v2, a_extra])
 

@@ -148,3 +148,21 @@ def test_missing_python_control_names_the_extra(setup, monkeypatch):
                  lambda: interop.statespace((np.eye(1),) * 4)):
         with pytest.raises(ImportError, match=r'pip install "pi_robust\[control\]"'):
             call()
+
+
+def test_methods_on_models_and_controller(setup, compiled):
+    """plant.to_nlsys / controller.to_nlsys are the interop functions, also for a compiled model
+    of the general class (the sensor vector: output, then the measured current)."""
+    plant, ctrl = setup
+    assert plant.to_nlsys(disturbance=DIST).output_labels == interop.plant_nlsys(plant, DIST).output_labels
+    assert ctrl.to_nlsys().input_labels == ["x1", "x2", "x3"]
+    motor = compiled["dc_motor_measured"]
+    ps = motor.to_nlsys(disturbance=[0.0])
+    assert ps.output_labels == ["w", "i_a"] and ps.input_labels == ["u"]
+    mc = pr.IoLinearizingController(motor, [(-20, -20)], observer_bandwidth=200.0,
+                                    reference=(motor.operating_point[2],))
+    cs = mc.to_nlsys()
+    assert cs.input_labels == ["w", "i_a"] and cs.output_labels == ["u"]
+    x0 = motor.operating_point
+    np.testing.assert_allclose(ps.dynamics(0.0, x0, [motor.operating_point[0] * 20.0]),
+                               motor.dynamics(x0, [motor.operating_point[0] * 20.0]), rtol=1e-12)

@@ -196,3 +196,22 @@ def test_result_save_load_round_trip(tmp_path):
     for name in ("t", "x", "u", "y", "x_hat", "d", "d_hat", "z", "output", "reference"):
         np.testing.assert_array_equal(getattr(back, name), getattr(res, name))
     assert back.info == res.info
+
+
+def test_t_final_off_the_step_grid_names_the_choice_or_rounds():
+    plant = pr.ThreeMassChain()
+    ctrl = pr.IoLinearizingController(plant, POLES, reference=(0.25, 0.3))
+    with pytest.raises(ValueError, match=r"t_final.*round_to_step=True"):
+        pr.simulate(plant, ctrl, t_final=0.01005, dt=1e-4)
+    res = pr.simulate(plant, ctrl, t_final=0.01004, dt=1e-4, round_to_step=True)
+    assert res.t[-1] == pytest.approx(0.0100, abs=1e-15) and res.info["t_final"] == pytest.approx(0.01)
+    with pytest.raises(TypeError, match="round_to_step must be True or False"):
+        pr.simulate(plant, ctrl, t_final=0.01, dt=1e-4, round_to_step="yes")
+
+
+def test_core_reset_names_y0():
+    core = pr.IoLinearizingController(pr.ThreeMassChain(), POLES).to_core(sample_time=1e-4)
+    with pytest.raises(ValueError, match="y0 must have 3 entries"):
+        core.reset([0.0, 0.0])
+    with pytest.raises(ValueError, match="y0 must be finite"):
+        core.reset([0.0, float("nan"), 0.0])

@@ -116,7 +116,14 @@ void bind_controller(py::module_& m, const char* name) {
             return Eigen::VectorXd(c.initial_observer_state(sized<typename C::Measurement>(y, "y")));
           },
           py::arg("y"))
-      .def("reset", [](C& c, const Vec& y) { c.reset(sized<typename C::Measurement>(y, "y0")); }, py::arg("y0"))
+      .def(
+          "reset",
+          [](C& c, const Vec& y) {
+            const auto y0 = sized<typename C::Measurement>(y, "y0");
+            detail::require_finite(y0, "y0");
+            c.reset(y0);
+          },
+          py::arg("y0"), "Observers at rest at the measurements y0 (finite), held input zero.")
       .def_property(
           "observer_state", [](const C& c) { return Eigen::VectorXd(c.observer_state()); },
           [](C& c, const Vec& z) { c.set_observer_state(sized<typename C::ObserverState>(z, "z")); })

@@ -431,6 +431,14 @@ class ClosedLoopLinearization:
     plant_matrices: Tuple[np.ndarray, np.ndarray] = field(repr=False)
     controller_jacobian: np.ndarray = field(repr=False)
 
+    def to_statespace(self):
+        """As a ``control.StateSpace``: the loop's own dynamics A, no input, all states as
+        outputs, named; discrete with this sample time where sampled
+        (:func:`pi_robust.interop.statespace`)."""
+        from .interop import statespace
+
+        return statespace(self)
+
     @property
     def discrete(self) -> bool:
         """True for the sampled-data loop."""

@@ -186,11 +186,19 @@ def _parser() -> argparse.ArgumentParser:
     paper.add_argument("--round-to-step", action="store_true",
                        help="take the nearest multiple of the step for a --t-final that is not one "
                             "(the rounded value is printed)")
+    sub.add_parser("analyze", add_help=False,
+                   help="print the design report of the paper's design: poles, largest stable sample time, "
+                        "robustness intervals (pi-robust analyze --help for its options)")
     return parser
 
 
 def main(argv: Optional[Sequence[str]] = None) -> int:
     """Entry point of the ``pi-robust`` command; returns the exit status (0, or 2 on an error)."""
+    argv = sys.argv[1:] if argv is None else list(argv)
+    if argv[:1] == ["analyze"]:
+        from .analysis import main_analyze
+
+        return main_analyze(argv[1:])
     parser = _parser()
     args = parser.parse_args(argv)
 

@@ -905,6 +905,12 @@ class CompiledModel:
         extra = "" if not self.measured_states else f", measured_states={list(self.measured_states)!r}"
         return f"CompiledModel({self.system.name!r}, parameters={self._parameters!r}{extra})"
 
+    def to_nlsys(self, disturbance=None, *, name="plant"):
+        """This plant as a ``control.NonlinearIOSystem`` (:func:`pi_robust.interop.plant_nlsys`)."""
+        from .interop import plant_nlsys
+
+        return plant_nlsys(self, disturbance, name=name)
+
     def measure(self, x) -> np.ndarray:
         """The sensor vector of state `x` (noise-free), by the generated code."""
         return self._core.measure(vector(x, "x", self.n_states))

@@ -386,9 +386,9 @@ class IoLinearizingController:
         never leaves a half-written design. Returns the path. Only constant references are
         exported (a C++ loop sets its own trajectory with ``set_reference_state``).
         """
-        import os
-        import tempfile
         from pathlib import Path
+
+        from ._validation import write_atomic
 
         path = Path(path)
         ts = real(sample_time, "sample_time", positive=True)
@@ -406,17 +406,7 @@ class IoLinearizingController:
                  line("phi", phi), line("gv", gv), line("gy", gy), line("min_rcond", [self._min_rcond])]
         if self._limits is not None:
             lines += [line("u_min", self._limits[:, 0]), line("u_max", self._limits[:, 1])]
-        fd, tmp = tempfile.mkstemp(dir=path.parent if str(path.parent) else ".", prefix=f".{path.name}.", suffix=".tmp")
-        try:
-            with os.fdopen(fd, "w") as fh:
-                fh.write("\n".join(lines) + "\n")
-                fh.flush()
-                os.fsync(fh.fileno())
-            os.replace(tmp, path)
-        except BaseException:
-            if os.path.exists(tmp):
-                os.unlink(tmp)
-            raise
+        write_atomic(path, lambda fh: fh.write("\n".join(lines) + "\n"), binary=False)
         return path
 
     def with_reference(self, reference) -> "IoLinearizingController":
@@ -438,6 +428,14 @@ class IoLinearizingController:
         new._reference = ref
         new._reference_signals = None
         return new
+
+    def to_nlsys(self, *, name="controller"):
+        """This controller (continuous time) as a ``control.NonlinearIOSystem``
+        (:func:`pi_robust.interop.controller_nlsys`): inputs the measurements, outputs the plant
+        inputs, so ``control.interconnect`` connects it to ``plant.to_nlsys()`` by name."""
+        from .interop import controller_nlsys
+
+        return controller_nlsys(self, name=name)
 
     def report(self, plant=None, sample_time=None, **kw):
         """The design report (:func:`pi_robust.analysis.design_report`): observer and feedback

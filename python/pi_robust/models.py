@@ -123,6 +123,12 @@ class ThreeMassChain:
         d = np.zeros(3) if d is None else vector(d, "d", 3)
         return self._core.dynamics(vector(x, "x", 6), vector(u, "u", 2), d)
 
+    def to_nlsys(self, disturbance=None, *, name="plant"):
+        """This plant as a ``control.NonlinearIOSystem`` (:func:`pi_robust.interop.plant_nlsys`)."""
+        from .interop import plant_nlsys
+
+        return plant_nlsys(self, disturbance, name=name)
+
     def measure(self, x) -> np.ndarray:
         """The sensor vector of state `x` (6,): the displacements (x1, x2, x3), in C++."""
         return self._core.measure(vector(x, "x", 6))

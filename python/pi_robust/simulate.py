@@ -46,10 +46,12 @@ def _signal_specs(signals):
 MAX_LOG_BYTES = 2 * 1024**3
 
 
-def _check_times(t_final, dt, sample_time, record_every, rows=64):
+def _check_times(t_final, dt, sample_time, record_every, rows=64, round_to_step=False, hint=""):
     dt = real(dt, "dt", positive=True)
     t_final = real(t_final, "t_final", positive=True)
-    steps = multiple_of(t_final, dt, "t_final", "dt")
+    steps = multiple_of(t_final, dt, "t_final", "dt", rounding=bool(round_to_step), hint=hint)
+    if round_to_step:
+        t_final = steps * dt
     record_every = integer(record_every, "record_every", minimum=1)
     size = (steps // record_every + 1) * rows * 8
     if size > MAX_LOG_BYTES:
@@ -78,6 +80,7 @@ def simulate(
     measurement_noise=None,
     noise_seed: int = 0,
     dropouts=None,
+    round_to_step: bool = False,
 ) -> SimulationResult:
     """Simulate the closed loop of `plant` and `controller` in C++ (the GIL is released).
 
@@ -89,7 +92,7 @@ def simulate(
     controller : IoLinearizingController
         The design to run.
     t_final : float
-        Simulated time [s], a positive integer multiple of `dt`.
+        Simulated time [s], a positive integer multiple of `dt` (see `round_to_step`).
     dt : float
         RK4 step [s].
     sample_time : float, optional
@@ -118,6 +121,9 @@ def simulate(
         with start <= t < end. The controller replaces a missing sample by its observer's
         prediction (see ``IoLinearizingController``) and flags it; ``result.y`` shows the NaN it
         received, ``result.info["status_counts"]`` how many logged samples were affected.
+    round_to_step : bool, default False
+        A `t_final` that is not a multiple of `dt` is an error naming the two nearest multiples;
+        with True the nearest multiple is run instead (``result.info["t_final"]`` is the one run).
 
     Returns
     -------
@@ -143,7 +149,11 @@ def simulate(
     if not isinstance(controller, IoLinearizingController):
         raise TypeError(f"controller must be a pi_robust.IoLinearizingController, got {type(controller).__name__}")
     plant = _loop_plant(plant, controller, "plant")
-    t_final, dt, steps, sample_time, sample_every, record_every = _check_times(t_final, dt, sample_time, record_every)
+    if not isinstance(round_to_step, bool):
+        raise TypeError(f"round_to_step must be True or False, got {round_to_step!r}")
+    t_final, dt, steps, sample_time, sample_every, record_every = _check_times(
+        t_final, dt, sample_time, record_every, round_to_step=round_to_step,
+        hint=", or pass round_to_step=True to take the nearest")
     max_abs_state = real(max_abs_state, "max_abs_state", positive=True)
     signals = as_signals(disturbance, plant.n_disturbances, "disturbance")
     x0 = _default_state(plant) if x0 is None else vector(x0, "x0", plant.n_states)

@@ -1,5 +1,5 @@
 // IoLinearizingController<ThreeMassChain, PI / Luenberger>: the observer layout, the law against
-// the paper's formulas (eq. 26, 27, 31, 32 and NOTES.md) written out here, the observer
+// the paper's formulas (eq. 26, 27, 31, 32 and docs/paper_notes.rst) written out here, the observer
 // derivative and update against per-block matrix products, step() = law + update, and the
 // helpers (initial state, lumped and original-coordinate disturbance estimates).
 
@@ -39,7 +39,7 @@ Expected<Integral> hand_law(const Eigen::Vector3d& y, const VectorXd& z, const V
   const double f1 = (kK * (-2 * x1 + x2) + kKp * (-x1 * x1 * x1 + std::pow(x2 - x1, 3))) / kM;
   const double f2 = (kK * (x1 - 2 * x2 + x3) + kKp * (std::pow(x3 - x2, 3) - std::pow(x2 - x1, 3))) / kM;
   const double f3 = (kK * (x2 - x3) + kKp * std::pow(x2 - x3, 3)) / kM;
-  // NOTES.md: f2 - f3 = [k (x1 - 3 x2 + 2 x3) + kp (2 (x3 - x2)^3 - (x2 - x1)^3)] / m
+  // docs/paper_notes.rst: f2 - f3 = [k (x1 - 3 x2 + 2 x3) + kp (2 (x3 - x2)^3 - (x2 - x1)^3)] / m
   const double f23 = (kK * (x1 - 3 * x2 + 2 * x3) + kKp * (2 * std::pow(x3 - x2, 3) - std::pow(x2 - x1, 3))) / kM;
   PR_CHECK_NEAR(f2 - f3, f23, 1e-10 * (1 + std::abs(f23)));
   const double bb = (kK + 3 * kKp * (x2 - x3) * (x2 - x3)) / (kM * kM);

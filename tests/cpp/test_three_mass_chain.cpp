@@ -48,7 +48,7 @@ void hand_values() {
   PR_CHECK_NEAR(model.kp(), 63.5, 0.0);
   State x;
   x << 0.1, -0.2, 0.3, 0.5, -0.4, 0.2;
-  // Exact rational values (sympy, NOTES.md formulas): dynamics at u = (1.5, -2),
+  // Exact rational values (sympy, the formulas of docs/paper_notes.rst): dynamics at u = (1.5, -2),
   // d = (0.3, 0.7, -1.1); alpha, Gamma at the same state.
   const Input u(1.5, -2.0);
   const Dist d(0.3, 0.7, -1.1);

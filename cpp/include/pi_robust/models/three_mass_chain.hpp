@@ -101,7 +101,7 @@ class ThreeMassChain {
     dx(5) = f(2) + inv_m_ * d(2);
   }
 
-  /// y1'' = alpha_1 + Gamma_11 u1 and y2'''' = alpha_2 + Gamma_22 u2 (eq. 24-27, NOTES.md).
+  /// y1'' = alpha_1 + Gamma_11 u1 and y2'''' = alpha_2 + Gamma_22 u2 (eq. 24-27, docs/paper_notes.rst).
   void linearization(const State& x, Output& alpha, Decoupling& gamma) const noexcept {
     Position f;
     nominal_drift(x, f);
