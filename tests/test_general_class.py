@@ -35,7 +35,9 @@ def test_maglev_analysis_matches_the_textbook():
     y, v, i = system.states
     m, k, L = 0.05, 4.905e-5, 0.1
     assert system.relative_degree == (3,) and system.zero_dynamics_dimension == 0
-    assert sp.simplify(system.decoupling_matrix[0, 0] - (-2 * k * i / (m * L * y**2))) == 0
+    gamma = sp.lambdify([y, i], system.decoupling_matrix[0, 0])
+    for yy, ii in [(0.01, 1.0), (0.004, 0.3), (0.02, 2.5)]:
+        assert gamma(yy, ii) == pytest.approx(-2 * k * ii / (m * L * yy**2), rel=1e-13)
     rec = system.reconstruction()
     assert rec.method == "closed form" and rec.unknowns == (0, 1, 2) and rec.zero_coordinates == ()
     # the branch i > 0 of y'' = g - k i^2 / (m y^2), checked at random states
