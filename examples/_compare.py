@@ -1,7 +1,20 @@
 """Shared by the example scripts: run the PI design and the classical one on a compiled plant
 under the same disturbances and print the numbers side by side."""
 
+import argparse
+from pathlib import Path
+
 import pi_robust as pr
+
+
+def main(run, doc: str) -> None:
+    """The command line the example scripts share: --out DIR for the figure, --sample-time TS for
+    the sampled loop."""
+    parser = argparse.ArgumentParser(description=doc.splitlines()[0])
+    parser.add_argument("--out", type=Path, default=None, help="write the figure there")
+    parser.add_argument("--sample-time", type=float, default=None, help="sampled loop (default continuous)")
+    ns = parser.parse_args()
+    run(ns.out, ns.sample_time)
 
 
 def compare(plant, poles, bandwidth, reference, disturbance, *, t_final=3.0, settling_time=1.5, dt=1e-4):

@@ -3,7 +3,6 @@ gap measured, the current reconstructed in closed form): the proposed design aga
 IO linearization + Luenberger under an unknown constant force on the ball and a 20 % heavier ball.
 Run: python examples/magnetic_levitation.py [--out DIR] [--sample-time TS]"""
 
-import argparse
 import sys
 from pathlib import Path
 
@@ -28,8 +27,4 @@ def run(out=None, sample_time=None, reconstruction="auto", **kw):
 
 
 if __name__ == "__main__":
-    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--out", type=Path, default=None, help="write the figure there")
-    parser.add_argument("--sample-time", type=float, default=None, help="sampled loop (default continuous)")
-    ns = parser.parse_args()
-    run(ns.out, ns.sample_time)
+    _compare.main(run, __doc__)

@@ -3,7 +3,6 @@ two-dimensional zero dynamics the controller integrates, not measured): the prop
 against classical IO linearization + Luenberger under unknown inflows and a 10 % larger outlet.
 Run: python examples/quadruple_tank.py [--out DIR] [--sample-time TS]"""
 
-import argparse
 import sys
 from pathlib import Path
 
@@ -31,8 +30,4 @@ def run(out=None, sample_time=None, **kw):
 
 
 if __name__ == "__main__":
-    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--out", type=Path, default=None, help="write the figure there")
-    parser.add_argument("--sample-time", type=float, default=None, help="sampled loop (default continuous)")
-    ns = parser.parse_args()
-    run(ns.out, ns.sample_time)
+    _compare.main(run, __doc__)

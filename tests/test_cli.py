@@ -82,7 +82,7 @@ def test_run_paper_validates_out():
 def test_analyze_command_is_dispatched_and_validates(capsys):
     from pi_robust.cli import main
 
-    assert main(["analyze", "--sample-time", "-1e-4"]) == 2
+    assert main(["analyze", "--sample-time=-1e-4"]) == 2
     assert "sample_time" in capsys.readouterr().err
     with pytest.raises(SystemExit) as info:
         main(["--help"])

@@ -26,3 +26,14 @@ def test_walkthrough(tmp_path, capsys):
     assert pi < 1e-2 < classical
     assert (tmp_path / "walkthrough_tracking.png").stat().st_size > 1000
     assert "relative degree: (2,)" in capsys.readouterr().out
+
+
+@pytest.mark.parametrize("script", ["magnetic_levitation.py", "quadruple_tank.py", "dc_motor.py"])
+def test_general_class_scripts_write_their_figure(compiled, script, tmp_path, capsys, monkeypatch):
+    """Run as a user would (the command line, --out DIR): the table and the figure."""
+    monkeypatch.setattr("sys.argv", [script, "--out", str(tmp_path)])
+    runpy.run_path(str(EXAMPLES / script), run_name="__main__")
+    out = capsys.readouterr().out
+    assert "PI-observer" in out and "classical" in out
+    figures = list(tmp_path.glob("*.png"))
+    assert len(figures) == 1 and figures[0].stat().st_size > 10000

@@ -411,7 +411,7 @@ class ClosedLoopLinearization:
     spectral_abscissa : float or None
         max Re(eigenvalues) (continuous loop).
     spectral_radius : float or None
-        max |eigenvalues| (sampled loop).
+        the largest eigenvalue magnitude (sampled loop).
     plant_matrices : (ndarray, ndarray)
         (df/dx, df/du) of the true plant at the equilibrium (continuous time; u before the gain).
     controller_jacobian : ndarray

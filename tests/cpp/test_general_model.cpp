@@ -15,27 +15,12 @@
 #include <pi_robust/model.hpp>
 #include <pi_robust/simulation.hpp>
 
-#include <atomic>
 #include <cmath>
 #include <cstdlib>
-#include <new>
 
 #include "test_support.hpp"
 
-namespace {
-std::atomic<long> g_news{0};
-void* counted_malloc(std::size_t n) {
-  ++g_news;
-  if (void* p = std::malloc(n == 0 ? 1 : n)) return p;
-  throw std::bad_alloc();
-}
-}  // namespace
-void* operator new(std::size_t n) { return counted_malloc(n); }
-void* operator new[](std::size_t n) { return counted_malloc(n); }
-void operator delete(void* p) noexcept { std::free(p); }
-void operator delete[](void* p) noexcept { std::free(p); }
-void operator delete(void* p, std::size_t) noexcept { std::free(p); }
-void operator delete[](void* p, std::size_t) noexcept { std::free(p); }
+#include "counting_new.hpp"
 
 namespace {
 
@@ -155,7 +140,7 @@ void no_allocation_in_step() {
   c.reset(Ctrl::Measurement(0.0));
   TwoState::State x(0.0, 0.2);
   double sum = 0.0;
-  const long before = g_news.load();
+  const long before = pi_robust_test::g_news.load();
   Eigen::internal::set_is_malloc_allowed(false);
   for (int k = 0; k < 2000; ++k) {
     const double u = c.step(Ctrl::Measurement(x(0)))(0);
@@ -164,7 +149,7 @@ void no_allocation_in_step() {
     sum += u;
   }
   Eigen::internal::set_is_malloc_allowed(true);
-  PR_CHECK(g_news.load() - before == 0);
+  PR_CHECK(pi_robust_test::g_news.load() - before == 0);
   PR_CHECK(std::isfinite(sum));
   PR_CHECK(std::abs(x(0) - 1.0) < 1e-2);  // y tracked its reference 1
 }

@@ -20,29 +20,14 @@
 #include <sys/wait.h>
 #include <unistd.h>
 
-#include <atomic>
 #include <csignal>
 #include <cstdlib>
 #include <fcntl.h>
-#include <new>
 
 #include "test_support.hpp"
 
 // ---- a counting operator new (every C++ heap allocation of this process goes through it) ----
-namespace {
-std::atomic<long> g_news{0};
-void* counted_malloc(std::size_t n) {
-  ++g_news;
-  if (void* p = std::malloc(n == 0 ? 1 : n)) return p;
-  throw std::bad_alloc();
-}
-}  // namespace
-void* operator new(std::size_t n) { return counted_malloc(n); }
-void* operator new[](std::size_t n) { return counted_malloc(n); }
-void operator delete(void* p) noexcept { std::free(p); }
-void operator delete[](void* p) noexcept { std::free(p); }
-void operator delete(void* p, std::size_t) noexcept { std::free(p); }
-void operator delete[](void* p, std::size_t) noexcept { std::free(p); }
+#include "counting_new.hpp"
 
 namespace {
 
@@ -85,12 +70,12 @@ void guard_is_live() {
   });
   PR_CHECK(good != -1 && WIFEXITED(good) && WEXITSTATUS(good) == 0);
   // And the allocation counter counts.
-  const long before = g_news.load();
+  const long before = pi_robust_test::g_news.load();
   {
     void* volatile p = ::operator new(24);  // an explicit call: not subject to new-elision
     ::operator delete(p);
   }
-  const long counted = g_news.load() - before;
+  const long counted = pi_robust_test::g_news.load() - before;
   std::printf("explicit operator new counted %ld time(s)\n", counted);
   PR_CHECK(counted == 1);
 }
@@ -156,11 +141,11 @@ void run_loop() {
   const ThreeMassChain::State x_ref = loop(reference_ctrl, steps, ref_sum);
   observer.set_state(Obs::Vector::Zero());
 
-  const long news_before = g_news.load();
+  const long news_before = pi_robust_test::g_news.load();
   Eigen::internal::set_is_malloc_allowed(false);
   const ThreeMassChain::State x = loop(ctrl, steps, sum);
   Eigen::internal::set_is_malloc_allowed(true);
-  const long news = g_news.load() - news_before;
+  const long news = pi_robust_test::g_news.load() - news_before;
 
   PR_CHECK(news == 0);
   PR_CHECK(std::isfinite(sum) && sum == ref_sum);  // the loop really ran, deterministically
