@@ -103,7 +103,8 @@ def test_multiple_of_names_the_nearest_multiples_or_rounds():
     assert v.multiple_of(0.10006, 1e-4, "t_final", "dt", rounding=True) == 1001
     assert v.multiple_of(1e-5, 1e-4, "t_final", "dt", rounding=True) == 1  # at least one step
     with pytest.raises(ValueError, match=r"^t_final = 0\.00015 must be .* use t_final=0\.0001 \(1 steps\) or "
-                                         r"t_final=0\.0002 \(2 steps\)$"):
+                                         r"t_final=0\.0002 \(2 steps\), or pass round_to_step=True to take the "
+                                         r"nearest$"):
         pr.simulate(pr.ThreeMassChain(), pr.paper_controller(), t_final=1.5e-4, dt=1e-4)
 
 
