@@ -11,6 +11,7 @@ import pytest
 
 import pi_robust as pr
 from pi_robust import _core
+from pi_robust.controller import DESIGN_FORMAT_VERSION
 
 POLES = [(-10, -10), (-50,) * 4]
 EXAMPLES = Path(__file__).resolve().parent.parent / "examples"
@@ -47,7 +48,7 @@ def test_design_file_errors(tmp_path):
     ctrl = pr.IoLinearizingController(plant, POLES)
     path = ctrl.export_design(tmp_path / "d.txt", sample_time=1e-4)
     newer = tmp_path / "newer.txt"
-    newer.write_text(path.read_text().replace("pi_robust-design 1", "pi_robust-design 99"))
+    newer.write_text(path.read_text().replace(f"pi_robust-design {DESIGN_FORMAT_VERSION}", "pi_robust-design 99"))
     with pytest.raises(ValueError, match="newer pi_robust"):
         pr.load_design(newer)
     with pytest.raises(ValueError, match="newer pi_robust"):

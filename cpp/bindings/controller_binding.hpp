@@ -139,6 +139,16 @@ void bind_controller(py::module_& m, const char* name) {
           },
           py::arg("y"))
       .def("last_evaluation", [evaluation_dict](const C& c) { return evaluation_dict(c.last_evaluation()); })
+      .def(
+          "set_correction",
+          [](C& c, const Vec& m) { c.set_correction(sized<typename C::ObserverGains>(m, "correction")); },
+          py::arg("correction"),
+          "The discrete-time current form: step() corrects the prediction with y_k by this gain M (stacked like "
+          "the bank) before u_k is computed.")
+      .def("clear_correction", &C::clear_correction, "Back to the ZOH form.")
+      .def_property_readonly("current_form", &C::current_form)
+      .def_property_readonly("correction", [](const C& c) { return Eigen::VectorXd(c.correction()); })
+      .def_property_readonly("corrected_state", [](const C& c) { return Eigen::VectorXd(c.corrected_state()); })
       .def_property_readonly("discretization", [](const C& c) {
         return py::make_tuple(Eigen::MatrixXd(c.discretization_matrix()), Eigen::VectorXd(c.discretization_gv()),
                               Eigen::VectorXd(c.discretization_gy()));
@@ -227,8 +237,10 @@ typename Model::Measurement measured(const Model& plant, const typename Model::S
 inline SimulationOptions make_options(double t_final, double dt, long sample_every, long record_every,
                                       double max_abs_state, std::vector<double> noise_std = {},
                                       std::uint64_t noise_seed = 0,
-                                      const std::vector<std::tuple<double, double, int>>& dropouts = {}) {
+                                      const std::vector<std::tuple<double, double, int>>& dropouts = {},
+                                      long delay_steps = 0) {
   SimulationOptions o;
+  o.delay_steps = delay_steps;
   o.noise_std = std::move(noise_std);
   o.noise_seed = noise_seed;
   for (const auto& [start, end, channel] : dropouts) o.dropouts.push_back(MeasurementDropout{start, end, channel});
@@ -249,14 +261,14 @@ void bind_closed_loop(py::module_& m) {
       [](const Model& plant, const C& controller, const std::vector<SignalSpec>& disturbance_spec, const Vec& x0_in,
          const std::optional<Vec>& z0_in, double t_final, double dt, long sample_every, long record_every,
          double max_abs_state, const std::vector<SignalSpec>& reference_spec, std::vector<double> noise_std,
-         std::uint64_t noise_seed, const std::vector<std::tuple<double, double, int>>& dropouts) {
+         std::uint64_t noise_seed, const std::vector<std::tuple<double, double, int>>& dropouts, long delay_steps) {
         const std::vector<Signal> disturbance = make_signals(disturbance_spec), reference = make_signals(reference_spec);
         const auto x0 = sized<typename Model::State>(x0_in, "x0");
         // z0 = None: the observers at rest at the measured initial positions
         const auto z0 = z0_in ? sized<typename C::ObserverState>(*z0_in, "z0")
                               : controller.initial_observer_state(measured(plant, x0));
         const auto opt = make_options(t_final, dt, sample_every, record_every, max_abs_state, std::move(noise_std),
-                                      noise_seed, dropouts);
+                                      noise_seed, dropouts, delay_steps);
         SimulationLog log;
         {
           py::gil_scoped_release release;
@@ -268,7 +280,7 @@ void bind_closed_loop(py::module_& m) {
       py::arg("t_final"), py::arg("dt"), py::arg("sample_every") = 0, py::arg("record_every") = 1,
       py::arg("max_abs_state") = 1e6, py::arg("reference") = std::vector<SignalSpec>{},
       py::arg("noise_std") = std::vector<double>{}, py::arg("noise_seed") = 0,
-      py::arg("dropouts") = std::vector<std::tuple<double, double, int>>{});
+      py::arg("dropouts") = std::vector<std::tuple<double, double, int>>{}, py::arg("delay_steps") = 0);
 }
 
 template <class Model>
@@ -304,7 +316,8 @@ void bind_closed_loop_batch(py::module_& m) {
          const std::vector<std::vector<SignalSpec>>& disturbances,
          const std::vector<std::vector<SignalSpec>>& references, const std::vector<Eigen::VectorXd>& x0,
          const std::vector<Eigen::VectorXd>& z0, const std::vector<long>& sample_every, double t_final, double dt,
-         double settling_time, long record_every, double max_abs_state, unsigned threads) {
+         double settling_time, long record_every, double max_abs_state, unsigned threads,
+         const std::vector<long>& delay_steps) {
         const std::size_t n = plants.size();
         auto same_length = [n](std::size_t size, const char* name) {
           if (size != n) {
@@ -319,6 +332,7 @@ void bind_closed_loop_batch(py::module_& m) {
         same_length(x0.size(), "x0");
         same_length(z0.size(), "z0");
         same_length(sample_every.size(), "sample_every");
+        if (!delay_steps.empty()) same_length(delay_steps.size(), "delay_steps");
         if (record_every < 0) throw py::value_error("record_every must be >= 0 (0 = no trajectories)");
 
         std::vector<Run> runs;
@@ -329,7 +343,7 @@ void bind_closed_loop_batch(py::module_& m) {
                              sized<typename Model::State>(x0[i], ("x0" + at).c_str()),
                              sized<typename C::ObserverState>(z0[i], ("z0" + at).c_str()),
                              make_options(t_final, dt, sample_every[i], record_every > 0 ? record_every : 1,
-                                          max_abs_state)});
+                                          max_abs_state, {}, 0, {}, delay_steps.empty() ? 0L : delay_steps[i])});
         }
         BatchOptions batch;
         batch.settling_time = settling_time;
@@ -383,6 +397,7 @@ void bind_closed_loop_batch(py::module_& m) {
       py::arg("z0"),
       py::arg("sample_every"), py::arg("t_final"), py::arg("dt"), py::arg("settling_time"),
       py::arg("record_every") = 0, py::arg("max_abs_state") = 1e6, py::arg("threads") = 0,
+      py::arg("delay_steps") = std::vector<long>{},
       "Runs many closed loops of one model and observer type on `threads` C++ threads (0 = all cores) with the "
       "GIL released. Returns per-run metrics (rows = runs), per-run error messages (non-empty where the run raised) "
       "and, with record_every > 0, each run's log.");

@@ -273,11 +273,28 @@ class _Loop:
             self._discrete[ts] = (np.asarray(phi), g_w, g_y)
         return self._discrete[ts]
 
-    def pieces(self, v):
-        """Everything the linearizations are composed of, at loop state `v`."""
+    def correction(self, ts):
+        """(K_z, K_y) of the current form's correction z_k|k = K_z z_k|k-1 + K_y y_k at sample
+        time `ts` (K_z = I - M C per block, K_y = M into the watched measurement); None for the
+        ZOH form."""
+        m = self.controller.correction(ts)
+        if m is None:
+            return None
+        k_z = np.eye(self.nz)
+        k_y = np.zeros((self.nz, self.nq))
+        for off, dim, _r, c in self.blocks:
+            k_z[off:off + dim, off] -= m[off:off + dim]
+            k_y[off:off + dim, c] = m[off:off + dim]
+        return k_z, k_y
+
+    def pieces(self, v, ts=None):
+        """Everything the linearizations are composed of, at loop state `v` (with `ts` of a
+        current-form controller: the law at the corrected estimate z_k|k, as ``step`` computes it)."""
         x, z = self.split(v)
         y = _measure(self.plant, x)
-        ev = self.core.law(y, z)
+        corr = None if ts is None else self.correction(ts)
+        z_law = z if corr is None else corr[0] @ z + corr[1] @ y
+        ev = self.core.law(y, z_law)
         u, w = np.asarray(ev["u"], dtype=float), np.asarray(ev["w"], dtype=float)
         m_x = _jacobian(lambda xx: _measure(self.plant, xx), x)
 
@@ -285,9 +302,9 @@ class _Loop:
             e = self.core.law(p[: self.nq], p[self.nq:])
             return np.concatenate([e["u"], e["w"]])
 
-        jl = _jacobian(law_out, np.concatenate([y, z]), step=LAW_FD_STEP)
+        jl = _jacobian(law_out, np.concatenate([y, z_law]), step=LAW_FD_STEP)
         nu = self.nu
-        return dict(x=x, z=z, y=y, u=u, w=w, status=ev["status"], m_x=m_x,
+        return dict(x=x, z=z, z_law=z_law, correction=corr, y=y, u=u, w=w, status=ev["status"], m_x=m_x,
                     u_y=jl[:nu, : self.nq], u_z=jl[:nu, self.nq:], w_y=jl[nu:, : self.nq], w_z=jl[nu:, self.nq:],
                     a_p=_jacobian(lambda xx: self.plant_field(xx, u), x),
                     b_p=_jacobian(lambda uu: self.plant_field(x, uu), u))
@@ -301,7 +318,7 @@ class _Loop:
             theirs = self.core.observer_derivative(y, z)
         else:
             phi, g_w, g_y = self.discrete_observer(ts)
-            ours = phi @ z + g_w @ w + g_y @ y
+            ours = phi @ p["z_law"] + g_w @ w + g_y @ y  # z_law = z for the ZOH form
             size = np.abs(phi) @ np.abs(z) + np.abs(g_w) @ np.abs(w) + np.abs(g_y) @ np.abs(y)
             core = self.controller.to_core(sample_time=ts)
             core.observer_state = z
@@ -508,7 +525,7 @@ def _eigen(a, what):
 
 def _linearize(loop, v, sample_time, delay, names):
     plant, n, nz, nu = loop.plant, loop.n, loop.nz, loop.nu
-    p = loop.pieces(v)
+    p = loop.pieces(v, sample_time)
     if p["status"] != 0:
         raise ValueError(
             f"the law is not smooth at the operating point (controller status {p['status']}: singular "
@@ -528,8 +545,18 @@ def _linearize(loop, v, sample_time, delay, names):
             controller_jacobian=_frozen(np.hstack([ux, uz])))
 
     phi_o, g_w, g_y = loop.discrete_observer(sample_time)
-    zx = (g_w @ p["w_y"] + g_y) @ m_x
-    zz_ = phi_o + g_w @ p["w_z"]
+    if p["correction"] is None:  # ZOH form: z_k+1 = Phi z_k + G_w w_k + G_y y_k, u_k = law(y_k, z_k)
+        zx = (g_w @ p["w_y"] + g_y) @ m_x
+        zz_ = phi_o + g_w @ p["w_z"]
+    else:  # current form: z_c = K_z z_k + K_y y_k, u_k = law(y_k, z_c), z_k+1 = Phi z_c + G_w w_k
+        if not loop.controller.integral:
+            raise ValueError("controller: the sampled analysis of the current observer form covers PI-observers "
+                             "(whose equilibrium, y = y^, is the continuous loop's); a Luenberger observer's is not")
+        k_z, k_y = p["correction"]
+        ux = (p["u_y"] + p["u_z"] @ k_y) @ m_x
+        uz = p["u_z"] @ k_z
+        zx = (phi_o @ k_y + g_w @ (p["w_y"] + p["w_z"] @ k_y) + g_y) @ m_x
+        zz_ = (phi_o + g_w @ p["w_z"]) @ k_z
     ctrl_jac = np.block([[ux, uz], [zx, zz_]])
     phi = scipy.linalg.expm(a_p * sample_time)
     if delay <= 0.0:

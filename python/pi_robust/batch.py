@@ -42,7 +42,7 @@ from ._validation import integer, multiple_of, real, vector
 from .controller import IoLinearizingController
 from .result import SimulationResult
 from .signals import as_signals
-from .simulate import _check_times, _default_state, _loop_plant, _result, _run_info, _signal_specs
+from .simulate import _check_times, _default_state, _delay_steps, _loop_plant, _result, _run_info, _signal_specs
 
 __all__ = ["BatchResult", "Scenario", "simulate_batch"]
 
@@ -70,6 +70,10 @@ class Scenario:
         :func:`simulate_batch`).
     label : str, optional
         A name for the scenario, copied to the table's ``label`` column.
+    input_delay : float, optional
+        Computation delay [s] of the sampled loop, as in :func:`pi_robust.simulate`: 0 <=
+        input_delay <= sample_time, a multiple of the batch's ``dt`` (checked by
+        :func:`simulate_batch`); needs `sample_time`.
 
     Raises
     ------
@@ -93,8 +97,10 @@ class Scenario:
     x0: np.ndarray = field(default=None)
     sample_time: Optional[float] = None
     label: Optional[str] = None
+    input_delay: float = 0.0
 
-    def __init__(self, plant, controller, *, disturbance=None, x0=None, sample_time=None, label=None) -> None:
+    def __init__(self, plant, controller, *, disturbance=None, x0=None, sample_time=None, label=None,
+                 input_delay=None) -> None:
         if not isinstance(controller, IoLinearizingController):
             raise TypeError(
                 f"Scenario: controller must be a pi_robust.IoLinearizingController, got {type(controller).__name__}"
@@ -105,6 +111,12 @@ class Scenario:
         x0.setflags(write=False)
         if sample_time is not None:
             sample_time = real(sample_time, "Scenario: sample_time", positive=True)
+        delay = 0.0 if input_delay is None else real(input_delay, "Scenario: input_delay", nonnegative=True)
+        if delay > 0 and sample_time is None:
+            raise ValueError(f"Scenario: input_delay={delay!r} needs the sampled mode (a sample_time)")
+        if sample_time is not None and delay > sample_time * (1 + 1e-9):
+            raise ValueError(f"Scenario: input_delay must be between 0 and one sample (sample_time = "
+                             f"{sample_time!r}), got {delay!r}")
         if label is not None and not isinstance(label, str):
             raise TypeError(f"Scenario: label must be a str or None, got {label!r} of type {type(label).__name__}")
         object.__setattr__(self, "plant", plant)
@@ -113,11 +125,14 @@ class Scenario:
         object.__setattr__(self, "x0", x0)
         object.__setattr__(self, "sample_time", sample_time)
         object.__setattr__(self, "label", label)
+        object.__setattr__(self, "input_delay", delay)
 
     def __repr__(self) -> str:
         parts = [repr(self.plant), f"observer={self.controller.observer!r}"]
         if self.sample_time is not None:
             parts.append(f"sample_time={self.sample_time!r}")
+        if self.input_delay:
+            parts.append(f"input_delay={self.input_delay!r}")
         if self.label is not None:
             parts.append(f"label={self.label!r}")
         return "Scenario(" + ", ".join(parts) + ")"
@@ -192,7 +207,8 @@ def _info(scenario: Scenario, signals, references, log, settings) -> dict:
     """SimulationResult.info exactly as :func:`pi_robust.simulate` writes it."""
     return _run_info(scenario.plant, scenario.controller, signals, references, log["status_counts"], dt=settings["dt"],
                      sample_time=scenario.sample_time, t_final=settings["t_final"],
-                     record_every=settings["record_every"], x0=scenario.x0.tolist())
+                     record_every=settings["record_every"], x0=scenario.x0.tolist(),
+                     input_delay=scenario.input_delay)
 
 
 def _run_chunk(scenarios: Sequence[Scenario], settings: dict, threads: int, indices: Sequence[int]) -> dict:
@@ -210,7 +226,7 @@ def _run_chunk(scenarios: Sequence[Scenario], settings: dict, threads: int, indi
             f"simulate_batch: the model {plant!r} has no compiled batch runner (its extension "
             f"{getattr(module, '__name__', module)!r} binds no simulate_batch)"
         )
-    plants, cores, signals, refs, ref_specs, x0s, z0s, sample_every = [], [], [], [], [], [], [], []
+    plants, cores, signals, refs, ref_specs, x0s, z0s, sample_every, delays = [], [], [], [], [], [], [], [], []
     for s in scenarios:
         core = s.controller._core_for(s.sample_time)
         x0 = np.asarray(s.x0)
@@ -222,10 +238,12 @@ def _run_chunk(scenarios: Sequence[Scenario], settings: dict, threads: int, indi
         x0s.append(x0)
         z0s.append(core.initial_observer_state(s.plant.measure(x0)))
         sample_every.append(0 if s.sample_time is None else multiple_of(s.sample_time, settings["dt"], "sample_time", "dt"))
+        delays.append(_delay_steps(s.input_delay, settings["dt"], s.sample_time, sample_every[-1]))
     record_every = settings["record_every"]
     out = run(
         plants, cores, signals, ref_specs, x0s, z0s, sample_every, settings["t_final"], settings["dt"],
         settings["settling_time"], 0 if record_every is None else record_every, settings["max_abs_state"], threads,
+        delays,
     )
     for j, error in enumerate(out.pop("error")):
         if error:
@@ -394,6 +412,7 @@ def simulate_batch(
     for i, s in enumerate(scenarios):
         if s.sample_time is not None:
             multiple_of(s.sample_time, dt, f"scenarios[{i}].sample_time", "dt")
+            _delay_steps(s.input_delay, dt, s.sample_time, 1 << 62, f"scenarios[{i}].input_delay")
     settling_time = real(settling_time, "settling_time", nonnegative=True)
     if settling_time > t_final:
         raise ValueError(f"settling_time must lie in [0, t_final = {t_final!r}], got {settling_time!r}")

@@ -14,7 +14,8 @@ from . import design
 from ._validation import real, vector
 from .signals import Constant, Signal, Step, Sum, as_signals
 
-__all__ = ["DESIGN_FORMAT_VERSION", "IoLinearizingController", "OBSERVERS", "OBSERVER_KINDS", "ObserverKind",
+__all__ = ["DESIGN_FORMAT_VERSION", "IoLinearizingController", "OBSERVERS", "OBSERVER_FORMS", "OBSERVER_KINDS",
+           "ObserverKind",
            "load_design"]
 
 @dataclass(frozen=True)
@@ -46,9 +47,12 @@ OBSERVERS = {
     "luenberger": ObserverKind("luenberger", False, design.luenberger_gains, "LuenbergerController"),
 }
 OBSERVER_KINDS = tuple(OBSERVERS)
+#: How the observers run in the sampled loop: exact ZOH of the continuous observer, or the
+#: discrete-time current form (corrected with y_k before u_k is computed).
+OBSERVER_FORMS = ("zoh", "current")
 
 #: Version of the design files written by :meth:`IoLinearizingController.export_design`.
-DESIGN_FORMAT_VERSION = 1
+DESIGN_FORMAT_VERSION = 2  # 2: observer_form and the current form's correction gain
 
 #: Default observer bandwidth as a multiple of the fastest feedback pole's magnitude.
 DEFAULT_BANDWIDTH_RATIO = 10.0
@@ -76,6 +80,13 @@ class IoLinearizingController:
     observer : {"pi", "luenberger"}, default "pi"
         PI-observers (states and lumped disturbance, eq. 12) or plain Luenberger observers (the
         classical comparison of Fig. 3).
+    observer_form : {"zoh", "current"}, default "zoh"
+        How the observers run in the sampled loop (the continuous loop is unaffected).
+        ``"zoh"``: the exact zero-order-hold discretization of the continuous observer (eq. 12).
+        ``"current"``: the discrete-time current form designed in discrete time: at sample k
+        the prediction is corrected with y_k before u_k is computed, then the chain model
+        predicts the next sample; its error poles are those of the continuous design mapped by
+        z = exp(s Ts) (:func:`pi_robust.design.current_observer`).
     observer_bandwidth : float or sequence of float, optional
         Bandwidth [rad/s] of every observer (one value) or of each (output chains in output
         order, then the extra velocity observers): all poles of an observer on a circle of that
@@ -134,6 +145,7 @@ class IoLinearizingController:
         feedback_poles,
         *,
         observer: str = "pi",
+        observer_form: str = "zoh",
         observer_bandwidth=None,
         observer_gains=None,
         reference=None,
@@ -162,8 +174,11 @@ class IoLinearizingController:
             cores = plant._core_controllers
         if not isinstance(observer, str) or observer not in OBSERVER_KINDS:
             raise ValueError(f"observer must be one of {OBSERVER_KINDS}, got {observer!r}")
+        if not isinstance(observer_form, str) or observer_form not in OBSERVER_FORMS:
+            raise ValueError(f"observer_form must be one of {OBSERVER_FORMS}, got {observer_form!r}")
         self._plant = plant
         self._observer = observer
+        self._form = observer_form
         kind = OBSERVERS[observer]
         self._core_type = cores[observer]
         integral = kind.integral
@@ -267,10 +282,12 @@ class IoLinearizingController:
         for a in (*self._feedback_gains, *self._observer_gains, self._reference):
             a.setflags(write=False)
         self._discretizations = {}
+        self._corrections = {}
 
     # ---- read-only design ------------------------------------------------------------------
     plant = property(lambda self: self._plant, doc="The nominal model.")
     observer = property(lambda self: self._observer, doc='"pi" or "luenberger".')
+    observer_form = property(lambda self: self._form, doc='"zoh" or "current" (sampled loop).')
     feedback_poles = property(lambda self: self._feedback_poles, doc="Closed-loop poles per output chain.")
     feedback_gains = property(lambda self: self._feedback_gains, doc="K_i per output chain (K_1 acts on y_i - ref_i).")
     observer_gains = property(lambda self: self._observer_gains, doc="L of every observer (chains, then extras).")
@@ -327,21 +344,41 @@ class IoLinearizingController:
         return tuple(design.observer_poles(g, integral=self.integral) for g in self._observer_gains)
 
     def discretization(self, sample_time: float) -> Tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """Exact ZOH discretization of the whole observer bank: (Phi block diagonal, g_v, g_y).
+        """The observer bank's per-sample update z_next = Phi z + g_v w + g_y y: (Phi block
+        diagonal, g_v, g_y).
 
-        Computed once per sample time with :func:`pi_robust.design.discretize_observer` (scipy's
-        matrix exponential) and cached.
+        ZOH form: the exact ZOH discretization of the continuous observers
+        (:func:`pi_robust.design.discretize_observer`). Current form: the prediction step, the
+        chain model without output injection (Phi = expm(A_e Ts), g_v its ZOH input vector,
+        g_y = 0; :func:`pi_robust.design.current_observer`); the correction gain is
+        :meth:`correction`. Computed once per sample time (scipy's matrix exponential) and
+        cached.
         """
         ts = real(sample_time, "sample_time", positive=True)
         if ts not in self._discretizations:
-            blocks = [design.discretize_observer(g, ts, integral=self.integral) for g in self._observer_gains]
+            if self._form == "zoh":
+                blocks = [design.discretize_observer(g, ts, integral=self.integral) for g in self._observer_gains]
+                correction = None
+            else:
+                cur = [design.current_observer(g, ts, integral=self.integral) for g in self._observer_gains]
+                blocks = [(phi, gv, np.zeros_like(gv)) for _, phi, gv in cur]
+                correction = np.concatenate([m for m, _, _ in cur])
+                correction.setflags(write=False)
             phi = block_diag(*[b[0] for b in blocks])
             gv = np.concatenate([b[1] for b in blocks])
             gy = np.concatenate([b[2] for b in blocks])
             for a in (phi, gv, gy):
                 a.setflags(write=False)
             self._discretizations[ts] = (phi, gv, gy)
+            self._corrections[ts] = correction
         return self._discretizations[ts]
+
+    def correction(self, sample_time: float) -> Optional[np.ndarray]:
+        """The current form's correction gain M at `sample_time`, stacked like the bank (the
+        observers' M of :func:`pi_robust.design.current_observer`); None for the ZOH form."""
+        ts = real(sample_time, "sample_time", positive=True)
+        self.discretization(ts)
+        return self._corrections[ts]
 
     def to_core(self, sample_time: Optional[float] = None):
         """A fresh C++ controller (``pi_robust._core``) with this design.
@@ -358,6 +395,8 @@ class IoLinearizingController:
         )
         if sample_time is not None:
             core.set_discretization(*self.discretization(sample_time), sample_time=float(sample_time))
+            if self._form == "current":
+                core.set_correction(self.correction(sample_time))
         if self._limits is not None:
             core.set_input_limits(self._limits[:, 0], self._limits[:, 1])
         core.min_rcond = self._min_rcond
@@ -403,7 +442,10 @@ class IoLinearizingController:
                  f"sample_time {ts!r}", line("parameters", list(self._plant.parameters.values())),
                  line("observer_gains", np.concatenate(self._observer_gains)),
                  line("feedback_gains", np.concatenate(self._feedback_gains)), line("reference", self._reference),
+                 f"observer_form {self._form}",
                  line("phi", phi), line("gv", gv), line("gy", gy), line("min_rcond", [self._min_rcond])]
+        if self._form == "current":
+            lines.append(line("correction", self.correction(ts)))
         if self._limits is not None:
             lines += [line("u_min", self._limits[:, 0]), line("u_max", self._limits[:, 1])]
         write_atomic(path, lambda fh: fh.write("\n".join(lines) + "\n"), binary=False)
@@ -449,6 +491,7 @@ class IoLinearizingController:
         """The design as JSON-serialisable data (for result metadata)."""
         return {
             "observer": self._observer,
+            "observer_form": self._form,
             "feedback_poles": [[p if isinstance(p, float) else [p.real, p.imag] for p in ps] for ps in self._feedback_poles],
             "feedback_gains": [k.tolist() for k in self._feedback_gains],
             "observer_bandwidth": None if self._bandwidth is None else list(self._bandwidth),
@@ -465,7 +508,8 @@ class IoLinearizingController:
     def __repr__(self) -> str:
         return (
             f"IoLinearizingController({self._plant!r}, {list(self._feedback_poles)!r}, observer={self._observer!r}, "
-            f"observer_bandwidth={self._bandwidth!r}, reference={self._reference.tolist()!r})"
+            + ("" if self._form == "zoh" else f"observer_form={self._form!r}, ")
+            + f"observer_bandwidth={self._bandwidth!r}, reference={self._reference.tolist()!r})"
         )
 
 
@@ -494,7 +538,7 @@ def load_design(path) -> dict:
     try:
         while i < len(tokens):
             key = tokens[i]
-            if key in ("model", "observer"):
+            if key in ("model", "observer", "observer_form"):
                 out[key] = tokens[i + 1]
                 i += 2
             elif key == "sample_time":

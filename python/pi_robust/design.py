@@ -28,6 +28,7 @@ the characteristic polynomial ``s^N + L_1 s^(N-1) + ... + L_N``.
 from __future__ import annotations
 
 import functools
+import math
 
 import numpy as np
 import scipy.linalg
@@ -42,6 +43,7 @@ __all__ = [
     "chain_feedback_gains",
     "observer_poles",
     "discretize_observer",
+    "current_observer",
     "chain_closed_loop_matrix",
 ]
 
@@ -351,7 +353,156 @@ def _observer_gains(n, bandwidth, Q, R, func):
     return _riccati_gains(n, Qa, r)
 
 
-def pi_observer_gains(order, *, bandwidth=None, Q=None, R=None):
+def _scaled_chain(n, ts):
+    """T = diag(ts**-i): the chain model expm(shift(n) ts) is T Phi_s T^-1 with Phi_s[i, j] =
+    1/(j-i)! (well scaled whatever ts)."""
+    idx = np.arange(n)
+    phi_s = np.zeros((n, n))
+    for i in range(n):
+        for j in range(i, n):
+            phi_s[i, j] = 1.0 / math.factorial(j - i)
+    return phi_s, ts ** (-idx.astype(float))
+
+
+def _chain_model(n, integral, ts):
+    """Phi = expm(A Ts) (A the shift of n states) and the ZOH input vector of B (v enters state
+    n - 2 for the PI-observer, n - 1 for Luenberger)."""
+    A = _shift(n)
+    B = np.zeros(n)
+    B[n - 2 if integral else n - 1] = 1.0
+    aug = np.zeros((n + 1, n + 1))
+    aug[:n, :n] = A
+    aug[:n, n] = B
+    E = scipy.linalg.expm(aug * ts)
+    return E[:n, :n].copy(), E[:n, n].copy()
+
+
+def _place_current(n, ts, poles_z):
+    """Filter gain M of the current form such that eig(Phi - Phi M C) = poles_z (Ackermann on
+    the well-scaled chain, then transformed back)."""
+    phi_s, t = _scaled_chain(n, ts)
+    C = np.zeros(n)
+    C[0] = 1.0
+    obs = np.empty((n, n))
+    row = C.copy()
+    for i in range(n):
+        obs[i] = row
+        row = row @ phi_s
+    coeffs = np.real(np.poly(poles_z))
+    q = np.zeros((n, n))
+    power = np.eye(n)
+    for c in coeffs[::-1]:
+        q += c * power
+        power = power @ phi_s
+    e_n = np.zeros(n)
+    e_n[-1] = 1.0
+    l_s = q @ np.linalg.solve(obs, e_n)  # predictor gain in scaled coordinates
+    return t * np.linalg.solve(phi_s, l_s)  # M = Phi^-1 L_p, back in chain coordinates
+
+
+def current_observer(gains, sample_time, *, integral=True):
+    """The discrete-time *current* observer form of a chain observer at sample time ``Ts``.
+
+    At sample k the prediction is corrected with the measurement and the input is computed from
+    the corrected estimate; then the chain model predicts the next sample::
+
+        z_k|k   = z_k|k-1 + M (y_k - C z_k|k-1)
+        u_k     from z_k|k
+        z_k+1|k = Phi z_k|k + Gv v_k,       Phi = expm(A_e Ts), Gv = int_0^Ts expm(A_e s) ds B_e
+
+    ``Phi``, ``Gv`` are the observer's own chain model (the constant-lumped-input model of eq. 12
+    for the PI-observer) without output injection, exact for v held over the sample. The
+    prediction error obeys ``e_k+1 = (Phi - Phi M C) e_k``; ``M`` places its eigenvalues at
+    ``exp(p Ts)``, where ``p`` are the poles of the continuous design `gains`
+    (:func:`observer_poles`), i.e. the continuous observer's bandwidth is mapped by
+    z = exp(s Ts).
+
+    Parameters
+    ----------
+    gains : array_like, shape (N,)
+        The continuous observer gains whose poles are mapped (``N = order + 1`` for the
+        PI-observer, ``order`` for Luenberger).
+    sample_time : float
+        ``Ts`` [s], finite and > 0.
+    integral : bool, default True
+        PI-observer (True) or Luenberger observer (False).
+
+    Returns
+    -------
+    M : ndarray, shape (N,)
+        The filter (correction) gain.
+    Phi : ndarray, shape (N, N)
+        ``expm(A_e Ts)``.
+    Gv : ndarray, shape (N,)
+        The ZOH input vector.
+
+    Raises
+    ------
+    TypeError
+        If `gains` or `sample_time` are not numeric or `integral` is not a bool.
+    ValueError
+        If `gains` is not finite of the minimum length, gives an observer not in the open left
+        half plane, or `sample_time` is not finite and > 0.
+
+    Notes
+    -----
+    The gain is computed by Ackermann's formula on the chain in the scaled coordinates
+    ``x_i Ts^i`` (in which ``Phi`` has the entries ``1/(j-i)!`` whatever ``Ts``), so it stays
+    accurate for the high-gain observers at short sample times.
+
+    Examples
+    --------
+    >>> M, Phi, Gv = current_observer(pi_observer_gains(1, bandwidth=10.0), 0.01)
+    >>> p = np.linalg.eigvals(Phi - np.outer(Phi @ M, [1.0, 0.0]))
+    >>> q = np.exp(observer_poles(pi_observer_gains(1, bandwidth=10.0)) * 0.01)
+    >>> np.allclose(np.sort_complex(p), np.sort_complex(q))
+    True
+    """
+    integral = _check_bool(integral, "integral")
+    L = _check_gains(gains, 2 if integral else 1,
+                     what=" for a PI-observer (order + 1 gains)" if integral
+                     else " for a Luenberger observer")
+    ts = _check_positive_scalar(sample_time, "sample_time")
+    n = L.size
+    poles = _stable_poles_of(L)
+    if not np.all(poles.real < 0):
+        raise ValueError(f"gains={L.tolist()!r} give an observer with poles {np.round(poles, 6).tolist()}, "
+                         "not all in the open left half plane")
+    M = _place_current(n, ts, np.exp(poles * ts))
+    Phi, Gv = _chain_model(n, integral, ts)
+    if not np.all(np.isfinite(M)):
+        raise ValueError(f"the current-form gain for sample_time={ts!r} and gains={L.tolist()!r} is not finite")
+    return M, Phi, Gv
+
+
+def _discrete_gains(n, integral, bandwidth, Q, R, sample_time, func):
+    ts = _check_positive_scalar(sample_time, "sample_time")
+    if (bandwidth is None) == (Q is None):
+        got = "neither" if bandwidth is None else "both"
+        raise ValueError(f"{func}: exactly one of bandwidth or Q must be given, "
+                         f"got {got} (bandwidth={bandwidth!r}, Q={Q!r})")
+    if bandwidth is not None:
+        L = _observer_gains(n, bandwidth, None, R, func)
+        return current_observer(L, ts, integral=integral)[0]
+    Qa, r = _check_weights(Q, 1.0 if R is None else R, n)
+    Phi, _ = _chain_model(n, integral, ts)
+    C = np.zeros((1, n))
+    C[0, 0] = 1.0
+    try:
+        P = scipy.linalg.solve_discrete_are(Phi.T, C.T, Qa, np.array([[r]]))
+    except (np.linalg.LinAlgError, ValueError) as exc:
+        raise ValueError(f"{func}: the discrete Riccati equation with Q={Q!r}, R={r!r}, sample_time={ts!r} "
+                         f"has no stabilizing solution ({exc})") from None
+    M = P[:, 0] / (P[0, 0] + r)
+    rho = float(np.max(np.abs(np.linalg.eigvals(Phi - np.outer(Phi @ M, C[0])))))
+    if not (np.all(np.isfinite(M)) and rho < 1.0):
+        raise ValueError(f"{func}: the discrete Riccati equation with Q={Q!r}, R={r!r}, sample_time={ts!r} "
+                         f"gave no stable observer (spectral radius {rho!r}); check that Q makes the problem "
+                         "detectable")
+    return M
+
+
+def pi_observer_gains(order, *, bandwidth=None, Q=None, R=None, sample_time=None):
     """Gains of the PI-observer of an integrator chain (eqs. 12 and 14).
 
     The observer of eq. 12 estimates ``z = [y, ..., y^(r-1), eta]``::
@@ -380,11 +531,22 @@ def pi_observer_gains(order, *, bandwidth=None, Q=None, R=None):
     R : float or array_like of shape (1, 1), optional
         Measurement-noise weight, > 0.  Defaults to 1 when `Q` is given; must
         not be given together with `bandwidth`.
+    sample_time : float, optional
+        Design in discrete time for the *current* observer form at this sample
+        time ``Ts`` > 0 (see :func:`current_observer`) and return its filter
+        gain ``M`` instead of ``L``.  With `bandwidth` the discrete observer
+        poles are ``exp(p Ts)`` for the poles ``p`` of the continuous
+        bandwidth design (the map z = exp(s Ts)); with `Q`, `R` ``M`` is the
+        stationary Kalman filter gain ``P C^T (C P C^T + R)^-1`` of the
+        discretized chain, ``P`` from the discrete Riccati equation
+        ``P = Phi P Phi^T - Phi P C^T (C P C^T + R)^-1 C P Phi^T + Q``
+        (:func:`scipy.linalg.solve_discrete_are`, the analogue of eq. 14).
 
     Returns
     -------
     ndarray, shape (order + 1,)
-        Gains ``L = [L_1, ..., L_N]``; ``L_N`` feeds the disturbance estimate.
+        Gains ``L = [L_1, ..., L_N]``; ``L_N`` feeds the disturbance estimate
+        (with `sample_time`: the current form's filter gain ``M``).
         The error dynamics have the characteristic polynomial
         ``s^N + L_1 s^(N-1) + ... + L_N``.
 
@@ -428,10 +590,12 @@ def pi_observer_gains(order, *, bandwidth=None, Q=None, R=None):
     True
     """
     r = _check_order(order)
+    if sample_time is not None:
+        return _discrete_gains(r + 1, True, bandwidth, Q, R, sample_time, "pi_observer_gains")
     return _observer_gains(r + 1, bandwidth, Q, R, "pi_observer_gains")
 
 
-def luenberger_gains(order, *, bandwidth=None, Q=None, R=None):
+def luenberger_gains(order, *, bandwidth=None, Q=None, R=None, sample_time=None):
     """Gains of a plain (Luenberger) observer of an integrator chain.
 
     Same design as :func:`pi_observer_gains` (Riccati equation of eq. 14)
@@ -479,6 +643,8 @@ def luenberger_gains(order, *, bandwidth=None, Q=None, R=None):
     True
     """
     r = _check_order(order)
+    if sample_time is not None:
+        return _discrete_gains(r, False, bandwidth, Q, R, sample_time, "luenberger_gains")
     return _observer_gains(r, bandwidth, Q, R, "luenberger_gains")
 
 

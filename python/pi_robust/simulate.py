@@ -66,6 +66,23 @@ def _check_times(t_final, dt, sample_time, record_every, rows=64, round_to_step=
     return t_final, dt, steps, sample_time, sample_every, record_every
 
 
+def _delay_steps(input_delay, dt, sample_time, sample_every, name="input_delay") -> int:
+    """The computation delay in RK4 steps: 0 <= input_delay <= sample_time, a multiple of dt,
+    sampled mode only."""
+    if input_delay is None:
+        return 0
+    tau = real(input_delay, name, nonnegative=True)
+    if tau == 0.0:
+        return 0
+    if sample_time is None:
+        raise ValueError(f"{name}={tau!r} needs the sampled mode (a sample_time): the continuous-time "
+                         "controller has no computation delay")
+    if tau > sample_time * (1 + 1e-9):
+        raise ValueError(f"{name} must be between 0 and one sample (sample_time = {sample_time!r}), got {tau!r}")
+    n = multiple_of(tau, dt, name, "dt")
+    return min(n, sample_every)
+
+
 def simulate(
     plant,
     controller: IoLinearizingController,
@@ -81,6 +98,7 @@ def simulate(
     noise_seed: int = 0,
     dropouts=None,
     round_to_step: bool = False,
+    input_delay: Optional[float] = None,
 ) -> SimulationResult:
     """Simulate the closed loop of `plant` and `controller` in C++ (the GIL is released).
 
@@ -124,6 +142,12 @@ def simulate(
     round_to_step : bool, default False
         A `t_final` that is not a multiple of `dt` is an error naming the two nearest multiples;
         with True the nearest multiple is run instead (``result.info["t_final"]`` is the one run).
+    input_delay : float, optional
+        Computation delay [s] (sampled mode only): u_k, computed from y_k read at t_k, reaches
+        the plant at t_k + input_delay; the previous input is held until then, as on real
+        hardware. A multiple of `dt` with 0 <= input_delay <= sample_time (one sample: u_k acts
+        over [t_k+1, t_k+2)). ``result.u`` is the input as computed at each sample (not yet the
+        one acting). Default 0.
 
     Returns
     -------
@@ -179,18 +203,19 @@ def simulate(
         drops.append((start, end, channel))
     if (noise or drops) and sample_time is None:
         raise ValueError("measurement_noise and dropouts need the sampled mode: give sample_time")
+    delay_steps = _delay_steps(input_delay, dt, sample_time, sample_every)
 
     core = controller._core_for(sample_time)
     _check_start(plant, controller, core, x0)
     references = controller._loop_references(x0)
     log = plant._core_module.simulate(
         plant._core, core, _signal_specs(signals), x0, None, t_final, dt, sample_every, record_every, max_abs_state,
-        _signal_specs(references or []), noise, seed, drops,
+        _signal_specs(references or []), noise, seed, drops, delay_steps,
     )
     # the metadata is built when first read: everything it needs is immutable or a fresh copy
     info = functools.partial(_run_info, plant, controller, tuple(signals), references, log["status_counts"], dt=dt,
                              sample_time=sample_time, t_final=t_final, record_every=record_every, x0=x0.tolist(),
-                             noise=noise, dropouts=drops)
+                             noise=noise, dropouts=drops, input_delay=delay_steps * dt)
     result = _result(log, info)
     if log["diverged"]:
         raise SimulationDiverged(log["message"], log["failure_time"], result)
@@ -240,7 +265,7 @@ def _default_state(plant) -> np.ndarray:
 
 
 def _run_info(plant, controller, signals, references, counts, *, dt, sample_time, t_final, record_every, x0,
-              noise=(), dropouts=()) -> dict:
+              noise=(), dropouts=(), input_delay=0.0) -> dict:
     """SimulationResult.info of one run (simulate and simulate_batch write the same), made of
     JSON types only (lists, str, float, int, bool, None), as SimulationResult normalizes it.
     `counts`: the log's status_counts (per ControlStatus bit, lowest first); `x0` a list."""
@@ -262,6 +287,7 @@ def _run_info(plant, controller, signals, references, counts, *, dt, sample_time
         "reference": None if references is None else [r._repr() for r in references],
         "measurement_noise": list(noise) or None,
         "dropouts": [list(d) for d in dropouts] or None,
+        "input_delay": float(input_delay),
         "status_counts": {name: counts[bit.bit_length() - 1] for name, bit in _STATUS_BITS.items()},
     }
 

@@ -26,13 +26,16 @@
 
 namespace pi_robust {
 
-inline constexpr int kDesignFormatVersion = 1;
+/// 1: the ZOH form; 2: adds `observer_form zoh|current` and, for the current form, the
+/// correction gain `correction` (version-1 files are read as the ZOH form).
+inline constexpr int kDesignFormatVersion = 2;
 
 /// The parsed file: header fields and named vectors.
 struct DesignFile {
   int version = 0;
   std::string model;
   std::string observer;
+  std::string observer_form = "zoh";
   double sample_time = 0.0;
   std::map<std::string, std::vector<double>> values;
 
@@ -66,6 +69,10 @@ inline DesignFile read_design(std::istream& in) {
       in >> f.model;
     } else if (key == "observer") {
       in >> f.observer;
+    } else if (key == "observer_form") {
+      in >> f.observer_form;
+      if (f.observer_form != "zoh" && f.observer_form != "current")
+        throw std::runtime_error("design file: observer_form must be 'zoh' or 'current', got '" + f.observer_form + "'");
     } else if (key == "sample_time") {
       in >> f.sample_time;
     } else {
@@ -105,6 +112,11 @@ IoLinearizingController<Model, Observers> load_controller(const DesignFile& f, c
   for (int i = 0; i < C::NB; ++i)
     for (int j = 0; j < C::NB; ++j) m(i, j) = phi[static_cast<std::size_t>(i * C::NB + j)];
   c.set_discretization(m, vec("gv", C::NB), vec("gy", C::NB), f.sample_time);
+  if (f.observer_form == "current") {
+    c.set_correction(vec("correction", C::NB));
+  } else if (f.values.count("correction")) {
+    throw std::runtime_error("design file: a 'correction' gain belongs to observer_form current, the file says zoh");
+  }
   if (f.values.count("u_min")) c.set_input_limits(vec("u_min", C::NU), vec("u_max", C::NU));
   if (f.values.count("min_rcond")) c.set_min_rcond(f.get("min_rcond", 1)[0]);
   return c;

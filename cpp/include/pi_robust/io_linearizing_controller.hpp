@@ -326,6 +326,32 @@ class IoLinearizingController {
   bool discretized() const noexcept { return discretized_; }
   /// The sample time the discretization was computed for [s]; NaN if not given or not discretized.
   double sample_time() const noexcept { return sample_time_; }
+
+  /// The discrete-time *current* observer form (sampled use only): with a correction gain M set,
+  /// `step` first corrects the prediction with y_k, z_k|k = z_k|k-1 + M_b (y_k - z_b,0) for
+  /// every observer block b, computes u_k from z_k|k, and then predicts z_k+1|k by the
+  /// discretization (which for this form is the observer's own chain model without output
+  /// injection: Phi = expm(A_e Ts), g_v its ZOH input vector, g_y = 0; see
+  /// pi_robust.design.current_observer_gain). M is stacked like the bank. Throws
+  /// std::invalid_argument for a non-finite M. Without it (the default) `step` is the exact
+  /// ZOH form, unchanged.
+  void set_correction(const ObserverGains& m) {
+    detail::require_finite(m, "correction");
+    correction_ = m;
+    current_form_ = true;
+  }
+  /// Back to the ZOH form (no correction).
+  void clear_correction() noexcept {
+    correction_.setZero();
+    current_form_ = false;
+  }
+  /// Whether `step` runs the current form (a correction gain is set).
+  bool current_form() const noexcept { return current_form_; }
+  const ObserverGains& correction() const noexcept { return correction_; }
+  /// In the current form, the corrected state z_k|k the last `step` computed u_k from (the
+  /// state before the prediction); in the ZOH form not maintained (zero).
+  const ObserverState& corrected_state() const noexcept { return z_corrected_; }
+
   const ObserverMatrix& discretization_matrix() const noexcept { return phi_; }
   const ObserverGains& discretization_gv() const noexcept { return gv_; }
   const ObserverGains& discretization_gy() const noexcept { return gy_; }
@@ -525,6 +551,14 @@ class IoLinearizingController {
       }
     }
     held_y_ = y_used;
+    if (current_form_ && discretized_) {  // z_k|k = z_k|k-1 + M (y_k - C z_k|k-1), per block
+      static_for<NO>([&](auto index) {
+        constexpr int k = decltype(index)::value, off = layout.offset[k], n = layout.dim[k];
+        const double e = y_used(coordinate[k]) - z_(off);
+        for (int i = 0; i < n; ++i) z_(off + i) += correction_(off + i) * e;
+      });
+      z_corrected_ = z_;
+    }
     law(y_used, z_, last_);
     if (missing) {
       last_.status |= kMeasurementMissing;
@@ -577,7 +611,10 @@ class IoLinearizingController {
   ReferenceState reference_;
   ObserverMatrix phi_;
   ObserverGains gv_, gy_;
+  ObserverGains correction_ = ObserverGains::Zero();  ///< M of the current form
   ObserverState z_;
+  ObserverState z_corrected_ = ObserverState::Zero();
+  bool current_form_ = false;
   Evaluation last_;
   Input u_min_, u_max_;
   Input held_u_;

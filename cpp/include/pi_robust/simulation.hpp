@@ -38,6 +38,7 @@ struct SimulationOptions {
   std::vector<double> noise_std;              ///< white Gaussian measurement noise per channel (empty: none)
   std::uint64_t noise_seed = 0;               ///< seed of the noise generator (runs are reproducible)
   std::vector<MeasurementDropout> dropouts;   ///< missing samples
+  long delay_steps = 0;  ///< computation delay in RK4 steps (0 .. sample_every): u_k acts from t_k + delay
 };
 
 /// The log: one column per recorded instant (signals x times). If the run diverged the columns
@@ -59,6 +60,9 @@ inline long checked_steps(const SimulationOptions& o) {
   if (!(o.t_final > 0.0) || !std::isfinite(o.t_final)) throw std::invalid_argument("t_final must be finite and > 0");
   if (o.record_every < 1) throw std::invalid_argument("record_every must be >= 1");
   if (o.sample_every < 0) throw std::invalid_argument("sample_every must be >= 0");
+  if (o.delay_steps < 0 || o.delay_steps > o.sample_every)
+    throw std::invalid_argument("input_delay (delay_steps) must be between 0 and one sample (sample_every steps), and "
+                                "only in the sampled mode");
   if (!(o.max_abs_state > 0.0)) throw std::invalid_argument("max_abs_state must be > 0");
   const double n = std::round(o.t_final / o.dt);
   if (n > 1e12) throw std::invalid_argument("t_final / dt is too large");
@@ -336,8 +340,11 @@ LoopOutcome sampled_loop(const Model& plant, const IoLinearizingController<Model
   std::mt19937_64 rng(opt.noise_seed);
   std::normal_distribution<double> gauss(0.0, 1.0);
   long next_sample = 0;
+  typename Model::Input u_pending = Model::Input::Zero();  // computed, not yet applied (input_delay)
+  long apply_at = -1;
   for (long i = 0;; ++i) {
     const double t = static_cast<double>(i) * h;
+    if (i == apply_at) u = u_pending;  // before a new sample: a delay of one sample applies u_k-1 at t_k
     if (i == next_sample) {
       next_sample += opt.sample_every;
       plant.measure(x, y_k);
@@ -347,7 +354,13 @@ LoopOutcome sampled_loop(const Model& plant, const IoLinearizingController<Model
         if (t >= drop.start && t < drop.end) y_k(drop.channel) = std::numeric_limits<double>::quiet_NaN();
       z_k = ctrl.observer_state();
       if (refs.varying()) ctrl.set_reference_state(refs.at(2 * i));
-      u = ctrl.step(y_k);
+      if (opt.delay_steps == 0) {
+        u = ctrl.step(y_k);
+      } else {
+        u_pending = ctrl.step(y_k);
+        apply_at = i + opt.delay_steps;
+      }
+      if (ctrl.current_form()) z_k = ctrl.corrected_state();  // the state u_k was computed from
       ev = ctrl.last_evaluation();
       if (!ctrl.observer_state().allFinite())
         return failed(steps, t, i, "the controller produced a non-finite observer state");
