@@ -319,7 +319,10 @@ class _Loop:
         else:
             phi, g_w, g_y = self.discrete_observer(ts)
             ours = phi @ p["z_law"] + g_w @ w + g_y @ y  # z_law = z for the ZOH form
-            size = np.abs(phi) @ np.abs(z) + np.abs(g_w) @ np.abs(w) + np.abs(g_y) @ np.abs(y)
+            z_size = np.abs(z)
+            if p["correction"] is not None:  # the rounding of the correction's terms
+                z_size = np.abs(p["correction"][0]) @ z_size + np.abs(p["correction"][1]) @ np.abs(y)
+            size = np.abs(phi) @ z_size + np.abs(g_w) @ np.abs(w) + np.abs(g_y) @ np.abs(y)
             core = self.controller.to_core(sample_time=ts)
             core.observer_state = z
             core.step(y)

@@ -95,7 +95,7 @@ void guard_is_live() {
   PR_CHECK(counted == 1);
 }
 
-template <bool Integral>
+template <bool Integral, bool Current = false>
 void run_loop() {
   using Ctrl = pi_robust::IoLinearizingController<ThreeMassChain, pi_robust::ObserverKindFor<Integral>>;
   // Setup: allowed to allocate.
@@ -116,6 +116,10 @@ void run_loop() {
   }
   Ctrl reference_ctrl(model, L, K, typename Ctrl::Output(0.25, 0.3));
   reference_ctrl.set_discretization(phi, gv, gy);
+  if constexpr (Current) {  // the current form's correction (M ~ L Ts: what matters here is the heap)
+    reference_ctrl.set_correction(L * 1e-4);
+    PR_CHECK(reference_ctrl.current_form());
+  }
   Ctrl ctrl(reference_ctrl);
   using Obs = pi_robust::PiObserver<4, Integral>;
   Obs observer{typename Obs::Vector(butterworth_gains(nb, 500))};
@@ -165,7 +169,7 @@ void run_loop() {
   PR_CHECK(news == 0);
   PR_CHECK(std::isfinite(sum) && sum == ref_sum);  // the loop really ran, deterministically
   PR_CHECK_MAT_NEAR(x, x_ref, 0.0);
-  PR_CHECK(std::abs(x(0) - 0.25) < (Integral ? 1e-3 : 0.2));  // and controlled the plant
+  if constexpr (!Current) PR_CHECK(std::abs(x(0) - 0.25) < (Integral ? 1e-3 : 0.2));  // and controlled the plant
 }
 
 /// simulate_into a log that already has the run's sizes allocates no Eigen storage (Eigen's
@@ -219,6 +223,7 @@ int main() {
   guard_is_live();
   run_loop<true>();
   run_loop<false>();
+  run_loop<true, true>();  // the current observer form
   simulate_into_reuses_the_log();
   return pi_robust_test::finish("test_no_malloc");
 }

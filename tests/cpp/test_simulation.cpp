@@ -233,6 +233,14 @@ void invalid_options() {
   bad = ok;
   bad.sample_every = -1;
   PR_CHECK(throws(bad, paper_disturbance()));
+  bad = ok;  // a computation delay needs the sampled mode and at most one sample
+  bad.delay_steps = 1;
+  PR_CHECK(throws(bad, paper_disturbance()));
+  bad.sample_every = 10;
+  bad.delay_steps = 11;
+  PR_CHECK(throws(bad, paper_disturbance()));
+  bad.delay_steps = -1;
+  PR_CHECK(throws(bad, paper_disturbance()));
   // A non-finite start is refused up front (not reported as a divergence at t = 0).
   ThreeMassChain::State x_bad = x0;
   x_bad(4) = std::numeric_limits<double>::quiet_NaN();
