@@ -2,9 +2,10 @@
 nonlinear simulation's points over the analysis' prediction:
 
 - ``tracking_vs_sample_time.png``: max tracking error after 1 s of the paper's scenario against the
-  controller's sample time, for observers at 300 and 500 rad/s ("zoh": the continuous observer
-  discretized exactly, the one form there is), the continuous-time loop as reference, and the
-  largest stable sample time the analysis predicts;
+  controller's sample time, for each observer form ("zoh": the continuous observer discretized
+  exactly; "current": the discrete-time current form, corrected with y_k before u_k is computed,
+  its poles mapped by z = exp(s Ts)) at 300 and 500 rad/s, the continuous-time loop as reference,
+  and the largest stable sample time the analysis predicts for each;
 - ``stable_region.png``: the stable region in (true mass m, observer bandwidth) from
   ``stability_interval``, with simulated runs marked stable or diverged.
 
@@ -47,30 +48,37 @@ def _run(plant, ctrl, *, sample_time=None, t_final=2.0):
     return err if np.isfinite(err) else np.inf
 
 
-def tracking_vs_sample_time(out: Path, *, bandwidths=(300.0, 500.0), n_sample_times=16, t_final=2.0):
-    """Figure 1; returns {bandwidth: dict(sample_times, errors, continuous, ts_max)}."""
+def tracking_vs_sample_time(out: Path, *, bandwidths=(300.0, 500.0), forms=("zoh", "current"), n_sample_times=16,
+                            t_final=2.0):
+    """Figure 1; returns {(form, bandwidth): dict(sample_times, errors, continuous, ts_max)}."""
     data = {}
     plant = pr.ThreeMassChain()
-    fig, ax = plt.subplots(figsize=(7, 4.5))
-    for bw, color in zip(bandwidths, ("tab:blue", "tab:orange", "tab:green", "tab:red")):
-        ctrl = pr.paper_controller(observer_bandwidth=bw)
-        ts_max = analysis.max_stable_sample_time(None, ctrl)
-        grid = np.geomspace(0.1 * ts_max, 1.3 * ts_max, n_sample_times)
-        grid = np.round(grid / 1e-6) * 1e-6  # whole microseconds
-        errors = np.array([_run(plant, ctrl, sample_time=ts, t_final=t_final) for ts in grid])
-        cont = _run(plant, ctrl, t_final=t_final)
-        ok = np.isfinite(errors) & (errors < TRACKING_LIMIT)
-        ax.loglog(grid[ok] * 1e3, errors[ok], "o-", color=color, label=f"zoh, {bw:g} rad/s (simulated)")
-        top = TRACKING_LIMIT
-        ax.loglog(grid[~ok] * 1e3, np.full((~ok).sum(), top), "x", color=color, ms=9,
-                  label=f"{bw:g} rad/s: diverged / not tracking")
-        ax.axhline(cont, color=color, ls="--", lw=1, label=f"continuous time, {bw:g} rad/s")
-        ax.axvline(ts_max * 1e3, color=color, ls=":", lw=1.5, label=f"analysis: Ts_max = {ts_max * 1e3:.3g} ms")
-        data[bw] = dict(sample_times=grid, errors=errors, continuous=cont, ts_max=ts_max)
+    fig, ax = plt.subplots(figsize=(8, 5))
+    colors = iter(("tab:blue", "tab:orange", "tab:green", "tab:red", "tab:purple", "tab:brown"))
+    for form in forms:
+        for bw in bandwidths:
+            color = next(colors)
+            ctrl = pr.paper_controller(observer_bandwidth=bw, observer_form=form)
+            ts_max = analysis.max_stable_sample_time(None, ctrl)
+            grid = np.geomspace(0.1 * ts_max, 1.3 * ts_max, n_sample_times)
+            grid = np.round(grid / 1e-6) * 1e-6  # whole microseconds
+            errors = np.array([_run(plant, ctrl, sample_time=ts, t_final=t_final) for ts in grid])
+            cont = _run(plant, ctrl, t_final=t_final)
+            ok = np.isfinite(errors) & (errors < TRACKING_LIMIT)
+            marker = "o-" if form == "zoh" else "s-"
+            ax.loglog(grid[ok] * 1e3, errors[ok], marker, color=color, label=f"{form}, {bw:g} rad/s (simulated)")
+            ax.loglog(grid[~ok] * 1e3, np.full((~ok).sum(), TRACKING_LIMIT), "x", color=color, ms=9,
+                      label=f"{form}, {bw:g} rad/s: diverged / not tracking")
+            if form == forms[0]:  # the continuous loop does not depend on the form
+                ax.axhline(cont, color="gray", ls="--", lw=1)
+                ax.annotate(f"continuous time, {bw:g} rad/s", (ax.get_xlim()[0], cont), fontsize=7, color="gray")
+            ax.axvline(ts_max * 1e3, color=color, ls=":", lw=1.5,
+                       label=f"analysis ({form}, {bw:g}): Ts_max = {ts_max * 1e3:.3g} ms")
+            data[(form, bw)] = dict(sample_times=grid, errors=errors, continuous=cont, ts_max=ts_max)
     ax.set_xlabel("sample time Ts [ms]")
     ax.set_ylabel(f"max |tracking error| after {0.5 * t_final:g} s [m]")
     ax.set_title("Paper's design: tracking error vs sample time (x at the top: no tracking)")
-    ax.legend(fontsize=7, loc="upper left")
+    ax.legend(fontsize=6, loc="upper left", ncol=2)
     ax.grid(True, which="both", alpha=0.3)
     fig.tight_layout()
     path = out / "tracking_vs_sample_time.png"

@@ -399,8 +399,10 @@ def test_analysis_figures_script_runs_and_its_points_agree(tmp_path):
     for name, (path, _) in out.items():
         assert path.name == f"{name}.png" and path.stat().st_size > 10_000
     _, ts_data = out["tracking_vs_sample_time"]
-    assert set(ts_data) == {300.0, 500.0}
-    for bw, d in ts_data.items():
+    assert set(ts_data) == {(f, bw) for f in ("zoh", "current") for bw in (300.0, 500.0)}
+    # the current form stays stable to a far longer sample time than the ZOH form
+    assert ts_data[("current", 500.0)]["ts_max"] > 20 * ts_data[("zoh", 500.0)]["ts_max"]
+    for (_form, bw), d in ts_data.items():
         # grid 0.1, 0.36, 1.3 times the predicted limit: tracks well below it, diverges beyond
         assert np.isfinite(d["errors"][:2]).all() and d["errors"][0] < 2 * d["continuous"]
         assert not np.isfinite(d["errors"][-1])

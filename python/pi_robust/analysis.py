@@ -678,7 +678,9 @@ def max_stable_sample_time(plant, controller, *, upper=None, rtol=1e-3, input_de
     plant, controller, disturbance, operating_point, input_gain
         As for :func:`closed_loop_linearization` (`plant` None: the nominal model).
     upper : float, optional
-        Largest sample time tried [s]; default 4 / w.
+        Largest sample time tried [s]; default 4 / w for the ZOH observer form, 40 / w for the
+        current form (which stays stable far longer: 10.2 ms at 500 rad/s for the paper's design,
+        against 0.246 ms).
     rtol : float, default 1e-3
         Relative tolerance of the boundary, in (0, 0.5].
     input_delay : float, default 0
@@ -707,7 +709,8 @@ def max_stable_sample_time(plant, controller, *, upper=None, rtol=1e-3, input_de
         raise ValueError(f"rtol must be in (0, 0.5], got {rtol!r}")
     plant, reference, loop, names = _setup(plant, controller, disturbance, input_gain)
     w = _fastest_rate(controller)
-    upper = 4.0 / w if upper is None else real(upper, "upper", positive=True)
+    default_upper = (4.0 if getattr(controller, "observer_form", "zoh") == "zoh" else 40.0) / w
+    upper = default_upper if upper is None else real(upper, "upper", positive=True)
     tau = real(input_delay, "input_delay", nonnegative=True)
     v = _resolve_point(loop, operating_point, controller, plant, reference)
     lowest = max(0.02 / w, tau)

@@ -40,8 +40,10 @@ def paper_disturbance():
 def paper_controller(observer: str = "pi", **overrides) -> IoLinearizingController:
     """The paper's controller (eq. 26-32) with `observer` "pi" or "luenberger" (Fig. 3's classical
     comparison: same v1, v2 without the disturbance terms). `overrides` may replace m, k, kp (the
-    nominal model), feedback_poles, reference, observer_bandwidth or give observer_gains."""
-    unknown = set(overrides) - {"m", "k", "kp", "feedback_poles", "reference", "observer_bandwidth", "observer_gains"}
+    nominal model), feedback_poles, reference, observer_bandwidth or give observer_gains or
+    observer_form ("zoh", default, or "current": see IoLinearizingController)."""
+    unknown = set(overrides) - {"m", "k", "kp", "feedback_poles", "reference", "observer_bandwidth", "observer_gains",
+                                "observer_form"}
     if unknown:
         raise TypeError(f"paper_controller got unexpected overrides {sorted(unknown)}")
     p = {**PAPER, **overrides}
@@ -50,6 +52,7 @@ def paper_controller(observer: str = "pi", **overrides) -> IoLinearizingControll
         ThreeMassChain(p["m"], p["k"], p["kp"]),
         p["feedback_poles"],
         observer=observer,
+        observer_form=overrides.get("observer_form", "zoh"),
         observer_bandwidth=bandwidth,
         observer_gains=overrides.get("observer_gains"),
         reference=p["reference"],
@@ -67,7 +70,8 @@ def paper_example(observer: str = "pi", **overrides):
     **overrides
         Any key of :data:`PAPER` (m, k, kp of plant and nominal model, feedback_poles, reference,
         observer_bandwidth, t_final, dt, sample_time, record_every), plus ``observer_gains``,
-        ``disturbance`` (a list of three signals) and ``x0``.
+        ``observer_form`` ("zoh" or "current"), ``input_delay`` (sampled mode), ``disturbance``
+        (a list of three signals) and ``x0``.
 
     Examples
     --------
@@ -75,12 +79,12 @@ def paper_example(observer: str = "pi", **overrides):
     >>> abs(res.tracking_error[:, res.t >= 1.0]).max() < 1e-3
     True
     """
-    allowed = set(PAPER) | {"observer_gains", "disturbance", "x0"}
+    allowed = set(PAPER) | {"observer_gains", "observer_form", "input_delay", "disturbance", "x0"}
     unknown = set(overrides) - allowed
     if unknown:
         raise TypeError(f"paper_example got unexpected overrides {sorted(unknown)}; valid: {sorted(allowed)}")
     p = {**PAPER, **overrides}
-    ctrl_keys = {"m", "k", "kp", "feedback_poles", "reference", "observer_bandwidth", "observer_gains"}
+    ctrl_keys = {"m", "k", "kp", "feedback_poles", "reference", "observer_bandwidth", "observer_gains", "observer_form"}
     controller = paper_controller(observer, **{k: v for k, v in overrides.items() if k in ctrl_keys})
     plant = ThreeMassChain(p["m"], p["k"], p["kp"])
     return simulate(
@@ -92,4 +96,5 @@ def paper_example(observer: str = "pi", **overrides):
         disturbance=p.get("disturbance", paper_disturbance()),
         x0=p.get("x0"),
         record_every=p["record_every"],
+        input_delay=p.get("input_delay"),
     )
