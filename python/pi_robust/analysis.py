@@ -1025,7 +1025,8 @@ class DesignReport:
             lines.append(f"sampled loop at Ts = {self.sample_time:g} s{delay}: spectral radius "
                          f"{lin.spectral_radius:.6g} ({'stable' if lin.stable else 'UNSTABLE'})")
         if self.max_sample_time is not None:
-            lines.append(f"largest stable sample time (ZOH observers): {self.max_sample_time * 1e3:.4g} ms")
+            form = "current-form observers" if "observer_form='current'" in self.design else "ZOH observers"
+            lines.append(f"largest stable sample time ({form}): {self.max_sample_time * 1e3:.4g} ms")
         lines.append("")
         where = "continuous loop" if self.sample_time is None else f"sampled loop, Ts = {self.sample_time:g} s"
         lines.append(f"stability intervals of the true plant ({where}; the others at nominal):")
@@ -1133,11 +1134,14 @@ def main_analyze(argv: Optional[Sequence[str]] = None) -> int:
     parser.add_argument("--sample-time", type=float, default=None,
                         help="analyse the sampled loop at this sample time [s] (default continuous)")
     parser.add_argument("--input-delay", type=float, default=0.0, help="computation delay of the sampled loop [s]")
+    parser.add_argument("--observer-form", choices=("zoh", "current"), default="zoh",
+                        help="observer form of the sampled loop (default zoh)")
     args = parser.parse_args(argv)
     from .examples import paper_controller
 
     try:
         overrides = {} if args.observer_bandwidth is None else {"observer_bandwidth": args.observer_bandwidth}
+        overrides["observer_form"] = args.observer_form
         ctrl = paper_controller(args.observer, **overrides)
         # the constant part of the paper's disturbance (d1 = 5; the sines have no equilibrium)
         report = design_report(ctrl, sample_time=args.sample_time, input_delay=args.input_delay,
