@@ -258,3 +258,36 @@ def test_design_file_carries_the_form_and_its_gain(tmp_path):
     bad.write_text(path.read_text().replace("observer_form current", "observer_form zoh"))
     with pytest.raises(ValueError, match="correction"):
         _core.ThreeMassChainPIController.load_design(str(bad), plant._core)
+
+
+# ---- the general class: the current form keeps the integrated zero dynamics ------------------
+
+
+def test_current_form_on_a_model_with_integrated_zero_dynamics():
+    """The quadruple tank (zero dynamics h3, h4 integrated by the controller over each sample):
+    the current form tracks as well as the ZOH form there, and its step leaves the zero-dynamics
+    coordinates to the RK4 of observer_update (the correction touches only the bank)."""
+    from pi_robust import systems
+
+    plant = systems.quadruple_tank().compile(quiet=True)
+    assert plant.zero_coordinates == ("h3", "h4")
+    true_plant = plant.with_parameters(a1=0.071 * 1.1)
+    y0 = plant.output(plant.default_state)
+    errors = {}
+    for form in ("zoh", "current"):
+        ctrl = pr.IoLinearizingController(plant, [(-0.05,), (-0.05,)], observer_form=form, observer_bandwidth=0.5,
+                                          reference=tuple(np.asarray(y0) + 1.0), reference_shaper=0.1)
+        res = pr.simulate(true_plant, ctrl, t_final=600.0, dt=0.01, sample_time=0.1, record_every=100,
+                          disturbance=[pr.Constant(2.0), pr.Constant(-1.5)])
+        errors[form] = max(res.metrics(settling_time=300.0)["max_abs_tracking_error"])
+        if form == "current":
+            core = ctrl.to_core(sample_time=0.1)
+            y = plant.measure(plant.default_state)
+            core.reset(y)
+            z0 = core.observer_state
+            core.step(y + 0.01)
+            nb = core.correction.size
+            assert nb == core.observer_state.size - 2
+            np.testing.assert_array_equal(core.corrected_state[nb:], z0[nb:])  # zeta not corrected
+            assert not np.array_equal(core.observer_state[nb:], z0[nb:])     # but integrated
+    assert errors["current"] < 1e-4 and errors["zoh"] < 1e-4, errors
