@@ -291,3 +291,9 @@ def test_current_form_on_a_model_with_integrated_zero_dynamics():
             np.testing.assert_array_equal(core.corrected_state[nb:], z0[nb:])  # zeta not corrected
             assert not np.array_equal(core.observer_state[nb:], z0[nb:])     # but integrated
     assert errors["current"] < 1e-4 and errors["zoh"] < 1e-4, errors
+
+
+def test_analyze_command_takes_the_form(capsys):
+    assert analysis.main_analyze(["--observer-form", "current", "--sample-time", "1e-3"]) == 0
+    out = capsys.readouterr().out
+    assert "observer_form='current'" in out and "largest stable sample time (current-form observers): 10.2" in out
