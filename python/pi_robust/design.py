@@ -617,6 +617,9 @@ def luenberger_gains(order, *, bandwidth=None, Q=None, R=None, sample_time=None)
         Symmetric positive semidefinite weight with ``Q[-1, -1] > 0``.
     R : float or array_like of shape (1, 1), optional
         Weight > 0, default 1 when `Q` is given; not allowed with `bandwidth`.
+    sample_time : float, optional
+        Discrete design for the current observer form at this ``Ts`` > 0, as in
+        :func:`pi_observer_gains`: returns its filter gain ``M``.
 
     Returns
     -------
