@@ -273,11 +273,28 @@ class _Loop:
             self._discrete[ts] = (np.asarray(phi), g_w, g_y)
         return self._discrete[ts]
 
-    def pieces(self, v):
-        """Everything the linearizations are composed of, at loop state `v`."""
+    def correction(self, ts):
+        """(K_z, K_y) of the current form's correction z_k|k = K_z z_k|k-1 + K_y y_k at sample
+        time `ts` (K_z = I - M C per block, K_y = M into the watched measurement); None for the
+        ZOH form."""
+        m = self.controller.correction(ts)
+        if m is None:
+            return None
+        k_z = np.eye(self.nz)
+        k_y = np.zeros((self.nz, self.nq))
+        for off, dim, _r, c in self.blocks:
+            k_z[off:off + dim, off] -= m[off:off + dim]
+            k_y[off:off + dim, c] = m[off:off + dim]
+        return k_z, k_y
+
+    def pieces(self, v, ts=None):
+        """Everything the linearizations are composed of, at loop state `v` (with `ts` of a
+        current-form controller: the law at the corrected estimate z_k|k, as ``step`` computes it)."""
         x, z = self.split(v)
         y = _measure(self.plant, x)
-        ev = self.core.law(y, z)
+        corr = None if ts is None else self.correction(ts)
+        z_law = z if corr is None else corr[0] @ z + corr[1] @ y
+        ev = self.core.law(y, z_law)
         u, w = np.asarray(ev["u"], dtype=float), np.asarray(ev["w"], dtype=float)
         m_x = _jacobian(lambda xx: _measure(self.plant, xx), x)
 
@@ -285,9 +302,9 @@ class _Loop:
             e = self.core.law(p[: self.nq], p[self.nq:])
             return np.concatenate([e["u"], e["w"]])
 
-        jl = _jacobian(law_out, np.concatenate([y, z]), step=LAW_FD_STEP)
+        jl = _jacobian(law_out, np.concatenate([y, z_law]), step=LAW_FD_STEP)
         nu = self.nu
-        return dict(x=x, z=z, y=y, u=u, w=w, status=ev["status"], m_x=m_x,
+        return dict(x=x, z=z, z_law=z_law, correction=corr, y=y, u=u, w=w, status=ev["status"], m_x=m_x,
                     u_y=jl[:nu, : self.nq], u_z=jl[:nu, self.nq:], w_y=jl[nu:, : self.nq], w_z=jl[nu:, self.nq:],
                     a_p=_jacobian(lambda xx: self.plant_field(xx, u), x),
                     b_p=_jacobian(lambda uu: self.plant_field(x, uu), u))
@@ -301,8 +318,11 @@ class _Loop:
             theirs = self.core.observer_derivative(y, z)
         else:
             phi, g_w, g_y = self.discrete_observer(ts)
-            ours = phi @ z + g_w @ w + g_y @ y
-            size = np.abs(phi) @ np.abs(z) + np.abs(g_w) @ np.abs(w) + np.abs(g_y) @ np.abs(y)
+            ours = phi @ p["z_law"] + g_w @ w + g_y @ y  # z_law = z for the ZOH form
+            z_size = np.abs(z)
+            if p["correction"] is not None:  # the rounding of the correction's terms
+                z_size = np.abs(p["correction"][0]) @ z_size + np.abs(p["correction"][1]) @ np.abs(y)
+            size = np.abs(phi) @ z_size + np.abs(g_w) @ np.abs(w) + np.abs(g_y) @ np.abs(y)
             core = self.controller.to_core(sample_time=ts)
             core.observer_state = z
             core.step(y)
@@ -508,7 +528,7 @@ def _eigen(a, what):
 
 def _linearize(loop, v, sample_time, delay, names):
     plant, n, nz, nu = loop.plant, loop.n, loop.nz, loop.nu
-    p = loop.pieces(v)
+    p = loop.pieces(v, sample_time)
     if p["status"] != 0:
         raise ValueError(
             f"the law is not smooth at the operating point (controller status {p['status']}: singular "
@@ -528,8 +548,18 @@ def _linearize(loop, v, sample_time, delay, names):
             controller_jacobian=_frozen(np.hstack([ux, uz])))
 
     phi_o, g_w, g_y = loop.discrete_observer(sample_time)
-    zx = (g_w @ p["w_y"] + g_y) @ m_x
-    zz_ = phi_o + g_w @ p["w_z"]
+    if p["correction"] is None:  # ZOH form: z_k+1 = Phi z_k + G_w w_k + G_y y_k, u_k = law(y_k, z_k)
+        zx = (g_w @ p["w_y"] + g_y) @ m_x
+        zz_ = phi_o + g_w @ p["w_z"]
+    else:  # current form: z_c = K_z z_k + K_y y_k, u_k = law(y_k, z_c), z_k+1 = Phi z_c + G_w w_k
+        if not loop.controller.integral:
+            raise ValueError("controller: the sampled analysis of the current observer form covers PI-observers "
+                             "(whose equilibrium, y = y^, is the continuous loop's); a Luenberger observer's is not")
+        k_z, k_y = p["correction"]
+        ux = (p["u_y"] + p["u_z"] @ k_y) @ m_x
+        uz = p["u_z"] @ k_z
+        zx = (phi_o @ k_y + g_w @ (p["w_y"] + p["w_z"] @ k_y) + g_y) @ m_x
+        zz_ = (phi_o + g_w @ p["w_z"]) @ k_z
     ctrl_jac = np.block([[ux, uz], [zx, zz_]])
     phi = scipy.linalg.expm(a_p * sample_time)
     if delay <= 0.0:
@@ -648,7 +678,9 @@ def max_stable_sample_time(plant, controller, *, upper=None, rtol=1e-3, input_de
     plant, controller, disturbance, operating_point, input_gain
         As for :func:`closed_loop_linearization` (`plant` None: the nominal model).
     upper : float, optional
-        Largest sample time tried [s]; default 4 / w.
+        Largest sample time tried [s]; default 4 / w for the ZOH observer form, 40 / w for the
+        current form (which stays stable far longer: 10.2 ms at 500 rad/s for the paper's design,
+        against 0.246 ms).
     rtol : float, default 1e-3
         Relative tolerance of the boundary, in (0, 0.5].
     input_delay : float, default 0
@@ -677,7 +709,8 @@ def max_stable_sample_time(plant, controller, *, upper=None, rtol=1e-3, input_de
         raise ValueError(f"rtol must be in (0, 0.5], got {rtol!r}")
     plant, reference, loop, names = _setup(plant, controller, disturbance, input_gain)
     w = _fastest_rate(controller)
-    upper = 4.0 / w if upper is None else real(upper, "upper", positive=True)
+    default_upper = (4.0 if getattr(controller, "observer_form", "zoh") == "zoh" else 40.0) / w
+    upper = default_upper if upper is None else real(upper, "upper", positive=True)
     tau = real(input_delay, "input_delay", nonnegative=True)
     v = _resolve_point(loop, operating_point, controller, plant, reference)
     lowest = max(0.02 / w, tau)
@@ -992,7 +1025,8 @@ class DesignReport:
             lines.append(f"sampled loop at Ts = {self.sample_time:g} s{delay}: spectral radius "
                          f"{lin.spectral_radius:.6g} ({'stable' if lin.stable else 'UNSTABLE'})")
         if self.max_sample_time is not None:
-            lines.append(f"largest stable sample time (ZOH observers): {self.max_sample_time * 1e3:.4g} ms")
+            form = "current-form observers" if "observer_form='current'" in self.design else "ZOH observers"
+            lines.append(f"largest stable sample time ({form}): {self.max_sample_time * 1e3:.4g} ms")
         lines.append("")
         where = "continuous loop" if self.sample_time is None else f"sampled loop, Ts = {self.sample_time:g} s"
         lines.append(f"stability intervals of the true plant ({where}; the others at nominal):")
@@ -1100,11 +1134,14 @@ def main_analyze(argv: Optional[Sequence[str]] = None) -> int:
     parser.add_argument("--sample-time", type=float, default=None,
                         help="analyse the sampled loop at this sample time [s] (default continuous)")
     parser.add_argument("--input-delay", type=float, default=0.0, help="computation delay of the sampled loop [s]")
+    parser.add_argument("--observer-form", choices=("zoh", "current"), default="zoh",
+                        help="observer form of the sampled loop (default zoh)")
     args = parser.parse_args(argv)
     from .examples import paper_controller
 
     try:
         overrides = {} if args.observer_bandwidth is None else {"observer_bandwidth": args.observer_bandwidth}
+        overrides["observer_form"] = args.observer_form
         ctrl = paper_controller(args.observer, **overrides)
         # the constant part of the paper's disturbance (d1 = 5; the sines have no equilibrium)
         report = design_report(ctrl, sample_time=args.sample_time, input_delay=args.input_delay,
