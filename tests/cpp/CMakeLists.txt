@@ -2,8 +2,8 @@
 # check helper of test_support.hpp; each prints "name: N passed, N failed" and exits non-zero on
 # any failed check. Run them all with tests/cpp/run.sh.
 
-# -O2 by default; tests/cpp/run.sh --sanitize uses -O1 (ASan's recommendation, and a sanitized
-# -O2 build of these Eigen-heavy files takes several times longer to compile).
+# -O2 by default; tests/cpp/run.sh --sanitize uses -O0 (a sanitized -O1 or -O2 build of these
+# Eigen-heavy files took g++ 12 tens of minutes to compile).
 set(PI_ROBUST_TEST_OPTIMIZATION "-O2" CACHE STRING "Optimization flag of the C++ tests")
 set(_pi_robust_test_options ${PI_ROBUST_TEST_OPTIMIZATION})
 # The headers are compiled here as a user who includes them directly (not as a SYSTEM

@@ -35,10 +35,11 @@ build="$root/build/cpp-tests"
 flags=()
 if [ "$sanitize" = 1 ]; then
   build="$root/build/cpp-tests-sanitize"
-  # -g1 (line tables) is enough for the sanitizers' stack traces; full -g and -O2 would make
-  # this build several times slower.
+  # -g1 (line tables) is enough for the sanitizers' stack traces. -O0: with -O1, g++ 12 spent
+  # over 20 minutes on test_simulation.cpp alone under the sanitizers (the flattened closed loops
+  # instantiated for every sink); at -O0 it compiles in 34 s and runs in 37 s.
   san="-fsanitize=address,undefined -fno-omit-frame-pointer -g1"
-  flags+=("-DCMAKE_CXX_FLAGS=$san" "-DCMAKE_EXE_LINKER_FLAGS=$san" "-DPI_ROBUST_TEST_OPTIMIZATION=-O1")
+  flags+=("-DCMAKE_CXX_FLAGS=$san" "-DCMAKE_EXE_LINKER_FLAGS=$san" "-DPI_ROBUST_TEST_OPTIMIZATION=-O0")
   export UBSAN_OPTIONS="halt_on_error=1:print_stacktrace=1${UBSAN_OPTIONS:+:$UBSAN_OPTIONS}"
   export ASAN_OPTIONS="detect_leaks=1${ASAN_OPTIONS:+:$ASAN_OPTIONS}"
 fi
