@@ -400,6 +400,15 @@ def _place_current(n, ts, poles_z):
     return t * np.linalg.solve(phi_s, l_s)  # M = Phi^-1 L_p, back in chain coordinates
 
 
+def _observer_arguments(gains, integral, sample_time):
+    """The checked (gains, integral, sample_time) of one observer to discretize."""
+    integral = _check_bool(integral, "integral")
+    L = _check_gains(gains, 2 if integral else 1,
+                     what=" for a PI-observer (order + 1 gains)" if integral
+                     else " for a Luenberger observer")
+    return L, integral, _check_positive_scalar(sample_time, "sample_time")
+
+
 def current_observer(gains, sample_time, *, integral=True):
     """The discrete-time *current* observer form of a chain observer at sample time ``Ts``.
 
@@ -458,11 +467,7 @@ def current_observer(gains, sample_time, *, integral=True):
     >>> np.allclose(np.sort_complex(p), np.sort_complex(q))
     True
     """
-    integral = _check_bool(integral, "integral")
-    L = _check_gains(gains, 2 if integral else 1,
-                     what=" for a PI-observer (order + 1 gains)" if integral
-                     else " for a Luenberger observer")
-    ts = _check_positive_scalar(sample_time, "sample_time")
+    L, integral, ts = _observer_arguments(gains, integral, sample_time)
     n = L.size
     poles = _stable_poles_of(L)
     if not np.all(poles.real < 0):
@@ -851,11 +856,7 @@ def discretize_observer(gains, sample_time, *, integral=True):
     >>> np.allclose(np.sort(np.linalg.eigvals(Phi).real), np.exp([-0.02, -0.01]))
     True
     """
-    integral = _check_bool(integral, "integral")
-    L = _check_gains(gains, 2 if integral else 1,
-                     what=" for a PI-observer (order + 1 gains)" if integral
-                     else " for a Luenberger observer")
-    ts = _check_positive_scalar(sample_time, "sample_time")
+    L, integral, ts = _observer_arguments(gains, integral, sample_time)
     n = L.size
     F = _shift(n)
     F[:, 0] -= L
