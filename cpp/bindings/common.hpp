@@ -15,6 +15,7 @@ namespace pi_robust::bindings {
 void bind_signals(py::module_& m);
 void bind_pi_observer(py::module_& m);
 void bind_three_mass_chain(py::module_& m);
+void bind_fdi(py::module_& m);
 
 /// Checks the length of a vector argument coming from Python and names it in the error.
 template <class V>

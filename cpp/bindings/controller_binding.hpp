@@ -149,6 +149,51 @@ void bind_controller(py::module_& m, const char* name) {
       .def_property_readonly("current_form", &C::current_form)
       .def_property_readonly("correction", [](const C& c) { return Eigen::VectorXd(c.correction()); })
       .def_property_readonly("corrected_state", [](const C& c) { return Eigen::VectorXd(c.corrected_state()); })
+      .def_property_readonly_static("NRES", [](py::object) { return C::NRES; })
+      .def(
+          "set_monitor",
+          [](C& c, int kind, const Vec& mean, const Vec& scale, const Vec& threshold, double drift, int window,
+             long start_sample) {
+            if (kind < 0 || kind > 2) throw py::value_error("kind must be 0 (threshold), 1 (cusum) or 2 (glr)");
+            typename C::Monitor::Settings st;
+            st.kind = static_cast<DetectorKind>(kind);
+            st.mean = sized<typename C::Residual>(mean, "mean");
+            st.scale = sized<typename C::Residual>(scale, "scale");
+            st.threshold = sized<typename C::Residual>(threshold, "threshold");
+            st.drift = drift;
+            st.window = window;
+            st.start_sample = start_sample;
+            c.set_monitor(st);
+          },
+          py::arg("kind"), py::arg("mean"), py::arg("scale"), py::arg("threshold"), py::arg("drift"),
+          py::arg("window"), py::arg("start_sample"),
+          "The fault monitor step() runs (fault_monitor.hpp); resets it.")
+      .def("clear_monitor", &C::clear_monitor)
+      .def("copy", [](const C& c) { return C(c); }, "An independent copy (state, settings, monitor).")
+      .def_property_readonly("monitor", [](const C& c) {
+        const auto& mon = c.monitor();
+        py::dict d;
+        d["enabled"] = mon.enabled();
+        d["kind"] = std::string(detector_name(mon.settings().kind));
+        d["statistic"] = Eigen::VectorXd(mon.statistic());
+        d["peak_statistic"] = Eigen::VectorXd(mon.peak_statistic());
+        d["threshold"] = Eigen::VectorXd(mon.settings().threshold);
+        d["samples"] = mon.samples();
+        d["alarm_sample"] = mon.alarm_sample();
+        d["alarm_channel"] = mon.alarm_channel();
+        d["alarm_samples"] = mon.alarm_samples();
+        return d;
+      })
+      .def(
+          "residual",
+          [](const C& c, const Vec& y, const Vec& z, const Vec& x_hat) {
+            typename C::Residual r;
+            c.residual(sized<typename C::Measurement>(y, "y"), sized<typename C::ObserverState>(z, "z"),
+                       sized<typename Model::State>(x_hat, "x_hat"), r);
+            return Eigen::VectorXd(r);
+          },
+          py::arg("y"), py::arg("z"), py::arg("x_hat"),
+          "The fault monitor's residuals: disturbance estimates, then the observers' innovations.")
       .def_property_readonly("discretization", [](const C& c) {
         return py::make_tuple(Eigen::MatrixXd(c.discretization_matrix()), Eigen::VectorXd(c.discretization_gv()),
                               Eigen::VectorXd(c.discretization_gy()));
@@ -224,6 +269,9 @@ py::dict log_dict(const Model& plant, SimulationLog&& log) {
   d["failure_time"] = log.failure_time;
   d["steps"] = log.steps;
   d["message"] = log.message;
+  d["alarm_time"] = log.alarm_time;
+  d["alarm_channel"] = log.alarm_channel;
+  d["alarm_samples"] = log.alarm_samples;
   return d;
 }
 
@@ -234,12 +282,27 @@ typename Model::Measurement measured(const Model& plant, const typename Model::S
   return y;
 }
 
+/// A fault on an input or a sensor as plain data: (FaultKind, index, value, time).
+using FaultSpec = std::tuple<int, int, double, double>;
+
+template <class Model>
+std::vector<PlantChange<Model>> make_changes(const std::vector<std::pair<double, Model>>& changes) {
+  std::vector<PlantChange<Model>> out;
+  out.reserve(changes.size());
+  for (const auto& [time, plant] : changes) out.push_back(PlantChange<Model>{time, plant});
+  return out;
+}
+
 inline SimulationOptions make_options(double t_final, double dt, long sample_every, long record_every,
                                       double max_abs_state, std::vector<double> noise_std = {},
                                       std::uint64_t noise_seed = 0,
                                       const std::vector<std::tuple<double, double, int>>& dropouts = {},
-                                      long delay_steps = 0) {
+                                      long delay_steps = 0, const std::vector<FaultSpec>& faults = {}) {
   SimulationOptions o;
+  for (const auto& [kind, index, value, time] : faults) {
+    if (kind < 0 || kind > 3) throw py::value_error("fault kind must be 0 .. 3");
+    o.faults.push_back(SignalFault{static_cast<FaultKind>(kind), index, value, time});
+  }
   o.delay_steps = delay_steps;
   o.noise_std = std::move(noise_std);
   o.noise_seed = noise_seed;
@@ -261,18 +324,20 @@ void bind_closed_loop(py::module_& m) {
       [](const Model& plant, const C& controller, const std::vector<SignalSpec>& disturbance_spec, const Vec& x0_in,
          const std::optional<Vec>& z0_in, double t_final, double dt, long sample_every, long record_every,
          double max_abs_state, const std::vector<SignalSpec>& reference_spec, std::vector<double> noise_std,
-         std::uint64_t noise_seed, const std::vector<std::tuple<double, double, int>>& dropouts, long delay_steps) {
+         std::uint64_t noise_seed, const std::vector<std::tuple<double, double, int>>& dropouts, long delay_steps,
+         const std::vector<FaultSpec>& faults, const std::vector<std::pair<double, Model>>& plant_changes) {
         const std::vector<Signal> disturbance = make_signals(disturbance_spec), reference = make_signals(reference_spec);
         const auto x0 = sized<typename Model::State>(x0_in, "x0");
         // z0 = None: the observers at rest at the measured initial positions
         const auto z0 = z0_in ? sized<typename C::ObserverState>(*z0_in, "z0")
                               : controller.initial_observer_state(measured(plant, x0));
         const auto opt = make_options(t_final, dt, sample_every, record_every, max_abs_state, std::move(noise_std),
-                                      noise_seed, dropouts, delay_steps);
+                                      noise_seed, dropouts, delay_steps, faults);
+        const std::vector<PlantChange<Model>> changes = make_changes(plant_changes);
         SimulationLog log;
         {
           py::gil_scoped_release release;
-          log = simulate(plant, controller, disturbance, reference, x0, z0, opt);
+          log = simulate(plant, controller, disturbance, reference, x0, z0, opt, changes);
         }
         return log_dict(plant, std::move(log));
       },
@@ -280,7 +345,8 @@ void bind_closed_loop(py::module_& m) {
       py::arg("t_final"), py::arg("dt"), py::arg("sample_every") = 0, py::arg("record_every") = 1,
       py::arg("max_abs_state") = 1e6, py::arg("reference") = std::vector<SignalSpec>{},
       py::arg("noise_std") = std::vector<double>{}, py::arg("noise_seed") = 0,
-      py::arg("dropouts") = std::vector<std::tuple<double, double, int>>{}, py::arg("delay_steps") = 0);
+      py::arg("dropouts") = std::vector<std::tuple<double, double, int>>{}, py::arg("delay_steps") = 0,
+      py::arg("faults") = std::vector<FaultSpec>{}, py::arg("plant_changes") = std::vector<std::pair<double, Model>>{});
 }
 
 template <class Model>
@@ -317,7 +383,10 @@ void bind_closed_loop_batch(py::module_& m) {
          const std::vector<std::vector<SignalSpec>>& references, const std::vector<Eigen::VectorXd>& x0,
          const std::vector<Eigen::VectorXd>& z0, const std::vector<long>& sample_every, double t_final, double dt,
          double settling_time, long record_every, double max_abs_state, unsigned threads,
-         const std::vector<long>& delay_steps) {
+         const std::vector<long>& delay_steps, const std::vector<std::vector<FaultSpec>>& faults,
+         const std::vector<std::vector<std::pair<double, Model>>>& plant_changes,
+         const std::vector<std::vector<double>>& noise_std, const std::vector<std::uint64_t>& noise_seed,
+         const std::vector<std::vector<std::tuple<double, double, int>>>& dropouts) {
         const std::size_t n = plants.size();
         auto same_length = [n](std::size_t size, const char* name) {
           if (size != n) {
@@ -333,17 +402,29 @@ void bind_closed_loop_batch(py::module_& m) {
         same_length(z0.size(), "z0");
         same_length(sample_every.size(), "sample_every");
         if (!delay_steps.empty()) same_length(delay_steps.size(), "delay_steps");
+        if (!faults.empty()) same_length(faults.size(), "faults");
+        if (!plant_changes.empty()) same_length(plant_changes.size(), "plant_changes");
+        if (!noise_std.empty()) same_length(noise_std.size(), "noise_std");
+        if (!noise_seed.empty()) same_length(noise_seed.size(), "noise_seed");
+        if (!dropouts.empty()) same_length(dropouts.size(), "dropouts");
         if (record_every < 0) throw py::value_error("record_every must be >= 0 (0 = no trajectories)");
 
         std::vector<Run> runs;
         runs.reserve(n);
         for (std::size_t i = 0; i < n; ++i) {
           const std::string at = "[" + std::to_string(i) + "]";
-          runs.push_back(Run{std::move(plants[i]), std::move(controllers[i]), make_signals(disturbances[i]), make_signals(references[i]),
-                             sized<typename Model::State>(x0[i], ("x0" + at).c_str()),
+          runs.push_back(Run{std::move(plants[i]), std::move(controllers[i]), make_signals(disturbances[i]),
+                             make_signals(references[i]), sized<typename Model::State>(x0[i], ("x0" + at).c_str()),
                              sized<typename C::ObserverState>(z0[i], ("z0" + at).c_str()),
                              make_options(t_final, dt, sample_every[i], record_every > 0 ? record_every : 1,
-                                          max_abs_state, {}, 0, {}, delay_steps.empty() ? 0L : delay_steps[i])});
+                                          max_abs_state, noise_std.empty() ? std::vector<double>{} : noise_std[i],
+                                          noise_seed.empty() ? 0 : noise_seed[i],
+                                          dropouts.empty() ? std::vector<std::tuple<double, double, int>>{}
+                                                           : dropouts[i],
+                                          delay_steps.empty() ? 0L : delay_steps[i],
+                                          faults.empty() ? std::vector<FaultSpec>{} : faults[i]),
+                             plant_changes.empty() ? std::vector<PlantChange<Model>>{}
+                                                   : make_changes(plant_changes[i])});
         }
         BatchOptions batch;
         batch.settling_time = settling_time;
@@ -361,6 +442,10 @@ void bind_closed_loop_batch(py::module_& m) {
         Eigen::Matrix<long long, Eigen::Dynamic, 1> steps(rows);
         Eigen::MatrixXd max_e(rows, Model::NY), rms_e(rows, Model::NY), final_e(rows, Model::NY),
             max_u(rows, Model::NU);
+        constexpr int NRES = RunSummary<Model>::NRES;
+        Eigen::VectorXd alarm_time(rows);
+        Eigen::Matrix<long long, Eigen::Dynamic, 1> alarm_channel(rows), alarm_samples(rows);
+        Eigen::MatrixXd peak(rows, NRES), rsum(rows, NRES), rsum2(rows, NRES), rcount(rows, NRES);
         py::list messages, errors, logs;
         auto flag = diverged.mutable_unchecked<1>();
         for (std::size_t i = 0; i < n; ++i) {
@@ -373,6 +458,13 @@ void bind_closed_loop_batch(py::module_& m) {
           rms_e.row(r) = s.rms_tracking_error.transpose();
           final_e.row(r) = s.final_tracking_error.transpose();
           max_u.row(r) = s.max_abs_input.transpose();
+          alarm_time(r) = s.alarm_time;
+          alarm_channel(r) = s.alarm_channel;
+          alarm_samples(r) = s.alarm_samples;
+          peak.row(r) = s.peak_statistic.transpose();
+          rsum.row(r) = s.residual_sum.transpose();
+          rsum2.row(r) = s.residual_sum_squares.transpose();
+          rcount.row(r) = s.residual_count.transpose();
           messages.append(s.message);
           errors.append(s.error);
           if (batch.keep_logs)
@@ -390,6 +482,13 @@ void bind_closed_loop_batch(py::module_& m) {
         d["rms_tracking_error"] = std::move(rms_e);
         d["final_tracking_error"] = std::move(final_e);
         d["max_abs_input"] = std::move(max_u);
+        d["alarm_time"] = std::move(alarm_time);
+        d["alarm_channel"] = std::move(alarm_channel);
+        d["alarm_samples"] = std::move(alarm_samples);
+        d["peak_statistic"] = std::move(peak);
+        d["residual_sum"] = std::move(rsum);
+        d["residual_sum_squares"] = std::move(rsum2);
+        d["residual_count"] = std::move(rcount);
         d["logs"] = logs;
         return d;
       },
@@ -397,7 +496,10 @@ void bind_closed_loop_batch(py::module_& m) {
       py::arg("z0"),
       py::arg("sample_every"), py::arg("t_final"), py::arg("dt"), py::arg("settling_time"),
       py::arg("record_every") = 0, py::arg("max_abs_state") = 1e6, py::arg("threads") = 0,
-      py::arg("delay_steps") = std::vector<long>{},
+      py::arg("delay_steps") = std::vector<long>{}, py::arg("faults") = std::vector<std::vector<FaultSpec>>{},
+      py::arg("plant_changes") = std::vector<std::vector<std::pair<double, Model>>>{},
+      py::arg("noise_std") = std::vector<std::vector<double>>{}, py::arg("noise_seed") = std::vector<std::uint64_t>{},
+      py::arg("dropouts") = std::vector<std::vector<std::tuple<double, double, int>>>{},
       "Runs many closed loops of one model and observer type on `threads` C++ threads (0 = all cores) with the "
       "GIL released. Returns per-run metrics (rows = runs), per-run error messages (non-empty where the run raised) "
       "and, with record_every > 0, each run's log.");

@@ -7,4 +7,5 @@ PYBIND11_MODULE(_core, m) {
   bind_signals(m);
   bind_pi_observer(m);
   bind_three_mass_chain(m);
+  bind_fdi(m);
 }

@@ -29,6 +29,8 @@ from .signals import Constant, Signal, Sine, Step, Sum, Table
 from . import interop  # python-control interop; imports python-control only when called
 from .simulate import SimulationDiverged, simulate, simulate_open_loop
 from . import analysis  # noqa: E402,F401  (pi_robust.analysis: stability analysis, issue 12)
+from . import faults  # noqa: E402,F401  (pi_robust.faults: faults to inject)
+from . import fdi  # noqa: E402,F401  (pi_robust.fdi: fault detection and isolation)
 
 def get_include() -> str:
     """The directory of the C++ headers installed with the package (``#include <pi_robust/...>``)."""

@@ -42,7 +42,9 @@ from ._validation import integer, multiple_of, real, vector
 from .controller import IoLinearizingController
 from .result import SimulationResult
 from .signals import as_signals
-from .simulate import _check_times, _default_state, _delay_steps, _loop_plant, _result, _run_info, _signal_specs
+from . import faults as _faults
+from .simulate import (_alarm, _check_times, _default_state, _delay_steps, _dropouts, _loop_plant, _monitored_core,
+                       _noise, _result, _run_info, _signal_specs)
 
 __all__ = ["BatchResult", "Scenario", "simulate_batch"]
 
@@ -74,6 +76,18 @@ class Scenario:
         Computation delay [s] of the sampled loop, as in :func:`pi_robust.simulate`: 0 <=
         input_delay <= sample_time, a multiple of the batch's ``dt`` (checked by
         :func:`simulate_batch`); needs `sample_time`.
+    measurement_noise : float or array_like, optional
+        Standard deviation of white Gaussian noise on each measured signal, as in
+        :func:`pi_robust.simulate` (sampled mode only), reproducible through `noise_seed`.
+    noise_seed : int, default 0
+    dropouts : sequence of (start, end, channel), optional
+        Sensor dropouts, as in :func:`pi_robust.simulate` (sampled mode only).
+    faults : sequence of pi_robust.faults faults, optional
+        Faults of the true loop (:mod:`pi_robust.faults`), as in :func:`pi_robust.simulate`;
+        onset times are checked against the batch's ``t_final`` by :func:`simulate_batch`.
+    monitor : pi_robust.fdi.Detector, optional
+        A calibrated fault detector run online in the sampled controller's step; the table gets
+        ``alarm_time``, ``alarm_channel`` and ``alarm_samples``.
 
     Raises
     ------
@@ -98,9 +112,15 @@ class Scenario:
     sample_time: Optional[float] = None
     label: Optional[str] = None
     input_delay: float = 0.0
+    measurement_noise: tuple = ()
+    noise_seed: int = 0
+    dropouts: tuple = ()
+    faults: tuple = ()
+    monitor: Any = None
 
     def __init__(self, plant, controller, *, disturbance=None, x0=None, sample_time=None, label=None,
-                 input_delay=None) -> None:
+                 input_delay=None, measurement_noise=None, noise_seed=0, dropouts=None, faults=None,
+                 monitor=None) -> None:
         if not isinstance(controller, IoLinearizingController):
             raise TypeError(
                 f"Scenario: controller must be a pi_robust.IoLinearizingController, got {type(controller).__name__}"
@@ -119,6 +139,23 @@ class Scenario:
                              f"{sample_time!r}), got {delay!r}")
         if label is not None and not isinstance(label, str):
             raise TypeError(f"Scenario: label must be a str or None, got {label!r} of type {type(label).__name__}")
+        if isinstance(measurement_noise, tuple) and not measurement_noise:
+            measurement_noise = None  # the field's default, as dataclasses.replace passes it
+        noise = tuple(_noise(measurement_noise, plant.n_measurements, "Scenario: measurement_noise"))
+        seed = integer(noise_seed, "Scenario: noise_seed", minimum=0)
+        drops = tuple(_dropouts(dropouts, plant.n_measurements, "Scenario: dropouts"))
+        if (noise or drops) and sample_time is None:
+            raise ValueError("Scenario: measurement_noise and dropouts need the sampled mode (a sample_time)")
+        fault_list = _faults.check(faults, plant, "Scenario: faults")
+        if monitor is not None:
+            from .fdi import Detector
+
+            if not isinstance(monitor, Detector):
+                raise TypeError(f"Scenario: monitor must be a pi_robust.fdi.Detector or None, got "
+                                f"{type(monitor).__name__}")
+            if sample_time is None:
+                raise ValueError("Scenario: monitor runs in the sampled controller's step: give a sample_time")
+            monitor.settings(sample_time)  # calibrated, for this sample time
         object.__setattr__(self, "plant", plant)
         object.__setattr__(self, "controller", controller)
         object.__setattr__(self, "disturbance", signals)
@@ -126,6 +163,11 @@ class Scenario:
         object.__setattr__(self, "sample_time", sample_time)
         object.__setattr__(self, "label", label)
         object.__setattr__(self, "input_delay", delay)
+        object.__setattr__(self, "measurement_noise", noise)
+        object.__setattr__(self, "noise_seed", seed)
+        object.__setattr__(self, "dropouts", drops)
+        object.__setattr__(self, "faults", fault_list)
+        object.__setattr__(self, "monitor", monitor)
 
     def __repr__(self) -> str:
         parts = [repr(self.plant), f"observer={self.controller.observer!r}"]
@@ -133,6 +175,8 @@ class Scenario:
             parts.append(f"sample_time={self.sample_time!r}")
         if self.input_delay:
             parts.append(f"input_delay={self.input_delay!r}")
+        if self.faults:
+            parts.append(f"faults={len(self.faults)}")
         if self.label is not None:
             parts.append(f"label={self.label!r}")
         return "Scenario(" + ", ".join(parts) + ")"
@@ -158,12 +202,17 @@ class BatchResult:
           the loop tracks, shaped or time-varying included): ``max_abs_tracking_error_<o>`` and
           ``rms_tracking_error_<o>`` over ``t >= settling_time``, ``final_tracking_error_<o>``
           (signed, at ``t_final``); per input ``<u>``: ``max_abs_input_<u>`` over the whole run.
-          NaN for a diverged run.
+          NaN for a diverged run;
+        - when some scenario has a ``monitor``: ``alarm_time`` (float, the online monitor's first
+          alarm, NaN if none), ``alarm_channel`` (object: the residual channel's name or None),
+          ``alarm_samples`` (int, samples in alarm).
     results : list of SimulationResult or None
         Each run's trajectory when ``record_every`` was given, else None; None for a diverged
         run.
     info : dict
-        The batch settings (t_final, dt, settling_time, record_every, max_abs_state).
+        The batch settings (t_final, dt, settling_time, record_every, max_abs_state); with
+        monitors, ``info["monitor"]``: per run (rows) and residual channel (columns) the peak
+        statistic and the residual moments (sum, sum of squares, count) the monitor saw.
 
     Notes
     -----
@@ -208,7 +257,10 @@ def _info(scenario: Scenario, signals, references, log, settings) -> dict:
     return _run_info(scenario.plant, scenario.controller, signals, references, log["status_counts"], dt=settings["dt"],
                      sample_time=scenario.sample_time, t_final=settings["t_final"],
                      record_every=settings["record_every"], x0=scenario.x0.tolist(),
-                     input_delay=scenario.input_delay)
+                     input_delay=scenario.input_delay, noise=list(scenario.measurement_noise),
+                     dropouts=list(scenario.dropouts),
+                     faults=tuple(_faults.describe(f, scenario.plant) for f in scenario.faults),
+                     monitor=None if scenario.monitor is None else _alarm(log))
 
 
 def _run_chunk(scenarios: Sequence[Scenario], settings: dict, threads: int, indices: Sequence[int]) -> dict:
@@ -227,8 +279,17 @@ def _run_chunk(scenarios: Sequence[Scenario], settings: dict, threads: int, indi
             f"{getattr(module, '__name__', module)!r} binds no simulate_batch)"
         )
     plants, cores, signals, refs, ref_specs, x0s, z0s, sample_every, delays = [], [], [], [], [], [], [], [], []
+    fault_specs, changes, noise, seeds, drops = [], [], [], [], []
     for s in scenarios:
         core = s.controller._core_for(s.sample_time)
+        if s.monitor is not None:
+            core = _monitored_core(s.monitor, s.controller, core, s.sample_time)
+        spec, change = _faults.lower(s.faults, s.plant, settings["t_final"], "Scenario: faults")
+        fault_specs.append(spec)
+        changes.append(change)
+        noise.append(list(s.measurement_noise))
+        seeds.append(s.noise_seed)
+        drops.append(list(s.dropouts))
         x0 = np.asarray(s.x0)
         plants.append(s.plant._core)
         cores.append(core)
@@ -243,7 +304,7 @@ def _run_chunk(scenarios: Sequence[Scenario], settings: dict, threads: int, indi
     out = run(
         plants, cores, signals, ref_specs, x0s, z0s, sample_every, settings["t_final"], settings["dt"],
         settings["settling_time"], 0 if record_every is None else record_every, settings["max_abs_state"], threads,
-        delays,
+        delays, fault_specs, changes, noise, seeds, drops,
     )
     for j, error in enumerate(out.pop("error")):
         if error:
@@ -413,6 +474,7 @@ def simulate_batch(
         if s.sample_time is not None:
             multiple_of(s.sample_time, dt, f"scenarios[{i}].sample_time", "dt")
             _delay_steps(s.input_delay, dt, s.sample_time, 1 << 62, f"scenarios[{i}].input_delay")
+        _faults.lower(s.faults, s.plant, t_final, f"scenarios[{i}].faults")
     settling_time = real(settling_time, "settling_time", nonnegative=True)
     if settling_time > t_final:
         raise ValueError(f"settling_time must lie in [0, t_final = {t_final!r}], got {settling_time!r}")
@@ -475,7 +537,22 @@ def simulate_batch(
     finally:
         bar.close()
 
-    return BatchResult(table=_table(scenarios, chunks, outputs), results=_results(n, chunks, outputs), info=settings)
+    info = dict(settings)
+    if any(s.monitor is not None for s in scenarios):
+        info["monitor"] = _monitor_data(n, chunks, outputs)
+    return BatchResult(table=_table(scenarios, chunks, outputs), results=_results(n, chunks, outputs), info=info)
+
+
+def _monitor_data(n: int, chunks, outputs) -> Dict[str, np.ndarray]:
+    """The online monitors' raw figures per run (rows = runs): the statistics' peaks and the
+    residual moments (what Detector.calibrate reads)."""
+    keys = ("peak_statistic", "residual_sum", "residual_sum_squares", "residual_count")
+    width = max(out[keys[0]].shape[1] for out in outputs)
+    data = {k: np.full((n, width), np.nan) for k in keys}
+    for idx, out in zip(chunks, outputs):
+        for k in keys:
+            data[k][np.asarray(idx), : out[k].shape[1]] = out[k]
+    return data
 
 
 def _results(n: int, chunks, outputs) -> List[Optional[SimulationResult]]:
@@ -529,6 +606,19 @@ def _table(scenarios: List[Scenario], chunks, outputs) -> Dict[str, np.ndarray]:
             if name in names:
                 table[f"{metric}_{name}"][rows] = out[metric][:, list(names).index(name)]
     table["message"] = np.array(messages, dtype=str)
+    if any(s.monitor is not None for s in scenarios):
+        table["alarm_time"] = np.full(n, np.nan)
+        table["alarm_channel"] = np.empty(n, dtype=object)
+        table["alarm_samples"] = np.zeros(n, dtype=np.int64)
+        for idx, out in zip(chunks, outputs):
+            for j, i in enumerate(idx):
+                mon = scenarios[i].monitor
+                if mon is None:
+                    continue
+                table["alarm_time"][i] = out["alarm_time"][j]
+                c = int(out["alarm_channel"][j])
+                table["alarm_channel"][i] = mon.channel_names[c] if c >= 0 else None
+                table["alarm_samples"][i] = out["alarm_samples"][j]
     # keep the documented column order: message right after steps
     order = ["index", "label", "observer", *param_names, "sample_time", "diverged", "failure_time", "steps", "message"]
     ordered = {k: table[k] for k in order}

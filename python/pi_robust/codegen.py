@@ -645,6 +645,18 @@ def _own_headers() -> Tuple[Path, Path]:
     raise CompilationError(f"pi_robust's C++ headers are missing from {own}: reinstall the package")
 
 
+def _header_digest(own: Path, bindings: Path) -> str:
+    """The digest of the headers a generated model builds against, by their names relative to
+    their folder: the same for an installed package (bindings inside ``include``) and an editable
+    one (the source tree's ``cpp/include`` and ``cpp/bindings``), so both reuse one cache."""
+    h = hashlib.sha256()
+    for tag, root in (("pi_robust", own / "pi_robust"), ("bindings", bindings)):
+        for path in sorted(root.rglob("*.hpp"), key=lambda p: p.relative_to(root).as_posix()):
+            h.update(f"{tag}/{path.relative_to(root).as_posix()}\0".encode())
+            h.update(path.read_bytes())
+    return h.hexdigest()
+
+
 def include_dirs() -> List[Path]:
     """Header directories a generated model builds against: pi_robust's own (installed with the
     package), its binding templates, pybind11's, Eigen's (cmeel-eigen wheel or the system) and
@@ -732,8 +744,7 @@ def compile_system(system, *, measured_states=None, reconstruction: str = "auto"
     incs = include_dirs()
     placeholder = "@MODULE@"
     probe = _module_source(system, header, placeholder)
-    headers = sorted(p for d in incs[:2] for p in d.rglob("*.hpp"))
-    header_digest = hashlib.sha256(b"".join(p.read_bytes() for p in headers)).hexdigest()
+    header_digest = _header_digest(*incs[:2])
     key = hashlib.sha256(
         "\n".join([probe, header_digest, " ".join(cxx), " ".join(_FLAGS), __version__, sys.version,
                    sysconfig.get_config_var("EXT_SUFFIX") or ""]).encode()

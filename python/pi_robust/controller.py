@@ -52,7 +52,7 @@ OBSERVER_KINDS = tuple(OBSERVERS)
 OBSERVER_FORMS = ("zoh", "current")
 
 #: Version of the design files written by :meth:`IoLinearizingController.export_design`.
-DESIGN_FORMAT_VERSION = 2  # 2: observer_form and the current form's correction gain
+DESIGN_FORMAT_VERSION = 3  # 2: observer_form and the current form's correction gain; 3: the fault monitor
 
 #: Default observer bandwidth as a multiple of the fastest feedback pole's magnitude.
 DEFAULT_BANDWIDTH_RATIO = 10.0
@@ -416,14 +416,16 @@ class IoLinearizingController:
             core = cache[sample_time] = self.to_core(sample_time)
         return core
 
-    def export_design(self, path, sample_time: float):
+    def export_design(self, path, sample_time: float, *, monitor=None):
         """Write this design for a C++ loop: gains, the exact discretization for `sample_time`,
         references, limits and model parameters, as the small versioned text file that
         ``pi_robust::load_controller<Model, Integral>(path, model)`` (``design_io.hpp``) reads.
 
         Written atomically (a temporary file in the same directory, then renamed), so a crash
         never leaves a half-written design. Returns the path. Only constant references are
-        exported (a C++ loop sets its own trajectory with ``set_reference_state``).
+        exported (a C++ loop sets its own trajectory with ``set_reference_state``). `monitor`: a
+        :class:`pi_robust.fdi.Detector` calibrated on runs sampled at `sample_time`, whose
+        thresholds the file carries (``load_controller`` then sets the monitor up).
         """
         from pathlib import Path
 
@@ -448,6 +450,15 @@ class IoLinearizingController:
             lines.append(line("correction", self.correction(ts)))
         if self._limits is not None:
             lines += [line("u_min", self._limits[:, 0]), line("u_max", self._limits[:, 1])]
+        if monitor is not None:
+            from .fdi import Detector
+
+            if not isinstance(monitor, Detector):
+                raise TypeError(f"monitor must be a pi_robust.fdi.Detector or None, got {type(monitor).__name__}")
+            if monitor.controller.observer != self._observer or \
+                    getattr(monitor.controller.plant, "_core_module", None) is not getattr(self._plant, "_core_module", None):
+                raise ValueError("monitor: the detector was made for another model or observer than this design")
+            lines += monitor.design_lines(ts)
         write_atomic(path, lambda fh: fh.write("\n".join(lines) + "\n"), binary=False)
         return path
 
@@ -538,7 +549,7 @@ def load_design(path) -> dict:
     try:
         while i < len(tokens):
             key = tokens[i]
-            if key in ("model", "observer", "observer_form"):
+            if key in ("model", "observer", "observer_form", "monitor"):
                 out[key] = tokens[i + 1]
                 i += 2
             elif key == "sample_time":

@@ -7,6 +7,7 @@ from typing import Optional
 
 import numpy as np
 
+from . import faults as _faults
 from ._validation import integer, multiple_of, real, vector
 from .controller import IoLinearizingController
 from .result import SimulationResult
@@ -17,7 +18,7 @@ __all__ = ["simulate", "simulate_open_loop", "SimulationDiverged"]
 
 #: The controller's status flags (C++ ControlStatus), as counted in ``info["status_counts"]``.
 _STATUS_BITS = {"measurement_missing": 1, "saturated": 2, "singular_decoupling": 4, "non_finite_input": 8,
-                "not_discretized": 16, "reconstruction_failed": 32}
+                "not_discretized": 16, "reconstruction_failed": 32, "fault_alarm": 64}
 
 
 class SimulationDiverged(RuntimeError):
@@ -99,6 +100,8 @@ def simulate(
     dropouts=None,
     round_to_step: bool = False,
     input_delay: Optional[float] = None,
+    faults=None,
+    monitor=None,
 ) -> SimulationResult:
     """Simulate the closed loop of `plant` and `controller` in C++ (the GIL is released).
 
@@ -148,6 +151,15 @@ def simulate(
         hardware. A multiple of `dt` with 0 <= input_delay <= sample_time (one sample: u_k acts
         over [t_k+1, t_k+2)). ``result.u`` is the input as computed at each sample (not yet the
         one acting). Default 0.
+    faults : sequence of pi_robust.faults faults, optional
+        Faults of the true loop (:mod:`pi_robust.faults`): actuator bias or loss of
+        effectiveness, sensor bias or drift, parameter changes, each from its onset time (within
+        [0, t_final]) on. The controller does not know them. ``result.info["faults"]`` lists them.
+    monitor : pi_robust.fdi.Detector, optional
+        A calibrated fault detector to run online, inside the controller's step (sampled mode
+        only): ``result.info["monitor"]`` holds its first alarm (time, residual channel) and the
+        number of samples in alarm; ``result.info["status_counts"]["fault_alarm"]`` counts the
+        logged samples in alarm.
 
     Returns
     -------
@@ -181,45 +193,84 @@ def simulate(
     max_abs_state = real(max_abs_state, "max_abs_state", positive=True)
     signals = as_signals(disturbance, plant.n_disturbances, "disturbance")
     x0 = _default_state(plant) if x0 is None else vector(x0, "x0", plant.n_states)
-    nq = plant.n_measurements
-    noise = []
-    if measurement_noise is not None:
-        noise = np.broadcast_to(np.asarray(measurement_noise, dtype=float), (nq,)) if np.ndim(measurement_noise) == 0 \
-            else vector(measurement_noise, "measurement_noise", nq)
-        if np.any(~np.isfinite(noise)) or np.any(noise < 0):
-            raise ValueError(f"measurement_noise must be finite and >= 0, got {np.asarray(noise).tolist()}")
-        noise = [float(v) for v in noise]
+    noise = _noise(measurement_noise, plant.n_measurements)
     seed = integer(noise_seed, "noise_seed", minimum=0)
+    drops = _dropouts(dropouts, plant.n_measurements)
+    if (noise or drops) and sample_time is None:
+        raise ValueError("measurement_noise and dropouts need the sampled mode: give sample_time")
+    delay_steps = _delay_steps(input_delay, dt, sample_time, sample_every)
+    fault_list = _faults.check(faults, plant)
+    fault_specs, plant_changes = _faults.lower(fault_list, plant, t_final)
+
+    core = controller._core_for(sample_time)
+    _check_start(plant, controller, core, x0)
+    if monitor is not None:
+        core = _monitored_core(monitor, controller, core, sample_time)
+    references = controller._loop_references(x0)
+    log = plant._core_module.simulate(
+        plant._core, core, _signal_specs(signals), x0, None, t_final, dt, sample_every, record_every, max_abs_state,
+        _signal_specs(references or []), noise, seed, drops, delay_steps, fault_specs, plant_changes,
+    )
+    alarm = None if monitor is None else _alarm(log)
+    # the metadata is built when first read: everything it needs is immutable or a fresh copy
+    info = functools.partial(_run_info, plant, controller, tuple(signals), references, log["status_counts"], dt=dt,
+                             sample_time=sample_time, t_final=t_final, record_every=record_every, x0=x0.tolist(),
+                             noise=noise, dropouts=drops, input_delay=delay_steps * dt,
+                             faults=tuple(_faults.describe(f, plant) for f in fault_list), monitor=alarm)
+    result = _result(log, info)
+    if log["diverged"]:
+        raise SimulationDiverged(log["message"], log["failure_time"], result)
+    return result
+
+
+def _noise(measurement_noise, nq: int, name: str = "measurement_noise") -> list:
+    """The noise standard deviation per measured signal (a scalar is broadcast); [] for none."""
+    if measurement_noise is None:
+        return []
+    noise = np.broadcast_to(np.asarray(measurement_noise, dtype=float), (nq,)) if np.ndim(measurement_noise) == 0 \
+        else vector(measurement_noise, name, nq)
+    if np.any(~np.isfinite(noise)) or np.any(noise < 0):
+        raise ValueError(f"{name} must be finite and >= 0, got {np.asarray(noise).tolist()}")
+    return [float(v) for v in noise]
+
+
+def _dropouts(dropouts, nq: int, name: str = "dropouts") -> list:
+    """The dropouts as (start, end, channel) tuples, each checked."""
     drops = []
     for k, item in enumerate(dropouts or ()):
         try:
             start, end, channel = item
         except (TypeError, ValueError):
-            raise ValueError(f"dropouts[{k}] must be (start, end, channel), got {item!r}") from None
-        start, end = real(start, f"dropouts[{k}] start"), real(end, f"dropouts[{k}] end")
-        channel = integer(channel, f"dropouts[{k}] channel", minimum=0)
+            raise ValueError(f"{name}[{k}] must be (start, end, channel), got {item!r}") from None
+        start, end = real(start, f"{name}[{k}] start"), real(end, f"{name}[{k}] end")
+        channel = integer(channel, f"{name}[{k}] channel", minimum=0)
         if channel >= nq or end <= start:
-            raise ValueError(f"dropouts[{k}] must have start < end and channel in [0, {nq}), got {item!r}")
+            raise ValueError(f"{name}[{k}] must have start < end and channel in [0, {nq}), got {item!r}")
         drops.append((start, end, channel))
-    if (noise or drops) and sample_time is None:
-        raise ValueError("measurement_noise and dropouts need the sampled mode: give sample_time")
-    delay_steps = _delay_steps(input_delay, dt, sample_time, sample_every)
+    return drops
 
-    core = controller._core_for(sample_time)
-    _check_start(plant, controller, core, x0)
-    references = controller._loop_references(x0)
-    log = plant._core_module.simulate(
-        plant._core, core, _signal_specs(signals), x0, None, t_final, dt, sample_every, record_every, max_abs_state,
-        _signal_specs(references or []), noise, seed, drops, delay_steps,
-    )
-    # the metadata is built when first read: everything it needs is immutable or a fresh copy
-    info = functools.partial(_run_info, plant, controller, tuple(signals), references, log["status_counts"], dt=dt,
-                             sample_time=sample_time, t_final=t_final, record_every=record_every, x0=x0.tolist(),
-                             noise=noise, dropouts=drops, input_delay=delay_steps * dt)
-    result = _result(log, info)
-    if log["diverged"]:
-        raise SimulationDiverged(log["message"], log["failure_time"], result)
-    return result
+
+def _monitored_core(monitor, controller, core, sample_time):
+    """A copy of the sampled core with the detector's monitor set (the cached core is shared)."""
+    from .fdi import Detector
+
+    if not isinstance(monitor, Detector):
+        raise TypeError(f"monitor must be a calibrated pi_robust.fdi.Detector or None, got {type(monitor).__name__}")
+    if sample_time is None:
+        raise ValueError("monitor: the online fault monitor runs in the controller's step, i.e. in the sampled "
+                         "mode: give sample_time (a continuous-time run is evaluated offline with "
+                         "detector.evaluate(result))")
+    core = core.copy()
+    monitor._install(core, controller, sample_time)
+    return core
+
+
+def _alarm(log) -> dict:
+    """What the online monitor saw, as result.info["monitor"] records it."""
+    t = log["alarm_time"]
+    return {"alarm_time": None if not np.isfinite(t) else float(t),
+            "alarm_channel": None if log["alarm_channel"] < 0 else int(log["alarm_channel"]),
+            "alarm_samples": int(log["alarm_samples"])}
 
 
 def _loop_plant(plant, controller, what: str):
@@ -265,7 +316,7 @@ def _default_state(plant) -> np.ndarray:
 
 
 def _run_info(plant, controller, signals, references, counts, *, dt, sample_time, t_final, record_every, x0,
-              noise=(), dropouts=(), input_delay=0.0) -> dict:
+              noise=(), dropouts=(), input_delay=0.0, faults=(), monitor=None) -> dict:
     """SimulationResult.info of one run (simulate and simulate_batch write the same), made of
     JSON types only (lists, str, float, int, bool, None), as SimulationResult normalizes it.
     `counts`: the log's status_counts (per ControlStatus bit, lowest first); `x0` a list."""
@@ -288,6 +339,8 @@ def _run_info(plant, controller, signals, references, counts, *, dt, sample_time
         "measurement_noise": list(noise) or None,
         "dropouts": [list(d) for d in dropouts] or None,
         "input_delay": float(input_delay),
+        "faults": list(faults) or None,
+        "monitor": monitor,
         "status_counts": {name: counts[bit.bit_length() - 1] for name, bit in _STATUS_BITS.items()},
     }
 

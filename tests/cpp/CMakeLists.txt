@@ -44,3 +44,8 @@ target_compile_options(test_no_malloc PRIVATE -UNDEBUG)
 pi_robust_add_test(test_general_model)
 target_compile_definitions(test_general_model PRIVATE EIGEN_RUNTIME_NO_MALLOC)
 target_compile_options(test_general_model PRIVATE -UNDEBUG)
+
+# The fault monitor and the injected faults; also proves the monitored step() allocation-free.
+pi_robust_add_test(test_fault_monitor)
+target_compile_definitions(test_fault_monitor PRIVATE EIGEN_RUNTIME_NO_MALLOC)
+target_compile_options(test_fault_monitor PRIVATE -UNDEBUG)

@@ -46,7 +46,8 @@ struct BatchRun {
   std::vector<Signal> reference;                ///< one per output, or empty: the controller's own
   typename Model::State x0;                     ///< initial plant state
   typename Controller::ObserverState z0;        ///< initial observer state
-  SimulationOptions options;                    ///< t_final, dt, sample_every, ..., as for simulate
+  SimulationOptions options;                    ///< t_final, dt, sample_every, noise, faults, ..., as for simulate
+  std::vector<PlantChange<Model>> plant_changes = {};  ///< parameter faults of the true plant, in time order
 };
 
 /// What every run of a batch shares besides its own data.
@@ -74,6 +75,16 @@ struct RunSummary {
   InputVector max_abs_input;            ///< max |u_j| over the whole run
 
   SimulationLog log;  ///< the trajectory, only with BatchOptions::keep_logs
+
+  // the fault monitor of a sampled run whose controller has one (set_monitor)
+  static constexpr int NRES = Model::ND + Model::NY + Model::NE;
+  using ResidualVector = Eigen::Matrix<double, NRES, 1>;
+  double alarm_time = std::numeric_limits<double>::quiet_NaN();  ///< first alarm [s]; NaN if none
+  int alarm_channel = -1;                 ///< its residual channel; -1 if none
+  long alarm_samples = 0;                 ///< samples in alarm
+  ResidualVector peak_statistic = ResidualVector::Zero();  ///< per channel, over the watched samples
+  ResidualVector residual_sum = ResidualVector::Zero(), residual_sum_squares = ResidualVector::Zero(),
+                 residual_count = ResidualVector::Zero();  ///< moments of the raw residuals watched
 
   RunSummary() { set_nan(); }
   void set_nan() {
@@ -181,26 +192,36 @@ RunSummary<Model> simulate_metrics(const Model& plant, const IoLinearizingContro
                                    const std::vector<Signal>& disturbance, const std::vector<Signal>& reference,
                                    const typename Model::State& x0,
                                    const typename IoLinearizingController<Model, Observers>::ObserverState& z0,
-                                   const SimulationOptions& opt, double settling_time, bool keep_log = false) {
+                                   const SimulationOptions& opt, double settling_time, bool keep_log = false,
+                                   const std::vector<PlantChange<Model>>& plant_changes = {}) {
   using Ctrl = IoLinearizingController<Model, Observers>;
+  static_assert(Ctrl::NRES == RunSummary<Model>::NRES, "residual channels: ND + NY + NE");
   const long steps = detail::checked_steps(opt);
   const double start = detail::checked_window_start(settling_time, steps, opt.dt);
   detail::MetricsAccumulator<Ctrl, Model> acc(plant, start);
 
   RunSummary<Model> out;
   LoopOutcome outcome;
+  typename Ctrl::Monitor monitor;
   if (keep_log) {  // one pass: metrics at every instant, the log at every record_every-th
     detail::LogSink<Model, Observers> log(controller, steps, opt.record_every, out.log);
     detail::TeeSink<decltype(acc), decltype(log)> both{acc, log, 0};
-    outcome = run_closed_loop(plant, controller, disturbance, reference, x0, z0, opt, both);
+    outcome = run_closed_loop(plant, controller, disturbance, reference, x0, z0, opt, both, plant_changes, &monitor);
     log.finish(outcome);
   } else {
-    outcome = run_closed_loop(plant, controller, disturbance, reference, x0, z0, opt, acc);
+    outcome = run_closed_loop(plant, controller, disturbance, reference, x0, z0, opt, acc, plant_changes, &monitor);
   }
   out.diverged = outcome.diverged;
   out.failure_time = outcome.failure_time;
   out.steps = outcome.steps;
   out.message = outcome.message;
+  out.alarm_time = outcome.alarm_time;
+  out.alarm_channel = outcome.alarm_channel;
+  out.alarm_samples = outcome.alarm_samples;
+  out.peak_statistic = monitor.peak_statistic();
+  out.residual_sum = monitor.residual_sum();
+  out.residual_sum_squares = monitor.residual_sum_squares();
+  out.residual_count = monitor.residual_count();
   if (!outcome.diverged) acc.finish(out);
   return out;
 }
@@ -247,7 +268,8 @@ std::vector<RunSummary<Model>> simulate_batch(const std::vector<BatchRun<Model, 
   for (std::size_t i = 0; i < runs.size(); ++i) {
     const BatchRun<Model, Observers>& r = runs[i];
     try {
-      const long steps = detail::check_run(r.controller, r.disturbance, r.reference, r.x0, r.z0, r.options);
+      const long steps = detail::check_run(r.controller, r.disturbance, r.reference, r.x0, r.z0, r.options,
+                                           r.plant_changes);
       detail::checked_window_start(batch.settling_time, steps, r.options.dt);
     } catch (const std::invalid_argument& e) {
       throw std::invalid_argument("run " + std::to_string(i) + ": " + e.what());
@@ -259,7 +281,7 @@ std::vector<RunSummary<Model>> simulate_batch(const std::vector<BatchRun<Model, 
     RunSummary<Model>& s = out[i];
     try {
       s = simulate_metrics(r.plant, r.controller, r.disturbance, r.reference, r.x0, r.z0, r.options,
-                           batch.settling_time, batch.keep_logs);
+                           batch.settling_time, batch.keep_logs, r.plant_changes);
     } catch (const std::exception& e) {
       try {
         s = RunSummary<Model>();

@@ -8,13 +8,21 @@
 //   sample_time <Ts>
 //   <key> <count> <values...>      for parameters, observer_gains, feedback_gains, reference,
 //                                  phi (row-major), gv, gy, u_min, u_max, min_rcond
+//   monitor threshold|cusum|glr    (version 3, optional) the calibrated fault monitor, with
+//                                  monitor_mean, monitor_scale, monitor_threshold (per residual
+//                                  channel; inf: not watched), monitor_drift, monitor_window,
+//                                  monitor_start_sample
 //
+// Values are read as C numbers (strtod): inf and -inf are valid (an unlimited input bound, a
+// channel the monitor does not watch).
 // Written by pi_robust.IoLinearizingController.export_design (atomically). Loading is not on the
 // per-step path: it allocates and throws std::runtime_error with the reason.
 
 #include <Eigen/Core>
 
 #include <cctype>
+#include <cmath>
+#include <cstdlib>
 #include <fstream>
 #include <map>
 #include <sstream>
@@ -27,8 +35,9 @@
 namespace pi_robust {
 
 /// 1: the ZOH form; 2: adds `observer_form zoh|current` and, for the current form, the
-/// correction gain `correction` (version-1 files are read as the ZOH form).
-inline constexpr int kDesignFormatVersion = 2;
+/// correction gain `correction` (version-1 files are read as the ZOH form); 3: adds the fault
+/// monitor (`monitor <kind>` and its settings), optional.
+inline constexpr int kDesignFormatVersion = 3;
 
 /// The parsed file: header fields and named vectors.
 struct DesignFile {
@@ -36,6 +45,7 @@ struct DesignFile {
   std::string model;
   std::string observer;
   std::string observer_form = "zoh";
+  std::string monitor;  ///< the fault monitor's detector (threshold, cusum, glr); empty: none
   double sample_time = 0.0;
   std::map<std::string, std::vector<double>> values;
 
@@ -73,14 +83,24 @@ inline DesignFile read_design(std::istream& in) {
       in >> f.observer_form;
       if (f.observer_form != "zoh" && f.observer_form != "current")
         throw std::runtime_error("design file: observer_form must be 'zoh' or 'current', got '" + f.observer_form + "'");
+    } else if (key == "monitor") {
+      in >> f.monitor;
+      if (f.monitor != "threshold" && f.monitor != "cusum" && f.monitor != "glr")
+        throw std::runtime_error("design file: monitor must be 'threshold', 'cusum' or 'glr', got '" + f.monitor + "'");
     } else if (key == "sample_time") {
       in >> f.sample_time;
     } else {
       std::size_t n = 0;
       if (!(in >> n)) throw std::runtime_error("design file: '" + key + "' needs a count");
       std::vector<double> v(n);
-      for (double& x : v)
-        if (!(in >> x)) throw std::runtime_error("design file: '" + key + "' has fewer than " + std::to_string(n) + " values");
+      std::string token;
+      for (double& x : v) {
+        if (!(in >> token)) throw std::runtime_error("design file: '" + key + "' has fewer than " + std::to_string(n) + " values");
+        char* end = nullptr;
+        x = std::strtod(token.c_str(), &end);
+        if (end == token.c_str() || *end != '\0')
+          throw std::runtime_error("design file: '" + key + "' has a value '" + token + "' that is not a number");
+      }
       f.values[key] = std::move(v);
     }
     if (!in) throw std::runtime_error("design file: malformed entry '" + key + "'");
@@ -119,6 +139,28 @@ IoLinearizingController<Model, Observers> load_controller(const DesignFile& f, c
   }
   if (f.values.count("u_min")) c.set_input_limits(vec("u_min", C::NU), vec("u_max", C::NU));
   if (f.values.count("min_rcond")) c.set_min_rcond(f.get("min_rcond", 1)[0]);
+  if (!f.monitor.empty()) {
+    typename C::Monitor::Settings mon;
+    mon.kind = f.monitor == "threshold" ? DetectorKind::kThreshold
+                                      : (f.monitor == "cusum" ? DetectorKind::kCusum : DetectorKind::kGlr);
+    mon.mean = vec("monitor_mean", C::NRES);
+    mon.scale = vec("monitor_scale", C::NRES);
+    mon.threshold = vec("monitor_threshold", C::NRES);
+    mon.drift = f.get("monitor_drift", 1)[0];
+    const double window = f.get("monitor_window", 1)[0], start = f.get("monitor_start_sample", 1)[0];
+    if (!(window >= 1.0 && window <= kMaxGlrWindow) || window != std::floor(window))
+      throw std::runtime_error("design file: monitor_window must be an integer in [1, " +
+                               std::to_string(kMaxGlrWindow) + "]");
+    if (!(start >= 0.0 && start < 1e15) || start != std::floor(start))
+      throw std::runtime_error("design file: monitor_start_sample must be an integer >= 0");
+    mon.window = static_cast<int>(window);
+    mon.start_sample = static_cast<long>(start);
+    try {
+      c.set_monitor(mon);
+    } catch (const std::invalid_argument& e) {
+      throw std::runtime_error(std::string("design file: ") + e.what());
+    }
+  }
   return c;
 }
 

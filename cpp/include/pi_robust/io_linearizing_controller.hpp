@@ -17,6 +17,7 @@
 
 #include "chain.hpp"
 #include "checks.hpp"
+#include "fault_monitor.hpp"
 #include "model.hpp"
 #include "pi_observer.hpp"
 
@@ -162,10 +163,11 @@ enum ControlStatus : unsigned {
   kNotDiscretized = 16u,      ///< `step` was called before `set_discretization`: observers not advanced
   kReconstructionFailed = 32u,  ///< x^ = Phi^-1(...) could not be computed (no convergence, singular
                                 ///< Jacobian): the previous x^ and the previous input are held
+  kFaultAlarm = 64u,  ///< the fault monitor (set_monitor) has a residual channel above its threshold
 };
 /// How many ControlStatus flags there are (bits 0 .. kControlStatusBits - 1).
-inline constexpr int kControlStatusBits = 6;
-static_assert(kReconstructionFailed == 1u << (kControlStatusBits - 1), "kControlStatusBits must count every flag");
+inline constexpr int kControlStatusBits = 7;
+static_assert(kFaultAlarm == 1u << (kControlStatusBits - 1), "kControlStatusBits must count every flag");
 
 /// Everything the law computes from one measurement and one observer state. `x_hat` is also
 /// the warm start of the next reconstruction that uses this evaluation (a Newton solve):
@@ -227,6 +229,11 @@ class IoLinearizingController {
   /// Per output i, at reference_offset[i]: [y_ref, y_ref', ..., y_ref^(r_i)].
   using ReferenceState = Eigen::Matrix<double, NR, 1>;
   using Evaluation = ControlEvaluation<Model>;
+  /// The fault monitor's residual channels: the ND disturbance estimates in original
+  /// coordinates (section 4.2), then the NO innovations y_i - y^_i of the observers.
+  static constexpr int NRES = ND + NO;
+  using Residual = Eigen::Matrix<double, NRES, 1>;
+  using Monitor = FaultMonitor<NRES>;
 
   /// `observer_gains`: the observers' L stacked in the layout of the bank; `feedback_gains`: the
   /// K_i stacked, K_i = [K_1, ..., K_{r_i}] acting on [y_i - ref_i, y_i^', ..., y_i^(r_i - 1)].
@@ -511,6 +518,25 @@ class IoLinearizingController {
     return z;
   }
 
+  /// The fault monitor's residuals of one evaluation: the disturbance estimates from z and x^,
+  /// then each observer's innovation y_i - y^_i (fault_monitor.hpp).
+  void residual(const Measurement& y, const ObserverState& z, const State& x_hat, Residual& r) const noexcept {
+    Disturbance d;
+    disturbance_estimate(z, x_hat, d);
+    r.template head<ND>() = d;
+    for (int k = 0; k < NO; ++k)
+      r(ND + k) = y(detail::at(coordinate, k)) - z(detail::at(layout.offset, k));
+  }
+
+  /// The fault monitor `step` runs after the law (sampled use; see fault_monitor.hpp): at every
+  /// sample it feeds the residuals of that sample's evaluation to the detectors and flags
+  /// kFaultAlarm while a channel is above its threshold; the first alarm is latched in
+  /// `monitor()`. An innovation whose measurement is missing is not fed (no evidence). Throws
+  /// std::invalid_argument for invalid settings. Resets the monitor.
+  void set_monitor(const typename Monitor::Settings& settings) { monitor_.configure(settings); }
+  void clear_monitor() noexcept { monitor_.disable(); }
+  const Monitor& monitor() const noexcept { return monitor_; }
+
   // ---- the sampled real-time use: one call per sample ------------------------------------
 
   void reset(const Measurement& y) noexcept {
@@ -519,6 +545,7 @@ class IoLinearizingController {
     held_y_ = y;
     last_ = initial_evaluation();
     consecutive_missing_ = 0;
+    monitor_.reset();
   }
   const ObserverState& observer_state() const noexcept { return z_; }
   void set_observer_state(const ObserverState& z) {
@@ -544,6 +571,7 @@ class IoLinearizingController {
         missing = true;
       }
     }
+    const bool monitored = monitor_.enabled();
     for (int j = 0; j < NM; ++j) {
       if (!std::isfinite(y_used(j))) {
         y_used(j) = held_y_(j);
@@ -565,6 +593,13 @@ class IoLinearizingController {
       ++consecutive_missing_;
     } else {
       consecutive_missing_ = 0;
+    }
+    if (monitored) {
+      Residual r;
+      residual(y_used, z_, last_.x_hat, r);
+      for (int k = 0; k < NO; ++k)
+        if (!std::isfinite(y(detail::at(coordinate, k)))) r(ND + k) = std::numeric_limits<double>::quiet_NaN();
+      if (monitor_.update(r)) last_.status |= kFaultAlarm;
     }
     if (discretized_) {
       ObserverState next;
@@ -621,6 +656,7 @@ class IoLinearizingController {
   Measurement held_y_;  ///< the last sample used (a missing measured state is held at it)
   double min_rcond_ = 1e-12;
   long consecutive_missing_ = 0;
+  Monitor monitor_;
   bool discretized_ = false;
   double sample_time_ = std::numeric_limits<double>::quiet_NaN();
   bool limited_ = false;  ///< some input limit is finite (else the clipping is skipped)

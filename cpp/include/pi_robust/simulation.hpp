@@ -15,6 +15,7 @@
 #include <string>
 #include <vector>
 
+#include "faults.hpp"
 #include "io_linearizing_controller.hpp"
 #include "rk4.hpp"
 #include "signals.hpp"
@@ -39,6 +40,7 @@ struct SimulationOptions {
   std::uint64_t noise_seed = 0;               ///< seed of the noise generator (runs are reproducible)
   std::vector<MeasurementDropout> dropouts;   ///< missing samples
   long delay_steps = 0;  ///< computation delay in RK4 steps (0 .. sample_every): u_k acts from t_k + delay
+  std::vector<SignalFault> faults;  ///< actuator and sensor faults of the true loop (faults.hpp)
 };
 
 /// The log: one column per recorded instant (signals x times). If the run diverged the columns
@@ -51,6 +53,10 @@ struct SimulationLog {
   double failure_time = std::numeric_limits<double>::quiet_NaN();
   long steps = 0;  ///< RK4 steps completed
   std::string message;
+  // the fault monitor (sampled mode, IoLinearizingController::set_monitor):
+  double alarm_time = std::numeric_limits<double>::quiet_NaN();  ///< its first alarm [s]; NaN if none
+  int alarm_channel = -1;  ///< the residual channel of that alarm; -1 if none
+  long alarm_samples = 0;  ///< samples with some channel in alarm
 };
 
 namespace detail {
@@ -162,7 +168,7 @@ template <class Model, class Observers>
 long check_run(const IoLinearizingController<Model, Observers>& controller, const std::vector<Signal>& disturbance,
                const std::vector<Signal>& reference, const typename Model::State& x0,
                const typename IoLinearizingController<Model, Observers>::ObserverState& z0,
-               const SimulationOptions& opt) {
+               const SimulationOptions& opt, const std::vector<PlantChange<Model>>& changes = {}) {
   constexpr int NM = Model::NM;
   const long steps = checked_steps(opt);
   require_finite(x0, "x0");
@@ -177,6 +183,7 @@ long check_run(const IoLinearizingController<Model, Observers>& controller, cons
     if (drop.channel < 0 || drop.channel >= NM)
       throw std::invalid_argument("dropout channel must be in [0, " + std::to_string(NM) + ")");
   check_sample_time(controller, opt);
+  check_faults<Model>(opt.faults, changes, static_cast<double>(steps) * opt.dt);
   return steps;
 }
 
@@ -195,6 +202,9 @@ struct LoopOutcome {
   double failure_time = std::numeric_limits<double>::quiet_NaN();
   long steps = 0;  ///< RK4 steps completed
   std::string message;
+  double alarm_time = std::numeric_limits<double>::quiet_NaN();  ///< the fault monitor's first alarm [s]
+  int alarm_channel = -1;  ///< its residual channel; -1 if none
+  long alarm_samples = 0;  ///< samples with some channel in alarm
 };
 
 namespace detail {
@@ -220,6 +230,9 @@ inline void finish_log(SimulationLog& log, const LoopOutcome& outcome, Eigen::In
   log.failure_time = outcome.failure_time;
   log.steps = outcome.steps;
   log.message = outcome.message;
+  log.alarm_time = outcome.alarm_time;
+  log.alarm_channel = outcome.alarm_channel;
+  log.alarm_samples = outcome.alarm_samples;
   if (outcome.diverged) truncate(log, recorded);
 }
 
@@ -251,7 +264,7 @@ PI_ROBUST_FLATTEN LoopOutcome continuous_loop(
     const Model& plant, const IoLinearizingController<Model, Observers>& controller, GridSignals<Model::ND>& dist,
     GridReference<IoLinearizingController<Model, Observers>, Model>& refs, const typename Model::State& x0,
     const typename IoLinearizingController<Model, Observers>::ObserverState& z0, const SimulationOptions& opt,
-    long steps, Sink& sink) {
+    long steps, Sink& sink, const FaultedPlant<Model>& faults) {
   using Ctrl = IoLinearizingController<Model, Observers>;
   using State = typename Model::State;
   using ObserverState = typename Ctrl::ObserverState;
@@ -264,9 +277,23 @@ PI_ROBUST_FLATTEN LoopOutcome continuous_loop(
   Disturbance d0 = dist.at(0), dm, d1;
   ReferenceState r0 = refs.at(0), rm, r1;
   unsigned status = 0;
-  auto stage = [&](const State& xk, const ObserverState& zk, const Disturbance& d, const ReferenceState& r,
-                   typename Ctrl::Evaluation& out, State& dx, ObserverState& dz) {
+  const bool faulty = faults.any();
+  // ts: the stage's time, for the faults only (the signals come from the grid)
+  auto stage = [&](double ts, const State& xk, const ObserverState& zk, const Disturbance& d,
+                   const ReferenceState& r, typename Ctrl::Evaluation& out, State& dx, ObserverState& dz) {
     typename Ctrl::Measurement y;
+    if (faulty) {
+      const Model& true_plant = faults.at(ts);
+      true_plant.measure(xk, y);
+      faults.sensor(ts, y);
+      controller.law(y, zk, r, out);
+      status |= out.status;
+      controller.observer_derivative(y, zk, out, dz);
+      typename Model::Input acting;
+      faults.input(ts, out.u, acting);
+      true_plant.dynamics(xk, acting, d, dx);
+      return;
+    }
     plant.measure(xk, y);
     controller.law(y, zk, r, out);
     status |= out.status;
@@ -277,6 +304,7 @@ PI_ROBUST_FLATTEN LoopOutcome continuous_loop(
     const double t = static_cast<double>(i) * h;
     typename Ctrl::Measurement y;
     plant.measure(x, y);
+    if (faulty) faults.sensor(t, y);
     if (i == steps) {
       if (sink.wants(i)) {
         controller.law(y, z, r0, ev);
@@ -285,22 +313,22 @@ PI_ROBUST_FLATTEN LoopOutcome continuous_loop(
       break;
     }
     status = 0;
-    stage(x, z, d0, r0, ev, k1x, k1z);
+    stage(t, x, z, d0, r0, ev, k1x, k1z);
     if (sink.wants(i)) sink.add(t, x, z, ev, y, r0, d0);
     dm = dist.at(2 * i + 1);
     rm = refs.at(2 * i + 1);
     xs = x + half * k1x;
     zs = z + half * k1z;
-    stage(xs, zs, dm, rm, e, k2x, k2z);
+    stage(t + half, xs, zs, dm, rm, e, k2x, k2z);
     xs = x + half * k2x;
     zs = z + half * k2z;
-    stage(xs, zs, dm, rm, e, k3x, k3z);
+    stage(t + half, xs, zs, dm, rm, e, k3x, k3z);
     const double t_next = static_cast<double>(i + 1) * h;
     d1 = dist.at(2 * i + 2);
     r1 = refs.at(2 * i + 2);
     xs = x + h * k3x;
     zs = z + h * k3z;
-    stage(xs, zs, d1, r1, e, k4x, k4z);
+    stage(t_next, xs, zs, d1, r1, e, k4x, k4z);
     x += sixth * (k1x + 2.0 * (k2x + k3x) + k4x);
     z += sixth * (k1z + 2.0 * (k2z + k3z) + k4z);
     d0 = d1;
@@ -323,9 +351,11 @@ LoopOutcome sampled_loop(const Model& plant, const IoLinearizingController<Model
                          GridReference<IoLinearizingController<Model, Observers>, Model>& refs,
                          const typename Model::State& x0,
                          const typename IoLinearizingController<Model, Observers>::ObserverState& z0,
-                         const SimulationOptions& opt, long steps, Sink& sink) {
+                         const SimulationOptions& opt, long steps, Sink& sink, const FaultedPlant<Model>& faults,
+                         typename IoLinearizingController<Model, Observers>::Monitor* monitor_out) {
   using Ctrl = IoLinearizingController<Model, Observers>;
   using State = typename Model::State;
+  const bool faulty = faults.any();
   Ctrl ctrl(controller);
   State x = x0;
   typename Ctrl::Measurement y_k;
@@ -342,12 +372,28 @@ LoopOutcome sampled_loop(const Model& plant, const IoLinearizingController<Model
   long next_sample = 0;
   typename Model::Input u_pending = Model::Input::Zero();  // computed, not yet applied (input_delay)
   long apply_at = -1;
+  // the outcome with what the fault monitor saw (sample k of the monitor is at t = k * Ts)
+  auto with_monitor = [&](LoopOutcome out) {
+    const auto& mon = ctrl.monitor();
+    if (mon.alarm_sample() >= 0) {
+      out.alarm_time = static_cast<double>(mon.alarm_sample() * opt.sample_every) * h;
+      out.alarm_channel = mon.alarm_channel();
+    }
+    out.alarm_samples = mon.alarm_samples();
+    if (monitor_out) *monitor_out = mon;
+    return out;
+  };
   for (long i = 0;; ++i) {
     const double t = static_cast<double>(i) * h;
     if (i == apply_at) u = u_pending;  // before a new sample: a delay of one sample applies u_k-1 at t_k
     if (i == next_sample) {
       next_sample += opt.sample_every;
-      plant.measure(x, y_k);
+      if (faulty) {
+        faults.at(t).measure(x, y_k);
+        faults.sensor(t, y_k);
+      } else {
+        plant.measure(x, y_k);
+      }
       for (std::size_t j = 0; j < opt.noise_std.size(); ++j)
         y_k(static_cast<Eigen::Index>(j)) += opt.noise_std[j] * gauss(rng);
       for (const MeasurementDropout& drop : opt.dropouts)
@@ -363,18 +409,29 @@ LoopOutcome sampled_loop(const Model& plant, const IoLinearizingController<Model
       if (ctrl.current_form()) z_k = ctrl.corrected_state();  // the state u_k was computed from
       ev = ctrl.last_evaluation();
       if (!ctrl.observer_state().allFinite())
-        return failed(steps, t, i, "the controller produced a non-finite observer state");
-      if (ev.status & kStopFlags) return failed(steps, t, i, stop_message(ev.status));
+        return with_monitor(failed(steps, t, i, "the controller produced a non-finite observer state"));
+      if (ev.status & kStopFlags) return with_monitor(failed(steps, t, i, stop_message(ev.status)));
     }
     if (sink.wants(i)) sink.add(t, x, z_k, ev, y_k, refs.at(2 * i), dist.at(2 * i));
     if (i == steps) break;
     // the plant over one step with u held, its disturbances on the signal grid
-    rk4.step_on_grid([&](int k, const State& s, State& ds) { plant.dynamics(s, u, dist.at(2 * i + k), ds); }, h, x);
+    if (faulty) {
+      rk4.step_on_grid(
+          [&](int k, const State& s, State& ds) {
+            const double ts = k == 2 ? static_cast<double>(i + 1) * h : t + 0.5 * k * h;
+            typename Model::Input acting;
+            faults.input(ts, u, acting);
+            faults.at(ts).dynamics(s, acting, dist.at(2 * i + k), ds);
+          },
+          h, x);
+    } else {
+      rk4.step_on_grid([&](int k, const State& s, State& ds) { plant.dynamics(s, u, dist.at(2 * i + k), ds); }, h, x);
+    }
     if (!(x.array().abs() <= opt.max_abs_state).all())
-      return failed(steps, static_cast<double>(i + 1) * h, i + 1,
-                    detail::state_problem(x, opt.max_abs_state, "the plant state"));
+      return with_monitor(failed(steps, static_cast<double>(i + 1) * h, i + 1,
+                                 detail::state_problem(x, opt.max_abs_state, "the plant state")));
   }
-  return completed(steps);
+  return with_monitor(completed(steps));
 }
 
 }  // namespace detail
@@ -389,20 +446,28 @@ LoopOutcome sampled_loop(const Model& plant, const IoLinearizingController<Model
 ///
 /// The plant (the "true" system) may differ from the controller's nominal model, e.g. in its
 /// parameters. `reference`: one signal per output (values and derivatives are fed forward), or
-/// empty for the controller's constant reference. Throws std::invalid_argument for invalid
-/// options or a non-finite x0 / z0; never on divergence: the outcome says when and why.
+/// empty for the controller's constant reference. `opt.faults` and `plant_changes` (in time
+/// order) inject faults into the true loop (faults.hpp); the controller does not know them.
+/// Throws std::invalid_argument for invalid options, faults or a non-finite x0 / z0; never on
+/// divergence: the outcome says when and why. In the sampled mode, a monitor set on the
+/// controller (set_monitor) runs in every step; the outcome carries its first alarm, and
+/// `monitor_out`, if given, receives its final state (statistics' peaks, residual moments).
 template <class Model, class Observers, class Sink>
 LoopOutcome run_closed_loop(const Model& plant, const IoLinearizingController<Model, Observers>& controller,
                             const std::vector<Signal>& disturbance, const std::vector<Signal>& reference,
                             const typename Model::State& x0,
                             const typename IoLinearizingController<Model, Observers>::ObserverState& z0,
-                            const SimulationOptions& opt, Sink& sink) {
+                            const SimulationOptions& opt, Sink& sink,
+                            const std::vector<PlantChange<Model>>& plant_changes = {},
+                            typename IoLinearizingController<Model, Observers>::Monitor* monitor_out = nullptr) {
   using Ctrl = IoLinearizingController<Model, Observers>;
-  const long steps = detail::check_run(controller, disturbance, reference, x0, z0, opt);
+  const long steps = detail::check_run(controller, disturbance, reference, x0, z0, opt, plant_changes);
   detail::GridSignals<Model::ND> dist(disturbance, opt.dt);
   detail::GridReference<Ctrl, Model> refs(reference, controller, opt.dt);
-  if (opt.sample_every == 0) return detail::continuous_loop(plant, controller, dist, refs, x0, z0, opt, steps, sink);
-  return detail::sampled_loop(plant, controller, dist, refs, x0, z0, opt, steps, sink);
+  const detail::FaultedPlant<Model> faults(plant, plant_changes, opt.faults, opt.dt);
+  if (opt.sample_every == 0)
+    return detail::continuous_loop(plant, controller, dist, refs, x0, z0, opt, steps, sink, faults);
+  return detail::sampled_loop(plant, controller, dist, refs, x0, z0, opt, steps, sink, faults, monitor_out);
 }
 
 namespace detail {
@@ -483,9 +548,9 @@ void simulate_into(SimulationLog& log, const Model& plant, const IoLinearizingCo
                    const std::vector<Signal>& disturbance, const std::vector<Signal>& reference,
                    const typename Model::State& x0,
                    const typename IoLinearizingController<Model, Observers>::ObserverState& z0,
-                   const SimulationOptions& opt) {
+                   const SimulationOptions& opt, const std::vector<PlantChange<Model>>& plant_changes = {}) {
   detail::LogSink<Model, Observers> sink(controller, detail::checked_steps(opt), opt.record_every, log);
-  sink.finish(run_closed_loop(plant, controller, disturbance, reference, x0, z0, opt, sink));
+  sink.finish(run_closed_loop(plant, controller, disturbance, reference, x0, z0, opt, sink, plant_changes));
 }
 
 /// Closed-loop simulation (see run_closed_loop) logged every `opt.record_every` RK4 steps.
@@ -494,9 +559,9 @@ SimulationLog simulate(const Model& plant, const IoLinearizingController<Model, 
                        const std::vector<Signal>& disturbance, const std::vector<Signal>& reference,
                        const typename Model::State& x0,
                        const typename IoLinearizingController<Model, Observers>::ObserverState& z0,
-                       const SimulationOptions& opt) {
+                       const SimulationOptions& opt, const std::vector<PlantChange<Model>>& plant_changes = {}) {
   SimulationLog log;
-  simulate_into(log, plant, controller, disturbance, reference, x0, z0, opt);
+  simulate_into(log, plant, controller, disturbance, reference, x0, z0, opt, plant_changes);
   return log;
 }
 

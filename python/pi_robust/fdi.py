@@ -1,0 +1,683 @@
+"""Fault detection and isolation from the PI-observers' estimates (the paper's outlook, section 5).
+
+The PI-observer estimates the lumped unknown input of every output chain; section 4.2 maps it
+back to disturbances in original coordinates, d^. A fault -- an actuator losing effectiveness, a
+cracked spring, a biased sensor -- enters the loop as an unknown input too, so it shows in d^ (and,
+for sensors, in the observers' output innovations y_i - y^_i) as a departure from the spread of
+fault-free operation. This module turns that into a monitor an engineer can calibrate and trust:
+
+- **residuals**: the ND disturbance estimates d^ and the innovations of the NO observers, the
+  channels the C++ monitor watches (``IoLinearizingController::residual``);
+- **detectors**: per channel on the normalized residual e = (r - mean) / scale, a fixed threshold
+  on |e|, a two-sided CUSUM with drift nu, or a GLR test for a mean change of unknown size and
+  onset within a window of W samples (``fault_monitor.hpp`` states the formulas);
+- **calibration** from fault-free runs for a stated false-alarm rate alpha (the probability that
+  a fault-free run raises an alarm): each run's peak statistic per channel, normalized by the
+  channel's median peak, gives one score per run, and the threshold is the
+  ceil((1 - alpha)(n + 1))-th smallest of the n scores. For a new run exchangeable with the
+  calibration runs (drawn from the same spread of parameters, disturbances and noise) this bounds
+  the false-alarm probability by alpha whatever the residuals' distribution (the conformal
+  prediction argument); it needs n >= (1 - alpha) / alpha runs;
+- **online**: the calibrated detector runs inside the controller's C++ step (``simulate(...,
+  monitor=detector)``, ``Scenario(..., monitor=detector)``, the exported design file), with the
+  alarm in the step's status bits; offline, :meth:`Detector.evaluate` computes the same
+  statistics from a recorded run by the same C++ arithmetic;
+- **isolation**: the residual channel that departs first, and a signature test
+  (:meth:`Detector.isolate`) that fits the departure of d^ by the signature each candidate fault
+  leaves -- a parameter change Delta p leaves E^+ (df/dp) Delta p (a stiffness loss: a residual
+  proportional to the spring's deflection), a loss of effectiveness on u_j one proportional to
+  u_j, a bias on u_j a constant, a sensor bias on a measured state the model's sensitivity to
+  that state -- and ranks the candidates by the fraction of the departure they explain.
+
+Examples
+--------
+>>> import pi_robust as pr
+>>> from pi_robust import fdi, faults
+>>> plant, ctrl = pr.ThreeMassChain(), pr.paper_controller()
+>>> runs = [pr.simulate(pr.ThreeMassChain(m=m), ctrl, t_final=1.5, dt=1e-4, sample_time=1e-4, record_every=1,
+...                     disturbance=[pr.Constant(5), 0, 0])
+...         for m in (0.49, 0.5, 0.51) * 7]                                  # doctest: +SKIP
+>>> det = fdi.Detector(ctrl, "cusum").calibrate(runs, false_alarm_rate=0.1)   # doctest: +SKIP
+"""
+
+from __future__ import annotations
+
+import copy
+import math
+from dataclasses import dataclass, field
+from typing import Any, Dict, List, Optional, Sequence, Tuple
+
+import numpy as np
+
+from . import _core
+from ._validation import integer, real
+from .controller import IoLinearizingController
+from .result import SimulationResult
+
+__all__ = ["Detector", "FdiReport", "Alarm", "Isolation", "DETECTORS"]
+
+#: The smallest threshold: a statistic that was 0 in every fault-free run alarms when positive.
+_TINY = 1e-300
+
+#: The detectors and their C++ DetectorKind.
+DETECTORS = {"threshold": 0, "cusum": 1, "glr": 2}
+
+
+@dataclass(frozen=True)
+class Alarm:
+    """One alarm episode: residual channel `channel` above its threshold from `time` [s] on,
+    for `duration` [s] (to the last sample in alarm)."""
+
+    channel: str
+    time: float
+    duration: float
+
+
+@dataclass(frozen=True)
+class Isolation:
+    """The signature test's ranking: candidate fault names with the fraction of the residual
+    departure each explains (R^2, at most 1) and its fitted size, best first."""
+
+    candidates: Tuple[Tuple[str, float, float], ...]  # (name, r2, estimate)
+
+    @property
+    def best(self) -> Optional[str]:
+        return self.candidates[0][0] if self.candidates else None
+
+
+@dataclass(frozen=True)
+class FdiReport:
+    """What :meth:`Detector.evaluate` found in one run.
+
+    Attributes
+    ----------
+    detected : bool
+        Whether some watched residual channel crossed its threshold.
+    detection_time : float or None
+        The first such sample [s].
+    delay : float or None
+        detection_time - fault_time, when `fault_time` was given and the alarm came after it.
+    channel : int or None
+        The disturbance channel (index into ``plant.disturbance_names``) the fault is isolated
+        to: the d^ channel with the largest statistic / threshold at the first alarm; None if
+        the first alarm was an innovation (then `sensor` names the measured signal) or none.
+    sensor : int or None
+        The measured signal (index into ``plant.measurement_names``) whose innovation raised the
+        first alarm, or None.
+    residual : str or None
+        The residual channel of the first alarm (``detector.channel_names``).
+    alarms : tuple of Alarm
+        Every alarm episode, per channel, in time order.
+    isolation : Isolation or None
+        The signature test (with ``evaluate(..., isolate=True)``).
+    fault : str or None
+        The isolated fault (with ``isolate=True``): the best candidate of the signature test if
+        it explains at least `min_r2` (default 0.5) of the departure of d^, else, if an
+        innovation raised the first alarm, ``SensorFault(<measured signal>)``, else None
+        (detected, not isolated).
+    """
+
+    detected: bool
+    detection_time: Optional[float]
+    delay: Optional[float]
+    channel: Optional[int]
+    sensor: Optional[int]
+    residual: Optional[str]
+    alarms: Tuple[Alarm, ...]
+    isolation: Optional[Isolation] = None
+    fault: Optional[str] = None
+
+
+class Detector:
+    """A residual-based fault detector for one controller design (see the module docstring).
+
+    Parameters
+    ----------
+    controller : IoLinearizingController
+        The design whose runs are monitored (its model and observer kind).
+    kind : {"cusum", "glr", "threshold"}, default "cusum"
+    drift : float, default 0.5
+        CUSUM's drift nu, in units of the channel's fault-free spread (>= 0): changes smaller
+        than about 2 nu are not accumulated.
+    window : int, default 32
+        GLR's window W in samples, 1 .. ``pi_robust._core.MAX_GLR_WINDOW`` (128).
+    settling_time : float, default 0.5
+        The monitor watches from this time on [s] (the loop's start-up transient is not a fault);
+        calibration uses the same window.
+    channels : sequence of str or int, optional
+        The residual channels to watch (names from :attr:`channel_names`, or indices); default
+        all. The others are computed but never alarm.
+
+    Raises
+    ------
+    TypeError, ValueError
+        For an argument of the wrong type or out of range (the message names it).
+    """
+
+    def __init__(self, controller, kind: str = "cusum", *, drift: float = 0.5, window: int = 32,
+                 settling_time: float = 0.5, channels=None) -> None:
+        if not isinstance(controller, IoLinearizingController):
+            raise TypeError(f"controller must be a pi_robust.IoLinearizingController, got {type(controller).__name__}")
+        if kind not in DETECTORS:
+            raise ValueError(f"kind must be one of {sorted(DETECTORS)}, got {kind!r}")
+        self._controller = controller
+        self._kind = kind
+        self._drift = real(drift, "drift", nonnegative=True)
+        self._window = integer(window, "window", minimum=1)
+        if self._window > _core.MAX_GLR_WINDOW:
+            raise ValueError(f"window must be in [1, {_core.MAX_GLR_WINDOW}], got {self._window}")
+        self._settling = real(settling_time, "settling_time", nonnegative=True)
+        core_type = controller._core_type
+        plant = controller.plant
+        self._offsets = list(core_type.observer_offsets)
+        self._coords = list(core_type.observer_coordinates)
+        self._nd = plant.n_disturbances
+        self._names = tuple([f"d_hat:{n}" for n in plant.disturbance_names]
+                            + [f"innovation:{plant.measurement_names[c]}" for c in self._coords])
+        n = len(self._names)
+        if channels is None:
+            watched = np.ones(n, dtype=bool)
+        else:
+            watched = np.zeros(n, dtype=bool)
+            if isinstance(channels, (str, int)):
+                raise TypeError("channels must be a sequence of channel names or indices, e.g. ['d_hat:d2']")
+            for c in channels:
+                if isinstance(c, str):
+                    if c not in self._names:
+                        raise ValueError(f"channels: no residual channel {c!r}; valid: {list(self._names)}")
+                    watched[self._names.index(c)] = True
+                else:
+                    i = integer(c, "channels entry", minimum=0)
+                    if i >= n:
+                        raise ValueError(f"channels: index must be in [0, {n}), got {i}")
+                    watched[i] = True
+            if not watched.any():
+                raise ValueError("channels must name at least one residual channel")
+        self._watched = watched
+        self._mean = np.zeros(n)
+        self._scale = np.ones(n)
+        self._threshold = np.full(n, np.inf)
+        self._period: Optional[float] = None   # the residual sample period of the calibration runs
+        self._sampled: Optional[bool] = None  # calibrated on sampled (True) or continuous (False) runs
+        self._calibration: Optional[dict] = None
+
+    # ---- description --------------------------------------------------------------------
+
+    @property
+    def kind(self) -> str:
+        return self._kind
+
+    @property
+    def controller(self) -> IoLinearizingController:
+        return self._controller
+
+    @property
+    def channel_names(self) -> Tuple[str, ...]:
+        """The residual channels: ``d_hat:<disturbance>`` per disturbance channel, then
+        ``innovation:<measured signal>`` per observer."""
+        return self._names
+
+    @property
+    def calibrated(self) -> bool:
+        return self._calibration is not None
+
+    @property
+    def mean(self) -> np.ndarray:
+        return self._mean.copy()
+
+    @property
+    def scale(self) -> np.ndarray:
+        return self._scale.copy()
+
+    @property
+    def thresholds(self) -> np.ndarray:
+        """Per channel, on the statistic (inf: not watched)."""
+        return self._threshold.copy()
+
+    @property
+    def calibration(self) -> Optional[dict]:
+        """What calibration used and found: runs, false_alarm_rate, the score quantile, the
+        sample period, per-run scores."""
+        return None if self._calibration is None else copy.deepcopy(self._calibration)
+
+    def __repr__(self) -> str:
+        state = "calibrated" if self.calibrated else "not calibrated"
+        return f"Detector({self._kind!r}, {len(self._names)} channels, {state})"
+
+    def _start_sample(self, period: float) -> int:
+        return int(math.ceil(self._settling / period - 1e-9))
+
+    # ---- residuals ----------------------------------------------------------------------
+
+    def _check_result(self, result, where: str = "result") -> None:
+        if not isinstance(result, SimulationResult):
+            raise TypeError(f"{where} must be a pi_robust.SimulationResult, got {type(result).__name__}")
+        plant = self._controller.plant
+        info = result.info
+        same = (info.get("plant", {}).get("type") == type(plant).__name__
+                and list(info.get("state_names", [])) == list(plant.state_names)
+                and list(info.get("measurement_names", [])) == list(plant.measurement_names)
+                and list(info.get("disturbance_names", [])) == list(plant.disturbance_names))
+        if not same:
+            raise ValueError(
+                f"{where} is a run of another model ({info.get('plant', {}).get('type')!r}, states "
+                f"{info.get('state_names')}, measured {info.get('measurement_names')}) than this detector's "
+                f"({type(plant).__name__}, states {list(plant.state_names)}, measured "
+                f"{list(plant.measurement_names)})")
+        if info.get("observer") != self._controller.observer:
+            raise ValueError(f"{where} was run with the {info.get('observer')!r} observer, this detector watches "
+                             f"the {self._controller.observer!r} design")
+        if result.z.shape[0] != self._controller._core_type.NZ:
+            raise ValueError(f"{where} has {result.z.shape[0]} observer states, this detector's design "
+                             f"{self._controller._core_type.NZ}: a run of another design")
+
+    @staticmethod
+    def _sampling(result) -> Tuple[float, bool, slice]:
+        """The residual sample period of a run, whether it is sampled, and the rows that are
+        samples."""
+        info = result.info
+        dt, every, ts = info["dt"], info["record_every"], info.get("sample_time")
+        if ts is None:
+            return dt * every, False, slice(None)
+        n_sample = int(round(ts / dt))
+        if n_sample % every:
+            raise ValueError(
+                f"result: recorded every {every} steps, which does not divide the sample time ({n_sample} steps "
+                f"of dt): simulate with a record_every that divides it (e.g. 1) to evaluate a sampled run")
+        return ts, True, slice(None, None, n_sample // every)
+
+    def residuals(self, result) -> Tuple[np.ndarray, np.ndarray]:
+        """The residual channels of a recorded run, at its samples (every record of a
+        continuous-time run): ``(t, R)`` with R shaped (channels, samples). An innovation whose
+        measurement is missing (NaN) is NaN."""
+        self._check_result(result)
+        _, _, rows = self._sampling(result)
+        t = np.asarray(result.t)[rows]
+        y, z = np.asarray(result.y)[:, rows], np.asarray(result.z)[:, rows]
+        innov = np.array([y[c] - z[o] for c, o in zip(self._coords, self._offsets)])
+        return t, np.vstack([np.asarray(result.d_hat)[:, rows], innov])
+
+    def statistics(self, result) -> Tuple[np.ndarray, np.ndarray]:
+        """The detector statistics of a recorded run, ``(t, S)`` (channels x samples), zero
+        before the settling time: exactly what the online monitor computes from the same
+        samples."""
+        self._require_calibrated()
+        self._check_sampling(result)
+        t, r = self.residuals(result)
+        return t, self._statistics(r, self._period)
+
+    def _statistics(self, r: np.ndarray, period: float, mean=None, scale=None) -> np.ndarray:
+        return _core.monitor_statistics(np.ascontiguousarray(r), self._mean if mean is None else mean,
+                                        self._scale if scale is None else scale, DETECTORS[self._kind],
+                                        self._drift, self._window, self._start_sample(period))
+
+    def _require_calibrated(self) -> None:
+        if not self.calibrated:
+            raise ValueError("this detector is not calibrated: call detector.calibrate(fault_free_runs, "
+                             "false_alarm_rate=...) first")
+
+    def _check_sampling(self, result, where: str = "result") -> None:
+        period, sampled, _ = self._sampling(result)
+        if sampled != self._sampled or not math.isclose(period, self._period, rel_tol=1e-9):
+            what = lambda s, p: f"{'sampled' if s else 'continuous-time runs recorded'} every {p!r} s"
+            raise ValueError(f"{where}: the detector was calibrated on {what(self._sampled, self._period)}, this run "
+                             f"is {what(sampled, period)}: the statistics depend on the sample period")
+
+    # ---- calibration ----------------------------------------------------------------------
+
+    def calibrate(self, fault_free_runs, false_alarm_rate: float = 0.01, *, t_final: Optional[float] = None,
+                  dt: Optional[float] = None, threads: Optional[int] = None) -> "Detector":
+        """Set mean, scale and thresholds from fault-free runs for a false-alarm rate.
+
+        Parameters
+        ----------
+        fault_free_runs : sequence of SimulationResult, a BatchResult, or sequence of Scenario
+            Recorded runs (all of this detector's model and observer, all sampled alike), the
+            results of a :func:`~pi_robust.batch.simulate_batch` run with ``record_every``, or
+            sampled scenarios, which are run here on C++ threads (two passes: the residual
+            moments, then the statistics' peaks, computed online by the monitor itself; no
+            trajectory is kept) with `t_final` and `dt`.
+        false_alarm_rate : float, default 0.01
+            alpha in (0, 1): the probability that a fault-free run like these raises an alarm.
+            Needs at least ceil((1 - alpha) / alpha) runs.
+
+        Returns
+        -------
+        Detector
+            self, calibrated.
+
+        Raises
+        ------
+        ValueError
+            A rate outside (0, 1); too few runs for it; a run of another model or observer, or
+            sampled otherwise than the others; a run with no sample after the settling time; a
+            scenario without a sample time.
+        """
+        from .batch import BatchResult, Scenario
+
+        alpha = real(false_alarm_rate, "false_alarm_rate")
+        if not 0.0 < alpha < 1.0:
+            raise ValueError(f"false_alarm_rate must be in (0, 1), got {alpha!r}")
+        if isinstance(fault_free_runs, BatchResult):
+            runs = list(fault_free_runs.results)
+            if any(r is None for r in runs):
+                raise ValueError("fault_free_runs: the batch holds no trajectories (or a diverged run): run "
+                                 "simulate_batch with record_every=1, or pass the scenarios themselves")
+        elif isinstance(fault_free_runs, (SimulationResult, Scenario)):
+            raise TypeError("fault_free_runs must be a sequence of runs (one run cannot support a rate)")
+        else:
+            try:
+                runs = list(fault_free_runs)
+            except TypeError:
+                raise TypeError("fault_free_runs must be a sequence of SimulationResult or Scenario, or a "
+                                f"BatchResult, got {type(fault_free_runs).__name__}") from None
+        if not runs:
+            raise ValueError("fault_free_runs is empty")
+        needed = math.ceil((1.0 - alpha) / alpha - 1e-12)
+        if len(runs) < needed:
+            raise ValueError(f"fault_free_runs: {len(runs)} runs cannot support false_alarm_rate={alpha!r}: it "
+                             f"needs at least {needed} runs (ceil((1 - alpha) / alpha))")
+        if all(isinstance(r, Scenario) for r in runs):
+            peaks, period, mean, scale = self._peaks_from_scenarios(runs, t_final, dt, threads)
+            sampled = True
+        elif any(isinstance(r, Scenario) for r in runs):
+            raise TypeError("fault_free_runs mixes Scenario and SimulationResult entries")
+        else:
+            peaks, period, sampled, mean, scale = self._peaks_from_results(runs)
+        watched = self._watched & (scale > 0) & np.isfinite(scale)
+        if not watched.any():
+            raise ValueError("fault_free_runs: no watched residual channel varies in these runs (all spreads are "
+                             "zero): nothing to calibrate on")
+        # each channel's peaks in units of their median (the largest, if most runs peak at 0; a
+        # channel whose statistic stays 0 in every run alarms on any positive value)
+        median = np.median(peaks, axis=0)
+        top = np.max(peaks, axis=0)
+        norm = np.where(median > 0, median, np.where(top > 0, top, _TINY))
+        scores = np.max(peaks[:, watched] / norm[watched], axis=1)
+        n = len(scores)
+        k = math.ceil((1.0 - alpha) * (n + 1) - 1e-9)
+        q = float(np.sort(scores)[k - 1])
+        self._mean = mean
+        self._scale = np.where(watched, scale, 1.0)
+        self._threshold = np.where(watched, np.maximum(q * norm, _TINY), np.inf)
+        self._period, self._sampled = float(period), bool(sampled)
+        self._calibration = {"runs": n, "false_alarm_rate": alpha, "order_statistic": k, "score_threshold": q,
+                             "sample_period": float(period), "sampled": bool(sampled),
+                             "scores": scores.tolist(), "peak_norm": norm.tolist()}
+        return self
+
+    def _peaks_from_results(self, runs):
+        period = sampled = None
+        residuals = []
+        for i, r in enumerate(runs):
+            where = f"fault_free_runs[{i}]"
+            self._check_result(r, where)
+            p, s, _ = self._sampling(r)
+            if period is None:
+                period, sampled = p, s
+            elif s != sampled or not math.isclose(p, period, rel_tol=1e-9):
+                raise ValueError(f"{where} is sampled every {p!r} s ({'sampled' if s else 'continuous'}), the first "
+                                 f"run every {period!r} s: calibrate on runs sampled alike")
+            t, res = self.residuals(r)
+            start = self._start_sample(period)
+            if res.shape[1] <= start:
+                raise ValueError(f"{where} has no sample after settling_time = {self._settling!r} s")
+            residuals.append(res)
+        start = self._start_sample(period)
+        pooled = np.hstack([res[:, start:] for res in residuals])
+        with np.errstate(invalid="ignore"):
+            mean = np.nanmean(pooled, axis=1)
+            scale = np.nanstd(pooled, axis=1)
+        mean = np.where(np.isfinite(mean), mean, 0.0)
+        safe = np.where((scale > 0) & np.isfinite(scale), scale, 1.0)
+        peaks = np.array([self._statistics(res, period, mean, safe)[:, start:].max(axis=1) for res in residuals])
+        return peaks, period, sampled, mean, np.where(np.isfinite(scale), scale, 0.0)
+
+    def _peaks_from_scenarios(self, scenarios, t_final, dt, threads):
+        from .batch import simulate_batch
+
+        if t_final is None or dt is None:
+            raise ValueError("calibrating from scenarios needs t_final and dt (the runs are simulated here)")
+        ts = {s.sample_time for s in scenarios}
+        if None in ts:
+            raise ValueError("fault_free_runs: a scenario without a sample_time: the online monitor runs in the "
+                             "sampled controller's step (calibrate continuous-time runs from their results)")
+        if len(ts) != 1:
+            raise ValueError(f"fault_free_runs: the scenarios have different sample times {sorted(ts)}: calibrate "
+                             "on runs sampled alike")
+        period = ts.pop()
+        for i, s in enumerate(scenarios):
+            if s.controller.plant.__class__ is not self._controller.plant.__class__ or \
+                    s.controller.observer != self._controller.observer or \
+                    getattr(s.plant, "_core_module", None) is not self._controller.plant._core_module:
+                raise ValueError(f"fault_free_runs[{i}] is a scenario of another model or observer than this "
+                                 "detector's")
+        n = len(self._names)
+        settings = lambda mean, scale: {"mean": mean, "scale": scale, "threshold": np.full(n, np.inf)}
+        # pass 1: raw residual moments
+        probe = self._provisional(settings(np.zeros(n), np.ones(n)), period)
+        out = simulate_batch([_with_monitor(s, probe) for s in scenarios], t_final=t_final, dt=dt, threads=threads,
+                             progress=False)
+        data = out.info["monitor"]
+        if np.any(out.table["diverged"]):
+            bad = int(np.flatnonzero(out.table["diverged"])[0])
+            raise ValueError(f"fault_free_runs[{bad}] diverged: {out.table['message'][bad]}")
+        count = data["residual_count"].sum(axis=0)
+        if np.any(count[self._watched] == 0):
+            raise ValueError(f"fault_free_runs have no sample after settling_time = {self._settling!r} s")
+        mean = data["residual_sum"].sum(axis=0) / np.maximum(count, 1)
+        var = data["residual_sum_squares"].sum(axis=0) / np.maximum(count, 1) - mean**2
+        scale = np.sqrt(np.maximum(var, 0.0))
+        safe = np.where(scale > 0, scale, 1.0)
+        # pass 2: the statistics' peaks with the fault-free normalization
+        probe = self._provisional(settings(mean, safe), period)
+        out = simulate_batch([_with_monitor(s, probe) for s in scenarios], t_final=t_final, dt=dt, threads=threads,
+                             progress=False)
+        return out.info["monitor"]["peak_statistic"], period, mean, scale
+
+    def _provisional(self, settings: dict, period: float) -> "Detector":
+        d = copy.copy(self)
+        d._mean, d._scale, d._threshold = settings["mean"], settings["scale"], settings["threshold"]
+        d._period, d._sampled, d._calibration = period, True, {"provisional": True}
+        return d
+
+    # ---- online ---------------------------------------------------------------------------
+
+    def settings(self, sample_time: float) -> dict:
+        """The monitor settings for a sampled controller at `sample_time` (what a design file
+        carries): kind, mean, scale, threshold, drift, window, start_sample."""
+        self._require_calibrated()
+        ts = real(sample_time, "sample_time", positive=True)
+        if not self._sampled or not math.isclose(ts, self._period, rel_tol=1e-9):
+            raise ValueError(
+                f"sample_time: the detector was calibrated on "
+                f"{'sampled runs' if self._sampled else 'continuous-time runs'} with period {self._period!r} s; the "
+                f"online monitor needs a calibration on runs sampled every {ts!r} s (the statistics depend on it)")
+        return {"kind": self._kind, "mean": self._mean.copy(), "scale": self._scale.copy(),
+                "threshold": self._threshold.copy(), "drift": self._drift, "window": self._window,
+                "start_sample": self._start_sample(ts)}
+
+    def _install(self, core, controller, sample_time: float) -> None:
+        if controller.observer != self._controller.observer or \
+                getattr(controller.plant, "_core_module", None) is not self._controller.plant._core_module:
+            raise ValueError("monitor: the detector was made for another model or observer than this controller's")
+        s = self.settings(sample_time)
+        core.set_monitor(DETECTORS[s["kind"]], s["mean"], s["scale"], s["threshold"], s["drift"], s["window"],
+                         s["start_sample"])
+
+    # ---- evaluation -----------------------------------------------------------------------
+
+    def evaluate(self, result, *, fault_time: Optional[float] = None, isolate: bool = False,
+                 min_r2: float = 0.5) -> FdiReport:
+        """Run the detectors over a recorded run (see :class:`FdiReport`).
+
+        Parameters
+        ----------
+        result : SimulationResult
+            A run of this detector's model and observer, sampled like the calibration runs.
+        fault_time : float, optional
+            The fault's onset, for the reported delay.
+        isolate : bool, default False
+            Also run the signature test (:meth:`isolate`) after the first alarm, and name the
+            isolated fault (``report.fault``).
+        min_r2 : float, default 0.5
+            The fraction of the departure a signature must explain to be named the fault.
+        """
+        self._require_calibrated()
+        self._check_sampling(result)
+        if fault_time is not None:
+            fault_time = real(fault_time, "fault_time", nonnegative=True)
+        t, r = self.residuals(result)
+        s = self._statistics(r, self._period)
+        over = s > self._threshold[:, None]
+        alarms: List[Alarm] = []
+        for c in range(over.shape[0]):
+            idx = np.flatnonzero(over[c])
+            if idx.size == 0:
+                continue
+            breaks = np.flatnonzero(np.diff(idx) > 1)
+            starts = np.concatenate([[idx[0]], idx[breaks + 1]])
+            ends = np.concatenate([idx[breaks], [idx[-1]]])
+            alarms += [Alarm(self._names[c], float(t[a]), float(t[b] - t[a])) for a, b in zip(starts, ends)]
+        alarms.sort(key=lambda a: (a.time, a.channel))
+        any_over = over.any(axis=0)
+        if not any_over.any():
+            return FdiReport(False, None, None, None, None, None, tuple(alarms))
+        k = int(np.flatnonzero(any_over)[0])
+        ratio = np.where(over[:, k], s[:, k] / self._threshold, -np.inf)
+        c = int(np.argmax(ratio))
+        detection = float(t[k])
+        delay = None if fault_time is None or detection < fault_time else detection - fault_time
+        channel = c if c < self._nd else None
+        sensor = None if c < self._nd else self._coords[c - self._nd]
+        iso, fault = None, None
+        if isolate:
+            min_r2 = real(min_r2, "min_r2")
+            iso = self.isolate(result, after=detection)
+            if iso.candidates and iso.candidates[0][1] >= min_r2:
+                fault = iso.candidates[0][0]
+            elif sensor is not None:
+                fault = f"SensorFault({self._controller.plant.measurement_names[sensor]})"
+        return FdiReport(True, detection, delay, channel, sensor, self._names[c], tuple(alarms), iso, fault)
+
+    def isolate(self, result, *, after: float, window: float = 0.5, points: int = 400,
+                parameters: Optional[Sequence[str]] = None) -> Isolation:
+        """The signature test: which candidate fault explains the departure of d^ after `after`.
+
+        Over [after, after + window] (at most `points` samples), the departure Delta(t) = d^(t) -
+        mean of the fault-free runs is fitted, channel by channel weighted by the fault-free
+        spread, by theta * s_h(t) for each candidate h, with s_h the change of the equivalent
+        disturbance per unit fault at the estimated state x^(t) and input u(t):
+
+        - ``ParameterChange(p)``: E^+ (f(x^, u; p + dp) - f(x^, u; p)) / dp (the true plant's
+          dynamics f, its disturbance input matrix E = df/dd);
+        - ``ActuatorGain(u_j)``: E^+ (df/du_j) u_j (theta: factor - 1);
+        - ``ActuatorBias(u_j)``: E^+ (df/du_j);
+        - ``SensorBias(x_i)`` for a measured state x_i: E^+ (df/dx_i) (the model evaluated at a
+          displaced state; theta: minus the bias).
+
+        Candidates are ranked by R^2 = 1 - |Delta - theta s_h|^2 / |Delta|^2.
+        """
+        self._require_calibrated()
+        self._check_result(result)
+        after = real(after, "after", nonnegative=True)
+        window = real(window, "window", positive=True)
+        points = integer(points, "points", minimum=2)
+        t = np.asarray(result.t)
+        sel = np.flatnonzero((t >= after - 1e-12) & (t <= after + window + 1e-12))
+        if sel.size < 2:
+            raise ValueError(f"after: no samples of the run in [{after!r}, {after + window!r}]")
+        sel = sel[np.unique(np.linspace(0, sel.size - 1, min(points, sel.size)).round().astype(int))]
+        nominal = self._controller.plant
+        params = dict(result.info.get("plant", {}))
+        params.pop("type", None)
+        params = {k: v for k, v in params.items() if k in nominal.parameters} or nominal.parameters
+        from .faults import _with_parameters
+
+        plant = _with_parameters(nominal, params)
+        names = list(nominal.parameters) if parameters is None else list(parameters)
+        for p in names:
+            if p not in params:
+                raise ValueError(f"parameters: the plant has no parameter {p!r}; valid: {sorted(params)}")
+        nx, nu, nd = nominal.n_states, nominal.n_inputs, nominal.n_disturbances
+        x_hat, u = np.asarray(result.x_hat)[:, sel], np.asarray(result.u)[:, sel]
+        delta = (np.asarray(result.d_hat)[:, sel] - self._mean[:nd, None]) / self._scale[:nd, None]
+        measured_states = _measured_states(nominal)
+        shifted = {p: _with_parameters(nominal, {**params, p: params[p] + _step(params[p])}) for p in names}
+        sig: Dict[str, np.ndarray] = {}
+        for key in ([f"ParameterChange({p})" for p in names] + [f"ActuatorGain({nominal.input_names[j]})" for j in range(nu)]
+                    + [f"ActuatorBias({nominal.input_names[j]})" for j in range(nu)]
+                    + [f"SensorBias({nominal.state_names[i]})" for i in measured_states]):
+            sig[key] = np.zeros((nd, sel.size))
+        zero_d = np.zeros(nd)
+        for n in range(sel.size):
+            x, uu = x_hat[:, n], u[:, n]
+            f0 = plant.dynamics(x, uu, zero_d)
+            e_mat = np.column_stack([plant.dynamics(x, uu, np.eye(nd)[i]) - f0 for i in range(nd)])
+            pinv = np.linalg.pinv(e_mat)
+            for p in names:
+                dp = shifted[p].parameters[p] - params[p]
+                sig[f"ParameterChange({p})"][:, n] = pinv @ (shifted[p].dynamics(x, uu, zero_d) - f0) / dp
+            for j in range(nu):
+                du = np.zeros(nu)
+                du[j] = 1.0
+                g = pinv @ (plant.dynamics(x, uu + du, zero_d) - f0)
+                sig[f"ActuatorGain({nominal.input_names[j]})"][:, n] = g * uu[j]
+                sig[f"ActuatorBias({nominal.input_names[j]})"][:, n] = g
+            for i in measured_states:
+                h = 1e-6 * max(1.0, abs(x[i]))
+                xs = x.copy()
+                xs[i] += h
+                sig[f"SensorBias({nominal.state_names[i]})"][:, n] = pinv @ (plant.dynamics(xs, uu, zero_d) - f0) / h
+        total = float(np.sum(delta**2))
+        ranking = []
+        for key, s in sig.items():
+            s = s / self._scale[:nd, None]
+            ss = float(np.sum(s * s))
+            if ss <= 0 or total <= 0:
+                continue
+            theta = float(np.sum(s * delta) / ss)
+            r2 = 1.0 - float(np.sum((delta - theta * s) ** 2)) / total
+            ranking.append((key, r2, theta))
+        ranking.sort(key=lambda c: -c[1])
+        return Isolation(tuple(ranking))
+
+    # ---- persistence ------------------------------------------------------------------------
+
+    def design_lines(self, sample_time: float) -> List[str]:
+        """The design-file lines of the monitor (format version 3; see design_io.hpp)."""
+        s = self.settings(sample_time)
+
+        def line(key, values):
+            values = np.asarray(values, dtype=float).ravel()
+            return f"{key} {values.size} " + " ".join(repr(float(v)) for v in values)
+
+        return [f"monitor {s['kind']}", line("monitor_mean", s["mean"]), line("monitor_scale", s["scale"]),
+                line("monitor_threshold", s["threshold"]), line("monitor_drift", [s["drift"]]),
+                line("monitor_window", [s["window"]]), line("monitor_start_sample", [s["start_sample"]])]
+
+
+def _with_monitor(scenario, detector):
+    import dataclasses
+
+    return dataclasses.replace(scenario, monitor=detector)
+
+
+def _step(value: float) -> float:
+    return 1e-6 * max(abs(value), 1e-3)
+
+
+def _measured_states(plant) -> List[int]:
+    """The state indices the plant's sensors read directly (a measurement row that is a unit
+    vector of the state)."""
+    nx = plant.n_states
+    base = plant.measure(np.zeros(nx))
+    out = []
+    for i in range(nx):
+        e = np.zeros(nx)
+        e[i] = 1.0
+        diff = plant.measure(e) - base
+        hit = np.flatnonzero(np.abs(diff) > 0)
+        if hit.size == 1 and abs(diff[hit[0]] - 1.0) < 1e-12:
+            out.append(i)
+    return out

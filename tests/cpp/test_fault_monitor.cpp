@@ -1,0 +1,311 @@
+// The fault monitor (fault_monitor.hpp) and the injected faults (faults.hpp), in C++ alone:
+// - the detectors' statistics against their closed forms and a brute-force GLR;
+// - inside IoLinearizingController::step: the alarm bit and the latched first alarm, equal to
+//   the offline statistics of the same residuals, and no heap allocation;
+// - a version-3 design file carries the monitor (inf thresholds included) into load_controller;
+// - in the loop: an actuator bias equals a disturbance on the same channel, a plant change at
+//   t = 0 equals the changed plant, a sensor bias leaves the true output off by the bias.
+
+#ifndef EIGEN_RUNTIME_NO_MALLOC
+#error "this test must be compiled with -DEIGEN_RUNTIME_NO_MALLOC"
+#endif
+
+#include <pi_robust/design_io.hpp>
+#include <pi_robust/fault_monitor.hpp>
+#include <pi_robust/io_linearizing_controller.hpp>
+#include <pi_robust/models/three_mass_chain.hpp>
+#include <pi_robust/simulation.hpp>
+
+#include <sstream>
+
+#include "test_support.hpp"
+
+#include "counting_new.hpp"
+
+namespace {
+
+using namespace pi_robust_test;
+using pi_robust::ChannelDetector;
+using pi_robust::DetectorKind;
+using pi_robust::ThreeMassChain;
+using Ctrl = pi_robust::IoLinearizingController<ThreeMassChain, pi_robust::PiObservers>;
+
+Ctrl paper_controller(double ts) {
+  typename Ctrl::FeedbackGains K;
+  K << 100, 20, 6250000, 500000, 15000, 200;
+  typename Ctrl::ObserverGains L;
+  L << butterworth_gains(3, 500), butterworth_gains(5, 500), butterworth_gains(3, 500);
+  Ctrl c(ThreeMassChain(), L, K, typename Ctrl::Output(0.25, 0.3));
+  typename Ctrl::ObserverMatrix phi = Ctrl::ObserverMatrix::Zero();
+  typename Ctrl::ObserverGains gv, gy;
+  for (std::size_t k = 0; k < Ctrl::layout.dim.size(); ++k) {
+    const int off = Ctrl::layout.offset[k], n = Ctrl::layout.dim[k];
+    const Discretization d = discretize_chain(Ctrl::layout.order[k], true, L.segment(off, n), ts);
+    phi.block(off, off, n, n) = d.phi;
+    gv.segment(off, n) = d.gv;
+    gy.segment(off, n) = d.gy;
+  }
+  c.set_discretization(phi, gv, gy, ts);
+  return c;
+}
+
+std::vector<pi_robust::Signal> paper_disturbance() {
+  return {pi_robust::Signal(5.0), pi_robust::Signal(0.0, {pi_robust::Sine{10.0, 5.0, 0.0}}),
+          pi_robust::Signal(0.0, {pi_robust::Sine{20.0, 10.0, 0.0}})};
+}
+
+void detectors_match_their_closed_forms() {
+  // CUSUM on a constant e = c > nu: g+ = n (c - nu); on -c: g- the same
+  ChannelDetector up, down;
+  double s_up = 0.0, s_down = 0.0;
+  for (int n = 1; n <= 10; ++n) {
+    s_up = up.update(2.0, DetectorKind::kCusum, 0.5, 1);
+    s_down = down.update(-2.0, DetectorKind::kCusum, 0.5, 1);
+  }
+  PR_CHECK(std::abs(s_up - 15.0) < 1e-12 && std::abs(s_down - 15.0) < 1e-12);
+  // ... and below the drift it stays at zero
+  ChannelDetector quiet;
+  double s_quiet = 1.0;
+  for (int n = 0; n < 50; ++n) s_quiet = quiet.update(n % 2 ? 0.4 : -0.4, DetectorKind::kCusum, 0.5, 1);
+  PR_CHECK(s_quiet == 0.0);
+  // threshold: |e|
+  ChannelDetector th;
+  PR_CHECK(th.update(-3.5, DetectorKind::kThreshold, 0.0, 1) == 3.5);
+  // GLR: max over the last n <= W samples of (sum)^2 / (2 n), against brute force
+  std::mt19937_64 rng(3);
+  std::normal_distribution<double> g(0.0, 1.0);
+  const int W = 16;
+  std::vector<double> e;
+  ChannelDetector glr;
+  double worst = 0.0;
+  for (int k = 0; k < 200; ++k) {
+    e.push_back(g(rng) + (k >= 120 ? 1.5 : 0.0));
+    const double s = glr.update(e.back(), DetectorKind::kGlr, 0.0, W);
+    double best = 0.0, sum = 0.0;
+    for (int n = 1; n <= W && n <= k + 1; ++n) {
+      sum += e[static_cast<std::size_t>(k + 1 - n)];
+      best = std::max(best, sum * sum / (2.0 * n));
+    }
+    worst = std::max(worst, std::abs(s - best) / std::max(1.0, best));
+  }
+  PR_CHECK(worst < 1e-12);
+  // a step of 1.5 over 16 samples: the statistic near 16 * 1.5^2 / 2 = 18 at the end
+  PR_CHECK(std::abs(glr.update(1.5, DetectorKind::kGlr, 0.0, W) - 18.0) < 12.0);
+}
+
+void settings_are_checked() {
+  pi_robust::FaultMonitor<2> m;
+  pi_robust::MonitorSettings<2> s;
+  s.scale << 1.0, 0.0;
+  PR_CHECK(throws_invalid([&] { m.configure(s); }, "scale"));
+  s.scale.setOnes();
+  s.threshold << 1.0, -1.0;
+  PR_CHECK(throws_invalid([&] { m.configure(s); }, "threshold"));
+  s.threshold.setOnes();
+  s.window = pi_robust::kMaxGlrWindow + 1;
+  PR_CHECK(throws_invalid([&] { m.configure(s); }, "window"));
+  s.window = 8;
+  s.drift = -1.0;
+  PR_CHECK(throws_invalid([&] { m.configure(s); }, "drift"));
+  s.drift = 0.5;
+  m.configure(s);  // the positive control
+  PR_CHECK(m.enabled());
+}
+
+/// The monitor in step: statistics equal the offline ones of the same residuals, the alarm bit
+/// is set from the first sample above a threshold on, the first alarm is latched, no heap.
+void monitor_in_step() {
+  const double ts = 1e-4;
+  Ctrl ctrl = paper_controller(ts);
+  typename Ctrl::Monitor::Settings s;
+  s.kind = DetectorKind::kCusum;
+  s.mean.setZero();
+  s.mean(0) = 5.0;  // d1's fault-free mean: the constant 5 N
+  s.scale.setConstant(0.5);
+  s.threshold.setConstant(std::numeric_limits<double>::infinity());
+  s.threshold(1) = 40.0;  // watch d2 only
+  s.drift = 1.0;
+  s.start_sample = 5000;  // from t = 0.5 s
+  ctrl.set_monitor(s);
+  const ThreeMassChain plant;
+  ThreeMassChain::State x = ThreeMassChain::State::Zero();
+  ThreeMassChain::Input u = ThreeMassChain::Input::Zero();
+  pi_robust::Rk4<ThreeMassChain::NX> rk4;
+  ctrl.reset(x.head<3>());
+  const int steps = 15000;
+  Eigen::MatrixXd residuals(Ctrl::NRES, steps), online(Ctrl::NRES, steps);
+  Eigen::VectorXi alarm(steps);
+  auto run = [&]() {
+    for (int i = 0; i < steps; ++i) {
+      const double t = i * ts;
+      // an actuator bias of -3 N on u2 from t = 1 s (the fault the monitor must see on d2)
+      const ThreeMassChain::Disturbance d(5.0, t >= 1.0 ? -3.0 : 0.0, 0.0);
+      const typename Ctrl::Measurement y = x.head<3>();
+      u = ctrl.step(y);
+      online.col(i) = ctrl.monitor().statistic();
+      alarm(i) = (ctrl.last_evaluation().status & pi_robust::kFaultAlarm) ? 1 : 0;
+      auto rhs = [&](double, const ThreeMassChain::State& sx, ThreeMassChain::State& ds) { plant.dynamics(sx, u, d, ds); };
+      rk4.step(rhs, t, ts, x);
+    }
+  };
+  // the residuals step() feeds: recomputed by a second controller, stepped alike
+  Ctrl twin = paper_controller(ts);
+  {
+    ThreeMassChain::State xt = ThreeMassChain::State::Zero();
+    twin.reset(xt.head<3>());
+    for (int i = 0; i < steps; ++i) {
+      const double t = i * ts;
+      const ThreeMassChain::Disturbance d(5.0, t >= 1.0 ? -3.0 : 0.0, 0.0);
+      const typename Ctrl::Measurement y = xt.head<3>();
+      const typename Ctrl::ObserverState z = twin.observer_state();
+      const ThreeMassChain::Input ut = twin.step(y);
+      typename Ctrl::Residual r;
+      twin.residual(y, z, twin.last_evaluation().x_hat, r);
+      residuals.col(i) = r;
+      auto rhs = [&](double, const ThreeMassChain::State& sx, ThreeMassChain::State& ds) { plant.dynamics(sx, ut, d, ds); };
+      rk4.step(rhs, t, ts, xt);
+    }
+  }
+  const long before = g_news.load();
+  Eigen::internal::set_is_malloc_allowed(false);
+  run();
+  Eigen::internal::set_is_malloc_allowed(true);
+  PR_CHECK(g_news.load() == before);
+  const Eigen::MatrixXd offline = pi_robust::monitor_statistics(residuals, s.mean, s.scale, s.kind, s.drift, s.window,
+                                                                s.start_sample);
+  PR_CHECK_MAT_NEAR(online, offline, 0.0);
+  const auto& mon = ctrl.monitor();
+  PR_CHECK(mon.alarm_sample() >= 10000 && mon.alarm_sample() < 10300);  // after the onset, within 30 ms
+  PR_CHECK(mon.alarm_channel() == 1);
+  PR_CHECK(alarm.head(10000).sum() == 0);
+  PR_CHECK(alarm(static_cast<Eigen::Index>(mon.alarm_sample())) == 1);
+  long first = -1;
+  for (int i = 0; i < steps && first < 0; ++i)
+    if (offline(1, i) > s.threshold(1)) first = i;
+  PR_CHECK(first == mon.alarm_sample());
+  // the fault-free part of d2's statistic stays below the threshold (the positive control of the alarm)
+  PR_CHECK(offline.block(1, 0, 1, 10000).maxCoeff() < s.threshold(1));
+  std::printf("monitor: first alarm at sample %ld (t = %.4f s), channel %d\n", mon.alarm_sample(),
+              static_cast<double>(mon.alarm_sample()) * ts, mon.alarm_channel());
+}
+
+void design_file_carries_the_monitor() {
+  const Ctrl base = paper_controller(1e-4);
+  std::ostringstream os;
+  os << "pi_robust-design 3\nmodel ThreeMassChain\nobserver pi\nobserver_form zoh\nsample_time 0.0001\n";
+  auto line = [&](const char* key, const Eigen::VectorXd& v) {
+    os << key << ' ' << v.size();
+    for (Eigen::Index i = 0; i < v.size(); ++i) os << ' ' << v(i);
+    os << '\n';
+  };
+  line("observer_gains", base.observer_gains());
+  line("feedback_gains", base.feedback_gains());
+  line("reference", base.reference());
+  Eigen::VectorXd phi(Ctrl::NB * Ctrl::NB);
+  for (int i = 0; i < Ctrl::NB; ++i)
+    for (int j = 0; j < Ctrl::NB; ++j) phi(i * Ctrl::NB + j) = base.discretization_matrix()(i, j);
+  os.precision(17);
+  line("phi", phi);
+  line("gv", base.discretization_gv());
+  line("gy", base.discretization_gy());
+  os << "u_min 2 -inf -50\nu_max 2 inf 50\n";
+  const std::string common = os.str();
+  const std::string monitor =
+      "monitor glr\nmonitor_mean 6 5 0 0 0 0 0\nmonitor_scale 6 1 1 1 1 1 1\n"
+      "monitor_threshold 6 inf 7.5 inf inf inf inf\nmonitor_drift 1 0.5\nmonitor_window 1 24\n"
+      "monitor_start_sample 1 100\n";
+  std::istringstream in(common + monitor);
+  const Ctrl c = pi_robust::load_controller<ThreeMassChain, pi_robust::PiObservers>(pi_robust::read_design(in),
+                                                                                   ThreeMassChain());
+  const auto& st = c.monitor().settings();
+  PR_CHECK(c.monitor().enabled() && st.kind == DetectorKind::kGlr && st.window == 24 && st.start_sample == 100);
+  PR_CHECK(st.threshold(1) == 7.5 && std::isinf(st.threshold(0)) && st.mean(0) == 5.0);
+  PR_CHECK(std::isinf(c.input_min()(0)) && c.input_min()(0) < 0 && c.input_max()(1) == 50.0);
+  // without the monitor lines: no monitor
+  std::istringstream plain(common);
+  const Ctrl unmonitored = pi_robust::load_controller<ThreeMassChain, pi_robust::PiObservers>(
+      pi_robust::read_design(plain), ThreeMassChain());
+  PR_CHECK(!unmonitored.monitor().enabled());
+  // a bad detector name and a bad window are refused with the reason
+  auto fails = [&](const std::string& text, const std::string& needle) {
+    try {
+      std::istringstream bad(text);
+      pi_robust::load_controller<ThreeMassChain, pi_robust::PiObservers>(pi_robust::read_design(bad), ThreeMassChain());
+    } catch (const std::runtime_error& e) {
+      return std::string(e.what()).find(needle) != std::string::npos;
+    }
+    return false;
+  };
+  PR_CHECK(fails(common + "monitor sprt\n", "monitor must be"));
+  std::string bad_window = monitor;
+  bad_window.replace(bad_window.find("window 1 24"), 11, "window 1 999");
+  PR_CHECK(fails(common + bad_window, "monitor_window"));
+  PR_CHECK(fails(common + "monitor_mean 2 1 x\n", "not a number"));
+}
+
+pi_robust::SimulationLog run(const std::vector<pi_robust::SignalFault>& faults,
+                             const std::vector<pi_robust::PlantChange<ThreeMassChain>>& changes,
+                             const std::vector<pi_robust::Signal>& disturbance, const ThreeMassChain& plant,
+                             long sample_every) {
+  const Ctrl ctrl = paper_controller(1e-4);
+  const ThreeMassChain::State x0 = ThreeMassChain::State::Zero();
+  pi_robust::SimulationOptions opt;
+  opt.t_final = 1.5;
+  opt.dt = 1e-4;
+  opt.sample_every = sample_every;
+  opt.faults = faults;
+  return pi_robust::simulate(plant, ctrl, disturbance, {}, x0, ctrl.initial_observer_state(x0.head<3>()), opt, changes);
+}
+
+void faults_in_the_loop() {
+  using pi_robust::FaultKind;
+  using pi_robust::SignalFault;
+  const ThreeMassChain plant;
+  for (long sample_every : {0L, 1L}) {
+    // u1 + b reaches mass 1 as a disturbance d1 = b does (the forces add)
+    const auto biased = run({SignalFault{FaultKind::kActuatorBias, 0, 3.0, 0.0}}, {},
+                            {pi_robust::Signal(0.0), pi_robust::Signal(0.0), pi_robust::Signal(0.0)}, plant, sample_every);
+    const auto disturbed = run({}, {}, {pi_robust::Signal(3.0), pi_robust::Signal(0.0), pi_robust::Signal(0.0)}, plant,
+                               sample_every);
+    PR_CHECK(!biased.diverged && !disturbed.diverged);
+    PR_CHECK_MAT_NEAR(biased.x, disturbed.x, 0.0);
+    // a plant change at t = 0 is the changed plant
+    const ThreeMassChain cracked(0.5, 0.8 * 217.0, 63.5);
+    const auto changed = run({}, {{0.0, cracked}}, paper_disturbance(), plant, sample_every);
+    const auto direct = run({}, {}, paper_disturbance(), cracked, sample_every);
+    PR_CHECK_MAT_NEAR(changed.x, direct.x, 0.0);
+    // and a later one only from its time on
+    const auto later = run({}, {{1.0, cracked}}, paper_disturbance(), plant, sample_every);
+    const auto nominal = run({}, {}, paper_disturbance(), plant, sample_every);
+    PR_CHECK_MAT_NEAR(later.x.leftCols(10000), nominal.x.leftCols(10000), 0.0);
+    PR_CHECK((later.x.rightCols(100) - nominal.x.rightCols(100)).cwiseAbs().maxCoeff() > 1e-7);
+    // a sensor bias b on x3: the controller tracks the biased reading, so x3 settles at 0.3 - b
+    // (a constant disturbance: the sines leave a tracking error of a few 1e-4 that would hide it)
+    const auto sensor = run({SignalFault{FaultKind::kSensorBias, 2, 1e-3, 0.5}}, {},
+                            {pi_robust::Signal(5.0), pi_robust::Signal(0.0), pi_robust::Signal(0.0)}, plant,
+                            sample_every);
+    PR_CHECK(std::abs(sensor.x(2, sensor.x.cols() - 1) - (0.3 - 1e-3)) < 5e-5);
+    PR_CHECK(std::abs(sensor.y(2, sensor.y.cols() - 1) - sensor.x(2, sensor.x.cols() - 1) - 1e-3) < 1e-12);
+    // a loss of effectiveness on u2 is rejected like a disturbance: x3 still tracks
+    const auto gain = run({SignalFault{FaultKind::kActuatorGain, 1, 0.7, 0.5}}, {}, paper_disturbance(), plant,
+                          sample_every);
+    PR_CHECK(!gain.diverged && std::abs(gain.x(2, gain.x.cols() - 1) - 0.3) < 1e-3);
+  }
+  // bad faults are refused, naming them
+  PR_CHECK(throws_invalid([&] { run({SignalFault{FaultKind::kSensorBias, 3, 1.0, 0.0}}, {}, paper_disturbance(), plant, 0); },
+                          "faults[0]"));
+  PR_CHECK(throws_invalid([&] { run({SignalFault{FaultKind::kActuatorGain, 0, 0.5, 2.0}}, {}, paper_disturbance(), plant, 0); },
+                          "within the run"));
+  PR_CHECK(throws_invalid([&] { run({}, {{1.0, plant}, {0.5, plant}}, paper_disturbance(), plant, 0); }, "time order"));
+}
+
+}  // namespace
+
+int main() {
+  detectors_match_their_closed_forms();
+  settings_are_checked();
+  monitor_in_step();
+  design_file_carries_the_monitor();
+  faults_in_the_loop();
+  return pi_robust_test::finish("test_fault_monitor");
+}

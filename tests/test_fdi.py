@@ -1,0 +1,291 @@
+"""Fault injection (pi_robust.faults) and fault detection and isolation (pi_robust.fdi)."""
+
+import dataclasses
+import math
+
+import numpy as np
+import pytest
+
+import pi_robust as pr
+from pi_robust import faults as F
+from pi_robust import fdi
+from pi_robust.batch import Scenario, simulate_batch
+
+D = [pr.Constant(5.0), pr.Sine(10.0, 5.0), pr.Sine(20.0, 10.0)]
+TS = 1e-4
+T_FINAL = 1.5
+
+
+@pytest.fixture(scope="module")
+def ctrl():
+    return pr.paper_controller()
+
+
+def spread(rng, n):
+    return [pr.ThreeMassChain(m=0.5 * rng.uniform(0.95, 1.05), k=217.0 * rng.uniform(0.95, 1.05)) for _ in range(n)]
+
+
+@pytest.fixture(scope="module")
+def fault_free(ctrl):
+    """40 sampled fault-free runs with m, k spread +-5 %."""
+    return [pr.simulate(p, ctrl, t_final=T_FINAL, dt=1e-4, sample_time=TS, disturbance=D)
+            for p in spread(np.random.default_rng(7), 40)]
+
+
+# ---- faults in the loop ------------------------------------------------------------------------
+
+
+def test_actuator_bias_equals_a_disturbance_on_its_channel(ctrl):
+    plant = pr.ThreeMassChain()
+    for ts in (None, TS):
+        a = pr.simulate(plant, ctrl, t_final=1.0, dt=1e-4, sample_time=ts, disturbance=[0, 0, 0],
+                        faults=[F.ActuatorBias("u1", 3.0, time=0.0)])
+        b = pr.simulate(plant, ctrl, t_final=1.0, dt=1e-4, sample_time=ts, disturbance=[3.0, 0, 0])
+        np.testing.assert_array_equal(a.x, b.x)
+        assert a.info["faults"] == ["ActuatorBias(input=0, value=3.0, time=0.0)"]
+
+
+def test_parameter_change_switches_the_true_plant_at_its_time(ctrl):
+    nominal, cracked = pr.ThreeMassChain(), pr.ThreeMassChain(k=0.8 * 217.0)
+    at0 = pr.simulate(nominal, ctrl, t_final=1.0, dt=1e-4, disturbance=D, faults=[F.ParameterChange("k", 0.8 * 217.0, 0.0)])
+    direct = pr.simulate(cracked, ctrl, t_final=1.0, dt=1e-4, disturbance=D)
+    np.testing.assert_array_equal(at0.x, direct.x)
+    later = pr.simulate(nominal, ctrl, t_final=1.0, dt=1e-4, disturbance=D,
+                        faults=[F.ParameterChange("k", 0.8 * 217.0, 0.5), F.ParameterChange("m", 0.4, 0.7)])
+    clean = pr.simulate(nominal, ctrl, t_final=1.0, dt=1e-4, disturbance=D)
+    np.testing.assert_array_equal(later.x[:, :5000], clean.x[:, :5000])
+    assert np.max(np.abs(later.x[:, 5100] - clean.x[:, 5100])) > 1e-8
+
+
+def test_sensor_drift_and_bias_act_on_the_reading_only(ctrl):
+    res = pr.simulate(pr.ThreeMassChain(), ctrl, t_final=1.0, dt=1e-4, sample_time=TS, disturbance=D,
+                      faults=[F.SensorDrift("x3", 2e-3, time=0.4), F.SensorBias(0, -1e-3, time=0.6)])
+    t = res.t
+    expected3 = res.x[2] + np.where(t >= 0.4, 2e-3 * (t - 0.4), 0.0)
+    expected1 = res.x[0] + np.where(t >= 0.6 - 1e-12, -1e-3, 0.0)
+    np.testing.assert_allclose(res.y[2], expected3, rtol=0, atol=1e-15)
+    np.testing.assert_allclose(res.y[0], expected1, rtol=0, atol=1e-15)
+
+
+def test_bad_faults_are_refused_naming_them(ctrl):
+    plant = pr.ThreeMassChain()
+    run = lambda faults, **kw: pr.simulate(plant, ctrl, t_final=1.0, dt=1e-4, faults=faults, **kw)
+    with pytest.raises(ValueError, match=r"faults\[0\].*no input named 'u3'.*'u1', 'u2'"):
+        run([F.ActuatorGain("u3", 0.7, 0.5)])
+    with pytest.raises(ValueError, match=r"faults\[1\].*measured signal index.*\[0, 2\]"):
+        run([F.ActuatorGain(0, 0.7, 0.5), F.SensorBias(3, 1e-3, 0.5)])
+    with pytest.raises(ValueError, match=r"faults\[0\].*outside the run \[0, t_final = 1.0\]"):
+        run([F.SensorBias(0, 1e-3, 2.0)])
+    with pytest.raises(ValueError, match=r"no parameter 'c'.*\['k', 'kp', 'm'\]"):
+        run([F.ParameterChange("c", 1.0, 0.5)])
+    with pytest.raises(ValueError, match=r"faults\[0\]: k = 0.0 is not a valid value: k must be > 0"):
+        run([F.ParameterChange("k", 0.0, 0.5)])
+    with pytest.raises(TypeError, match="a single ActuatorBias"):
+        run(F.ActuatorBias(0, 1.0, 0.5))
+    with pytest.raises(TypeError, match=r"faults\[0\] must be a pi_robust.faults fault"):
+        run([(0, 1.0, 0.5)])
+    with pytest.raises(ValueError, match="SensorBias: time must be >= 0, got -1.0"):
+        F.SensorBias(0, 1e-3, -1.0)
+    with pytest.raises(TypeError, match="ActuatorGain: factor"):
+        F.ActuatorGain(0, "big", 0.5)
+
+
+def test_scenario_faults_noise_and_dropouts_run_as_simulate_does(ctrl):
+    plant = pr.ThreeMassChain(m=0.52)
+    kw = dict(disturbance=D, sample_time=TS, measurement_noise=1e-6, noise_seed=3, dropouts=[(0.3, 0.31, 1)],
+              faults=[F.ActuatorGain("u2", 0.7, 0.5), F.ParameterChange("kp", 50.0, 0.6)])
+    ref = pr.simulate(plant, ctrl, t_final=1.0, dt=1e-4, **kw)
+    out = simulate_batch([Scenario(plant, ctrl, **kw)], t_final=1.0, dt=1e-4, settling_time=0.5, record_every=1,
+                         progress=False)
+    np.testing.assert_array_equal(out.results[0].x, ref.x)
+    np.testing.assert_array_equal(out.results[0].y, ref.y)
+    assert out.results[0].info["faults"] == ref.info["faults"]
+    m = ref.metrics(0.5)
+    np.testing.assert_allclose(out.table["max_abs_tracking_error_x3"][0], m["max_abs_tracking_error"][1], rtol=1e-12)
+    with pytest.raises(ValueError, match=r"Scenario: measurement_noise and dropouts need the sampled mode"):
+        Scenario(plant, ctrl, measurement_noise=1e-6)
+    with pytest.raises(ValueError, match=r"scenarios\[0\].faults\[0\].*outside the run"):
+        simulate_batch([Scenario(plant, ctrl, faults=[F.SensorBias(0, 1.0, 5.0)])], t_final=1.0, dt=1e-4,
+                       settling_time=0.5, progress=False)
+    # dataclasses.replace keeps every field
+    again = dataclasses.replace(Scenario(plant, ctrl, **kw), label="x")
+    assert again.faults == Scenario(plant, ctrl, **kw).faults and again.dropouts == ((0.3, 0.31, 1),)
+
+
+# ---- detectors -----------------------------------------------------------------------------------
+
+
+def reference_statistics(e, kind, drift, window):
+    """Pure-Python detectors on a normalized sequence (the formulas of fault_monitor.hpp)."""
+    out, up, down = [], 0.0, 0.0
+    for k, v in enumerate(e):
+        if kind == "threshold":
+            out.append(abs(v))
+        elif kind == "cusum":
+            up, down = max(0.0, up + v - drift), max(0.0, down - v - drift)
+            out.append(max(up, down))
+        else:
+            best = 0.0
+            for n in range(1, min(window, k + 1) + 1):
+                best = max(best, sum(e[k - n + 1:k + 1]) ** 2 / (2 * n))
+            out.append(best)
+    return np.array(out)
+
+
+@pytest.mark.parametrize("kind", ["threshold", "cusum", "glr"])
+def test_statistics_equal_the_formulas(kind):
+    rng = np.random.default_rng(1)
+    r = rng.normal(2.0, 0.5, size=(2, 300))
+    r[1, 150:] += 1.0
+    mean, scale = np.array([2.0, 2.0]), np.array([0.5, 0.5])
+    s = pr._core.monitor_statistics(r, mean, scale, fdi.DETECTORS[kind], 0.7, 20, 10)
+    for c in range(2):
+        e = ((r[c] - mean[c]) * (1.0 / scale[c]))[10:]
+        np.testing.assert_allclose(s[c, 10:], reference_statistics(list(e), kind, 0.7, 20), rtol=1e-12, atol=1e-12)
+    assert np.all(s[:, :10] == 0)
+
+
+def test_calibration_is_the_conformal_quantile_and_needs_enough_runs(ctrl, fault_free):
+    det = fdi.Detector(ctrl, "glr", window=16).calibrate(fault_free, false_alarm_rate=0.1)
+    cal = det.calibration
+    n = len(fault_free)
+    k = math.ceil(0.9 * (n + 1))
+    assert cal["order_statistic"] == k == 37
+    assert cal["score_threshold"] == sorted(cal["scores"])[k - 1]
+    # the calibration runs themselves: exactly n - k of them score above the threshold
+    assert sum(s > cal["score_threshold"] for s in cal["scores"]) <= n - k
+    alarms = [det.evaluate(r).detected for r in fault_free]
+    assert sum(alarms) == sum(s > cal["score_threshold"] for s in cal["scores"])
+    with pytest.raises(ValueError, match=r"40 runs cannot support false_alarm_rate=0.01: it needs at least 99"):
+        fdi.Detector(ctrl).calibrate(fault_free, false_alarm_rate=0.01)
+    for bad in (0.0, 1.0, 1.5):
+        with pytest.raises(ValueError, match=r"false_alarm_rate must be in \(0, 1\)"):
+            fdi.Detector(ctrl).calibrate(fault_free, false_alarm_rate=bad)
+
+
+def test_false_alarm_rate_holds_on_new_fault_free_runs(ctrl, fault_free):
+    det = fdi.Detector(ctrl, "threshold").calibrate(fault_free, false_alarm_rate=0.2)
+    new = [pr.simulate(p, ctrl, t_final=T_FINAL, dt=1e-4, sample_time=TS, disturbance=D)
+           for p in spread(np.random.default_rng(99), 40)]
+    alarms = sum(det.evaluate(r).detected for r in new)
+    # at most alpha in expectation; 40 Bernoulli(0.2): P(X > 15) < 0.5 %
+    assert alarms <= 15
+
+
+def test_online_monitor_alarms_when_offline_evaluation_does(ctrl, fault_free):
+    det = fdi.Detector(ctrl, "cusum", drift=3.0).calibrate(fault_free, false_alarm_rate=0.1)
+    res = pr.simulate(pr.ThreeMassChain(), ctrl, t_final=T_FINAL, dt=1e-4, sample_time=TS, disturbance=D,
+                      faults=[F.ActuatorGain("u2", 0.7, 1.0)], monitor=det)
+    report = det.evaluate(res, fault_time=1.0)
+    assert report.detected and 0 <= report.delay < 0.05
+    assert res.info["monitor"]["alarm_time"] == pytest.approx(report.detection_time, abs=1e-12)
+    assert det.channel_names[res.info["monitor"]["alarm_channel"]] == report.residual
+    assert res.info["status_counts"]["fault_alarm"] == res.info["monitor"]["alarm_samples"] > 0
+    # statistics offline, peak by peak: the same arithmetic as the C++ monitor
+    t, s = det.statistics(res)
+    assert np.all(s[:, t < 0.5 - 1e-12] == 0)
+
+
+def test_calibration_from_scenarios_equals_calibration_from_results(ctrl, fault_free):
+    plants = spread(np.random.default_rng(7), 40)
+    scen = [Scenario(p, ctrl, disturbance=D, sample_time=TS) for p in plants]
+    a = fdi.Detector(ctrl, "glr").calibrate(fault_free, false_alarm_rate=0.1)
+    b = fdi.Detector(ctrl, "glr").calibrate(scen, false_alarm_rate=0.1, t_final=T_FINAL, dt=1e-4)
+    np.testing.assert_allclose(b.mean, a.mean, rtol=1e-9, atol=1e-12)
+    np.testing.assert_allclose(b.scale, a.scale, rtol=1e-6)
+    np.testing.assert_allclose(b.thresholds, a.thresholds, rtol=1e-5)
+    # the batch with the calibrated monitor: one alarm column per run, the faulty one detected
+    runs = [Scenario(pr.ThreeMassChain(), ctrl, disturbance=D, sample_time=TS, monitor=b,
+                     faults=[F.ActuatorGain("u2", 0.7, 1.0)]),
+            Scenario(pr.ThreeMassChain(), ctrl, disturbance=D, sample_time=TS, monitor=b)]
+    out = simulate_batch(runs, t_final=T_FINAL, dt=1e-4, settling_time=0.5, progress=False)
+    assert 1.0 <= out.table["alarm_time"][0] < 1.05 and out.table["alarm_channel"][0] == "d_hat:d2"
+    assert np.isnan(out.table["alarm_time"][1]) and out.table["alarm_channel"][1] is None
+    with pytest.raises(ValueError, match="needs t_final and dt"):
+        fdi.Detector(ctrl).calibrate(scen, false_alarm_rate=0.1)
+    with pytest.raises(ValueError, match="without a sample_time"):
+        fdi.Detector(ctrl).calibrate([Scenario(p, ctrl, disturbance=D) for p in plants], false_alarm_rate=0.1,
+                                     t_final=1.0, dt=1e-4)
+
+
+@pytest.mark.parametrize("fault, expected", [
+    (F.ActuatorGain("u2", 0.7, 1.0), "ActuatorGain(u2)"),
+    (F.ParameterChange("k", 0.8 * 217.0, 1.0), "ParameterChange(k)"),
+    (F.SensorBias("x3", 1e-3, 1.0), "SensorFault(x3)"),
+])
+def test_detection_and_isolation_of_the_issue_faults(ctrl, fault_free, fault, expected):
+    det = fdi.Detector(ctrl, "glr").calibrate(fault_free, false_alarm_rate=0.1)
+    res = pr.simulate(pr.ThreeMassChain(m=0.51, k=212.0), ctrl, t_final=T_FINAL, dt=1e-4, sample_time=TS,
+                      disturbance=D, faults=[fault])
+    report = det.evaluate(res, fault_time=1.0, isolate=True)
+    assert report.detected and report.delay < 0.05
+    assert report.fault == expected
+    if expected.startswith("ActuatorGain"):
+        name, r2, theta = report.isolation.candidates[0]
+        assert report.channel == 1 and theta == pytest.approx(-0.3, abs=0.1)  # factor - 1
+    if expected.startswith("SensorFault"):
+        assert report.sensor == 2
+
+
+def test_detector_refuses_what_it_was_not_made_for(ctrl, fault_free):
+    det = fdi.Detector(ctrl, "threshold")
+    with pytest.raises(ValueError, match="not calibrated"):
+        det.evaluate(fault_free[0])
+    det.calibrate(fault_free, false_alarm_rate=0.1)
+    lue = pr.paper_controller("luenberger")
+    other = pr.simulate(pr.ThreeMassChain(), lue, t_final=T_FINAL, dt=1e-4, sample_time=TS, disturbance=D)
+    with pytest.raises(ValueError, match="'luenberger' observer"):
+        det.evaluate(other)
+    continuous = pr.simulate(pr.ThreeMassChain(), ctrl, t_final=T_FINAL, dt=1e-4, disturbance=D)
+    with pytest.raises(ValueError, match="calibrated on sampled every 0.0001 s.*continuous-time"):
+        det.evaluate(continuous)
+    with pytest.raises(ValueError, match="monitor: .*sampled mode"):
+        pr.simulate(pr.ThreeMassChain(), ctrl, t_final=T_FINAL, dt=1e-4, disturbance=D, monitor=det)
+    with pytest.raises(ValueError, match="calibrated on sampled runs with period 0.0001"):
+        pr.simulate(pr.ThreeMassChain(), ctrl, t_final=T_FINAL, dt=1e-4, sample_time=2e-4, disturbance=D, monitor=det)
+    with pytest.raises(ValueError, match=r"fault_free_runs\[1\] was run with the 'luenberger' observer"):
+        fdi.Detector(ctrl).calibrate([fault_free[0], other] * 5, false_alarm_rate=0.2)
+    with pytest.raises(ValueError, match="kind must be one of"):
+        fdi.Detector(ctrl, "sprt")
+    with pytest.raises(ValueError, match=r"window must be in \[1, 128\]"):
+        fdi.Detector(ctrl, "glr", window=500)
+    with pytest.raises(ValueError, match="no residual channel 'd4'"):
+        fdi.Detector(ctrl, channels=["d4"])
+
+
+def test_detector_on_another_model_refuses(compiled, ctrl, fault_free):
+    model = compiled["three_mass_chain"]  # the same physics, generated: another model type
+    other = pr.IoLinearizingController(model, [(-10, -10), (-50,) * 4], reference=(0.25, 0.3))
+    res = pr.simulate(model, other, t_final=T_FINAL, dt=1e-4, sample_time=TS, disturbance=D)
+    det = fdi.Detector(ctrl, "threshold").calibrate(fault_free, false_alarm_rate=0.1)
+    with pytest.raises(ValueError, match="run of another model"):
+        det.evaluate(res)
+    with pytest.raises(ValueError, match=r"fault_free_runs\[0\] is a run of another model"):
+        fdi.Detector(ctrl).calibrate([res] * 10, false_alarm_rate=0.2)
+
+
+def test_design_file_carries_the_calibrated_monitor(tmp_path, ctrl, fault_free):
+    det = fdi.Detector(ctrl, "cusum", drift=3.0, channels=["d_hat:d1", "d_hat:d2", "d_hat:d3"])
+    det.calibrate(fault_free, false_alarm_rate=0.1)
+    path = ctrl.export_design(tmp_path / "design.txt", TS, monitor=det)
+    data = pr.load_design(path)
+    assert data["version"] == 3 and data["monitor"] == "cusum"
+    np.testing.assert_array_equal(data["monitor_threshold"], det.thresholds)
+    assert np.isinf(data["monitor_threshold"][3:]).all()
+    core = type(ctrl.to_core(TS)).load_design(str(path), ctrl.plant._core)
+    mon = core.monitor
+    assert mon["enabled"] and mon["kind"] == "cusum"
+    np.testing.assert_array_equal(mon["threshold"], det.thresholds)
+    # the loaded controller raises the alarm the Python-configured one raises
+    res = pr.simulate(pr.ThreeMassChain(), ctrl, t_final=T_FINAL, dt=1e-4, sample_time=TS, disturbance=D,
+                      faults=[F.ActuatorGain("u2", 0.7, 1.0)], monitor=det)
+    y = res.y
+    core.reset(y[:, 0])
+    alarm = None
+    for k in range(res.t.size):  # replay the recorded measurements through the loaded controller
+        core.step(y[:, k])
+        if core.last_evaluation()["status"] & 64 and alarm is None:
+            alarm = res.t[k]
+    assert alarm == pytest.approx(res.info["monitor"]["alarm_time"], abs=1e-12)
+    with pytest.raises(ValueError, match="calibrated on sampled runs with period 0.0001"):
+        ctrl.export_design(tmp_path / "d2.txt", 2e-4, monitor=det)
