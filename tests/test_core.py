@@ -139,5 +139,6 @@ def test_stubs_cover_the_extension():
     assert Path(pr.__file__).with_name("py.typed").exists()
     tree = ast.parse(stub.read_text())
     names = {n.name for n in tree.body if isinstance(n, (ast.ClassDef, ast.FunctionDef))}
+    names |= {n.target.id for n in tree.body if isinstance(n, ast.AnnAssign) and isinstance(n.target, ast.Name)}
     public = {n for n in dir(_core) if not n.startswith("_")}
     assert public <= names, sorted(public - names)

@@ -54,7 +54,7 @@ def test_result_equals_what_the_public_constructor_makes(run, shaper):
     np.testing.assert_array_equal(res.output, res.x[list(plant.output_coordinates)])
     counts = res.info["status_counts"]
     assert set(counts) == {"measurement_missing", "saturated", "singular_decoupling", "non_finite_input",
-                           "not_discretized", "reconstruction_failed"}
+                           "not_discretized", "reconstruction_failed", "fault_alarm"}
     if "dropouts" in RUNS[run]:  # samples at t in [0.01, 0.02) of Ts = 2e-4, logged every step
         assert counts["measurement_missing"] == pytest.approx(100, abs=2)
     else:

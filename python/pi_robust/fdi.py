@@ -76,13 +76,28 @@ class Alarm:
 @dataclass(frozen=True)
 class Isolation:
     """The signature test's ranking: candidate fault names with the fraction of the residual
-    departure each explains (R^2, at most 1) and its fitted size, best first."""
+    departure each explains (R^2, at most 1) and its fitted size, best first; `margin` is the
+    R^2 lead the best needs over the second to be told apart from it."""
 
     candidates: Tuple[Tuple[str, float, float], ...]  # (name, r2, estimate)
+    margin: float = 0.01
 
     @property
     def best(self) -> Optional[str]:
         return self.candidates[0][0] if self.candidates else None
+
+    @property
+    def tied(self) -> Tuple[str, ...]:
+        """The candidates within `margin` of the best (more than one: the signatures are nearly
+        collinear in this run and the test cannot tell them apart)."""
+        if not self.candidates:
+            return ()
+        top = self.candidates[0][1]
+        return tuple(c[0] for c in self.candidates if c[1] >= top - self.margin)
+
+    @property
+    def ambiguous(self) -> bool:
+        return len(self.tied) > 1
 
 
 @dataclass(frozen=True)
@@ -112,9 +127,10 @@ class FdiReport:
         The signature test (with ``evaluate(..., isolate=True)``).
     fault : str or None
         The isolated fault (with ``isolate=True``): the best candidate of the signature test if
-        it explains at least `min_r2` (default 0.5) of the departure of d^, else, if an
-        innovation raised the first alarm, ``SensorFault(<measured signal>)``, else None
-        (detected, not isolated).
+        it explains at least `min_r2` (default 0.5) of the departure of d^ and no other comes
+        within the margin (``isolation.ambiguous``); else, if an innovation raised the first
+        alarm and no signature explains the departure, ``SensorFault(<measured signal>)``; else
+        None (detected, not isolated: see ``isolation.tied``).
     """
 
     detected: bool
@@ -508,7 +524,7 @@ class Detector:
     # ---- evaluation -----------------------------------------------------------------------
 
     def evaluate(self, result, *, fault_time: Optional[float] = None, isolate: bool = False,
-                 min_r2: float = 0.5) -> FdiReport:
+                 min_r2: float = 0.5, margin: float = 0.01, candidates: Optional[Sequence[str]] = None) -> FdiReport:
         """Run the detectors over a recorded run (see :class:`FdiReport`).
 
         Parameters
@@ -522,6 +538,10 @@ class Detector:
             isolated fault (``report.fault``).
         min_r2 : float, default 0.5
             The fraction of the departure a signature must explain to be named the fault.
+        margin : float, default 0.01
+            The R^2 lead the best signature needs over the next one.
+        candidates : sequence of str, optional
+            The fault families the signature test considers (see :meth:`isolate`).
         """
         self._require_calibrated()
         self._check_sampling(result)
@@ -553,15 +573,17 @@ class Detector:
         iso, fault = None, None
         if isolate:
             min_r2 = real(min_r2, "min_r2")
-            iso = self.isolate(result, after=detection)
-            if iso.candidates and iso.candidates[0][1] >= min_r2:
+            iso = self.isolate(result, after=detection, margin=margin, candidates=candidates)
+            explained = bool(iso.candidates) and iso.candidates[0][1] >= min_r2
+            if explained and not iso.ambiguous:
                 fault = iso.candidates[0][0]
-            elif sensor is not None:
+            elif not explained and sensor is not None:
                 fault = f"SensorFault({self._controller.plant.measurement_names[sensor]})"
         return FdiReport(True, detection, delay, channel, sensor, self._names[c], tuple(alarms), iso, fault)
 
     def isolate(self, result, *, after: float, window: float = 0.5, points: int = 400,
-                parameters: Optional[Sequence[str]] = None) -> Isolation:
+                parameters: Optional[Sequence[str]] = None, candidates: Optional[Sequence[str]] = None,
+                margin: float = 0.01) -> Isolation:
         """The signature test: which candidate fault explains the departure of d^ after `after`.
 
         Over [after, after + window] (at most `points` samples), the departure Delta(t) = d^(t) -
@@ -576,7 +598,10 @@ class Detector:
         - ``SensorBias(x_i)`` for a measured state x_i: E^+ (df/dx_i) (the model evaluated at a
           displaced state; theta: minus the bias).
 
-        Candidates are ranked by R^2 = 1 - |Delta - theta s_h|^2 / |Delta|^2.
+        Candidates are ranked by R^2 = 1 - |Delta - theta s_h|^2 / |Delta|^2. `candidates`
+        restricts the families (e.g. ``["ParameterChange"]``: which parameter changed, the
+        structural-health question), `parameters` the parameters; `margin` is kept in the result
+        (:attr:`Isolation.tied`).
         """
         self._require_calibrated()
         self._check_result(result)
@@ -596,6 +621,12 @@ class Detector:
 
         plant = _with_parameters(nominal, params)
         names = list(nominal.parameters) if parameters is None else list(parameters)
+        families = ("ParameterChange", "ActuatorGain", "ActuatorBias", "SensorBias")
+        chosen = families if candidates is None else tuple(candidates)
+        for c in chosen:
+            if c not in families:
+                raise ValueError(f"candidates: unknown fault family {c!r}; valid: {list(families)}")
+        margin = real(margin, "margin", nonnegative=True)
         for p in names:
             if p not in params:
                 raise ValueError(f"parameters: the plant has no parameter {p!r}; valid: {sorted(params)}")
@@ -632,6 +663,8 @@ class Detector:
         total = float(np.sum(delta**2))
         ranking = []
         for key, s in sig.items():
+            if key.split("(")[0] not in chosen:
+                continue
             s = s / self._scale[:nd, None]
             ss = float(np.sum(s * s))
             if ss <= 0 or total <= 0:
@@ -640,7 +673,7 @@ class Detector:
             r2 = 1.0 - float(np.sum((delta - theta * s) ** 2)) / total
             ranking.append((key, r2, theta))
         ranking.sort(key=lambda c: -c[1])
-        return Isolation(tuple(ranking))
+        return Isolation(tuple(ranking), margin)
 
     # ---- persistence ------------------------------------------------------------------------
 
