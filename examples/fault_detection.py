@@ -13,7 +13,6 @@ Run: python examples/fault_detection.py [--out DIR] [--runs N] [--faulty N] [--s
 
 import argparse
 import json
-import sys
 import time
 from pathlib import Path
 
@@ -61,7 +60,7 @@ def dc_motor_case():
                 "2 rad/s bias of the speed sensor": (lambda p: F.SensorBias("w", 2.0, 1.5), "SensorFault(w)")})
 
 
-def study(case, runs=200, faulty=20, seed=0):
+def study(case, runs=200, faulty=20, seed=0, alpha=0.01):
     """Calibrate, check the false-alarm rate on new runs, detect and isolate the faults."""
     rng = np.random.default_rng(seed)
     ctrl, ts, dt, t_final = case["ctrl"], case["sample_time"], case["dt"], case["t_final"]
@@ -70,7 +69,7 @@ def study(case, runs=200, faulty=20, seed=0):
     holdout = [case["plant"](rng) for _ in range(runs)]
     faulty_plants = [case["plant"](rng) for _ in range(faulty)]
     out = {"system": case["name"], "runs": runs, "faulty_runs_per_fault": faulty, "sample_time": ts,
-           "false_alarm_rate": 0.01, "detectors": {}}
+           "false_alarm_rate": alpha, "detectors": {}}
     # the faulty runs, recorded once (evaluated offline by every detector: the same arithmetic as online)
     t0 = time.perf_counter()
     recorded = {label: [pr.simulate(p, ctrl, t_final=t_final, dt=dt, faults=[make(p)], **common)
@@ -80,7 +79,7 @@ def study(case, runs=200, faulty=20, seed=0):
     for kind, options in DETECTORS.items():
         t0 = time.perf_counter()
         det = fdi.Detector(ctrl, kind, settling_time=case["settling"], **options)
-        det.calibrate(calibration, false_alarm_rate=0.01, t_final=t_final, dt=dt)
+        det.calibrate(calibration, false_alarm_rate=alpha, t_final=t_final, dt=dt)
         cal_s = time.perf_counter() - t0
         # new fault-free runs with the calibrated monitor online, in the batch
         check = simulate_batch([Scenario(p, ctrl, monitor=det, **common) for p in holdout], t_final=t_final, dt=dt,
@@ -115,7 +114,8 @@ def study(case, runs=200, faulty=20, seed=0):
 
 
 def print_table(out):
-    print(f"{out['system']}: {out['runs']} fault-free calibration runs, false-alarm rate 0.01, sampled at "
+    print(f"{out['system']}: {out['runs']} fault-free calibration runs, false-alarm rate {out['false_alarm_rate']}, "
+          f"sampled at "
           f"{out['sample_time']:g} s; {out['faulty_runs_per_fault']} faulty runs per fault")
     for kind, row in out["detectors"].items():
         print(f"  {kind}: false alarms on {out['runs']} new fault-free runs: {row['false_alarms_new_runs']}")
@@ -170,9 +170,11 @@ def main(argv=None):
     parser.add_argument("--runs", type=int, default=200, help="fault-free calibration runs (and as many new ones)")
     parser.add_argument("--faulty", type=int, default=20, help="faulty runs per fault")
     parser.add_argument("--system", choices=["paper", "dc_motor"], default="paper")
+    parser.add_argument("--false-alarm-rate", type=float, default=0.01,
+                        help="alpha of the calibration (needs at least (1 - alpha) / alpha runs)")
     ns = parser.parse_args(argv)
     case = paper_case() if ns.system == "paper" else dc_motor_case()
-    out, detectors, recorded = study(case, runs=ns.runs, faulty=ns.faulty)
+    out, detectors, recorded = study(case, runs=ns.runs, faulty=ns.faulty, alpha=ns.false_alarm_rate)
     print_table(out)
     if ns.out is not None:
         ns.out.mkdir(parents=True, exist_ok=True)
@@ -183,4 +185,4 @@ def main(argv=None):
 
 
 if __name__ == "__main__":
-    sys.exit(0 if main() else 1)
+    main()

@@ -37,3 +37,20 @@ def test_general_class_scripts_write_their_figure(compiled, script, tmp_path, ca
     assert "PI-observer" in out and "classical" in out
     figures = list(tmp_path.glob("*.png"))
     assert len(figures) == 1 and figures[0].stat().st_size > 10000
+
+
+def test_fault_detection_script_detects_and_isolates(tmp_path, capsys, monkeypatch):
+    """The FDI study on few runs (the README's numbers come from --runs 200 --faulty 20)."""
+    import json
+
+    monkeypatch.setattr("sys.argv", ["fault_detection.py", "--out", str(tmp_path), "--runs", "20", "--faulty", "2",
+                                     "--false-alarm-rate", "0.1"])
+    runpy.run_path(str(EXAMPLES / "fault_detection.py"), run_name="__main__")
+    out = capsys.readouterr().out
+    assert "false alarms on 20 new fault-free runs" in out
+    data = json.loads((tmp_path / "fdi_three_mass_chain.json").read_text())
+    glr = data["detectors"]["glr"]["faults"]
+    assert all(f["detected"] == 2 and f["alarm_before_fault"] == 0 for f in glr.values())
+    assert glr["1 mm bias of the x3 sensor"]["isolated_correctly"] == 2
+    assert glr["20 % stiffness loss"]["parameter_isolated_correctly"] == 2
+    assert (tmp_path / "fdi_three_mass_chain.png").stat().st_size > 10000

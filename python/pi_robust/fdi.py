@@ -81,6 +81,10 @@ class Isolation:
 
     candidates: Tuple[Tuple[str, float, float], ...]  # (name, r2, estimate)
     margin: float = 0.01
+    #: candidates whose signature vanishes in d^ (they act outside the directions in which the
+    #: disturbances enter, E), so the test cannot see them: e.g. a loss of effectiveness of an
+    #: input that does not act where a disturbance does
+    untestable: Tuple[str, ...] = ()
 
     @property
     def best(self) -> Optional[str]:
@@ -661,19 +665,22 @@ class Detector:
                 xs[i] += h
                 sig[f"SensorBias({nominal.state_names[i]})"][:, n] = pinv @ (plant.dynamics(xs, uu, zero_d) - f0) / h
         total = float(np.sum(delta**2))
-        ranking = []
+        ranking, untestable = [], []
         for key, s in sig.items():
             if key.split("(")[0] not in chosen:
                 continue
             s = s / self._scale[:nd, None]
             ss = float(np.sum(s * s))
-            if ss <= 0 or total <= 0:
+            if not ss > 1e-24 * max(total, 1e-300):
+                untestable.append(key)
+                continue
+            if total <= 0:
                 continue
             theta = float(np.sum(s * delta) / ss)
             r2 = 1.0 - float(np.sum((delta - theta * s) ** 2)) / total
             ranking.append((key, r2, theta))
         ranking.sort(key=lambda c: -c[1])
-        return Isolation(tuple(ranking), margin)
+        return Isolation(tuple(ranking), margin, tuple(untestable))
 
     # ---- persistence ------------------------------------------------------------------------
 

@@ -39,8 +39,19 @@ inline const char* detector_name(DetectorKind kind) noexcept {
   return "?";
 }
 
+namespace detail {
+/// 1 / (2 n) for n = 1 .. kMaxGlrWindow (GLR's normalization, multiplied rather than divided).
+constexpr std::array<double, kMaxGlrWindow> half_reciprocals() {
+  std::array<double, kMaxGlrWindow> r{};
+  for (std::size_t n = 0; n < r.size(); ++n) r[n] = 1.0 / (2.0 * static_cast<double>(n + 1));
+  return r;
+}
+}  // namespace detail
+
 /// The detector of one normalized residual channel.
 class ChannelDetector {
+  static constexpr std::array<double, kMaxGlrWindow> kHalfReciprocal = detail::half_reciprocals();
+
  public:
   /// Feeds e (a normalized residual sample) and returns the statistic S after it.
   double update(double e, DetectorKind kind, double drift, int window) noexcept {
@@ -55,12 +66,16 @@ class ChannelDetector {
         buffer_[static_cast<std::size_t>(head_)] = e;
         head_ = head_ + 1 == window ? 0 : head_ + 1;
         if (count_ < window) ++count_;
+        // newest first: the samples before head_, then the wrapped ones from the end
         double sum = 0.0, best = 0.0;
-        int idx = head_;
-        for (int n = 1; n <= count_; ++n) {
-          idx = idx == 0 ? window - 1 : idx - 1;
+        int n = 0;
+        for (int idx = head_ - 1; idx >= 0 && n < count_; --idx, ++n) {
           sum += buffer_[static_cast<std::size_t>(idx)];
-          best = std::max(best, sum * sum / (2.0 * n));
+          best = std::max(best, sum * sum * kHalfReciprocal[static_cast<std::size_t>(n)]);
+        }
+        for (int idx = window - 1; n < count_; --idx, ++n) {
+          sum += buffer_[static_cast<std::size_t>(idx)];
+          best = std::max(best, sum * sum * kHalfReciprocal[static_cast<std::size_t>(n)]);
         }
         return best;
       }
