@@ -5,17 +5,13 @@ not know it. They are accepted by :func:`pi_robust.simulate` and by
 :class:`pi_robust.batch.Scenario` (``faults=[...]``), and run inside the C++ loop, evaluated at
 every RK4 stage and every sample (an onset is not rounded to the step grid).
 
-=====================================  =====================================================
-fault                                  effect from ``time`` on
-=====================================  =====================================================
-``ActuatorBias(input, value, time)``   u_j + value reaches the plant
-``ActuatorGain(input, factor, time)``  factor * u_j reaches the plant (loss of effectiveness:
-                                       factor < 1; 0.7 is a 30 % loss)
-``SensorBias(output, value, time)``    the measured signal reads y_i + value
-``SensorDrift(output, rate, time)``    the measured signal reads y_i + rate (t - time)
-``ParameterChange(name, value, time)`` the plant's parameter `name` jumps to `value` (a cracked
-                                       spring, a lost mass); several accumulate in time order
-=====================================  =====================================================
+- ``ActuatorBias(input, value, time)``: u_j + value reaches the plant;
+- ``ActuatorGain(input, factor, time)``: factor * u_j reaches the plant (loss of effectiveness:
+  factor < 1; 0.7 is a 30 % loss);
+- ``SensorBias(output, value, time)``: the measured signal reads y_i + value;
+- ``SensorDrift(output, rate, time)``: the measured signal reads y_i + rate (t - time);
+- ``ParameterChange(name, value, time)``: the plant's parameter `name` jumps to `value` (a cracked
+  spring, a lost mass); several accumulate in time order.
 
 `input` is an input index or name (``plant.input_names``); `output` an index or name of a
 measured signal (``plant.measurement_names``: the sensor vector the controller reads).

@@ -9,7 +9,7 @@ fault-free operation. This module turns that into a monitor an engineer can cali
 - **residuals**: the ND disturbance estimates d^ and the innovations of the NO observers, the
   channels the C++ monitor watches (``IoLinearizingController::residual``);
 - **detectors**: per channel on the normalized residual e = (r - mean) / scale, a fixed threshold
-  on |e|, a two-sided CUSUM with drift nu, or a GLR test for a mean change of unknown size and
+  on ``|e|``, a two-sided CUSUM with drift nu, or a GLR test for a mean change of unknown size and
   onset within a window of W samples (``fault_monitor.hpp`` states the formulas);
 - **calibration** from fault-free runs for a stated false-alarm rate alpha (the probability that
   a fault-free run raises an alarm): each run's peak statistic per channel, normalized by the
@@ -602,7 +602,7 @@ class Detector:
         - ``SensorBias(x_i)`` for a measured state x_i: E^+ (df/dx_i) (the model evaluated at a
           displaced state; theta: minus the bias).
 
-        Candidates are ranked by R^2 = 1 - |Delta - theta s_h|^2 / |Delta|^2. `candidates`
+        Candidates are ranked by ``R^2 = 1 - |Delta - theta s_h|^2 / |Delta|^2``. `candidates`
         restricts the families (e.g. ``["ParameterChange"]``: which parameter changed, the
         structural-health question), `parameters` the parameters; `margin` is kept in the result
         (:attr:`Isolation.tied`).
