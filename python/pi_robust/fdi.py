@@ -44,8 +44,8 @@ from __future__ import annotations
 
 import copy
 import math
-from dataclasses import dataclass, field
-from typing import Any, Dict, List, Optional, Sequence, Tuple
+from dataclasses import dataclass
+from typing import Dict, List, Optional, Sequence, Tuple
 
 import numpy as np
 
@@ -595,8 +595,8 @@ class Detector:
         spread, by theta * s_h(t) for each candidate h, with s_h the change of the equivalent
         disturbance per unit fault at the estimated state x^(t) and input u(t):
 
-        - ``ParameterChange(p)``: E^+ (f(x^, u; p + dp) - f(x^, u; p)) / dp (the true plant's
-          dynamics f, its disturbance input matrix E = df/dd);
+        - ``ParameterChange(p)``: E^+ (f(x^, u; p + dp) - f(x^, u; p)) / dp (f the dynamics of the
+          controller's nominal model, E = df/dd its disturbance input matrix);
         - ``ActuatorGain(u_j)``: E^+ (df/du_j) u_j (theta: factor - 1);
         - ``ActuatorBias(u_j)``: E^+ (df/du_j);
         - ``SensorBias(x_i)`` for a measured state x_i: E^+ (df/dx_i) (the model evaluated at a
@@ -617,13 +617,12 @@ class Detector:
         if sel.size < 2:
             raise ValueError(f"after: no samples of the run in [{after!r}, {after + window!r}]")
         sel = sel[np.unique(np.linspace(0, sel.size - 1, min(points, sel.size)).round().astype(int))]
-        nominal = self._controller.plant
-        params = dict(result.info.get("plant", {}))
-        params.pop("type", None)
-        params = {k: v for k, v in params.items() if k in nominal.parameters} or nominal.parameters
+        # the signatures come from what the monitor knows: the controller's nominal model (the
+        # true plant's parameters, recorded in the result, are not used)
+        nominal = plant = self._controller.plant
+        params = nominal.parameters
         from .faults import _with_parameters
 
-        plant = _with_parameters(nominal, params)
         names = list(nominal.parameters) if parameters is None else list(parameters)
         families = ("ParameterChange", "ActuatorGain", "ActuatorBias", "SensorBias")
         chosen = families if candidates is None else tuple(candidates)
@@ -634,7 +633,7 @@ class Detector:
         for p in names:
             if p not in params:
                 raise ValueError(f"parameters: the plant has no parameter {p!r}; valid: {sorted(params)}")
-        nx, nu, nd = nominal.n_states, nominal.n_inputs, nominal.n_disturbances
+        nu, nd = nominal.n_inputs, nominal.n_disturbances
         x_hat, u = np.asarray(result.x_hat)[:, sel], np.asarray(result.u)[:, sel]
         delta = (np.asarray(result.d_hat)[:, sel] - self._mean[:nd, None]) / self._scale[:nd, None]
         measured_states = _measured_states(nominal)
