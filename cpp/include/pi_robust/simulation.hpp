@@ -253,6 +253,43 @@ inline std::string stop_message(unsigned status) {
 // with the LogSink and a null sink in one program, pinned to one CPU: 156-164 ns a step without
 // flattening, 117-121 (null sink) and 127-131 (LogSink) with it.
 
+#if defined(__GNUC__) || defined(__clang__)
+#define PI_ROBUST_COLD __attribute__((noinline, cold))
+#else
+#define PI_ROBUST_COLD
+#endif
+
+/// One continuous-time stage of a loop with faults (faults.hpp) at the stage time ts; returns
+/// the evaluation's status. Out of line, so that the flattened fault-free loop is the code it
+/// was before faults existed (measured with callgrind: inlined, it cost 7 % more instructions
+/// per step without any fault).
+template <class Model, class Observers>
+PI_ROBUST_COLD unsigned faulty_stage(const FaultedPlant<Model>& faults,
+                                     const IoLinearizingController<Model, Observers>& controller, double ts,
+                                     const typename Model::State& xk,
+                                     const typename IoLinearizingController<Model, Observers>::ObserverState& zk,
+                                     const typename Model::Disturbance& d,
+                                     const typename IoLinearizingController<Model, Observers>::ReferenceState& r,
+                                     typename IoLinearizingController<Model, Observers>::Evaluation& out,
+                                     typename Model::State& dx,
+                                     typename IoLinearizingController<Model, Observers>::ObserverState& dz) {
+  typename Model::Measurement y;
+  const Model& true_plant = faults.at(ts);
+  true_plant.measure(xk, y);
+  faults.sensor(ts, y);
+  controller.law(y, zk, r, out);
+  controller.observer_derivative(y, zk, out, dz);
+  typename Model::Input acting;
+  faults.input(ts, out.u, acting);
+  true_plant.dynamics(xk, acting, d, dx);
+  return out.status;
+}
+
+template <class Model>
+PI_ROBUST_COLD void faulty_measure(const FaultedPlant<Model>& faults, double t, typename Model::Measurement& y) {
+  faults.sensor(t, y);
+}
+
 // Continuous time: [x; z] is one ODE, integrated by the classical RK4 (the formulas of
 // Rk4<N>, written out here over x and z side by side so nothing is packed or copied), with
 // the law evaluated at every stage. The first stage of step i is the evaluation at instant
@@ -281,19 +318,11 @@ PI_ROBUST_FLATTEN LoopOutcome continuous_loop(
   // ts: the stage's time, for the faults only (the signals come from the grid)
   auto stage = [&](double ts, const State& xk, const ObserverState& zk, const Disturbance& d,
                    const ReferenceState& r, typename Ctrl::Evaluation& out, State& dx, ObserverState& dz) {
-    typename Ctrl::Measurement y;
     if (faulty) {
-      const Model& true_plant = faults.at(ts);
-      true_plant.measure(xk, y);
-      faults.sensor(ts, y);
-      controller.law(y, zk, r, out);
-      status |= out.status;
-      controller.observer_derivative(y, zk, out, dz);
-      typename Model::Input acting;
-      faults.input(ts, out.u, acting);
-      true_plant.dynamics(xk, acting, d, dx);
+      status |= faulty_stage(faults, controller, ts, xk, zk, d, r, out, dx, dz);
       return;
     }
+    typename Ctrl::Measurement y;
     plant.measure(xk, y);
     controller.law(y, zk, r, out);
     status |= out.status;
@@ -304,7 +333,7 @@ PI_ROBUST_FLATTEN LoopOutcome continuous_loop(
     const double t = static_cast<double>(i) * h;
     typename Ctrl::Measurement y;
     plant.measure(x, y);
-    if (faulty) faults.sensor(t, y);
+    if (faulty) faulty_measure(faults, t, y);
     if (i == steps) {
       if (sink.wants(i)) {
         controller.law(y, z, r0, ev);
