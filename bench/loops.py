@@ -27,6 +27,7 @@ N_JOINT = N_PLANT + N_OBS
 OBS_OFFSET = (0, 3, 8)  # start of each observer in z
 OBS_ORDER = (2, 4, 2)
 OBS_COORD = (0, 2, 1)  # which displacement each observer watches (x1, x3, x2)
+P_PLANT_M = 27  # Problem.params(): index of the true plant's mass (the rest is the nominal design)
 
 
 @dataclass(frozen=True)
@@ -61,12 +62,13 @@ class Problem:
     def L_flat(self) -> np.ndarray:
         return np.concatenate(self.L)
 
-    def params(self) -> np.ndarray:
-        """Everything numeric in one flat array (for the numba kernel)."""
+    def params(self, plant_m: float = None) -> np.ndarray:
+        """Everything numeric in one flat array (for the numba kernel). `plant_m`: the true
+        plant's mass (default: the nominal m the controller is designed for), at P[P_PLANT_M]."""
         return np.concatenate([
             [self.m, self.k, self.kp, self.reference[0], self.reference[1],
              self.d_const, self.d2_amp, self.d2_omega, self.d3_amp, self.d3_omega],
-            self.K1, self.K2, self.L_flat,
+            self.K1, self.K2, self.L_flat, [self.m if plant_m is None else plant_m],
         ])
 
     def pi_robust_controller(self):
@@ -180,6 +182,17 @@ def numpy_rk4(model: NumpyModel, X0, dt, steps, record_every):
 def make_numba_rk4():
     """Compile lazily (importing numba is itself slow). Returns the jitted loop
     ``loop(params, X0, dt, steps, record_every) -> (T, X)``."""
+    return make_numba_kernels().loop
+
+
+def make_numba_kernels():
+    """The jitted pieces (new functions, compiled on first call): ``rhs(t, X, P, dX)``, one RK4
+    step ``rk4_step(t, X, P, dt, k1, k2, k3, k4, S)`` (X advanced in place; k*, S scratch of
+    X's size) and the logged ``loop`` of :func:`make_numba_rk4`. ``P`` is
+    :meth:`Problem.params`: the nominal model (m, k, kp) for the law, the true plant's mass at
+    P[P_PLANT_M] (equal to the nominal one in bench/run.py; bench/batch.py spreads it)."""
+    from types import SimpleNamespace
+
     from numba import njit
 
     @njit(cache=False, fastmath=False)
@@ -196,9 +209,13 @@ def make_numba_rk4():
         v2 = -(P[12] * (y2 - r2) + P[13] * z[4] + P[14] * z[5] + P[15] * z[6] + z[7])
         d21 = y1 - y0
         d32 = y2 - y1
-        f0 = inv_m * (k * (-2.0 * y0 + y1) + kp * (-y0 * y0 * y0 + d21 * d21 * d21))
-        f1 = inv_m * (k * (y0 - 2.0 * y1 + y2) + kp * (d32 * d32 * d32 - d21 * d21 * d21))
-        f2 = inv_m * (-k * d32 - kp * d32 * d32 * d32)
+        # spring forces; f = forces / m (the nominal m for the law, the true one for the plant)
+        s0 = k * (-2.0 * y0 + y1) + kp * (-y0 * y0 * y0 + d21 * d21 * d21)
+        s1 = k * (y0 - 2.0 * y1 + y2) + kp * (d32 * d32 * d32 - d21 * d21 * d21)
+        s2 = -k * d32 - kp * d32 * d32 * d32
+        f0 = inv_m * s0
+        f1 = inv_m * s1
+        f2 = inv_m * s2
         d23 = y1 - y2
         w23 = xh4 - xh5
         c = inv_m * (k + 3.0 * kp * d23 * d23)
@@ -209,13 +226,18 @@ def make_numba_rk4():
         wv0 = v1
         wv1 = v2
         wv2 = f1 + inv_m * u1
-        # plant (x^ and x share the measured positions, so f(q) is the same)
+        # plant: x^ and x share the measured positions, so the forces are the same; divided by
+        # the true mass (equal to the nominal one in bench/run.py: then fp* = f* to the bit)
+        inv_mp = 1.0 / P[P_PLANT_M]
+        fp0 = inv_mp * s0
+        fp1 = inv_mp * s1
+        fp2 = inv_mp * s2
         dX[0] = X[3]
         dX[1] = X[4]
         dX[2] = X[5]
-        dX[3] = f0 + inv_m * (u0 + dc)
-        dX[4] = f1 + inv_m * (u1 + a2 * math.sin(w2 * t))
-        dX[5] = f2 + inv_m * (a3 * math.sin(w3 * t))
+        dX[3] = fp0 + inv_mp * (u0 + dc)
+        dX[4] = fp1 + inv_mp * (u1 + a2 * math.sin(w2 * t))
+        dX[5] = fp2 + inv_mp * (a3 * math.sin(w3 * t))
         # observers
         for kk in range(3):
             if kk == 0:
@@ -232,6 +254,23 @@ def make_numba_rk4():
             dX[6 + off + r - 1] += wk
 
     @njit(cache=False, fastmath=False)
+    def rk4_step(t, X, P, dt, k1, k2, k3, k4, S):
+        n = X.size
+        h2 = 0.5 * dt
+        rhs(t, X, P, k1)
+        for j in range(n):
+            S[j] = X[j] + h2 * k1[j]
+        rhs(t + h2, S, P, k2)
+        for j in range(n):
+            S[j] = X[j] + h2 * k2[j]
+        rhs(t + h2, S, P, k3)
+        for j in range(n):
+            S[j] = X[j] + dt * k3[j]
+        rhs(t + dt, S, P, k4)
+        for j in range(n):
+            X[j] += (dt / 6.0) * (k1[j] + 2.0 * (k2[j] + k3[j]) + k4[j])
+
+    @njit(cache=False, fastmath=False)
     def loop(P, X0, dt, steps, record_every):
         n = X0.size
         X = X0.copy()
@@ -243,7 +282,6 @@ def make_numba_rk4():
         k3 = np.empty(n)
         k4 = np.empty(n)
         S = np.empty(n)
-        h2 = 0.5 * dt
         col = 0
         for i in range(steps + 1):
             t = i * dt
@@ -253,21 +291,10 @@ def make_numba_rk4():
                 col += 1
             if i == steps:
                 break
-            rhs(t, X, P, k1)
-            for j in range(n):
-                S[j] = X[j] + h2 * k1[j]
-            rhs(t + h2, S, P, k2)
-            for j in range(n):
-                S[j] = X[j] + h2 * k2[j]
-            rhs(t + h2, S, P, k3)
-            for j in range(n):
-                S[j] = X[j] + dt * k3[j]
-            rhs(t + dt, S, P, k4)
-            for j in range(n):
-                X[j] += (dt / 6.0) * (k1[j] + 2.0 * (k2[j] + k3[j]) + k4[j])
+            rk4_step(t, X, P, dt, k1, k2, k3, k4, S)
         return T, out
 
-    return loop
+    return SimpleNamespace(rhs=rhs, rk4_step=rk4_step, loop=loop)
 
 
 # ------------------------------------------------------------------------------------------
