@@ -667,7 +667,7 @@ def tables(data, md):
     if a.get("numba"):
         rows.append(["numba @njit RK4", fnum(a["numba"]["ns_per_step"]), fratio(a["numba"]["ns_per_step"] / base),
                      f"max diff {a['numba']['max_scaled_diff']:.0e}"])
-    if a.get("cpp", {}).get("specialized_kernel"):
+    if (a.get("cpp") or {}).get("specialized_kernel"):
         k = a["cpp"]["specialized_kernel"]
         rows.append(["hand-specialized C++ kernel (numba's kernel in C++)", fnum(k["ns_per_step"]),
                      fratio(k["ns_per_step"] / base), f"final state {k['final_state_diff']:.0e}"])
@@ -681,7 +681,7 @@ def tables(data, md):
           f"pr.paper_example (builds the controller too): {fnum(1e3 * a['paper_example']['seconds'])} ms per call"]
     if a.get("numba"):
         na.append(f"numba compile time (first call, excluded above): {a['numba']['compile_s']:.2f} s")
-    if a.get("cpp", {}).get("specialized_kernel"):
+    if (a.get("cpp") or {}).get("specialized_kernel"):
         na.append("hand-specialized C++ kernel: bench/loops.py's numba kernel written in plain C++ "
                   "(bench/cpp/bench_loop.cpp: f shared by plant and law, Gamma's two divisions written out, no "
                   "guards, sines at every stage as numba computes them): the floor of a hand-written loop, not "
