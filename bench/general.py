@@ -29,16 +29,18 @@ def main(build: Path, repeat: int = 5) -> dict:
     newton.name = "MagneticLevitationNewton"
     (build / "generated_closed.hpp").write_text(codegen.generate_header(closed))
     (build / "generated_newton.hpp").write_text(codegen.generate_header(newton, reconstruction="newton"))
-    # the design: PI-observers at 300 rad/s, feedback poles (-30)^3, as examples/magnetic_levitation.py
-    L = pr.pi_observer_gains(3, bandwidth=300.0)
-    K = pr.chain_feedback_gains((-30.0,) * 3)
-    (build / "gains.txt").write_text(f"{L.size} {' '.join(repr(float(v)) for v in L)}\n{K.size} {' '.join(repr(float(v)) for v in K)}\n0.008\n")
+    # the design: PI-observers at 300 rad/s, feedback poles (-30)^3, as examples/magnetic_levitation.py,
+    # handed to C++ as a C++ user gets it (export_design; read by design_io.hpp). The controller
+    # needs the compiled model (cached across sessions after the first build).
+    ctrl = pr.IoLinearizingController(closed.compile(quiet=True), [(-30.0,) * 3], observer="pi",
+                                      observer_bandwidth=300.0, reference=(0.008,))
+    design = ctrl.export_design(build / "design.txt", 1e-4)
     exe = build / "bench_general"
     flags = [f for f in codegen._FLAGS if f not in ("-shared", "-fPIC", "-fvisibility=hidden")]
     includes = [f"-I{pr.get_include()}", f"-I{codegen.eigen_include()}", f"-I{build}", f"-I{HERE / 'cpp'}"]
     subprocess.run([*codegen._compiler(), *flags, *includes, str(HERE / "cpp" / "bench_general.cpp"), "-o", str(exe)],
                    check=True)
-    out = subprocess.run([str(exe), str(build / "gains.txt"), str(repeat)], check=True, capture_output=True,
+    out = subprocess.run([str(exe), str(design), str(repeat)], check=True, capture_output=True,
                          text=True).stdout
     res = json.loads(out)
     gaps = np.array(res["final_gap"])

@@ -4,11 +4,13 @@
 //   closed   the generated MagneticLevitation, closed-form reconstruction
 //   newton   the generated MagneticLevitationNewton, Newton reconstruction
 // and the reconstruction alone (closed form vs Newton from a warm start). bench/general.py writes
-// the two generated headers and the design, builds this with the extension's flags and runs it.
-// Prints one JSON object.
+// the two generated headers and the design (IoLinearizingController.export_design, read here
+// through pi_robust/design_io.hpp for each of the three model types), builds this with the
+// extension's flags and runs it. Prints one JSON object.
 //
-//   bench_general <gains file> <repeat>
+//   bench_general <design file> <repeat>
 
+#include <pi_robust/design_io.hpp>
 #include <pi_robust/io_linearizing_controller.hpp>
 #include <pi_robust/simulation.hpp>
 
@@ -16,7 +18,8 @@
 #include <chrono>
 #include <cstdio>
 #include <cstdlib>
-#include <fstream>
+#include <stdexcept>
+#include <string>
 #include <vector>
 
 #include "generated_closed.hpp"
@@ -27,39 +30,10 @@ using Clock = std::chrono::steady_clock;
 
 namespace {
 
-struct Gains {
-  std::vector<double> L, K;
-  double reference = 0.008;
-};
-
-Gains read_gains(const char* path) {
-  std::ifstream in(path);
-  Gains g;
-  int nl = 0, nk = 0;
-  in >> nl;
-  g.L.resize(static_cast<std::size_t>(nl));
-  for (double& v : g.L) in >> v;
-  in >> nk;
-  g.K.resize(static_cast<std::size_t>(nk));
-  for (double& v : g.K) in >> v;
-  in >> g.reference;
-  if (!in) {
-    std::fprintf(stderr, "cannot read %s\n", path);
-    std::exit(2);
-  }
-  return g;
-}
-
 template <class Model>
-double loop_ns(const Model& model, const Gains& g, int repeat, double& checksum) {
+double loop_ns(const Model& model, const pi_robust::DesignFile& design, int repeat, double& checksum) {
   using Ctrl = pi_robust::IoLinearizingController<Model, pi_robust::PiObservers>;
-  typename Ctrl::ObserverGains L;
-  typename Ctrl::FeedbackGains K;
-  for (int i = 0; i < Ctrl::NB; ++i) L(i) = g.L[static_cast<std::size_t>(i)];
-  for (int i = 0; i < Ctrl::NK; ++i) K(i) = g.K[static_cast<std::size_t>(i)];
-  typename Ctrl::Output ref;
-  ref(0) = g.reference;
-  const Ctrl ctrl(model, L, K, ref);
+  const Ctrl ctrl = pi_robust::load_controller<Model, pi_robust::PiObservers>(design, model);
   typename Model::State x0;
   model.operating_point(x0);
   typename Model::Measurement y0;
@@ -116,10 +90,19 @@ double reconstruct_ns(const Model& model, int repeat) {
 
 int main(int argc, char** argv) {
   if (argc != 3) {
-    std::fprintf(stderr, "usage: %s <gains file> <repeat>\n", argv[0]);
+    std::fprintf(stderr, "usage: %s <design file> <repeat>\n", argv[0]);
     return 2;
   }
-  const Gains g = read_gains(argv[1]);
+  pi_robust::DesignFile g;
+  try {
+    g = pi_robust::read_design(argv[1]);
+    if (g.model != "MagneticLevitation" || g.observer != "pi")
+      throw std::runtime_error("written for model '" + g.model + "', observer '" + g.observer +
+                               "'; this benchmark needs MagneticLevitation with PI-observers");
+  } catch (const std::exception& e) {
+    std::fprintf(stderr, "bench_general: %s: %s\n", argv[1], e.what());
+    return 2;
+  }
   const int repeat = std::atoi(argv[2]);
   const bench::HandMagLev hand;
   const pi_robust::generated::MagneticLevitation closed;

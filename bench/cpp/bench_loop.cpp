@@ -3,32 +3,30 @@
 // IoLinearizingController::step() alone (the sampled real-time use), plus the pieces a step is
 // made of. Prints one JSON object on stdout.
 //
-//   bench_loop [--design FILE] [--t-final S] [--dt S] [--record-every N] [--min-time S] [--repeat N]
+//   bench_loop --design FILE [--t-final S] [--dt S] [--record-every N] [--min-time S] [--repeat N]
 //              [--only-simulate]
 //
-// --design FILE: the design written by bench/run.py (gains from pi_robust.pi_observer_gains, the
-// exact ZOH discretization from pi_robust.design.discretize_observer), so the numbers are the
-// ones every other implementation uses. Without it the same design is rebuilt here: observer
-// poles in the Butterworth pattern of radius 500 rad/s (what pi_observer_gains(r, bandwidth=500)
-// gives), feedback poles (-10, -10), (-50,)*4, and the discretization by Eigen's matrix
-// exponential of the augmented matrix (as pi_robust.design does with scipy).
+// --design FILE (required): the design written by bench/run.py with
+// IoLinearizingController.export_design (gains from pi_robust.pi_observer_gains, the exact ZOH
+// discretization from pi_robust.design.discretize_observer), read through the library's own
+// parser (pi_robust/design_io.hpp), so the numbers are the ones every other implementation uses
+// and the benchmark exercises the C++ user's hand-off. By hand:
+//   python -c "import pi_robust as pr; pr.paper_controller('pi').export_design('design.txt', 1e-4)"
 
 #include <pi_robust/design_io.hpp>
 #include <pi_robust/io_linearizing_controller.hpp>
 #include <pi_robust/models/three_mass_chain.hpp>
 #include <pi_robust/simulation.hpp>
 
-#include <unsupported/Eigen/MatrixFunctions>
-
 #include <algorithm>
 #include <chrono>
 #include <cmath>
-#include <complex>
 #include <cstdio>
 #include <cstdlib>
 #include <fstream>
 #include <iostream>
 #include <limits>
+#include <optional>
 #include <sstream>
 #include <string>
 #include <vector>
@@ -39,90 +37,23 @@ using Clock = std::chrono::steady_clock;
 
 namespace {
 
+// The benchmark's design: the file run.py writes with IoLinearizingController.export_design,
+// read by the library's own parser and loader (design_io.hpp); the plant is the nominal model
+// of the file's parameters.
 struct Design {
-  double m = 0.5, k = 217.0, kp = 63.5;
-  Ctrl::ObserverState L;
-  Ctrl::FeedbackGains K;
-  Ctrl::Output reference;
-  Ctrl::ObserverMatrix phi;
-  Ctrl::ObserverState gv, gy;
-  double sample_time = 1e-4;
+  ThreeMassChain plant;
+  Ctrl ctrl;
   std::string source;
 };
 
-// Coefficients c_1..c_n of prod_k (s - p_k) for the Butterworth poles of radius w.
-std::vector<double> butterworth(int n, double w) {
-  const double pi = 3.14159265358979323846;
-  std::vector<std::complex<double>> c{1.0};
-  for (int k = 1; k <= n; ++k) {
-    const double theta = pi / 2.0 + pi * (2.0 * k - 1.0) / (2.0 * n);
-    const std::complex<double> p = w * std::polar(1.0, theta);
-    std::vector<std::complex<double>> next(c.size() + 1, 0.0);
-    for (std::size_t i = 0; i < c.size(); ++i) {
-      next[i] += c[i];
-      next[i + 1] -= p * c[i];
-    }
-    c = next;
-  }
-  std::vector<double> out;
-  for (std::size_t i = 1; i < c.size(); ++i) out.push_back(c[i].real());
-  return out;
-}
-
-// Exact ZOH discretization of the observer bank (block by block), as design.discretize_observer.
-void discretize(Design& d) {
-  d.phi.setZero();
-  for (std::size_t k = 0; k < Ctrl::layout.dim.size(); ++k) {
-    const int off = Ctrl::layout.offset[k], n = Ctrl::layout.dim[k], r = Ctrl::layout.order[k];
-    Eigen::MatrixXd M = Eigen::MatrixXd::Zero(n + 2, n + 2);
-    for (int i = 0; i + 1 < n; ++i) M(i, i + 1) = 1.0;
-    for (int i = 0; i < n; ++i) {
-      M(i, 0) -= d.L(off + i);
-      M(i, n + 1) = d.L(off + i);
-    }
-    M(r - 1, n) = 1.0;
-    const Eigen::MatrixXd E = (M * d.sample_time).exp();
-    d.phi.block(off, off, n, n) = E.topLeftCorner(n, n);
-    d.gv.segment(off, n) = E.block(0, n, n, 1);
-    d.gy.segment(off, n) = E.block(0, n + 1, n, 1);
-  }
-}
-
-Design builtin_design() {
-  Design d;
-  for (std::size_t k = 0; k < Ctrl::layout.dim.size(); ++k) {
-    const std::vector<double> c = butterworth(Ctrl::layout.dim[k], 500.0);
-    for (int i = 0; i < Ctrl::layout.dim[k]; ++i) d.L(Ctrl::layout.offset[k] + i) = c[static_cast<std::size_t>(i)];
-  }
-  d.K << 100.0, 20.0, 6250000.0, 500000.0, 15000.0, 200.0;  // (s+10)^2, (s+50)^4
-  d.reference << 0.25, 0.3;
-  discretize(d);
-  d.source = "builtin (Butterworth gains, Eigen expm)";
-  return d;
-}
-
-// The design file run.py writes with IoLinearizingController.export_design, read by the
-// library's own parser (design_io.hpp), so the benchmark exercises the C++ user's hand-off.
 Design read_design_file(const std::string& path) {
   const DesignFile f = pi_robust::read_design(path);
   if (f.model != "ThreeMassChain" || f.observer != "pi")
     throw std::runtime_error("design file " + path + ": written for model '" + f.model + "', observer '" +
                              f.observer + "'; this benchmark needs ThreeMassChain with PI-observers");
-  Design d;
-  const auto& plant = f.get("parameters", 3);
-  d.m = plant[0];
-  d.k = plant[1];
-  d.kp = plant[2];
-  const Ctrl c = load_controller<ThreeMassChain, pi_robust::PiObservers>(f, ThreeMassChain(d.m, d.k, d.kp));
-  d.L = c.observer_gains();
-  d.K = c.feedback_gains();
-  d.reference = c.reference();
-  d.sample_time = f.sample_time;
-  d.phi = c.discretization_matrix();
-  d.gv = c.discretization_gv();
-  d.gy = c.discretization_gy();
-  d.source = path;
-  return d;
+  const auto& p = f.get("parameters", 3);
+  const ThreeMassChain plant(p[0], p[1], p[2]);
+  return Design{plant, load_controller<ThreeMassChain, pi_robust::PiObservers>(f, plant), path};
 }
 
 // The floor of this loop: the numba kernel of bench/loops.py (make_numba_rk4) written in plain
@@ -134,9 +65,12 @@ Design read_design_file(const std::string& path) {
 // one. Returns the final joint state [x; z].
 Eigen::Matrix<double, 17, 1> specialized_kernel(const Design& d, double dt, long steps) {
   constexpr int n = 17;
-  const double inv_m = 1.0 / d.m, k = d.k, kp = d.kp, r1 = d.reference(0), r2 = d.reference(1);
-  const double* K = d.K.data();
-  const double* L = d.L.data();
+  const Ctrl::FeedbackGains& Kv = d.ctrl.feedback_gains();
+  const Ctrl::ObserverGains& Lv = d.ctrl.observer_gains();
+  const Ctrl::Output ref = d.ctrl.reference();
+  const double inv_m = 1.0 / d.plant.m(), k = d.plant.k(), kp = d.plant.kp(), r1 = ref(0), r2 = ref(1);
+  const double* K = Kv.data();
+  const double* L = Lv.data();
   auto rhs = [&](double t, const double* X, double* dX) {
     const double y0 = X[0], y1 = X[1], y2 = X[2];
     const double* z = X + 6;
@@ -255,28 +189,29 @@ int main(int argc, char** argv) {
     else if (a == "--repeat") repeat = std::stoi(next());
     else if (a == "--only-simulate") only_simulate = true;
     else {
-      std::cerr << "usage: bench_loop [--design FILE] [--t-final S] [--dt S] [--record-every N] [--min-time S] "
+      std::cerr << "usage: bench_loop --design FILE [--t-final S] [--dt S] [--record-every N] [--min-time S] "
                    "[--repeat N] [--only-simulate]\n";
       return 2;
     }
   }
 
-  Design d;
+  if (design_path.empty()) {
+    std::cerr << "bench_loop: --design FILE is required (a design written by "
+                 "IoLinearizingController.export_design; bench/run.py writes one)\n";
+    return 2;
+  }
+  std::optional<Design> loaded;
   try {
-    d = design_path.empty() ? builtin_design() : read_design_file(design_path);
+    loaded.emplace(read_design_file(design_path));
   } catch (const std::exception& e) {
     std::cerr << "bench_loop: " << e.what() << "\n";
     return 1;
   }
-  const Design builtin = builtin_design();
-  const double gain_rel_diff =
-      ((d.L - builtin.L).cwiseAbs().array() / builtin.L.cwiseAbs().array()).maxCoeff();
-  // Phi of the companion-form observers has entries up to ~L_N Ts (~3e9 here): relative to the largest
-  const double phi_rel_diff = (d.phi - builtin.phi).cwiseAbs().maxCoeff() / builtin.phi.cwiseAbs().maxCoeff();
+  const Design& d = *loaded;
 
-  const ThreeMassChain plant(d.m, d.k, d.kp);
-  Ctrl ctrl(plant, d.L, d.K, d.reference);
-  ctrl.set_discretization(d.phi, d.gv, d.gy, d.sample_time);
+  const ThreeMassChain& plant = d.plant;
+  const Ctrl& ctrl = d.ctrl;
+  const Ctrl::Output reference = ctrl.reference();
   const std::vector<Signal> dist{Signal(5.0), Signal(0.0, {Sine{10.0, 5.0, 0.0}}), Signal(0.0, {Sine{20.0, 10.0, 0.0}})};
   const ThreeMassChain::State x0 = ThreeMassChain::State::Zero();
   const Ctrl::ObserverState z0 = ctrl.initial_observer_state(x0.head<3>());
@@ -320,8 +255,8 @@ int main(int argc, char** argv) {
   double e1 = 0.0, e3 = 0.0;
   for (Eigen::Index c = 0; c < log.t.size(); ++c)
     if (log.t(c) >= 1.0 - 1e-12) {
-      e1 = std::max(e1, std::abs(log.x(0, c) - d.reference(0)));
-      e3 = std::max(e3, std::abs(log.x(2, c) - d.reference(1)));
+      e1 = std::max(e1, std::abs(log.x(0, c) - reference(0)));
+      e3 = std::max(e3, std::abs(log.x(2, c) - reference(1)));
     }
   Eigen::VectorXd final_state(ThreeMassChain::NX + Ctrl::NZ);
   final_state << log.x.col(log.x.cols() - 1), log.z.col(log.z.cols() - 1);
@@ -357,7 +292,7 @@ int main(int argc, char** argv) {
   // state), so it is replayed on the measurements of a sampled closed-loop run at its own sample
   // time: from reset(y_0) the same y_k give exactly that run's controller trajectory.
   SimulationOptions sopt = opt;
-  sopt.sample_every = std::max(1L, std::lround(d.sample_time / dt));
+  sopt.sample_every = std::max(1L, std::lround(ctrl.sample_time() / dt));
   sopt.record_every = sopt.sample_every;
   SimulationLog slog;
   try {  // e.g. --dt that does not divide the design's sample time
@@ -476,8 +411,6 @@ int main(int argc, char** argv) {
 
   std::printf("{\n");
   std::printf("  \"design\": \"%s\",\n", d.source.c_str());
-  std::printf("  \"design_vs_builtin\": {\"observer_gains_max_rel_diff\": %s, \"phi_max_diff_rel_to_max\": %s},\n",
-              num(gain_rel_diff, "%.3e").c_str(), num(phi_rel_diff, "%.3e").c_str());
 #ifdef PI_ROBUST_BENCH_FLAGS
   std::printf("  \"flags\": \"%s\",\n", PI_ROBUST_BENCH_FLAGS);
 #endif
@@ -496,7 +429,7 @@ int main(int argc, char** argv) {
               "\"final_state_diff\": %.3e},\n",
               kernel_s, 1e9 * kernel_s / static_cast<double>(steps), kernel_calls, kernel_diff);
   std::printf("  \"step\": {\"ns_per_call\": %s, \"calls\": %ld, \"sample_time\": %.17g},\n",
-              num(1e9 * step_s).c_str(), step_calls * n_inner, d.sample_time);
+              num(1e9 * step_s).c_str(), step_calls * n_inner, ctrl.sample_time());
   std::printf("  \"law\": {\"ns_per_call\": %s},\n", num(1e9 * law_s).c_str());
   std::printf("  \"observer_derivative\": {\"ns_per_call\": %s},\n", num(1e9 * obs_s).c_str());
   std::printf("  \"plant_dynamics\": {\"ns_per_call\": %s},\n", num(1e9 * dyn_s).c_str());
