@@ -269,7 +269,7 @@ def build_cpp(native: bool, log):
     prefixes = cmeel_prefixes()
     if prefixes:
         cfg.append("-DCMAKE_PREFIX_PATH=" + ";".join(prefixes))
-    for cmd in (cfg, [cmake, "--build", str(build), "-j", str(os.cpu_count() or 1)]):
+    for cmd in (cfg, [cmake, "--build", str(build), "--target", "bench_loop", "-j", str(os.cpu_count() or 1)]):
         r = subprocess.run(cmd, capture_output=True, text=True)
         if r.returncode != 0:
             tail = (r.stdout + r.stderr).strip().splitlines()[-3:]
