@@ -18,7 +18,7 @@
 //
 // Checked before anything is timed, per lane, against the library's own scalar loop: the final
 // joint state against pi_robust::simulate (relative per block x and z) and the metrics
-// against pi_robust::simulate_metrics, same design (read through design_io.hpp), same plant.
+// against pi_robust::simulate_metrics (relative; the signed final error relative to |y_ref|), same design (read through design_io.hpp), same plant.
 // Timed: pi_robust::simulate_batch (C++, 1 thread: what the Python batch runs) against the
 // template with double and with W lanes, interleaved rounds, best of them.
 //
@@ -482,7 +482,13 @@ double seconds(F&& f) {
   return std::chrono::duration<double>(Clock::now() - t0).count();
 }
 
-double rel(double a, double b) { return a == b ? 0.0 : std::abs(a - b) / std::abs(b); }
+/// |a - b| relative to |b|, or to `scale` if larger: the final tracking error y(T) - y_ref is
+/// the small difference of two numbers of the size of y_ref, so its rounding is relative to that.
+double rel(double a, double b, double scale = 0.0) {
+  return a == b ? 0.0 : std::abs(a - b) / std::max(std::abs(b), scale);
+}
+
+double output_scale[2] = {0.0, 0.0};  // |y_ref| of the two outputs (set in main)
 
 /// How far runs are from reference runs: per block (x, z) max |a - b| / max |b| of the final
 /// state, the metrics relative each; diverged runs must diverge at the same step.
@@ -512,7 +518,7 @@ Check compare_runs(const std::vector<RunOut>& got, const std::vector<RunOut>& re
     double dm = 0.0;
     for (int j = 0; j < 2; ++j)
       dm = std::max({dm, rel(got[r].max_e[j], ref[r].max_e[j]), rel(got[r].rms_e[j], ref[r].rms_e[j]),
-                     rel(got[r].last_e[j], ref[r].last_e[j]), rel(got[r].max_u[j], ref[r].max_u[j])});
+                     rel(got[r].last_e[j], ref[r].last_e[j], output_scale[j]), rel(got[r].max_u[j], ref[r].max_u[j])});
     c.x = std::max(c.x, dx);
     c.z = std::max(c.z, dz);
     c.metrics = std::max(c.metrics, dm);
@@ -627,6 +633,8 @@ int main(int argc, char** argv) {
     return 1;
   }
   const Ctrl& ctrl = *loaded;
+  output_scale[0] = std::abs(ctrl.reference()(0));
+  output_scale[1] = std::abs(ctrl.reference()(1));
   std::mt19937_64 rng(14);
   std::uniform_real_distribution<double> spread(0.9, 1.1);
   for (long r = 0; r < n_runs; ++r) {
