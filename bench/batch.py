@@ -245,27 +245,43 @@ def cpu_seconds():
     return r.ru_utime + r.ru_stime
 
 
+def machine_busy_seconds():
+    """CPU seconds all processes of the machine have used (Linux /proc/stat; None elsewhere):
+    with cpu_seconds(), how much of the machine others took during a timing."""
+    try:
+        with open("/proc/stat") as fh:
+            fields = fh.readline().split()[1:]
+    except OSError:
+        return None
+    user, nice, system, idle, iowait, irq, softirq, steal = (int(v) for v in fields[:8])
+    return (user + nice + system + irq + softirq + steal) / os.sysconf("SC_CLK_TCK")
+
+
 def interleaved(fns: dict, rounds_max: int, budget: float, say):
     """Every callable once per round, in turn, until `rounds_max` rounds or `budget` seconds;
-    per name the best wall time, the CPU time of that call (cores used = cpu / wall), the
+    per name the best wall time, the CPU time of that call (cores used = cpu / wall), the cores
+    other processes used meanwhile (machine-wide busy time minus ours, over the wall time), the
     result of the first call."""
     best = {n: math.inf for n in fns}
     cpu = {n: None for n in fns}
+    others = {n: None for n in fns}
     first = {}
     rounds = 0
     t_start = time.perf_counter()
     while rounds < rounds_max and (rounds == 0 or time.perf_counter() - t_start < budget):
         for name, fn in fns.items():
-            c0, t0 = cpu_seconds(), time.perf_counter()
+            m0, c0, t0 = machine_busy_seconds(), cpu_seconds(), time.perf_counter()
             r = fn()
-            wall, c = time.perf_counter() - t0, cpu_seconds() - c0
+            wall, c, m1 = time.perf_counter() - t0, cpu_seconds() - c0, machine_busy_seconds()
             if name not in first:
                 first[name] = r
             if wall < best[name]:
                 best[name], cpu[name] = wall, c
+                others[name] = None if m0 is None else max(0.0, (m1 - m0) - c) / wall
         rounds += 1
     say(f"    {rounds} rounds in {time.perf_counter() - t_start:.1f} s")
-    return {n: {"best_s": best[n], "cpu_s_of_best": cpu[n], "rounds": rounds} for n in fns}, first
+    return {n: {"best_s": best[n], "cpu_s_of_best": cpu[n], "others_cores_during_best": others[n], "rounds": rounds}
+            for n in fns}, first
 
 
 def compare(name, M, M_ref, rtol):
@@ -328,6 +344,12 @@ def versions():
     return out
 
 
+def others_max(entry):
+    vals = [t.get("others_cores_during_best") for t in entry["timing"].values()]
+    vals = [v for v in vals if v is not None]
+    return f"{max(vals):.2f}" if vals else "n/a"
+
+
 def table(data, md):
     names = {"batch_1_thread": "simulate_batch, 1 thread", "batch_2_threads": "simulate_batch, 2 threads",
              "numba_serial": "numba, serial @njit loop", "jax_vmap_scan": "JAX vmap + lax.scan (CPU, float64)"}
@@ -345,7 +367,9 @@ def table(data, md):
         if key not in t:
             continue
         r = t[key]
+        oc = r.get("others_cores_during_best")
         rows.append([lab, fnum(r["ns_per_run_step"]), fnum(1e3 * r["best_s"]), f"{r['cores_used']:.2f}",
+                     "n/a" if oc is None else f"{oc:.2f}",
                      fratio(r["ns_per_run_step"] / t["batch_1_thread"]["ns_per_run_step"]),
                      "reference" if key == "batch_1_thread" else
                      ("bit-identical" if key == "batch_2_threads" else
@@ -359,23 +383,29 @@ def table(data, md):
                       f"(issue 14 target: >= 4x); JAX compile time (excluded): {main['jax_compile_s']:.2f} s")
     notes = [f"{main['runs']} runs x {main['steps']} RK4 steps (dt = {DT:g} s), true mass in "
              f"[{main['mass_range'][0]:.4f}, {main['mass_range'][1]:.4f}], metrics only; best of "
-             f"{t['batch_1_thread']['rounds']} interleaved rounds; cores used = CPU time / wall time of the best call",
+             f"{t['batch_1_thread']['rounds']} interleaved rounds; cores used = CPU time / wall time of the best call; "
+             f"others' cores = the CPU time other processes of the machine used meanwhile / that wall time "
+             f"(from /proc/stat, 10 ms resolution: meaningful for calls of a second or more; above ~0.1 the 2-core "
+             f"timings are not representative)",
              f"check: max relative difference of the two metrics to simulate_batch's, per run (tolerance "
              f"{METRIC_RTOL:g}); metrics over the runs: max|x1-0.25| in "
              f"[{main['metrics_range']['max_abs_x1'][0]:.4e}, {main['metrics_range']['max_abs_x1'][1]:.4e}], "
              f"max|x3-0.3| in [{main['metrics_range']['max_abs_x3'][0]:.4e}, "
              f"{main['metrics_range']['max_abs_x3'][1]:.4e}]", *ratios]
     out.append(render(f"(1) {main['runs']} runs: ns per run-step", ["implementation", "ns / run-step", "total ms",
-                      "cores used", "x slower than simulate_batch 1 thread", "check"], rows, notes, md))
+                      "cores used", "others' cores", "x slower than simulate_batch 1 thread", "check"], rows,
+                      notes, md))
     if data.get("series"):
         keys = [k for k in names if k in data["series"][0]["timing"]]
         rows = []
         for e in data["series"]:
             rows.append([str(e["runs"])] + [fnum(1e9 / e["timing"][k]["ns_per_run_step"] / 1e6) for k in keys]
                         + ([f"{e['jax_compile_s']:.2f}"] if "jax_compile_s" in e else [])
-                        + [f"{max(e['max_rel_metric_diff'].values()):.0e}" if e["max_rel_metric_diff"] else "n/a"])
+                        + [f"{max(e['max_rel_metric_diff'].values()):.0e}" if e["max_rel_metric_diff"] else "n/a"]
+                        + [others_max(e)])
         header = ["runs"] + [f"{names[k]}: M run-steps/s" for k in keys] + (
-            ["JAX compile s"] if "jax_compile_s" in data["series"][0] else []) + ["max rel. metric diff"]
+            ["JAX compile s"] if "jax_compile_s" in data["series"][0] else []) + ["max rel. metric diff",
+                                                                                 "others' cores (max)"]
         e0 = data["series"][0]
         out.append(render("(2) Run-steps per second against the number of runs", header, rows,
                           [f"{e0['steps']} RK4 steps per run; rounds per row: "
