@@ -32,9 +32,9 @@
 // rotation, and u of the law differing in 1-4 % of evaluations, both with -ffp-contract=off too),
 // and the observers amplify those roundings: the estimates of x3''' and eta2 move by
 // L eps |y| ~ 3e13 * 1e-16 * 0.3 ~ 1e-3 for a last-bit change of y (gains L up to 500^5), i.e.
-// up to ~5e-8 of max |z| ~ 2e4. Measured: x within ~1e-11, z within ~5e-10 (shared signals) and
-// ~1e-8 (per-lane signals) of the library's run; the native build is checked with --tolerance
-// 1e-7. --write-reference FILE (in the portable build) and --reference FILE (in the native one)
+// up to ~5e-8 of max |z| ~ 2e4. Measured (256 runs): x within 4e-10, z within 6e-10 (shared
+// signals) and 2e-8 (per-lane signals) of the library's run; the native build is checked with
+// --tolerance 1e-7. --write-reference FILE (in the portable build) and --reference FILE (in the native one)
 // show how far the library's own native loop is from its portable one, and each lane from the
 // portable library (reported, not checked).
 // Prints one JSON object.
