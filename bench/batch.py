@@ -13,8 +13,8 @@ of simulate_batch's ``max_abs_tracking_error_*`` columns); no trajectory is kept
 go through
 
   (a) ``pr.simulate_batch`` on 1 and on 2 C++ threads (scenarios built beforehand, untimed);
-  (b) numba: a serial @njit loop over the runs around bench/loops.py's RK4 step (the kernel of
-      bench/run.py, with the plant's own mass);
+  (b) numba: bench/loops.py's serial @njit loop over the runs (metrics_loop: the kernel and the
+      RK4 of bench/run.py, with the plant's own mass);
   (c) JAX: ``jax.vmap`` over the runs of a ``lax.scan`` RK4 loop, float64, on the CPU (XLA's
       default threading); its compile time is measured apart (ahead-of-time ``lower().compile()``
       per number of runs) and excluded from the timings.
@@ -106,42 +106,10 @@ _NUMBA = None
 
 
 def numba_batch():
-    """(b) the serial @njit loop over runs, around loops.py's rk4_step (compiled once)."""
+    """(b) loops.py's serial @njit metrics loop over the runs (compiled once)."""
     global _NUMBA
     if _NUMBA is None:
-        from numba import njit
-
-        kern = loops.make_numba_kernels()
-        rk4_step = kern.rk4_step
-
-        @njit(cache=False, fastmath=False)
-        def loop(P_all, X0, dt, steps, i_start, r1, r2):
-            n_runs = P_all.shape[0]
-            n = X0.size
-            out = np.empty((n_runs, 2))
-            X = np.empty(n)
-            k1 = np.empty(n)
-            k2 = np.empty(n)
-            k3 = np.empty(n)
-            k4 = np.empty(n)
-            S = np.empty(n)
-            for r in range(n_runs):
-                P = P_all[r]
-                X[:] = X0
-                e1 = 0.0
-                e3 = 0.0
-                for i in range(steps + 1):
-                    if i >= i_start:
-                        e1 = max(e1, abs(X[0] - r1))
-                        e3 = max(e3, abs(X[2] - r2))
-                    if i == steps:
-                        break
-                    rk4_step(i * dt, X, P, dt, k1, k2, k3, k4, S)
-                out[r, 0] = e1
-                out[r, 1] = e3
-            return out
-
-        _NUMBA = loop
+        _NUMBA = loops.make_numba_kernels().metrics_loop
     return _NUMBA
 
 

@@ -186,9 +186,10 @@ def make_numba_rk4():
 
 
 def make_numba_kernels():
-    """The jitted pieces (new functions, compiled on first call): ``rhs(t, X, P, dX)``, one RK4
-    step ``rk4_step(t, X, P, dt, k1, k2, k3, k4, S)`` (X advanced in place; k*, S scratch of
-    X's size) and the logged ``loop`` of :func:`make_numba_rk4`. ``P`` is
+    """The jitted pieces (new functions, compiled on first call): ``rhs(t, X, P, dX)``, the
+    logged ``loop`` of :func:`make_numba_rk4` and ``metrics_loop(P_all, X0, dt, steps, i_start,
+    r1, r2) -> (runs, 2)``, the same RK4 over the rows of P_all keeping two tracking metrics
+    (bench/batch.py). ``P`` is
     :meth:`Problem.params`: the nominal model (m, k, kp) for the law, the true plant's mass at
     P[P_PLANT_M] (equal to the nominal one in bench/run.py; bench/batch.py spreads it)."""
     from types import SimpleNamespace
@@ -254,23 +255,6 @@ def make_numba_kernels():
             dX[6 + off + r - 1] += wk
 
     @njit(cache=False, fastmath=False)
-    def rk4_step(t, X, P, dt, k1, k2, k3, k4, S):
-        n = X.size
-        h2 = 0.5 * dt
-        rhs(t, X, P, k1)
-        for j in range(n):
-            S[j] = X[j] + h2 * k1[j]
-        rhs(t + h2, S, P, k2)
-        for j in range(n):
-            S[j] = X[j] + h2 * k2[j]
-        rhs(t + h2, S, P, k3)
-        for j in range(n):
-            S[j] = X[j] + dt * k3[j]
-        rhs(t + dt, S, P, k4)
-        for j in range(n):
-            X[j] += (dt / 6.0) * (k1[j] + 2.0 * (k2[j] + k3[j]) + k4[j])
-
-    @njit(cache=False, fastmath=False)
     def loop(P, X0, dt, steps, record_every):
         n = X0.size
         X = X0.copy()
@@ -282,6 +266,7 @@ def make_numba_kernels():
         k3 = np.empty(n)
         k4 = np.empty(n)
         S = np.empty(n)
+        h2 = 0.5 * dt
         col = 0
         for i in range(steps + 1):
             t = i * dt
@@ -291,10 +276,66 @@ def make_numba_kernels():
                 col += 1
             if i == steps:
                 break
-            rk4_step(t, X, P, dt, k1, k2, k3, k4, S)
+            rhs(t, X, P, k1)
+            for j in range(n):
+                S[j] = X[j] + h2 * k1[j]
+            rhs(t + h2, S, P, k2)
+            for j in range(n):
+                S[j] = X[j] + h2 * k2[j]
+            rhs(t + h2, S, P, k3)
+            for j in range(n):
+                S[j] = X[j] + dt * k3[j]
+            rhs(t + dt, S, P, k4)
+            for j in range(n):
+                X[j] += (dt / 6.0) * (k1[j] + 2.0 * (k2[j] + k3[j]) + k4[j])
         return T, out
 
-    return SimpleNamespace(rhs=rhs, rk4_step=rk4_step, loop=loop)
+    # The same RK4 over many runs (one row of P_all each), keeping only max |x1 - r1| and
+    # max |x3 - r2| over the instants i >= i_start (bench/batch.py). The step is written out
+    # here as in `loop`: called as a separate jitted function taking the work arrays, it ran
+    # 1.3-1.5x slower (measured 2026-12-16).
+    @njit(cache=False, fastmath=False)
+    def metrics_loop(P_all, X0, dt, steps, i_start, r1, r2):
+        n_runs = P_all.shape[0]
+        n = X0.size
+        out = np.empty((n_runs, 2))
+        X = np.empty(n)
+        k1 = np.empty(n)
+        k2 = np.empty(n)
+        k3 = np.empty(n)
+        k4 = np.empty(n)
+        S = np.empty(n)
+        h2 = 0.5 * dt
+        for r in range(n_runs):
+            P = P_all[r]
+            for j in range(n):
+                X[j] = X0[j]
+            e1 = 0.0
+            e3 = 0.0
+            for i in range(steps + 1):
+                t = i * dt
+                if i >= i_start:
+                    e1 = max(e1, abs(X[0] - r1))
+                    e3 = max(e3, abs(X[2] - r2))
+                if i == steps:
+                    break
+                rhs(t, X, P, k1)
+                for j in range(n):
+                    S[j] = X[j] + h2 * k1[j]
+                rhs(t + h2, S, P, k2)
+                for j in range(n):
+                    S[j] = X[j] + h2 * k2[j]
+                rhs(t + h2, S, P, k3)
+                for j in range(n):
+                    S[j] = X[j] + dt * k3[j]
+                rhs(t + dt, S, P, k4)
+                for j in range(n):
+                    X[j] += (dt / 6.0) * (k1[j] + 2.0 * (k2[j] + k3[j]) + k4[j])
+            out[r, 0] = e1
+            out[r, 1] = e3
+        return out
+
+    return SimpleNamespace(rhs=rhs, loop=loop, metrics_loop=metrics_loop)
 
 
 # ------------------------------------------------------------------------------------------
