@@ -18,6 +18,7 @@
 
 #include <sstream>
 
+#include "paper_loop.hpp"
 #include "test_support.hpp"
 
 #include "counting_new.hpp"
@@ -29,30 +30,6 @@ using pi_robust::ChannelDetector;
 using pi_robust::DetectorKind;
 using pi_robust::ThreeMassChain;
 using Ctrl = pi_robust::IoLinearizingController<ThreeMassChain, pi_robust::PiObservers>;
-
-Ctrl paper_controller(double ts) {
-  typename Ctrl::FeedbackGains K;
-  K << 100, 20, 6250000, 500000, 15000, 200;
-  typename Ctrl::ObserverGains L;
-  L << butterworth_gains(3, 500), butterworth_gains(5, 500), butterworth_gains(3, 500);
-  Ctrl c(ThreeMassChain(), L, K, typename Ctrl::Output(0.25, 0.3));
-  typename Ctrl::ObserverMatrix phi = Ctrl::ObserverMatrix::Zero();
-  typename Ctrl::ObserverGains gv, gy;
-  for (std::size_t k = 0; k < Ctrl::layout.dim.size(); ++k) {
-    const int off = Ctrl::layout.offset[k], n = Ctrl::layout.dim[k];
-    const Discretization d = discretize_chain(Ctrl::layout.order[k], true, L.segment(off, n), ts);
-    phi.block(off, off, n, n) = d.phi;
-    gv.segment(off, n) = d.gv;
-    gy.segment(off, n) = d.gy;
-  }
-  c.set_discretization(phi, gv, gy, ts);
-  return c;
-}
-
-std::vector<pi_robust::Signal> paper_disturbance() {
-  return {pi_robust::Signal(5.0), pi_robust::Signal(0.0, {pi_robust::Sine{10.0, 5.0, 0.0}}),
-          pi_robust::Signal(0.0, {pi_robust::Sine{20.0, 10.0, 0.0}})};
-}
 
 void detectors_match_their_closed_forms() {
   // CUSUM on a constant e = c > nu: g+ = n (c - nu); on -c: g- the same

@@ -14,6 +14,7 @@
 #include <limits>
 #include <stdexcept>
 
+#include "paper_loop.hpp"
 #include "test_support.hpp"
 
 namespace {
@@ -21,34 +22,6 @@ namespace {
 using namespace pi_robust_test;
 using pi_robust::ThreeMassChain;
 
-std::vector<pi_robust::Signal> paper_disturbance() {
-  return {pi_robust::Signal(5.0), pi_robust::Signal(0.0, {pi_robust::Sine{10.0, 5.0, 0.0}}),
-          pi_robust::Signal(0.0, {pi_robust::Sine{20.0, 10.0, 0.0}})};
-}
-
-template <bool Integral>
-pi_robust::IoLinearizingController<ThreeMassChain, pi_robust::ObserverKindFor<Integral>> paper_controller(double ts) {
-  using Ctrl = pi_robust::IoLinearizingController<ThreeMassChain, pi_robust::ObserverKindFor<Integral>>;
-  typename Ctrl::FeedbackGains K;
-  K << 100, 20, 6250000, 500000, 15000, 200;
-  typename Ctrl::ObserverState L;
-  const int na = Ctrl::layout.dim[0], nb = Ctrl::layout.dim[1];
-  L << butterworth_gains(na, 500), butterworth_gains(nb, 500), butterworth_gains(na, 500);
-  Ctrl ctrl(ThreeMassChain(), L, K, typename Ctrl::Output(0.25, 0.3));
-  if (ts > 0) {
-    typename Ctrl::ObserverMatrix phi = Ctrl::ObserverMatrix::Zero();
-    typename Ctrl::ObserverState gv, gy;
-    for (std::size_t k = 0; k < Ctrl::layout.dim.size(); ++k) {
-      const int off = Ctrl::layout.offset[k], n = Ctrl::layout.dim[k];
-      const Discretization d = discretize_chain(Ctrl::layout.order[k], Integral, L.segment(off, n), ts);
-      phi.block(off, off, n, n) = d.phi;
-      gv.segment(off, n) = d.gv;
-      gy.segment(off, n) = d.gy;
-    }
-    ctrl.set_discretization(phi, gv, gy, ts);
-  }
-  return ctrl;
-}
 
 /// max |x_i(t) - target| over recorded t >= t_from.
 double worst_after(const pi_robust::SimulationLog& log, int i, double target, double t_from) {
