@@ -436,9 +436,7 @@ class IoLinearizingController:
         phi, gv, gy = self.discretization(ts)
         name = getattr(getattr(self._plant, "system", None), "name", type(self._plant).__name__)
 
-        def line(key, values):
-            values = np.asarray(values, dtype=float).ravel()
-            return f"{key} {values.size} " + " ".join(repr(float(v)) for v in values)
+        line = design_line
 
         lines = [f"pi_robust-design {DESIGN_FORMAT_VERSION}", f"model {name}", f"observer {self._observer}",
                  f"sample_time {ts!r}", line("parameters", list(self._plant.parameters.values())),
@@ -522,6 +520,12 @@ class IoLinearizingController:
             + ("" if self._form == "zoh" else f"observer_form={self._form!r}, ")
             + f"observer_bandwidth={self._bandwidth!r}, reference={self._reference.tolist()!r})"
         )
+
+
+def design_line(key: str, values) -> str:
+    """One vector entry of a design file: ``<key> <count> <values...>`` (exact reprs; inf allowed)."""
+    values = np.asarray(values, dtype=float).ravel()
+    return f"{key} {values.size} " + " ".join(repr(float(v)) for v in values)
 
 
 def load_design(path) -> dict:

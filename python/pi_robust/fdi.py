@@ -687,9 +687,7 @@ class Detector:
         """The design-file lines of the monitor (format version 3; see design_io.hpp)."""
         s = self.settings(sample_time)
 
-        def line(key, values):
-            values = np.asarray(values, dtype=float).ravel()
-            return f"{key} {values.size} " + " ".join(repr(float(v)) for v in values)
+        from .controller import design_line as line
 
         return [f"monitor {s['kind']}", line("monitor_mean", s["mean"]), line("monitor_scale", s["scale"]),
                 line("monitor_threshold", s["threshold"]), line("monitor_drift", [s["drift"]]),
