@@ -94,7 +94,9 @@ if(PI_ROBUST_BUILD_PYTHON)
   target_link_libraries(_core PRIVATE pi_robust)
   target_compile_definitions(_core PRIVATE PI_ROBUST_VERSION="${PROJECT_VERSION}")
   if(CMAKE_CXX_COMPILER_ID MATCHES "GNU|Clang")
-    target_compile_options(_core PRIVATE -O3 -Wall -Wextra)
+    # -ffp-contract=off: the AVX-512 lane loops (lanes.hpp) must not fuse multiply-adds that the
+    # portable scalar code computes as two roundings, so that every lane is bit-identical to it.
+    target_compile_options(_core PRIVATE -O3 -Wall -Wextra -ffp-contract=off)
   endif()
   install(TARGETS _core DESTINATION pi_robust)
   # The binding templates, for models generated at run time (pi_robust.codegen).

@@ -4,6 +4,16 @@
 
 #include "controller_binding.hpp"
 
+// The batch (its lane loops: three widths, each compiled for its instruction set) is
+// instantiated in bind_three_mass_chain_batch.cpp, one file per observer kind, so that the
+// build compiles them in parallel with this one.
+#define PI_ROBUST_THREE_MASS_BATCH(Observers)                                                    \
+  extern template std::vector<pi_robust::RunSummary<pi_robust::ThreeMassChain>> pi_robust::simulate_batch( \
+      const std::vector<pi_robust::BatchRun<pi_robust::ThreeMassChain, Observers>>&, const pi_robust::BatchOptions&);
+PI_ROBUST_THREE_MASS_BATCH(pi_robust::PiObservers)
+PI_ROBUST_THREE_MASS_BATCH(pi_robust::LuenbergerObservers)
+#undef PI_ROBUST_THREE_MASS_BATCH
+
 namespace pi_robust::bindings {
 
 void bind_three_mass_chain(py::module_& m) {

@@ -386,7 +386,7 @@ void bind_closed_loop_batch(py::module_& m) {
          const std::vector<long>& delay_steps, const std::vector<std::vector<FaultSpec>>& faults,
          const std::vector<std::vector<std::pair<double, Model>>>& plant_changes,
          const std::vector<std::vector<double>>& noise_std, const std::vector<std::uint64_t>& noise_seed,
-         const std::vector<std::vector<std::tuple<double, double, int>>>& dropouts) {
+         const std::vector<std::vector<std::tuple<double, double, int>>>& dropouts, int lanes) {
         const std::size_t n = plants.size();
         auto same_length = [n](std::size_t size, const char* name) {
           if (size != n) {
@@ -430,6 +430,7 @@ void bind_closed_loop_batch(py::module_& m) {
         batch.settling_time = settling_time;
         batch.threads = threads;
         batch.keep_logs = record_every > 0;
+        batch.lanes = lanes;
 
         std::vector<RunSummary<Model>> out;
         {
@@ -499,9 +500,10 @@ void bind_closed_loop_batch(py::module_& m) {
       py::arg("delay_steps") = std::vector<long>{}, py::arg("faults") = std::vector<std::vector<FaultSpec>>{},
       py::arg("plant_changes") = std::vector<std::vector<std::pair<double, Model>>>{},
       py::arg("noise_std") = std::vector<std::vector<double>>{}, py::arg("noise_seed") = std::vector<std::uint64_t>{},
-      py::arg("dropouts") = std::vector<std::vector<std::tuple<double, double, int>>>{},
+      py::arg("dropouts") = std::vector<std::vector<std::tuple<double, double, int>>>{}, py::arg("lanes") = 0,
       "Runs many closed loops of one model and observer type on `threads` C++ threads (0 = all cores) with the "
-      "GIL released. Returns per-run metrics (rows = runs), per-run error messages (non-empty where the run raised) "
+      "GIL released, runs of a lane-capable model `lanes` at a time in SIMD lanes (0 = the default width, 1 = one "
+      "at a time; the results are the same). Returns per-run metrics (rows = runs), per-run error messages (non-empty where the run raised) "
       "and, with record_every > 0, each run's log.");
 }
 
@@ -514,6 +516,8 @@ void bind_closed_loop_batch(py::module_& m) {
 template <class Model>
 void register_model(py::module_& m, py::class_<Model>& cls, const std::string& prefix) {
   bind_model_methods(cls);
+  // whether simulate_batch steps several runs of this model at once in SIMD lanes (model.hpp)
+  cls.attr("lane_capable") = detail::has_lanes<Model>::value;
   bind_controller<Model, PiObservers>(m, (prefix + "PIController").c_str());
   bind_controller<Model, LuenbergerObservers>(m, (prefix + "LuenbergerController").c_str());
   bind_closed_loop<Model, PiObservers>(m);

@@ -46,7 +46,7 @@ from . import faults as _faults
 from .simulate import (_alarm, _check_times, _default_state, _delay_steps, _dropouts, _loop_plant, _monitored_core,
                        _noise, _result, _run_info, _signal_specs)
 
-__all__ = ["BatchResult", "Scenario", "simulate_batch"]
+__all__ = ["BatchResult", "Scenario", "default_lane_width", "max_lane_width", "simulate_batch"]
 
 
 @dataclass(frozen=True, eq=False, init=False)
@@ -304,7 +304,7 @@ def _run_chunk(scenarios: Sequence[Scenario], settings: dict, threads: int, indi
     out = run(
         plants, cores, signals, ref_specs, x0s, z0s, sample_every, settings["t_final"], settings["dt"],
         settings["settling_time"], 0 if record_every is None else record_every, settings["max_abs_state"], threads,
-        delays, fault_specs, changes, noise, seeds, drops,
+        delays, fault_specs, changes, noise, seeds, drops, settings.get("lanes", 0),
     )
     for j, error in enumerate(out.pop("error")):
         if error:
@@ -376,6 +376,19 @@ def _dask_client(client):
     return client
 
 
+def max_lane_width() -> int:
+    """The widest lane group :func:`simulate_batch` can use on this CPU: 8 with AVX-512, 4 with
+    AVX2, 2 otherwise (SSE2, NEON). The lane loops of each width are compiled for that
+    instruction set and chosen at run time, so one installed package uses what the CPU has."""
+    return int(_core.max_lane_width())
+
+
+def default_lane_width() -> int:
+    """The lane group :func:`simulate_batch` uses when `lanes` is not given: 4 with AVX2 (also
+    with AVX-512, where the paper's loop measured faster at 4 than at 8), 2 otherwise."""
+    return int(_core.default_lane_width())
+
+
 def simulate_batch(
     scenarios: Iterable[Scenario],
     *,
@@ -388,6 +401,7 @@ def simulate_batch(
     chunk_size: Optional[int] = None,
     progress: Optional[bool] = None,
     max_abs_state: float = 1e6,
+    lanes: Optional[int] = None,
 ) -> BatchResult:
     """Simulate many closed loops in parallel C++ threads and tabulate their metrics.
 
@@ -428,6 +442,15 @@ def simulate_batch(
         a terminal.
     max_abs_state : float, default 1e6
         A plant state entry above this in magnitude counts as divergence.
+    lanes : int, optional
+        Runs stepped together, one per SIMD lane, for lane-capable models (the built-in
+        ThreeMassChain and generated models whose expressions are arithmetic and elementary
+        functions; ``plant.lane_capable``): None (default) :func:`default_lane_width` (4 with
+        AVX2, 2 otherwise), 1 every run alone, or 2, 4, 8 (capped at :func:`max_lane_width`:
+        8 with AVX-512). A generated model's extension is compiled for the default width only
+        and uses it for any value above 1. Scenarios with faults, and all of them when
+        trajectories are kept, run alone. The table is the same whatever the value: each lane
+        computes bit for bit what the run alone computes.
 
     Returns
     -------
@@ -481,6 +504,10 @@ def simulate_batch(
     threads = _optional_int(threads, "threads")
     chunk_size = _optional_int(chunk_size, "chunk_size")
     max_abs_state = real(max_abs_state, "max_abs_state", positive=True)
+    lanes = _optional_int(lanes, "lanes")
+    if lanes is not None and lanes not in (1, 2, 4, 8):
+        raise ValueError(f"lanes must be None (the default width), 1, 2, 4 or 8, got {lanes!r}")
+    width = min(lanes, max_lane_width()) if lanes is not None else default_lane_width()
     if progress is not None and not isinstance(progress, (bool, np.bool_)):
         raise TypeError(f"progress must be True, False or None, got {progress!r}")
     show = bool(progress) if progress is not None else bool(getattr(sys.stderr, "isatty", lambda: False)())
@@ -493,6 +520,7 @@ def simulate_batch(
         "settling_time": settling_time,
         "record_every": record_every,
         "max_abs_state": max_abs_state,
+        "lanes": width,
     }
     n = len(scenarios)
     groups: Dict[tuple, List[int]] = {}
@@ -507,7 +535,7 @@ def simulate_batch(
     else:
         task_threads = (os.cpu_count() or 1) if threads is None else threads
         if chunk_size is None:
-            chunk_size = max(4 * task_threads, math.ceil(n / 100)) if show else n
+            chunk_size = max(4 * task_threads * width, math.ceil(n / 100)) if show else n
     chunks = [idx[j : j + chunk_size] for idx in groups.values() for j in range(0, len(idx), chunk_size)]
 
     outputs: List[Optional[dict]] = [None] * len(chunks)

@@ -14,6 +14,7 @@ from __future__ import annotations
 
 import hashlib
 import importlib.machinery
+import re
 import importlib.util
 import os
 import shlex
@@ -55,14 +56,34 @@ class _Printer(CXX17CodePrinter):
         return super()._print_Pow(expr)
 
 
+#: The math functions pi_robust::math provides for double and for Lanes<W> (lanes.hpp): generated
+#: code calls them as ``math::f`` so that one source serves the scalar and the lane types.
+_LANE_FUNCTIONS = ("abs", "sqrt", "cbrt", "sin", "cos", "tan", "asin", "acos", "atan", "sinh", "cosh", "tanh",
+                   "asinh", "acosh", "atanh", "exp", "expm1", "log", "log1p", "log2", "log10", "floor", "ceil",
+                   "erf", "pow", "atan2", "hypot", "fmod")
+_STD_CALL = re.compile(r"\bstd::(\w+)\(")
+
+
+def _generic(code: str) -> str:
+    """Printed C++ with the math calls of _LANE_FUNCTIONS through pi_robust::math."""
+    return _STD_CALL.sub(lambda m: f"math::{m.group(1)}(" if m.group(1) in _LANE_FUNCTIONS else m.group(0), code)
+
+
+def lane_capable(code: str) -> bool:
+    """Whether generated model code runs on Lanes<W> too: only arithmetic and the functions of
+    _LANE_FUNCTIONS (no conditional expression from a Piecewise, no other std:: call)."""
+    return "?" not in code and _STD_CALL.search(code) is None
+
+
 def _cse_block(assignments: Sequence[Tuple[str, sp.Expr]], indent: str = "    ") -> str:
-    """C++ statements computing every (target, expression) with common subexpressions shared."""
+    """C++ statements computing every (target, expression) with common subexpressions shared,
+    in the model's scalar type S (double or Lanes<W>)."""
     targets = [t for t, _ in assignments]
     exprs = [e for _, e in assignments]
     replacements, reduced = sp.cse(exprs, symbols=sp.numbered_symbols("t_"), optimizations="basic")
     printer = _Printer()
-    lines = [f"{indent}const double {sym} = {printer.doprint(val)};" for sym, val in replacements]
-    lines += [f"{indent}{t} = {printer.doprint(e)};" for t, e in zip(targets, reduced)]
+    lines = [f"{indent}const S {sym} = {_generic(printer.doprint(val))};" for sym, val in replacements]
+    lines += [f"{indent}{t} = {_generic(printer.doprint(e))};" for t, e in zip(targets, reduced)]
     return "\n".join(lines)
 
 
@@ -167,25 +188,62 @@ _INCLUDES = """#include <Eigen/Core>
 #include <string>"""
 
 
-def _parameter_code(system, name: str, body: str) -> str:
+def _parameter_code(system, name: str, body: str, n_const: int, lanes: bool) -> str:
     """The parameters of a generated model: the defaults, the constructor that checks them and
-    computes the parameter-only constants (`body`), and the accessor."""
+    computes the parameter-only constants (`body`), the accessor and, for a lane-capable model,
+    `Rebind`, `gather` and `lane` (pi_robust/model.hpp, "Scalar type")."""
     defaults = ", ".join(repr(float(system.params[p])) for p in system.params)
+    lane_code = f"""
+  /// The same model for another scalar type (lanes.hpp): W parameter sets side by side.
+  template <class T>
+  using Rebind = {name}Tpl<T>;
+
+  /// (S = Lanes<W>) the model whose lane l holds the parameters of models[l].
+  static {name}Tpl gather(const {name}Tpl<double>* const* models) {{
+    {name}Tpl g{{Uninitialized{{}}}};
+    for (int l = 0; l < lane_width_v<S>; ++l) {{
+      const {name}Tpl<double>& a = *models[l];
+      for (std::size_t i = 0; i < g.p_.size(); ++i) set_lane(g.p_[i], l, a.p_[i]);
+      for (std::size_t i = 0; i < g.c_.size(); ++i) set_lane(g.c_[i], l, a.c_[i]);
+      g.lanes_.models[static_cast<std::size_t>(l)] = a;
+    }}
+    return g;
+  }}
+  /// (S = Lanes<W>) lane l's model (for what runs lane by lane: reconstruction, least squares).
+  const {name}Tpl<double>& lane(int l) const noexcept {{ return lanes_.models[static_cast<std::size_t>(l)]; }}
+""" if lanes else ""
     return f"""  static Parameters default_parameters() {{ return Parameters{{{{{defaults}}}}}; }}
 
   /// Throws std::invalid_argument for a non-finite parameter.
-  explicit {name}(const Parameters& p = default_parameters()) : p_(p) {{
+  explicit {name}Tpl(const Parameters& p = default_parameters()) {{
     if constexpr (NP > 0) {{
-      for (std::size_t i = 0; i < p_.size(); ++i)
-        if (!std::isfinite(p_[i]))
+      for (std::size_t i = 0; i < p.size(); ++i) {{
+        if (!std::isfinite(p[i]))
           throw std::invalid_argument(std::string("parameter '") + parameter_names[i] + "' must be finite, got " +
-                                      std::to_string(p_[i]));
+                                      std::to_string(p[i]));
+        p_[i] = p[i];
+      }}
     }}
 {body}
   }}
 
-  const Parameters& parameters() const noexcept {{ return p_; }}
+  const std::array<S, NP>& parameters() const noexcept {{ return p_; }}
+{lane_code}
+ private:
+  template <class>
+  friend class {name}Tpl;
+  struct Uninitialized {{}};
+  explicit {name}Tpl(Uninitialized) noexcept {{}}
+  std::array<S, NP> p_{{}};
+  std::array<S, {max(n_const, 1)}> c_{{}};  // parameter-only subexpressions
+  typename pi_robust::detail::LaneModels<{name}Tpl<double>, S>::type lanes_{{}};  // (lanes) each lane's own model
+
+ public:
 """
+
+
+def _indent(code: str, by: str = "  ") -> str:
+    return "\n".join(by + line if line else line for line in code.split("\n"))
 
 
 def _mechanical_header(system, mech) -> str:
@@ -236,15 +294,19 @@ def _mechanical_header(system, mech) -> str:
     emat = _cse_block([(f"Ea_({i}, {j})", raw(E_a[i, j])) for i in range(nq) for j in range(nd)])
     consts = _cse_block([(str(sym), sp.sympify(expr).xreplace(sub)) for expr, sym in hoist.table.items()])
     n_const = len(hoist.table)
+    lanes = lane_capable("\n".join([drift, accel, dyn, gmat, lin, joint]))
 
     def arr(values):
         return ", ".join(str(v) for v in values)
 
     pnames = ", ".join(f'"{p}"' for p in params)
+    lane_note = ("lane-capable: the batch steps several runs of it at once (pi_robust/lanes.hpp)" if lanes else
+                 "not lane-capable (its expressions need more than arithmetic and pi_robust::math)")
     return f"""#pragma once
 // Generated by pi_robust.codegen from the sympy model "{name}"; do not edit.
 // Interface: as pi_robust::ThreeMassChain (see models/three_mass_chain.hpp), for the mechanical
 // class q'' = a(q, q') + G(q, q') u + E_a d with all displacements measured (eq. 19-22).
+// A template on the scalar type S; {name} = {name}Tpl<double>; {lane_note}.
 // Use: pi_robust::IoLinearizingController<pi_robust::generated::{name}> ctrl(model, L, K, ref);
 
 {_INCLUDES}
@@ -253,8 +315,10 @@ def _mechanical_header(system, mech) -> str:
 namespace pi_robust {{
 namespace generated {{
 
-class {name} {{
+template <class S>
+class {name}Tpl {{
  public:
+  using Scalar = S;
   static constexpr int NQ = {nq};
   static constexpr int NX = {nx};
   static constexpr int NU = {nu};
@@ -270,20 +334,20 @@ class {name} {{
   static constexpr std::array<int, NE> extra_coordinate{{{{{arr(mech["extra_coordinates"])}}}}};
   static constexpr std::array<const char*, NP> parameter_names{{{{{pnames}}}}};
 
-  using State = Eigen::Matrix<double, NX, 1>;
-  using Position = Eigen::Matrix<double, NQ, 1>;
-  using Input = Eigen::Matrix<double, NU, 1>;
-  using Output = Eigen::Matrix<double, NY, 1>;
-  using Decoupling = Eigen::Matrix<double, NY, NU>;
-  using Disturbance = Eigen::Matrix<double, ND, 1>;
-  using Estimates = Eigen::Matrix<double, NY + NE, 1>;
+  using State = Eigen::Matrix<S, NX, 1>;
+  using Position = Eigen::Matrix<S, NQ, 1>;
+  using Input = Eigen::Matrix<S, NU, 1>;
+  using Output = Eigen::Matrix<S, NY, 1>;
+  using Decoupling = Eigen::Matrix<S, NY, NU>;
+  using Disturbance = Eigen::Matrix<S, ND, 1>;
+  using Estimates = Eigen::Matrix<S, NY + NE, 1>;
   using Measurement = Position;
-  using ZeroState = Eigen::Matrix<double, 0, 1>;
-  using Chains = Eigen::Matrix<double, NC, 1>;
+  using ZeroState = Eigen::Matrix<S, 0, 1>;
+  using Chains = Eigen::Matrix<S, NC, 1>;
   using Parameters = std::array<double, NP>;
 
 {_parameter_code(system, name, consts + chr(10) + emat + chr(10) +
-                  "    Ea_pinv_ = Ea_.completeOrthogonalDecomposition().pseudoInverse();")}
+                  "    Ea_pinv_ = Ea_.completeOrthogonalDecomposition().pseudoInverse();", n_const, lanes)}
   /// The sensors: the displacements.
   void measure(const State& x, Measurement& y) const noexcept {{ y = x.template head<NQ>(); }}
 
@@ -293,8 +357,8 @@ class {name} {{
   }}
 
   /// x^: the measured displacements and the observers' velocity estimates (eq. 19-22).
-  bool reconstruct(const Measurement& y, const Chains& chains, const ZeroState&, State& x_hat) const noexcept {{
-    return mechanical_reconstruct<{name}>(y, chains, x_hat);
+  MaskOf<S> reconstruct(const Measurement& y, const Chains& chains, const ZeroState&, State& x_hat) const noexcept {{
+    return mechanical_reconstruct<{name}Tpl>(y, chains, x_hat);
   }}
 
   /// a(q, q'): the nominal accelerations with u = d = 0.
@@ -304,7 +368,7 @@ class {name} {{
   }}
 
   /// G(q, q'): how the inputs enter the accelerations.
-  void input_matrix(const State& x, Eigen::Matrix<double, NQ, NU>& G) const noexcept {{
+  void input_matrix(const State& x, Eigen::Matrix<S, NQ, NU>& G) const noexcept {{
     (void)x;
 {gmat}
   }}
@@ -333,26 +397,31 @@ class {name} {{
   /// The same, with the drift a(q, q') and input matrix G(q, q') of the accelerations, all from
   /// one block of shared subexpressions (the controller's law needs all four at one point).
   void linearization(const State& x, Output& alpha, Decoupling& gamma, Position& a,
-                     Eigen::Matrix<double, NQ, NU>& G) const noexcept {{
+                     Eigen::Matrix<S, NQ, NU>& G) const noexcept {{
     (void)x;
 {joint}
   }}
 
   /// d from the observers' lumped inputs: eta = M(x) E_a d (section 4.2), least squares.
   void disturbance_estimate(const State& x, const Estimates& eta, Disturbance& d) const noexcept {{
-    (void)x;
-    Eigen::Matrix<double, NY + NE, NQ> M;
-{dmap}
-    const Position w = M.colPivHouseholderQr().solve(eta);
-    d.noalias() = Ea_pinv_ * w;
+    if constexpr (is_lanes_v<S>) {{
+      disturbance_estimate_lanewise(*this, x, eta, d);
+    }} else {{
+      (void)x;
+      Eigen::Matrix<double, NY + NE, NQ> M;
+{_indent(dmap)}
+      const Position w = M.colPivHouseholderQr().solve(eta);
+      d.noalias() = Ea_pinv_ * w;
+    }}
   }}
 
  private:
-  Parameters p_;
-  std::array<double, {max(n_const, 1)}> c_{{}};  // parameter-only subexpressions
   Eigen::Matrix<double, NQ, ND> Ea_;
   Eigen::Matrix<double, ND, NQ> Ea_pinv_;
 }};
+
+/// The model with double scalars: what the controller, `simulate` and Python use.
+using {name} = {name}Tpl<double>;
 
 }}  // namespace generated
 }}  // namespace pi_robust
@@ -431,7 +500,7 @@ def _general_header(system, rec) -> str:
   /// Newton's method on the chain equations for the unknown states, from s; at most
   /// kNewtonIterations iterations, no heap. False on a singular or non-finite Jacobian or
   /// without convergence.
-  bool newton(const Chains& chains, State& s) const noexcept {{
+  bool newton(const Chains& chains, State& s) const noexcept {{  // (S = double)
     (void)chains;
     for (int it = 0; it < kNewtonIterations; ++it) {{
       Eigen::Matrix<double, {nuk}, 1> r;
@@ -457,6 +526,10 @@ def _general_header(system, rec) -> str:
         method = f"Newton's method (at most {NEWTON_ITERATIONS} iterations)"
     consts = _cse_block([(str(sym), sp.sympify(expr).xreplace(p_sym)) for expr, sym in hoist.table.items()])
     n_const = len(hoist.table)
+    lanes = lane_capable("\n".join([dyn, lin, meas, outp, zrate]))
+    lane_note = ("lane-capable: the batch steps several runs of it at once (pi_robust/lanes.hpp), the "
+                 "reconstruction and the least squares lane by lane" if lanes else
+                 "not lane-capable (its expressions need more than arithmetic and pi_robust::math)")
 
     def arr(values):
         return ", ".join(str(v) for v in values)
@@ -472,6 +545,7 @@ def _general_header(system, rec) -> str:
 // pi_robust/model.hpp. Sensors: the outputs, then the measured states {[str(system.states[k]) for k in measured]}.
 // Reconstruction x^ = Phi^-1(chains, measured states, zero-dynamics coordinates): {method};
 // zero-dynamics coordinates integrated by the controller: {[str(system.states[k]) for k in zero]}.
+// A template on the scalar type S; {name} = {name}Tpl<double>; {lane_note}.
 // Use: pi_robust::IoLinearizingController<pi_robust::generated::{name}> ctrl(model, L, K, ref);
 
 {_INCLUDES}
@@ -481,8 +555,10 @@ def _general_header(system, rec) -> str:
 namespace pi_robust {{
 namespace generated {{
 
-class {name} {{
+template <class S>
+class {name}Tpl {{
  public:
+  using Scalar = S;
   static constexpr int NX = {n};
   static constexpr int NU = {nu};
   static constexpr int NY = {ny};
@@ -499,18 +575,18 @@ class {name} {{
   static constexpr std::array<int, NZD> zero_coordinate{{{{{arr(zero)}}}}};
   static constexpr std::array<const char*, NP> parameter_names{{{{{pnames}}}}};
 
-  using State = Eigen::Matrix<double, NX, 1>;
-  using Input = Eigen::Matrix<double, NU, 1>;
-  using Output = Eigen::Matrix<double, NY, 1>;
-  using Decoupling = Eigen::Matrix<double, NY, NU>;
-  using Disturbance = Eigen::Matrix<double, ND, 1>;
-  using Estimates = Eigen::Matrix<double, NY, 1>;
-  using Measurement = Eigen::Matrix<double, NM, 1>;
-  using ZeroState = Eigen::Matrix<double, NZD, 1>;
-  using Chains = Eigen::Matrix<double, NC, 1>;
+  using State = Eigen::Matrix<S, NX, 1>;
+  using Input = Eigen::Matrix<S, NU, 1>;
+  using Output = Eigen::Matrix<S, NY, 1>;
+  using Decoupling = Eigen::Matrix<S, NY, NU>;
+  using Disturbance = Eigen::Matrix<S, ND, 1>;
+  using Estimates = Eigen::Matrix<S, NY, 1>;
+  using Measurement = Eigen::Matrix<S, NM, 1>;
+  using ZeroState = Eigen::Matrix<S, NZD, 1>;
+  using Chains = Eigen::Matrix<S, NC, 1>;
   using Parameters = std::array<double, NP>;
 
-{_parameter_code(system, name, consts)}
+{_parameter_code(system, name, consts, n_const, lanes)}
   /// The operating point the model was compiled for (the warm start of the reconstruction).
   void operating_point(State& x) const noexcept {{
 {op_init}
@@ -543,14 +619,19 @@ class {name} {{
   }}
 
   /// x^ = Phi^-1(chains, measured states, zeta); x_hat holds the warm start on entry.
-  bool reconstruct(const Measurement& y, const Chains& chains, const ZeroState& zeta, State& x_hat) const noexcept {{
-    (void)y;
-    (void)chains;
-    (void)zeta;
-    State s = x_hat;
-    if (!s.allFinite()) operating_point(s);
-{known_code}
-    {solve_body}
+  MaskOf<S> reconstruct(const Measurement& y, const Chains& chains, const ZeroState& zeta,
+                        State& x_hat) const noexcept {{
+    if constexpr (is_lanes_v<S>) {{
+      return reconstruct_lanewise(*this, y, chains, zeta, x_hat);
+    }} else {{
+      (void)y;
+      (void)chains;
+      (void)zeta;
+      State s = x_hat;
+      if (!s.allFinite()) operating_point(s);
+{_indent(known_code)}
+      {_indent(solve_body).lstrip()}
+    }}
   }}
 
   /// The nominal dynamics of the integrated zero-dynamics coordinates, [f(x) + g(x) u]_S.
@@ -569,16 +650,19 @@ class {name} {{
 
   /// d from the chains' lumped inputs: eta = M(x) E d (section 4.2), minimum-norm least squares.
   void disturbance_estimate(const State& x, const Estimates& eta, Disturbance& d) const noexcept {{
-    (void)x;
-    Eigen::Matrix<double, NY, ND> ME;
-{dmap}
-    d = ME.completeOrthogonalDecomposition().solve(eta);
+    if constexpr (is_lanes_v<S>) {{
+      disturbance_estimate_lanewise(*this, x, eta, d);
+    }} else {{
+      (void)x;
+      Eigen::Matrix<double, NY, ND> ME;
+{_indent(dmap)}
+      d = ME.completeOrthogonalDecomposition().solve(eta);
+    }}
   }}
-{newton_fn}
- private:
-  Parameters p_;
-  std::array<double, {max(n_const, 1)}> c_{{}};  // parameter-only subexpressions
-}};
+{newton_fn}}};
+
+/// The model with double scalars: what the controller, `simulate` and Python use.
+using {name} = {name}Tpl<double>;
 
 }}  // namespace generated
 }}  // namespace pi_robust
@@ -690,7 +774,17 @@ def _compiler() -> List[str]:
     )
 
 
-_FLAGS = ["-O3", "-std=c++17", "-shared", "-fPIC", "-fvisibility=hidden", "-DNDEBUG", "-DPI_ROBUST_VERSION=\"gen\""]
+_FLAGS = ["-O3", "-std=c++17", "-shared", "-fPIC", "-fvisibility=hidden", "-ffp-contract=off", "-DNDEBUG",
+          "-DPI_ROBUST_VERSION=\"gen\""]
+
+
+def _lane_flags() -> List[str]:
+    """A generated model's extension compiles the batch's lane loops for one width, this CPU's
+    default (each width costs about half a minute of compiling per observer kind); its cache
+    key holds it, so a cache shared by machines with other vector units builds again."""
+    from . import _core
+
+    return [f"-DPI_ROBUST_LANE_WIDTH={int(_core.default_lane_width())}"]
 
 
 def cache_dir(path=None) -> Path:
@@ -745,8 +839,9 @@ def compile_system(system, *, measured_states=None, reconstruction: str = "auto"
     placeholder = "@MODULE@"
     probe = _module_source(system, header, placeholder)
     header_digest = _header_digest(*incs[:2])
+    flags = [*_FLAGS, *_lane_flags()]
     key = hashlib.sha256(
-        "\n".join([probe, header_digest, " ".join(cxx), " ".join(_FLAGS), __version__, sys.version,
+        "\n".join([probe, header_digest, " ".join(cxx), " ".join(flags), __version__, sys.version,
                    sysconfig.get_config_var("EXT_SUFFIX") or ""]).encode()
     ).hexdigest()[:20]
     module_name = f"_pirobust_{system.name.lower()}_{key}"
@@ -765,7 +860,7 @@ def compile_system(system, *, measured_states=None, reconstruction: str = "auto"
             src = Path(tmp) / f"{module_name}.cpp"
             src.write_text(source)
             tmp_target = Path(tmp) / target.name
-            cmd = [*cxx, *_FLAGS, *[f"-I{d}" for d in incs], str(src), "-o", str(tmp_target)]
+            cmd = [*cxx, *flags, *[f"-I{d}" for d in incs], str(src), "-o", str(tmp_target)]
             if verbose:
                 print(" ".join(shlex.quote(c) for c in cmd), file=sys.stderr)
             try:

@@ -12,6 +12,8 @@ set(_pi_robust_test_options ${PI_ROBUST_TEST_OPTIMIZATION})
 option(PI_ROBUST_TEST_WERROR "Treat warnings in the C++ tests (and the headers they include) as errors" ON)
 if(CMAKE_CXX_COMPILER_ID MATCHES "GNU|Clang")
   list(APPEND _pi_robust_test_options -Wall -Wextra -Wpedantic -Wshadow -Wconversion -Wsign-conversion)
+  # as the package builds: the AVX-512 lane loops fuse no multiply-add (test_lanes: bit-identical)
+  list(APPEND _pi_robust_test_options -ffp-contract=off)
   if(PI_ROBUST_TEST_WERROR)
     list(APPEND _pi_robust_test_options -Werror)
   endif()
@@ -32,6 +34,7 @@ pi_robust_add_test(test_controller)
 pi_robust_add_test(test_simulation)
 pi_robust_add_test(test_small_solve)
 pi_robust_add_test(test_signal_grid)
+pi_robust_add_test(test_lanes)
 
 # "No heap allocation in step": Eigen's runtime guard, which reports through eigen_assert, so
 # this target must keep assertions on whatever the build type (-UNDEBUG after -DNDEBUG).

@@ -9,9 +9,13 @@
 // computed afterwards from a `simulate` log with record_every = 1 (up to the summation order of
 // the RMS), and `simulate` itself is what a run calls when its trajectory is asked for.
 //
+// Lanes: runs of a lane-capable model type (model.hpp) that can share a loop are stepped W at a
+// time, one per SIMD lane (lane_loops.hpp); each lane computes exactly what the scalar loop
+// computes for its run, so the results do not depend on the lane width either.
+//
 // Determinism: every run writes only its own output slot, and nothing a run computes depends on
-// which thread runs it or on the other runs, so the results are bit-identical whatever the
-// thread count.
+// which thread runs it or on the other runs (lane groups are formed from the order of the runs
+// alone), so the results are bit-identical whatever the thread count and the lane width.
 
 #include <Eigen/Core>
 
@@ -30,6 +34,8 @@
 #include <vector>
 
 #include "io_linearizing_controller.hpp"
+#include "lane_loops.hpp"
+#include "lanes.hpp"
 #include "rk4.hpp"
 #include "signals.hpp"
 #include "simulation.hpp"
@@ -55,6 +61,13 @@ struct BatchOptions {
   double settling_time = 0.0;  ///< tracking metrics over t >= settling_time [s]
   unsigned threads = 0;        ///< worker threads; 0 = std::thread::hardware_concurrency()
   bool keep_logs = false;      ///< also keep each run's log (every options.record_every steps), same pass
+  /// Runs per SIMD lane group: 0 = default_lane_width() (4 with AVX2, 2 otherwise), 1 = every
+  /// run alone in the scalar loop, or 2, 4, 8 (capped at max_lane_width(): 8 with AVX-512, 4
+  /// with AVX2, 2 otherwise). Only for lane-capable models; runs with faults or kept logs always run
+  /// alone. The results are the same whatever the value. A build that defines
+  /// PI_ROBUST_LANE_WIDTH compiles that width only and uses it for every value > 1 (the
+  /// generated models' extensions do, to build faster).
+  int lanes = 0;
 };
 
 /// The outcome of one run. The metrics are NaN when the run diverged or failed.
@@ -255,6 +268,77 @@ void parallel_for(std::size_t n, unsigned threads, Fn&& fn) {
   for (std::thread& th : pool) th.join();
 }
 
+namespace detail {
+
+/// What runs must share to be stepped in one lane group: the loop's shape and the observer
+/// form. Everything else (plants, controllers and their gains, signals, initial states, noise,
+/// dropouts, monitors) may differ lane by lane.
+struct LaneKey {
+  long steps, sample_every, delay_steps;
+  double dt, max_abs_state;
+  bool current_form, discretized;
+  bool operator==(const LaneKey& o) const noexcept {
+    return steps == o.steps && sample_every == o.sample_every && delay_steps == o.delay_steps && dt == o.dt &&
+           max_abs_state == o.max_abs_state && current_form == o.current_form && discretized == o.discretized;
+  }
+};
+
+/// The work of a batch: lane groups of up to `width` runs (indices in input order) and single
+/// runs (groups of one) for the scalar loop. Depends on the order of the runs alone.
+template <class Model, class Observers>
+std::vector<std::vector<std::size_t>> lane_plan(const std::vector<BatchRun<Model, Observers>>& runs,
+                                                const BatchOptions& batch, int width, std::vector<bool>& in_lanes) {
+  std::vector<std::vector<std::size_t>> work;
+  std::vector<std::pair<LaneKey, std::size_t>> open;  // key -> index of its unfilled group in `work`
+  in_lanes.clear();
+  for (std::size_t i = 0; i < runs.size(); ++i) {
+    const BatchRun<Model, Observers>& r = runs[i];
+    const bool eligible = width > 1 && !batch.keep_logs && r.options.faults.empty() && r.plant_changes.empty();
+    if (!eligible) {
+      work.push_back({i});
+      in_lanes.push_back(false);
+      continue;
+    }
+    const LaneKey key{checked_steps(r.options), r.options.sample_every, r.options.delay_steps, r.options.dt,
+                      r.options.max_abs_state, r.controller.current_form(), r.controller.discretized()};
+    std::size_t* slot = nullptr;
+    for (auto& entry : open)
+      if (entry.first == key) slot = &entry.second;
+    if (slot == nullptr || work[*slot].size() == static_cast<std::size_t>(width)) {
+      work.push_back({});
+      in_lanes.push_back(true);
+      if (slot == nullptr) {
+        open.emplace_back(key, work.size() - 1);
+      } else {
+        *slot = work.size() - 1;
+      }
+      work.back().push_back(i);
+    } else {
+      work[*slot].push_back(i);
+    }
+  }
+  for (std::size_t k = 0; k < work.size(); ++k)
+    if (work[k].size() == 1) in_lanes[k] = false;  // a group of one runs faster alone
+  return work;
+}
+
+template <class Model, class Observers, int W>
+void run_in_lanes(const std::vector<BatchRun<Model, Observers>>& runs, const std::vector<std::size_t>& members,
+                  const BatchOptions& batch, std::vector<RunSummary<Model>>& out) {
+  LaneGroup<Model, Observers, W> group;
+  for (int l = 0; l < W; ++l) {
+    const std::size_t k = std::min(static_cast<std::size_t>(l), members.size() - 1);
+    detail::at(group.runs, l) = &runs[members[k]];
+    detail::at(group.out, l) = static_cast<std::size_t>(l) < members.size() ? &out[members[k]] : nullptr;
+  }
+  const SimulationOptions& opt = group.runs[0]->options;
+  group.steps = checked_steps(opt);
+  group.window_start = window_start(batch.settling_time, group.steps, opt.dt);
+  run_lane_group(group);
+}
+
+}  // namespace detail
+
 /// Runs every run of `runs` (metrics online, plus `simulate`'s log with keep_logs) in parallel
 /// and returns one RunSummary per run, in the same order. Everything is validated before any
 /// thread starts (std::invalid_argument naming the run); a diverged run is marked as such and
@@ -265,6 +349,9 @@ std::vector<RunSummary<Model>> simulate_batch(const std::vector<BatchRun<Model, 
                                               const BatchOptions& batch) {
   if (!std::isfinite(batch.settling_time) || batch.settling_time < 0.0)
     throw std::invalid_argument("settling_time must be finite and >= 0");
+  if (!(batch.lanes == 0 || batch.lanes == 1 || batch.lanes == 2 || batch.lanes == 4 || batch.lanes == 8))
+    throw std::invalid_argument("lanes must be 0 (the default width), 1 (every run alone), 2, 4 or 8, got " +
+                                std::to_string(batch.lanes));
   for (std::size_t i = 0; i < runs.size(); ++i) {
     const BatchRun<Model, Observers>& r = runs[i];
     try {
@@ -276,24 +363,44 @@ std::vector<RunSummary<Model>> simulate_batch(const std::vector<BatchRun<Model, 
     }
   }
   std::vector<RunSummary<Model>> out(runs.size());
-  parallel_for(runs.size(), batch.threads, [&](std::size_t i) noexcept {
-    const BatchRun<Model, Observers>& r = runs[i];
-    RunSummary<Model>& s = out[i];
+  int width = 1;
+  if constexpr (detail::has_lanes<Model>::value)
+    width = batch.lanes == 0 ? default_lane_width() : std::min(batch.lanes, max_lane_width());
+  std::vector<bool> in_lanes;
+  const std::vector<std::vector<std::size_t>> work = detail::lane_plan(runs, batch, width, in_lanes);
+  auto fail = [&](const std::vector<std::size_t>& members, const char* what) noexcept {
+    for (std::size_t i : members) {
+      try {
+        out[i] = RunSummary<Model>();
+        out[i].error = what;
+      } catch (...) {
+      }
+    }
+  };
+  parallel_for(work.size(), batch.threads, [&](std::size_t k) noexcept {
+    const std::vector<std::size_t>& members = work[k];
     try {
-      s = simulate_metrics(r.plant, r.controller, r.disturbance, r.reference, r.x0, r.z0, r.options,
-                           batch.settling_time, batch.keep_logs, r.plant_changes);
+      if (in_lanes[k]) {
+        if constexpr (detail::has_lanes<Model>::value) {
+#if defined(PI_ROBUST_LANE_WIDTH)  // a build with one width only (generated models: the CPU's widest)
+          static_assert(PI_ROBUST_LANE_WIDTH == 2 || PI_ROBUST_LANE_WIDTH == 4 || PI_ROBUST_LANE_WIDTH == 8,
+                        "PI_ROBUST_LANE_WIDTH must be 2, 4 or 8");
+          detail::run_in_lanes<Model, Observers, PI_ROBUST_LANE_WIDTH>(runs, members, batch, out);
+#else
+          if (width == 2) detail::run_in_lanes<Model, Observers, 2>(runs, members, batch, out);
+          if (width == 4) detail::run_in_lanes<Model, Observers, 4>(runs, members, batch, out);
+          if (width == 8) detail::run_in_lanes<Model, Observers, 8>(runs, members, batch, out);
+#endif
+        }
+        return;
+      }
+      const BatchRun<Model, Observers>& r = runs[members[0]];
+      out[members[0]] = simulate_metrics(r.plant, r.controller, r.disturbance, r.reference, r.x0, r.z0, r.options,
+                                         batch.settling_time, batch.keep_logs, r.plant_changes);
     } catch (const std::exception& e) {
-      try {
-        s = RunSummary<Model>();
-        s.error = e.what();
-      } catch (...) {
-      }
+      fail(members, e.what());
     } catch (...) {
-      try {
-        s = RunSummary<Model>();
-        s.error = "unknown exception";
-      } catch (...) {
-      }
+      fail(members, "unknown exception");
     }
   });
   return out;

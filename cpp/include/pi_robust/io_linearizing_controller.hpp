@@ -5,6 +5,12 @@
 // from the chains (x^ = Phi^-1), state feedback with disturbance rejection v_i = -K_i e_i - d^_i
 // (eq. 15, 31, 32) and the linearizing law u = Gamma(x^)^-1 (v - alpha(x^)) (eq. 3), for any
 // model of the concept in model.hpp.
+//
+// Written once for the model's scalar type S (lanes.hpp): S = double is the real-time
+// controller; S = Lanes<W> (a lane-capable model rebound, Model::Rebind<Lanes<W>>) is W
+// controllers side by side, gathered from W double ones (`gather`), for the batch's lane loops.
+// Every branch of the law is a per-lane mask there, so each lane computes what its own double
+// controller computes, bit for bit.
 
 #include <Eigen/Core>
 
@@ -64,8 +70,8 @@ template <class Model, bool Extra = (Model::NE > 0)>
 struct ExtraObserverTerms {};
 template <class Model>
 struct ExtraObserverTerms<Model, true> {
-  Eigen::Matrix<double, Model::NQ, 1> drift;
-  Eigen::Matrix<double, Model::NQ, Model::NU> input_matrix;
+  Eigen::Matrix<ScalarOf<Model>, Model::NQ, 1> drift;
+  Eigen::Matrix<ScalarOf<Model>, Model::NQ, Model::NU> input_matrix;
 };
 
 /// Solves A u = b in place (b becomes u) for a small fixed-size A by Gaussian elimination with
@@ -75,6 +81,61 @@ struct ExtraObserverTerms<Model, true> {
 /// dependent operations from A to u holds one division per pivot rather than two (the law sits
 /// on the critical path of every RK4 stage). Returns the pivot ratio min|U_ii| / max|U_ii|, 0
 /// for a zero pivot (b is then left unusable).
+template <int N>
+inline double solve_partial_pivot(const Eigen::Matrix<double, N, N>& matrix, Eigen::Matrix<double, N, 1>& b) noexcept;
+
+/// The same for W systems side by side (one per lane): N = 1 and N = 2 with per-lane masks
+/// (the same operations as the double version in every lane), larger N lane by lane through it.
+/// A lane whose pivot is zero gets ratio 0 and an unusable b, as in the double version.
+template <int N, int W>
+inline Lanes<W> solve_partial_pivot(const Eigen::Matrix<Lanes<W>, N, N>& matrix,
+                                    Eigen::Matrix<Lanes<W>, N, 1>& b) noexcept {
+  using L = Lanes<W>;
+  if constexpr (N == 1) {
+    const L p = abs(matrix(0, 0));
+    b(0) = b(0) * (1.0 / matrix(0, 0));
+    return select(p == 0.0, L(0.0), L(1.0));
+  } else if constexpr (N == 2) {
+    L a00 = matrix(0, 0), a01 = matrix(0, 1), a10 = matrix(1, 0), a11 = matrix(1, 1);
+    const LaneMask<W> swapped = abs(a10) > abs(a00);
+    if (any_of(swapped)) {
+      const L t00 = a00, t01 = a01;
+      a00 = select(swapped, a10, a00);
+      a10 = select(swapped, t00, a10);
+      a01 = select(swapped, a11, a01);
+      a11 = select(swapped, t01, a11);
+    }
+    const L p0 = abs(a00);
+    const L inv0 = 1.0 / a00;
+    const L l = a10 * inv0;
+    const L u11 = a11 - l * a01;
+    const L p1 = abs(u11);
+    const L inv1 = 1.0 / u11;
+    const L m01 = -a01 * inv0 * inv1;
+    L i00 = inv0 - m01 * l, i01 = m01, i10 = -inv1 * l, i11 = inv1;
+    if (any_of(swapped)) {
+      const L t00 = i00, t10 = i10;
+      i00 = select(swapped, i01, i00);
+      i01 = select(swapped, t00, i01);
+      i10 = select(swapped, i11, i10);
+      i11 = select(swapped, t10, i11);
+    }
+    const L b0 = b(0), b1 = b(1);
+    b(0) = i00 * b0 + i01 * b1;
+    b(1) = i10 * b0 + i11 * b1;
+    return select((p0 == 0.0) | (p1 == 0.0), L(0.0), min(p0, p1) / max(p0, p1));
+  } else {
+    L ratio;
+    for (int lane_index = 0; lane_index < W; ++lane_index) {
+      Eigen::Matrix<double, N, N> a = lane_of(matrix, lane_index);
+      Eigen::Matrix<double, N, 1> x = lane_of(b, lane_index);
+      set_lane(ratio, lane_index, solve_partial_pivot<N>(a, x));
+      set_lane_of(b, lane_index, x);
+    }
+    return ratio;
+  }
+}
+
 template <int N>
 inline double solve_partial_pivot(const Eigen::Matrix<double, N, N>& matrix, Eigen::Matrix<double, N, 1>& b) noexcept {
   if constexpr (N == 1) {
@@ -174,12 +235,34 @@ static_assert(kFaultAlarm == 1u << (kControlStatusBits - 1), "kControlStatusBits
 /// start from IoLinearizingController::initial_evaluation().
 template <class Model>
 struct ControlEvaluation {
-  Eigen::Matrix<double, Model::NU, 1> u = Eigen::Matrix<double, Model::NU, 1>::Zero();  ///< plant input
-  Eigen::Matrix<double, Model::NY + Model::NE, 1> w =
-      Eigen::Matrix<double, Model::NY + Model::NE, 1>::Zero();  ///< observer inputs: v_i, then a_j
-  Eigen::Matrix<double, Model::NX, 1> x_hat = Eigen::Matrix<double, Model::NX, 1>::Zero();  ///< x^
-  unsigned status = kNominal;  ///< ControlStatus flags
+  using S = ScalarOf<Model>;
+  Eigen::Matrix<S, Model::NU, 1> u = Eigen::Matrix<S, Model::NU, 1>::Zero();  ///< plant input
+  Eigen::Matrix<S, Model::NY + Model::NE, 1> w =
+      Eigen::Matrix<S, Model::NY + Model::NE, 1>::Zero();  ///< observer inputs: v_i, then a_j
+  Eigen::Matrix<S, Model::NX, 1> x_hat = Eigen::Matrix<S, Model::NX, 1>::Zero();  ///< x^
+  StatusOf<S> status{kNominal};  ///< ControlStatus flags (one per lane for S = Lanes<W>)
 };
+
+namespace detail {
+/// The fault monitor of a controller: one FaultMonitor for double, one per lane for Lanes<W>.
+template <int NRES, class S>
+struct MonitorFor {
+  using type = FaultMonitor<NRES>;
+};
+template <int NRES, int W>
+struct MonitorFor<NRES, Lanes<W>> {
+  using type = std::array<FaultMonitor<NRES>, static_cast<std::size_t>(W)>;
+};
+/// Samples in a row with a missing measurement: long for double, one per lane for Lanes<W>.
+template <class S>
+struct CountFor {
+  using type = long;
+};
+template <int W>
+struct CountFor<Lanes<W>> {
+  using type = std::array<long, static_cast<std::size_t>(W)>;
+};
+}  // namespace detail
 
 /// The IO-linearizing controller with observers, templated on the model (a type of the concept
 /// in model.hpp, sizes fixed at compile time) and on the observer kind (a policy type of
@@ -206,6 +289,9 @@ class IoLinearizingController {
   static constexpr int ND = Model::ND, NE = Model::NE, NO = NY + NE, NZD = Model::NZD;
   static constexpr bool integral = Observers::integral;
   using Kind = Observers;
+  using Scalar = ScalarOf<Model>;  ///< double, or Lanes<W> for W controllers side by side
+  using Mask = MaskOf<Scalar>;
+  using Status = StatusOf<Scalar>;
   using Chains = ChainLayout<Model>;
   static constexpr ObserverBankLayout<static_cast<std::size_t>(NO)> layout{Chains::order, Observers::integral};
   static constexpr std::array<int, static_cast<std::size_t>(NO)> coordinate = detail::observer_coordinates<Model>();
@@ -216,24 +302,26 @@ class IoLinearizingController {
   static constexpr int NK = detail::feedback_size<Model>();
   static constexpr int NR = NK + NY;  ///< the references and their derivatives up to r_i
 
-  using Measurement = Eigen::Matrix<double, NM, 1>;
-  using State = Eigen::Matrix<double, NX, 1>;
-  using Input = Eigen::Matrix<double, NU, 1>;
-  using Output = Eigen::Matrix<double, NY, 1>;
-  using Disturbance = Eigen::Matrix<double, ND, 1>;
-  using ObserverState = Eigen::Matrix<double, NZ, 1>;
-  using ObserverGains = Eigen::Matrix<double, NB, 1>;  ///< the bank's L, and g_v, g_y, stacked like z
-  using ObserverMatrix = Eigen::Matrix<double, NB, NB>;
+  using Measurement = Eigen::Matrix<Scalar, NM, 1>;
+  using State = Eigen::Matrix<Scalar, NX, 1>;
+  using Input = Eigen::Matrix<Scalar, NU, 1>;
+  using Output = Eigen::Matrix<Scalar, NY, 1>;
+  using Disturbance = Eigen::Matrix<Scalar, ND, 1>;
+  using ObserverState = Eigen::Matrix<Scalar, NZ, 1>;
+  using ObserverGains = Eigen::Matrix<Scalar, NB, 1>;  ///< the bank's L, and g_v, g_y, stacked like z
+  using ObserverMatrix = Eigen::Matrix<Scalar, NB, NB>;
   using ZeroState = typename Model::ZeroState;
-  using FeedbackGains = Eigen::Matrix<double, NK, 1>;
+  using FeedbackGains = Eigen::Matrix<Scalar, NK, 1>;
   /// Per output i, at reference_offset[i]: [y_ref, y_ref', ..., y_ref^(r_i)].
-  using ReferenceState = Eigen::Matrix<double, NR, 1>;
+  using ReferenceState = Eigen::Matrix<Scalar, NR, 1>;
   using Evaluation = ControlEvaluation<Model>;
   /// The fault monitor's residual channels: the ND disturbance estimates in original
   /// coordinates (section 4.2), then the NO innovations y_i - y^_i of the observers.
   static constexpr int NRES = ND + NO;
-  using Residual = Eigen::Matrix<double, NRES, 1>;
+  using Residual = Eigen::Matrix<Scalar, NRES, 1>;
   using Monitor = FaultMonitor<NRES>;
+  /// The monitor this controller runs: Monitor, or one per lane for Lanes<W>.
+  using Monitors = typename detail::MonitorFor<NRES, Scalar>::type;
 
   /// `observer_gains`: the observers' L stacked in the layout of the bank; `feedback_gains`: the
   /// K_i stacked, K_i = [K_1, ..., K_{r_i}] acting on [y_i - ref_i, y_i^', ..., y_i^(r_i - 1)].
@@ -255,13 +343,57 @@ class IoLinearizingController {
     last_ = initial_evaluation();
   }
 
+  /// (Scalar = Lanes<W>) the W controllers `controllers[0 .. W-1]` side by side: lane l of every
+  /// gain, matrix, limit, reference and state is controllers[l]'s, the fault monitor of lane l
+  /// is a copy of controllers[l]'s. What a lane group must share (checked by the caller, the
+  /// batch's grouping): the observer form (current or ZOH), being discretized, the sample time.
+  /// Input limits: a lane without limits gets -inf / inf, which clip nothing.
+  template <class DoubleController>
+  static IoLinearizingController gather(const DoubleController* const* controllers) {
+    constexpr int W = lane_width_v<Scalar>;
+    typename Model::template Rebind<double> const* plain[static_cast<std::size_t>(W)];
+    for (int l = 0; l < W; ++l) plain[l] = &controllers[l]->model_;
+    IoLinearizingController g(Model::gather(plain), Gathered{});
+    const DoubleController& first = *controllers[0];
+    g.current_form_ = first.current_form_;
+    g.discretized_ = first.discretized_;
+    g.sample_time_ = first.sample_time_;
+    g.limited_ = false;
+    for (int l = 0; l < W; ++l) {
+      const DoubleController& c = *controllers[l];
+      set_lane_of(g.gains_, l, c.gains_);
+      set_lane_of(g.feedback_, l, c.feedback_);
+      set_lane_of(g.reference_, l, c.reference_);
+      set_lane_of(g.phi_, l, c.phi_);
+      set_lane_of(g.gv_, l, c.gv_);
+      set_lane_of(g.gy_, l, c.gy_);
+      set_lane_of(g.correction_, l, c.correction_);
+      set_lane_of(g.z_, l, c.z_);
+      set_lane_of(g.z_corrected_, l, c.z_corrected_);
+      set_lane_of(g.last_.u, l, c.last_.u);
+      set_lane_of(g.last_.w, l, c.last_.w);
+      set_lane_of(g.last_.x_hat, l, c.last_.x_hat);
+      set_lane(g.last_.status, l, c.last_.status);
+      set_lane_of(g.u_min_, l, c.u_min_);
+      set_lane_of(g.u_max_, l, c.u_max_);
+      set_lane_of(g.held_u_, l, c.held_u_);
+      set_lane_of(g.held_y_, l, c.held_y_);
+      set_lane(g.min_rcond_, l, c.min_rcond_);
+      detail::at(g.consecutive_missing_, l) = c.consecutive_missing_;
+      detail::at(g.monitor_, l) = c.monitor_;
+      g.limited_ = g.limited_ || c.limited_;
+    }
+    return g;
+  }
+
   const Model& model() const noexcept { return model_; }
   const ObserverGains& observer_gains() const noexcept { return gains_; }
   const FeedbackGains& feedback_gains() const noexcept { return feedback_; }
   /// The current reference values y_ref,i (without derivatives).
   Output reference() const noexcept { return reference_values(reference_); }
   /// The values y_ref,i of a reference state (its derivatives dropped).
-  static Output reference_values(const ReferenceState& reference) noexcept {
+  template <class R = ReferenceState>
+  static Output reference_values(const R& reference) noexcept {
     Output r;
     for (int i = 0; i < NY; ++i) r(i) = reference(detail::at(reference_offset, i));
     return r;
@@ -296,6 +428,7 @@ class IoLinearizingController {
                (u_max_.array() < std::numeric_limits<double>::infinity()).any();
   }
   const Input& input_min() const noexcept { return u_min_; }
+  bool input_limited() const noexcept { return limited_; }
   const Input& input_max() const noexcept { return u_max_; }
 
   /// Guard of the division by Gamma(x^): where the pivot ratio min|U_ii| / max|U_ii| of its LU
@@ -309,7 +442,7 @@ class IoLinearizingController {
       throw std::invalid_argument("min_rcond must be finite and >= 0, got " + std::to_string(r));
     min_rcond_ = r;
   }
-  double min_rcond() const noexcept { return min_rcond_; }
+  const Scalar& min_rcond() const noexcept { return min_rcond_; }
 
   /// The exact ZOH discretization of the bank for the sampled mode: Phi block diagonal, g_v and
   /// g_y stacked like the bank (pi_robust.design.discretize_observer, one block per observer).
@@ -376,7 +509,7 @@ class IoLinearizingController {
   /// x^ = Phi^-1(chains, measured states, zero-dynamics coordinates), by the model; `x_hat`
   /// holds the warm start on entry. Returns false where the model cannot reconstruct (x_hat
   /// unusable then).
-  bool reconstruct(const Measurement& y, const ObserverState& z, State& x_hat) const noexcept {
+  Mask reconstruct(const Measurement& y, const ObserverState& z, State& x_hat) const noexcept {
     ChainEstimates<Model> chains;
     chain_estimates(y, z, chains);
     ZeroState zeta;
@@ -404,13 +537,17 @@ class IoLinearizingController {
   /// previous input is held (kReconstructionFailed).
   void law(const Measurement& y, const ObserverState& z, const ReferenceState& ref, Evaluation& ev) const noexcept {
     const State warm = ev.x_hat;
-    const bool reconstructed = reconstruct(y, z, ev.x_hat);
-    if (!reconstructed) ev.x_hat = warm;
+    const Mask reconstructed = reconstruct(y, z, ev.x_hat);
+    if (!all_of(reconstructed)) {  // where the reconstruction failed, x^ stays the warm start
+      State kept = warm;
+      select_into(reconstructed, ev.x_hat, kept);
+      ev.x_hat = kept;
+    }
     Output v;
     static_for<NY>([&](auto index) {
       constexpr int i = decltype(index)::value, off = layout.offset[i], r = layout.order[i];
       constexpr int koff = feedback_offset[i], roff = reference_offset[i];
-      double acc = feedback_(koff) * (y(coordinate[i]) - ref(roff));
+      Scalar acc = feedback_(koff) * (y(coordinate[i]) - ref(roff));
       for (int j = 1; j < r; ++j) acc += feedback_(koff + j) * (z(off + j) - ref(roff + j));
       if constexpr (integral) acc += z(off + r);
       v(i) = ref(roff + r) - acc;
@@ -423,33 +560,62 @@ class IoLinearizingController {
     } else {
       model_.linearization(ev.x_hat, alpha, gamma);
     }
-    unsigned status = kNominal;
+    Status status{kNominal};
     Input u = v - alpha;
-    if (!reconstructed) {
-      status |= kReconstructionFailed;
-      u = held_u_;
-    } else if (!(detail::solve_partial_pivot<NY>(gamma, u) >= min_rcond_)) {
-      status |= kSingularDecoupling;
-      u = held_u_;
-    } else if (!u.allFinite()) {
-      status |= kNonFiniteInput;
-      u = held_u_;
+    if constexpr (!is_lanes_v<Scalar>) {
+      if (!reconstructed) {
+        status |= kReconstructionFailed;
+        u = held_u_;
+      } else if (!(detail::solve_partial_pivot<NY>(gamma, u) >= min_rcond_)) {
+        status |= kSingularDecoupling;
+        u = held_u_;
+      } else if (!u.allFinite()) {
+        status |= kNonFiniteInput;
+        u = held_u_;
+      }
+    } else {  // the same decisions per lane
+      const Mask invertible = detail::solve_partial_pivot<NY>(gamma, u) >= min_rcond_;
+      const Mask finite = all_finite(u);
+      status |= flag(!reconstructed, kReconstructionFailed);
+      status |= flag(reconstructed & !invertible, kSingularDecoupling);
+      status |= flag(reconstructed & invertible & !finite, kNonFiniteInput);
+      const Mask good = reconstructed & invertible & finite;
+      if (!all_of(good)) {
+        Input held = held_u_;
+        select_into(good, u, held);
+        u = held;
+      }
     }
     if (limited_) {
-      ev.u = u.cwiseMax(u_min_).cwiseMin(u_max_);
-      if ((ev.u.array() != u.array()).any()) status |= kSaturated;
+      if constexpr (!is_lanes_v<Scalar>) {
+        ev.u = u.cwiseMax(u_min_).cwiseMin(u_max_);
+        if ((ev.u.array() != u.array()).any()) status |= kSaturated;
+      } else {
+        Mask clipped(false);
+        for (int j = 0; j < NU; ++j) {
+          ev.u(j) = min(max(u(j), u_min_(j)), u_max_(j));
+          clipped |= ev.u(j) != u(j);
+        }
+        status |= flag(clipped, kSaturated);
+      }
     } else {
       ev.u = u;
     }
     ev.status = status;
-    if (status == kNominal) {
+    const Mask nominal = none_of_flags(status, ~0u);
+    if (all_of(nominal)) {
       ev.w.template head<NY>() = v;
     } else {  // drive the observers with what really acts on the chains
       ev.w.template head<NY>().noalias() = gamma * ev.u;
       ev.w.template head<NY>() += alpha;
+      if constexpr (is_lanes_v<Scalar>) {
+        Output w = ev.w.template head<NY>();
+        select_into(nominal, v, w);
+        ev.w.template head<NY>() = w;
+      }
     }
     if constexpr (NE > 0) {
-      Eigen::Matrix<double, Model::NQ, 1> a;
+      Eigen::Matrix<Scalar, Model::NQ, 1> a;
       if constexpr (detail::has_joint_linearization<Model>::value) {
         a = extra.drift;
         a.noalias() += extra.input_matrix * ev.u;
@@ -490,9 +656,10 @@ class IoLinearizingController {
   }
 
   /// The observers' lumped-input estimates (zero for Luenberger observers).
-  Eigen::Matrix<double, NO, 1> lumped_disturbance(const ObserverState& z) const noexcept {
-    Eigen::Matrix<double, NO, 1> eta;
-    for (int k = 0; k < NO; ++k) eta(k) = integral ? z(detail::at(layout.offset, k) + detail::at(layout.order, k)) : 0.0;
+  Eigen::Matrix<Scalar, NO, 1> lumped_disturbance(const ObserverState& z) const noexcept {
+    Eigen::Matrix<Scalar, NO, 1> eta;
+    for (int k = 0; k < NO; ++k)
+      eta(k) = integral ? z(detail::at(layout.offset, k) + detail::at(layout.order, k)) : Scalar(0.0);
     return eta;
   }
 
@@ -535,7 +702,8 @@ class IoLinearizingController {
   /// std::invalid_argument for invalid settings. Resets the monitor.
   void set_monitor(const typename Monitor::Settings& settings) { monitor_.configure(settings); }
   void clear_monitor() noexcept { monitor_.disable(); }
-  const Monitor& monitor() const noexcept { return monitor_; }
+  /// The fault monitor (for Scalar = Lanes<W>, one per lane).
+  const Monitors& monitor() const noexcept { return monitor_; }
 
   // ---- the sampled real-time use: one call per sample ------------------------------------
 
@@ -544,8 +712,13 @@ class IoLinearizingController {
     held_u_.setZero();
     held_y_ = y;
     last_ = initial_evaluation();
-    consecutive_missing_ = 0;
-    monitor_.reset();
+    if constexpr (is_lanes_v<Scalar>) {
+      for (auto& c : consecutive_missing_) c = 0;
+      for (auto& m : monitor_) m.reset();
+    } else {
+      consecutive_missing_ = 0;
+      monitor_.reset();
+    }
   }
   const ObserverState& observer_state() const noexcept { return z_; }
   void set_observer_state(const ObserverState& z) {
@@ -563,44 +736,40 @@ class IoLinearizingController {
   /// kMeasurementMissing and `consecutive_missing()` counts the samples in a row.
   const Input& step(const Measurement& y) noexcept {
     Measurement y_used = y;
-    bool missing = false;
+    Mask missing(false);
     for (int k = 0; k < NO; ++k) {
       const int j = detail::at(coordinate, k);
-      if (!std::isfinite(y(j))) {
-        y_used(j) = z_(detail::at(layout.offset, k));
-        missing = true;
+      const Mask ok = is_finite(y(j));
+      if (!all_of(ok)) {
+        y_used(j) = select(ok, y(j), z_(detail::at(layout.offset, k)));
+        missing |= !ok;
       }
     }
-    const bool monitored = monitor_.enabled();
     for (int j = 0; j < NM; ++j) {
-      if (!std::isfinite(y_used(j))) {
-        y_used(j) = held_y_(j);
-        missing = true;
+      const Mask ok = is_finite(y_used(j));
+      if (!all_of(ok)) {
+        y_used(j) = select(ok, y_used(j), held_y_(j));
+        missing |= !ok;
       }
     }
     held_y_ = y_used;
     if (current_form_ && discretized_) {  // z_k|k = z_k|k-1 + M (y_k - C z_k|k-1), per block
       static_for<NO>([&](auto index) {
         constexpr int k = decltype(index)::value, off = layout.offset[k], n = layout.dim[k];
-        const double e = y_used(coordinate[k]) - z_(off);
+        const Scalar e = y_used(coordinate[k]) - z_(off);
         for (int i = 0; i < n; ++i) z_(off + i) += correction_(off + i) * e;
       });
       z_corrected_ = z_;
     }
     law(y_used, z_, last_);
-    if (missing) {
-      last_.status |= kMeasurementMissing;
-      ++consecutive_missing_;
+    last_.status |= flag(missing, kMeasurementMissing);
+    if constexpr (is_lanes_v<Scalar>) {
+      for (int l = 0; l < lane_width_v<Scalar>; ++l)
+        detail::at(consecutive_missing_, l) = lane(missing, l) ? detail::at(consecutive_missing_, l) + 1 : 0;
     } else {
-      consecutive_missing_ = 0;
+      consecutive_missing_ = missing ? consecutive_missing_ + 1 : 0;
     }
-    if (monitored) {
-      Residual r;
-      residual(y_used, z_, last_.x_hat, r);
-      for (int k = 0; k < NO; ++k)
-        if (!std::isfinite(y(detail::at(coordinate, k)))) r(ND + k) = std::numeric_limits<double>::quiet_NaN();
-      if (monitor_.update(r)) last_.status |= kFaultAlarm;
-    }
+    monitor_step(y, y_used);
     if (discretized_) {
       ObserverState next;
       observer_update(y_used, z_, last_, next);
@@ -612,13 +781,46 @@ class IoLinearizingController {
     return last_.u;
   }
 
-  /// Samples in a row with a missing measurement.
-  long consecutive_missing() const noexcept { return consecutive_missing_; }
+  /// Samples in a row with a missing measurement (for Scalar = Lanes<W>, one per lane).
+  const typename detail::CountFor<Scalar>::type& consecutive_missing() const noexcept { return consecutive_missing_; }
 
   /// What the last `step` computed (x^, observer inputs, u).
   const Evaluation& last_evaluation() const noexcept { return last_; }
 
  private:
+  template <class, class>
+  friend class IoLinearizingController;
+  struct Gathered {};
+  /// The lane-group constructor of `gather`: the model, everything else set by gather.
+  IoLinearizingController(const Model& model, Gathered) : model_(model) {}
+
+  /// The fault monitor's part of `step`: the residuals of this sample's evaluation (an
+  /// innovation whose measurement is missing is not fed), the alarm flag. Per lane for lanes.
+  void monitor_step(const Measurement& y, const Measurement& y_used) noexcept {
+    if constexpr (is_lanes_v<Scalar>) {
+      bool any = false;
+      for (const auto& m : monitor_) any = any || m.enabled();
+      if (!any) return;
+      Residual r;
+      residual(y_used, z_, last_.x_hat, r);
+      for (int l = 0; l < lane_width_v<Scalar>; ++l) {
+        Monitor& m = detail::at(monitor_, l);
+        if (!m.enabled()) continue;
+        Eigen::Matrix<double, NRES, 1> rl = lane_of(r, l);
+        for (int k = 0; k < NO; ++k)
+          if (!std::isfinite(lane(y(detail::at(coordinate, k)), l))) rl(ND + k) = std::numeric_limits<double>::quiet_NaN();
+        if (m.update(rl)) last_.status.set(l, last_.status[l] | kFaultAlarm);
+      }
+    } else {
+      if (!monitor_.enabled()) return;
+      Residual r;
+      residual(y_used, z_, last_.x_hat, r);
+      for (int k = 0; k < NO; ++k)
+        if (!std::isfinite(y(detail::at(coordinate, k)))) r(ND + k) = std::numeric_limits<double>::quiet_NaN();
+      if (monitor_.update(r)) last_.status |= kFaultAlarm;
+    }
+  }
+
   /// RK4 over one sample of zeta' = [f(x^) + g(x^) u]_S, x^ reconstructed at each stage from
   /// the chain estimates of sample k and the stage's zeta.
   void zero_dynamics_update(const Measurement& y, const ObserverState& z, const Evaluation& ev,
@@ -628,7 +830,12 @@ class IoLinearizingController {
     chain_estimates(y, z, chains);
     State x_hat = ev.x_hat;
     auto rate = [&](const ZeroState& zeta, ZeroState& dzeta) {
-      if (!model_.reconstruct(y, chains, zeta, x_hat)) x_hat = ev.x_hat;
+      const Mask ok = model_.reconstruct(y, chains, zeta, x_hat);
+      if (!all_of(ok)) {
+        State kept = ev.x_hat;
+        select_into(ok, x_hat, kept);
+        x_hat = kept;
+      }
       model_.zero_dynamics_rate(x_hat, ev.u, dzeta);
     };
     const ZeroState zeta0 = z.template tail<NZD>();
@@ -654,9 +861,9 @@ class IoLinearizingController {
   Input u_min_, u_max_;
   Input held_u_;
   Measurement held_y_;  ///< the last sample used (a missing measured state is held at it)
-  double min_rcond_ = 1e-12;
-  long consecutive_missing_ = 0;
-  Monitor monitor_;
+  Scalar min_rcond_ = 1e-12;
+  typename detail::CountFor<Scalar>::type consecutive_missing_{};
+  Monitors monitor_;
   bool discretized_ = false;
   double sample_time_ = std::numeric_limits<double>::quiet_NaN();
   bool limited_ = false;  ///< some input limit is finite (else the clipping is skipped)

@@ -34,6 +34,15 @@
 //
 // Models are immutable after construction (parameters, constants); everything per run lives in
 // the controller and the loop.
+//
+// Scalar type. A model may be a class template on its scalar type (ThreeMassChainTpl<S>, the
+// generated models): `Scalar` names it (double if absent; every type above is then a matrix of
+// Scalar, and `reconstruct` returns MaskOf<Scalar>, bool for double), and
+//   template <class S> using Rebind = ...<S>;   the same model for another scalar, and
+//   static Model gather(const Rebind<double>* const* models)   (for Scalar = Lanes<W>) the model
+//                                                whose lane l holds models[l]'s parameters,
+//   Rebind<double> lane(int l) const             (for Scalar = Lanes<W>) lane l's model,
+// make it lane-capable: the batch steps W runs of it together (lanes.hpp, batch.hpp).
 
 #include <Eigen/Core>
 
@@ -42,8 +51,24 @@
 #include <utility>
 
 #include "chain.hpp"
+#include "lanes.hpp"
 
 namespace pi_robust {
+
+namespace detail {
+template <class M, class = void>
+struct scalar_of {
+  using type = double;
+};
+template <class M>
+struct scalar_of<M, std::void_t<typename M::Scalar>> {
+  using type = typename M::Scalar;
+};
+}  // namespace detail
+
+/// The scalar type of a model: M::Scalar, or double for a model that does not name one.
+template <class M>
+using ScalarOf = typename detail::scalar_of<M>::type;
 
 namespace detail {
 template <class Model>
@@ -89,7 +114,7 @@ struct ChainLayout {
 
 /// The chain estimates a model's `reconstruct` receives.
 template <class Model>
-using ChainEstimates = Eigen::Matrix<double, ChainLayout<Model>::NC, 1>;
+using ChainEstimates = Eigen::Matrix<ScalarOf<Model>, ChainLayout<Model>::NC, 1>;
 
 /// The sensor-vector index observer k watches: output chains (output_coordinate), then the
 /// extra observers (extra_coordinate, also their row of the accelerations).
@@ -105,15 +130,59 @@ constexpr int observer_coordinate(int k) {
 /// every observer, its first derivative estimate as the velocity of its coordinate. Used by the
 /// built-in ThreeMassChain and the generated mechanical models.
 template <class Model>
-inline bool mechanical_reconstruct(const typename Model::Measurement& y, const ChainEstimates<Model>& chains,
-                                   typename Model::State& x_hat) noexcept {
+inline MaskOf<ScalarOf<Model>> mechanical_reconstruct(const typename Model::Measurement& y,
+                                                      const ChainEstimates<Model>& chains,
+                                                      typename Model::State& x_hat) noexcept {
   constexpr int NQ = Model::NQ;
   x_hat.template head<NQ>() = y;
   static_for<Model::NY + Model::NE>([&](auto index) {
     constexpr int k = decltype(index)::value;
     x_hat(NQ + observer_coordinate<Model>(k)) = chains(ChainLayout<Model>::index(k, 1));
   });
-  return true;
+  return MaskOf<ScalarOf<Model>>(true);
+}
+
+namespace detail {
+/// What a lane model of the generated kind keeps of its lanes: their own double models (for the
+/// steps that run lane by lane); nothing for the double model itself.
+struct NoLaneModels {};
+template <class M, class S>
+struct LaneModels {
+  using type = NoLaneModels;
+};
+template <class M, int W>
+struct LaneModels<M, Lanes<W>> {
+  struct type {
+    std::array<M, static_cast<std::size_t>(W)> models;
+  };
+};
+}  // namespace detail
+
+/// A lane model's reconstruction lane by lane, each through its lane's own double model
+/// (`lane(l)`): for reconstructions that cannot be masked (a Newton solve that stops when it
+/// converges).
+template <class LM>
+MaskOf<ScalarOf<LM>> reconstruct_lanewise(const LM& m, const typename LM::Measurement& y,
+                                          const ChainEstimates<LM>& chains, const typename LM::ZeroState& zeta,
+                                          typename LM::State& x_hat) noexcept {
+  MaskOf<ScalarOf<LM>> ok;
+  for (int l = 0; l < lane_width_v<ScalarOf<LM>>; ++l) {
+    auto xl = lane_of(x_hat, l);
+    set_lane(ok, l, static_cast<bool>(m.lane(l).reconstruct(lane_of(y, l), lane_of(chains, l), lane_of(zeta, l), xl)));
+    set_lane_of(x_hat, l, xl);
+  }
+  return ok;
+}
+
+/// A lane model's disturbance estimate lane by lane (a least-squares solve per lane).
+template <class LM>
+void disturbance_estimate_lanewise(const LM& m, const typename LM::State& x, const typename LM::Estimates& eta,
+                                   typename LM::Disturbance& d) noexcept {
+  for (int l = 0; l < lane_width_v<ScalarOf<LM>>; ++l) {
+    Eigen::Matrix<double, LM::ND, 1> dl;
+    m.lane(l).disturbance_estimate(lane_of(x, l), lane_of(eta, l), dl);
+    set_lane_of(d, l, dl);
+  }
 }
 
 namespace detail {
@@ -145,10 +214,9 @@ PI_ROBUST_MODEL_TRAIT(has_linearization,
                                                              std::declval<typename M::Output&>(),
                                                              std::declval<typename M::Decoupling&>()))
 PI_ROBUST_MODEL_TRAIT(has_reconstruct,
-                      bool(std::declval<const M&>().reconstruct(std::declval<const typename M::Measurement&>(),
-                                                                std::declval<const ChainEstimates<M>&>(),
-                                                                std::declval<const typename M::ZeroState&>(),
-                                                                std::declval<typename M::State&>())))
+                      MaskOf<ScalarOf<M>>(std::declval<const M&>().reconstruct(
+                          std::declval<const typename M::Measurement&>(), std::declval<const ChainEstimates<M>&>(),
+                          std::declval<const typename M::ZeroState&>(), std::declval<typename M::State&>())))
 PI_ROBUST_MODEL_TRAIT(has_disturbance_estimate,
                       std::declval<const M&>().disturbance_estimate(std::declval<const typename M::State&>(),
                                                                     std::declval<const typename M::Estimates&>(),
@@ -162,7 +230,7 @@ PI_ROBUST_MODEL_TRAIT(has_nominal_acceleration,
                       (M::extra_coordinate, std::declval<const M&>().nominal_acceleration(
                                                 std::declval<const typename M::State&>(),
                                                 std::declval<const typename M::Input&>(),
-                                                std::declval<Eigen::Matrix<double, M::NQ, 1>&>())))
+                                                std::declval<Eigen::Matrix<ScalarOf<M>, M::NQ, 1>&>())))
 PI_ROBUST_MODEL_TRAIT(has_operating_point,
                       std::declval<const M&>().operating_point(std::declval<typename M::State&>()))
 
@@ -172,8 +240,20 @@ PI_ROBUST_MODEL_TRAIT(has_operating_point,
 PI_ROBUST_MODEL_TRAIT(has_joint_linearization,
                       std::declval<const M&>().linearization(
                           std::declval<const typename M::State&>(), std::declval<typename M::Output&>(),
-                          std::declval<typename M::Decoupling&>(), std::declval<Eigen::Matrix<double, M::NQ, 1>&>(),
-                          std::declval<Eigen::Matrix<double, M::NQ, M::NU>&>()))
+                          std::declval<typename M::Decoupling&>(), std::declval<Eigen::Matrix<ScalarOf<M>, M::NQ, 1>&>(),
+                          std::declval<Eigen::Matrix<ScalarOf<M>, M::NQ, M::NU>&>()))
+
+/// A lane-capable model (see "Scalar type" above): Rebind, gather and lane. (Never without the
+/// compiler's vector extensions, lanes.hpp.)
+template <class M, class = void>
+struct has_lanes : std::false_type {};
+#if defined(PI_ROBUST_HAS_LANES)
+template <class M>
+struct has_lanes<M, std::void_t<decltype(M::template Rebind<Lanes<2>>::gather(
+                                    std::declval<const typename M::template Rebind<double>* const*>())),
+                                decltype(std::declval<const typename M::template Rebind<Lanes<2>>&>().lane(0))>>
+    : std::is_same<typename M::template Rebind<double>, M> {};
+#endif
 
 #undef PI_ROBUST_MODEL_TRAIT
 

@@ -22,11 +22,12 @@
 namespace pi_robust {
 
 /// Continuous derivative of one chain observer whose n = order + integral states start at z.
-/// The shift structure is used directly: no matrix product.
-inline void chain_observer_derivative(int order, bool integral, const double* gains,
-                                      const double* z, double v, double y, double* dz) noexcept {
+/// The shift structure is used directly: no matrix product. S: double or Lanes<W> (lanes.hpp).
+template <class S>
+inline void chain_observer_derivative(int order, bool integral, const S* gains, const S* z, const S& v,
+                                      const S& y, S* dz) noexcept {
   const int n = order + (integral ? 1 : 0);
-  const double e = y - z[0];
+  const S e = y - z[0];
   for (int i = 0; i + 1 < n; ++i) dz[i] = z[i + 1] + gains[i] * e;
   dz[n - 1] = gains[n - 1] * e;
   dz[order - 1] += v;
@@ -34,11 +35,11 @@ inline void chain_observer_derivative(int order, bool integral, const double* ga
 
 /// Discrete update z_next = Phi z + g_v v + g_y y of one observer of n states. `phi` points at
 /// element (0, 0) of the observer's block inside a column-major matrix of leading dimension ld.
-inline void chain_observer_update(int n, const double* phi, int ld, const double* gv,
-                                  const double* gy, const double* z, double v, double y,
-                                  double* z_next) noexcept {
+template <class S>
+inline void chain_observer_update(int n, const S* phi, int ld, const S* gv, const S* gy, const S* z, const S& v,
+                                  const S& y, S* z_next) noexcept {
   for (int i = 0; i < n; ++i) {
-    double acc = gv[i] * v + gy[i] * y;
+    S acc = gv[i] * v + gy[i] * y;
     for (int j = 0; j < n; ++j) acc += phi[i + j * ld] * z[j];
     z_next[i] = acc;
   }
@@ -52,11 +53,13 @@ struct ZohChainObservers {
   static constexpr bool integral = Integral;  ///< carries a lumped-input (disturbance) state
   /// States of one observer of a chain of this order.
   static constexpr int dim(int order) noexcept { return order + (Integral ? 1 : 0); }
-  static void derivative(int order, const double* gains, const double* z, double w, double y, double* dz) noexcept {
+  template <class S>
+  static void derivative(int order, const S* gains, const S* z, const S& w, const S& y, S* dz) noexcept {
     chain_observer_derivative(order, Integral, gains, z, w, y, dz);
   }
-  static void update(int n, const double* phi, int ld, const double* gv, const double* gy, const double* z, double w,
-                     double y, double* z_next) noexcept {
+  template <class S>
+  static void update(int n, const S* phi, int ld, const S* gv, const S* gy, const S* z, const S& w, const S& y,
+                     S* z_next) noexcept {
     chain_observer_update(n, phi, ld, gv, gy, z, w, y, z_next);
   }
 };

@@ -10,10 +10,11 @@ namespace pi_robust {
 /// allocated once, in the constructor).
 ///
 /// `f` is any callable `f(double t, const Vector& x, Vector& dx)` that writes the derivative.
-template <int N>
+/// S: the scalar type (double, or Lanes<W> for W systems side by side, lanes.hpp).
+template <int N, class S = double>
 class Rk4 {
  public:
-  using Vector = Eigen::Matrix<double, N, 1>;
+  using Vector = Eigen::Matrix<S, N, 1>;
 
   explicit Rk4(Eigen::Index size = (N == Eigen::Dynamic ? 0 : N))
       : k1_(size), k2_(size), k3_(size), k4_(size), stage_(size) {}

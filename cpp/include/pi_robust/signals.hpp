@@ -148,6 +148,22 @@ class Signal {
   const std::vector<Table>& tables() const noexcept { return tables_; }
   const std::vector<Step>& steps() const noexcept { return steps_; }
 
+  /// The same signal (every term equal): runs whose signals are the same share one grid in the
+  /// batch's lane loops.
+  bool operator==(const Signal& o) const noexcept {
+    auto same_sine = [](const Sine& a, const Sine& b) {
+      return a.amplitude == b.amplitude && a.omega == b.omega && a.phase == b.phase;
+    };
+    auto same_step = [](const Step& a, const Step& b) {
+      return a.time == b.time && a.height == b.height && a.omega == b.omega && a.order == b.order;
+    };
+    auto same_table = [](const Table& a, const Table& b) { return a.t() == b.t() && a.values() == b.values(); };
+    return constant_ == o.constant_ && std::equal(sines_.begin(), sines_.end(), o.sines_.begin(), o.sines_.end(), same_sine) &&
+           std::equal(tables_.begin(), tables_.end(), o.tables_.begin(), o.tables_.end(), same_table) &&
+           std::equal(steps_.begin(), steps_.end(), o.steps_.begin(), o.steps_.end(), same_step);
+  }
+  bool operator!=(const Signal& o) const noexcept { return !(*this == o); }
+
   /// k-th derivative of one (shaped) step at t. The shaped step is
   /// h [1 - e^-tau sum_{j<n} tau^j / j!], tau = omega (t - t0); its derivative is
   /// h omega e^-tau tau^(n-1) / (n-1)!, and each further one maps P e^-tau to (P' - P) e^-tau.

@@ -1,0 +1,206 @@
+// Runs in SIMD lanes (lanes.hpp, lane_loops.hpp): the lane type's arithmetic against double's,
+// and simulate_batch with lanes = 2, 4, 8 against the same batch with lanes = 1 (every run
+// alone in the scalar loop), which must be bit-identical, run by run: continuous and sampled,
+// with per-run plants, gains, references, noise, dropouts and fault monitors, a lane that
+// diverges inside a group, groups of fewer runs than lanes, and runs that cannot share lanes.
+
+#include <pi_robust/batch.hpp>
+#include <pi_robust/lanes.hpp>
+#include <pi_robust/models/three_mass_chain.hpp>
+
+#include <cmath>
+#include <cstring>
+#include <limits>
+#include <vector>
+
+#include "paper_loop.hpp"
+#include "test_support.hpp"
+
+namespace {
+
+using pi_robust::BatchOptions;
+using pi_robust::BatchRun;
+using pi_robust::Lanes;
+using pi_robust::RunSummary;
+using pi_robust::ThreeMassChain;
+using Ctrl = pi_robust::IoLinearizingController<ThreeMassChain, pi_robust::PiObservers>;
+using Run = BatchRun<ThreeMassChain, pi_robust::PiObservers>;
+
+bool same_bits(double a, double b) { return std::memcmp(&a, &b, sizeof a) == 0; }
+
+template <class V>
+bool same_bits(const V& a, const V& b) {
+  for (Eigen::Index i = 0; i < a.size(); ++i)
+    if (!same_bits(a(i), b(i))) return false;
+  return true;
+}
+
+/// Every field of two summaries, bit for bit.
+bool same_summary(const RunSummary<ThreeMassChain>& a, const RunSummary<ThreeMassChain>& b) {
+  return a.diverged == b.diverged && same_bits(a.failure_time, b.failure_time) && a.steps == b.steps &&
+         a.message == b.message && a.error == b.error && same_bits(a.max_abs_tracking_error, b.max_abs_tracking_error) &&
+         same_bits(a.rms_tracking_error, b.rms_tracking_error) &&
+         same_bits(a.final_tracking_error, b.final_tracking_error) && same_bits(a.max_abs_input, b.max_abs_input) &&
+         same_bits(a.alarm_time, b.alarm_time) && a.alarm_channel == b.alarm_channel &&
+         a.alarm_samples == b.alarm_samples && same_bits(a.peak_statistic, b.peak_statistic) &&
+         same_bits(a.residual_sum, b.residual_sum) && same_bits(a.residual_sum_squares, b.residual_sum_squares) &&
+         same_bits(a.residual_count, b.residual_count);
+}
+
+void check_lane_arithmetic() {
+  using L = Lanes<4>;
+  L a, b;
+  const double av[4] = {1.5, -2.25, 1e-300, 3.0}, bv[4] = {0.1, 7.0, -1e300, 0.0};
+  for (int l = 0; l < 4; ++l) {
+    a.set(l, av[l]);
+    b.set(l, bv[l]);
+  }
+  const L c = (a * b + 2.0 * a) / (b - 0.5) - a;
+  const L s = pi_robust::sin(a), p = pi_robust::pow(a, 3.0);
+  const pi_robust::LaneMask<4> lt = a < b;
+  bool exact = true;
+  for (int l = 0; l < 4; ++l) {
+    exact = exact && same_bits(c[l], (av[l] * bv[l] + 2.0 * av[l]) / (bv[l] - 0.5) - av[l]);
+    exact = exact && same_bits(s[l], std::sin(av[l])) && same_bits(p[l], std::pow(av[l], 3.0));
+    exact = exact && lt[l] == (av[l] < bv[l]);
+  }
+  PR_CHECK(exact);
+  const L q = 1.0 / b;  // lane 3: 1/0 = inf
+  PR_CHECK(!pi_robust::all_of(pi_robust::is_finite(q)));
+  PR_CHECK(pi_robust::is_finite(q)[0] && !pi_robust::is_finite(q)[3]);
+  const L sel = pi_robust::select(lt, a, b);
+  PR_CHECK(same_bits(sel[0], bv[0]) && same_bits(sel[1], av[1]));
+
+  // the 2 x 2 solve with per-lane pivoting equals the double one lane by lane (also a swap in
+  // one lane only and a singular lane)
+  Eigen::Matrix<L, 2, 2> m;
+  Eigen::Matrix<L, 2, 1> r;
+  const double mats[4][4] = {{2.0, 1.0, 0.5, 3.0}, {0.1, 1.0, 4.0, 2.0}, {1.0, 2.0, 2.0, 4.0}, {3.0, 0.0, 0.0, 0.5}};
+  for (int l = 0; l < 4; ++l) {
+    m(0, 0).set(l, mats[l][0]);
+    m(0, 1).set(l, mats[l][1]);
+    m(1, 0).set(l, mats[l][2]);
+    m(1, 1).set(l, mats[l][3]);
+    r(0).set(l, 1.0 + l);
+    r(1).set(l, -2.0);
+  }
+  const L ratio = pi_robust::detail::solve_partial_pivot<2, 4>(m, r);
+  bool same = true;
+  for (int l = 0; l < 4; ++l) {
+    Eigen::Matrix2d md;
+    md << mats[l][0], mats[l][1], mats[l][2], mats[l][3];
+    Eigen::Vector2d rd(1.0 + l, -2.0);
+    const double rd_ratio = pi_robust::detail::solve_partial_pivot<2>(md, rd);
+    same = same && same_bits(ratio[l], rd_ratio);
+    if (rd_ratio > 0.0) same = same && same_bits(r(0)[l], rd(0)) && same_bits(r(1)[l], rd(1));
+  }
+  PR_CHECK(same);
+  PR_CHECK(ratio[2] == 0.0);  // the singular lane
+}
+
+/// The runs of the check: the paper's loop with the true mass spread, per-run observer radius
+/// (other gains), references and initial states; sampled runs with per-run noise, seeds,
+/// dropouts and monitors.
+std::vector<Run> runs(int n, double ts, bool with_divergence) {
+  std::vector<Run> out;
+  const Ctrl base = pi_robust_test::paper_controller(ts);
+  for (int i = 0; i < n; ++i) {
+    Ctrl c = base;
+    if (i % 3 == 1) {  // a different reference and a lower input limit for some runs
+      c.set_reference(Ctrl::Output(0.2, 0.25));
+      c.set_input_limits(Ctrl::Input(-40.0, -40.0), Ctrl::Input(40.0, 40.0));
+    }
+    const double m = 0.5 * (0.9 + 0.2 * i / std::max(1, n - 1));
+    ThreeMassChain plant(m, 217.0 * (1.0 + 0.01 * (i % 5)), 63.5);
+    ThreeMassChain::State x0 = ThreeMassChain::State::Zero();
+    x0(0) = 0.001 * (i % 4);
+    ThreeMassChain::Measurement y0;
+    plant.measure(x0, y0);
+    pi_robust::SimulationOptions opt;
+    opt.t_final = 0.3;
+    opt.dt = ts > 0 ? 0.5 * ts : 1e-4;
+    if (ts > 0) {
+      opt.sample_every = std::lround(ts / opt.dt);
+      opt.noise_std = {1e-6 * (i % 2), 1e-6, 2e-6};
+      opt.noise_seed = static_cast<std::uint64_t>(100 + i);
+      if (i % 4 == 2) opt.dropouts.push_back({0.1, 0.12, 2});
+      if (i % 2 == 0) {
+        Ctrl::Monitor::Settings s;
+        s.kind = pi_robust::DetectorKind::kCusum;
+        s.scale = Ctrl::Residual::Constant(1.0);
+        s.threshold = Ctrl::Residual::Constant(50.0);
+        s.start_sample = 100;
+        c.set_monitor(s);
+      }
+    }
+    if (with_divergence && i == 2) opt.max_abs_state = 0.05;  // this run cannot share a group
+    Run r{plant, c, pi_robust_test::paper_disturbance(), {}, x0, c.initial_observer_state(y0), opt, {}};
+    if (with_divergence && i == 5) r.x0(0) = 2e6;  // above max_abs_state: diverges at once, in a group
+    out.push_back(r);
+  }
+  return out;
+}
+
+void check_against_scalar(const std::vector<Run>& rs, const char* what) {
+  BatchOptions scalar;
+  scalar.settling_time = 0.1;
+  scalar.threads = 1;
+  scalar.lanes = 1;
+  const std::vector<RunSummary<ThreeMassChain>> ref = pi_robust::simulate_batch(rs, scalar);
+  for (int w : {2, 4, 8}) {
+    for (unsigned threads : {1u, 2u}) {
+      BatchOptions lanes = scalar;
+      lanes.lanes = w;
+      lanes.threads = threads;
+      const std::vector<RunSummary<ThreeMassChain>> got = pi_robust::simulate_batch(rs, lanes);
+      bool same = got.size() == ref.size();
+      for (std::size_t i = 0; same && i < ref.size(); ++i) {
+        if (!same_summary(got[i], ref[i])) {
+          std::fprintf(stderr, "%s: W = %d, threads %u: run %zu differs (%s / %s)\n", what, w, threads, i,
+                       got[i].message.c_str(), ref[i].message.c_str());
+          std::fprintf(stderr, "  steps %ld %ld, max_e %.17g %.17g, rms %.17g %.17g, peak %.17g %.17g alarm %ld %ld cnt %g %g\n",
+                       got[i].steps, ref[i].steps, got[i].max_abs_tracking_error(0), ref[i].max_abs_tracking_error(0),
+                       got[i].rms_tracking_error(1), ref[i].rms_tracking_error(1), got[i].peak_statistic(0),
+                       ref[i].peak_statistic(0), got[i].alarm_samples, ref[i].alarm_samples, got[i].residual_count(0), ref[i].residual_count(0));
+          same = false;
+        }
+      }
+      PR_CHECK(same);
+    }
+  }
+}
+
+void check_batches() {
+  // continuous time, 11 runs (groups of 8 + 3 and the like), one diverging in a group
+  const std::vector<Run> cont = runs(11, 0.0, true);
+  check_against_scalar(cont, "continuous");
+  BatchOptions one;
+  one.settling_time = 0.1;
+  one.lanes = 4;
+  const std::vector<RunSummary<ThreeMassChain>> out = pi_robust::simulate_batch(cont, one);
+  PR_CHECK(out[5].diverged && out[5].steps == 1 && out[5].message.find("plant state") != std::string::npos);
+  PR_CHECK(!out[4].diverged && !out[6].diverged && std::isfinite(out[6].rms_tracking_error(1)));
+  PR_CHECK(out[0].max_abs_tracking_error(1) < 0.3);  // the loop tracks (not a vacuous agreement)
+
+  // sampled (Ts = 1e-4, two RK4 steps a sample): noise, seeds, dropouts, monitors per run
+  const std::vector<Run> samp = runs(9, 1e-4, false);
+  check_against_scalar(samp, "sampled");
+  const std::vector<RunSummary<ThreeMassChain>> s = pi_robust::simulate_batch(samp, one);
+  PR_CHECK(s[0].residual_count(0) > 0.0 && s[1].residual_count(0) == 0.0);  // monitored runs only
+
+  PR_CHECK(pi_robust_test::throws_invalid(
+      [&] {
+        BatchOptions bad;
+        bad.lanes = 3;
+        pi_robust::simulate_batch(cont, bad);
+      },
+      "lanes must be 0"));
+}
+
+}  // namespace
+
+int main() {
+  check_lane_arithmetic();
+  check_batches();
+  return pi_robust_test::finish("test_lanes");
+}

@@ -1,0 +1,121 @@
+"""Runs in SIMD lanes (issue 14): simulate_batch steps runs of a lane-capable model W at a time,
+and every lane must compute bit for bit what the run alone computes (lanes=1), whatever the
+width, the thread count, the mix of scenarios and the model (built-in or generated)."""
+
+import numpy as np
+import pytest
+
+import pi_robust as pr
+from pi_robust import faults, systems
+from pi_robust.batch import Scenario, default_lane_width, max_lane_width, simulate_batch
+
+from test_batch import PAPER_D, assert_tables_equal, mixed_scenarios
+
+RUN = dict(t_final=0.4, dt=1e-4, settling_time=0.2, progress=False)
+
+
+def sampled_scenarios(n=11, seed=3):
+    """Sampled runs with per-run noise, seeds, dropouts and fault monitors, one run diverging."""
+    rng = np.random.default_rng(seed)
+    base = pr.paper_controller("pi")
+    healthy = [Scenario(pr.ThreeMassChain(m=0.5 * rng.uniform(0.9, 1.1)), base, disturbance=PAPER_D,
+                        sample_time=1e-4) for _ in range(40)]
+    detector = pr.fdi.Detector(base, "cusum", settling_time=0.05).calibrate(healthy, false_alarm_rate=0.2,
+                                                                          t_final=0.4, dt=1e-4)
+    out = []
+    for i in range(n):
+        out.append(Scenario(
+            pr.ThreeMassChain(m=0.5 * rng.uniform(0.9, 1.1), k=217.0 * rng.uniform(0.95, 1.05)),
+            pr.paper_controller("pi", observer_bandwidth=400.0) if i % 2 else base, disturbance=PAPER_D,
+            sample_time=1e-4 if i % 4 else 2e-4,
+            measurement_noise=[1e-6 * (i % 3), 1e-6, 2e-6], noise_seed=10 + i,
+            dropouts=[(0.1, 0.11, 2)] if i % 3 == 0 else [],
+            monitor=detector if i % 2 == 0 else None,
+            x0=[5e6 if i == 4 else 0.0, 0, 0, 0, 0, 0],  # run 4 diverges at once, inside a lane group
+        ))
+    return out
+
+
+def test_widths_are_what_the_cpu_has():
+    """max_lane_width from the CPU's vector units, checked against numpy's own CPU detection."""
+    features = getattr(np.core._multiarray_umath, "__cpu_features__", {})
+    if features.get("AVX512F"):
+        assert max_lane_width() == 8
+    elif features.get("AVX2"):
+        assert max_lane_width() == 4
+    elif features:
+        assert max_lane_width() == 2
+    assert default_lane_width() == min(4, max_lane_width())
+    assert pr.ThreeMassChain()._core.lane_capable
+
+
+@pytest.mark.parametrize("lanes", [2, 4, 8, None])
+def test_continuous_mixed_batch_in_lanes_equals_runs_alone(lanes):
+    """Both observer kinds, other gains, tracked sines and shaped set-points, continuous and
+    sampled runs mixed (grouped by type and shape), per-run disturbances."""
+    runs = mixed_scenarios(n=23, seed=5)
+    alone = simulate_batch(runs, threads=1, lanes=1, **RUN)
+    assert_tables_equal(simulate_batch(runs, threads=2, lanes=lanes, **RUN), alone)
+
+
+def test_sampled_batch_with_noise_dropouts_and_monitors_in_lanes_equals_runs_alone():
+    runs = sampled_scenarios()
+    alone = simulate_batch(runs, threads=1, lanes=1, **RUN)
+    assert alone.table["diverged"][4] and not alone.table["diverged"][[0, 3, 5]].any()
+    assert np.isfinite(alone.table["alarm_samples"]).all()
+    for lanes in (2, 4, 8):
+        got = simulate_batch(runs, threads=2, lanes=lanes, **RUN)
+        assert_tables_equal(got, alone)
+        for k in alone.info["monitor"]:
+            np.testing.assert_array_equal(got.info["monitor"][k], alone.info["monitor"][k], err_msg=k)
+
+
+def test_runs_that_cannot_share_lanes_run_alone_and_agree():
+    """Faults, kept trajectories: such scenarios run in the scalar loop among lane groups."""
+    runs = [Scenario(pr.ThreeMassChain(m=m), pr.paper_controller("pi"), disturbance=PAPER_D, sample_time=1e-4,
+                     faults=[faults.ActuatorGain("u2", 0.7, time=0.2)] if i == 2 else [])
+            for i, m in enumerate(np.linspace(0.46, 0.54, 7))]
+    alone = simulate_batch(runs, lanes=1, **RUN)
+    assert_tables_equal(simulate_batch(runs, lanes=4, **RUN), alone)
+    kept = simulate_batch(runs[:3], lanes=4, record_every=100, **RUN)
+    assert all(r is not None for r in kept.results)
+    assert_tables_equal(kept, simulate_batch(runs[:3], lanes=1, record_every=100, **RUN))
+
+
+@pytest.mark.parametrize("name", ["dc_motor", "magnetic_levitation_newton", "quadruple_tank"])
+def test_generated_models_run_in_lanes_bit_identically(compiled, name):
+    """A generated model of the general class (closed-form or Newton reconstruction, integrated
+    zero dynamics): the lanes reconstruct lane by lane through each lane's own model."""
+    plant = compiled[name]
+    assert plant._core.lane_capable
+    assert "using Rebind" in plant.header_path.read_text()
+    op = plant.operating_point
+    ctrl = pr.IoLinearizingController(plant, [(-20.0,) * r for r in plant.system.relative_degree],
+                                      observer_bandwidth=150.0, reference=tuple(plant.output(op)))
+    rng = np.random.default_rng(7)
+    runs = [Scenario(plant, ctrl, x0=op * (1 + 0.02 * rng.standard_normal(op.size)),
+                     sample_time=None if i % 2 else 1e-4) for i in range(9)]
+    alone = simulate_batch(runs, lanes=1, t_final=0.2, dt=1e-4, settling_time=0.1, progress=False)
+    assert not alone.table["diverged"].all()
+    lanes = simulate_batch(runs, t_final=0.2, dt=1e-4, settling_time=0.1, progress=False)
+    assert_tables_equal(lanes, alone)
+
+
+def test_a_model_with_a_piecewise_term_is_not_lane_capable_and_still_batches():
+    import sympy as sp
+
+    x1, x2, u = sp.symbols("x1 x2 u")
+    system = pr.ControlAffineSystem(
+        states=[x1, x2], inputs=[u], outputs=[x1],
+        f=[x2, -sp.Piecewise((x1, x1 > 0), (2 * x1, True)) - x2], g=[[0], [1]], name="PiecewiseSpring")
+    header = pr.codegen.generate_header(system)
+    assert "using Rebind" not in header and "not lane-capable" in header
+    assert not pr.codegen.lane_capable("a ? b : c") and pr.codegen.lane_capable("math::sin(x(0)) * c_[1]")
+
+
+def test_bad_lanes_are_named():
+    runs = [Scenario(pr.ThreeMassChain(), pr.paper_controller("pi"))]
+    with pytest.raises(ValueError, match=r"lanes must be None \(the default width\), 1, 2, 4 or 8, got 3"):
+        simulate_batch(runs, lanes=3, **RUN)
+    with pytest.raises(TypeError, match="lanes"):
+        simulate_batch(runs, lanes="4", **RUN)
