@@ -39,7 +39,8 @@ def client():
 
 @pytest.fixture(scope="module")
 def local():
-    return simulate_batch(scenarios(), threads=2, **RUN)
+    """Every run alone (no lanes): what the cluster, stepping runs in lanes, must reproduce."""
+    return simulate_batch(scenarios(), threads=2, lanes=1, **RUN)
 
 
 def assert_same_table(got, expected):
@@ -61,11 +62,18 @@ def test_the_scenarios_cover_what_the_table_distinguishes(local):
     assert len(set(tab["max_abs_tracking_error_x1"][~tab["diverged"]].tolist())) == len(local) - 1
 
 
-@pytest.mark.parametrize("chunk_size, threads", [(None, None), (1, 1), (4, 2)])
-def test_the_cluster_gives_the_local_table(client, local, chunk_size, threads):
-    out = simulate_batch(scenarios(), client=client, chunk_size=chunk_size, threads=threads, **RUN)
+@pytest.mark.parametrize("chunk_size, threads, lanes", [(None, None, None), (1, 1, None), (4, 2, 4), (8, 1, 2)])
+def test_the_cluster_gives_the_local_table(client, local, chunk_size, threads, lanes):
+    out = simulate_batch(scenarios(), client=client, chunk_size=chunk_size, threads=threads, lanes=lanes, **RUN)
     assert_same_table(out, local)
     assert out.results == [None] * len(local)
+    assert (local.info["lane_width"] == 1).all()
+    # inside each task the runs of a chunk share lanes (a chunk of one runs alone)
+    widths = out.info["lane_width"]
+    if chunk_size == 1:
+        assert (widths == 1).all()
+    else:
+        assert (widths == (lanes or pr.batch.default_lane_width())).sum() >= len(local) // 2, widths
 
 
 def test_the_tasks_ran_in_the_worker_processes(client, local):

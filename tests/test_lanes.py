@@ -6,9 +6,10 @@ import numpy as np
 import pytest
 
 import pi_robust as pr
-from pi_robust import faults, systems
+from pi_robust import codegen, faults
 from pi_robust.batch import Scenario, default_lane_width, max_lane_width, simulate_batch
 
+from pi_robust.symbolic import ControlAffineSystem
 from test_batch import PAPER_D, assert_tables_equal, mixed_scenarios
 
 RUN = dict(t_final=0.4, dt=1e-4, settling_time=0.2, progress=False)
@@ -105,12 +106,13 @@ def test_a_model_with_a_piecewise_term_is_not_lane_capable_and_still_batches():
     import sympy as sp
 
     x1, x2, u = sp.symbols("x1 x2 u")
-    system = pr.ControlAffineSystem(
-        states=[x1, x2], inputs=[u], outputs=[x1],
-        f=[x2, -sp.Piecewise((x1, x1 > 0), (2 * x1, True)) - x2], g=[[0], [1]], name="PiecewiseSpring")
-    header = pr.codegen.generate_header(system)
+    system = ControlAffineSystem(
+        states=[x1, x2], inputs=[u], f=[x2, -sp.Piecewise((x1, x1 > 0), (2 * x1, True)) - x2], g=[[0], [1]],
+        h=[x1], name="PiecewiseSpring")
+    header = codegen.generate_header(system)
     assert "using Rebind" not in header and "not lane-capable" in header
-    assert not pr.codegen.lane_capable("a ? b : c") and pr.codegen.lane_capable("math::sin(x(0)) * c_[1]")
+    assert not codegen.lane_capable("a ? b : c") and codegen.lane_capable("math::sin(x(0)) * c_[1]")
+    assert not codegen.lane_capable("std::lgamma(x(0))")
 
 
 def test_bad_lanes_are_named():

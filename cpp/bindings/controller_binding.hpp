@@ -445,7 +445,7 @@ void bind_closed_loop_batch(py::module_& m) {
             max_u(rows, Model::NU);
         constexpr int NRES = RunSummary<Model>::NRES;
         Eigen::VectorXd alarm_time(rows);
-        Eigen::Matrix<long long, Eigen::Dynamic, 1> alarm_channel(rows), alarm_samples(rows);
+        Eigen::Matrix<long long, Eigen::Dynamic, 1> alarm_channel(rows), alarm_samples(rows), lane_width(rows);
         Eigen::MatrixXd peak(rows, NRES), rsum(rows, NRES), rsum2(rows, NRES), rcount(rows, NRES);
         py::list messages, errors, logs;
         auto flag = diverged.mutable_unchecked<1>();
@@ -462,6 +462,7 @@ void bind_closed_loop_batch(py::module_& m) {
           alarm_time(r) = s.alarm_time;
           alarm_channel(r) = s.alarm_channel;
           alarm_samples(r) = s.alarm_samples;
+          lane_width(r) = s.lane_width;
           peak.row(r) = s.peak_statistic.transpose();
           rsum.row(r) = s.residual_sum.transpose();
           rsum2.row(r) = s.residual_sum_squares.transpose();
@@ -486,6 +487,7 @@ void bind_closed_loop_batch(py::module_& m) {
         d["alarm_time"] = std::move(alarm_time);
         d["alarm_channel"] = std::move(alarm_channel);
         d["alarm_samples"] = std::move(alarm_samples);
+        d["lane_width"] = std::move(lane_width);
         d["peak_statistic"] = std::move(peak);
         d["residual_sum"] = std::move(rsum);
         d["residual_sum_squares"] = std::move(rsum2);

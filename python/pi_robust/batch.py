@@ -455,6 +455,8 @@ def simulate_batch(
     Returns
     -------
     BatchResult
+        ``info`` holds the settings, ``"lanes"`` (the width asked of the C++ batch) and
+        ``"lane_width"`` (per scenario, the width of the lane group it was stepped in; 1: alone).
 
     Raises
     ------
@@ -566,6 +568,10 @@ def simulate_batch(
         bar.close()
 
     info = dict(settings)
+    # per run: the width of the lane group it was stepped in (1: alone), in input order
+    info["lane_width"] = np.ones(n, dtype=np.int64)
+    for idx, out in zip(chunks, outputs):
+        info["lane_width"][np.asarray(idx)] = out["lane_width"]
     if any(s.monitor is not None for s in scenarios):
         info["monitor"] = _monitor_data(n, chunks, outputs)
     return BatchResult(table=_table(scenarios, chunks, outputs), results=_results(n, chunks, outputs), info=info)

@@ -24,7 +24,7 @@ function(pi_robust_add_test name)
   target_link_libraries(${name} PRIVATE pi_robust::pi_robust)
   target_compile_options(${name} PRIVATE ${_pi_robust_test_options})
   add_test(NAME ${name} COMMAND ${name})
-  set_tests_properties(${name} PROPERTIES TIMEOUT 120)
+  set_tests_properties(${name} PROPERTIES TIMEOUT 300)  # a guard against hangs (sanitized -O0 runs take minutes)
 endfunction()
 
 pi_robust_add_test(test_rk4)

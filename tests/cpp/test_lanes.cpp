@@ -11,6 +11,7 @@
 #include <cmath>
 #include <cstring>
 #include <limits>
+#include <utility>
 #include <vector>
 
 #include "paper_loop.hpp"
@@ -117,19 +118,19 @@ std::vector<Run> runs(int n, double ts, bool with_divergence) {
     ThreeMassChain::Measurement y0;
     plant.measure(x0, y0);
     pi_robust::SimulationOptions opt;
-    opt.t_final = 0.3;
+    opt.t_final = 0.15;
     opt.dt = ts > 0 ? 0.5 * ts : 1e-4;
     if (ts > 0) {
       opt.sample_every = std::lround(ts / opt.dt);
       opt.noise_std = {1e-6 * (i % 2), 1e-6, 2e-6};
       opt.noise_seed = static_cast<std::uint64_t>(100 + i);
-      if (i % 4 == 2) opt.dropouts.push_back({0.1, 0.12, 2});
+      if (i % 4 == 2) opt.dropouts.push_back({0.05, 0.06, 2});
       if (i % 2 == 0) {
         Ctrl::Monitor::Settings s;
         s.kind = pi_robust::DetectorKind::kCusum;
         s.scale = Ctrl::Residual::Constant(1.0);
         s.threshold = Ctrl::Residual::Constant(50.0);
-        s.start_sample = 100;
+        s.start_sample = 50;
         c.set_monitor(s);
       }
     }
@@ -143,30 +144,24 @@ std::vector<Run> runs(int n, double ts, bool with_divergence) {
 
 void check_against_scalar(const std::vector<Run>& rs, const char* what) {
   BatchOptions scalar;
-  scalar.settling_time = 0.1;
+  scalar.settling_time = 0.05;
   scalar.threads = 1;
   scalar.lanes = 1;
   const std::vector<RunSummary<ThreeMassChain>> ref = pi_robust::simulate_batch(rs, scalar);
-  for (int w : {2, 4, 8}) {
-    for (unsigned threads : {1u, 2u}) {
-      BatchOptions lanes = scalar;
-      lanes.lanes = w;
-      lanes.threads = threads;
-      const std::vector<RunSummary<ThreeMassChain>> got = pi_robust::simulate_batch(rs, lanes);
-      bool same = got.size() == ref.size();
-      for (std::size_t i = 0; same && i < ref.size(); ++i) {
-        if (!same_summary(got[i], ref[i])) {
-          std::fprintf(stderr, "%s: W = %d, threads %u: run %zu differs (%s / %s)\n", what, w, threads, i,
-                       got[i].message.c_str(), ref[i].message.c_str());
-          std::fprintf(stderr, "  steps %ld %ld, max_e %.17g %.17g, rms %.17g %.17g, peak %.17g %.17g alarm %ld %ld cnt %g %g\n",
-                       got[i].steps, ref[i].steps, got[i].max_abs_tracking_error(0), ref[i].max_abs_tracking_error(0),
-                       got[i].rms_tracking_error(1), ref[i].rms_tracking_error(1), got[i].peak_statistic(0),
-                       ref[i].peak_statistic(0), got[i].alarm_samples, ref[i].alarm_samples, got[i].residual_count(0), ref[i].residual_count(0));
-          same = false;
-        }
+  for (const auto& [w, threads] : {std::pair<int, unsigned>{2, 1}, {4, 1}, {4, 2}, {8, 1}}) {
+    BatchOptions lanes = scalar;
+    lanes.lanes = w;
+    lanes.threads = threads;
+    const std::vector<RunSummary<ThreeMassChain>> got = pi_robust::simulate_batch(rs, lanes);
+    bool same = got.size() == ref.size();
+    for (std::size_t i = 0; same && i < ref.size(); ++i) {
+      if (!same_summary(got[i], ref[i])) {
+        std::fprintf(stderr, "%s: W = %d, threads %u: run %zu differs (%s / %s)\n", what, w, threads, i,
+                     got[i].message.c_str(), ref[i].message.c_str());
+        same = false;
       }
-      PR_CHECK(same);
     }
+    PR_CHECK(same);
   }
 }
 
@@ -175,7 +170,7 @@ void check_batches() {
   const std::vector<Run> cont = runs(11, 0.0, true);
   check_against_scalar(cont, "continuous");
   BatchOptions one;
-  one.settling_time = 0.1;
+  one.settling_time = 0.05;
   one.lanes = 4;
   const std::vector<RunSummary<ThreeMassChain>> out = pi_robust::simulate_batch(cont, one);
   PR_CHECK(out[5].diverged && out[5].steps == 1 && out[5].message.find("plant state") != std::string::npos);

@@ -88,6 +88,7 @@ struct RunSummary {
   InputVector max_abs_input;            ///< max |u_j| over the whole run
 
   SimulationLog log;  ///< the trajectory, only with BatchOptions::keep_logs
+  int lane_width = 1;  ///< the width of the lane group the run was stepped in (1: alone)
 
   // the fault monitor of a sampled run whose controller has one (set_monitor)
   static constexpr int NRES = Model::ND + Model::NY + Model::NE;

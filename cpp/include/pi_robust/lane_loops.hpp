@@ -186,6 +186,7 @@ struct LaneGroup {
   PI_ROBUST_COLD void finish(int l, const LoopOutcome& o, const Metrics& metrics) const {
     RunSummary<Model>* s = detail::at(out, l);
     if (s == nullptr) return;
+    s->lane_width = W;
     s->diverged = o.diverged;
     s->failure_time = o.failure_time;
     s->steps = o.steps;

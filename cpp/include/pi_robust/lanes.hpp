@@ -71,7 +71,7 @@ struct LaneMask {
   M m;
   LaneMask() = default;
   explicit LaneMask(bool b) noexcept : m(M{} - static_cast<long long>(b)) {}
-  explicit LaneMask(M bits) noexcept : m(bits) {}
+  explicit LaneMask(const M& bits) noexcept : m(bits) {}
   bool operator[](int l) const noexcept { return m[l] != 0; }
   void set(int l, bool b) noexcept { m[l] = b ? -1LL : 0LL; }
 };
@@ -104,7 +104,7 @@ struct LaneStatus {
   U s;
   LaneStatus() noexcept : s(U{}) {}
   explicit LaneStatus(unsigned v) noexcept : s(U{} + static_cast<unsigned long long>(v)) {}
-  explicit LaneStatus(U bits) noexcept : s(bits) {}
+  explicit LaneStatus(const U& bits) noexcept : s(bits) {}
   unsigned operator[](int l) const noexcept { return static_cast<unsigned>(s[l]); }
   void set(int l, unsigned v) noexcept { s[l] = v; }
   LaneStatus& operator|=(const LaneStatus& o) noexcept {
@@ -128,7 +128,7 @@ struct Lanes {
   Lanes() = default;
   /// Every lane s (implicit: constants of the scalar code become broadcasts).
   Lanes(double s) noexcept : v(D{} + s) {}  // NOLINT(google-explicit-constructor)
-  explicit Lanes(D d) noexcept : v(d) {}
+  explicit Lanes(const D& d) noexcept : v(d) {}
   double operator[](int l) const noexcept { return v[l]; }
   void set(int l, double x) noexcept { v[l] = x; }
 
