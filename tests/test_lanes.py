@@ -28,7 +28,7 @@ def sampled_scenarios(n=11, seed=3):
         out.append(Scenario(
             pr.ThreeMassChain(m=0.5 * rng.uniform(0.9, 1.1), k=217.0 * rng.uniform(0.95, 1.05)),
             pr.paper_controller("pi", observer_bandwidth=400.0) if i % 2 else base, disturbance=PAPER_D,
-            sample_time=1e-4 if i % 4 else 2e-4,
+            sample_time=2e-4 if i % 4 == 3 else 1e-4,  # the monitored (even) runs at the calibrated 1e-4
             measurement_noise=[1e-6 * (i % 3), 1e-6, 2e-6], noise_seed=10 + i,
             dropouts=[(0.1, 0.11, 2)] if i % 3 == 0 else [],
             monitor=detector if i % 2 == 0 else None,
@@ -39,7 +39,10 @@ def sampled_scenarios(n=11, seed=3):
 
 def test_widths_are_what_the_cpu_has():
     """max_lane_width from the CPU's vector units, checked against numpy's own CPU detection."""
-    features = getattr(np.core._multiarray_umath, "__cpu_features__", {})
+    try:
+        from numpy._core._multiarray_umath import __cpu_features__ as features
+    except ImportError:  # numpy < 2
+        from numpy.core._multiarray_umath import __cpu_features__ as features
     if features.get("AVX512F"):
         assert max_lane_width() == 8
     elif features.get("AVX2"):

@@ -477,7 +477,7 @@ class Detector:
         # pass 1: raw residual moments
         probe = self._provisional(settings(np.zeros(n), np.ones(n)), period)
         out = simulate_batch([_with_monitor(s, probe) for s in scenarios], t_final=t_final, dt=dt, threads=threads,
-                             progress=False)
+                             settling_time=0.0, progress=False)  # (the tracking metrics are not used)
         data = out.info["monitor"]
         if np.any(out.table["diverged"]):
             bad = int(np.flatnonzero(out.table["diverged"])[0])
@@ -492,7 +492,7 @@ class Detector:
         # pass 2: the statistics' peaks with the fault-free normalization
         probe = self._provisional(settings(mean, safe), period)
         out = simulate_batch([_with_monitor(s, probe) for s in scenarios], t_final=t_final, dt=dt, threads=threads,
-                             progress=False)
+                             settling_time=0.0, progress=False)  # (the tracking metrics are not used)
         return out.info["monitor"]["peak_statistic"], period, mean, scale
 
     def _provisional(self, settings: dict, period: float) -> "Detector":
