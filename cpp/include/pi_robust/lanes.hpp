@@ -4,9 +4,12 @@
 //
 // The model and controller code is written once, generic over its scalar type S (the way Drake
 // and pinocchio template on it): S = double is the scalar step of the real-time loop and of
-// `simulate`, S = Lanes<W> steps W runs of the same model type together. Arithmetic on Lanes<W>
-// is a loop over its W doubles that the compiler turns into vector instructions (SSE2 2 doubles,
-// AVX2 4, AVX-512 8 per instruction); a branch of the scalar code is a per-lane mask here
+// `simulate`, S = Lanes<W> steps W runs of the same model type together. Lanes<W> holds a GCC /
+// Clang vector of W doubles, so its arithmetic is compiled into the vector instructions of the
+// function's target (2 doubles per SSE2 instruction, 4 with AVX2, 8 with AVX-512). Written as
+// plain loops over W doubles, left to the auto-vectorizer, the same lane loops ran no faster than
+// one run at a time (measured: 406 against 423 ns per run-step at W = 8); with vectors, 99 ns at
+// W = 4. A branch of the scalar code is a per-lane mask here
 // (`select`, `all_of`), and the few operations that cannot be masked (pivoted elimination of a
 // general N x N Gamma, a Newton reconstruction that stops when it converges, a least-squares
 // solve) run lane by lane through the scalar code (`lane`, `set_lane`).
