@@ -70,8 +70,9 @@ def main(argv=None):
         files.append(ctrl.export_design(folder / f"{kind}_{options.get('window', '')}.txt", TS, monitor=det))
     exe = build(ns.native)
     t0 = time.perf_counter()
-    r = subprocess.run([str(exe), *map(str, files), "--samples", "20000", "--rounds", "3" if ns.quick else "9"],
-                       capture_output=True, text=True)
+    # design files named relative to the checkout (the results name no path of this machine)
+    r = subprocess.run([str(exe), *(str(Path(f).relative_to(REPO)) for f in files), "--samples", "20000", "--rounds",
+                        "3" if ns.quick else "9"], capture_output=True, text=True, cwd=REPO)
     if r.returncode != 0:
         raise SystemExit(f"bench_monitor failed: {r.stderr}")
     data = json.loads(r.stdout)
