@@ -14,9 +14,9 @@ from __future__ import annotations
 
 import hashlib
 import importlib.machinery
-import re
 import importlib.util
 import os
+import re
 import shlex
 import shutil
 import subprocess
