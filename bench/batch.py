@@ -1,8 +1,8 @@
 #!/usr/bin/env python3
 """Monte-Carlo throughput (issue 14): many runs of the paper's loop, metrics only, in SIMD lanes.
 
-    python bench/batch.py              # 256 runs, then the series 1, 4, ..., 4096 (about 5-10 minutes)
-    python bench/batch.py --quick      # smoke run: 0.2 s simulated, series up to 64 runs (about a minute)
+    python bench/batch.py              # 256 runs, then the series 1, 4, ..., 4096 (3-4 minutes on 2 cores)
+    python bench/batch.py --quick      # smoke run: 0.2 s simulated, series up to 64 runs (under a minute)
     python bench/batch.py --markdown   # also print the tables in Markdown
 
 The scenario is bench/run.py's (plant eq. 23, three PI-observers, continuous-time controller
