@@ -443,12 +443,16 @@ using pi_robust::abs, pi_robust::sqrt, pi_robust::cbrt, pi_robust::sin, pi_robus
 // ---- run-time choice of the lane width ------------------------------------------------------
 
 /// The lane widths this CPU runs at its own speed: 2 always (SSE2, NEON), 4 with AVX2, 8 with
-/// AVX-512 (x86-64 Linux builds with GCC or Clang; elsewhere 2 only). The widest is the default
-/// of the batch.
+/// AVX-512 (portable x86-64 Linux builds with GCC or Clang, chosen at run time; a build for one
+/// instruction set, e.g. -march=native, by what it was compiled for; elsewhere 2).
 inline int max_lane_width() noexcept {
 #if defined(PI_ROBUST_LANE_ISA_DISPATCH)
   if (__builtin_cpu_supports("avx512f")) return 8;
   if (__builtin_cpu_supports("avx2")) return 4;
+#elif defined(__AVX512F__)  // a build for the machine (-march=native): its own vectors
+  return 8;
+#elif defined(__AVX2__)
+  return 4;
 #endif
   return 2;
 }
@@ -467,7 +471,7 @@ inline const char* lane_isa(int width) noexcept {
   return "sse2";
 #else
   (void)width;
-  return "portable";
+  return "the build's own";  // a build for one instruction set (e.g. -march=native), or not x86-64
 #endif
 }
 
