@@ -66,7 +66,9 @@ def test_sampled_batch_with_noise_dropouts_and_monitors_in_lanes_equals_runs_alo
     runs = sampled_scenarios()
     alone = simulate_batch(runs, threads=1, lanes=1, **RUN)
     assert alone.table["diverged"][4] and not alone.table["diverged"][[0, 3, 5]].any()
-    assert np.isfinite(alone.table["alarm_samples"]).all()
+    # the monitors really ran (so their agreement below is not vacuous): alarms only where one is set
+    alarms = alone.table["alarm_samples"]
+    assert (alarms[1::2] == 0).all() and (alarms[[0, 2, 6, 8, 10]] > 0).all(), alarms
     for lanes in (2, 4, 8):
         got = simulate_batch(runs, threads=2, lanes=lanes, **RUN)
         assert_tables_equal(got, alone)
