@@ -90,6 +90,13 @@ if(PI_ROBUST_BUILD_PYTHON)
   set(PYBIND11_FINDPYTHON ON)
   find_package(pybind11 CONFIG REQUIRED)
   file(GLOB _pi_robust_binding_sources CONFIGURE_DEPENDS cpp/bindings/*.cpp)
+  # No link-time optimization (pybind11_add_module adds -flto unless this is defined). Measured on
+  # the lane loops (bench/cpp/bench_lanes, 256 runs, 1 thread, same flags otherwise): with -flto
+  # W = 2/4/8 took 235/124/180 ns per run-step, without it 181/97/139; the runs alone were
+  # unchanged (334 against 324). The generated models (pi_robust.codegen) are built without it too.
+  if(NOT DEFINED CMAKE_INTERPROCEDURAL_OPTIMIZATION)
+    set(CMAKE_INTERPROCEDURAL_OPTIMIZATION OFF)
+  endif()
   pybind11_add_module(_core ${_pi_robust_binding_sources})
   target_link_libraries(_core PRIVATE pi_robust)
   target_compile_definitions(_core PRIVATE PI_ROBUST_VERSION="${PROJECT_VERSION}")
