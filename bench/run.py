@@ -590,7 +590,8 @@ def main(argv=None):
                                                        for _ in range(n)]})
             s1, s2 = tm["simulate"][0], tm["paper_example"][0]
             c_n.append({"runs": n, "simulate_s": s1, "paper_example_s": s2})
-        # (c3) the batch API: the same scenarios on 1 and on 2 C++ threads, interleaved
+        # (c3) the batch API: the same scenarios on 1 and on 2 C++ threads, interleaved, at the
+        # default lane width (bench/batch.py times the widths against each other)
         say("(c3) batch on 1 and 2 threads ...")
         rng = np.random.default_rng(4)
         n_batch = 8 if quick else 32
@@ -606,6 +607,7 @@ def main(argv=None):
             require(same, f"simulate_batch: column {name!r} differs between 1 and 2 threads")
         data["scaling"] = {"t_final": c_t, "runs": c_n,
                            "batch": {"runs": n_batch, "one_thread_s": one[0], "two_threads_s": two[0],
+                                     "lanes": int(pr.batch.default_lane_width()),
                                      "cpu_count": os.cpu_count(), "timing": {"1": one[1], "2": two[1]}}}
     except Disagreement as exc:
         data["status"] = "disagreement"
@@ -762,7 +764,9 @@ def tables(data, md):
                 for k, s in ((1, bt["one_thread_s"]), (2, bt["two_threads_s"]))]
         out.append(render("(c3) pr.simulate_batch: the same runs on 1 and 2 C++ threads",
                           ["threads", "runs", "total ms", "ns per RK4 step", "speed-up"], rows,
-                          [f"paper scenario with m perturbed by up to 10 %, 2 s each, dt = 1e-4, metrics only; "
+                          [f"paper scenario with m perturbed by up to 10 %, 2 s each, dt = 1e-4, metrics only, "
+                           f"default lanes (W = {bt.get('lanes', '?')}: runs stepped together in SIMD lanes; "
+                           f"bench/batch.py compares the widths); "
                            f"the tables of both thread counts are checked bit-identical; machine: "
                            f"{bt['cpu_count']} logical CPUs"], md))
     return "\n".join(out)

@@ -49,7 +49,7 @@ def test_widths_are_what_the_cpu_has():
         assert max_lane_width() == 4
     elif features:
         assert max_lane_width() == 2
-    assert default_lane_width() == min(4, max_lane_width())
+    assert default_lane_width() == max_lane_width()
     assert pr.ThreeMassChain()._core.lane_capable
 
 

@@ -290,7 +290,7 @@ def chain_observer_update(phi: typing.Annotated[numpy.typing.NDArray[numpy.float
     ...
 def default_lane_width() -> int:
     """
-    The lane group simulate_batch uses by default on this CPU: 4 with AVX2, 2 otherwise.
+    The lane group simulate_batch uses by default on this CPU: max_lane_width().
     """
 def lane_isa(width: typing.SupportsInt | typing.SupportsIndex) -> str:
     """

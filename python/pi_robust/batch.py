@@ -384,8 +384,8 @@ def max_lane_width() -> int:
 
 
 def default_lane_width() -> int:
-    """The lane group :func:`simulate_batch` uses when `lanes` is not given: 4 with AVX2 (also
-    with AVX-512, where the paper's loop measured faster at 4 than at 8), 2 otherwise."""
+    """The lane group :func:`simulate_batch` uses when `lanes` is not given: the widest this CPU
+    has, :func:`max_lane_width` (8 with AVX-512, 4 with AVX2, 2 otherwise)."""
     return int(_core.default_lane_width())
 
 
@@ -445,9 +445,9 @@ def simulate_batch(
     lanes : int, optional
         Runs stepped together, one per SIMD lane, for lane-capable models (the built-in
         ThreeMassChain and generated models whose expressions are arithmetic and elementary
-        functions; ``plant.lane_capable``): None (default) :func:`default_lane_width` (4 with
-        AVX2, 2 otherwise), 1 every run alone, or 2, 4, 8 (capped at :func:`max_lane_width`:
-        8 with AVX-512). A generated model's extension is compiled for the default width only
+        functions; ``plant.lane_capable``): None (default) :func:`default_lane_width` (the
+        widest the CPU has: 8 with AVX-512, 4 with AVX2, 2 otherwise), 1 every run alone, or
+        2, 4, 8 (capped at :func:`max_lane_width`). A generated model's extension is compiled for the default width only
         and uses it for any value above 1. Scenarios with faults, and all of them when
         trajectories are kept, run alone. The table is the same whatever the value: each lane
         computes bit for bit what the run alone computes.

@@ -48,6 +48,59 @@ bool same_summary(const RunSummary<ThreeMassChain>& a, const RunSummary<ThreeMas
          same_bits(a.residual_count, b.residual_count);
 }
 
+/// The comparisons and the mask logic against double lane by lane, NaN, infinities and signed
+/// zeros included, for W = 2, 4 and (only where the CPU has AVX-512, since W = 8 never runs
+/// elsewhere) 8, which has its own AVX-512 overloads (lanes.hpp); also all_finite and
+/// all_within (a sum and a maximum per lane).
+template <int W>
+bool masks_exact() {
+  using L = Lanes<W>;
+  using M = pi_robust::LaneMask<W>;
+  const double nan = std::numeric_limits<double>::quiet_NaN(), inf = std::numeric_limits<double>::infinity();
+  const double all_a[8] = {1.0, nan, -0.0, inf, 2.0, -inf, 3.0, 1e-300};
+  const double all_b[8] = {1.0, 1.0, 0.0, inf, nan, 0.0, -3.0, 2e-300};
+  bool exact = true;
+  for (int chunk = 0; chunk < 8 / W; ++chunk) {
+    const double* av = all_a + chunk * W;
+    const double* bv = all_b + chunk * W;
+    L a, b;
+    for (int l = 0; l < W; ++l) {
+      a.set(l, av[l]);
+      b.set(l, bv[l]);
+    }
+    const M eq = a == b, ne = a != b, lt = a < b, le = a <= b, gt = a > b, ge = a >= b, z = a == 0.0;
+    const M both = (a == b) | (b == 0.0), one = (a < b) & !(b == 0.0);
+    const L mx = pi_robust::max(a, b), mn = pi_robust::min(a, b), sel = pi_robust::select(both, a, b);
+    pi_robust::LaneStatus<W> status;
+    status |= pi_robust::flag(lt, 4u);
+    const M clean = pi_robust::none_of_flags(status, 4u);
+    Eigen::Matrix<L, 2, 1> v;
+    v << a, b;
+    const M finite = pi_robust::all_finite(v), within = pi_robust::all_within(v, 2.5);
+    const M unbounded = pi_robust::all_within(v, inf);
+    for (int l = 0; l < W; ++l) {
+      const double x = av[l], y = bv[l];
+      const Eigen::Vector2d d(x, y);
+      exact = exact && eq[l] == (x == y) && ne[l] == (x != y) && lt[l] == (x < y) && le[l] == (x <= y);
+      exact = exact && gt[l] == (x > y) && ge[l] == (x >= y) && z[l] == (x == 0.0);
+      exact = exact && both[l] == ((x == y) || (y == 0.0)) && one[l] == ((x < y) && !(y == 0.0));
+      exact = exact && same_bits(mx[l], std::max(x, y)) && same_bits(mn[l], std::min(x, y));
+      exact = exact && same_bits(sel[l], both[l] ? x : y) && clean[l] == !(x < y);
+      exact = exact && finite[l] == d.allFinite() && within[l] == (d.array().abs() <= 2.5).all();
+      exact = exact && unbounded[l] == (d.array().abs() <= inf).all();
+    }
+  }
+  return exact;
+}
+// W = 8 compiled for AVX-512, as the batch's W = 8 loop (its overloads are inlined there only)
+PI_ROBUST_LANE_TARGET_8 PI_ROBUST_FLATTEN bool masks_exact_8() { return masks_exact<8>(); }
+
+void check_masks() {
+  PR_CHECK(masks_exact<2>());
+  PR_CHECK(masks_exact<4>());
+  if (pi_robust::max_lane_width() >= 8) PR_CHECK(masks_exact_8());
+}
+
 void check_lane_arithmetic() {
   using L = Lanes<4>;
   L a, b;
@@ -97,6 +150,7 @@ void check_lane_arithmetic() {
   }
   PR_CHECK(same);
   PR_CHECK(ratio[2] == 0.0);  // the singular lane
+  check_masks();
 }
 
 /// The runs of the check: the paper's loop with the true mass spread, per-run observer radius

@@ -61,7 +61,7 @@ struct BatchOptions {
   double settling_time = 0.0;  ///< tracking metrics over t >= settling_time [s]
   unsigned threads = 0;        ///< worker threads; 0 = std::thread::hardware_concurrency()
   bool keep_logs = false;      ///< also keep each run's log (every options.record_every steps), same pass
-  /// Runs per SIMD lane group: 0 = default_lane_width() (4 with AVX2, 2 otherwise), 1 = every
+  /// Runs per SIMD lane group: 0 = default_lane_width() (= max_lane_width()), 1 = every
   /// run alone in the scalar loop, or 2, 4, 8 (capped at max_lane_width(): 8 with AVX-512, 4
   /// with AVX2, 2 otherwise). Only for lane-capable models; runs with faults or kept logs always run
   /// alone. The results are the same whatever the value. A build that defines

@@ -74,13 +74,13 @@ struct ExtraObserverTerms<Model, true> {
   Eigen::Matrix<ScalarOf<Model>, Model::NQ, Model::NU> input_matrix;
 };
 
-/// Solves A u = b in place (b becomes u) for a small fixed-size A by Gaussian elimination with
-/// partial pivoting (the algorithm of Eigen's PartialPivLU, written out for a compile-time size
-/// so that it unrolls: for the 2 x 2 of the paper it is a few flops instead of a blocked
-/// factorization). Each pivot's reciprocal is formed once and multiplied, so the chain of
-/// dependent operations from A to u holds one division per pivot rather than two (the law sits
-/// on the critical path of every RK4 stage). Returns the pivot ratio min|U_ii| / max|U_ii|, 0
-/// for a zero pivot (b is then left unusable).
+/// Solves A u = b in place (b becomes u) for a small fixed-size A, written out for a
+/// compile-time size so that it unrolls (for the 2 x 2 of the paper a few flops instead of a
+/// blocked factorization): N = 1 one division, N = 2 the adjugate over the determinant (one
+/// division between A and u), N > 2 Gaussian elimination with partial pivoting (the algorithm
+/// of Eigen's PartialPivLU, each pivot's reciprocal formed once and multiplied). Returns the
+/// pivot ratio min|U_ii| / max|U_ii| of partial pivoting's LU factorization (for N = 2: p0 =
+/// max(|a00|, |a10|), |U_11| = |det A| / p0), 0 for a zero pivot (b is then left unusable).
 template <int N>
 inline double solve_partial_pivot(const Eigen::Matrix<double, N, N>& matrix, Eigen::Matrix<double, N, 1>& b) noexcept;
 
@@ -96,34 +96,15 @@ inline Lanes<W> solve_partial_pivot(const Eigen::Matrix<Lanes<W>, N, N>& matrix,
     b(0) = b(0) * (1.0 / matrix(0, 0));
     return select(p == 0.0, L(0.0), L(1.0));
   } else if constexpr (N == 2) {
-    L a00 = matrix(0, 0), a01 = matrix(0, 1), a10 = matrix(1, 0), a11 = matrix(1, 1);
-    const LaneMask<W> swapped = abs(a10) > abs(a00);
-    if (any_of(swapped)) {
-      const L t00 = a00, t01 = a01;
-      a00 = select(swapped, a10, a00);
-      a10 = select(swapped, t00, a10);
-      a01 = select(swapped, a11, a01);
-      a11 = select(swapped, t01, a11);
-    }
-    const L p0 = abs(a00);
-    const L inv0 = 1.0 / a00;
-    const L l = a10 * inv0;
-    const L u11 = a11 - l * a01;
-    const L p1 = abs(u11);
-    const L inv1 = 1.0 / u11;
-    const L m01 = -a01 * inv0 * inv1;
-    L i00 = inv0 - m01 * l, i01 = m01, i10 = -inv1 * l, i11 = inv1;
-    if (any_of(swapped)) {
-      const L t00 = i00, t10 = i10;
-      i00 = select(swapped, i01, i00);
-      i01 = select(swapped, t00, i01);
-      i10 = select(swapped, i11, i10);
-      i11 = select(swapped, t10, i11);
-    }
+    const L a00 = matrix(0, 0), a01 = matrix(0, 1), a10 = matrix(1, 0), a11 = matrix(1, 1);
+    const L p0 = max(abs(a00), abs(a10));
+    const L det = a00 * a11 - a01 * a10;
+    const L p1 = abs(det) / p0;
+    const L inv = 1.0 / det;
     const L b0 = b(0), b1 = b(1);
-    b(0) = i00 * b0 + i01 * b1;
-    b(1) = i10 * b0 + i11 * b1;
-    return select((p0 == 0.0) | (p1 == 0.0), L(0.0), min(p0, p1) / max(p0, p1));
+    b(0) = (a11 * b0 - a01 * b1) * inv;
+    b(1) = (a00 * b1 - a10 * b0) * inv;
+    return select((p0 == 0.0) | (det == 0.0), L(0.0), min(p0, p1) / max(p0, p1));
   } else {
     L ratio;
     for (int lane_index = 0; lane_index < W; ++lane_index) {
@@ -140,36 +121,22 @@ template <int N>
 inline double solve_partial_pivot(const Eigen::Matrix<double, N, N>& matrix, Eigen::Matrix<double, N, 1>& b) noexcept {
   if constexpr (N == 1) {
     const double p = std::abs(matrix(0, 0));
-    if (p == 0.0) return 0.0;
     b(0) = b(0) * (1.0 / matrix(0, 0));
-    return 1.0;
+    return p == 0.0 ? 0.0 : 1.0;
   } else if constexpr (N == 2) {
-    // The same factorization in scalars, turned into the inverse (U^-1 L^-1 P) before b is
-    // used: Gamma is known before b = v - alpha in the law, so the work on b's critical path
-    // is one 2 x 2 product instead of a forward and a back substitution.
-    double a00 = matrix(0, 0), a01 = matrix(0, 1), a10 = matrix(1, 0), a11 = matrix(1, 1);
-    const bool swapped = std::abs(a10) > std::abs(a00);
-    if (swapped) {
-      std::swap(a00, a10);
-      std::swap(a01, a11);
-    }
-    const double p0 = std::abs(a00);
-    if (p0 == 0.0) return 0.0;
-    const double inv0 = 1.0 / a00;
-    const double l = a10 * inv0;
-    const double u11 = a11 - l * a01;
-    const double p1 = std::abs(u11);
-    if (p1 == 0.0) return 0.0;
-    const double inv1 = 1.0 / u11;
-    const double m01 = -a01 * inv0 * inv1;  // U^-1 = [[inv0, m01], [0, inv1]]
-    double i00 = inv0 - m01 * l, i01 = m01, i10 = -inv1 * l, i11 = inv1;  // U^-1 L^-1
-    if (swapped) {  // times P: the columns exchange
-      std::swap(i00, i01);
-      std::swap(i10, i11);
-    }
+    // u = adj(A) b / det(A): one division on the way from A to u (elimination has two, one
+    // after the other, and the law sits on the critical path of every RK4 stage). The guard's
+    // pivots are partial pivoting's: p0 = max(|a00|, |a10|) and |U_11| = |det A| / p0, formed
+    // off that path. Nothing returns early, so a singular A leaves b non-finite, as in the lanes.
+    const double a00 = matrix(0, 0), a01 = matrix(0, 1), a10 = matrix(1, 0), a11 = matrix(1, 1);
+    const double p0 = std::max(std::abs(a00), std::abs(a10));
+    const double det = a00 * a11 - a01 * a10;
+    const double p1 = std::abs(det) / p0;
+    const double inv = 1.0 / det;
     const double b0 = b(0), b1 = b(1);
-    b(0) = i00 * b0 + i01 * b1;
-    b(1) = i10 * b0 + i11 * b1;
+    b(0) = (a11 * b0 - a01 * b1) * inv;
+    b(1) = (a00 * b1 - a10 * b0) * inv;
+    if (p0 == 0.0 || det == 0.0) return 0.0;
     return std::min(p0, p1) / std::max(p0, p1);
   }
   constexpr std::size_t n = static_cast<std::size_t>(N);

@@ -322,9 +322,13 @@ template <class Derived>
 inline MaskOf<typename Derived::Scalar> all_finite(const Eigen::MatrixBase<Derived>& a) noexcept {
   using S = typename Derived::Scalar;
   if constexpr (is_lanes_v<S>) {
-    LaneMask<lane_width_v<S>> r(true);
-    for (Eigen::Index i = 0; i < a.size(); ++i) r &= is_finite(a.derived().coeff(i));
-    return r;
+    // x - x is +0 for a finite x and NaN otherwise, and one NaN makes the sum NaN: one
+    // comparison per lane vector instead of one per entry (each is a mask conversion under
+    // AVX-512: with a comparison per entry the W = 8 loop took 140 ns per run-step, with this
+    // 101, bench/cpp/bench_lanes).
+    S acc(0.0);
+    for (Eigen::Index i = 0; i < a.size(); ++i) acc += a.derived().coeff(i) - a.derived().coeff(i);
+    return acc == 0.0;
   } else {
     return a.allFinite();
   }
@@ -334,9 +338,15 @@ template <class Derived>
 inline MaskOf<typename Derived::Scalar> all_within(const Eigen::MatrixBase<Derived>& a, double bound) noexcept {
   using S = typename Derived::Scalar;
   if constexpr (is_lanes_v<S>) {
-    LaneMask<lane_width_v<S>> r(true);
-    for (Eigen::Index i = 0; i < a.size(); ++i) r &= abs(a.derived().coeff(i)) <= bound;
-    return r;
+    // The same with two comparisons: the largest |a_i| against the bound, and the sum of the
+    // |a_i|, which is NaN exactly when an entry is (a sum of non-negative terms: inf stays inf).
+    S sum(0.0), peak(0.0);
+    for (Eigen::Index i = 0; i < a.size(); ++i) {
+      const S m = abs(a.derived().coeff(i));
+      sum += m;
+      peak = max(peak, m);
+    }
+    return (sum == sum) & (peak <= bound);
   } else {
     return (a.array().abs() <= bound).all();
   }
@@ -427,6 +437,71 @@ inline Lanes<W> min(const Lanes<W>& a, const Lanes<W>& b) noexcept {
   return select(b < a, b, a);
 }
 
+#if defined(PI_ROBUST_LANE_ISA_DISPATCH) && defined(__OPTIMIZE__)
+// ---- W = 8: the comparisons and the mask logic compiled for AVX-512 --------------------------
+// The templates above are compiled for the portable target. For W = 8 that is not enough:
+// GCC 12 gives a comparison of 512-bit vectors made in a portable function and combined with
+// another mask (`(a == 0) | (b == 0)`, then `select`) one scalar comparison per lane, even once
+// it is inlined into the AVX-512 loop (seen in the assembly: 16 `vucomisd` for one `select`).
+// These overloads of the same operations carry the AVX-512 target, so inlined into the W = 8
+// loop they are `vcmppd`, mask and blend instructions. They take precedence over the templates
+// (non-template, exact match). Like the rest of the W = 8 code, they run only where
+// max_lane_width() is 8. Measured (bench/cpp/bench_lanes, 256 runs, 1 thread): the W = 8 loop
+// took 101 ns per run-step without them, 72 with them (W = 4: 116).
+// gnu_inline: the body serves inlining only and no out-of-line copy is ever emitted, so a call
+// that is not inlined into AVX-512 code (a portable function calling one: its vectors would
+// then be passed with another ABI) fails to link instead of running wrong. Only in optimized
+// builds, where the flattened W = 8 loop inlines them (at -O0 the templates above serve).
+#define PI_ROBUST_LANE8_INLINE PI_ROBUST_LANE_TARGET_8 __attribute__((gnu_inline)) inline
+#define PI_ROBUST_LANES8_COMPARE(op)                                                                   \
+  PI_ROBUST_LANE8_INLINE LaneMask<8> operator op(const Lanes<8>& a, const Lanes<8>& b) noexcept { \
+    return LaneMask<8>((LaneMask<8>::M)(a.v op b.v));                                                   \
+  }                                                                                                    \
+  PI_ROBUST_LANE8_INLINE LaneMask<8> operator op(const Lanes<8>& a, double b) noexcept {        \
+    return LaneMask<8>((LaneMask<8>::M)(a.v op(Lanes<8>::D{} + b)));                                     \
+  }                                                                                                    \
+  PI_ROBUST_LANE8_INLINE LaneMask<8> operator op(double a, const Lanes<8>& b) noexcept {        \
+    return LaneMask<8>((LaneMask<8>::M)((Lanes<8>::D{} + a) op b.v));                                    \
+  }
+PI_ROBUST_LANES8_COMPARE(<)
+PI_ROBUST_LANES8_COMPARE(<=)
+PI_ROBUST_LANES8_COMPARE(>)
+PI_ROBUST_LANES8_COMPARE(>=)
+PI_ROBUST_LANES8_COMPARE(==)
+PI_ROBUST_LANES8_COMPARE(!=)
+#undef PI_ROBUST_LANES8_COMPARE
+PI_ROBUST_LANE8_INLINE LaneMask<8> operator&(const LaneMask<8>& a, const LaneMask<8>& b) noexcept {
+  return LaneMask<8>(a.m & b.m);
+}
+PI_ROBUST_LANE8_INLINE LaneMask<8> operator|(const LaneMask<8>& a, const LaneMask<8>& b) noexcept {
+  return LaneMask<8>(a.m | b.m);
+}
+PI_ROBUST_LANE8_INLINE LaneMask<8> operator!(const LaneMask<8>& a) noexcept { return LaneMask<8>(~a.m); }
+PI_ROBUST_LANE8_INLINE LaneMask<8>& operator&=(LaneMask<8>& a, const LaneMask<8>& b) noexcept {
+  return a = a & b;
+}
+PI_ROBUST_LANE8_INLINE LaneMask<8>& operator|=(LaneMask<8>& a, const LaneMask<8>& b) noexcept {
+  return a = a | b;
+}
+PI_ROBUST_LANE8_INLINE Lanes<8> select(const LaneMask<8>& m, const Lanes<8>& a, const Lanes<8>& b) noexcept {
+  return Lanes<8>(m.m ? a.v : b.v);
+}
+PI_ROBUST_LANE8_INLINE LaneStatus<8> flag(const LaneMask<8>& m, unsigned bits) noexcept {
+  return LaneStatus<8>((LaneStatus<8>::U)m.m & static_cast<unsigned long long>(bits));
+}
+PI_ROBUST_LANE8_INLINE LaneMask<8> none_of_flags(const LaneStatus<8>& s, unsigned bits) noexcept {
+  const LaneStatus<8>::U masked = s.s & static_cast<unsigned long long>(bits);
+  return LaneMask<8>((LaneMask<8>::M)(masked == 0ULL));
+}
+PI_ROBUST_LANE8_INLINE Lanes<8> max(const Lanes<8>& a, const Lanes<8>& b) noexcept {
+  return Lanes<8>(a.v < b.v ? b.v : a.v);
+}
+PI_ROBUST_LANE8_INLINE Lanes<8> min(const Lanes<8>& a, const Lanes<8>& b) noexcept {
+  return Lanes<8>(b.v < a.v ? b.v : a.v);
+}
+#undef PI_ROBUST_LANE8_INLINE
+#endif
+
 /// The math functions generated model code calls (`math::sin(x)`): std's for double, the lane
 /// versions above for Lanes<W>.
 namespace math {
@@ -457,10 +532,13 @@ inline int max_lane_width() noexcept {
   return 2;
 }
 
-/// The lane width the batch uses by default: 4 where the CPU has AVX2 (also with AVX-512:
-/// measured on this project's AVX-512 machine, the paper's loop ran at 99 ns per run-step with
-/// W = 4 and 141 ns with W = 8, against 334 ns one run at a time), else 2.
-inline int default_lane_width() noexcept { return max_lane_width() >= 4 ? 4 : 2; }
+/// The lane width the batch uses by default: the widest this CPU runs, max_lane_width().
+/// Measured on this project's AVX-512 machine (bench/cpp/bench_lanes, the paper's loop, 256
+/// runs, 1 thread, in one process): about 72 ns per run-step with W = 8, 116 with W = 4, 325
+/// one run at a time. (Before the W = 8 comparisons were compiled for AVX-512, W = 8 was the
+/// slower one, and the default was 4.) A batch of fewer runs than W fills the spare lanes with
+/// copies, so for a handful of runs a narrower `lanes` can be faster.
+inline int default_lane_width() noexcept { return max_lane_width(); }
 
 /// The instruction set the lanes of width W are compiled for: "sse2" (or the portable build's),
 /// "avx2" for W = 4, "avx512f" for W = 8 (see PI_ROBUST_LANE_TARGET).
