@@ -447,10 +447,10 @@ def simulate_batch(
         ThreeMassChain and generated models whose expressions are arithmetic and elementary
         functions; ``plant.lane_capable``): None (default) :func:`default_lane_width` (the
         widest the CPU has: 8 with AVX-512, 4 with AVX2, 2 otherwise), 1 every run alone, or
-        2, 4, 8 (capped at :func:`max_lane_width`). A generated model's extension is compiled for the default width only
-        and uses it for any value above 1. Scenarios with faults, and all of them when
-        trajectories are kept, run alone. The table is the same whatever the value: each lane
-        computes bit for bit what the run alone computes.
+        2, 4, 8 (capped at :func:`max_lane_width`). A generated model's extension is compiled
+        for the default width only and uses it for any value above 1. Scenarios with faults,
+        and all of them when trajectories are kept, run alone. The table is the same whatever
+        the value: each lane computes bit for bit what the run alone computes.
 
     Returns
     -------
