@@ -8,8 +8,8 @@ import pytest
 import pi_robust as pr
 from pi_robust import codegen, faults
 from pi_robust.batch import Scenario, default_lane_width, max_lane_width, simulate_batch
-
 from pi_robust.symbolic import ControlAffineSystem
+
 from test_batch import PAPER_D, assert_tables_equal, mixed_scenarios
 
 RUN = dict(t_final=0.4, dt=1e-4, settling_time=0.2, progress=False)
