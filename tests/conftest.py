@@ -1,4 +1,5 @@
 import os
+import sys
 from concurrent.futures import ThreadPoolExecutor
 
 import matplotlib
@@ -7,31 +8,113 @@ import pytest
 matplotlib.use("Agg")
 
 
-@pytest.fixture(scope="session")
-def compiled():
-    """The example systems compiled once per session (in parallel; cached across sessions under
-    $PI_ROBUST_CACHE_DIR or ~/.cache/pi_robust)."""
+#: The compiled models whose tests batch them (test_lanes): their batch parts are built with the
+#: rest at the start, on both cores, instead of one at a time when a test first batches.
+BATCHED = ("dc_motor", "magnetic_levitation_newton", "quadruple_tank")
+
+
+def _factories():
     from pi_robust import systems
 
-    def newton_maglev():
+    def newton_maglev(**kw):
         system = systems.magnetic_levitation()
         system.name = "MagneticLevitationNewton"
-        return system.compile(reconstruction="newton", quiet=True)
+        return system.compile(reconstruction="newton", **kw)
 
-    factories = {
-        "three_mass_chain": lambda: systems.three_mass_chain().compile(quiet=True),
-        "flexible_joint_arm": lambda: systems.flexible_joint_arm().compile(quiet=True),
-        "two_link_manipulator": lambda: systems.two_link_manipulator().compile(quiet=True),
-        "damped_two_mass": lambda: systems.damped_two_mass().compile(quiet=True),
+    return {
+        "three_mass_chain": lambda **kw: systems.three_mass_chain().compile(**kw),
+        "flexible_joint_arm": lambda **kw: systems.flexible_joint_arm().compile(**kw),
+        "two_link_manipulator": lambda **kw: systems.two_link_manipulator().compile(**kw),
+        "damped_two_mass": lambda **kw: systems.damped_two_mass().compile(**kw),
         # the general class of eq. 1
-        "magnetic_levitation": lambda: systems.magnetic_levitation().compile(quiet=True),
+        "magnetic_levitation": lambda **kw: systems.magnetic_levitation().compile(**kw),
         "magnetic_levitation_newton": newton_maglev,
-        "quadruple_tank": lambda: systems.quadruple_tank().compile(quiet=True),
-        "dc_motor": lambda: systems.field_controlled_dc_motor().compile(quiet=True),
-        "dc_motor_measured": lambda: systems.field_controlled_dc_motor().compile(measured_states=["i_a"], quiet=True),
-        "three_mass_chain_general": lambda: systems.three_mass_chain().compile(
-            structure="general", measured_states=["x2"], quiet=True),
+        "quadruple_tank": lambda **kw: systems.quadruple_tank().compile(**kw),
+        "dc_motor": lambda **kw: systems.field_controlled_dc_motor().compile(**kw),
+        "dc_motor_measured": lambda **kw: systems.field_controlled_dc_motor().compile(measured_states=["i_a"], **kw),
+        "three_mass_chain_general": lambda **kw: systems.three_mass_chain().compile(
+            structure="general", measured_states=["x2"], **kw),
     }
+
+
+def _build_all(quiet: bool) -> dict:
+    """Every model of _factories (and the batch parts of BATCHED), two builds at a time."""
     with ThreadPoolExecutor(max_workers=max(1, os.cpu_count() or 1)) as pool:
-        futures = {name: pool.submit(f) for name, f in factories.items()}
-        return {name: fut.result() for name, fut in futures.items()}
+        futures = {name: pool.submit(f, quiet=quiet) for name, f in _factories().items()}
+        batches = [pool.submit(lambda fut=futures[name]: fut.result().prepare_batch()) for name in BATCHED]
+        models = {name: fut.result() for name, fut in futures.items()}
+        for fut in batches:
+            fut.result()
+    return models
+
+
+def pytest_sessionstart(session):
+    """Under pytest-xdist, for the whole suite, the controller builds the models in the
+    background while the workers run the tests that need none, with its build progress on the
+    terminal (a worker's output is not shown); a worker whose test needs them waits until the
+    controller is done (the marker file of pytest_configure_node), then loads them."""
+    config = session.config
+    if hasattr(config, "workerinput") or getattr(config.option, "numprocesses", None) in (None, 0):
+        return
+    source = getattr(config, "args_source", None)
+    if source is None or source != pytest.Config.ArgsSource.TESTPATHS:
+        return  # only for the whole suite: a run of chosen tests builds what its tests need
+    import tempfile
+    import threading
+    from pathlib import Path
+
+    capture = config.pluginmanager.getplugin("capturemanager")
+    marker = Path(tempfile.mkdtemp(prefix="pi_robust_builds_")) / "done"
+    config._pi_robust_marker = marker
+
+    def build():
+        with capture.global_and_fixture_disabled():  # the controller runs no test itself
+            try:
+                _build_all(quiet=False)
+            except Exception as exc:  # the workers' fixture builds again and raises it there
+                print(f"conftest: building the models failed: {exc}", file=sys.stderr, flush=True)
+            finally:
+                marker.write_text("done")
+
+    config._pi_robust_builds = threading.Thread(target=build, name="pi_robust model builds", daemon=True)
+    config._pi_robust_builds.start()
+
+
+@pytest.hookimpl(optionalhook=True)
+def pytest_configure_node(node):
+    """(pytest-xdist, controller) Tells each worker where the controller's builds say done."""
+    marker = getattr(node.config, "_pi_robust_marker", None)
+    if marker is not None:
+        node.workerinput["pi_robust_builds_done"] = str(marker)
+
+
+def pytest_sessionfinish(session):
+    """The controller's builds end before the session does (no compiler left running)."""
+    builds = getattr(session.config, "_pi_robust_builds", None)
+    if builds is not None:
+        builds.join()
+        marker = session.config._pi_robust_marker
+        marker.unlink(missing_ok=True)
+        marker.parent.rmdir()
+
+
+@pytest.fixture(scope="session")
+def compiled(pytestconfig):
+    """The example systems compiled once per session (in parallel; cached across sessions under
+    $PI_ROBUST_CACHE_DIR or ~/.cache/pi_robust). In a run without workers a build's progress
+    reaches the terminal (the capture is suspended while they run), so a cold cache does not
+    look like a hang; under pytest-xdist the controller builds and shows it
+    (pytest_sessionstart) and the workers wait for it."""
+    worker = getattr(pytestconfig, "workerinput", None)
+    if worker is not None:
+        marker = worker.get("pi_robust_builds_done")
+        if marker:
+            import time
+            from pathlib import Path
+
+            while not Path(marker).exists():
+                time.sleep(0.5)
+        return _build_all(quiet=True)
+    capture = pytestconfig.pluginmanager.getplugin("capturemanager")
+    with capture.global_and_fixture_disabled():
+        return _build_all(quiet=False)

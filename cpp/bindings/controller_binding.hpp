@@ -16,7 +16,7 @@
 namespace pi_robust::bindings {
 
 template <class Model, class Observers>
-void bind_controller(py::module_& m, const char* name) {
+void bind_controller(py::module_& m, const char* name, bool local = true) {
   using C = IoLinearizingController<Model, Observers>;
   using Vec = Eigen::Ref<const Eigen::VectorXd>;
   auto evaluation_dict = [](const typename C::Evaluation& ev) {
@@ -27,7 +27,7 @@ void bind_controller(py::module_& m, const char* name) {
     d["status"] = ev.status;
     return d;
   };
-  py::class_<C>(m, name, py::module_local())
+  py::class_<C>(m, name, py::module_local(local))
       .def(py::init([](const Model& model, const Vec& observer_gains, const Vec& feedback_gains, const Vec& reference) {
              return C(model, sized<typename C::ObserverGains>(observer_gains, "observer_gains"),
                       sized<typename C::FeedbackGains>(feedback_gains, "feedback_gains"),
@@ -509,24 +509,41 @@ void bind_closed_loop_batch(py::module_& m) {
       "and, with record_every > 0, each run's log.");
 }
 
-/// Everything Python needs of one model type, in one call: the model's methods on `cls` (whose
+/// What Python needs of one model type to simulate it: the model's methods on `cls` (whose
 /// constructor and pickling the caller defines), its two controllers (`<prefix>PIController`,
-/// `<prefix>LuenbergerController`), the closed loops (`simulate`), the open loop
-/// (`simulate_open_loop`) and the batch (`simulate_batch`), overloaded on the model type. The
-/// built-in ThreeMassChain and every generated model are registered by it; a new observer kind
-/// is one more pair of lines here.
+/// `<prefix>LuenbergerController`), the closed loops (`simulate`) and the open loop
+/// (`simulate_open_loop`), overloaded on the model type. `local`: the controller types are
+/// registered for this extension alone (the built-in models), or globally, so that a generated
+/// model's batch extension, built later, takes the controllers this one made (the generated
+/// models, whose C++ types are unique per build).
 template <class Model>
-void register_model(py::module_& m, py::class_<Model>& cls, const std::string& prefix) {
+void register_model_loops(py::module_& m, py::class_<Model>& cls, const std::string& prefix, bool local = true) {
   bind_model_methods(cls);
   // whether simulate_batch steps several runs of this model at once in SIMD lanes (model.hpp)
   cls.attr("lane_capable") = detail::has_lanes<Model>::value;
-  bind_controller<Model, PiObservers>(m, (prefix + "PIController").c_str());
-  bind_controller<Model, LuenbergerObservers>(m, (prefix + "LuenbergerController").c_str());
+  bind_controller<Model, PiObservers>(m, (prefix + "PIController").c_str(), local);
+  bind_controller<Model, LuenbergerObservers>(m, (prefix + "LuenbergerController").c_str(), local);
   bind_closed_loop<Model, PiObservers>(m);
   bind_closed_loop<Model, LuenbergerObservers>(m);
   bind_open_loop<Model>(m);
+}
+
+/// The batch of one model type (`simulate_batch`, overloaded on the observer type): with its
+/// lane loops, the largest part of a model's build, so a generated model builds it only when a
+/// batch first needs it (pi_robust.codegen).
+template <class Model>
+void register_model_batch(py::module_& m) {
   bind_closed_loop_batch<Model, PiObservers>(m);
   bind_closed_loop_batch<Model, LuenbergerObservers>(m);
+}
+
+/// Everything Python needs of one model type, in one call: register_model_loops and
+/// register_model_batch. The built-in ThreeMassChain is registered by it; a new observer kind is
+/// one more pair of lines in the two functions above.
+template <class Model>
+void register_model(py::module_& m, py::class_<Model>& cls, const std::string& prefix) {
+  register_model_loops(m, cls, prefix);
+  register_model_batch<Model>(m);
 }
 
 }  // namespace pi_robust::bindings

@@ -44,17 +44,35 @@ void check_signal_grid() {
     for (std::size_t c = 0; c < signals.size(); ++c) {
       const double tol = bound[c] + 4 * eps * std::abs(signals[c](t));
       worst = std::max(worst, std::abs(grid.value(c) - signals[c](t)) / tol);
-      double a[order + 1], b[order + 1];
+      double a[order + 1], b[order + 1], steps[order + 1] = {0.0};
       grid.derivatives(c, order, a);
       signals[c].derivatives(t, order, b);
+      // A shaped step's decay is carried by at most 32 multiplications by the rounded
+      // e^-omega dt/2 from an exact std::exp: about 33 ulps of it (2x margin: 64), times the
+      // step's own k-th derivative (computed alone, as direct evaluation does).
+      Signal(0.0, {}, {}, signals[c].steps()).derivatives(t, order, steps);
       for (int k = 0; k <= order; ++k)
-        worst_derivative =
-            std::max(worst_derivative, std::abs(a[k] - b[k]) / (std::pow(omega_max[c], k) * tol + 4 * eps * std::abs(b[k])));
+        worst_derivative = std::max(
+            worst_derivative, std::abs(a[k] - b[k]) / (std::pow(omega_max[c], k) * tol + 4 * eps * std::abs(b[k]) +
+                                                       64 * eps * std::abs(steps[k])));
     }
   }
   PR_CHECK(worst <= 1.0);
   PR_CHECK(worst_derivative <= 1.0);
   PR_CHECK(bound[2] < 1e-11);  // the bound is tight enough to mean something
+  // the decay is carried, not recomputed: within the bound but not exactly std::exp's value
+  {
+    pi_robust::SignalGrid g(signals, dt);
+    bool differs = false;
+    for (long j = 1; j < 64; ++j) {  // the step (t = 0.005) is on from j = 100
+      g.seek(100 + j);
+      double x[order + 1], y[order + 1];
+      g.derivatives(3, order, x);
+      signals[3].derivatives(g.time(), order, y);
+      differs = differs || x[order] != y[order];
+    }
+    PR_CHECK(differs);
+  }
   // a jump (not the next point) re-anchors exactly
   grid.seek(12345);
   const double t = 6172.0 * dt + 0.5 * dt;

@@ -4,6 +4,7 @@
 // replayed. Construction validates and may allocate; evaluation does neither.
 
 #include <algorithm>
+#include <array>
 #include <cmath>
 #include <stdexcept>
 #include <string>
@@ -92,6 +93,8 @@ class Signal {
       if (s.order > 0 && !(s.omega > 0.0 && std::isfinite(s.omega)))
         throw std::invalid_argument("Signal: a shaped step needs a finite omega > 0");
     }
+    shapes_.reserve(steps_.size());
+    for (const Step& s : steps_) shapes_.push_back(StepShape(s));
   }
 
   double operator()(double t) const noexcept {
@@ -104,8 +107,14 @@ class Signal {
   double tables_and_steps(double t) const noexcept {
     double value = 0.0;
     for (const Table& tab : tables_) value += tab(t);
-    for (const Step& s : steps_) value += step_value(s, t, 0);
+    for (const StepShape& s : shapes_) value += s.value(t);
     return value;
+  }
+
+  /// Whether the signal is constant between its raw steps: no sine, table or shaped step.
+  bool piecewise_constant() const noexcept {
+    return sines_.empty() && tables_.empty() &&
+           std::all_of(steps_.begin(), steps_.end(), [](const Step& s) { return s.order == 0; });
   }
 
   /// out[k] = k-th time derivative at t, k = 0..order (order <= kMaxDerivative). Sines are
@@ -121,14 +130,16 @@ class Signal {
     add_tables_and_steps_derivatives(t, order, out);
   }
 
-  /// out[k] += k-th derivative of the tables and steps alone at t, k = 0..order.
-  void add_tables_and_steps_derivatives(double t, int order, double* out) const noexcept {
+  /// out[k] += k-th derivative of the tables and steps alone at t, k = 0..order. `decay`, if
+  /// given, holds e^-omega (t - time) of every step (steps() order; entries of raw steps and
+  /// of steps not yet begun unused), as SignalGrid carries them; else each is computed.
+  void add_tables_and_steps_derivatives(double t, int order, double* out,
+                                        const double* decay = nullptr) const noexcept {
     for (const Table& tab : tables_) {
       out[0] += tab(t);
       if (order >= 1) out[1] += tab.slope(t);
     }
-    for (const Step& s : steps_)
-      for (int k = 0; k <= order; ++k) out[k] += step_value(s, t, k);
+    for (std::size_t i = 0; i < shapes_.size(); ++i) shapes_[i].add_derivatives(t, order, out, decay ? decay + i : nullptr);
   }
 
   /// out[k] += d^k/dt^k of amplitude sin(theta(t)), theta' = omega, k = 0..order, from
@@ -164,42 +175,88 @@ class Signal {
   }
   bool operator!=(const Signal& o) const noexcept { return !(*this == o); }
 
-  /// k-th derivative of one (shaped) step at t. The shaped step is
-  /// h [1 - e^-tau sum_{j<n} tau^j / j!], tau = omega (t - t0); its derivative is
-  /// h omega e^-tau tau^(n-1) / (n-1)!, and each further one maps P e^-tau to (P' - P) e^-tau.
+  /// k-th derivative of one (shaped) step at t (see StepShape; one exponential per call).
   static double step_value(const Step& s, double t, int k) noexcept {
-    if (t < s.time) return 0.0;
-    if (s.order == 0) return k == 0 ? s.height : 0.0;
-    const int n = s.order;
-    const double tau = s.omega * (t - s.time);
-    const double decay = std::exp(-tau);
-    if (k == 0) {
-      double term = 1.0, sum = 1.0;
-      for (int j = 1; j < n; ++j) {
-        term *= tau / j;
-        sum += term;
-      }
-      return s.height * (1.0 - decay * sum);
-    }
-    double p[kMaxDerivative + 2] = {0.0};  // polynomial coefficients of P, degree <= n - 1 + k
-    double fact = 1.0;
-    for (int j = 2; j < n; ++j) fact *= j;
-    p[n - 1] = 1.0 / fact;
-    for (int step = 1; step < k; ++step) {  // P <- P' - P
-      double q[kMaxDerivative + 2] = {0.0};
-      for (int j = 0; j <= kMaxDerivative; ++j) q[j] = (j + 1 <= kMaxDerivative ? (j + 1) * p[j + 1] : 0.0) - p[j];
-      for (int j = 0; j <= kMaxDerivative; ++j) p[j] = q[j];
-    }
-    double value = 0.0;
-    for (int j = kMaxDerivative; j >= 0; --j) value = value * tau + p[j];
-    return s.height * std::pow(s.omega, k) * decay * value;
+    double out[kMaxDerivative + 1] = {0.0};
+    StepShape(s).add_derivatives(t, k, out);
+    return out[k];
   }
 
  private:
+  /// One step in closed form. The shaped step is h [1 - e^-tau sum_{j<n} tau^j / j!],
+  /// tau = omega (t - t0); its first derivative is h omega e^-tau tau^(n-1) / (n-1)!, and each
+  /// further one maps P e^-tau to (P' - P) e^-tau with P of degree n - 1. So derivative k is
+  /// e^-tau times a polynomial in tau whose coefficients (h omega^k folded in) are computed here
+  /// once: evaluating the signal and all its derivatives costs one exponential (none on a
+  /// SignalGrid, which carries it), the powers of tau and one dot product per derivative.
+  class StepShape {
+   public:
+    explicit StepShape(const Step& s) : time_(s.time), height_(s.height), omega_(s.omega), n_(s.order) {
+      if (n_ == 0) return;
+      double inv_fact = 1.0;  // k = 0: -h / j!, j < n (the constant h added apart)
+      for (int j = 0; j < n_; ++j) {
+        if (j > 0) inv_fact /= j;
+        coef_[0][static_cast<std::size_t>(j)] = -height_ * inv_fact;
+      }
+      double p[kMaxDerivative] = {0.0};  // P for k = 1: tau^(n-1) / (n-1)!
+      double fact = 1.0;
+      for (int j = 2; j < n_; ++j) fact *= j;
+      p[n_ - 1] = 1.0 / fact;
+      double scale = height_;
+      for (int k = 1; k <= kMaxDerivative; ++k) {
+        scale *= omega_;
+        if (k > 1) {  // P <- P' - P
+          for (int j = 0; j < n_; ++j) p[j] = (j + 1 < n_ ? (j + 1) * p[j + 1] : 0.0) - p[j];
+        }
+        for (int j = 0; j < n_; ++j) coef_[static_cast<std::size_t>(k)][static_cast<std::size_t>(j)] = scale * p[j];
+      }
+    }
+
+    double value(double t) const noexcept {
+      if (t < time_) return 0.0;
+      if (n_ == 0) return height_;
+      const double tau = omega_ * (t - time_);
+      double power[kMaxDerivative];
+      power[0] = 1.0;
+      for (int j = 1; j < n_; ++j) power[j] = power[j - 1] * tau;
+      return height_ + std::exp(-tau) * polynomial(0, power);
+    }
+
+    /// out[k] += k-th derivative at t, k = 0..order; `decay_given`: e^-tau, if known.
+    void add_derivatives(double t, int order, double* out, const double* decay_given = nullptr) const noexcept {
+      if (t < time_) return;
+      if (n_ == 0) {
+        out[0] += height_;  // (its impulses are dropped)
+        return;
+      }
+      const double tau = omega_ * (t - time_);
+      const double decay = decay_given ? *decay_given : std::exp(-tau);
+      // the powers of tau once, then each derivative a sum of independent products (not one
+      // Horner chain per derivative: those are latency-bound)
+      double power[kMaxDerivative];
+      power[0] = 1.0;
+      for (int j = 1; j < n_; ++j) power[j] = power[j - 1] * tau;
+      out[0] += height_ + decay * polynomial(0, power);
+      for (int k = 1; k <= order; ++k) out[k] += decay * polynomial(k, power);
+    }
+
+   private:
+    double polynomial(int k, const double* power) const noexcept {
+      const auto& c = coef_[static_cast<std::size_t>(k)];
+      double v = 0.0;
+      for (int j = 0; j < n_; ++j) v += c[static_cast<std::size_t>(j)] * power[j];
+      return v;
+    }
+    double time_, height_, omega_;
+    int n_;
+    std::array<std::array<double, kMaxDerivative>, kMaxDerivative + 1> coef_{};
+  };
+
   double constant_ = 0.0;
   std::vector<Sine> sines_;
   std::vector<Table> tables_;
   std::vector<Step> steps_;
+  std::vector<StepShape> shapes_;  // steps_ in closed form
 };
 
 /// Signals sampled on the half-step grid of a fixed-step RK4 loop, t_j = (j / 2) dt for even j
@@ -209,8 +266,12 @@ class Signal {
 /// std::sin / std::cos every `anchor_every` points, so the values agree with direct evaluation
 /// to rounding: that of at most `anchor_every` rotations and that of the argument omega t + phase
 /// (which direct evaluation makes too), a few ulps of amplitude * max(1, |omega| t) -- the bound
-/// tests/cpp/test_signal_grid.cpp and tests/test_fast_path.py check. Tables and steps are
-/// evaluated directly at t_j. Construction may allocate; `seek` and the getters do not.
+/// tests/cpp/test_signal_grid.cpp and tests/test_fast_path.py check. A shaped step's decay
+/// e^-omega (t - time) is carried the same way (one multiplication a point, re-anchored on
+/// std::exp), and so agrees with direct evaluation to a few ulps of its height times omega^k.
+/// Tables are evaluated directly at t_j. A grid of piecewise-constant signals (constants and
+/// raw steps only) tells where nothing changes (`changes_between`), so a reader can skip it.
+/// Construction may allocate; `seek` and the getters do not.
 class SignalGrid {
  public:
   static constexpr long anchor_every = 32;
@@ -232,12 +293,32 @@ class SignalGrid {
       }
       ch.last = static_cast<int>(osc_.size());
       ch.direct = !signals[c].tables().empty() || !signals[c].steps().empty();
-      if (ch.direct) direct_.push_back(c);
+      ch.first_decay = decays_.size();
+      for (const Step& st : signals[c].steps()) {
+        Decay d;
+        d.time = st.time;
+        d.omega = st.order > 0 ? st.omega : 0.0;
+        d.rot = std::exp(-d.omega * half_);
+        decays_.push_back(d);
+      }
       channels_.push_back(ch);
+      piecewise_constant_ = piecewise_constant_ && signals[c].piecewise_constant();
+      for (const Step& st : signals[c].steps()) switches_.push_back(st.time);
     }
+    std::sort(switches_.begin(), switches_.end());
+    decay_values_.resize(decays_.size());
     values_.resize(channels_.size());
     anchor(0);
     evaluate();
+  }
+
+  /// Whether some value or derivative may differ between grid points `from` and `to`: always,
+  /// except for a grid of piecewise-constant signals moving forward past no step time
+  /// (a step at s is on for t >= s, so nothing changes unless t_from < s <= t_to).
+  bool changes_between(long from, long to) const noexcept {
+    if (!piecewise_constant_ || from < 0 || to < from) return true;
+    const auto next = std::upper_bound(switches_.begin(), switches_.end(), time_of(from));
+    return next != switches_.end() && *next <= time_of(to);
   }
 
   std::size_t size() const noexcept { return channels_.size(); }
@@ -255,14 +336,24 @@ class SignalGrid {
         o.sin = s;
         o.cos = c;
       }
+      for (std::size_t i = 0; i < decays_.size(); ++i) {
+        Decay& d = decays_[i];
+        if (d.on)
+          decay_values_[i] *= d.rot;
+        else if (t_ >= d.time)
+          start_decay(i);
+      }
     } else {
       anchor(j);
     }
     evaluate();
   }
 
-  /// Value of channel c at the current grid point.
-  double value(std::size_t c) const noexcept { return values_[c]; }
+  /// Value of channel c at the current grid point (its tables and steps evaluated here, so a
+  /// grid read only through `derivatives` never evaluates them twice).
+  double value(std::size_t c) const noexcept {
+    return channels_[c].direct ? values_[c] + signals_[c].tables_and_steps(t_) : values_[c];
+  }
 
   /// out[k] = k-th derivative of channel c at the current grid point, k = 0..order (see
   /// Signal::derivatives).
@@ -270,7 +361,7 @@ class SignalGrid {
     const Channel& ch = channels_[c];
     for (int k = 0; k <= order; ++k) out[k] = 0.0;
     out[0] = ch.constant;
-    if (ch.direct) signals_[c].add_tables_and_steps_derivatives(t_, order, out);
+    if (ch.direct) signals_[c].add_tables_and_steps_derivatives(t_, order, out, decay_values_.data() + ch.first_decay);
     for (int k = ch.first; k < ch.last; ++k) {
       const Oscillator& o = osc_[static_cast<std::size_t>(k)];
       Signal::add_sine_derivatives(o.amplitude, o.omega, o.sin, o.cos, order, out);
@@ -286,14 +377,23 @@ class SignalGrid {
   };
   struct Channel {
     double constant = 0.0;
-    int first = 0, last = 0;  // its oscillators
-    bool direct = false;      // has tables or steps
+    int first = 0, last = 0;      // its oscillators
+    bool direct = false;          // has tables or steps
+    std::size_t first_decay = 0;  // its steps' entries of decays_
   };
+  struct Decay {  // of one step: e^-omega (t - time) from t = time on (omega = 0 for a raw step)
+    double time = 0.0, omega = 0.0;
+    double rot = 1.0;  // e^-omega dt / 2
+    bool on = false;   // t >= time at the current point
+  };
+  void start_decay(std::size_t i) noexcept {
+    decays_[i].on = true;
+    decay_values_[i] = std::exp(-decays_[i].omega * (t_ - decays_[i].time));
+  }
 
   void evaluate() noexcept {
     for (std::size_t c = 0; c < channels_.size(); ++c) values_[c] = channels_[c].constant;
     for (const Oscillator& o : osc_) values_[o.channel] += o.amplitude * o.sin;
-    for (std::size_t c : direct_) values_[c] += signals_[c].tables_and_steps(t_);
   }
   double time_of(long j) const noexcept {
     const double t = static_cast<double>(j / 2) * dt_;
@@ -307,13 +407,20 @@ class SignalGrid {
       o.sin = std::sin(theta);
       o.cos = std::cos(theta);
     }
+    for (std::size_t i = 0; i < decays_.size(); ++i) {
+      decays_[i].on = false;
+      if (t_ >= decays_[i].time) start_decay(i);
+    }
   }
   const std::vector<Signal>& signals_;
   double dt_, half_;
   std::vector<Oscillator> osc_;
   std::vector<Channel> channels_;
-  std::vector<double> values_;       // of every channel at the current point
-  std::vector<std::size_t> direct_;  // the channels with tables or steps
+  std::vector<double> values_;  // of every channel at the current point: constant + sines
+  std::vector<Decay> decays_;   // of every step of every channel, in channel then step order
+  std::vector<double> decay_values_;  // their e^-omega (t - time) at the current point
+  std::vector<double> switches_;      // every step time, sorted
+  bool piecewise_constant_ = true;
   long j_ = 0;
   double t_ = 0.0;
 };

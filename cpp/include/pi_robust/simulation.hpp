@@ -89,6 +89,7 @@ class GridSignals {
  public:
   GridSignals(const std::vector<Signal>& signals, double dt) : grid_(signals, dt) {}
   const Eigen::Matrix<double, N, 1>& at(long j) noexcept {
+    if (j != j_ && !grid_.changes_between(j_, j)) j_ = j;  // constants and raw steps: as they were
     if (j != j_) {
       grid_.seek(j);
       for (int i = 0; i < N; ++i) value_(i) = grid_.value(static_cast<std::size_t>(i));
@@ -113,6 +114,7 @@ class GridReference {
       : grid_(signals, dt), value_(controller.reference_state()) {}
   bool varying() const noexcept { return grid_.size() > 0; }
   const typename Ctrl::ReferenceState& at(long j) noexcept {
+    if (varying() && j != j_ && !grid_.changes_between(j_, j)) j_ = j;  // constants and raw steps: as they were
     if (varying() && j != j_) {
       grid_.seek(j);
       for (int i = 0; i < Model::NY; ++i)

@@ -1,0 +1,82 @@
+"""Analysis, compile and loop time against model size (issue 26): for n = 3 .. 10 states, a
+system the package never saw (an empty model cache of its own), from `ControlAffineSystem(...)`
+to the first `simulate` result, split into its stages, and the generated loop's time per RK4 step
+against the built-in paper loop measured in the same process.
+
+The system: a SISO chain of the general class (eq. 1) with a nonlinear drift and a
+state-dependent input gain, relative degree n (r = n: no zero dynamics),
+    x_i' = x_{i+1} (i < n),  x_n' = -sin(x_1) - x_n + (2 + cos(x_2)) u + d.
+
+Run: python bench/model_size.py [--sizes 3 4 ...] [--repeat N]
+"""
+
+import argparse
+import json
+import tempfile
+import time
+
+import sympy as sp
+
+import pi_robust as pr
+from pi_robust.symbolic import ControlAffineSystem
+
+
+def chain_system(n: int) -> ControlAffineSystem:
+    x = sp.symbols(f"x1:{n + 1}")
+    u = sp.Symbol("u")
+    f = [x[i + 1] for i in range(n - 1)] + [-sp.sin(x[0]) - x[n - 1]]
+    g = [[0]] * (n - 1) + [[2 + sp.cos(x[1])]]
+    e = [[0]] * (n - 1) + [[1]]
+    return ControlAffineSystem(list(x), [u], f, g, [x[0]], E=e, disturbance_names=["d"],
+                               name=f"BenchChain{n}", operating_point=[0.0] * n)
+
+
+def loop_ns(plant, ctrl, repeat: int, t_final: float = 1.0, dt: float = 1e-4, **kw) -> float:
+    steps = round(t_final / dt)
+    best = float("inf")
+    for _ in range(repeat):
+        start = time.perf_counter()
+        pr.simulate(plant, ctrl, t_final=t_final, dt=dt, record_every=steps, **kw)
+        best = min(best, time.perf_counter() - start)
+    return 1e9 * best / steps
+
+
+def measure(n: int, repeat: int) -> dict:
+    with tempfile.TemporaryDirectory() as cache:
+        t0 = time.perf_counter()
+        system = chain_system(n)
+        t1 = time.perf_counter()
+        plant = system.compile(cache_dir=cache, quiet=True)
+        t2 = time.perf_counter()
+        ctrl = pr.IoLinearizingController(plant, [(-20.0,) * n], observer_bandwidth=200.0, reference=(0.1,))
+        pr.simulate(plant, ctrl, t_final=0.5, dt=1e-4)
+        t3 = time.perf_counter()
+        paper = pr.ThreeMassChain()
+        paper_ctrl = pr.IoLinearizingController(paper, [(-10, -10), (-50,) * 4], observer_bandwidth=500.0,
+                                                reference=(0.25, 0.3))
+        gen, ref = [], []
+        for _ in range(3):  # interleaved: the generated loop and the paper loop in turn
+            gen.append(loop_ns(plant, ctrl, repeat))
+            ref.append(loop_ns(paper, paper_ctrl, repeat))
+    return {"states": n, "analysis_s": t1 - t0, "compile_s": t2 - t1, "first_simulate_s": t3 - t2,
+            "first_result_s": t3 - t0, "loop_ns": min(gen), "paper_loop_ns": min(ref),
+            "ratio": min(gen) / min(ref)}
+
+
+if __name__ == "__main__":
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--sizes", type=int, nargs="+", default=list(range(3, 11)), help="state counts (>= 2)")
+    parser.add_argument("--repeat", type=int, default=5, help="runs per timing (best is kept)")
+    args = parser.parse_args()
+    if any(n < 2 for n in args.sizes) or args.repeat < 1:
+        parser.error("--sizes must be >= 2 and --repeat >= 1")
+    rows = []
+    print("| states | analysis s | compile s | first simulate s | first result s | loop ns/step | paper ns/step | ratio |")
+    print("| --- | --- | --- | --- | --- | --- | --- | --- |")
+    for n in args.sizes:
+        r = measure(n, args.repeat)
+        rows.append(r)
+        print(f"| {n} | {r['analysis_s']:.2f} | {r['compile_s']:.1f} | {r['first_simulate_s']:.2f} | "
+              f"{r['first_result_s']:.1f} | {r['loop_ns']:.0f} | {r['paper_loop_ns']:.0f} | {r['ratio']:.2f} |",
+              flush=True)
+    print(json.dumps(rows, indent=1))

@@ -1,0 +1,93 @@
+"""How a generated model is built (issue 26): in two parts, the batch only when first needed;
+under a lock that a second process waits on; with clear errors for a cache that cannot be
+written."""
+
+import subprocess
+import sys
+import textwrap
+import time
+
+import numpy as np
+import pytest
+
+import pi_robust as pr
+from pi_robust import codegen, systems
+from pi_robust.batch import Scenario, simulate_batch
+
+
+def test_the_batch_is_its_own_part_and_takes_the_loops_types(compiled):
+    """simulate_batch comes from the batch extension, a module of its own, loaded after the
+    loops extension; it accepts the models and controllers the loops extension made (shared
+    types), and gives what the runs alone give."""
+    plant = compiled["dc_motor"]  # a BATCHED model: its batch part is built by the fixture
+    facade = plant._core_module
+    batch = facade.batch_module()
+    assert batch is not facade._loops and batch.__name__ == facade.__name__ + "_batch"
+    assert not hasattr(facade._loops, "simulate_batch")
+    assert hasattr(batch, "simulate_batch") and not hasattr(batch, "simulate")
+    op = plant.operating_point
+    ctrl = pr.IoLinearizingController(plant, [(-20.0,) * r for r in plant.system.relative_degree],
+                                      observer_bandwidth=150.0, reference=tuple(plant.output(op)))
+    out = simulate_batch([Scenario(plant, ctrl)], t_final=0.05, dt=1e-4, settling_time=0.0, record_every=1,
+                         progress=False)
+    alone = pr.simulate(plant, ctrl, t_final=0.05, dt=1e-4)
+    np.testing.assert_array_equal(out.results[0].x, alone.x)
+
+
+def test_a_build_in_another_namespace_per_model_build():
+    """The model's C++ types are unique per build (an inline namespace named by the key), so two
+    builds of one system (other sensors) can both be loaded with global types."""
+    system = systems.magnetic_levitation()
+    header = codegen.generate_header(system)
+    a = codegen._module_source(system, header, "m", "loops", tag="b1")
+    b = codegen._module_source(system, header, "m", "loops", tag="b2")
+    assert "inline namespace b1 {" in a and "inline namespace b2 {" in b
+    assert a.replace("b1", "b2") == b
+    assert "register_model_batch" in codegen._module_source(system, header, "m", "batch", tag="b1")
+    with pytest.raises(ValueError, match="part must be one of"):
+        codegen._module_source(system, header, "m", "all")
+
+
+def test_a_cache_that_cannot_be_created_is_a_clear_error(tmp_path):
+    blocker = tmp_path / "a_file"
+    blocker.write_text("")
+    with pytest.raises(codegen.CompilationError, match=r"cannot create the model cache .*PI_ROBUST_CACHE_DIR"):
+        systems.damped_two_mass(k=23.0).compile(cache_dir=blocker / "cache")
+
+
+def test_a_second_process_waits_for_the_lock(tmp_path):
+    """_CacheLock excludes: a process that holds it for 1.5 s keeps this one out for that long,
+    so the two never build the same part at once (the holder writes when it starts and ends)."""
+    lock = tmp_path / "part.so.lock"
+    log = tmp_path / "log"
+    holder = subprocess.Popen([sys.executable, "-c", textwrap.dedent(f"""
+        import time, pathlib
+        from pi_robust.codegen import _CacheLock
+        with _CacheLock(pathlib.Path({str(lock)!r})):
+            pathlib.Path({str(log)!r}).write_text(repr(time.time()))
+            time.sleep(1.5)
+            pathlib.Path({str(log)!r}).write_text(pathlib.Path({str(log)!r}).read_text() + " " + repr(time.time()))
+        """)])
+    try:
+        deadline = time.time() + 60
+        while not log.exists() and time.time() < deadline:  # the holder has the lock
+            time.sleep(0.01)
+        with codegen._CacheLock(lock):
+            entered = time.time()
+    finally:
+        holder.wait(timeout=60)
+    start, end = map(float, log.read_text().split())
+    assert entered >= end > start
+
+
+def test_progress_is_reported_unless_quiet(capsys, monkeypatch):
+    monkeypatch.setattr(codegen._Progress, "every", 0.05)
+    with codegen._Progress("compiling model 'X': loops", quiet=False, where="cache"):
+        time.sleep(0.2)
+    err = capsys.readouterr().err.splitlines()
+    assert err[0] == "pi_robust: compiling model 'X': loops (once: cached in cache) ..."
+    assert any(line.endswith("s so far") for line in err[1:-1])
+    assert err[-1].startswith("pi_robust: compiling model 'X': loops: done in ")
+    with codegen._Progress("quiet", quiet=True, where="cache"):
+        time.sleep(0.1)
+    assert capsys.readouterr().err == ""
