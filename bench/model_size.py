@@ -1,7 +1,10 @@
 """Analysis, compile and loop time against model size (issue 26): for n = 3 .. 10 states, a
 system the package never saw (an empty model cache of its own), from `ControlAffineSystem(...)`
 to the first `simulate` result, split into its stages, and the generated loop's time per RK4 step
-against the built-in paper loop measured in the same process.
+against the built-in paper loop measured in the same process (both continuous, dt = 1e-4, best
+of interleaved rounds). "system s" is ControlAffineSystem(...) with its analysis; "codegen +
+compile s" is compile(): the symbolic steps of the code generation and the C++ build of the
+loops part (the batch part is not built).
 
 The system: a SISO chain of the general class (eq. 1) with a nonlinear drift and a
 state-dependent input gain, relative degree n (r = n: no zero dynamics),
@@ -19,6 +22,9 @@ import sympy as sp
 
 import pi_robust as pr
 from pi_robust.symbolic import ControlAffineSystem
+
+
+DISTURBANCE = [pr.Sine(0.5, 3.0)]
 
 
 def chain_system(n: int) -> ControlAffineSystem:
@@ -48,17 +54,19 @@ def measure(n: int, repeat: int) -> dict:
         t1 = time.perf_counter()
         plant = system.compile(cache_dir=cache, quiet=True)
         t2 = time.perf_counter()
-        ctrl = pr.IoLinearizingController(plant, [(-20.0,) * n], observer_bandwidth=200.0, reference=(0.1,))
-        pr.simulate(plant, ctrl, t_final=0.5, dt=1e-4)
+        # held at the operating point against a sinusoidal disturbance: every size runs the
+        # same way (a set-point step kicks the high orders' gains, 20^n, out of the state bound)
+        ctrl = pr.IoLinearizingController(plant, [(-20.0,) * n], observer_bandwidth=200.0, reference=(0.0,))
+        pr.simulate(plant, ctrl, t_final=0.5, dt=1e-4, disturbance=DISTURBANCE)
         t3 = time.perf_counter()
         paper = pr.ThreeMassChain()
         paper_ctrl = pr.IoLinearizingController(paper, [(-10, -10), (-50,) * 4], observer_bandwidth=500.0,
                                                 reference=(0.25, 0.3))
         gen, ref = [], []
         for _ in range(3):  # interleaved: the generated loop and the paper loop in turn
-            gen.append(loop_ns(plant, ctrl, repeat))
+            gen.append(loop_ns(plant, ctrl, repeat, disturbance=DISTURBANCE))
             ref.append(loop_ns(paper, paper_ctrl, repeat))
-    return {"states": n, "analysis_s": t1 - t0, "compile_s": t2 - t1, "first_simulate_s": t3 - t2,
+    return {"states": n, "system_s": t1 - t0, "compile_s": t2 - t1, "first_simulate_s": t3 - t2,
             "first_result_s": t3 - t0, "loop_ns": min(gen), "paper_loop_ns": min(ref),
             "ratio": min(gen) / min(ref)}
 
@@ -71,12 +79,12 @@ if __name__ == "__main__":
     if any(n < 2 for n in args.sizes) or args.repeat < 1:
         parser.error("--sizes must be >= 2 and --repeat >= 1")
     rows = []
-    print("| states | analysis s | compile s | first simulate s | first result s | loop ns/step | paper ns/step | ratio |")
+    print("| states | system s | codegen + compile s | first simulate s | first result s | loop ns/step | paper ns/step | ratio |")
     print("| --- | --- | --- | --- | --- | --- | --- | --- |")
     for n in args.sizes:
         r = measure(n, args.repeat)
         rows.append(r)
-        print(f"| {n} | {r['analysis_s']:.2f} | {r['compile_s']:.1f} | {r['first_simulate_s']:.2f} | "
+        print(f"| {n} | {r['system_s']:.2f} | {r['compile_s']:.1f} | {r['first_simulate_s']:.2f} | "
               f"{r['first_result_s']:.1f} | {r['loop_ns']:.0f} | {r['paper_loop_ns']:.0f} | {r['ratio']:.2f} |",
               flush=True)
     print(json.dumps(rows, indent=1))

@@ -2,7 +2,7 @@
 
 Build: ``pip install ".[docs]"`` then ``python -m sphinx -W -b html docs <out>``.  Nothing is
 downloaded at build time (no intersphinx), and no example is executed: the gallery shows the
-scripts of ``examples/`` with their code, and each compiles generated models (about a minute each),
+scripts of ``examples/`` with their code, and each compiles generated models (about 40 s each),
 which belongs in the test suite (``tests/test_example_scripts.py``), not in a docs build.
 """
 
@@ -77,7 +77,7 @@ def _stage_examples() -> None:
     (STAGE / "GALLERY_HEADER.rst").write_text(
         "Examples\n========\n\n"
         "The scripts of the repository's ``examples/`` folder, shown with their code (not run by the "
-        "documentation build: each compiles generated C++ models, about a minute the first time). "
+        "documentation build: each compiles generated C++ models, about 40 s the first time). "
         "Run one with ``python examples/<name>.py``; ``tests/test_example_scripts.py`` runs them all.\n",
         encoding="utf-8")
     for src in sorted((ROOT / "examples").glob("*.py")):

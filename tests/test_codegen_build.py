@@ -91,3 +91,36 @@ def test_progress_is_reported_unless_quiet(capsys, monkeypatch):
     with codegen._Progress("quiet", quiet=True, where="cache"):
         time.sleep(0.1)
     assert capsys.readouterr().err == ""
+
+
+def test_a_header_change_rebuilds_only_the_parts_that_include_it(tmp_path):
+    """A part's cache key holds the digest of the package headers it includes (followed through
+    their #include lines): editing the lane loops changes the batch's key, not the loops'; editing
+    the signals (which both include) changes both; a header no part includes changes neither."""
+    import shutil
+
+    own, bindings = codegen._own_headers()
+    own_copy, bindings_copy = tmp_path / "include", tmp_path / "bindings"
+    shutil.copytree(own, own_copy, ignore=shutil.ignore_patterns("pi_robust_bindings"))
+    shutil.copytree(bindings, bindings_copy)
+    system = systems.magnetic_levitation()
+    header = codegen.generate_header(system)
+    sources = {part: codegen._module_source(system, header, "m", part) for part in codegen.PARTS}
+
+    def digests():
+        return {part: codegen._header_digest(own_copy, bindings_copy, src) for part, src in sources.items()}
+
+    names = {part: [n for n, _ in codegen._header_closure(own_copy, bindings_copy, src)] for part, src in sources.items()}
+    assert "pi_robust/lane_loops.hpp" not in names["loops"] and "pi_robust/lane_loops.hpp" in names["batch"]
+    assert "pi_robust/signals.hpp" in names["loops"] and "bindings/batch_binding.hpp" in names["batch"]
+    before = digests()
+    (own_copy / "pi_robust" / "models" / "three_mass_chain.hpp").write_text("// edited\n")
+    assert digests() == before
+    with open(own_copy / "pi_robust" / "lane_loops.hpp", "a") as f:
+        f.write("// edited\n")
+    after = digests()
+    assert after["loops"] == before["loops"] and after["batch"] != before["batch"]
+    with open(own_copy / "pi_robust" / "signals.hpp", "a") as f:
+        f.write("// edited\n")
+    last = digests()
+    assert last["loops"] != after["loops"] and last["batch"] != after["batch"]

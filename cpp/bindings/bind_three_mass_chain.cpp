@@ -2,7 +2,7 @@
 
 #include <pi_robust/models/three_mass_chain.hpp>
 
-#include "controller_binding.hpp"
+#include "batch_binding.hpp"
 
 // The batch (its lane loops: three widths, each compiled for its instruction set) is
 // instantiated in bind_three_mass_chain_batch.cpp, one file per observer kind, so that the

@@ -701,7 +701,7 @@ def _module_source(system, header: str, module_name: str, part: str = "loops", t
 // loops extension, whose model and controller types it takes).
 #include "common.hpp"
 
-#include "controller_binding.hpp"
+#include "batch_binding.hpp"
 
 {body}
 
@@ -767,15 +767,45 @@ def _own_headers() -> Tuple[Path, Path]:
     raise CompilationError(f"pi_robust's C++ headers are missing from {own}: reinstall the package")
 
 
-def _header_digest(own: Path, bindings: Path) -> str:
-    """The digest of the headers a generated model builds against, by their names relative to
-    their folder: the same for an installed package (bindings inside ``include``) and an editable
-    one (the source tree's ``cpp/include`` and ``cpp/bindings``), so both reuse one cache."""
+_INCLUDE = re.compile(r'^\s*#\s*include\s*[<"]([^>"]+)[>"]', re.MULTILINE)
+
+
+def _header_closure(own: Path, bindings: Path, source: str) -> List[Tuple[str, Path]]:
+    """The package's own headers `source` includes, directly or through each other, as
+    (name relative to its folder, path): the pi_robust headers and the binding templates, found
+    by following their #include lines (Eigen's, pybind11's and the standard library's are not
+    followed). What a part's cache key depends on, so that a change of a header a part does not
+    include (the lane loops, for the loops part) does not rebuild it."""
+    roots = (("pi_robust", own / "pi_robust"), ("bindings", bindings))
+    seen: Dict[Path, str] = {}
+    todo = [(source, None)]
+    while todo:
+        text, here = todo.pop()
+        for name in _INCLUDE.findall(text):
+            candidates = []
+            if here is not None:
+                candidates.append(here.parent / name)
+            candidates += [own / name, bindings / name]
+            for cand in candidates:
+                if cand.is_file() and any(cand.resolve().is_relative_to(r.resolve()) for _, r in roots):
+                    cand = cand.resolve()
+                    if cand not in seen:
+                        tag, root = next((t, r) for t, r in roots if cand.is_relative_to(r.resolve()))
+                        seen[cand] = f"{tag}/{cand.relative_to(root.resolve()).as_posix()}"
+                        todo.append((cand.read_text(), cand))
+                    break
+    return sorted(((name, path) for path, name in seen.items()), key=lambda item: item[0])
+
+
+def _header_digest(own: Path, bindings: Path, source: str) -> str:
+    """The digest of the package's headers `source` builds against (_header_closure), by their
+    names relative to their folder: the same for an installed package (bindings inside
+    ``include``) and an editable one (the source tree's ``cpp/include`` and ``cpp/bindings``),
+    so both reuse one cache."""
     h = hashlib.sha256()
-    for tag, root in (("pi_robust", own / "pi_robust"), ("bindings", bindings)):
-        for path in sorted(root.rglob("*.hpp"), key=lambda p: p.relative_to(root).as_posix()):
-            h.update(f"{tag}/{path.relative_to(root).as_posix()}\0".encode())
-            h.update(path.read_bytes())
+    for name, path in _header_closure(own, bindings, source):
+        h.update(f"{name}\0".encode())
+        h.update(path.read_bytes())
     return h.hexdigest()
 
 
@@ -892,7 +922,7 @@ class _Build:
         self.cxx = _compiler()
         self.includes = include_dirs()
         probe = _module_source(system, header, "@MODULE@", "loops")
-        digest = "\n".join([probe, _header_digest(*self.includes[:2]), " ".join(self.cxx), " ".join(_FLAGS),
+        digest = "\n".join([probe, _header_digest(*self.includes[:2], probe), " ".join(self.cxx), " ".join(_FLAGS),
                             __version__, sys.version, sysconfig.get_config_var("EXT_SUFFIX") or ""])
         self.key = hashlib.sha256(digest.encode()).hexdigest()[:20]
         self.name = f"_pirobust_{system.name.lower()}_{self.key}"
@@ -918,9 +948,14 @@ class _Build:
         module_name, extra = self._part(part)
         suffix = sysconfig.get_config_var("EXT_SUFFIX") or ".so"
         flags = [*_FLAGS, *extra]
-        # the part's own flags in its file name: a cache shared by machines with other vector units
-        tag = hashlib.sha256(" ".join(extra).encode()).hexdigest()[:8] if extra else ""
-        target = self.out_dir / f"{module_name}{'_' + tag if tag else ''}{suffix}"
+        # in the file name, what the part depends on beyond the loops part's key: its flags (a
+        # cache shared by machines with other vector units) and its own headers
+        tag = ""
+        if part != "loops":
+            probe = _module_source(self.system, self.header, "@MODULE@", part)
+            tag = "_" + hashlib.sha256("\n".join([" ".join(extra), _header_digest(*self.includes[:2], probe)])
+                                       .encode()).hexdigest()[:8]
+        target = self.out_dir / f"{module_name}{tag}{suffix}"
         if not target.exists():
             with _CacheLock(target.with_name(target.name + ".lock")):
                 if not target.exists():  # another process may have built it while we waited

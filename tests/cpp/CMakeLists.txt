@@ -52,3 +52,11 @@ target_compile_options(test_general_model PRIVATE -UNDEBUG)
 pi_robust_add_test(test_fault_monitor)
 target_compile_definitions(test_fault_monitor PRIVATE EIGEN_RUNTIME_NO_MALLOC)
 target_compile_options(test_fault_monitor PRIVATE -UNDEBUG)
+
+# ctest --parallel starts the tests with the highest COST first. Under the sanitizers (-O0)
+# test_fault_monitor took 53 s, test_simulation 29, test_lanes 18, test_no_malloc 18 and the rest
+# a few seconds together (2026-12-18): started last, test_fault_monitor ran alone for half a
+# minute; started first, it runs beside all the others.
+set_tests_properties(test_fault_monitor PROPERTIES COST 50)
+set_tests_properties(test_simulation PROPERTIES COST 30)
+set_tests_properties(test_lanes test_no_malloc PROPERTIES COST 20)

@@ -79,9 +79,42 @@ void check_signal_grid() {
   PR_CHECK(grid.value(1) == signals[1](t));
 }
 
+/// A grid of constants and raw steps says exactly where it changes: between grid points a < b
+/// iff some step time s has t_a < s <= t_b (a step is on for t >= s); any other grid, or a move
+/// backwards, always may change.
+void check_changes_between() {
+  using pi_robust::Signal;
+  using pi_robust::Step;
+  const double dt = 1e-3;  // grid points every 0.5 ms: t_j = j * 0.5e-3
+  const std::vector<Signal> raw{Signal(1.0, {}, {}, {Step{0.002, 1.0, 0.0, 0}}),
+                                Signal(0.0, {}, {}, {Step{0.0045, -2.0, 0.0, 0}})};
+  pi_robust::SignalGrid grid(raw, dt);
+  auto t_of = [&](long j) { return static_cast<double>(j / 2) * dt + (j % 2 ? 0.5 * dt : 0.0); };
+  for (long a = 0; a < 14; ++a)
+    for (long b = a; b < 14; ++b) {
+      const bool expected = (t_of(a) < 0.002 && 0.002 <= t_of(b)) || (t_of(a) < 0.0045 && 0.0045 <= t_of(b));
+      PR_CHECK(grid.changes_between(a, b) == expected);
+    }
+  PR_CHECK(grid.changes_between(5, 3));   // backwards
+  PR_CHECK(grid.changes_between(-1, 0));  // nothing read yet
+  // where it says nothing changes, the values are indeed the same
+  for (long j = 1; j < 14; ++j)
+    if (!grid.changes_between(j - 1, j)) {
+      grid.seek(j - 1);
+      const double before = grid.value(0) + grid.value(1);
+      grid.seek(j);
+      PR_CHECK(grid.value(0) + grid.value(1) == before);
+    }
+  const std::vector<Signal> shaped{Signal(0.0, {}, {}, {Step{0.002, 1.0, 50.0, 2}})};
+  const std::vector<Signal> sine{Signal(0.0, {pi_robust::Sine{1.0, 1.0, 0.0}})};
+  PR_CHECK(pi_robust::SignalGrid(shaped, dt).changes_between(0, 1));
+  PR_CHECK(pi_robust::SignalGrid(sine, dt).changes_between(0, 1));
+}
+
 }  // namespace
 
 int main() {
   check_signal_grid();
+  check_changes_between();
   return pi_robust_test::finish("test_signal_grid");
 }
