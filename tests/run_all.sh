@@ -17,10 +17,15 @@ logs="$root/build/test-logs"
 mkdir -p "$logs"
 start=$(date +%s)
 
-# in a process group of its own (setsid), so that a failure here ends its compilers too
-setsid nice -n 19 bash -c "bash '$root/tests/cpp/run.sh' --build-only && bash '$root/tests/cpp/run.sh' --sanitize --build-only" \
+# In a process group of its own (job control on for this one job), so that a failure here ends
+# its compilers too; not in a session of its own (setsid): with the kernel's autogroup
+# scheduling a new session is a new scheduling group, in which nice 19 no longer yields to
+# pytest (seen: the background compilers took half the CPU).
+set -m
+nice -n 19 bash -c "bash '$root/tests/cpp/run.sh' --build-only && bash '$root/tests/cpp/run.sh' --sanitize --build-only" \
   > "$logs/cpp-builds.log" 2>&1 &
 builds=$!
+set +m
 trap 'kill -- -"$builds" 2>/dev/null || true' EXIT
 
 cd "$root"

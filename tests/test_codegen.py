@@ -1,6 +1,6 @@
-"""How a generated model is built (issue 26): in two parts, the batch only when first needed;
-under a lock that a second process waits on; with clear errors for a cache that cannot be
-written."""
+"""pi_robust.codegen: how a generated model is built (issue 26): in two parts, the batch only
+when first needed; under a lock that a second process waits on; keyed by the headers each part
+includes; with clear errors for a cache that cannot be written."""
 
 import subprocess
 import sys
