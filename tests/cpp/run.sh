@@ -7,8 +7,6 @@
 #                                  build/run examples/cpp against it (examples/cpp/build_and_run.sh)
 #   tests/cpp/run.sh --install-eigen   if there is no Eigen at all, pip-install cmeel-eigen into
 #                                  the active Python environment first (e.g. a fresh CI venv)
-#   tests/cpp/run.sh --build-only  configure and build, run nothing (tests/run_all.sh builds
-#                                  ahead so; a later run without it only runs the tests)
 #
 # Eigen: a system Eigen >= 3.4 if CMake finds one; otherwise the cmeel-eigen wheel of the active
 # Python ($PYTHON, else python3, else python), i.e. every <sys.path entry>/cmeel.prefix.
@@ -18,16 +16,14 @@ set -euo pipefail
 root=$(cd "$(dirname "${BASH_SOURCE[0]}")/../.." && pwd)
 sanitize=0
 example=0
-build_only=0
 install_eigen=()
 for arg in "$@"; do
   case "$arg" in
     --sanitize) sanitize=1 ;;
     --example) example=1 ;;
-    --build-only) build_only=1 ;;
     --install-eigen) install_eigen=(--install-eigen) ;;
     -h | --help) awk 'NR > 1 && /^#/ { sub(/^# ?/, ""); print; next } NR > 1 { exit }' "${BASH_SOURCE[0]}"; exit 0 ;;
-    *) echo "run.sh: unknown argument '$arg' (valid: --sanitize, --example, --install-eigen, --build-only, --help)" >&2; exit 2 ;;
+    *) echo "run.sh: unknown argument '$arg' (valid: --sanitize, --example, --install-eigen, --help)" >&2; exit 2 ;;
   esac
 done
 
@@ -59,10 +55,6 @@ if ! cmake -S "$root" -B "$build" \
   exit 1
 fi
 cmake --build "$build" --parallel "$jobs"
-if [ "$build_only" = 1 ]; then
-  echo "run.sh: C++ tests built in $(($(date +%s) - start)) s ($build)"
-  exit 0
-fi
 (cd "$build" && ctest --output-on-failure --parallel "$jobs" --timeout 120)
 echo "run.sh: C++ tests passed in $(($(date +%s) - start)) s ($build)"
 
