@@ -15,7 +15,7 @@ from pi_robust import codegen, systems
 from pi_robust.batch import Scenario, simulate_batch
 
 
-def test_the_batch_is_its_own_part_and_takes_the_loops_types(compiled):
+def test_the_batch_is_its_own_part_and_takes_the_loops_types(compiled, monkeypatch):
     """simulate_batch comes from the batch extension, a module of its own, loaded after the
     loops extension; it accepts the models and controllers the loops extension made (shared
     types), and gives what the runs alone give."""
@@ -25,6 +25,8 @@ def test_the_batch_is_its_own_part_and_takes_the_loops_types(compiled):
     assert batch is not facade._loops and batch.__name__ == facade.__name__ + "_batch"
     assert not hasattr(facade._loops, "simulate_batch")
     assert hasattr(batch, "simulate_batch") and not hasattr(batch, "simulate")
+    monkeypatch.setattr(facade._build, "module", None)  # looked up once: no second build or hash
+    assert facade.batch_module() is batch and facade.simulate_batch is batch.simulate_batch
     op = plant.operating_point
     ctrl = pr.IoLinearizingController(plant, [(-20.0,) * r for r in plant.system.relative_degree],
                                       observer_bandwidth=150.0, reference=tuple(plant.output(op)))

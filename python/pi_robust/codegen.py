@@ -24,6 +24,8 @@ import subprocess
 import sys
 import sysconfig
 import tempfile
+import threading
+import time
 from pathlib import Path
 from typing import Dict, List, Optional, Sequence, Tuple
 
@@ -847,9 +849,9 @@ _FLAGS = ["-O3", "-std=c++17", "-shared", "-fPIC", "-fvisibility=hidden", "-ffp-
 
 
 def _lane_flags() -> List[str]:
-    """A generated model's extension compiles the batch's lane loops for one width, this CPU's
-    default (each width costs about half a minute of compiling per observer kind); its cache
-    key holds it, so a cache shared by machines with other vector units builds again."""
+    """A generated model's batch part compiles the lane loops for one width, this CPU's default
+    (the whole batch part, both observer kinds at one width, took 48-49 s here); its file name
+    holds it, so a cache shared by machines with other vector units builds again."""
     from . import _core
 
     return [f"-DPI_ROBUST_LANE_WIDTH={int(_core.default_lane_width())}"]
@@ -1000,6 +1002,7 @@ class _ModelModule:
     def __init__(self, build: _Build, loops) -> None:
         self._build = build
         self._loops = loops
+        self._batch = None
         self.__name__ = loops.__name__
 
     @property
@@ -1007,8 +1010,11 @@ class _ModelModule:
         return self.batch_module().simulate_batch
 
     def batch_module(self):
-        """The batch part, compiled now if the cache does not hold it."""
-        return self._build.module("batch")
+        """The batch part, compiled now if the cache does not hold it (looked up once: every
+        later call returns the loaded module)."""
+        if self._batch is None:
+            self._batch = self._build.module("batch")
+        return self._batch
 
     def __getattr__(self, name: str):
         return getattr(self._loops, name)
@@ -1053,9 +1059,6 @@ class _Progress:
         self._stop = None
 
     def __enter__(self):
-        import threading
-        import time
-
         self._start = time.monotonic()
         if self.quiet:
             return self
@@ -1072,8 +1075,6 @@ class _Progress:
         return self
 
     def __exit__(self, kind, *exc) -> None:
-        import time
-
         if self._stop is not None:
             self._stop.set()
             self._thread.join()

@@ -42,15 +42,15 @@ void check_signal_grid() {
     const double t = (j % 2 == 0) ? static_cast<double>(j / 2) * dt : static_cast<double>(j / 2) * dt + 0.5 * dt;
     PR_CHECK(grid.time() == t);
     for (std::size_t c = 0; c < signals.size(); ++c) {
-      const double tol = bound[c] + 4 * eps * std::abs(signals[c](t));
-      worst = std::max(worst, std::abs(grid.value(c) - signals[c](t)) / tol);
-      double a[order + 1], b[order + 1], steps[order + 1] = {0.0};
-      grid.derivatives(c, order, a);
-      signals[c].derivatives(t, order, b);
       // A shaped step's decay is carried by at most 32 multiplications by the rounded
       // e^-omega dt/2 from an exact std::exp: about 33 ulps of it (2x margin: 64), times the
       // step's own k-th derivative (computed alone, as direct evaluation does).
+      double a[order + 1], b[order + 1], steps[order + 1] = {0.0};
       Signal(0.0, {}, {}, signals[c].steps()).derivatives(t, order, steps);
+      const double tol = bound[c] + 4 * eps * std::abs(signals[c](t));
+      worst = std::max(worst, std::abs(grid.value(c) - signals[c](t)) / (tol + 64 * eps * std::abs(steps[0])));
+      grid.derivatives(c, order, a);
+      signals[c].derivatives(t, order, b);
       for (int k = 0; k <= order; ++k)
         worst_derivative = std::max(
             worst_derivative, std::abs(a[k] - b[k]) / (std::pow(omega_max[c], k) * tol + 4 * eps * std::abs(b[k]) +

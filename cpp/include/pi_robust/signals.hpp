@@ -103,11 +103,12 @@ class Signal {
     return value + tables_and_steps(t);
   }
 
-  /// The tables and steps alone at t (the part that is not constant + sines).
-  double tables_and_steps(double t) const noexcept {
+  /// The tables and steps alone at t (the part that is not constant + sines); `decay` as in
+  /// add_tables_and_steps_derivatives.
+  double tables_and_steps(double t, const double* decay = nullptr) const noexcept {
     double value = 0.0;
     for (const Table& tab : tables_) value += tab(t);
-    for (const StepShape& s : shapes_) value += s.value(t);
+    for (std::size_t i = 0; i < shapes_.size(); ++i) shapes_[i].add_derivatives(t, 0, &value, decay ? decay + i : nullptr);
     return value;
   }
 
@@ -175,13 +176,6 @@ class Signal {
   }
   bool operator!=(const Signal& o) const noexcept { return !(*this == o); }
 
-  /// k-th derivative of one (shaped) step at t (see StepShape; one exponential per call).
-  static double step_value(const Step& s, double t, int k) noexcept {
-    double out[kMaxDerivative + 1] = {0.0};
-    StepShape(s).add_derivatives(t, k, out);
-    return out[k];
-  }
-
  private:
   /// One step in closed form. The shaped step is h [1 - e^-tau sum_{j<n} tau^j / j!],
   /// tau = omega (t - t0); its first derivative is h omega e^-tau tau^(n-1) / (n-1)!, and each
@@ -210,16 +204,6 @@ class Signal {
         }
         for (int j = 0; j < n_; ++j) coef_[static_cast<std::size_t>(k)][static_cast<std::size_t>(j)] = scale * p[j];
       }
-    }
-
-    double value(double t) const noexcept {
-      if (t < time_) return 0.0;
-      if (n_ == 0) return height_;
-      const double tau = omega_ * (t - time_);
-      double power[kMaxDerivative];
-      power[0] = 1.0;
-      for (int j = 1; j < n_; ++j) power[j] = power[j - 1] * tau;
-      return height_ + std::exp(-tau) * polynomial(0, power);
     }
 
     /// out[k] += k-th derivative at t, k = 0..order; `decay_given`: e^-tau, if known.
@@ -350,9 +334,12 @@ class SignalGrid {
   }
 
   /// Value of channel c at the current grid point (its tables and steps evaluated here, so a
-  /// grid read only through `derivatives` never evaluates them twice).
+  /// grid read only through `derivatives` never evaluates them twice; the steps' decays are the
+  /// carried ones, as in `derivatives`).
   double value(std::size_t c) const noexcept {
-    return channels_[c].direct ? values_[c] + signals_[c].tables_and_steps(t_) : values_[c];
+    const Channel& ch = channels_[c];
+    return ch.direct ? values_[c] + signals_[c].tables_and_steps(t_, decay_values_.data() + ch.first_decay)
+                     : values_[c];
   }
 
   /// out[k] = k-th derivative of channel c at the current grid point, k = 0..order (see
