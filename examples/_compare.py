@@ -10,7 +10,7 @@ import pi_robust as pr
 def main(run, doc: str) -> None:
     """The command line the example scripts share: --out DIR for the figure, --sample-time TS for
     the sampled loop."""
-    parser = argparse.ArgumentParser(description=doc.splitlines()[0])
+    parser = argparse.ArgumentParser(description=" ".join(doc.split("\n\n")[0].split()))
     parser.add_argument("--out", type=Path, default=None, help="write the figure there")
     parser.add_argument("--sample-time", type=float, default=None, help="sampled loop (default continuous)")
     ns = parser.parse_args()
@@ -85,11 +85,12 @@ def _figure(results, plant, settling_time, out, name, units):
         top.plot(results["pi"].t, results["pi"].reference[i], "k--", lw=1, label="reference")
         top.set_ylabel(f"{label} [{units}]" if units else label)
         bottom.set_ylabel(f"|{label} - ref| [{units}]" if units else f"|{label} - ref|")
-        bottom.axvline(settling_time, color="0.6", lw=0.8)
+        bottom.axvline(settling_time, color="0.6", lw=0.8, label=f"settling time {settling_time:g} s (errors judged after)")
         bottom.set_xlabel("t [s]")
         top.grid(alpha=0.3)
         bottom.grid(alpha=0.3)
     axes[0, 0].legend(fontsize=8)
+    axes[1, 0].legend(fontsize=8)
     fig.suptitle(f"{name}: tracking under unknown inputs and model error", fontsize=10)
     fig.tight_layout()
     path = Path(out) / f"{name.lower()}.png"

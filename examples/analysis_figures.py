@@ -136,7 +136,7 @@ def main(out, *, n_sample_times=16, n_bandwidths=8, n_masses=12, t_final=2.0):
 
 
 if __name__ == "__main__":
-    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser = argparse.ArgumentParser(description=" ".join(__doc__.split("\n\n")[0].split()))
     parser.add_argument("out", type=Path, help="output directory")
     parser.add_argument("--quick", action="store_true", help="small grids (a few seconds)")
     args = parser.parse_args()

@@ -146,9 +146,9 @@ def figure(detector, recorded, case, path):
             if np.isfinite(detector.thresholds[c]):
                 ax.semilogy(t, np.maximum(ratio[c], 1e-4), lw=0.9, label=name)
         ax.axhline(1.0, color="k", lw=0.8, ls="--", label="threshold")
-        ax.axvline(case["fault_time"], color="0.5", lw=0.8)
+        ax.axvline(case["fault_time"], color="0.5", lw=0.8, label="fault onset")
         if report.detected:
-            ax.axvline(report.detection_time, color="C3", lw=1.2)
+            ax.axvline(report.detection_time, color="C3", lw=1.2, label="alarm")
             what = report.fault or ("not isolated: " + " / ".join(report.isolation.tied))
             ax.text(report.detection_time, 3.0, f"  alarm +{1e3 * report.delay:.1f} ms: {what}", color="C3", fontsize=8)
         ax.set_ylim(1e-3, 1e2)
@@ -165,7 +165,7 @@ def figure(detector, recorded, case, path):
 
 
 def main(argv=None):
-    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser = argparse.ArgumentParser(description=" ".join(__doc__.split("\n\n")[0].split()))
     parser.add_argument("--out", type=Path, default=None, help="write fdi_<system>.png and fdi_<system>.json there")
     parser.add_argument("--runs", type=int, default=200, help="fault-free calibration runs (and as many new ones)")
     parser.add_argument("--faulty", type=int, default=20, help="faulty runs per fault")

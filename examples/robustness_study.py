@@ -28,7 +28,7 @@ PERCENTILES = (0, 5, 25, 50, 75, 95, 100)
 
 
 def parse_args(argv=None):
-    p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    p = argparse.ArgumentParser(description=" ".join(__doc__.split("\n\n")[0].split()))
     p.add_argument("--runs", type=int, default=200, help="number of sampled plants (each runs both designs); default 200")
     p.add_argument("--out", default="robustness.png", help="PNG file for the plot; default robustness.png")
     p.add_argument("--spread", type=float, default=0.2, help="relative half-width of the parameter ranges; default 0.2")

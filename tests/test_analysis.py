@@ -321,14 +321,99 @@ def test_design_report_of_the_paper_design(capsys):
     # Gamma = diag(1/m, (k + 3 kp (x2 - x3)^2) / m^2): its condition number is at least 868 / 2
     assert rep.max_condition >= 434.0
     text = str(rep)
-    for piece in ("feedback poles", "observer poles", "largest stable sample time", "m: [0.416",
-                  "input gain of u2", "condition number of Gamma", "chain observer on x3"):
+    for piece in ("feedback poles", "observer poles", "largest stable sample time",
+                  "input gain of u2", "condition number of Gamma", "chain observer on x3", "local: the loop linearized"):
         assert piece in text, piece
-    assert analysis.main_analyze([]) == 0
+    # the interval table: parameter, nominal, low, why, high, why
+    row = next(line.split() for line in text.splitlines() if line.split()[:1] == ["m"])
+    assert row[1] == "0.5" and float(row[2]) == pytest.approx(m_iv.low, rel=1e-5) and row[3] == "unstable"
+    assert float(row[4]) == pytest.approx(m_iv.high, rel=1e-5) and row[5] == "unstable"
+    assert not rep.scenario_intervals and "scenario:" not in text
+    assert analysis.main_analyze(["--no-scenario"]) == 0
     out = capsys.readouterr().out
-    assert "largest stable sample time (ZOH observers): 0.24" in out and "d = (5, 0, 0)" in out
+    assert "largest stable sample time (ZOH observers): 0.24" in out
+    # the equilibrium's disturbance is said on the operating-point line it explains
+    assert "operating point (the equilibrium under the constant disturbance d = (5, 0, 0)): x1 = 0.25" in out
     assert analysis.main_analyze(["--sample-time", "-1"]) == 2
     assert "sample_time must be > 0" in capsys.readouterr().err
+
+
+def scenario_error(m, ctrl):
+    """The paper's 2 s scenario at true mass m, judged as scenario_interval does (independently,
+    through simulate at every RK4 step): max tracking error per output after 1 s, None if it
+    diverges."""
+    try:
+        res = pr.simulate(pr.ThreeMassChain(m=m), ctrl, t_final=2.0, dt=1e-4, disturbance=paper_disturbance())
+    except pr.SimulationDiverged:
+        return None
+    return np.abs(res.tracking_error[:, res.t >= 1.0]).max(axis=1)
+
+
+def test_scenario_interval_ends_where_the_simulated_scenario_stops_holding():
+    from pi_robust.batch import Scenario
+
+    ctrl = paper()
+    scenario = Scenario(pr.ThreeMassChain(), ctrl, disturbance=paper_disturbance())
+    local = analysis.stability_interval(ctrl, "m")
+    run = dict(t_final=2.0, dt=1e-4, settling_time=1.0)
+    # divergence alone: the issue's runs diverge at m = 0.79 and 0.794, inside the local interval
+    div = analysis.scenario_interval(scenario, "m", tolerance=float("inf"), **run)
+    assert div.kind == "scenario" and div.low_reason == div.high_reason == "diverged"
+    assert div.high < 0.79 < local.high
+    for m, holds in ((div.low * 0.99, False), (div.low * 1.01, True), (div.high * 0.99, True),
+                     (div.high * 1.01, False)):
+        assert (scenario_error(m, ctrl) is not None) == holds, m
+    # the default: tracking within 10x the nominal plant's error
+    nominal = scenario_error(0.5, ctrl)
+    iv = analysis.scenario_interval(scenario, "m", **run)
+    assert div.low <= iv.low < 0.5 < iv.high <= div.high
+    for m, holds in ((iv.low * 0.99, False), (iv.low * 1.01, True), (iv.high * 0.99, True), (iv.high * 1.01, False)):
+        err = scenario_error(m, ctrl)
+        assert (err is not None and bool(np.all(err <= 10 * nominal))) == holds, m
+
+
+def test_scenario_interval_of_an_input_gain_and_bad_input():
+    from pi_robust.batch import Scenario
+
+    ctrl = paper()
+    scenario = Scenario(pr.ThreeMassChain(), ctrl, disturbance=paper_disturbance())
+    iv = analysis.scenario_interval(scenario, ("input_gain", 0), t_final=2.0, dt=1e-4, settling_time=1.0,
+                                    tolerance=float("inf"))
+    assert iv.label == "input gain of u1" and iv.low < 1.0 < iv.high
+
+    def gain_run(g):  # the same gain as a fault from t = 0, through simulate
+        try:
+            pr.simulate(pr.ThreeMassChain(), ctrl, t_final=2.0, dt=1e-4, disturbance=paper_disturbance(),
+                        faults=[pr.faults.ActuatorGain(0, g, 0.0)], record_every=100)
+        except pr.SimulationDiverged:
+            return False
+        return True
+
+    if iv.high_reason == "diverged":
+        assert gain_run(iv.high * 0.99) and not gain_run(iv.high * 1.01)
+    else:
+        assert iv.high_reason == "bracket" and gain_run(iv.high)
+    with pytest.raises(TypeError, match="scenario must be a pi_robust.batch.Scenario"):
+        analysis.scenario_interval(ctrl, "m", t_final=2.0, dt=1e-4)
+    with pytest.raises(ValueError, match="tolerance must be > 0"):
+        analysis.scenario_interval(scenario, "m", t_final=2.0, dt=1e-4, tolerance=0.0)
+    with pytest.raises(ValueError, match="already exceeds the tolerance"):
+        analysis.scenario_interval(scenario, "m", t_final=2.0, dt=1e-4, settling_time=1.0, tolerance=1e-12)
+    with pytest.raises(ValueError, match="diverges at the nominal"):
+        analysis.scenario_interval(Scenario(pr.ThreeMassChain(), ctrl, x0=[1e7, 0, 0, 0, 0, 0]), "m",
+                                   t_final=0.1, dt=1e-4)
+    with pytest.raises(ValueError, match="parameter must be one of"):
+        analysis.scenario_interval(scenario, "mass", t_final=2.0, dt=1e-4)
+
+
+def test_report_and_analyze_show_both_intervals(capsys):
+    assert analysis.main_analyze([]) == 0
+    out = capsys.readouterr().out
+    assert "scenario: the paper's scenario" in out and "tracking error" in out
+    local, scenario = [[float(w) for w in line.split()[1:] if w[0].isdigit()]
+                       for line in out.splitlines() if line.split()[:1] == ["m"]]
+    assert local[0] == scenario[0] == 0.5  # nominal, low, high
+    assert 0.78 < scenario[2] < 0.79 < local[2]  # the scenario's upper end lies inside the local one
 
 
 def test_sampled_report_mentions_its_sample_time():

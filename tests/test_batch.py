@@ -229,7 +229,7 @@ def test_an_exception_inside_a_worker_is_caught_and_reported_by_scenario(monkeyp
     assert simulate_batch([blowup], **args).table["steps"].tolist() == [1]  # no log: fine
     with pytest.raises(ValueError, match="increase record_every"):
         simulate_batch([blowup, blowup], record_every=1, threads=2, **args)
-    monkeypatch.setattr(sys.modules["pi_robust.simulate"], "MAX_LOG_BYTES", float("inf"))
+    monkeypatch.setattr(sys.modules["pi_robust.loop"], "MAX_LOG_BYTES", float("inf"))
     with pytest.raises(RuntimeError, match=r"scenarios\[0\] failed inside the C\+\+ core: .*bad_alloc"):
         simulate_batch([blowup, blowup], record_every=1, threads=2, **args)
 

@@ -31,9 +31,12 @@ def scenarios():
 
 
 @pytest.fixture(scope="module")
-def client():
+def client(tmp_path_factory):
+    # the workers' scratch space in pytest's temporary folder, not dask's default in the system's
+    scratch = tmp_path_factory.mktemp("dask-scratch")
     with distributed.LocalCluster(n_workers=2, threads_per_worker=1, processes=True, dashboard_address=None,
-                                  silence_logs=40) as cluster, distributed.Client(cluster) as c:
+                                  silence_logs=40, local_directory=str(scratch)) as cluster, \
+            distributed.Client(cluster) as c:
         yield c
 
 

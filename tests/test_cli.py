@@ -79,6 +79,27 @@ def test_run_paper_validates_out():
         run_paper(3)
 
 
+def test_no_command_shows_the_help(capsys):
+    import subprocess
+    import sys
+
+    assert main([]) == 2
+    err = capsys.readouterr().err
+    assert "usage: pi-robust" in err and "paper" in err and "analyze" in err
+    out = subprocess.run([sys.executable, "-m", "pi_robust"], capture_output=True, text=True)
+    assert out.returncode == 2 and "--cmakedir" in out.stderr and "directory of pi_robustConfig.cmake" in out.stderr
+
+
+def test_analyze_help_explains_every_option(capsys):
+    from pi_robust.analysis import main_analyze
+
+    with pytest.raises(SystemExit):
+        main_analyze(["--help"])
+    text = " ".join(capsys.readouterr().out.split())
+    assert "the proposed design (PI-observers) or the classical one" in text
+    assert "OBSERVER_BANDWIDTH" not in text and "SAMPLE_TIME" not in text and "--observer-bandwidth W" in text
+
+
 def test_analyze_command_is_dispatched_and_validates(capsys):
     from pi_robust.cli import main
 

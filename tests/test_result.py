@@ -266,6 +266,37 @@ def test_plot_returns_axes_with_lines(result):
         plt.close(ax.figure)
 
 
+def test_plot_saves_to_a_path_without_a_display(result, tmp_path):
+    ax = result.plot(path=tmp_path / "run.png")
+    try:
+        assert (tmp_path / "run.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+        assert [p.name for p in tmp_path.iterdir()] == ["run.png"]  # no temporary file left
+    finally:
+        plt.close(ax.figure)
+    ax = result.plot(path=str(tmp_path / "run.pdf"))
+    plt.close(ax.figure)
+    assert (tmp_path / "run.pdf").read_bytes()[:5] == b"%PDF-"
+    with pytest.raises(TypeError, match="path must be a str, an os.PathLike or None"):
+        result.plot(path=3)
+
+
+def test_titles_name_the_design_not_its_key():
+    a = _arrays()
+    res = SimulationResult(**a, info={"plant": {"type": "ThreeMassChain"}, "observer": "pi"})
+    ax = res.plot()
+    try:
+        assert ax.get_title() == "Tracking (PI-observers)"
+    finally:
+        plt.close(ax.figure)
+    assert plot_disturbances(res)._suptitle.get_text() == "Disturbance estimation (PI-observers)"
+    assert plot_estimation(res)._suptitle.get_text() == "State estimation (PI-observers)"
+    assert plot_tracking({"A": res, "B": res})._suptitle.get_text() == "Tracking: A vs B"
+    assert plot_tracking({"A": res}, title="Fig. 3")._suptitle.get_text() == "Fig. 3"
+    # the start-up band has its legend entry
+    fig = plot_disturbances(res, transient=0.1)
+    assert "observer start-up (0-0.1 s)" in [t.get_text() for t in fig.axes[0].get_legend().get_texts()]
+
+
 def test_plot_into_given_axes(result):
     fig = Figure()
     ax = fig.add_subplot()

@@ -12,7 +12,11 @@ def main(argv=None) -> int:
     group = parser.add_mutually_exclusive_group(required=True)
     group.add_argument("--cmakedir", action="store_true", help="directory of pi_robustConfig.cmake")
     group.add_argument("--includes", action="store_true", help="compiler flag for the C++ headers")
-    group.add_argument("--version", action="store_true")
+    group.add_argument("--version", action="store_true", help="the installed version")
+    argv = sys.argv[1:] if argv is None else list(argv)
+    if not argv:  # the help, not only "one of the arguments ... is required"
+        parser.print_help(sys.stderr)
+        return 2
     args = parser.parse_args(argv)
     if args.cmakedir:
         print(get_cmake_dir())

@@ -21,6 +21,7 @@ seconds after the sample y_k was taken, and the previous input acts until then.
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import math
 import numbers
 import sys
@@ -32,8 +33,13 @@ import numpy as np
 import scipy.linalg
 
 from ._validation import integer, real, vector
+from .batch import Scenario, simulate_batch
 from .controller import IoLinearizingController
+from .examples import PAPER, paper_controller, paper_disturbance
+from .faults import ActuatorGain
+from .loop import loop_plant
 from .signals import Constant
+from .simulate import SimulationDiverged, simulate
 
 __all__ = [
     "ClosedLoopLinearization",
@@ -42,6 +48,7 @@ __all__ = [
     "closed_loop_linearization",
     "design_report",
     "main_analyze",
+    "scenario_interval",
     "max_stable_sample_time",
     "stability_interval",
 ]
@@ -103,9 +110,7 @@ def _check_plant(plant, controller):
         raise TypeError(f"controller must be a pi_robust.IoLinearizingController, got {type(controller).__name__}")
     if plant is None:
         return controller.plant
-    from .simulate import _loop_plant
-
-    return _loop_plant(plant, controller, "plant")
+    return loop_plant(plant, controller, "plant")
 
 
 def _constant_reference(controller) -> np.ndarray:
@@ -342,8 +347,6 @@ class _Loop:
 def _settled_guess(plant, controller, loop, gain):
     """The state the simulated continuous loop settles to (from rest, constant disturbances), or
     None when it cannot be simulated (scaled inputs) or diverges."""
-    from .simulate import SimulationDiverged, simulate
-
     if np.any(gain != 1.0):
         return None
     fastest = max([abs(complex(p)) for ps in controller.feedback_poles for p in ps]
@@ -748,7 +751,14 @@ def max_stable_sample_time(plant, controller, *, upper=None, rtol=1e-3, input_de
 
 @dataclass(frozen=True)
 class StabilityInterval:
-    """The interval of a true-plant parameter over which the linearized loop is stable.
+    """The interval of a true-plant parameter over which the loop holds: the loop linearized at its
+    equilibrium is stable (``kind="local"``, :func:`stability_interval`), or a simulated scenario
+    neither diverges nor loses its tracking (``kind="scenario"``, :func:`scenario_interval`).
+
+    The local interval is the equilibrium's: it says nothing of the transient from the initial
+    state or of large reference steps, which may leave the region where the linearization holds
+    (the paper's scenario with unshaped references diverges at m = 0.79, inside the local
+    interval). The scenario interval covers exactly one scenario.
 
     Attributes
     ----------
@@ -760,14 +770,18 @@ class StabilityInterval:
         The ends of the stable interval containing `nominal`: the last stable values found, within
         `rtol` (relative) of the boundary, or the bracket end when stable up to it.
     low_reason, high_reason : str
-        "unstable" (an eigenvalue crosses), "no equilibrium" (none found beyond) or "bracket"
-        (stable up to the search bracket: the true end lies beyond).
+        Why the interval ends there. Local: "unstable" (an eigenvalue crosses), "no equilibrium"
+        (none found beyond). Scenario: "diverged" (the run beyond diverges), "tracking error" (its
+        tracking error after the settling time exceeds the tolerance). Both: "bracket" (holds up
+        to the search bracket: the true end lies beyond).
     bracket : (float, float)
         The search bracket.
     sample_time : float or None
         None for the continuous loop.
     label : str
         The parameter as printed (``"m"``, ``"input gain of u2"``).
+    kind : {"local", "scenario"}
+        How it was found (see above).
     """
 
     parameter: object
@@ -779,13 +793,15 @@ class StabilityInterval:
     bracket: Tuple[float, float]
     sample_time: Optional[float]
     label: str = ""
+    kind: str = "local"
 
     def __contains__(self, value) -> bool:
         return self.low <= value <= self.high
 
     def __str__(self) -> str:
         def end(value, reason, side):
-            mark = {"unstable": "", "no equilibrium": " (no equilibrium beyond)", "bracket": f" (stable to the {side} bracket end)"}
+            mark = {"unstable": "", "no equilibrium": " (no equilibrium beyond)", "diverged": " (diverges beyond)",
+                "tracking error": " (tracking lost beyond)", "bracket": f" (holds to the {side} bracket end)"}
             return f"{value:.6g}{mark[reason]}"
 
         name = self.label or str(self.parameter)
@@ -822,9 +838,29 @@ def _scan_points(nominal, end, count):
     return nominal + (end - nominal) * s
 
 
+def _bracket(bracket, kind, nominal):
+    """The search range (low, high) checked; default (nominal / 100, 100 nominal), (0.01, 100)
+    for an input gain."""
+    if bracket is None:
+        bracket = (0.01, 100.0) if kind == "input_gain" else (
+            (nominal / 100.0, nominal * 100.0) if nominal > 0 else (nominal - 1.0, nominal + 1.0) if nominal == 0
+            else (nominal * 100.0, nominal / 100.0))
+    try:
+        b_lo, b_hi = bracket
+    except (TypeError, ValueError):
+        raise ValueError(f"bracket must be (low, high), got {bracket!r}") from None
+    b_lo, b_hi = real(b_lo, "bracket[0]"), real(b_hi, "bracket[1]")
+    if not b_lo < nominal < b_hi:
+        raise ValueError(f"bracket must satisfy low < nominal ({nominal!r}) < high, got {bracket!r}")
+    return b_lo, b_hi
+
+
 def stability_interval(controller, parameter, *, plant=None, sample_time=None, input_delay=0.0, bracket=None,
                        rtol=1e-3, scan=16, disturbance=None) -> StabilityInterval:
-    """The interval of a parameter of the true plant over which the linearized loop is stable.
+    """The interval of a parameter of the true plant over which the loop linearized at its
+    equilibrium is stable: a local interval (see :class:`StabilityInterval`); the transient from
+    the initial state and large reference steps are not covered (:func:`scenario_interval`
+    simulates them).
 
     Every other parameter stays at its value in `plant`. For each candidate value the equilibrium
     is found again (root finding from the neighbouring one) and the loop linearized there
@@ -879,17 +915,7 @@ def stability_interval(controller, parameter, *, plant=None, sample_time=None, i
     delay = _delay(input_delay, sample_time)
     rtol = real(rtol, "rtol", positive=True)
     scan = integer(scan, "scan", minimum=1)
-    if bracket is None:
-        bracket = (0.01, 100.0) if kind == "input_gain" else (
-            (nominal / 100.0, nominal * 100.0) if nominal > 0 else (nominal - 1.0, nominal + 1.0) if nominal == 0
-            else (nominal * 100.0, nominal / 100.0))
-    try:
-        b_lo, b_hi = bracket
-    except (TypeError, ValueError):
-        raise ValueError(f"bracket must be (low, high), got {bracket!r}") from None
-    b_lo, b_hi = real(b_lo, "bracket[0]"), real(b_hi, "bracket[1]")
-    if not b_lo < nominal < b_hi:
-        raise ValueError(f"bracket must satisfy low < nominal ({nominal!r}) < high, got {bracket!r}")
+    b_lo, b_hi = _bracket(bracket, kind, nominal)
     d = _disturbance(base, disturbance)
     reference = _constant_reference(controller)
 
@@ -971,7 +997,14 @@ class DesignReport:
     max_sample_time : float or None
         :func:`max_stable_sample_time` (None if it could not be bracketed; see `notes`).
     intervals : tuple of StabilityInterval
-        Each model parameter, then the input gain of each input.
+        Each model parameter, then the input gain of each input: the local intervals (the loop
+        linearized at its equilibrium).
+    scenario_intervals : tuple of StabilityInterval
+        The same, for the simulated scenario (:func:`scenario_interval`); empty without one.
+    scenario : str
+        The scenario simulated, as printed.
+    disturbance : tuple of float
+        The constant disturbances of the equilibrium.
     max_condition : float
         The largest 2-norm condition number of the model's Gamma on the operating region.
     max_condition_state : ndarray
@@ -996,6 +1029,9 @@ class DesignReport:
     sample_time: Optional[float]
     input_delay: float
     notes: Tuple[str, ...] = ()
+    scenario_intervals: Tuple[StabilityInterval, ...] = ()
+    scenario: str = ""
+    disturbance: Tuple[float, ...] = ()
 
     def __str__(self) -> str:
         def poles(ps):
@@ -1015,7 +1051,8 @@ class DesignReport:
         for name, ps in zip(self.observer_names, self.observer_poles):
             lines.append(f"  {name}: {poles(ps)}  (|p| = {np.max(np.abs(ps)):.4g} rad/s)")
         lines.append("")
-        lines.append("operating point: " + ", ".join(
+        d = ", ".join(f"{v:g}" for v in self.disturbance)
+        lines.append(f"operating point (the equilibrium under the constant disturbance d = ({d})): " + ", ".join(
             f"{n} = {v:.6g}" for n, v in zip(lin.state_names, lin.operating_point) if "^" not in n)
             + "; u = " + ", ".join(f"{v:.6g}" for v in lin.input))
         lines.append(f"continuous closed loop: spectral abscissa {self.continuous_abscissa:.6g} 1/s "
@@ -1029,9 +1066,13 @@ class DesignReport:
             lines.append(f"largest stable sample time ({form}): {self.max_sample_time * 1e3:.4g} ms")
         lines.append("")
         where = "continuous loop" if self.sample_time is None else f"sampled loop, Ts = {self.sample_time:g} s"
-        lines.append(f"stability intervals of the true plant ({where}; the others at nominal):")
-        for iv in self.intervals:
-            lines.append(f"  {iv}")
+        lines.append(f"stability intervals of the true plant, each parameter alone (the others nominal; {where}):")
+        lines.append("  local: the loop linearized at the equilibrium above; it covers small deviations from it,")
+        lines.append("  not the transient from the initial state or large reference steps")
+        lines += ["  " + row for row in _interval_table(self.intervals)]
+        if self.scenario_intervals:
+            lines.append(f"  scenario: {self.scenario}")
+            lines += ["  " + row for row in _interval_table(self.scenario_intervals)]
         lines.append("")
         state = ", ".join(f"{v:.4g}" for v in self.max_condition_state)
         lines.append(f"largest condition number of Gamma on {self.region}: {self.max_condition:.4g} at x = ({state})")
@@ -1040,8 +1081,169 @@ class DesignReport:
         return "\n".join(lines)
 
 
+#: Refinement points per side and round of :func:`scenario_interval` (one batch per round).
+_REFINE = 8
+
+
+def scenario_interval(scenario, parameter, *, t_final, dt, settling_time=None, tolerance=None, bracket=None,
+                      rtol=1e-3, scan=16, threads=None) -> StabilityInterval:
+    """The interval of a parameter of the true plant over which `scenario`, simulated, holds.
+
+    A run holds when it does not diverge and, for every controlled output, its largest tracking
+    error over ``t >= settling_time`` is at most `tolerance`. From the scenario's plant the search
+    walks towards each end of `bracket` over `scan` points (dense near the nominal value, as
+    :func:`stability_interval` does), then narrows the step between the last value that holds and
+    the first that does not to `rtol`, each round simulating 8 points per side. Every round is one
+    :func:`pi_robust.batch.simulate_batch` call, so the runs share the C++ threads and SIMD lanes:
+    for the paper's 2 s scenario about 80 runs, a few seconds.
+
+    Unlike the local interval this one covers the whole run -- the start from `scenario.x0`, the
+    reference steps, the disturbances -- and nothing else: another scenario has its own.
+
+    Parameters
+    ----------
+    scenario : pi_robust.batch.Scenario
+        The run: controller, true plant (the values varied from), disturbances, initial state,
+        sample time, noise, faults.
+    parameter : str or ("input_gain", j)
+        A name of ``scenario.plant.parameters``, or ``("input_gain", j)``: input j of the true
+        plant multiplied by a factor (nominal 1; simulated as an
+        :class:`~pi_robust.faults.ActuatorGain` from t = 0).
+    t_final, dt : float
+        The run's length and RK4 step [s].
+    settling_time : float, optional
+        Where the tracking is judged from [s]; default t_final / 2.
+    tolerance : float or array_like, optional
+        The largest tracking error [output units] a run that holds may have, one value or one per
+        output; default 10 times the scenario's own (at the nominal value), per output.
+        ``float("inf")``: a run holds unless it diverges.
+    bracket : (float, float), optional
+        Search range (low < nominal < high); default (nominal / 100, 100 nominal), (0.01, 100)
+        for an input gain.
+    rtol : float, default 1e-3
+        Relative width each end is narrowed to.
+    scan : int, default 16
+        Points per side before the narrowing; a narrower failing pocket between them is missed.
+    threads : int, optional
+        C++ threads (default all cores).
+
+    Returns
+    -------
+    StabilityInterval
+        With ``kind="scenario"``; reasons "diverged", "tracking error" or "bracket".
+
+    Raises
+    ------
+    TypeError
+        `scenario` is not a Scenario.
+    ValueError
+        A parameter the model does not have, a bracket that does not contain the nominal value, a
+        scenario that does not hold at the nominal value, and the errors of ``simulate_batch``.
+
+    Examples
+    --------
+    >>> import pi_robust as pr
+    >>> from pi_robust.batch import Scenario
+    >>> s = Scenario(pr.ThreeMassChain(), pr.paper_controller(), disturbance=pr.examples.paper_disturbance())
+    >>> iv = scenario_interval(s, "m", t_final=2.0, dt=1e-4, settling_time=1.0)   # doctest: +SKIP
+    """
+    if not isinstance(scenario, Scenario):
+        raise TypeError(f"scenario must be a pi_robust.batch.Scenario, got {type(scenario).__name__}")
+    t_final = real(t_final, "t_final", positive=True)
+    settling_time = 0.5 * t_final if settling_time is None else real(settling_time, "settling_time", nonnegative=True)
+    base = scenario.plant
+    kind, key, nominal = _parse_parameter(base, parameter)
+    b_lo, b_hi = _bracket(bracket, kind, nominal)
+    rtol = real(rtol, "rtol", positive=True)
+    scan = integer(scan, "scan", minimum=1)
+    outputs = list(base.output_names)
+
+    def variant(value):
+        if kind == "input_gain":
+            return dataclasses.replace(scenario, faults=tuple(scenario.faults) + (ActuatorGain(key, value, 0.0),))
+        return dataclasses.replace(scenario, plant=_with_parameter(base, key, value))
+
+    def errors(values):
+        """(diverged, per-output largest tracking error) of the runs at `values`."""
+        out = simulate_batch([variant(v) for v in values], t_final=t_final, dt=dt, settling_time=settling_time,
+                             threads=threads, progress=False)
+        err = np.column_stack([out.table[f"max_abs_tracking_error_{o}"] for o in outputs])
+        return np.asarray(out.table["diverged"]), err
+
+    diverged, err0 = errors([nominal])
+    if diverged[0]:
+        raise ValueError(f"scenario: the run diverges at the nominal {parameter!r} = {nominal!r}; no interval around it")
+    if tolerance is None:
+        tol = 10.0 * np.maximum(err0[0], 1e-12)
+    else:
+        tol = np.broadcast_to(np.asarray(tolerance, dtype=float), (len(outputs),)) if np.ndim(tolerance) == 0 \
+            else vector(tolerance, "tolerance", len(outputs))
+        if np.any(~(tol > 0)):
+            raise ValueError(f"tolerance must be > 0 (inf allowed), got {np.asarray(tolerance).tolist()}")
+        if np.any(err0[0] > tol):
+            raise ValueError(f"scenario: the tracking error at the nominal {parameter!r} = {nominal!r} "
+                             f"({err0[0].tolist()}) already exceeds the tolerance {tol.tolist()}")
+
+    def verdicts(values):
+        """(holds, reason) per value."""
+        div, err = errors(values)
+        ok = ~div & np.all(err <= tol, axis=1)
+        return ok, np.where(div, "diverged", "tracking error")
+
+    # scan both sides in one batch: the first failing point of each side from the nominal value
+    sides = [_scan_points(nominal, b_lo, scan), _scan_points(nominal, b_hi, scan)]
+    ok, why = verdicts(np.concatenate(sides))
+    state = []  # per side: [last holding, first failing, reason] (failing None: holds to the bracket)
+    for j, points in enumerate(sides):
+        part, reasons = ok[j * scan:(j + 1) * scan], why[j * scan:(j + 1) * scan]
+        first = int(np.argmin(part)) if not part.all() else None
+        last = nominal if first in (None, 0) else points[first - 1]
+        state.append([last if first is not None else points[-1], None if first is None else points[first],
+                      "bracket" if first is None else str(reasons[first])])
+
+    def narrow(last, bad):
+        return abs(bad - last) > rtol * max(abs(last), abs(bad))
+
+    while any(bad is not None and narrow(last, bad) for last, bad, _ in state):
+        active = [j for j, (last, bad, _) in enumerate(state) if bad is not None and narrow(last, bad)]
+        grids = []
+        for j in active:
+            last, bad, _ = state[j]
+            f = np.arange(1, _REFINE + 1) / (_REFINE + 1)
+            grids.append(last * (bad / last) ** f if last > 0 and bad > 0 else last + (bad - last) * f)
+        ok, why = verdicts(np.concatenate(grids))
+        for n, j in enumerate(active):
+            part, reasons = ok[n * _REFINE:(n + 1) * _REFINE], why[n * _REFINE:(n + 1) * _REFINE]
+            first = int(np.argmin(part)) if not part.all() else None
+            if first is None:
+                state[j][0] = grids[n][-1]
+            else:
+                if first > 0:
+                    state[j][0] = grids[n][first - 1]
+                state[j][1], state[j][2] = grids[n][first], str(reasons[first])
+    (low, _, low_reason), (high, _, high_reason) = state
+    return StabilityInterval(parameter=parameter, nominal=nominal, low=float(low), high=float(high),
+                             low_reason=low_reason, high_reason=high_reason, bracket=(b_lo, b_hi),
+                             sample_time=scenario.sample_time,
+                             label=key if kind == "parameter" else f"input gain of {base.input_names[key]}",
+                             kind="scenario")
+
+
+def _interval_table(intervals) -> list:
+    """The intervals as aligned rows: parameter, nominal, low, why, high, why."""
+    rows = [("parameter", "nominal", "low", "ends because", "high", "ends because")]
+    for iv in intervals:
+        rows.append((iv.label or str(iv.parameter), f"{iv.nominal:.6g}", f"{iv.low:.6g}", iv.low_reason,
+                     f"{iv.high:.6g}", iv.high_reason))
+    widths = [max(len(r[c]) for r in rows) for c in range(6)]
+    right = (False, True, True, False, True, False)
+    return ["  ".join(cell.rjust(w) if r else cell.ljust(w) for cell, w, r in zip(row, widths, right)).rstrip()
+            for row in rows]
+
+
 def design_report(controller, plant=None, sample_time=None, *, input_delay=0.0, disturbance=None,
-                  t_final=None) -> DesignReport:
+                  t_final=None, scenario=None, scenario_t_final=None, scenario_dt=None,
+                  scenario_settling_time=None) -> DesignReport:
     """Observer and feedback poles, the stability of the loop, its largest stable sample time,
     the stability interval of every model parameter and input gain, and the conditioning of the
     decoupling matrix, in one report (``print(report)``).
@@ -1060,13 +1262,18 @@ def design_report(controller, plant=None, sample_time=None, *, input_delay=0.0, 
     t_final : float, optional
         Length [s] of the simulated run from rest whose states make the operating region for the
         condition number of Gamma (eq. 4); default 15 over the slowest feedback pole magnitude.
+    scenario : pi_robust.batch.Scenario, optional
+        A run to simulate: the report then gives, next to each local interval, the interval over
+        which this scenario holds (:func:`scenario_interval`, default tolerance).
+    scenario_t_final, scenario_dt : float
+        The scenario's length and RK4 step [s] (needed with `scenario`).
+    scenario_settling_time : float, optional
+        Where its tracking is judged from [s]; default half of `scenario_t_final`.
 
     Returns
     -------
     DesignReport
     """
-    from .simulate import SimulationDiverged, simulate
-
     plant = _check_plant(plant, controller)
     if sample_time is not None:
         sample_time = real(sample_time, "sample_time", positive=True)
@@ -1089,6 +1296,19 @@ def design_report(controller, plant=None, sample_time=None, *, input_delay=0.0, 
                                                 input_delay=delay, disturbance=disturbance))
         except ValueError as exc:
             notes.append(f"interval of {target!r}: {exc}")
+    scenario_intervals, described = [], ""
+    if scenario is not None:
+        if scenario_t_final is None or scenario_dt is None:
+            raise ValueError("scenario needs scenario_t_final and scenario_dt (the run's length and RK4 step)")
+        settle = 0.5 * scenario_t_final if scenario_settling_time is None else scenario_settling_time
+        for target in targets:
+            try:
+                scenario_intervals.append(scenario_interval(scenario, target, t_final=scenario_t_final, dt=scenario_dt,
+                                                            settling_time=settle))
+            except ValueError as exc:
+                notes.append(f"scenario interval of {target!r}: {exc}")
+        described = (f"{scenario.label or repr(scenario)} simulated for {scenario_t_final:g} s; it holds while it does not diverge and "
+                     f"its tracking error after {settle:g} s stays within 10x the nominal plant's")
 
     slowest = min(abs(complex(p)) for ps in controller.feedback_poles for p in ps)
     w = _fastest_rate(controller)
@@ -1116,7 +1336,8 @@ def design_report(controller, plant=None, sample_time=None, *, input_delay=0.0, 
         observer_poles=controller.observer_poles(), observer_names=names, linearization=lin,
         continuous_abscissa=float(cont.spectral_abscissa), max_sample_time=ts_max, intervals=tuple(intervals),
         max_condition=float(conds[k]), max_condition_state=_frozen(states[k]), region=region,
-        sample_time=sample_time, input_delay=delay, notes=tuple(notes))
+        sample_time=sample_time, input_delay=delay, notes=tuple(notes), scenario_intervals=tuple(scenario_intervals),
+        scenario=described, disturbance=tuple(float(v) for v in d))
 
 
 def main_analyze(argv: Optional[Sequence[str]] = None) -> int:
@@ -1127,28 +1348,36 @@ def main_analyze(argv: Optional[Sequence[str]] = None) -> int:
     parser = argparse.ArgumentParser(
         prog="pi-robust analyze",
         description="Stability analysis of the paper's design: poles, largest stable sample time, "
-                    "robustness intervals of m, k, kp and the input gains, conditioning of Gamma.")
-    parser.add_argument("--observer", choices=("pi", "luenberger"), default="pi")
-    parser.add_argument("--observer-bandwidth", type=float, default=None,
+                    "robustness intervals of m, k, kp and the input gains (local, at the equilibrium, and for "
+                    "the paper's scenario simulated), conditioning of Gamma.")
+    parser.add_argument("--observer", choices=("pi", "luenberger"), default="pi",
+                        help="the proposed design (PI-observers) or the classical one (Luenberger); default pi")
+    parser.add_argument("--observer-bandwidth", type=float, default=None, metavar="W",
                         help="observer bandwidth [rad/s] (default the paper design's 500)")
-    parser.add_argument("--sample-time", type=float, default=None,
+    parser.add_argument("--sample-time", type=float, default=None, metavar="TS",
                         help="analyse the sampled loop at this sample time [s] (default continuous)")
-    parser.add_argument("--input-delay", type=float, default=0.0, help="computation delay of the sampled loop [s]")
+    parser.add_argument("--input-delay", type=float, default=0.0, metavar="TAU",
+                        help="computation delay of the sampled loop [s] (default 0)")
     parser.add_argument("--observer-form", choices=("zoh", "current"), default="zoh",
                         help="observer form of the sampled loop (default zoh)")
+    parser.add_argument("--no-scenario", action="store_true",
+                        help="skip the intervals of the paper's scenario simulated (a few seconds)")
     args = parser.parse_args(argv)
-    from .examples import paper_controller
-
     try:
         overrides = {} if args.observer_bandwidth is None else {"observer_bandwidth": args.observer_bandwidth}
         overrides["observer_form"] = args.observer_form
         ctrl = paper_controller(args.observer, **overrides)
-        # the constant part of the paper's disturbance (d1 = 5; the sines have no equilibrium)
+        scenario = None if args.no_scenario else Scenario(
+            ctrl.plant, ctrl, disturbance=paper_disturbance(), sample_time=args.sample_time,
+            input_delay=args.input_delay or None,
+            label="the paper's scenario (from rest, unshaped references, d = (5, 10 sin 5t, 20 sin 10t))")
+        # the equilibrium under the constant part of the paper's disturbance (d1 = 5; the sines
+        # have none); the scenario runs the whole disturbance from rest, unshaped references
         report = design_report(ctrl, sample_time=args.sample_time, input_delay=args.input_delay,
-                               disturbance=(5.0, 0.0, 0.0))
+                               disturbance=(5.0, 0.0, 0.0), scenario=scenario, scenario_t_final=PAPER["t_final"],
+                               scenario_dt=PAPER["dt"], scenario_settling_time=1.0)
     except (ValueError, TypeError) as exc:
         print(f"pi-robust analyze: error: {exc}", file=sys.stderr)
         return 2
     print(report)
-    print("equilibrium with the constant part of the paper's disturbance, d = (5, 0, 0)")
     return 0

@@ -38,19 +38,17 @@ from typing import Any, Dict, List, Optional, Sequence
 import numpy as np
 
 from . import _core
-from ._validation import integer, multiple_of, real, vector
+from . import faults as _faults
+from . import loop as _loop
+from ._validation import integer, multiple_of, real
 from .controller import IoLinearizingController
 from .result import SimulationResult
-from .signals import as_signals
-from . import faults as _faults
-from .simulate import (_alarm, _check_times, _default_state, _delay_steps, _dropouts, _loop_plant, _monitored_core,
-                       _noise, _result, _run_info, _signal_specs)
 
 __all__ = ["BatchResult", "Scenario", "default_lane_width", "max_lane_width", "simulate_batch"]
 
 
 @dataclass(frozen=True, eq=False, init=False)
-class Scenario:
+class Scenario(_loop.Loop):
     """One closed-loop run of a batch: the arguments of :func:`pi_robust.simulate` as data.
 
     Parameters
@@ -121,53 +119,12 @@ class Scenario:
     def __init__(self, plant, controller, *, disturbance=None, x0=None, sample_time=None, label=None,
                  input_delay=None, measurement_noise=None, noise_seed=0, dropouts=None, faults=None,
                  monitor=None) -> None:
-        if not isinstance(controller, IoLinearizingController):
-            raise TypeError(
-                f"Scenario: controller must be a pi_robust.IoLinearizingController, got {type(controller).__name__}"
-            )
-        plant = _loop_plant(plant, controller, "Scenario: plant")
-        signals = tuple(as_signals(disturbance, plant.n_disturbances, "Scenario: disturbance"))
-        x0 = _default_state(plant) if x0 is None else vector(x0, "Scenario: x0", plant.n_states)
-        x0.setflags(write=False)
-        if sample_time is not None:
-            sample_time = real(sample_time, "Scenario: sample_time", positive=True)
-        delay = 0.0 if input_delay is None else real(input_delay, "Scenario: input_delay", nonnegative=True)
-        if delay > 0 and sample_time is None:
-            raise ValueError(f"Scenario: input_delay={delay!r} needs the sampled mode (a sample_time)")
-        if sample_time is not None and delay > sample_time * (1 + 1e-9):
-            raise ValueError(f"Scenario: input_delay must be between 0 and one sample (sample_time = "
-                             f"{sample_time!r}), got {delay!r}")
         if label is not None and not isinstance(label, str):
             raise TypeError(f"Scenario: label must be a str or None, got {label!r} of type {type(label).__name__}")
-        if isinstance(measurement_noise, tuple) and not measurement_noise:
-            measurement_noise = None  # the field's default, as dataclasses.replace passes it
-        noise = tuple(_noise(measurement_noise, plant.n_measurements, "Scenario: measurement_noise"))
-        seed = integer(noise_seed, "Scenario: noise_seed", minimum=0)
-        drops = tuple(_dropouts(dropouts, plant.n_measurements, "Scenario: dropouts"))
-        if (noise or drops) and sample_time is None:
-            raise ValueError("Scenario: measurement_noise and dropouts need the sampled mode (a sample_time)")
-        fault_list = _faults.check(faults, plant, "Scenario: faults")
-        if monitor is not None:
-            from .fdi import Detector
-
-            if not isinstance(monitor, Detector):
-                raise TypeError(f"Scenario: monitor must be a pi_robust.fdi.Detector or None, got "
-                                f"{type(monitor).__name__}")
-            if sample_time is None:
-                raise ValueError("Scenario: monitor runs in the sampled controller's step: give a sample_time")
-            monitor.settings(sample_time)  # calibrated, for this sample time
-        object.__setattr__(self, "plant", plant)
-        object.__setattr__(self, "controller", controller)
-        object.__setattr__(self, "disturbance", signals)
-        object.__setattr__(self, "x0", x0)
-        object.__setattr__(self, "sample_time", sample_time)
+        self._check(plant, controller, disturbance=disturbance, x0=x0, sample_time=sample_time,
+                    input_delay=input_delay, measurement_noise=measurement_noise, noise_seed=noise_seed,
+                    dropouts=dropouts, faults=faults, monitor=monitor, where="Scenario: ")
         object.__setattr__(self, "label", label)
-        object.__setattr__(self, "input_delay", delay)
-        object.__setattr__(self, "measurement_noise", noise)
-        object.__setattr__(self, "noise_seed", seed)
-        object.__setattr__(self, "dropouts", drops)
-        object.__setattr__(self, "faults", fault_list)
-        object.__setattr__(self, "monitor", monitor)
 
     def __repr__(self) -> str:
         parts = [repr(self.plant), f"observer={self.controller.observer!r}"]
@@ -252,17 +209,6 @@ class BatchResult:
 # ---- the run of one homogeneous chunk (also the dask task) ----------------------------------
 
 
-def _info(scenario: Scenario, signals, references, log, settings) -> dict:
-    """SimulationResult.info exactly as :func:`pi_robust.simulate` writes it."""
-    return _run_info(scenario.plant, scenario.controller, signals, references, log["status_counts"], dt=settings["dt"],
-                     sample_time=scenario.sample_time, t_final=settings["t_final"],
-                     record_every=settings["record_every"], x0=scenario.x0.tolist(),
-                     input_delay=scenario.input_delay, noise=list(scenario.measurement_noise),
-                     dropouts=list(scenario.dropouts),
-                     faults=tuple(_faults.describe(f, scenario.plant) for f in scenario.faults),
-                     monitor=None if scenario.monitor is None else _alarm(log))
-
-
 def _run_chunk(scenarios: Sequence[Scenario], settings: dict, threads: int, indices: Sequence[int]) -> dict:
     """Run scenarios of one model and observer type in one C++ call.
 
@@ -278,44 +224,28 @@ def _run_chunk(scenarios: Sequence[Scenario], settings: dict, threads: int, indi
             f"simulate_batch: the model {plant!r} has no compiled batch runner (its extension "
             f"{getattr(module, '__name__', module)!r} binds no simulate_batch)"
         )
-    plants, cores, signals, refs, ref_specs, x0s, z0s, sample_every, delays = [], [], [], [], [], [], [], [], []
-    fault_specs, changes, noise, seeds, drops = [], [], [], [], []
-    for s in scenarios:
-        core = s.controller._core_for(s.sample_time)
-        if s.monitor is not None:
-            core = _monitored_core(s.monitor, s.controller, core, s.sample_time)
-        spec, change = _faults.lower(s.faults, s.plant, settings["t_final"], "Scenario: faults")
-        fault_specs.append(spec)
-        changes.append(change)
-        noise.append(list(s.measurement_noise))
-        seeds.append(s.noise_seed)
-        drops.append(list(s.dropouts))
-        x0 = np.asarray(s.x0)
-        plants.append(s.plant._core)
-        cores.append(core)
-        signals.append(_signal_specs(s.disturbance))
-        refs.append(s.controller._loop_references(x0))
-        ref_specs.append(_signal_specs(refs[-1] or []))
-        x0s.append(x0)
-        z0s.append(core.initial_observer_state(s.plant.measure(x0)))
-        sample_every.append(0 if s.sample_time is None else multiple_of(s.sample_time, settings["dt"], "sample_time", "dt"))
-        delays.append(_delay_steps(s.input_delay, settings["dt"], s.sample_time, sample_every[-1]))
+    runs = [_loop.lower(s, settings["t_final"], settings["dt"], "Scenario: ") for s in scenarios]
+    column = lambda field: [getattr(r, field) for r in runs]  # noqa: E731
     record_every = settings["record_every"]
     out = run(
-        plants, cores, signals, ref_specs, x0s, z0s, sample_every, settings["t_final"], settings["dt"],
-        settings["settling_time"], 0 if record_every is None else record_every, settings["max_abs_state"], threads,
-        delays, fault_specs, changes, noise, seeds, drops, settings.get("lanes", 0),
+        column("plant"), column("core"), column("disturbance"), column("reference_specs"), column("x0"),
+        column("z0"), column("sample_every"), settings["t_final"], settings["dt"], settings["settling_time"],
+        0 if record_every is None else record_every, settings["max_abs_state"], threads, column("delay_steps"),
+        column("fault_specs"), column("plant_changes"), column("noise"), column("noise_seed"), column("dropouts"),
+        settings.get("lanes", 0),
     )
     for j, error in enumerate(out.pop("error")):
         if error:
             raise RuntimeError(f"simulate_batch: scenarios[{indices[j]}] failed inside the C++ core: {error}")
     logs = out.pop("logs")
     results = []
-    for s, references, log in zip(scenarios, refs, logs):
+    for s, r, log in zip(scenarios, runs, logs):
         if log is None or log["diverged"]:
             results.append(None)
         else:
-            results.append(_result(log, _info(s, s.disturbance, references, log, settings)))
+            info = _loop.run_info(s, r, log, dt=settings["dt"], t_final=settings["t_final"],
+                                  record_every=settings["record_every"])
+            results.append(_loop.result(log, info))
     out["results"] = results
     return out
 
@@ -494,11 +424,11 @@ def simulate_batch(
             raise TypeError(f"scenarios[{i}] must be a pi_robust.batch.Scenario, got {type(s).__name__}")
     record_every = _optional_int(record_every, "record_every")
     # times checked as simulate does; the log-size limit only where trajectories are kept
-    t_final, dt, _, _, _, _ = _check_times(t_final, dt, None, record_every or 1, rows=64 if record_every else 0)
+    t_final, dt, _, _, _, _ = _loop.check_times(t_final, dt, None, record_every or 1, rows=64 if record_every else 0)
     for i, s in enumerate(scenarios):
         if s.sample_time is not None:
             multiple_of(s.sample_time, dt, f"scenarios[{i}].sample_time", "dt")
-            _delay_steps(s.input_delay, dt, s.sample_time, 1 << 62, f"scenarios[{i}].input_delay")
+            _loop.delay_steps(s.input_delay, dt, 1 << 62, f"scenarios[{i}].input_delay")
         _faults.lower(s.faults, s.plant, t_final, f"scenarios[{i}].faults")
     settling_time = real(settling_time, "settling_time", nonnegative=True)
     if settling_time > t_final:
@@ -646,7 +576,7 @@ def _table(scenarios: List[Scenario], chunks, outputs) -> Dict[str, np.ndarray]:
         table["alarm_samples"] = np.zeros(n, dtype=np.int64)
         for idx, out in zip(chunks, outputs):
             for j, i in enumerate(idx):
-                mon = scenarios[i].monitor
+                mon = scenarios[i].monitor_settings
                 if mon is None:
                     continue
                 table["alarm_time"][i] = out["alarm_time"][j]

@@ -102,7 +102,8 @@ def run_paper(out, *, sample_time: Optional[float] = None, observer_bandwidth: O
         "d3_estimate_amplitude_factor_predicted": 1 + 10.0**2 / (m * (plant["k"] / m**2)),
     }
     figures = {
-        "fig3_tracking.png": plot_tracking(runs),
+        "fig3_tracking.png": plot_tracking(runs, title="Fig. 3: tracking, PI-observers (proposed) vs Luenberger "
+                                                        "(classical)"),
         "fig4_disturbances.png": plot_disturbances(pi_run, transient=_STARTUP, notes={2: _d3_note(
             metrics["analytic_checks"]["d3_estimate_amplitude_factor_predicted"])}),
         "fig_velocities.png": plot_estimation(pi_run),
@@ -200,6 +201,9 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
 
         return main_analyze(argv[1:])
     parser = _parser()
+    if not argv:  # no command: the help, not only "the following arguments are required"
+        parser.print_help(sys.stderr)
+        return 2
     args = parser.parse_args(argv)
 
     from .examples import PAPER

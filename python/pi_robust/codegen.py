@@ -33,6 +33,7 @@ import numpy as np
 import sympy as sp
 from sympy.printing.cxx import CXX17CodePrinter
 
+from . import _core
 from ._validation import real, vector
 
 __all__ = ["CompilationError", "CompiledModel", "compile_system", "generate_header", "include_dirs"]
@@ -852,8 +853,6 @@ def _lane_flags() -> List[str]:
     """A generated model's batch part compiles the lane loops for one width, this CPU's default
     (the whole batch part, both observer kinds at one width, took 48-49 s here); its file name
     holds it, so a cache shared by machines with other vector units builds again."""
-    from . import _core
-
     return [f"-DPI_ROBUST_LANE_WIDTH={int(_core.default_lane_width())}"]
 
 
@@ -918,14 +917,12 @@ class _Build:
     first asked for, under a lock that a second process asking for the same part waits on."""
 
     def __init__(self, system, header: str, out_dir: Path, *, verbose: bool, quiet: bool) -> None:
-        from . import __version__
-
         self.system, self.header, self.verbose, self.quiet = system, header, verbose, quiet
         self.cxx = _compiler()
         self.includes = include_dirs()
         probe = _module_source(system, header, "@MODULE@", "loops")
         digest = "\n".join([probe, _header_digest(*self.includes[:2], probe), " ".join(self.cxx), " ".join(_FLAGS),
-                            __version__, sys.version, sysconfig.get_config_var("EXT_SUFFIX") or ""])
+                            _core.__version__, sys.version, sysconfig.get_config_var("EXT_SUFFIX") or ""])
         self.key = hashlib.sha256(digest.encode()).hexdigest()[:20]
         self.name = f"_pirobust_{system.name.lower()}_{self.key}"
         self.out_dir = out_dir

@@ -10,7 +10,7 @@ from typing import Callable, Optional, Sequence, Tuple
 import numpy as np
 from scipy.linalg import block_diag
 
-from . import design
+from . import design, monitoring
 from ._validation import real, vector
 from .signals import Constant, Signal, Step, Sum, as_signals
 
@@ -449,14 +449,7 @@ class IoLinearizingController:
         if self._limits is not None:
             lines += [line("u_min", self._limits[:, 0]), line("u_max", self._limits[:, 1])]
         if monitor is not None:
-            from .fdi import Detector
-
-            if not isinstance(monitor, Detector):
-                raise TypeError(f"monitor must be a pi_robust.fdi.Detector or None, got {type(monitor).__name__}")
-            if monitor.controller.observer != self._observer or \
-                    getattr(monitor.controller.plant, "_core_module", None) is not getattr(self._plant, "_core_module", None):
-                raise ValueError("monitor: the detector was made for another model or observer than this design")
-            lines += monitor.design_lines(ts)
+            lines += monitor_lines(monitoring.resolve(monitor, self, ts))
         write_atomic(path, lambda fh: fh.write("\n".join(lines) + "\n"), binary=False)
         return path
 
@@ -526,6 +519,14 @@ def design_line(key: str, values) -> str:
     """One vector entry of a design file: ``<key> <count> <values...>`` (exact reprs; inf allowed)."""
     values = np.asarray(values, dtype=float).ravel()
     return f"{key} {values.size} " + " ".join(repr(float(v)) for v in values)
+
+
+def monitor_lines(settings: monitoring.MonitorSettings) -> list:
+    """The design-file lines of an online monitor (format version 3; see design_io.hpp)."""
+    return [f"monitor {settings.kind}", design_line("monitor_mean", settings.mean),
+            design_line("monitor_scale", settings.scale), design_line("monitor_threshold", settings.threshold),
+            design_line("monitor_drift", [settings.drift]), design_line("monitor_window", [settings.window]),
+            design_line("monitor_start_sample", [settings.start_sample])]
 
 
 def load_design(path) -> dict:

@@ -51,17 +51,16 @@ import numpy as np
 
 from . import _core
 from ._validation import integer, real
-from .controller import IoLinearizingController
+from .batch import BatchResult, Scenario, simulate_batch
+from .controller import IoLinearizingController, monitor_lines
+from .faults import _with_parameters
+from .monitoring import DETECTORS, MonitorSettings
 from .result import SimulationResult
 
 __all__ = ["Detector", "FdiReport", "Alarm", "Isolation", "DETECTORS"]
 
 #: The smallest threshold: a statistic that was 0 in every fault-free run alarms when positive.
 _TINY = 1e-300
-
-#: The detectors and their C++ DetectorKind.
-DETECTORS = {"threshold": 0, "cusum": 1, "glr": 2}
-
 
 @dataclass(frozen=True)
 class Alarm:
@@ -373,8 +372,6 @@ class Detector:
             sampled otherwise than the others; a run with no sample after the settling time; a
             scenario without a sample time.
         """
-        from .batch import BatchResult, Scenario
-
         alpha = real(false_alarm_rate, "false_alarm_rate")
         if not 0.0 < alpha < 1.0:
             raise ValueError(f"false_alarm_rate must be in (0, 1), got {alpha!r}")
@@ -454,8 +451,6 @@ class Detector:
         return peaks, period, sampled, mean, np.where(np.isfinite(scale), scale, 0.0)
 
     def _peaks_from_scenarios(self, scenarios, t_final, dt, threads):
-        from .batch import simulate_batch
-
         if t_final is None or dt is None:
             raise ValueError("calibrating from scenarios needs t_final and dt (the runs are simulated here)")
         ts = {s.sample_time for s in scenarios}
@@ -503,9 +498,12 @@ class Detector:
 
     # ---- online ---------------------------------------------------------------------------
 
-    def settings(self, sample_time: float) -> dict:
-        """The monitor settings for a sampled controller at `sample_time` (what a design file
-        carries): kind, mean, scale, threshold, drift, window, start_sample."""
+    def monitor_settings(self, sample_time: float) -> MonitorSettings:
+        """The online monitor of a sampled controller at `sample_time`: what ``simulate(...,
+        monitor=detector)``, a :class:`~pi_robust.batch.Scenario` and a design file carry.
+
+        Raises ValueError if the detector is not calibrated, or was calibrated for another
+        sample time (or on continuous-time runs)."""
         self._require_calibrated()
         ts = real(sample_time, "sample_time", positive=True)
         if not self._sampled or not math.isclose(ts, self._period, rel_tol=1e-9):
@@ -513,17 +511,15 @@ class Detector:
                 f"sample_time: the detector was calibrated on "
                 f"{'sampled runs' if self._sampled else 'continuous-time runs'} with period {self._period!r} s; the "
                 f"online monitor needs a calibration on runs sampled every {ts!r} s (the statistics depend on it)")
-        return {"kind": self._kind, "mean": self._mean.copy(), "scale": self._scale.copy(),
-                "threshold": self._threshold.copy(), "drift": self._drift, "window": self._window,
-                "start_sample": self._start_sample(ts)}
+        plant = self._controller.plant
+        return MonitorSettings(self._kind, self._mean, self._scale, self._threshold, self._drift, self._window,
+                               self._start_sample(ts), ts, self._controller.observer, self._names,
+                               getattr(plant, "_core_module", None))
 
-    def _install(self, core, controller, sample_time: float) -> None:
-        if controller.observer != self._controller.observer or \
-                getattr(controller.plant, "_core_module", None) is not self._controller.plant._core_module:
-            raise ValueError("monitor: the detector was made for another model or observer than this controller's")
-        s = self.settings(sample_time)
-        core.set_monitor(DETECTORS[s["kind"]], s["mean"], s["scale"], s["threshold"], s["drift"], s["window"],
-                         s["start_sample"])
+    def settings(self, sample_time: float) -> dict:
+        """The monitor settings for a sampled controller at `sample_time` as a dict: kind, mean,
+        scale, threshold, drift, window, start_sample (see :meth:`monitor_settings`)."""
+        return self.monitor_settings(sample_time).as_dict()
 
     # ---- evaluation -----------------------------------------------------------------------
 
@@ -621,8 +617,6 @@ class Detector:
         # true plant's parameters, recorded in the result, are not used)
         nominal = plant = self._controller.plant
         params = nominal.parameters
-        from .faults import _with_parameters
-
         names = list(nominal.parameters) if parameters is None else list(parameters)
         families = ("ParameterChange", "ActuatorGain", "ActuatorBias", "SensorBias")
         chosen = families if candidates is None else tuple(candidates)
@@ -685,13 +679,7 @@ class Detector:
 
     def design_lines(self, sample_time: float) -> List[str]:
         """The design-file lines of the monitor (format version 3; see design_io.hpp)."""
-        s = self.settings(sample_time)
-
-        from .controller import design_line as line
-
-        return [f"monitor {s['kind']}", line("monitor_mean", s["mean"]), line("monitor_scale", s["scale"]),
-                line("monitor_threshold", s["threshold"]), line("monitor_drift", [s["drift"]]),
-                line("monitor_window", [s["window"]]), line("monitor_start_sample", [s["start_sample"]])]
+        return monitor_lines(self.monitor_settings(sample_time))
 
 
 def _with_monitor(scenario, detector):

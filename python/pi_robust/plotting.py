@@ -67,6 +67,16 @@ def _common_unit(units: Sequence[str]) -> str:
     return units[0] if units and all(u == units[0] for u in units) else ""
 
 
+#: How a run's observer kind (``info["observer"]``) is named in titles.
+_OBSERVER_TITLES = {"pi": "PI-observers", "luenberger": "Luenberger observers"}
+
+
+def _design(result: Any) -> str | None:
+    """The design a run shows, for a title ("PI-observers"), or None when unknown."""
+    observer = getattr(result, "info", {}).get("observer")
+    return None if observer is None else _OBSERVER_TITLES.get(observer, str(observer))
+
+
 def plot_outputs(result: Any, ax: Any = None) -> Any:
     """Controlled outputs of one run and their references, on one Axes.
 
@@ -109,9 +119,9 @@ def plot_outputs(result: Any, ax: Any = None) -> Any:
                 label=f"{name} reference")
     ax.set_xlabel("t [s]")
     ax.set_ylabel(_with_unit("output", _common_unit(units)))
-    observer = result.info.get("observer")
-    if observer is not None:
-        ax.set_title(f"Tracking ({observer})")
+    design = _design(result)
+    if design is not None:
+        ax.set_title(f"Tracking ({design})")
     if names:
         ax.legend()
     return ax
@@ -134,7 +144,7 @@ def _prepare_figure(fig: Any, nrows: int, height: float) -> tuple[Any, list[Any]
     return fig, list(axes)
 
 
-def plot_tracking(results: Mapping[str, Any], *, fig: Any = None) -> Any:
+def plot_tracking(results: Mapping[str, Any], *, fig: Any = None, title: str | None = None) -> Any:
     """Controlled outputs of one or more runs and their reference.
 
     Parameters
@@ -145,6 +155,8 @@ def plot_tracking(results: Mapping[str, Any], *, fig: Any = None) -> Any:
         controlled outputs.
     fig : matplotlib.figure.Figure, optional
         An empty figure to draw into; by default a new one is made.
+    title : str, optional
+        The figure's title; default "Tracking: " and the labels.
 
     Returns
     -------
@@ -198,6 +210,9 @@ def plot_tracking(results: Mapping[str, Any], *, fig: Any = None) -> Any:
         ax.grid(True, alpha=0.3)
         ax.legend(loc="best")
     axes[-1].set_xlabel("t [s]")
+    if title is not None and not isinstance(title, str):
+        raise TypeError(f"title must be a str or None, got {type(title).__name__}")
+    fig.suptitle(title if title is not None else "Tracking: " + " vs ".join(label for label, _ in items))
     return fig
 
 
@@ -274,17 +289,19 @@ def plot_disturbances(result: Any, *, fig: Any = None, transient: float | None =
                 estimate_label += ", start-up clipped"
             ax.set_ylim(lo - pad, hi + pad)
             if transient > 0:
-                ax.axvspan(t[0], t[0] + transient, color="0.9", zorder=0)
+                ax.axvspan(t[0], t[0] + transient, color="0.9", zorder=0,
+                           label=f"observer start-up (0-{transient:g} s)")
         ax.plot(t, result.d_hat[i], "--", label=estimate_label)
         ax.set_ylabel(_with_unit(names[i], units[i]))
         ax.grid(True, alpha=0.3)
-        ax.legend(loc="upper right", fontsize="small")
+        # beside the axes, where it covers no curve
+        ax.legend(loc="upper left", bbox_to_anchor=(1.01, 1.0), fontsize="small", borderaxespad=0.0)
         if i in checked_notes:
             ax.set_title(checked_notes[i], fontsize="small", loc="left")
     axes[-1].set_xlabel("t [s]")
-    observer = result.info.get("observer")
-    if observer is not None:
-        fig.suptitle(f"Disturbance estimation ({observer})")
+    design = _design(result)
+    if design is not None:
+        fig.suptitle(f"Disturbance estimation ({design})")
     return fig
 
 
@@ -349,4 +366,7 @@ def plot_estimation(
         ax.grid(True, alpha=0.3)
         ax.legend(loc="best")
     axes[-1].set_xlabel("t [s]")
+    design = _design(result)
+    if design is not None:
+        fig.suptitle(f"State estimation ({design})")
     return fig

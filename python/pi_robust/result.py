@@ -509,16 +509,20 @@ class SimulationResult:
         }
 
     # ------------------------------------------------------------------
-    def plot(self, ax: Any = None) -> Any:
+    def plot(self, ax: Any = None, *, path: Any = None) -> Any:
         """Plot controlled outputs and their references versus time.
 
-        The same as :func:`pi_robust.plotting.plot_outputs` ``(self, ax=ax)``.
+        The same as :func:`pi_robust.plotting.plot_outputs` ``(self, ax=ax)``, and with `path`
+        the figure saved there (no display needed: ``res.plot(path="run.png")``).
 
         Parameters
         ----------
         ax : matplotlib.axes.Axes, optional
             Axes to draw into.  If omitted, a new figure is made with
             :func:`matplotlib.pyplot.subplots` (the caller closes it).
+        path : str or os.PathLike, optional
+            Save the figure there (the format from the suffix, e.g. ``.png``, ``.pdf``), written
+            atomically.
 
         Returns
         -------
@@ -533,7 +537,13 @@ class SimulationResult:
         """
         from .plotting import plot_outputs
 
-        return plot_outputs(self, ax=ax)
+        if path is not None and not isinstance(path, (str, os.PathLike)):
+            raise TypeError(f"path must be a str, an os.PathLike or None, got {type(path).__name__}")
+        ax = plot_outputs(self, ax=ax)
+        if path is not None:
+            fmt = os.path.splitext(os.fspath(path))[1].lstrip(".").lower() or "png"
+            write_atomic(path, lambda p: ax.figure.savefig(p, dpi=120, format=fmt), use_path=True)
+        return ax
 
     # ------------------------------------------------------------------
     def save(self, path: str | os.PathLike) -> Path:

@@ -1,0 +1,112 @@
+"""The online fault monitor's configuration as a plain value.
+
+:class:`MonitorSettings` is what the C++ monitor (``fault_monitor.hpp``) runs inside a sampled
+controller's step: the detector kind, the per-channel normalization and thresholds, the CUSUM
+drift, the GLR window and the sample the monitor starts at. :class:`pi_robust.fdi.Detector`
+produces it (:meth:`~pi_robust.fdi.Detector.monitor_settings`); the loop assembly
+(:mod:`pi_robust.loop`) and the design file (:meth:`~pi_robust.IoLinearizingController.export_design`)
+consume it. It sits low in the package so that what runs a loop never needs the module that
+calibrates a detector.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from typing import Any, Tuple
+
+import numpy as np
+
+__all__ = ["MonitorSettings", "DETECTORS", "resolve"]
+
+#: The detectors and their C++ DetectorKind.
+DETECTORS = {"threshold": 0, "cusum": 1, "glr": 2}
+
+
+@dataclass(frozen=True, eq=False)
+class MonitorSettings:
+    """A calibrated monitor for one controller design at one sample time.
+
+    Attributes
+    ----------
+    kind : {"threshold", "cusum", "glr"}
+    mean, scale, threshold : numpy.ndarray
+        Per residual channel (read-only): e = (r - mean) / scale is tested against threshold.
+    drift : float
+        CUSUM's drift, in units of the channel's spread.
+    window : int
+        GLR's window in samples.
+    start_sample : int
+        The first sample the monitor watches (the start-up transient is not a fault).
+    sample_time : float
+        The controller's sample time the statistics were calibrated for [s].
+    observer : str
+        The observer kind of the design it belongs to ("pi" or "luenberger").
+    channel_names : tuple of str
+        The residual channels, in order.
+    model : object
+        The compiled model module of the design (compared by identity), not part of the value's
+        meaning beyond "this design's model".
+    """
+
+    kind: str
+    mean: np.ndarray
+    scale: np.ndarray
+    threshold: np.ndarray
+    drift: float
+    window: int
+    start_sample: int
+    sample_time: float
+    observer: str
+    channel_names: Tuple[str, ...]
+    model: Any = field(repr=False, default=None)
+
+    def __post_init__(self) -> None:
+        if self.kind not in DETECTORS:
+            raise ValueError(f"kind must be one of {sorted(DETECTORS)}, got {self.kind!r}")
+        for name in ("mean", "scale", "threshold"):
+            arr = np.array(getattr(self, name), dtype=float)
+            if arr.shape != (len(self.channel_names),):
+                raise ValueError(f"{name} must have one entry per residual channel ({len(self.channel_names)}), "
+                                 f"got shape {arr.shape}")
+            arr.setflags(write=False)
+            object.__setattr__(self, name, arr)
+
+    def as_dict(self) -> dict:
+        """kind, mean, scale, threshold, drift, window, start_sample (copies)."""
+        return {"kind": self.kind, "mean": self.mean.copy(), "scale": self.scale.copy(),
+                "threshold": self.threshold.copy(), "drift": self.drift, "window": self.window,
+                "start_sample": self.start_sample}
+
+    def install(self, core) -> None:
+        """Set this monitor on a controller core (``set_monitor``; resets the core's monitor)."""
+        core.set_monitor(DETECTORS[self.kind], self.mean, self.scale, self.threshold, self.drift, self.window,
+                         self.start_sample)
+
+
+def resolve(monitor, controller, sample_time, where: str = "") -> MonitorSettings:
+    """The settings of `monitor` (a calibrated :class:`pi_robust.fdi.Detector`, or its
+    :class:`MonitorSettings`) for `controller` sampled at `sample_time`.
+
+    Raises TypeError for anything else, ValueError for the continuous-time mode, a detector made
+    for another model or observer, or one calibrated for another sample time. `where` prefixes
+    the messages ("Scenario: ").
+    """
+    if not isinstance(monitor, MonitorSettings) and not callable(getattr(monitor, "monitor_settings", None)):
+        raise TypeError(f"{where}monitor must be a calibrated pi_robust.fdi.Detector or None, got "
+                        f"{type(monitor).__name__}")
+    if sample_time is None:
+        raise ValueError(f"{where}monitor: the online fault monitor runs in the controller's step, i.e. in the sampled "
+                         "mode: give sample_time (a continuous-time run is evaluated offline with "
+                         "detector.evaluate(result))")
+    if isinstance(monitor, MonitorSettings):
+        settings = monitor
+        if not math.isclose(sample_time, settings.sample_time, rel_tol=1e-9):
+            raise ValueError(f"{where}monitor: the settings are for sample_time {settings.sample_time!r} s, the loop "
+                             f"samples every {sample_time!r} s (the statistics depend on it)")
+    else:
+        settings = monitor.monitor_settings(sample_time)
+    if settings.observer != controller.observer or \
+            settings.model is not getattr(controller.plant, "_core_module", None):
+        raise ValueError(f"{where}monitor: the detector was made for another model or observer than this controller's")
+    return settings
