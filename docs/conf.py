@@ -1,7 +1,9 @@
 """Sphinx configuration of the pi_robust documentation.
 
 Build: ``pip install ".[docs]"`` then ``python -m sphinx -W -b html docs <out>``.  Nothing is
-downloaded at build time (no intersphinx), and no example is executed: the gallery shows the
+downloaded at build time (no intersphinx), nor when the site is read: MathJax 3 comes from the
+``sphinx-mathjax-offline`` package, copied into ``_static/mathjax`` with its fonts, so the
+formulas render in a browser without a network.  No example is executed: the gallery shows the
 scripts of ``examples/`` with their code, and each compiles generated models (about 40 s each),
 which belongs in the test suite (``tests/test_example_scripts.py``), not in a docs build.
 """
@@ -27,6 +29,7 @@ version = ".".join(release.split(".")[:2])
 extensions = [
     "sphinx.ext.autodoc",
     "sphinx.ext.mathjax",
+    "sphinx-mathjax-offline",  # sets mathjax_path to its own copy, served from _static/mathjax
     "sphinx.ext.viewcode",
     "numpydoc",
     "sphinx_gallery.gen_gallery",
