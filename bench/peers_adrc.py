@@ -279,7 +279,7 @@ def pendulum_scenarios(t_final: float) -> list:
             name=name, plant_text="m l^2 th'' = -m g l sin th - b th' + u + d; true m +10 %, b +50 %",
             true_plant=true, nominal=nominal, x0=np.zeros(2), t_final=t_final, dt=TS, settle=3.0,
             disturbance=dist, references=[ref], noise_std=[1e-4], make_pi=make_pi, make_adrc=adrcs,
-            pi_text="poles (-10, -10), PI-observer poles at -100 (bandwidth 100)",
+            pi_text="poles (-10, -10), PI-observer poles at -100 (bandwidth 100), observer_form='current'",
             adrc_text=f"StateSpace(order=2, b0={b0:.4g} = 1/(m l^2) nominal, w_cl=10, k_eso=10)"))
     return out
 
@@ -312,7 +312,7 @@ def maglev_scenario(t_final: float, y1: float = 0.005) -> Scenario:
         true_plant=true, nominal=nominal, x0=x0, t_final=t_final, dt=2.5e-4, settle=1.5,
         disturbance=dist, references=[ref], noise_std=[1e-6, 1e-3], make_pi=make_pi, window=(0.5, 1.0),
         make_adrc=[("pyadrc cascade", make_adrc)],
-        pi_text="poles (-30)^3, observer bandwidth 300, gap and current measured",
+        pi_text="poles (-30)^3, observer bandwidth 300, observer_form='current', gap and current measured",
         adrc_text=(f"outer StateSpace(2, b0={b_outer:.4g} = -2 k i0/(m y0^2) at 10 mm, w_cl=30, k_eso=10) -> "
                    f"current command; inner StateSpace(1, b0={b_inner:g} = 1/L, w_cl=200, k_eso=5) -> voltage"))
 
@@ -337,7 +337,7 @@ def chain_scenario(t_final: float) -> Scenario:
         true_plant=true, nominal=nominal, x0=np.zeros(6), t_final=t_final, dt=2.5e-4, settle=1.0,
         disturbance=dist, references=refs, noise_std=[1e-6] * 3, make_pi=make_pi,
         make_adrc=[("pyadrc, one per channel", make_adrc)], adrc_grid=make_adrc,
-        pi_text="paper's poles (-10, -10), (-50)^4, observer bandwidth 500",
+        pi_text="paper's poles (-10, -10), (-50)^4, observer bandwidth 500, observer_form='current' (the default 'zoh' diverges at 1 ms)",
         adrc_text=(f"u1: StateSpace(2, b0={gamma[0, 0]:g} = Gamma_11, w_cl=10, k_eso=50) on x1; "
                    f"u2: StateSpace(2, b0={gamma[1, 1]:g} = Gamma_22, w_cl=10, k_eso=50) on x3"))
 
