@@ -1,5 +1,5 @@
-"""pi_robust.codegen: how a generated model is built (issue 26): in two parts, the batch only
-when first needed; under a lock that a second process waits on; keyed by the headers each part
+"""pi_robust.codegen: how a generated model is built (issue 26): in parts, each observer kind's
+batch only when a batch of that kind first runs; under a lock that a second process waits on; keyed by the headers each part
 includes; with clear errors for a cache that cannot be written."""
 
 import subprocess
@@ -16,17 +16,20 @@ from pi_robust.batch import Scenario, simulate_batch
 
 
 def test_the_batch_is_its_own_part_and_takes_the_loops_types(compiled, monkeypatch):
-    """simulate_batch comes from the batch extension, a module of its own, loaded after the
-    loops extension; it accepts the models and controllers the loops extension made (shared
-    types), and gives what the runs alone give."""
-    plant = compiled["dc_motor"]  # a BATCHED model: its batch part is built by the fixture
+    """simulate_batch comes from the batch extension of the controllers' observer kind, a module
+    of its own, loaded after the loops extension; it accepts the models and controllers the loops
+    extension made (shared types), and gives what the runs alone give."""
+    plant = compiled["dc_motor"]  # a BATCHED model: its PI batch part is built by the fixture
     facade = plant._core_module
-    batch = facade.batch_module()
-    assert batch is not facade._loops and batch.__name__ == facade.__name__ + "_batch"
+    batch = facade.batch_module("pi")
+    assert batch is not facade._loops and batch.__name__ == facade.__name__ + "_batch_pi"
     assert not hasattr(facade._loops, "simulate_batch")
     assert hasattr(batch, "simulate_batch") and not hasattr(batch, "simulate")
+    assert "batch_luenberger" not in facade._batches  # no batch of that kind ran: not built
     monkeypatch.setattr(facade._build, "module", None)  # looked up once: no second build or hash
-    assert facade.batch_module() is batch and facade.simulate_batch is batch.simulate_batch
+    assert facade.batch_module("pi") is batch and facade.batch_module() is batch
+    with pytest.raises(ValueError, match=r"observer must be one of \['pi', 'luenberger'\], got 'kalman'"):
+        facade.batch_module("kalman")
     op = plant.operating_point
     ctrl = pr.IoLinearizingController(plant, [(-20.0,) * r for r in plant.system.relative_degree],
                                       observer_bandwidth=150.0, reference=tuple(plant.output(op)))
@@ -34,6 +37,9 @@ def test_the_batch_is_its_own_part_and_takes_the_loops_types(compiled, monkeypat
                          progress=False)
     alone = pr.simulate(plant, ctrl, t_final=0.05, dt=1e-4)
     np.testing.assert_array_equal(out.results[0].x, alone.x)
+    # the PI part holds the PI batch alone: its one signature takes PI controllers
+    doc = batch.simulate_batch.__doc__
+    assert "PIController" in doc and "LuenbergerController" not in doc and "Overloaded" not in doc
 
 
 def test_a_build_in_another_namespace_per_model_build():
@@ -45,7 +51,10 @@ def test_a_build_in_another_namespace_per_model_build():
     b = codegen._module_source(system, header, "m", "loops", tag="b2")
     assert "inline namespace b1 {" in a and "inline namespace b2 {" in b
     assert a.replace("b1", "b2") == b
-    assert "register_model_batch" in codegen._module_source(system, header, "m", "batch", tag="b1")
+    assert "bind_closed_loop_batch<pi_robust::generated::MagneticLevitation, pi_robust::PiObservers>" in \
+        codegen._module_source(system, header, "m", "batch_pi", tag="b1")
+    assert "pi_robust::LuenbergerObservers>" in codegen._module_source(system, header, "m", "batch_luenberger")
+    assert codegen.PARTS == ("loops", "batch_pi", "batch_luenberger")
     with pytest.raises(ValueError, match="part must be one of"):
         codegen._module_source(system, header, "m", "all")
 
@@ -113,16 +122,17 @@ def test_a_header_change_rebuilds_only_the_parts_that_include_it(tmp_path):
         return {part: codegen._header_digest(own_copy, bindings_copy, src) for part, src in sources.items()}
 
     names = {part: [n for n, _ in codegen._header_closure(own_copy, bindings_copy, src)] for part, src in sources.items()}
-    assert "pi_robust/lane_loops.hpp" not in names["loops"] and "pi_robust/lane_loops.hpp" in names["batch"]
-    assert "pi_robust/signals.hpp" in names["loops"] and "bindings/batch_binding.hpp" in names["batch"]
+    assert "pi_robust/lane_loops.hpp" not in names["loops"] and "pi_robust/lane_loops.hpp" in names["batch_pi"]
+    assert "pi_robust/signals.hpp" in names["loops"] and "bindings/batch_binding.hpp" in names["batch_pi"]
+    assert names["batch_pi"] == names["batch_luenberger"]
     before = digests()
     (own_copy / "pi_robust" / "models" / "three_mass_chain.hpp").write_text("// edited\n")
     assert digests() == before
     with open(own_copy / "pi_robust" / "lane_loops.hpp", "a") as f:
         f.write("// edited\n")
     after = digests()
-    assert after["loops"] == before["loops"] and after["batch"] != before["batch"]
+    assert after["loops"] == before["loops"] and after["batch_pi"] != before["batch_pi"]
     with open(own_copy / "pi_robust" / "signals.hpp", "a") as f:
         f.write("// edited\n")
     last = digests()
-    assert last["loops"] != after["loops"] and last["batch"] != after["batch"]
+    assert last["loops"] != after["loops"] and last["batch_pi"] != after["batch_pi"]
