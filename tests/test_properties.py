@@ -1,11 +1,18 @@
 """Property-based tests: random and hostile input to the public API. Every call either works and
-returns finite numbers, or raises ValueError/TypeError; nothing else, no hang, no silent NaN."""
+returns finite numbers, or raises ValueError/TypeError; nothing else, no hang, no silent NaN.
+
+Where a strategy has a valid half (drawn to be accepted), a valid call must work and its result
+must agree with an independent computation: eq. 23 written out in numpy, scipy's analog
+Butterworth filter, numpy's polynomial from roots, RK4 in numpy. Each such test counts its
+examples by branch (Branches) and fails after the run if either half ran too rarely: before, the
+"works" branch ran 0 of 400, 0 of 400, 0 of 300 and 2 of 800 times, so only "raises" was tested."""
 
 import math
 import os
 
 import numpy as np
 import pytest
+import scipy.signal
 from hypothesis import HealthCheck, example, given, settings
 from hypothesis import strategies as st
 
@@ -40,15 +47,92 @@ def finite(a):
     return np.all(np.isfinite(np.asarray(a, dtype=float)))
 
 
-@SETTINGS
-@given(order=hostile_number, bandwidth=hostile_number)
-def test_observer_gains(order, bandwidth):
-    for fn in (pr.pi_observer_gains, pr.luenberger_gains):
-        try:
-            gains = fn(order, bandwidth=bandwidth)
-        except OK:
-            continue
-        assert finite(gains)
+class Branches:
+    """The examples of one property test by outcome, counted while hypothesis runs them and
+    checked after the run (in the same test, so the same process under pytest-xdist): each of
+    the "works" and the "raises" halves must have run on at least `share` of the examples."""
+
+    def __init__(self):
+        self.works = 0
+        self.raises = 0
+
+    def check(self, share):
+        total = self.works + self.raises
+        assert total > 0
+        assert self.works >= share * total, f"the 'works' branch ran {self.works} of {total} times"
+        assert self.raises >= share * total, f"the 'raises' branch ran {self.raises} of {total} times"
+
+
+def butterworth(n, w):
+    """[L_1, ..., L_n] of s^n + L_1 s^(n-1) + ... + L_n with the roots on the circle of radius w
+    at the Butterworth angles: the denominator of scipy's analog Butterworth filter."""
+    _, a = scipy.signal.butter(n, w, analog=True)
+    return a[1:]
+
+
+def eq23(params, x, u, d):
+    """The three-mass chain of eq. 23, written out independently of the package: x' and, per
+    entry, the same sum over the magnitudes of every factor (the scale its rounding error is
+    relative to, whatever the order of the operations)."""
+    m, k, kp = params
+    x1, x2, x3, v1, v2, v3 = x
+    a1, a2, a3 = np.abs(x[:3])
+    dx = np.array([
+        v1, v2, v3,
+        (k * (-2 * x1 + x2) + kp * (-(x1**3) + (x2 - x1) ** 3) + u[0] + d[0]) / m,
+        (k * (x1 - 2 * x2 + x3) + kp * ((x3 - x2) ** 3 - (x2 - x1) ** 3) + u[1] + d[1]) / m,
+        (k * (x2 - x3) + kp * (x2 - x3) ** 3 + d[2]) / m,
+    ])
+    scale = np.array([
+        abs(v1), abs(v2), abs(v3),
+        (k * (2 * a1 + a2) + kp * (a1**3 + (a2 + a1) ** 3) + abs(u[0]) + abs(d[0])) / m,
+        (k * (a1 + 2 * a2 + a3) + kp * ((a3 + a2) ** 3 + (a2 + a1) ** 3) + abs(u[1]) + abs(d[1])) / m,
+        (k * (a2 + a3) + kp * (a2 + a3) ** 3 + abs(d[2])) / m,
+    ])
+    return dx, scale
+
+
+def tagged(valid, hostile):
+    """(True, a valid draw) or (False, a hostile one), each half about as often."""
+    return st.one_of(valid.map(lambda a: (True, a)), hostile.map(lambda a: (False, a)))
+
+
+# The agreement measured over the fixed profile's valid examples, and the tolerances held, 10x
+# above: the dynamics 4.2e-16 of the terms' scale (results below 1e-290 aside: in the subnormal
+# range the absolute error is below 1e-310, TINY); the observer gains 1.3e-12 relative to scipy's
+# Butterworth denominators (at 9 states; 2e-15 up to 3: the Riccati solve at w = 1 loses digits
+# with the order); the feedback gains 5.5e-16 relative to np.poly; a sampled interval of the loop
+# against RK4 on eq. 23 with the input held, in numpy, 4.1e-16 of the states' scale.
+RTOL_DYNAMICS = 4e-15
+TINY = 1e-300
+RTOL_GAINS = 1e-11
+RTOL_POLY = 5e-15
+RTOL_LOOP = 4e-15
+
+valid_gain_args = st.tuples(st.integers(1, 8), st.floats(1e-2, 1e4))
+
+
+def test_observer_gains():
+    seen = Branches()
+
+    @SETTINGS
+    @given(args=tagged(valid_gain_args, st.tuples(hostile_number, hostile_number)))
+    def check(args):
+        valid, (order, bandwidth) = args
+        for fn, states in ((pr.pi_observer_gains, 1), (pr.luenberger_gains, 0)):
+            try:
+                gains = fn(order, bandwidth=bandwidth)
+            except OK:
+                assert not valid, (fn.__name__, order, bandwidth)
+                seen.raises += 1
+                continue
+            seen.works += 1
+            assert finite(gains)
+            # chain order + 1 states for the PI-observer (eq. 12), + 0 for Luenberger
+            np.testing.assert_allclose(gains, butterworth(int(order) + states, float(bandwidth)), rtol=RTOL_GAINS)
+
+    check()
+    seen.check(0.25)
 
 
 @SETTINGS
@@ -71,32 +155,93 @@ def test_three_mass_chain_parameters(m, k, kp):
     assert plant.m > 0 and plant.k > 0 and plant.kp >= 0
 
 
-@SETTINGS
-@given(x=hostile_vector, u=hostile_vector, d=hostile_vector)
-def test_dynamics_inputs(x, u, d):
-    plant = pr.ThreeMassChain()
-    try:
-        dx = plant.dynamics(x, u, d)
-    except OK:
-        return
-    assert finite(dx)
-
-
-@SETTINGS
-@given(
-    p1=st.lists(st.one_of(st.floats(-100, 100), hostile_number), min_size=0, max_size=3),
-    p2=st.lists(st.one_of(st.floats(-100, 100), hostile_number), min_size=0, max_size=5),
-    observer=st.one_of(st.sampled_from(["pi", "luenberger"]), st.text(max_size=4), st.none()),
-    bandwidth=st.one_of(hostile_number, st.lists(st.floats(-1e4, 1e4), max_size=4)),
-    reference=hostile_vector,
+plant_parameters = st.tuples(st.floats(0.05, 5.0), st.floats(1.0, 1e3), st.floats(0.0, 200.0))
+valid_dynamics_args = st.tuples(
+    st.lists(st.floats(-3, 3), min_size=6, max_size=6),
+    st.lists(st.floats(-1e3, 1e3), min_size=2, max_size=2),
+    st.one_of(st.none(), st.lists(st.floats(-1e3, 1e3), min_size=3, max_size=3)),
 )
-def test_controller_construction(p1, p2, observer, bandwidth, reference):
-    try:
-        ctrl = pr.IoLinearizingController(pr.ThreeMassChain(), [p1, p2], observer=observer,
-                                          observer_bandwidth=bandwidth, reference=reference)
-    except OK:
-        return
-    assert all(finite(g) for g in ctrl.observer_gains) and all(finite(k) for k in ctrl.feedback_gains)
+
+
+def test_dynamics_inputs():
+    seen = Branches()
+
+    @SETTINGS
+    @given(params=plant_parameters,
+           args=tagged(valid_dynamics_args, st.tuples(hostile_vector, hostile_vector, hostile_vector)))
+    def check(params, args):
+        valid, (x, u, d) = args
+        plant = pr.ThreeMassChain(*params)
+        try:
+            dx = plant.dynamics(x, u, d)
+        except OK:
+            assert not valid, (x, u, d)
+            seen.raises += 1
+            return
+        seen.works += 1
+        assert finite(dx)
+        d = np.zeros(3) if d is None else np.asarray(d, dtype=float)
+        expected, scale = eq23(params, np.asarray(x, dtype=float), np.asarray(u, dtype=float), d)
+        assert np.all(np.abs(dx - expected) <= RTOL_DYNAMICS * scale + TINY), (dx, expected)
+
+    check()
+    seen.check(0.25)
+
+
+real_pole = st.floats(-100.0, -0.5)
+conjugate_pair = st.tuples(real_pole, st.floats(0.1, 100.0)).map(lambda p: [complex(*p), complex(p[0], -p[1])])
+valid_design = st.fixed_dictionaries({
+    "p1": st.one_of(st.lists(real_pole, min_size=2, max_size=2), conjugate_pair),
+    "p2": st.one_of(st.lists(real_pole, min_size=4, max_size=4),
+                    st.tuples(conjugate_pair, st.lists(real_pole, min_size=2, max_size=2)).map(lambda p: p[0] + p[1]),
+                    st.tuples(conjugate_pair, conjugate_pair).map(lambda p: p[0] + p[1])),
+    "observer": st.sampled_from(["pi", "luenberger"]),
+    "bandwidth": st.one_of(st.none(), st.floats(1.0, 3e3), st.lists(st.floats(1.0, 3e3), min_size=3, max_size=3)),
+    "reference": st.one_of(st.none(), st.lists(st.floats(-1, 1), min_size=2, max_size=2)),
+})
+hostile_design = st.fixed_dictionaries({
+    "p1": st.lists(st.one_of(st.floats(-100, 100), hostile_number), min_size=0, max_size=3),
+    "p2": st.lists(st.one_of(st.floats(-100, 100), hostile_number), min_size=0, max_size=5),
+    "observer": st.one_of(st.sampled_from(["pi", "luenberger"]), st.text(max_size=4), st.none()),
+    "bandwidth": st.one_of(hostile_number, st.lists(st.floats(-1e4, 1e4), max_size=4)),
+    "reference": hostile_vector,
+})
+
+
+def test_controller_construction():
+    seen = Branches()
+
+    @SETTINGS
+    @given(args=tagged(valid_design, hostile_design))
+    def check(args):
+        valid, a = args
+        try:
+            ctrl = pr.IoLinearizingController(pr.ThreeMassChain(), [a["p1"], a["p2"]], observer=a["observer"],
+                                              observer_bandwidth=a["bandwidth"], reference=a["reference"])
+        except OK:
+            assert not valid, a
+            seen.raises += 1
+            return
+        seen.works += 1
+        assert all(finite(g) for g in ctrl.observer_gains) and all(finite(k) for k in ctrl.feedback_gains)
+        # K_i: the coefficients of prod(s - p) from the constant term up (chain_feedback_gains)
+        for k, poles in zip(ctrl.feedback_gains, (a["p1"], a["p2"])):
+            np.testing.assert_allclose(k, np.real(np.poly(np.asarray(poles, dtype=complex)))[:0:-1], rtol=RTOL_POLY)
+        # the observers of the chains x1 (r = 2), x3 (r = 4) and the extra one of x2' (eq. 30), at the
+        # given bandwidths or 10 times the fastest feedback pole
+        bw = a["bandwidth"]
+        if bw is None:
+            bw = 10.0 * max(abs(complex(p)) for p in (*a["p1"], *a["p2"]))
+        bw = np.broadcast_to(np.asarray(bw, dtype=float), (3,))
+        states = 1 if a["observer"] == "pi" else 0
+        assert len(ctrl.observer_gains) == 3
+        for g, r, w in zip(ctrl.observer_gains, (2, 4, 2), bw):
+            np.testing.assert_allclose(g, butterworth(r + states, w), rtol=RTOL_GAINS)
+        ref = np.zeros(2) if a["reference"] is None else np.asarray(a["reference"], dtype=float)
+        np.testing.assert_array_equal(ctrl.reference, ref)
+
+    check()
+    seen.check(0.25)
 
 
 _CTRL = None
@@ -109,33 +254,99 @@ def _controller():
     return _CTRL
 
 
-@settings(max_examples=300, deadline=None)
-@given(
-    t_final=st.one_of(st.floats(-1, 0.02), hostile_number),
-    dt=st.one_of(st.sampled_from([1e-4, 5e-5, 2e-4]), st.floats(-1e-3, 1e-2), hostile_number),
-    sample_time=st.one_of(st.none(), st.sampled_from([1e-4, 2e-4, 1e-3]), hostile_number),
-    record_every=st.one_of(st.integers(-2, 50), hostile_number),
-    x0=st.one_of(st.none(), st.lists(st.floats(-0.5, 0.5), min_size=6, max_size=6), hostile_vector),
-    disturbance=st.one_of(st.none(), st.lists(st.floats(-50, 50), min_size=3, max_size=3), hostile_vector),
-)
-def test_simulate_arguments(t_final, dt, sample_time, record_every, x0, disturbance):
+@st.composite
+def valid_run(draw):
+    """A short run that must work: t_final a multiple of dt; sampled runs recorded once a sample."""
+    dt = draw(st.sampled_from([1e-4, 5e-5, 2e-4]))
+    per_sample = draw(st.sampled_from([None, 1, 2, 5]))
+    return {
+        "t_final": draw(st.integers(1, 200)) * dt,
+        "dt": dt,
+        "sample_time": None if per_sample is None else per_sample * dt,
+        "record_every": per_sample or draw(st.integers(1, 50)),
+        "x0": draw(st.one_of(st.none(), st.lists(st.floats(-0.05, 0.05), min_size=6, max_size=6))),
+        "disturbance": draw(st.one_of(st.none(), st.lists(st.floats(-50, 50), min_size=3, max_size=3))),
+    }
+
+
+hostile_run = st.fixed_dictionaries({
+    "t_final": st.one_of(st.floats(-1, 0.02), hostile_number),
+    "dt": st.one_of(st.sampled_from([1e-4, 5e-5, 2e-4]), st.floats(-1e-3, 1e-2), hostile_number),
+    "sample_time": st.one_of(st.none(), st.sampled_from([1e-4, 2e-4, 1e-3]), hostile_number),
+    "record_every": st.one_of(st.integers(-2, 50), hostile_number),
+    "x0": st.one_of(st.none(), st.lists(st.floats(-0.5, 0.5), min_size=6, max_size=6), hostile_vector),
+    "disturbance": st.one_of(st.none(), st.lists(st.floats(-50, 50), min_size=3, max_size=3), hostile_vector),
+})
+
+
+def rk4(f, x, h, steps):
+    """Classical RK4 (the loop's integrator), in numpy."""
+    for _ in range(steps):
+        k1 = f(x)
+        k2 = f(x + h / 2 * k1)
+        k3 = f(x + h / 2 * k2)
+        k4 = f(x + h * k3)
+        x = x + h / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
+    return x
+
+
+def check_run(res, kw):
+    """A run against what its arguments fix: the record grid, x0, the constant disturbance, the
+    outputs and references, and, where every record is a sample instant (the input held between
+    records), the plant over the intervals (first, middle, last): RK4 of eq. 23 in numpy with
+    the recorded input (solve_ivp instead would differ by the truncation error, up to 1e-10)."""
+    dt, every = float(kw["dt"]), int(kw["record_every"])
+    steps = round(float(kw["t_final"]) / dt)
+    np.testing.assert_allclose(res.t, np.arange(0, steps + 1, every) * dt, rtol=1e-12, atol=1e-15)
+    x0 = np.zeros(6) if kw["x0"] is None else np.asarray(kw["x0"], dtype=float)
+    np.testing.assert_array_equal(res.x[:, 0], x0)
+    d = np.zeros(3) if kw["disturbance"] is None else np.asarray(kw["disturbance"], dtype=float)
+    np.testing.assert_array_equal(res.d, np.repeat(d[:, None], res.t.size, axis=1))
+    np.testing.assert_array_equal(res.output, res.x[[0, 2]])
+    np.testing.assert_array_equal(res.reference, np.repeat([[0.25], [0.3]], res.t.size, axis=1))
+    ts = kw["sample_time"]
+    if ts is None or round(float(ts) / dt) != every or res.t.size < 2:
+        return
+    params = (0.5, 217.0, 63.5)
+    for i in sorted({0, (res.t.size - 1) // 2, res.t.size - 2}):
+        u = res.u[:, i]
+        x = rk4(lambda x: eq23(params, x, u, d)[0], res.x[:, i], dt, every)
+        scale = np.abs(res.x[:, i]).max() + np.abs(res.x[:, i + 1]).max()
+        assert np.abs(x - res.x[:, i + 1]).max() <= RTOL_LOOP * scale, (i, x, res.x[:, i + 1])
+
+
+def test_simulate_arguments():
     plant = pr.ThreeMassChain()
-    try:
-        steps = float(t_final) / float(dt)
-    except (TypeError, ValueError, ZeroDivisionError, OverflowError):
-        steps = 0.0
-    if math.isfinite(steps) and steps > 2e4:
-        return  # keep each example short; huge step counts are valid but slow (see test_huge_log)
-    try:
-        res = pr.simulate(plant, _controller(), t_final=t_final, dt=dt, sample_time=sample_time,
-                          record_every=record_every, x0=x0, disturbance=disturbance)
-    except OK:
-        return
-    except pr.SimulationDiverged as exc:
-        assert "diverged at t =" in str(exc)
-        return
-    for name in ("t", "x", "u", "x_hat", "d", "d_hat", "z", "output", "reference"):
-        assert finite(getattr(res, name)), name
+    seen = Branches()
+
+    @settings(max_examples=300, deadline=None)
+    @given(args=tagged(valid_run(), hostile_run))
+    def check(args):
+        valid, kw = args
+        try:
+            steps = float(kw["t_final"]) / float(kw["dt"])
+        except (TypeError, ValueError, ZeroDivisionError, OverflowError):
+            steps = 0.0
+        if math.isfinite(steps) and steps > 2e4:
+            return  # keep each example short; huge step counts are valid but slow (see test_huge_log)
+        try:
+            res = pr.simulate(plant, _controller(), **kw)
+        except OK:
+            assert not valid, kw
+            seen.raises += 1
+            return
+        except pr.SimulationDiverged as exc:
+            assert not valid, kw
+            assert "diverged at t =" in str(exc)
+            seen.raises += 1
+            return
+        seen.works += 1
+        for name in ("t", "x", "u", "x_hat", "d", "d_hat", "z", "output", "reference"):
+            assert finite(getattr(res, name)), name
+        check_run(res, kw)
+
+    check()
+    seen.check(0.25)
 
 
 @SETTINGS
