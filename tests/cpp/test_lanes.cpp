@@ -1,6 +1,8 @@
 // Runs in SIMD lanes (lanes.hpp, lane_loops.hpp): the lane type's arithmetic against double's,
 // and simulate_batch with lanes = 2, 4, 8 against the same batch with lanes = 1 (every run
-// alone in the scalar loop), which must be bit-identical, run by run: continuous and sampled,
+// alone in the scalar loop), which must be bit-identical, run by run, each run stepped at the
+// lane width the plan gives it (lane_width), W = 8 skipped where the CPU has no AVX-512 (it would
+// be capped to 4 and repeat that case): continuous and sampled,
 // with per-run plants, gains, references, noise, dropouts and fault monitors, a lane that
 // diverges inside a group, groups of fewer runs than lanes, and runs that cannot share lanes.
 
@@ -196,22 +198,47 @@ std::vector<Run> runs(int n, double ts, bool with_divergence) {
   return out;
 }
 
-void check_against_scalar(const std::vector<Run>& rs, const char* what) {
+/// The lane width each run of `rs` must run at for lanes = w: the runs that can share lanes
+/// (all but `alone`, here of one key: same steps, dt, sampling and limits) fill groups of
+/// min(w, max_lane_width()) in order, a short last group padded; a group of one runs alone (1).
+std::vector<int> expected_widths(std::size_t n, int w, std::size_t alone) {
+  const int width = std::min(w, pi_robust::max_lane_width());
+  std::vector<std::size_t> shared;
+  for (std::size_t i = 0; i < n; ++i)
+    if (i != alone) shared.push_back(i);
+  std::vector<int> out(n, 1);
+  const std::size_t W = static_cast<std::size_t>(width);
+  for (std::size_t g = 0; g < shared.size(); g += W) {
+    const std::size_t size = std::min(W, shared.size() - g);
+    for (std::size_t j = g; j < g + size; ++j) out[shared[j]] = size > 1 ? width : 1;
+  }
+  return out;
+}
+
+void check_against_scalar(const std::vector<Run>& rs, const char* what, std::size_t alone) {
   BatchOptions scalar;
   scalar.settling_time = 0.05;
   scalar.threads = 1;
   scalar.lanes = 1;
   const std::vector<RunSummary<ThreeMassChain>> ref = pi_robust::simulate_batch(rs, scalar);
+  for (const RunSummary<ThreeMassChain>& r : ref) PR_CHECK(r.lane_width == 1);
   for (const auto& [w, threads] : {std::pair<int, unsigned>{2, 1}, {4, 1}, {4, 2}, {8, 1}}) {
+    if (w > pi_robust::max_lane_width()) {  // capped to the widest: it would repeat that case
+      std::printf("%s: W = %d skipped: this CPU's widest lane group is %d\n", what, w, pi_robust::max_lane_width());
+      continue;
+    }
     BatchOptions lanes = scalar;
     lanes.lanes = w;
     lanes.threads = threads;
     const std::vector<RunSummary<ThreeMassChain>> got = pi_robust::simulate_batch(rs, lanes);
+    const std::vector<int> widths = expected_widths(rs.size(), w, alone);
     bool same = got.size() == ref.size();
     for (std::size_t i = 0; same && i < ref.size(); ++i) {
-      if (!same_summary(got[i], ref[i])) {
-        std::fprintf(stderr, "%s: W = %d, threads %u: run %zu differs (%s / %s)\n", what, w, threads, i,
-                     got[i].message.c_str(), ref[i].message.c_str());
+      // the run really was stepped in lanes of this width (a silent fallback to the scalar
+      // loop would agree bit for bit as well)
+      if (!same_summary(got[i], ref[i]) || got[i].lane_width != widths[i]) {
+        std::fprintf(stderr, "%s: W = %d, threads %u: run %zu differs (%s / %s) or ran %d wide, not %d\n", what, w,
+                     threads, i, got[i].message.c_str(), ref[i].message.c_str(), got[i].lane_width, widths[i]);
         same = false;
       }
     }
@@ -219,21 +246,38 @@ void check_against_scalar(const std::vector<Run>& rs, const char* what) {
   }
 }
 
+/// The unit step response of (s + 50)^4 / (s + 50)^4 closed around the x3 chain, minus 1
+/// (the tracking error per unit step): -exp(-50 t) (1 + 50 t + (50 t)^2 / 2 + (50 t)^3 / 6).
+double chain4_error(double t) {
+  const double s = 50.0 * t;
+  return -std::exp(-s) * (1.0 + s + s * s / 2.0 + s * s * s / 6.0);
+}
+
 void check_batches() {
-  // continuous time, 11 runs (groups of 8 + 3 and the like), one diverging in a group
+  // continuous time, 11 runs (groups of 8 + 2 and the like; run 2 alone), one diverging in a group
   const std::vector<Run> cont = runs(11, 0.0, true);
-  check_against_scalar(cont, "continuous");
+  check_against_scalar(cont, "continuous", 2);
   BatchOptions one;
   one.settling_time = 0.05;
   one.lanes = 4;
   const std::vector<RunSummary<ThreeMassChain>> out = pi_robust::simulate_batch(cont, one);
   PR_CHECK(out[5].diverged && out[5].steps == 1 && out[5].message.find("plant state") != std::string::npos);
   PR_CHECK(!out[4].diverged && !out[6].diverged && std::isfinite(out[6].rms_tracking_error(1)));
-  PR_CHECK(out[0].max_abs_tracking_error(1) < 0.3);  // the loop tracks (not a vacuous agreement)
+  // The loop tracks as designed (not a vacuous agreement): run 0 (true m = 0.45, the PI-observers
+  // rejecting the mismatch and the disturbances) follows the 0.3 step of x3 through the closed
+  // chain (s + 50)^4 over the window [0.05, 0.15] s. Analytic: max |e| = 0.22727 (at t = 0.05),
+  // RMS 0.11391 (the samples of dt = 1e-4), e(0.15) = -0.017744; measured 0.22775, 0.11428,
+  // -0.017817: 4.8e-4, 3.7e-4 and 7.3e-5 off; held to about 5x that.
+  double rms = 0.0, n = 0.0;
+  for (long k = 500; k <= 1500; ++k, n += 1.0) rms += std::pow(0.3 * chain4_error(1e-4 * static_cast<double>(k)), 2);
+  rms = std::sqrt(rms / n);
+  PR_CHECK_NEAR(out[0].max_abs_tracking_error(1), 0.3 * std::abs(chain4_error(0.05)), 2.5e-3);
+  PR_CHECK_NEAR(out[0].rms_tracking_error(1), rms, 2e-3);
+  PR_CHECK_NEAR(out[0].final_tracking_error(1), 0.3 * chain4_error(0.15), 4e-4);
 
   // sampled (Ts = 1e-4, two RK4 steps a sample): noise, seeds, dropouts, monitors per run
   const std::vector<Run> samp = runs(9, 1e-4, false);
-  check_against_scalar(samp, "sampled");
+  check_against_scalar(samp, "sampled", samp.size());  // all share (the last alone where 9 = W k + 1)
   const std::vector<RunSummary<ThreeMassChain>> s = pi_robust::simulate_batch(samp, one);
   PR_CHECK(s[0].residual_count(0) > 0.0 && s[1].residual_count(0) == 0.0);  // monitored runs only
 
