@@ -66,8 +66,14 @@ void detectors_match_their_closed_forms() {
     worst = std::max(worst, std::abs(s - best) / std::max(1.0, best));
   }
   PR_CHECK(worst < 1e-12);
-  // a step of 1.5 over 16 samples: the statistic near 16 * 1.5^2 / 2 = 18 at the end
-  PR_CHECK(std::abs(glr.update(1.5, DetectorKind::kGlr, 0.0, W) - 18.0) < 12.0);
+  // a clean step of 1.5 after 200 zeros: (1.5 n)^2 / (2 n) = 1.125 n grows to n = W = 16, i.e.
+  // 16 * 1.5^2 / 2 = 18, and stays there (the window is W: 17 samples would give 19.125)
+  ChannelDetector clean;
+  for (int k = 0; k < 200; ++k) PR_CHECK(clean.update(0.0, DetectorKind::kGlr, 0.0, W) == 0.0);
+  double s_clean = 0.0;
+  for (int n = 1; n <= W; ++n) s_clean = clean.update(1.5, DetectorKind::kGlr, 0.0, W);
+  PR_CHECK(std::abs(s_clean - 18.0) < 1e-12);
+  PR_CHECK(std::abs(clean.update(1.5, DetectorKind::kGlr, 0.0, W) - 18.0) < 1e-12);
 }
 
 void settings_are_checked() {

@@ -80,6 +80,25 @@ void guard_is_live() {
   PR_CHECK(counted == 1);
 }
 
+/// x1 - 0.25 at time t of the Luenberger loop in continuous time, from rest: alpha1 depends on
+/// the measured displacements only, so the x1 chain is linear, y'' = v + d1 / m with
+/// v = -100 (y - 0.25) - 20 w^ and the observer y^' = w^ + l1 (y - y^), w^' = v + l2 (y - y^)
+/// (l1 = sqrt(2) 500, l2 = 500^2); its steady offset is (d1 / m)(1 + 20 l1 / l2) / 100 = 0.105657,
+/// at t = 1 s the (s + 10)^2 transient still leaves 0.105479 (by the reference matrix exponential).
+/// The loop of run_loop is sampled at 1e-4 s: measured 0.105520, 4.0e-5 above (the ZOH); held
+/// to 2e-4 (a derivative gain 10 % off moves it by 2.2e-4).
+double luenberger_x1_offset(double t) {
+  const double l1 = std::sqrt(2.0) * 500.0, l2 = 500.0 * 500.0, eta = 5.0 / 0.5;
+  Eigen::MatrixXd M = Eigen::MatrixXd::Zero(5, 5);  // (y, y', y^, w^, 1)
+  M(0, 1) = 1.0;
+  M(1, 0) = -100.0, M(1, 3) = -20.0, M(1, 4) = 25.0 + eta;
+  M(2, 0) = l1, M(2, 2) = -l1, M(2, 3) = 1.0;
+  M(3, 0) = l2 - 100.0, M(3, 2) = -l2, M(3, 3) = -20.0, M(3, 4) = 25.0;
+  Eigen::VectorXd s0 = Eigen::VectorXd::Zero(5);
+  s0(4) = 1.0;
+  return (expm_taylor(M * t) * s0)(0) - 0.25;
+}
+
 template <bool Integral, bool Current = false>
 void run_loop() {
   using Ctrl = pi_robust::IoLinearizingController<ThreeMassChain, pi_robust::ObserverKindFor<Integral>>;
@@ -154,7 +173,15 @@ void run_loop() {
   PR_CHECK(news == 0);
   PR_CHECK(std::isfinite(sum) && sum == ref_sum);  // the loop really ran, deterministically
   PR_CHECK_MAT_NEAR(x, x_ref, 0.0);
-  if constexpr (!Current) PR_CHECK(std::abs(x(0) - 0.25) < (Integral ? 1e-3 : 0.2));  // and controlled the plant
+  // and controlled the plant: the PI loop settles x1 at 0.25 (measured -1.0e-4 at t = 1 s); the
+  // Luenberger loop at the analytic offset of its linear x1 chain (luenberger_x1_offset)
+  if constexpr (!Current) {
+    if constexpr (Integral) {
+      PR_CHECK(std::abs(x(0) - 0.25) < 1e-3);
+    } else {
+      PR_CHECK_NEAR(x(0) - 0.25, luenberger_x1_offset(1.0), 2e-4);
+    }
+  }
 }
 
 /// simulate_into a log that already has the run's sizes allocates no Eigen storage (Eigen's

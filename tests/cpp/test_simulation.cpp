@@ -58,8 +58,14 @@ void paper_continuous_and_sampled() {
   std::printf("continuous: max |x1 - 0.25| = %.3g, max |x3 - 0.3| = %.3g for t >= 1\n", e1, e3);
   PR_CHECK(e1 < 1e-3);
   PR_CHECK(e3 < 1e-3);
-  // The constant d1 = 5 is estimated (section 4.2).
-  PR_CHECK_NEAR(cont.d_hat(0, cont.t.size() - 1), 5.0, 0.05);
+  // The constant d1 = 5 is estimated (section 4.2): m eta1 with eta1 = d1 / m exactly (alpha1
+  // depends on the measured displacements only), so to the solver's rounding once the observer
+  // has settled. Measured: max |d^1 - 5| = 4.9e-12 over t >= 1 (2.9e-14 at t = 2); the Python
+  // test holds it to 1e-6 over t >= 0.5.
+  double d1_error = 0.0;
+  for (Eigen::Index c = 0; c < cont.t.size(); ++c)
+    if (cont.t(c) >= 1.0) d1_error = std::max(d1_error, std::abs(cont.d_hat(0, c) - 5.0));
+  PR_CHECK(d1_error < 5e-11);
   // The transient is not trivially small: the check above is not vacuous.
   PR_CHECK(worst_after(cont, 2, 0.3, 0.0) > 0.1);
 
