@@ -10,7 +10,20 @@ matplotlib.use("Agg")
 
 #: The compiled models whose tests batch them (test_lanes): their batch parts are built with the
 #: rest at the start, on both cores, instead of one at a time when a test first batches.
-BATCHED = ("dc_motor", "magnetic_levitation_newton", "quadruple_tank")
+BATCHED = ("dc_motor", "magnetic_levitation_newton", "quadruple_tank", "piecewise_spring")
+
+
+def piecewise_spring():
+    """A spring whose stiffness doubles for x1 < 0 (a sympy Piecewise: a C++ ternary, so the
+    model is not lane-capable; test_lanes batches it in the scalar loop)."""
+    import sympy as sp
+
+    from pi_robust.symbolic import ControlAffineSystem
+
+    x1, x2, u = sp.symbols("x1 x2 u")
+    return ControlAffineSystem(
+        states=[x1, x2], inputs=[u], f=[x2, -sp.Piecewise((x1, x1 > 0), (2 * x1, True)) - x2], g=[[0], [1]],
+        h=[x1], name="PiecewiseSpring")
 
 
 def _factories():
@@ -34,6 +47,7 @@ def _factories():
         "dc_motor_measured": lambda **kw: systems.field_controlled_dc_motor().compile(measured_states=["i_a"], **kw),
         "three_mass_chain_general": lambda **kw: systems.three_mass_chain().compile(
             structure="general", measured_states=["x2"], **kw),
+        "piecewise_spring": lambda **kw: piecewise_spring().compile(**kw),
     }
 
 
