@@ -83,7 +83,10 @@ def test_measurement_noise_is_reproducible(plant):
     np.testing.assert_array_equal(a.x, b.x)
     assert not np.array_equal(a.x, c.x)
     noise = a.y - a.x[:3]
-    assert 0.5e-6 < noise.std() < 2e-6
+    # 3 x 2001 independent draws of sigma = 1e-6: the standard error of their std is
+    # sigma / sqrt(2 * 6003) = 0.9 %; measured 1.023e-6 (seed 1), held to 5 %
+    assert noise.size == 6003 and 0.95e-6 < noise.std() < 1.05e-6
+    assert abs(noise.mean()) < 4 * 1e-6 / np.sqrt(noise.size)  # measured 4.8e-9 (0.4 standard errors)
 
 
 @pytest.mark.parametrize(

@@ -76,8 +76,11 @@ def test_classical_steady_error_matches_observer_equilibrium(bandwidth, disturba
     res = pr.simulate(plant, ctrl, t_final=3.0, dt=1e-4, disturbance=d, record_every=100)
     l1, l2 = ctrl.observer_gains[0]
     predicted = (5.0 / plant.m) * (1 + 20 * l1 / l2) / 100
-    assert res.tracking_error[0, -1] == pytest.approx(predicted, rel=1e-6)
-    assert predicted > 0.1  # and tends to d1 / (m * 100) = 0.1 as the observer gets faster
+    # measured within 1e-11 relative (the (s + 10)^2 transient at t = 3 s is below that)
+    assert res.tracking_error[0, -1] == pytest.approx(predicted, rel=1e-10)
+    # and with the Butterworth gains of the bandwidth, l1 = sqrt(2) w, l2 = w^2, independently of
+    # the design code: 0.1 (1 + 20 sqrt(2) / w), which tends to d1 / (m 100) = 0.1 as w grows
+    assert res.tracking_error[0, -1] == pytest.approx(0.1 * (1 + 20 * np.sqrt(2) / bandwidth), rel=1e-10)
 
 
 def test_sampled_step_from_python_equals_simulated_loop():
