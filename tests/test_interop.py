@@ -36,7 +36,7 @@ def test_signal_names_match_and_interconnect_by_name(setup):
 
 def test_closed_loop_reproduces_simulate(setup):
     """The interconnection integrated by solve_ivp with tight tolerances equals pr.simulate's
-    continuous loop (RK4) to 1e-6: plant states absolutely, observer states relative to their size."""
+    continuous loop (RK4) to a few 1e-9: plant states absolutely, observer states relative to their size."""
     plant, ctrl = setup
     true_plant = pr.ThreeMassChain(k=240.0)  # model error: plant and design differ
     res = pr.simulate(true_plant, ctrl, t_final=0.05, dt=1e-5, disturbance=DIST)
@@ -47,10 +47,12 @@ def test_closed_loop_reproduces_simulate(setup):
     resp = control.input_output_response(loop, res.t, initial_state=x0, return_states=True,
                                          solve_ivp_method="RK45",
                                          solve_ivp_kwargs={"rtol": 1e-10, "atol": 1e-12})
-    assert np.max(np.abs(resp.states[:6] - res.x)) < 1e-6
+    # measured: plant states 5.2e-10 (of velocities up to 12.7), observer states 2.5e-10, outputs
+    # 1.1e-12 (solve_ivp's rtol 1e-10 dominates; RK4 at dt = 1e-5 is closer); held to 10x that
+    assert np.max(np.abs(resp.states[:6] - res.x)) < 5e-9
     scale = np.maximum(1.0, np.max(np.abs(res.z), axis=1, keepdims=True))
-    assert np.max(np.abs(resp.states[6:] - res.z) / scale) < 1e-6
-    assert np.max(np.abs(resp.outputs - res.y)) < 1e-6
+    assert np.max(np.abs(resp.states[6:] - res.z) / scale) < 3e-9
+    assert np.max(np.abs(resp.outputs - res.y)) < 1e-11
     assert np.max(np.abs(res.x)) > 1e-3  # the run moved: the comparison means something
 
 

@@ -159,8 +159,10 @@ def test_generated_model_simulation_matches_builtin_path(compiled):
                          disturbance=d, record_every=10)
         r2 = pr.simulate(gen, gen_ctrl, t_final=1.0, dt=1e-5 if ts else 1e-4, sample_time=ts, disturbance=d,
                          record_every=10)
-        np.testing.assert_allclose(r2.x, r1.x, atol=1e-8)
-        np.testing.assert_allclose(r2.d_hat, r1.d_hat, atol=1e-5)
+        # measured (continuous, sampled): x 1.2e-10, 2.5e-10 (of up to 13.6); d^ 1.2e-8, 2.9e-8 (of up
+        # to 122: the rounding of the generated expressions, amplified by the high-gain observers)
+        np.testing.assert_allclose(r2.x, r1.x, rtol=0, atol=2e-9)
+        np.testing.assert_allclose(r2.d_hat, r1.d_hat, rtol=0, atol=3e-7)
 
 
 def test_with_parameters_needs_no_rebuild(compiled):
