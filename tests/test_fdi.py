@@ -152,10 +152,11 @@ def test_calibration_is_the_conformal_quantile_and_needs_enough_runs(ctrl, fault
     k = math.ceil(0.9 * (n + 1))
     assert cal["order_statistic"] == k == 37
     assert cal["score_threshold"] == sorted(cal["scores"])[k - 1]
-    # the calibration runs themselves: exactly n - k of them score above the threshold
-    assert sum(s > cal["score_threshold"] for s in cal["scores"]) <= n - k
+    # evaluated offline, the calibration runs alarm exactly where their score exceeds the
+    # threshold: with no ties among the 40 scores, the n - k = 3 highest (in-sample 7.5 % <= 10 %)
+    assert len(set(cal["scores"])) == n
     alarms = [det.evaluate(r).detected for r in fault_free]
-    assert sum(alarms) == sum(s > cal["score_threshold"] for s in cal["scores"])
+    assert alarms == [s > cal["score_threshold"] for s in cal["scores"]] and sum(alarms) == n - k
     with pytest.raises(ValueError, match=r"40 runs cannot support false_alarm_rate=0.01: it needs at least 99"):
         fdi.Detector(ctrl).calibrate(fault_free, false_alarm_rate=0.01)
     for bad in (0.0, 1.0, 1.5):
@@ -184,6 +185,14 @@ def test_online_monitor_alarms_when_offline_evaluation_does(ctrl, fault_free):
     # statistics offline, peak by peak: the same arithmetic as the C++ monitor
     t, s = det.statistics(res)
     assert np.all(s[:, t < 0.5 - 1e-12] == 0)
+    over = (s > det.thresholds[:, None]).any(axis=0)  # the samples in alarm, offline
+    assert over.sum() == res.info["monitor"]["alarm_samples"] and t[over][0] == report.detection_time
+    # the monitor's own peaks per channel (the batch reports them) equal the offline maxima, bit for bit
+    out = simulate_batch([Scenario(pr.ThreeMassChain(), ctrl, disturbance=D, sample_time=TS, monitor=det,
+                                   faults=[F.ActuatorGain("u2", 0.7, 1.0)])],
+                         t_final=T_FINAL, dt=1e-4, settling_time=0.5, progress=False)
+    np.testing.assert_array_equal(out.info["monitor"]["peak_statistic"][0], s.max(axis=1))
+    assert out.table["alarm_samples"][0] == over.sum()
 
 
 def test_calibration_from_scenarios_equals_calibration_from_results(ctrl, fault_free):
@@ -208,6 +217,22 @@ def test_calibration_from_scenarios_equals_calibration_from_results(ctrl, fault_
                                      t_final=1.0, dt=1e-4)
 
 
+def derived_gain_theta(res, det, after, factor, window=0.5, points=400):
+    """The ActuatorGain(u2) estimate of Detector.isolate derived from the truth: over its samples
+    (at most `points` in [after, after + window]), the least-squares factor of u2 / scale in
+    (d_eq - mean) / scale, with d_eq the true equivalent disturbance of channel d2 in the
+    nominal model: m (x2''(true plant, x, u applied) - x2''(nominal, x, u commanded, d = 0))."""
+    nominal = det.controller.plant
+    t = np.asarray(res.t)
+    sel = np.flatnonzero((t >= after - 1e-12) & (t <= after + window + 1e-12))
+    sel = sel[np.unique(np.linspace(0, sel.size - 1, min(points, sel.size)).round().astype(int))]
+    plant = pr.ThreeMassChain(**{k: res.info["plant"][k] for k in ("m", "k", "kp")})
+    d_eq = np.array([nominal.m * (plant.dynamics(res.x[:, n], res.u[:, n] * [1.0, factor], res.d[:, n])[4]
+                                  - nominal.dynamics(res.x[:, n], res.u[:, n], np.zeros(3))[4]) for n in sel])
+    u2 = res.u[1, sel]
+    return float(np.sum(u2 * (d_eq - det.mean[1])) / np.sum(u2 * u2))
+
+
 @pytest.mark.parametrize("fault, expected", [
     (F.ActuatorGain("u2", 0.7, 1.0), "ActuatorGain(u2)"),
     (F.ParameterChange("k", 0.8 * 217.0, 1.0), "ParameterChange(k)"),
@@ -227,7 +252,13 @@ def test_detection_and_isolation_of_the_issue_faults(ctrl, fault_free, fault, ex
     assert report.fault == expected
     if expected.startswith("ActuatorGain"):
         name, r2, theta = report.isolation.candidates[0]
-        assert report.channel == 1 and theta == pytest.approx(-0.3, abs=0.1)  # factor - 1
+        assert report.channel == 1
+        # theta is not factor - 1 = -0.3 (measured -0.383): d^2 departs from the fault-free mean by
+        # the fault's -0.3 u2 and by d2(t) itself and the model error, which the fit onto u2 also
+        # projects. The same fit of the true equivalent disturbance of channel d2 over the same
+        # samples, m (x2''(true plant, applied u) - x2''(nominal, commanded u, d = 0)), gives
+        # -0.382; what is left, 1.0e-3, is the observer's estimation error (held to 10x that).
+        assert theta == pytest.approx(derived_gain_theta(res, det, report.detection_time, 0.7), abs=1e-2)
     if expected.startswith("SensorFault"):
         assert report.sensor == 2
 
