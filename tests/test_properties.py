@@ -99,15 +99,20 @@ def tagged(valid, hostile):
 
 # The agreement measured over the fixed profile's valid examples, and the tolerances held, 10x
 # above: the dynamics 4.2e-16 of the terms' scale (results below 1e-290 aside: in the subnormal
-# range the absolute error is below 1e-310, TINY); the observer gains 1.3e-12 relative to scipy's
-# Butterworth denominators (at 9 states; 2e-15 up to 3: the Riccati solve at w = 1 loses digits
-# with the order); the feedback gains 5.5e-16 relative to np.poly; a sampled interval of the loop
-# against RK4 on eq. 23 with the input held, in numpy, 4.1e-16 of the states' scale.
+# range the absolute error is below 1e-310, TINY); the feedback gains 5.5e-16 relative to np.poly;
+# a sampled interval of the loop against RK4 on eq. 23 with the input held, in numpy, 4.1e-16 of
+# the states' scale. The observer gains relative to scipy's Butterworth denominators (themselves
+# within 1e-14 of the closed form at any order) lose about half a digit per state (the Riccati
+# solve at w = 1): measured 3e-16, 1.3e-12, 1.1e-11, 2.4e-9, 2.1e-5, 1e-2 at N = 2, 9, 12, 16, 24,
+# 29 states, held to 1e-15 * 3^N (7x to 50x of that).
 RTOL_DYNAMICS = 4e-15
 TINY = 1e-300
-RTOL_GAINS = 1e-11
 RTOL_POLY = 5e-15
 RTOL_LOOP = 4e-15
+
+
+def rtol_gains(states):
+    return 1e-15 * 3.0**states
 
 valid_gain_args = st.tuples(st.integers(1, 8), st.floats(1e-2, 1e4))
 
@@ -129,7 +134,8 @@ def test_observer_gains():
             seen.works += 1
             assert finite(gains)
             # chain order + 1 states for the PI-observer (eq. 12), + 0 for Luenberger
-            np.testing.assert_allclose(gains, butterworth(int(order) + states, float(bandwidth)), rtol=RTOL_GAINS)
+            n = int(order) + states
+            np.testing.assert_allclose(gains, butterworth(n, float(bandwidth)), rtol=rtol_gains(n))
 
     check()
     seen.check(0.25)
@@ -236,7 +242,7 @@ def test_controller_construction():
         states = 1 if a["observer"] == "pi" else 0
         assert len(ctrl.observer_gains) == 3
         for g, r, w in zip(ctrl.observer_gains, (2, 4, 2), bw):
-            np.testing.assert_allclose(g, butterworth(r + states, w), rtol=RTOL_GAINS)
+            np.testing.assert_allclose(g, butterworth(r + states, w), rtol=rtol_gains(r + states))
         ref = np.zeros(2) if a["reference"] is None else np.asarray(a["reference"], dtype=float)
         np.testing.assert_array_equal(ctrl.reference, ref)
 
