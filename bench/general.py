@@ -58,7 +58,7 @@ def main(build: Path, repeat: int = 5) -> dict:
 
 
 if __name__ == "__main__":
-    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser = argparse.ArgumentParser(description=" ".join(__doc__.split("\n\n")[0].split()))
     parser.add_argument("--build", type=Path, default=Path(tempfile.mkdtemp(prefix="pi_robust_bench_general_")))
     parser.add_argument("--repeat", type=int, default=5)
     ns = parser.parse_args()

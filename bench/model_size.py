@@ -72,7 +72,7 @@ def measure(n: int, repeat: int) -> dict:
 
 
 if __name__ == "__main__":
-    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser = argparse.ArgumentParser(description=" ".join(__doc__.split("\n\n")[0].split()))
     parser.add_argument("--sizes", type=int, nargs="+", default=list(range(3, 11)), help="state counts (>= 2)")
     parser.add_argument("--repeat", type=int, default=5, help="runs per timing (best is kept)")
     args = parser.parse_args()

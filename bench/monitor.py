@@ -52,7 +52,7 @@ def build(native: bool) -> Path:
 
 
 def main(argv=None):
-    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser = argparse.ArgumentParser(description=" ".join(__doc__.split("\n\n")[0].split()))
     parser.add_argument("--quick", action="store_true", help="fewer calibration runs and rounds")
     parser.add_argument("--native", action="store_true", help="build with -march=native")
     ns = parser.parse_args(argv)

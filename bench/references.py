@@ -49,7 +49,7 @@ def main(repeat: int = 7, t_final: float = 2.0, dt: float = 1e-4) -> dict:
 
 
 if __name__ == "__main__":
-    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser = argparse.ArgumentParser(description=" ".join(__doc__.split("\n\n")[0].split()))
     parser.add_argument("--repeat", type=int, default=7, help="interleaved rounds (best of them is reported)")
     parser.add_argument("--t-final", type=float, default=2.0, help="simulated seconds per run")
     args = parser.parse_args()

@@ -50,7 +50,7 @@ def main(build: Path, system: str = "damped_two_mass", t_final=None) -> dict:
 
 
 if __name__ == "__main__":
-    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser = argparse.ArgumentParser(description=" ".join(__doc__.split("\n\n")[0].split()))
     parser.add_argument("--system", choices=sorted(CASES), default="damped_two_mass")
     parser.add_argument("--build", type=Path, default=Path(tempfile.mkdtemp(prefix="pi_robust_gen_")))
     ns = parser.parse_args()
