@@ -213,3 +213,67 @@ def test_compiler_failure_is_a_clear_error(monkeypatch, tmp_path):
     with pytest.raises(codegen.CompilationError, match="(?s)did not compile.*deliberately broken") as info:
         systems.damped_two_mass(k=22.0).compile(cache_dir=tmp_path)
     assert "source kept at" in str(info.value)
+
+
+# ---- when the vector relative degree is not defined: dynamic extension (issue 21) --------------
+
+def _unicycle():
+    x, y, th, v, w = sp.symbols("x y th v w")
+    return ControlAffineSystem([x, y, th], [v, w], [0, 0, 0], [[sp.cos(th), 0], [sp.sin(th), 0], [0, 1]], [x, y],
+                               name="Unicycle", operating_point={th: 0.3})
+
+
+def _planar_quadrotor(m=0.5, grav=9.81, J=0.01):
+    """x'' = -T sin(phi) / m, z'' = T cos(phi) / m - g, phi'' = tau / J; outputs (x, z)."""
+    X, Z, phi, vx, vz, om, T, tau = sp.symbols("X Z phi vx vz om T tau")
+    return ControlAffineSystem([X, Z, phi, vx, vz, om], [T, tau], [vx, vz, om, 0, -grav, 0],
+                               [[0, 0], [0, 0], [0, 0], [-sp.sin(phi) / m, 0], [sp.cos(phi) / m, 0], [0, 1 / J]],
+                               [X, Z], name="PlanarQuadrotor")
+
+
+def test_a_gamma_singular_everywhere_is_diagnosed_with_the_inputs_to_extend():
+    uni = _unicycle()
+    reach = uni.input_reach()
+    # x' = v cos(th), y' = v sin(th): v at the first derivative, w never (f = 0: no Lie derivative
+    # of h along f carries th's rate)
+    assert reach.orders.tolist() == [[1, 0], [1, 0]] and reach.generic_rank == 1 and not reach.defined
+    assert [reach.input_names[j] for j in reach.blocking] == ["v"]
+    with pytest.raises(ValueError, match=r"singular at every state.*rank 1 of 2.*no operating point can help"
+                                         r"(.|\n)*integrators in front of v(.|\n)*dynamic_extension"):
+        uni.check_operating_point()
+    quad = _planar_quadrotor()
+    reach = quad.input_reach()
+    # T reaches x and z at the second derivative along (-sin phi, cos phi); tau only at the fourth
+    assert reach.orders.tolist() == [[2, 0], [2, 0]] and reach.searched == (4, 4)
+    assert [reach.input_names[j] for j in reach.blocking] == ["T"]
+    with pytest.raises(ValueError, match="integrators in front of T"):
+        quad.compile()
+
+
+def test_dynamic_extension_of_the_unicycle_and_the_planar_quadrotor():
+    ext = _unicycle().dynamic_extension()
+    assert ext.integrators == (("v", 1),) and ext.input_states == (3, -1)
+    s = ext.system
+    assert [str(v) for v in s.states] == ["x", "y", "th", "v"] and [str(u) for u in s.inputs] == ["v_d1", "w"]
+    assert s.relative_degree == (2, 2) and s.total_relative_degree == s.n_states == 4
+    # Gamma of the extended unicycle: [[cos th, -v sin th], [sin th, v cos th]], det = v
+    th, v = 0.7, 1.3
+    gamma = np.array(s.lambdify(s.decoupling_matrix)(np.array([0.1, -0.2, th, v])), dtype=float)
+    np.testing.assert_allclose(gamma, [[np.cos(th), -v * np.sin(th)], [np.sin(th), v * np.cos(th)]], rtol=1e-14)
+    np.testing.assert_array_equal(ext.plant_input([0, 0, 0.3, 2.0], [0.5, -1.0]), [2.0, -1.0])
+    # the extension's own singularity: at rest (v = 0, the operating point) Gamma is singular there only
+    with pytest.raises(ValueError, match="singular at the operating point"):
+        s.check_operating_point()
+    assert s.input_reach().defined
+
+    m, J = 0.5, 0.01
+    quad = _planar_quadrotor(m=m, J=J).dynamic_extension()
+    assert quad.integrators == (("T", 2),) and quad.input_states == (6, -1)
+    s = quad.system
+    assert [str(u) for u in s.inputs] == ["T_d2", "tau"] and s.relative_degree == (4, 4) and s.n_states == 8
+    # the integrators start at the hover thrust m g, its rate at 0
+    np.testing.assert_allclose(s.operating_point, [0, 0, 0, 0, 0, 0, m * 9.81, 0], rtol=1e-14)
+    # at hover x'''' = -(T / (m J)) tau, z'''' = T'' / m
+    np.testing.assert_allclose(s.check_operating_point(), [[0, -m * 9.81 / (m * J)], [1 / m, 0]], rtol=1e-12)
+    with pytest.raises(ValueError, match="is defined already: no dynamic extension is needed"):
+        s.dynamic_extension()

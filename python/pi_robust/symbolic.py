@@ -35,6 +35,8 @@ import sympy as sp
 
 __all__ = [
     "ControlAffineSystem",
+    "DynamicExtension",
+    "InputReach",
     "Reconstruction",
     "RegularityReport",
     "ZeroDynamics",
@@ -190,6 +192,79 @@ class Reconstruction:
     def method(self) -> str:
         """"closed form" or "newton"."""
         return "newton" if self.solution is None else "closed form"
+
+
+@dataclasses.dataclass(frozen=True)
+class InputReach:
+    """Which input reaches which output at which derivative, and whether the vector relative
+    degree is defined (:meth:`ControlAffineSystem.input_reach`).
+
+    Attributes
+    ----------
+    orders : ndarray (m, l) of int
+        orders[i, j]: the lowest k with L_{g_j} L_f^{k-1} h_i not identically zero (u_j appears
+        in y_i^(k)), searched up to `searched[i]`; 0 where u_j does not appear that early.
+    searched : tuple of int
+        Per output, the highest derivative searched (its relative degree + 2, at most n).
+    generic_rank : int
+        The rank of the decoupling matrix Gamma(x) at random states: below m, Gamma is singular
+        at every state (the vector relative degree is not defined, no operating point helps).
+    blocking : tuple of int
+        The inputs that reach several outputs first along one direction (the rows of Gamma in
+        which u_j appears have a lower rank than their number): the inputs a dynamic extension
+        delays, computed from Gamma. Empty when Gamma is generically regular.
+    output_names, input_names : tuple of str
+    """
+
+    orders: np.ndarray
+    searched: Tuple[int, ...]
+    generic_rank: int
+    blocking: Tuple[int, ...]
+    output_names: Tuple[str, ...]
+    input_names: Tuple[str, ...]
+
+    @property
+    def defined(self) -> bool:
+        """True when Gamma has full rank at generic states."""
+        return self.generic_rank == len(self.output_names)
+
+    def __str__(self) -> str:
+        lines = []
+        for i, out in enumerate(self.output_names):
+            parts = [f"{self.input_names[j]} at derivative {k}" for j, k in enumerate(self.orders[i]) if k]
+            missing = [self.input_names[j] for j, k in enumerate(self.orders[i]) if not k]
+            text = f"  {out}: " + (", ".join(parts) if parts else "no input")
+            if missing:
+                text += f" (not up to derivative {self.searched[i]}: {', '.join(missing)})"
+            lines.append(text)
+        return "\n".join(lines)
+
+
+@dataclasses.dataclass(frozen=True)
+class DynamicExtension:
+    """How :meth:`ControlAffineSystem.dynamic_extension` extended a system.
+
+    Attributes
+    ----------
+    system : ControlAffineSystem
+        The extended system: the plant's states, then one integrator state per delay; its inputs
+        are the plant's, each delayed one replaced by its highest derivative.
+    integrators : tuple of (str, int)
+        Per delayed plant input, its name and how many integrators precede it (the quadrotor's
+        thrust: ("T", 2)).
+    input_states : tuple of int
+        Per plant input, the index in the extended state of the plant input's value (-1: the
+        input is the extended system's input itself).
+    """
+
+    system: "ControlAffineSystem"
+    integrators: Tuple[Tuple[str, int], ...]
+    input_states: Tuple[int, ...]
+
+    def plant_input(self, x, v) -> np.ndarray:
+        """The plant's input u for the extended state `x` and the extended input `v`."""
+        x, v = np.asarray(x, dtype=float), np.asarray(v, dtype=float)
+        return np.array([x[k] if k >= 0 else v[j] for j, k in enumerate(self.input_states)])
 
 
 def chain_symbol(i: int, j: int) -> sp.Symbol:
@@ -470,11 +545,179 @@ class ControlAffineSystem:
                              f"(Gamma = {gamma.tolist()}): choose an operating point inside the model's domain")
         s = np.linalg.svd(gamma, compute_uv=False)
         if s[-1] <= 1e-12 * max(s[0], 1e-300):
+            reach = self.input_reach()
+            if not reach.defined:
+                names = ", ".join(reach.input_names[j] for j in reach.blocking)
+                raise ValueError(
+                    f"the decoupling matrix Gamma is singular at every state, not only at the operating point "
+                    f"(rank {reach.generic_rank} of {self.n_outputs} at random states): the vector relative degree "
+                    f"is not defined and no operating point can help. Where each input first appears:\n{reach}\n"
+                    f"{names} reach{'es' if len(reach.blocking) == 1 else ''} several outputs along one direction "
+                    f"before the other inputs do: a dynamic extension is needed (integrators in front of {names}); "
+                    f"system.dynamic_extension() builds it")
             raise ValueError(
                 f"the decoupling matrix Gamma is singular at the operating point x0 = {x0.tolist()} "
                 f"(singular values {s.tolist()}): the linearizing law u = Gamma^-1 (v - alpha) is undefined there"
             )
         return gamma
+
+    def _gamma_samples(self) -> np.ndarray:
+        """Gamma at the random states of the numeric zero tests (k, m, l); non-finite ones dropped."""
+        fn = self.lambdify(self.decoupling_matrix)
+        out = []
+        with np.errstate(all="ignore"):
+            for p in self._numeric_points:
+                g = np.array(fn(p), dtype=float).reshape(self.n_outputs, self.n_inputs)
+                if np.all(np.isfinite(g)):
+                    out.append(g)
+        return np.array(out)
+
+    def input_reach(self) -> InputReach:
+        """Which input appears in which output's derivative first, the generic rank of Gamma and
+        the inputs that block it (see :class:`InputReach`).
+
+        Examples
+        --------
+        The unicycle, x' = v cos(th), y' = v sin(th), th' = w with outputs (x, y): v reaches both
+        outputs at the first derivative along one direction, w not before the second.
+
+        >>> import sympy as sp
+        >>> x, y, th, v, w = sp.symbols("x y th v w")
+        >>> uni = ControlAffineSystem([x, y, th], [v, w], [0, 0, 0],
+        ...                           [[sp.cos(th), 0], [sp.sin(th), 0], [0, 1]], [x, y])
+        >>> reach = uni.input_reach()
+        >>> reach.generic_rank, [reach.input_names[j] for j in reach.blocking]
+        (1, ['v'])
+        """
+        n, m, l = self.n_states, self.n_outputs, self.n_inputs
+        degrees = self.relative_degree
+        orders = np.zeros((m, l), dtype=int)
+        searched = []
+        for i in range(m):
+            top = min(n, degrees[i] + 2)
+            searched.append(top)
+            phi = self.h[i]
+            for k in range(1, top + 1):
+                for j in range(l):
+                    if orders[i, j] == 0 and not self._is_zero(self.lie_derivative(phi, self.g[:, j])):
+                        orders[i, j] = k
+                if np.all(orders[i] > 0):
+                    break
+                phi = self.lie_derivative(phi, self.f)
+        samples = self._gamma_samples()
+        rank = max((self._rank(g) for g in samples), default=0)
+        blocking = []
+        if rank < m and samples.size:
+            g = samples[0]
+            scale = max(np.abs(g).max(), 1e-300)
+            for j in range(l):
+                rows = np.flatnonzero(np.abs(g[:, j]) > 1e-9 * scale)
+                if rows.size > 1 and self._rank(g[rows]) < rows.size:
+                    blocking.append(j)
+        return InputReach(orders, tuple(searched), int(rank), tuple(blocking),
+                          tuple(str(e) for e in self.h), tuple(str(u) for u in self.inputs))
+
+    def dynamic_extension(self, *, max_steps: Optional[int] = None) -> DynamicExtension:
+        """The system with integrators in front of the inputs that reach the outputs too early,
+        until the vector relative degree is defined (a dynamic extension, Isidori, *Nonlinear
+        Control Systems*, sec. 5.4).
+
+        Each step delays every input that :meth:`input_reach` finds blocking: the input becomes a
+        state and its derivative the new input (named ``<u>_d1``, ``<u>_d2``, ...). The extended
+        system's operating point holds the plant's, with each delayed input at the value that
+        keeps the operating point in equilibrium (least squares of f + g u = 0 there: the hover
+        thrust) and its derivatives at zero. It is a :class:`ControlAffineSystem` like any other:
+        analyse it, compile it and control it; in a simulation of the extended system its
+        integrator states are part of the plant (give them as ``measured_states`` when compiling:
+        the controller knows them exactly).
+
+        Parameters
+        ----------
+        max_steps : int, optional
+            At most this many steps (default n).
+
+        Returns
+        -------
+        DynamicExtension
+
+        Raises
+        ------
+        ValueError
+            If the relative degree is defined already (nothing to extend), or if no step finds an
+            input to delay, or if `max_steps` steps do not define it: no extension of this kind
+            helps.
+        """
+        limit = self.n_states if max_steps is None else int(max_steps)
+        if limit < 1:
+            raise ValueError(f"max_steps must be >= 1, got {max_steps!r}")
+        if self.input_reach().defined:
+            raise ValueError(f"{self.name}: the vector relative degree {self.relative_degree} is defined already: "
+                             "no dynamic extension is needed")
+        system, counts = self, {}
+        x0 = self.operating_point
+        with np.errstate(all="ignore"):
+            f0 = np.array(self.lambdify(self.f)(x0), dtype=float).ravel()
+            g0 = np.array(self.lambdify(self.g)(x0), dtype=float).reshape(self.n_states, self.n_inputs)
+        u0 = np.linalg.lstsq(g0, -f0, rcond=None)[0] if np.all(np.isfinite(g0)) and np.all(np.isfinite(f0)) \
+            else np.zeros(self.n_inputs)
+        # per plant input: the symbols of its chain (value, first derivative, ...); last = current input
+        chains = [[u] for u in self.inputs]
+        for _ in range(limit):
+            reach = system.input_reach()
+            if reach.defined:
+                break
+            if not reach.blocking:
+                raise ValueError(f"{self.name}: Gamma stays singular at every state (rank {reach.generic_rank} of "
+                                 f"{self.n_outputs}) and no input blocks it alone: a dynamic extension of this kind "
+                                 "does not define the relative degree")
+            system = system._delayed(reach.blocking, chains, counts)
+        else:
+            raise ValueError(f"{self.name}: {limit} steps of dynamic extension did not define the vector relative "
+                             f"degree (Gamma's rank at random states: {system.input_reach().generic_rank} of "
+                             f"{self.n_outputs})")
+        point = list(self.operating_point)
+        for j, chain in enumerate(chains):
+            point += [float(u0[j]) if k == 0 else 0.0 for k in range(len(chain) - 1)]
+        system.operating_point = system._state_vector(np.array(point), "operating_point")
+        system.name = f"{self.name}Extended"
+        index = {s: k for k, s in enumerate(system.states)}
+        input_states = tuple(index[chain[0]] if len(chain) > 1 else -1 for chain in chains)
+        integrators = tuple((str(self.inputs[j]), len(chain) - 1) for j, chain in enumerate(chains) if len(chain) > 1)
+        return DynamicExtension(system, integrators, input_states)
+
+    def _delayed(self, blocking, chains, counts) -> "ControlAffineSystem":
+        """One step of dynamic extension: each input in `blocking` becomes a state, its derivative
+        the new input (`chains`: per plant input its symbols so far, updated)."""
+        n = self.n_states
+        states, f, g_cols, inputs = list(self.states), sp.Matrix(self.f), [], []
+        new_rows = []
+        for j, u in enumerate(self.inputs):
+            if j in blocking:
+                chain = next(c for c in chains if c[-1] == u)
+                counts[chain[0]] = counts.get(chain[0], 0) + 1
+                nu = sp.Symbol(f"{chain[0]}_d{counts[chain[0]]}")
+                chain.append(nu)
+                states.append(u)
+                f = f + self.g[:, j] * u
+                new_rows.append(len(inputs))
+                inputs.append(nu)
+                g_cols.append(None)
+            else:
+                inputs.append(u)
+                g_cols.append(self.g[:, j])
+        k = len(states) - n
+        f = f.col_join(sp.zeros(k, 1))
+        g = sp.zeros(n + k, len(inputs))
+        extra = 0
+        for j, col in enumerate(g_cols):
+            if col is None:
+                g[n + extra, j] = 1
+                extra += 1
+            else:
+                g[:n, j] = col
+        E = self.E.col_join(sp.zeros(k, self.E.shape[1]))
+        return ControlAffineSystem(states, inputs, f, g, list(self.h), E=E, params=self.params, name=self.name,
+                                   disturbance_names=self.disturbance_names)
 
     def check_regularity(self, box, *, samples: int = 2000, seed: int = 0,
                          condition_limit: float = 1e8, min_singular_value: float = 0.0) -> RegularityReport:
