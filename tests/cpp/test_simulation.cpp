@@ -47,6 +47,16 @@ pi_robust::SimulationLog run(bool sampled, double dt, double t_final) {
   return log;
 }
 
+// The sampled run's plant step: 1e-5 s (ten RK4 steps per 10 kHz sample); under AddressSanitizer
+// (-O0, instrumented, about 50x slower) 1e-4 s, one step per sample: the same code paths at a
+// tenth of the steps (the sanitizers look for memory errors and undefined behaviour, which do
+// not depend on the step).
+#if defined(__SANITIZE_ADDRESS__)
+constexpr double kSampledDt = 1e-4;
+#else
+constexpr double kSampledDt = 1e-5;
+#endif
+
 void paper_continuous_and_sampled() {
   const pi_robust::SimulationLog cont = run(false, 1e-4, 2.0);
   PR_CHECK(!cont.diverged);
@@ -69,9 +79,9 @@ void paper_continuous_and_sampled() {
   // The transient is not trivially small: the check above is not vacuous.
   PR_CHECK(worst_after(cont, 2, 0.3, 0.0) > 0.1);
 
-  const pi_robust::SimulationLog samp = run(true, 1e-5, 2.0);
+  const pi_robust::SimulationLog samp = run(true, kSampledDt, 2.0);
   PR_CHECK(!samp.diverged);
-  PR_CHECK(samp.steps == 200000);
+  PR_CHECK(samp.steps == std::lround(2.0 / kSampledDt));
   const double s1 = worst_after(samp, 0, 0.25, 1.0), s3 = worst_after(samp, 2, 0.3, 1.0);
   std::printf("sampled 10 kHz: max |x1 - 0.25| = %.3g, max |x3 - 0.3| = %.3g for t >= 1\n", s1, s3);
   PR_CHECK(s1 < 1e-3);
