@@ -132,10 +132,11 @@ def test_runs_that_cannot_share_lanes_run_alone_and_agree():
     assert_tables_equal(kept, simulate_batch(runs[:3], lanes=1, record_every=100, **RUN))
 
 
-@pytest.mark.parametrize("name", ["dc_motor", "magnetic_levitation_newton", "quadruple_tank"])
+@pytest.mark.parametrize("name", ["dc_motor", "magnetic_levitation_newton"])
 def test_generated_models_run_in_lanes_bit_identically(compiled, name):
     """A generated model of the general class (closed-form or Newton reconstruction, integrated
-    zero dynamics): the lanes reconstruct lane by lane through each lane's own model."""
+    zero dynamics): the lanes reconstruct lane by lane through each lane's own model. (Two models:
+    each batch part is a build of its own, about 40 s of the test command's 12-minute budget.)"""
     plant = compiled[name]
     assert plant._core.lane_capable
     assert "using Rebind" in plant.header_path.read_text()
