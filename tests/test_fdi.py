@@ -193,6 +193,21 @@ def test_online_monitor_alarms_when_offline_evaluation_does(ctrl, fault_free):
                          t_final=T_FINAL, dt=1e-4, settling_time=0.5, progress=False)
     np.testing.assert_array_equal(out.info["monitor"]["peak_statistic"][0], s.max(axis=1))
     assert out.table["alarm_samples"][0] == over.sum()
+    # the detector's plain settings value runs the same monitor (what the loops consume)
+    settings = det.monitor_settings(TS)
+    assert settings.channel_names == det.channel_names and settings.sample_time == TS
+    again = pr.simulate(pr.ThreeMassChain(), ctrl, t_final=T_FINAL, dt=1e-4, sample_time=TS, disturbance=D,
+                        faults=[F.ActuatorGain("u2", 0.7, 1.0)], monitor=settings)
+    assert again.info["monitor"] == res.info["monitor"]
+    with pytest.raises(ValueError, match="the settings are for sample_time 0.0001 s, the loop samples every 0.0002"):
+        pr.simulate(pr.ThreeMassChain(), ctrl, t_final=T_FINAL, dt=1e-4, sample_time=2e-4, disturbance=D,
+                    monitor=settings)
+    with pytest.raises(ValueError, match="made for another model or observer"):
+        pr.simulate(pr.ThreeMassChain(), pr.paper_controller("luenberger"), t_final=T_FINAL, dt=1e-4, sample_time=TS,
+                    disturbance=D, monitor=settings)
+    with pytest.raises(TypeError, match="monitor must be a calibrated pi_robust.fdi.Detector or None, got dict"):
+        pr.simulate(pr.ThreeMassChain(), ctrl, t_final=T_FINAL, dt=1e-4, sample_time=TS, disturbance=D,
+                    monitor=settings.as_dict())
 
 
 def test_calibration_from_scenarios_equals_calibration_from_results(ctrl, fault_free):

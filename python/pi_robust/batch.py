@@ -83,7 +83,7 @@ class Scenario(_loop.Loop):
     faults : sequence of pi_robust.faults faults, optional
         Faults of the true loop (:mod:`pi_robust.faults`), as in :func:`pi_robust.simulate`;
         onset times are checked against the batch's ``t_final`` by :func:`simulate_batch`.
-    monitor : pi_robust.fdi.Detector, optional
+    monitor : pi_robust.fdi.Detector or pi_robust.monitoring.MonitorSettings, optional
         A calibrated fault detector run online in the sampled controller's step; the table gets
         ``alarm_time``, ``alarm_channel`` and ``alarm_samples``.
 

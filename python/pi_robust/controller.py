@@ -424,7 +424,8 @@ class IoLinearizingController:
         Written atomically (a temporary file in the same directory, then renamed), so a crash
         never leaves a half-written design. Returns the path. Only constant references are
         exported (a C++ loop sets its own trajectory with ``set_reference_state``). `monitor`: a
-        :class:`pi_robust.fdi.Detector` calibrated on runs sampled at `sample_time`, whose
+        :class:`pi_robust.fdi.Detector` calibrated on runs sampled at `sample_time` (or its
+        :class:`~pi_robust.monitoring.MonitorSettings`), whose
         thresholds the file carries (``load_controller`` then sets the monitor up).
         """
         from pathlib import Path

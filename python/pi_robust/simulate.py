@@ -104,7 +104,7 @@ def simulate(
         Faults of the true loop (:mod:`pi_robust.faults`): actuator bias or loss of
         effectiveness, sensor bias or drift, parameter changes, each from its onset time (within
         [0, t_final]) on. The controller does not know them. ``result.info["faults"]`` lists them.
-    monitor : pi_robust.fdi.Detector, optional
+    monitor : pi_robust.fdi.Detector or pi_robust.monitoring.MonitorSettings, optional
         A calibrated fault detector to run online, inside the controller's step (sampled mode
         only): ``result.info["monitor"]`` holds its first alarm (time, residual channel) and the
         number of samples in alarm; ``result.info["status_counts"]["fault_alarm"]`` counts the
