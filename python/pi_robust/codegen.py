@@ -47,19 +47,29 @@ class CompilationError(RuntimeError):
     """The generated model could not be built (no compiler, or the compiler failed)."""
 
 
-class _Printer(CXX17CodePrinter):
-    """C++17 printer writing small integer powers as products (std::pow is slow for them)."""
+class PowerAsProducts:
+    """Printer mixin writing small integer powers as products (a pow call is slow for them),
+    reciprocals as divisions and square roots as `_sqrt`: the C++ printer here and the C99
+    printer of :mod:`pi_robust.export_c` print the same expressions the same way. `_one` is the
+    literal 1 of the printed type."""
+
+    _one = "1.0"
+    _sqrt = "std::sqrt"
 
     def _print_Pow(self, expr):
         base, exp = expr.as_base_exp()
         if exp.is_Integer and 2 <= abs(int(exp)) <= 5:
             prod = "*".join([f"({self._print(base)})"] * abs(int(exp)))
-            return f"({prod})" if exp > 0 else f"(1.0/({prod}))"
+            return f"({prod})" if exp > 0 else f"({self._one}/({prod}))"
         if exp == -1:
-            return f"(1.0/({self._print(base)}))"
+            return f"({self._one}/({self._print(base)}))"
         if exp == sp.Rational(1, 2):
-            return f"std::sqrt({self._print(base)})"
+            return f"{self._sqrt}({self._print(base)})"
         return super()._print_Pow(expr)
+
+
+class _Printer(PowerAsProducts, CXX17CodePrinter):
+    """C++17 printer writing small integer powers as products (std::pow is slow for them)."""
 
 
 #: The math functions pi_robust::math provides for double and for Lanes<W> (lanes.hpp): generated
@@ -81,15 +91,18 @@ def lane_capable(code: str) -> bool:
     return "?" not in code and _STD_CALL.search(code) is None
 
 
-def _cse_block(assignments: Sequence[Tuple[str, sp.Expr]], indent: str = "    ") -> str:
-    """C++ statements computing every (target, expression) with common subexpressions shared,
-    in the model's scalar type S (double or Lanes<W>)."""
+def _cse_block(assignments: Sequence[Tuple[str, sp.Expr]], indent: str = "    ", *, printer=None,
+               scalar: str = "S", finish=_generic) -> str:
+    """Statements computing every (target, expression) with common subexpressions shared
+    (sympy's cse): by default C++ in the model's scalar type S (double or Lanes<W>); `printer`
+    (a sympy code printer), `scalar` (the temporaries' type) and `finish` (applied to every
+    printed expression) let :mod:`pi_robust.export_c` print the same block as C99."""
     targets = [t for t, _ in assignments]
     exprs = [e for _, e in assignments]
     replacements, reduced = sp.cse(exprs, symbols=sp.numbered_symbols("t_"), optimizations="basic")
-    printer = _Printer()
-    lines = [f"{indent}const S {sym} = {_generic(printer.doprint(val))};" for sym, val in replacements]
-    lines += [f"{indent}{t} = {_generic(printer.doprint(e))};" for t, e in zip(targets, reduced)]
+    printer = _Printer() if printer is None else printer
+    lines = [f"{indent}const {scalar} {sym} = {finish(printer.doprint(val))};" for sym, val in replacements]
+    lines += [f"{indent}{t} = {finish(printer.doprint(e))};" for t, e in zip(targets, reduced)]
     return "\n".join(lines)
 
 
@@ -252,10 +265,22 @@ def _indent(code: str, by: str = "  ") -> str:
     return "\n".join(by + line if line else line for line in code.split("\n"))
 
 
-def _mechanical_header(system, mech) -> str:
+def model_items(system, config: dict) -> dict:
+    """The expressions of a generated model, before printing: per block of the header a list of
+    (target, sympy expression) in the header's names (states ``x(i)``, parameters ``p_[i]``,
+    parameter-only constants ``c_[i]``, chain estimates ``chains(i)``, ...), and ``constants``,
+    the (``c_[i]`` symbol, expression in ``p_[i]``) of the hoisted constants. One source of the
+    expressions for the C++ header (:func:`generate_header`) and the C export
+    (:mod:`pi_robust.export_c`), which print them with their own printers. `config`: from
+    :func:`model_config`."""
+    if config["structure"] == "general":
+        return _general_items(system, config["reconstruction"])
+    return _mechanical_items(system, config["mechanical"])
+
+
+def _mechanical_items(system, mech) -> dict:
     nq = mech["n_positions"]
-    name = system.name
-    nx, nu, ny, nd = system.n_states, system.n_inputs, system.n_outputs, system.n_disturbances
+    nu, ny, nd = system.n_inputs, system.n_outputs, system.n_disturbances
     ne = len(mech["extra_coordinates"])
     params = list(system.params)
     x_sym = {s: sp.Symbol(f"x({i})") for i, s in enumerate(system.states)}
@@ -281,25 +306,37 @@ def _mechanical_header(system, mech) -> str:
         m_rows.append([1 if c == j else 0 for c in range(nq)])
     E_a = system.E[nq:, :]
 
-    drift = _cse_block([(f"a({i})", raw(f_raw[nq + i])) for i in range(nq)])
+    items = {"drift": [(f"a({i})", raw(f_raw[nq + i])) for i in range(nq)]}
     # the accelerations with u (and d) as symbols: the products with G and E_a are multiplied
     # out symbolically, so structural zeros cost nothing (no dense G u, E_a d at run time)
     u_sym = [sp.Symbol(f"u({j})") for j in range(nu)]
     d_sym = [sp.Symbol(f"d({k})") for k in range(nd)]
     accel_u = [f_raw[nq + i] + sum(g_raw[nq + i, j] * u_sym[j] for j in range(nu)) for i in range(nq)]
-    accel = _cse_block([(f"a({i})", raw(accel_u[i])) for i in range(nq)])
-    dyn = _cse_block([(f"dx({nq + i})", raw(accel_u[i] + sum(E_a[i, k] * d_sym[k] for k in range(nd))))
-                      for i in range(nq)])
-    gmat = _cse_block([(f"G({i}, {j})", raw(g_raw[nq + i, j])) for i in range(nq) for j in range(nu)])
-    lin_items = ([(f"alpha({i})", raw(alpha_raw[i])) for i in range(ny)]
-                 + [(f"gamma({i}, {j})", raw(gamma_raw[i, j])) for i in range(ny) for j in range(nu)])
-    lin = _cse_block(lin_items)
-    joint = _cse_block(lin_items + [(f"a({i})", raw(f_raw[nq + i])) for i in range(nq)]
-                       + [(f"G({i}, {j})", raw(g_raw[nq + i, j])) for i in range(nq) for j in range(nu)])
-    dmap = _cse_block([(f"M({i}, {j})", raw(m_rows[i][j])) for i in range(ny + ne) for j in range(nq)])
-    emat = _cse_block([(f"Ea_({i}, {j})", raw(E_a[i, j])) for i in range(nq) for j in range(nd)])
-    consts = _cse_block([(str(sym), sp.sympify(expr).xreplace(sub)) for expr, sym in hoist.table.items()])
-    n_const = len(hoist.table)
+    items["accel"] = [(f"a({i})", raw(accel_u[i])) for i in range(nq)]
+    items["dyn"] = [(f"dx({nq + i})", raw(accel_u[i] + sum(E_a[i, k] * d_sym[k] for k in range(nd))))
+                    for i in range(nq)]
+    items["gmat"] = [(f"G({i}, {j})", raw(g_raw[nq + i, j])) for i in range(nq) for j in range(nu)]
+    items["lin"] = ([(f"alpha({i})", raw(alpha_raw[i])) for i in range(ny)]
+                    + [(f"gamma({i}, {j})", raw(gamma_raw[i, j])) for i in range(ny) for j in range(nu)])
+    items["joint"] = (items["lin"] + [(f"a({i})", raw(f_raw[nq + i])) for i in range(nq)]
+                      + [(f"G({i}, {j})", raw(g_raw[nq + i, j])) for i in range(nq) for j in range(nu)])
+    items["dmap"] = [(f"M({i}, {j})", raw(m_rows[i][j])) for i in range(ny + ne) for j in range(nq)]
+    items["emat"] = [(f"Ea_({i}, {j})", raw(E_a[i, j])) for i in range(nq) for j in range(nd)]
+    items["constants"] = [(str(sym), sp.sympify(expr).xreplace(sub)) for expr, sym in hoist.table.items()]
+    return items
+
+
+def _mechanical_header(system, mech) -> str:
+    nq = mech["n_positions"]
+    name = system.name
+    nx, nu, ny, nd = system.n_states, system.n_inputs, system.n_outputs, system.n_disturbances
+    ne = len(mech["extra_coordinates"])
+    params = list(system.params)
+    items = _mechanical_items(system, mech)
+    drift, accel, dyn, gmat, lin, joint, dmap, emat, consts = (
+        _cse_block(items[key]) for key in ("drift", "accel", "dyn", "gmat", "lin", "joint", "dmap", "emat",
+                                           "constants"))
+    n_const = len(items["constants"])
     lanes = lane_capable("\n".join([drift, accel, dyn, gmat, lin, joint]))
 
     def arr(values):
@@ -437,17 +474,11 @@ using {name} = {name}Tpl<double>;
 NEWTON_ITERATIONS = 12  #: the fixed iteration cap of a generated Newton reconstruction
 
 
-def _general_header(system, rec) -> str:
-    """The header of a system of eq. 1 outside the mechanical class (see the module docstring)."""
+def _general_items(system, rec) -> dict:
     from .symbolic import chain_symbol
 
-    name = system.name
     n, nu, ny, nd = system.n_states, system.n_inputs, system.n_outputs, system.n_disturbances
     measured, zero, unknowns = rec.measured, rec.zero_coordinates, rec.unknowns
-    nm = ny + len(measured)
-    nzd = len(zero)
-    nc = sum(system.relative_degree)
-    nuk = len(unknowns)
     params = list(system.params)
     p_sym = {p: sp.Symbol(f"p_[{i}]") for i, p in enumerate(params)}
     hoist = _Hoister(params)
@@ -466,39 +497,65 @@ def _general_header(system, rec) -> str:
     d_sym = [sp.Symbol(f"d({k})") for k in range(nd)]
     field_u = [f_raw[i] + sum(g_raw[i, j] * u_sym[j] for j in range(nu)) for i in range(n)]
 
-    dyn = _cse_block([(f"dx({i})", coded(field_u[i] + sum(E[i, k] * d_sym[k] for k in range(nd))))
-                      for i in range(n)])
-    lin = _cse_block([(f"alpha({i})", coded(alpha_raw[i])) for i in range(ny)]
-                     + [(f"gamma({i}, {j})", coded(gamma_raw[i, j])) for i in range(ny) for j in range(nu)])
-    meas = _cse_block([(f"y({i})", coded(system.h[i])) for i in range(ny)]
-                      + [(f"y({ny + j})", coded(system.states[k])) for j, k in enumerate(measured)])
-    outp = _cse_block([(f"y({i})", coded(system.h[i])) for i in range(ny)])
-    zrate = _cse_block([(f"dzeta({j})", coded(field_u[k])) for j, k in enumerate(zero)])
+    items = {"dyn": [(f"dx({i})", coded(field_u[i] + sum(E[i, k] * d_sym[k] for k in range(nd))))
+                     for i in range(n)]}
+    items["lin"] = ([(f"alpha({i})", coded(alpha_raw[i])) for i in range(ny)]
+                    + [(f"gamma({i}, {j})", coded(gamma_raw[i, j])) for i in range(ny) for j in range(nu)])
+    items["meas"] = ([(f"y({i})", coded(system.h[i])) for i in range(ny)]
+                     + [(f"y({ny + j})", coded(system.states[k])) for j, k in enumerate(measured)])
+    items["outp"] = [(f"y({i})", coded(system.h[i])) for i in range(ny)]
+    items["zrate"] = [(f"dzeta({j})", coded(field_u[k])) for j, k in enumerate(zero)]
     x = sp.Matrix(system.states)
     m_rows = sp.Matrix([list(sp.Matrix([chains_raw[i][r - 1]]).jacobian(x)) for i, r in enumerate(system.relative_degree)])
     ME = m_rows * E
-    dmap = _cse_block([(f"ME({i}, {k})", coded(ME[i, k])) for i in range(ny) for k in range(nd)])
+    items["dmap"] = [(f"ME({i}, {k})", coded(ME[i, k])) for i in range(ny) for k in range(nd)]
+    if rec.solution is not None:
+        # the closed-form x^ = Phi^-1: s(k) for every unknown state, in terms of the chains and
+        # the known entries of s (measured states, zero-dynamics coordinates)
+        full: Dict[sp.Symbol, sp.Expr] = {}
+        solution = []
+        for k, expr in rec.solution:
+            e = sp.sympify(expr).xreplace(full)
+            full[system.states[k]] = e
+            solution.append((f"s({k})", coded(e.xreplace(chain_code), "s")))
+        items["solution"] = solution
+    else:
+        # Newton's residuals r and Jacobian J of the chain equations in the unknown states
+        newton = []
+        for e_idx, (i, j) in enumerate(rec.equations):
+            chi = chains_raw[i][j]
+            newton.append((f"r({e_idx})", coded(chi - chain_symbol(i, j), "s").xreplace(chain_code)))
+            for q, k in enumerate(unknowns):
+                newton.append((f"J({e_idx}, {q})", coded(sp.diff(chi, system.states[k]), "s")))
+        items["newton"] = newton
+    items["constants"] = [(str(sym), sp.sympify(expr).xreplace(p_sym)) for expr, sym in hoist.table.items()]
+    return items
+
+
+def _general_header(system, rec) -> str:
+    """The header of a system of eq. 1 outside the mechanical class (see the module docstring)."""
+    name = system.name
+    n, nu, ny, nd = system.n_states, system.n_inputs, system.n_outputs, system.n_disturbances
+    measured, zero, unknowns = rec.measured, rec.zero_coordinates, rec.unknowns
+    nm = ny + len(measured)
+    nzd = len(zero)
+    nc = sum(system.relative_degree)
+    nuk = len(unknowns)
+    params = list(system.params)
+    model = _general_items(system, rec)
+    dyn, lin, meas, outp, zrate, dmap = (_cse_block(model[key])
+                                         for key in ("dyn", "lin", "meas", "outp", "zrate", "dmap"))
     known = [f"    s({k}) = y({ny + j});" for j, k in enumerate(measured)]
     known += [f"    s({k}) = zeta({j});" for j, k in enumerate(zero)]
     op = system.operating_point
 
     if rec.solution is not None:
-        full: Dict[sp.Symbol, sp.Expr] = {}
-        items = []
-        for k, expr in rec.solution:
-            e = sp.sympify(expr).xreplace(full)
-            full[system.states[k]] = e
-            items.append((f"s({k})", coded(e.xreplace(chain_code), "s")))
+        items = model["solution"]
         solve_body = (_cse_block(items) + "\n    if (!s.allFinite()) return false;\n    x_hat = s;\n    return true;")
         newton_fn = ""
         method = "closed form (sympy)"
     else:
-        items = []
-        for e_idx, (i, j) in enumerate(rec.equations):
-            chi = chains_raw[i][j]
-            items.append((f"r({e_idx})", coded(chi - chain_symbol(i, j), "s").xreplace(chain_code)))
-            for q, k in enumerate(unknowns):
-                items.append((f"J({e_idx}, {q})", coded(sp.diff(chi, system.states[k]), "s")))
+        items = model["newton"]
         update = "\n".join(f"      s({k}) -= r({q});" for q, k in enumerate(unknowns))
         scale = " + ".join(f"std::abs(s({k}))" for k in unknowns)
         step = " + ".join(f"std::abs(r({q}))" for q in range(nuk))
@@ -530,8 +587,8 @@ def _general_header(system, rec) -> str:
     x_hat = s;
     return true;"""
         method = f"Newton's method (at most {NEWTON_ITERATIONS} iterations)"
-    consts = _cse_block([(str(sym), sp.sympify(expr).xreplace(p_sym)) for expr, sym in hoist.table.items()])
-    n_const = len(hoist.table)
+    consts = _cse_block(model["constants"])
+    n_const = len(model["constants"])
     lanes = lane_capable("\n".join([dyn, lin, meas, outp, zrate]))
     lane_note = ("lane-capable: the batch steps several runs of it at once (pi_robust/lanes.hpp), the "
                  "reconstruction and the least squares lane by lane" if lanes else
