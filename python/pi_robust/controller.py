@@ -454,6 +454,16 @@ class IoLinearizingController:
         write_atomic(path, lambda fh: fh.write("\n".join(lines) + "\n"), binary=False)
         return path
 
+    def export_c(self, directory, sample_time: float, *, precision: str = "double", prefix: str = "pi_ctrl"):
+        """Write this design's sampled step at `sample_time` as dependency-free C99 for a
+        microcontroller, ``<prefix>.h`` and ``<prefix>.c`` in `directory` (written atomically):
+        ``<prefix>_init``, ``<prefix>_reset`` and ``<prefix>_step`` mirror the C++ ``step`` (the
+        same status bits), in ``precision`` "double" or "float". Returns the two paths. See
+        :func:`pi_robust.export_c.export_c` (what is exported, what raises, the float32 warning)."""
+        from .export_c import export_c
+
+        return export_c(self, directory, sample_time, precision=precision, prefix=prefix)
+
     def with_reference(self, reference) -> "IoLinearizingController":
         """A copy of this design with another constant reference.
 
