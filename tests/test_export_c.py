@@ -16,13 +16,13 @@ from pi_robust import export_c as ec
 from pi_robust import systems
 
 POLES = [(-10, -10), (-50,) * 4]
-TS = 1e-3
+TS = 1e-4  # the paper's sample time (bench/README.md); at 1e-3 its ZOH loop diverges without limits
 C_FLAGS = ["-std=c99", "-Wall", "-Wextra", "-Wpedantic", "-Werror"]
 HOST_CC = shutil.which("gcc") or shutil.which("cc")
 
 
 def paper(observer="pi", form="zoh", **kw):
-    kw.setdefault("input_limits", [(-60.0, 60.0), (-400.0, 400.0)])
+    kw.setdefault("input_limits", [(-60.0, 60.0), (-1500.0, 1500.0)])  # u2 saturates at the start
     return pr.IoLinearizingController(pr.ThreeMassChain(), POLES, observer=observer, observer_form=form,
                                       reference=(0.25, 0.3), **kw)
 
@@ -119,7 +119,7 @@ def test_exported_files_compile_warning_free_as_c99_and_as_cpp(tmp_path, precisi
 @pytest.mark.parametrize("form", ["zoh", "current"])
 def test_paper_controller_double_reproduces_the_cpp_step(tmp_path, observer, form):
     ctrl = paper(observer, form)
-    ys = recorded_measurements(ctrl, 300, disturbance=[5.0, 0.0, 2.0])
+    ys = recorded_measurements(ctrl, 400, disturbance=[5.0, 0.0, 2.0])
     want_u, want_status = cpp_steps(ctrl, ys)
     ctrl.export_c(tmp_path, TS, prefix="tmc")
     got_u, got_status = HostBuild(tmp_path, "tmc", "double").run(ys, 2)
@@ -133,10 +133,175 @@ def test_paper_controller_double_reproduces_the_cpp_step(tmp_path, observer, for
 @pytest.mark.parametrize("form", ["zoh", "current"])
 def test_maglev_double_reproduces_the_cpp_step(tmp_path, maglev, observer, form):
     ctrl = maglev_controller(maglev, observer, form)
-    ys = recorded_measurements(ctrl, 300, disturbance=[0.05], x0=[0.0105, 0.0, 1.05])
+    ys = recorded_measurements(ctrl, 400, disturbance=[0.05], x0=[0.0105, 0.0, 1.05])
     want_u, want_status = cpp_steps(ctrl, ys)
     ctrl.export_c(tmp_path, TS, prefix="maglev")
     got_u, got_status = HostBuild(tmp_path, "maglev", "double").run(ys, 1)
     np.testing.assert_array_equal(got_status, want_status)
     assert np.any(want_status & 1)
     assert relative_error(got_u, want_u) <= 1e-12
+
+
+# ---- float32 ------------------------------------------------------------------------------------
+
+#: The float export's u against the C++ step's (double) on the recorded runs above, relative to
+#: each input's largest magnitude, measured (gcc 12, x86-64, -O2 -ffp-contract=off): paper PI
+#: 5.7e-4 (ZOH) / 4.4e-4 (current), Luenberger 8.8e-5 / 9.8e-5; maglev PI 3.1e-4 / 3.4e-4,
+#: Luenberger 2.8e-5 / 3.3e-5. The bounds are 10x the largest of each model's.
+FLOAT32_BOUND = {"paper": 6e-3, "maglev": 4e-3}
+
+
+@pytest.mark.parametrize("observer", ["pi", "luenberger"])
+@pytest.mark.parametrize("form", ["zoh", "current"])
+def test_float32_export_stays_within_its_measured_bound(tmp_path, maglev, observer, form):
+    for name, ctrl, dist, x0 in (("paper", paper(observer, form), [5.0, 0.0, 2.0], None),
+                                 ("maglev", maglev_controller(maglev, observer, form), [0.05], [0.0105, 0.0, 1.05])):
+        ys = recorded_measurements(ctrl, 400, disturbance=dist, x0=x0)
+        want_u, want_status = cpp_steps(ctrl, ys)
+        with warnings.catch_warnings():
+            warnings.simplefilter("error")  # these designs are below the warning's tolerance
+            ctrl.export_c(tmp_path, TS, precision="float", prefix=f"{name}32")
+        got_u, got_status = HostBuild(tmp_path, f"{name}32", "float").run(ys, ctrl.plant.n_inputs)
+        np.testing.assert_array_equal(got_status, want_status)
+        err = relative_error(got_u, want_u)
+        assert 0.0 < err <= FLOAT32_BOUND[name], (name, err)  # > 0: it really ran in float
+
+
+def test_float32_warning_names_the_observer_and_the_figure(tmp_path):
+    """The paper's ZOH PI-observers at 500 rad/s and Ts = 1e-3 lose 1e-2 of the 4th-order
+    chain's scale in float32 (float32_observer_error, measured 9.9e-3 against 3.8e-3 for the
+    current form); at 1500 rad/s it is above the tolerance in the ZOH form only."""
+    zoh = pr.paper_controller("pi", observer_bandwidth=1500.0)
+    with pytest.warns(RuntimeWarning, match=r"observer 1 \(x3, zoh form\) loses [0-9.e+-]+ of its estimates"):
+        zoh.export_c(tmp_path, 1e-3, precision="float")
+    figures = {e["name"]: e["error"] for e in ec.float32_observer_error(zoh, 1e-3)}
+    assert figures["x3"] > ec.FLOAT32_TOLERANCE
+    current = pr.paper_controller("pi", observer_bandwidth=1500.0, observer_form="current")
+    assert max(e["error"] for e in ec.float32_observer_error(current, 1e-3)) < figures["x3"]
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        zoh.export_c(tmp_path, 1e-3, precision="double")  # double: no warning
+
+
+# ---- on the Cortex-M4F, emulated ----------------------------------------------------------------
+
+
+@pytest.fixture(scope="module")
+def mcu():
+    """bench/mcu_figures.py: the cross build (ziglang) and the emulator (unicorn, pyelftools),
+    from the test extra; missing, the tests that need them fail (no skip)."""
+    import importlib.util
+    from pathlib import Path
+
+    import elftools  # noqa: F401
+    import unicorn  # noqa: F401
+    import ziglang  # noqa: F401
+
+    path = Path(__file__).resolve().parent.parent / "bench" / "mcu_figures.py"
+    spec = importlib.util.spec_from_file_location("mcu_figures", path)
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    return module
+
+
+@pytest.mark.parametrize("precision", ["float", "double"])
+def test_cortex_m4f_build_in_the_emulator_equals_the_host_build_bit_for_bit(tmp_path, mcu, maglev, precision):
+    for name, ctrl, dist, x0 in (("paper", paper("pi", "zoh"), [5.0, 0.0, 2.0], None),
+                                 ("maglev", maglev_controller(maglev, "pi", "current"), [0.05], [0.0105, 0.0, 1.05])):
+        ys = recorded_measurements(ctrl, 60, disturbance=dist, x0=x0)
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore", RuntimeWarning)
+            ctrl.export_c(tmp_path, TS, precision=precision, prefix=name)
+        host_u, host_status = HostBuild(tmp_path, name, precision).run(ys, ctrl.plant.n_inputs)
+        emulator = mcu.Emulator(mcu.Target(tmp_path, name, precision))
+        emu_u, emu_status = emulator.run(ys, ctrl.plant.n_inputs)
+        np.testing.assert_array_equal(emu_status, host_status)
+        assert np.any(host_status & 1)  # the missing samples ran on the target too
+        np.testing.assert_array_equal(emu_u, host_u)  # bit for bit: the same IEEE arithmetic
+        # one more step measured: instructions and stack (bench/README.md has the figures)
+        _, _, (instructions, stack) = emulator.step(ys[-1], ctrl.plant.n_inputs, measure=True)
+        assert 0 < instructions and 0 < stack < mcu.RAM_SIZE
+
+
+# ---- bad input ------------------------------------------------------------------------------------
+
+
+@pytest.mark.parametrize("value, error, match", [
+    (0.0, ValueError, "sample_time"), (-1e-3, ValueError, "sample_time"), (float("nan"), ValueError, "sample_time"),
+    ("1e-3", TypeError, "sample_time"), (None, TypeError, "sample_time")])
+def test_bad_sample_time_is_refused(tmp_path, value, error, match):
+    with pytest.raises(error, match=match):
+        paper().export_c(tmp_path, value)
+    assert list(tmp_path.iterdir()) == []
+
+
+@pytest.mark.parametrize("kw, error, match", [
+    ({"precision": "half"}, ValueError, r"precision must be one of \('double', 'float'\)"),
+    ({"precision": 32}, ValueError, "precision"),
+    ({"prefix": "1ctl"}, ValueError, "prefix must be a C identifier"),
+    ({"prefix": "my-ctl"}, ValueError, "prefix must be a C identifier"),
+    ({"prefix": "int"}, ValueError, "C keyword"),
+    ({"prefix": "__x"}, ValueError, "reserved"),
+    ({"prefix": 3}, TypeError, "prefix must be a str")])
+def test_bad_precision_or_prefix_is_refused(tmp_path, kw, error, match):
+    with pytest.raises(error, match=match):
+        paper().export_c(tmp_path, TS, **kw)
+    assert list(tmp_path.iterdir()) == []
+
+
+def test_bad_directory_is_refused_and_the_files_are_written_atomically(tmp_path):
+    with pytest.raises(ValueError, match="directory must be an existing directory.*does not exist"):
+        paper().export_c(tmp_path / "missing", TS)
+    (tmp_path / "file").write_text("x")
+    with pytest.raises(ValueError, match=r"directory must be an existing directory.*\(a file\)"):
+        paper().export_c(tmp_path / "file", TS)
+    with pytest.raises(TypeError, match="directory must be a path"):
+        paper().export_c(3, TS)
+    h, c = paper().export_c(tmp_path, TS)
+    first = c.read_text()
+    paper(observer="luenberger").export_c(tmp_path, TS)  # replaced whole, no temporary left
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["file", "pi_ctrl.c", "pi_ctrl.h"]
+    assert c.read_text() != first and "LuenbergerObservers" in c.read_text()
+
+
+class _StandIn:
+    """A compiled model's extension without the compiled code: export_c refuses a model by its
+    configuration (its structure and reconstruction) before it needs any, so these tests build
+    no model."""
+
+    class Model:
+        def __init__(self, parameters):
+            self.parameters = parameters
+
+    PIController = LuenbergerController = object
+
+
+def _stand_in_controller(system, **compile_kw):
+    from pi_robust import codegen
+
+    config = codegen.model_config(system, **compile_kw)
+    plant = codegen.CompiledModel(system, _StandIn, None, config=config)
+    return pr.IoLinearizingController(plant, [(-2.0,) * r for r in system.relative_degree])
+
+
+def test_unsupported_reconstructions_fail_naming_what_is_unsupported(tmp_path):
+    newton = _stand_in_controller(systems.magnetic_levitation(), reconstruction="newton")
+    with pytest.raises(NotImplementedError, match="Newton's method"):
+        newton.export_c(tmp_path, TS)
+    tank = _stand_in_controller(systems.quadruple_tank())
+    with pytest.raises(NotImplementedError, match=r"zero-dynamics coordinates .*\['h3', 'h4'\]"):
+        tank.export_c(tmp_path, TS)
+    assert list(tmp_path.iterdir()) == []
+
+
+def test_a_function_c99_lacks_is_named(tmp_path):
+    import sympy as sp
+
+    from pi_robust.symbolic import ControlAffineSystem
+
+    x1, x2, u = sp.symbols("x1 x2 u")
+    system = ControlAffineSystem([x1, x2], [u], [x2, -sp.besselj(0, x1) - x2], [[0], [1]], [x1], name="Bessel")
+    ctrl = _stand_in_controller(system)
+    with pytest.raises(ValueError, match="uses a function C99 lacks \\(besselj\\)"):
+        ctrl.export_c(tmp_path, TS)
+    assert list(tmp_path.iterdir()) == []
