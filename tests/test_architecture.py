@@ -1,9 +1,10 @@
 """The package's floors run one way: no import cycle among the modules of pi_robust, counting
 the imports inside functions too, and docs/architecture.rst shows the floors the code has.
 
-Two convenience methods reach upward, each allowed only as a one-line delegation to the module
+Three convenience methods reach upward, each allowed only as a one-line delegation to the module
 that owns the work (the method's body: the import, then ``return`` of one call):
-``IoLinearizingController.report`` (analysis) and ``ControlAffineSystem.compile`` (codegen).
+``IoLinearizingController.report`` (analysis), ``IoLinearizingController.export_c`` (export_c)
+and ``ControlAffineSystem.compile`` (codegen).
 """
 
 import ast
@@ -19,6 +20,7 @@ DOC = Path(__file__).resolve().parents[1] / "docs" / "architecture.rst"
 
 #: (importer, imported) -> the method that may hold that import, as a one-line delegation.
 DELEGATIONS = {("controller", "analysis"): "IoLinearizingController.report",
+               ("controller", "export_c"): "IoLinearizingController.export_c",
                ("symbolic", "codegen"): "ControlAffineSystem.compile"}
 
 

@@ -305,3 +305,20 @@ def test_a_function_c99_lacks_is_named(tmp_path):
     with pytest.raises(ValueError, match="uses a function C99 lacks \\(besselj\\)"):
         ctrl.export_c(tmp_path, TS)
     assert list(tmp_path.iterdir()) == []
+
+
+def test_the_mcu_example_holds_what_its_script_writes_and_builds(tmp_path):
+    """examples/mcu: the committed paper_ctrl.h/.c are what export.py writes today, and main.c
+    with them compiles warning-free and links on the host (the firmware stubs included)."""
+    import importlib.util
+    from pathlib import Path
+
+    folder = Path(__file__).resolve().parent.parent / "examples" / "mcu"
+    spec = importlib.util.spec_from_file_location("mcu_export", folder / "export.py")
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    h, c = module.export(tmp_path)
+    assert h.read_text() == (folder / "paper_ctrl.h").read_text()
+    assert c.read_text() == (folder / "paper_ctrl.c").read_text()
+    subprocess.run([HOST_CC, *C_FLAGS, f"-I{tmp_path}", str(folder / "main.c"), str(c), "-o", str(tmp_path / "fw"),
+                    "-lm"], check=True)
