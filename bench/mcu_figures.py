@@ -17,7 +17,6 @@ from __future__ import annotations
 
 import argparse
 import json
-import os
 import struct
 import subprocess
 import sys
@@ -229,10 +228,13 @@ def designs():
     }
 
 
-def figures(samples: int = 5) -> list:
-    """Size, stack and instructions per step for every design of `designs` in float and double;
-    the emulated u against the host build's (measured difference)."""
+def figures(samples: int = 5, warmup: int = 45) -> list:
+    """Code size, stack and instructions per step for every design of `designs` in float and
+    double: the instructions and stack of steps `warmup` .. `warmup + samples - 1` of a sampled
+    closed-loop run's measurements (pi_robust.simulate from the plant's default state)."""
     import warnings
+
+    import pi_robust as pr
 
     rows = []
     for name, (ctrl, ts) in designs().items():
@@ -247,12 +249,14 @@ def figures(samples: int = 5) -> list:
                 build_s = time.perf_counter() - t0
                 emu = Emulator(target)
                 plant = ctrl.plant
-                y0 = plant.measure(plant.default_state)
-                emu.reset(y0)
+                # the measurements of a sampled closed-loop run from the plant's default state
+                res = pr.simulate(plant, ctrl, t_final=(warmup + samples) * ts, dt=ts, sample_time=ts)
+                ys = np.array([plant.measure(x) for x in res.x.T[:warmup + samples]])
+                emu.reset(ys[0])
+                for y in ys[:warmup]:
+                    emu.step(y, plant.n_inputs)
                 counts, stacks = [], []
-                rng = np.random.default_rng(0)
-                for _ in range(samples):
-                    y = y0 + 1e-3 * rng.standard_normal(y0.size)
+                for y in ys[warmup:]:
                     _, _, (n, stack) = emu.step(y, plant.n_inputs, measure=True)
                     counts.append(n)
                     stacks.append(stack)
