@@ -168,9 +168,9 @@ def test_float32_export_stays_within_its_measured_bound(tmp_path, maglev, observ
 
 
 def test_float32_warning_names_the_observer_and_the_figure(tmp_path):
-    """The paper's ZOH PI-observers at 500 rad/s and Ts = 1e-3 lose 1e-2 of the 4th-order
-    chain's scale in float32 (float32_observer_error, measured 9.9e-3 against 3.8e-3 for the
-    current form); at 1500 rad/s it is above the tolerance in the ZOH form only."""
+    """float32_observer_error of the paper's PI-observers at Ts = 1e-3, measured: the 4th-order
+    chain's observer loses 9.9e-3 (ZOH) / 3.8e-3 (current) of its estimates' scale at 500 rad/s,
+    0.29 / 0.19 at 1500 rad/s (above the 1e-2 tolerance in both forms, the ZOH form more)."""
     zoh = pr.paper_controller("pi", observer_bandwidth=1500.0)
     with pytest.warns(RuntimeWarning, match=r"observer 1 \(x3, zoh form\) loses [0-9.e+-]+ of its estimates"):
         zoh.export_c(tmp_path, 1e-3, precision="float")
