@@ -37,7 +37,7 @@ from sympy.printing.cxx import CXX17CodePrinter
 from . import _core
 from ._validation import real, vector
 
-__all__ = ["CompilationError", "CompiledModel", "compile_system", "generate_header", "include_dirs"]
+__all__ = ["CompilationError", "CompiledModel", "compile_system", "generate_header", "include_dirs", "model_items"]
 
 _LOADED: Dict[str, object] = {}
 _FACADES: Dict[str, "_ModelModule"] = {}
