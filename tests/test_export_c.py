@@ -37,10 +37,10 @@ def maglev_controller(plant, observer="pi", form="zoh"):
                                       observer_bandwidth=400.0, reference=[0.012], input_limits=[(-10.0, 30.0)])
 
 
-def recorded_measurements(ctrl, n, *, disturbance, x0=None):
-    """The measurements of a sampled closed-loop run (pi_robust.simulate, sample time TS), with
+def recorded_measurements(ctrl, n, *, disturbance, x0=None, ts=TS):
+    """The measurements of a sampled closed-loop run (pi_robust.simulate, sample time `ts`), with
     two missing samples (NaN) put in: the sequence both steps replay."""
-    res = pr.simulate(ctrl.plant, ctrl, t_final=n * TS, dt=TS / 4, sample_time=TS, record_every=4,
+    res = pr.simulate(ctrl.plant, ctrl, t_final=n * ts, dt=ts / 4, sample_time=ts, record_every=4,
                       disturbance=disturbance, x0=x0)
     y = np.array([ctrl.plant.measure(x) for x in res.x.T[:n]])
     y[n // 3, 0] = np.nan
@@ -48,8 +48,8 @@ def recorded_measurements(ctrl, n, *, disturbance, x0=None):
     return y
 
 
-def cpp_steps(ctrl, ys):
-    core = ctrl.to_core(TS)
+def cpp_steps(ctrl, ys, ts=TS):
+    core = ctrl.to_core(ts)
     core.reset(np.nan_to_num(ys[0]))
     us, status = [], []
     for y in ys:
@@ -284,16 +284,6 @@ def _stand_in_controller(system, **compile_kw):
     return pr.IoLinearizingController(plant, [(-2.0,) * r for r in system.relative_degree])
 
 
-def test_unsupported_reconstructions_fail_naming_what_is_unsupported(tmp_path):
-    newton = _stand_in_controller(systems.magnetic_levitation(), reconstruction="newton")
-    with pytest.raises(NotImplementedError, match="Newton's method"):
-        newton.export_c(tmp_path, TS)
-    tank = _stand_in_controller(systems.quadruple_tank())
-    with pytest.raises(NotImplementedError, match=r"zero-dynamics coordinates .*\['h3', 'h4'\]"):
-        tank.export_c(tmp_path, TS)
-    assert list(tmp_path.iterdir()) == []
-
-
 def test_a_function_c99_lacks_is_named(tmp_path):
     import sympy as sp
 
@@ -322,3 +312,48 @@ def test_the_mcu_example_holds_what_its_script_writes_and_builds(tmp_path):
     assert c.read_text() == (folder / "paper_ctrl.c").read_text()
     subprocess.run([HOST_CC, *C_FLAGS, f"-I{tmp_path}", str(folder / "main.c"), str(c), "-o", str(tmp_path / "fw"),
                     "-lm"], check=True)
+
+
+# ---- the other reconstructions: Newton's method, integrated zero dynamics -----------------------
+
+
+@pytest.fixture(scope="module")
+def maglev_newton():
+    """The levitation reconstructed by Newton's method (the conftest's build of it)."""
+    system = systems.magnetic_levitation()
+    system.name = "MagneticLevitationNewton"
+    return system.compile(reconstruction="newton")
+
+
+@pytest.fixture(scope="module")
+def tank():
+    """The quadruple tank: two zero-dynamics coordinates (h3, h4) the controller integrates."""
+    return systems.quadruple_tank().compile()
+
+
+TANK_TS = 0.1  # [s]: the tank's time constants are minutes
+
+
+def tank_controller(plant, observer="pi", form="zoh"):
+    y0 = plant.output(plant.default_state)
+    return pr.IoLinearizingController(plant, [(-0.05,), (-0.05,)], observer=observer, observer_form=form,
+                                      observer_bandwidth=0.5, reference=tuple(np.asarray(y0) + 1.0))
+
+
+@pytest.mark.parametrize("observer", ["pi", "luenberger"])
+@pytest.mark.parametrize("form", ["zoh", "current"])
+def test_newton_and_zero_dynamics_models_reproduce_the_cpp_step(tmp_path, maglev_newton, tank, observer, form):
+    """Newton's method (12 iterations at most, from the warm start, then from the operating
+    point) and the RK4 step of the zero dynamics with x^ at every stage, as the C++ step: in
+    double to 1e-12 relative (measured: 4e-16 and 2e-15)."""
+    cases = (("newton", maglev_controller(maglev_newton, observer, form), [0.05], [0.0105, 0.0, 1.05], TS),
+             ("tank", tank_controller(tank, observer, form), [2.0, -1.5], None, TANK_TS))
+    for name, ctrl, dist, x0, ts in cases:
+        ys = recorded_measurements(ctrl, 400, disturbance=dist, x0=x0, ts=ts)
+        want_u, want_status = cpp_steps(ctrl, ys, ts)
+        ctrl.export_c(tmp_path, ts, prefix=name)
+        got_u, got_status = HostBuild(tmp_path, name, "double").run(ys, ctrl.plant.n_inputs)
+        np.testing.assert_array_equal(got_status, want_status)
+        assert relative_error(got_u, want_u) <= 1e-12, name
+    assert "newton(chains, s)" in (tmp_path / "newton.c").read_text()
+    assert "zero_dynamics_stage" in (tmp_path / "tank.c").read_text()

@@ -11,6 +11,8 @@ typedef paper_ctrl_real T;
 #define NM 3
 #define NO 3
 #define NZ 11
+#define NB 11  /* the observer bank: z[0 .. NB-1]; then the NZD zero-dynamics coordinates */
+#define NZD 0
 #define NC 8
 #define NR 8
 #define NQ 3
@@ -42,14 +44,17 @@ static const T gv2_[3] = {4.835406297587497e-09F, 9.99182157102041e-05F, -2.0317
 static const T gy2_[3] = {0.09752083569765091F, 48.14583206176758F, 11885.3515625F};
 static const T min_rcond_ = 9.999999960041972e-13F;
 
-/* x^ = Phi^-1(chains, measured states); x_hat holds the warm start. 0 where it cannot. */
-static int reconstruct(const T y[NM], const T chains[NC], T x_hat[NX]) {
+
+/* x^ = Phi^-1(chains, measured states, zero-dynamics coordinates zeta); x_hat holds the warm
+ * start. 0 where it cannot (x_hat then untouched). */
+static int reconstruct(const T y[NM], const T chains[NC], const T* zeta, T x_hat[NX]) {
     x_hat[0] = y[0];
     x_hat[1] = y[1];
     x_hat[2] = y[2];
     x_hat[3] = chains[1];
     x_hat[5] = chains[3];
     x_hat[4] = chains[7];
+    (void)zeta;
     return 1;
 }
 
@@ -113,7 +118,7 @@ static unsigned law(paper_ctrl_state* s, const T y[NM], const T z[NZ], const T r
   chains[6] = y[1];
   chains[7] = z[9];
   for (i = 0; i < NX; ++i) x_hat[i] = s->x_hat[i];
-  reconstructed = reconstruct(y, chains, x_hat);
+  reconstructed = reconstruct(y, chains, z + NB, x_hat);
   if (reconstructed) for (i = 0; i < NX; ++i) s->x_hat[i] = x_hat[i];
   { /* output 0 */
     T acc = K_[0] * (y[0] - ref[0]);
@@ -233,6 +238,7 @@ unsigned paper_ctrl_step(paper_ctrl_state* s, const T y[NM], T u[NU]) {
       next[8 + i] = acc;
     }
   }
+
   for (i = 0; i < NZ; ++i) s->z[i] = next[i];
   for (j = 0; j < NU; ++j) u[j] = s->u[j];
   s->status = status;

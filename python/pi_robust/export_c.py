@@ -6,7 +6,9 @@ or single precision, with no heap, no recursion, fixed-size arrays and no librar
 :meth:`pi_robust.IoLinearizingController.export_c` is the entry point. The model part comes from
 the model itself: the built-in :class:`pi_robust.ThreeMassChain` is ported from its hand-written
 C++ (``models/three_mass_chain.hpp``), a generated model is printed from the same sympy
-expressions as its C++ header (:func:`pi_robust.codegen.model_items`) by sympy's C99 printer.
+expressions as its C++ header (:func:`pi_robust.codegen.model_items`) by sympy's C99 printer:
+mechanical and general ones, with a closed-form or a Newton reconstruction and with integrated
+zero dynamics (an RK4 step per sample, as in C++).
 
 The exported API (``P`` the prefix, ``T`` ``P_real``, double or float)::
 
@@ -135,10 +137,14 @@ class _ModelC:
     output_coordinate: Tuple[int, ...]
     extra_coordinate: Tuple[int, ...]
     nq = 0
+    nzd = 0  # zero-dynamics coordinates the controller integrates
     operating_point = None  # the warm start of the reconstruction (None: zeros)
+    nominal_zero = ()  # their nominal values (the observers' initial estimate)
     statics: str = ""
+    functions: str = ""  # helper functions the reconstruction calls (Newton's method)
     reconstruct_body: str = ""
     linearization_body: str = ""
+    zero_rate_body: str = ""
 
 
 def _three_mass_chain(plant, lit: _Lit) -> _ModelC:
@@ -187,7 +193,7 @@ def _mechanical_reconstruct(mc: _ModelC) -> str:
     offsets = np.concatenate([[0], np.cumsum(_chain_orders(mc))[:-1]]).astype(int)
     coords = list(mc.output_coordinate) + list(mc.extra_coordinate)
     lines += [f"    x_hat[{mc.nq + c}] = chains[{offsets[k] + 1}];" for k, c in enumerate(coords)]
-    return "\n".join(lines + ["    return 1;"])
+    return "\n".join(lines + ["    (void)zeta;", "    return 1;"])
 
 
 def _chain_orders(mc: _ModelC) -> List[int]:
@@ -219,17 +225,7 @@ def _generated(plant, lit: _Lit, printer: _C99Printer) -> _ModelC:
     what = f"model {system.name!r}"
     if config["structure"] == "general":
         rec = config["reconstruction"]
-        if rec.zero_coordinates:
-            raise NotImplementedError(
-                f"export_c: {what} has zero-dynamics coordinates the controller integrates "
-                f"({[str(system.states[k]) for k in rec.zero_coordinates]}, an RK4 step per sample); the C export "
-                "does not support integrated zero dynamics yet (measure those states instead: "
-                "ControlAffineSystem.compile(measured_states=...))")
-        if rec.solution is None:
-            raise NotImplementedError(
-                f"export_c: {what} reconstructs its state by Newton's method (reconstruction='newton'); the C "
-                "export supports closed-form reconstructions only (compile with reconstruction='closed form' "
-                "where sympy finds one)")
+        mc.nzd = len(rec.zero_coordinates)
     else:
         mc.nq = config["mechanical"]["n_positions"]
     items = codegen.model_items(system, config)
@@ -259,7 +255,7 @@ def _generated(plant, lit: _Lit, printer: _C99Printer) -> _ModelC:
 
     def printed(key, **kw):
         try:
-            return "    (void)x;\n" * (key != "solution") + _print_block(items[key], printer, **kw)
+            return "    (void)x;\n" * (key in ("lin", "joint", "zrate")) + _print_block(items[key], printer, **kw)
         except sp.printing.codeprinter.PrintMethodNotImplementedError:
             raise ValueError(f"export_c: {what} uses a function C99 lacks ({', '.join(_unsupported(items[key], printer))}); "
                              "only the functions of C99's <math.h> can be exported") from None
@@ -267,27 +263,86 @@ def _generated(plant, lit: _Lit, printer: _C99Printer) -> _ModelC:
     if config["structure"] == "general":
         mc.operating_point = tuple(float(v) for v in system.operating_point)
         known = [f"    s[{k}] = y[{mc.ny + j}];" for j, k in enumerate(rec.measured)]
+        known += [f"    s[{k}] = zeta[{j}];" for j, k in enumerate(rec.zero_coordinates)]
         op = "\n".join(f"      s[{i}] = {lit(v)};" for i, v in enumerate(mc.operating_point))
-        mc.reconstruct_body = "\n".join([
-            "    T s[NX];",
-            "    int i;",
-            "    int finite = 1;",
-            "    for (i = 0; i < NX; ++i) { s[i] = x_hat[i]; finite = finite && isfinite(s[i]); }",
-            "    if (!finite) {",
-            op,
-            "    }",
-            *known,
-            printed("solution"),
-            "    for (i = 0; i < NX; ++i) if (!isfinite(s[i])) return 0;",
-            "    for (i = 0; i < NX; ++i) x_hat[i] = s[i];",
-            "    (void)chains;",
-            "    (void)y;",
-            "    return 1;"])
+        head = ["    T s[NX];",
+                "    int i;",
+                "    int finite = 1;",
+                "    for (i = 0; i < NX; ++i) { s[i] = x_hat[i]; finite = finite && isfinite(s[i]); }",
+                "    if (!finite) {",
+                op,
+                "    }",
+                *known]
+        tail = ["    for (i = 0; i < NX; ++i) x_hat[i] = s[i];",
+                "    (void)chains;",
+                "    (void)y;",
+                "    (void)zeta;",
+                "    return 1;"]
+        if rec.solution is not None:  # the closed form
+            body = [printed("solution"), "    for (i = 0; i < NX; ++i) if (!isfinite(s[i])) return 0;"]
+        else:  # Newton's method (the generated header's newton()), from x_hat, then from the operating point
+            mc.functions = _newton_code(rec, printed("newton", indent="      "), lit, printer)
+            body = ["    if (!newton(chains, s)) {  /* once more from the operating point, the known entries kept */",
+                    op.replace("      s[", "      s["), *["  " + line for line in known],
+                    "      if (!newton(chains, s)) return 0;",
+                    "    }"]
+        mc.reconstruct_body = "\n".join(head + body + tail)
         mc.linearization_body = printed("lin")
+        if mc.nzd:
+            mc.nominal_zero = tuple(float(system.operating_point[k]) for k in rec.zero_coordinates)
+            mc.zero_rate_body = printed("zrate")
     else:
         mc.reconstruct_body = _mechanical_reconstruct(mc)
         mc.linearization_body = printed("joint")
     return mc
+
+
+#: Newton's convergence test in the exported precision: the generated C++ header's 1e-12 (step
+#: against 1 + |s|) in double; in float 1e-5, above float32's rounding of the states (6e-8
+#: relative), which a 1e-12 test would never pass.
+NEWTON_TOLERANCE = {"double": 1e-12, "float": 1e-5}
+
+
+def _newton_code(rec, residuals: str, lit: _Lit, printer: _C99Printer) -> str:
+    """The generated header's newton(): at most codegen.NEWTON_ITERATIONS iterations on the chain
+    equations in the unknown states, a pivoted solve of J dx = r, False on a singular or
+    non-finite Jacobian or without convergence."""
+    n = len(rec.unknowns)
+    fabs = "fabsf" if lit.single else "fabs"
+    update = "\n".join(f"      s[{k}] -= r[{q}];" for q, k in enumerate(rec.unknowns))
+    scale = " + ".join(f"{fabs}(s[{k}])" for k in rec.unknowns)
+    step = " + ".join(f"{fabs}(r[{q}])" for q in range(n))
+    tol = lit(NEWTON_TOLERANCE["float" if lit.single else "double"])
+    return f"""#define NUK {n}
+/* Solves J d = r in place (r becomes d); the pivot ratio (detail::solve_partial_pivot). */
+static T solve_newton(T gamma[NUK][NUK], T b[NUK]) {{
+{_solve_code(n, lit, fabs, "NUK")}
+}}
+
+/* Newton's method on the chain equations for the unknown states, from s: at most
+ * {codegen.NEWTON_ITERATIONS} iterations, 0 on a singular or non-finite Jacobian or without convergence. */
+static int newton(const T chains[NC], T s[NX]) {{
+  int it, i, j;
+  (void)chains;
+  for (it = 0; it < {codegen.NEWTON_ITERATIONS}; ++it) {{
+    T r[NUK], J[NUK][NUK];
+    int finite = 1;
+{residuals}
+    for (i = 0; i < NUK; ++i) {{
+      finite = finite && isfinite(r[i]);
+      for (j = 0; j < NUK; ++j) finite = finite && isfinite(J[i][j]);
+    }}
+    if (!finite) return 0;
+    if (!(solve_newton(J, r) >= {lit(1e-14)})) return 0;
+{update}
+    if ({step} <= {tol} * ({lit(1.0)} + {scale})) {{
+      for (i = 0; i < NX; ++i) if (!isfinite(s[i])) return 0;
+      return 1;
+    }}
+  }}
+  return 0;
+}}
+"""
 
 
 def _unsupported(items, printer) -> List[str]:
@@ -379,9 +434,6 @@ def export_c(controller, directory, sample_time, *, precision: str = "double", p
         A bad `sample_time` (not a finite number > 0), `precision` (not "double" or "float"),
         `prefix` (not a C identifier), a `directory` that is not a writable directory, a model
         whose expressions use a function C99 lacks.
-    NotImplementedError
-        A generated model whose reconstruction the export does not support (Newton's method,
-        integrated zero dynamics): the message names it.
     """
     from .controller import IoLinearizingController
 
@@ -527,6 +579,48 @@ def _render(controller, ts: float, mc: _ModelC, lit: _Lit, prefix: str, single: 
                            f"    for (i = 0; i < {n}; ++i) s->z[{o} + i] += m{k}_[i] * e;",
                            "  }"]
     reset_z = [f"  s->z[{offsets[k]}] = y[{coords[k]}];" for k in range(no)]
+    reset_z += [f"  s->z[{nb + j}] = {lit(v)};  /* nominal zero-dynamics coordinate */"
+                for j, v in enumerate(mc.nominal_zero)]
+    zero_dynamics_fn, zero_update = "", []
+    if nzd:
+        h = lit(ts)
+        half, sixth, two = lit(0.5), lit(6.0), lit(2.0)
+        zero_dynamics_fn = f"""
+/* The nominal rate [f(x) + g(x) u] of the zero-dynamics coordinates. */
+static void zero_dynamics_rate(const T x[NX], const T u[NU], T dzeta[NZD]) {{
+    (void)u;
+{mc.zero_rate_body}
+}}
+
+/* One RK4 stage of the zero dynamics: x^ reconstructed from the chains of sample k and the
+ * stage's zeta (where that fails, the evaluation's x^), then the rate at it. */
+static void zero_dynamics_stage(const T y[NM], const T chains[NC], const T zeta[NZD], const T x_ev[NX],
+                                T x[NX], const T u[NU], T dzeta[NZD]) {{
+  int i;
+  if (!reconstruct(y, chains, zeta, x)) for (i = 0; i < NX; ++i) x[i] = x_ev[i];
+  zero_dynamics_rate(x, u, dzeta);
+}}
+"""
+        zd_chains = []
+        for k in range(no):
+            zd_chains.append(f"    chains[{chain_off[k]}] = y_used[{coords[k]}];")
+            zd_chains += [f"    chains[{chain_off[k] + j}] = s->z[{offsets[k] + j}];" for j in range(1, orders[k])]
+        zero_update = [
+            "  { /* the zero-dynamics coordinates: one RK4 step over Ts, u held, x^ at every stage */",
+            "    T chains[NC], x[NX], zeta0[NZD], arg[NZD], k1[NZD], k2[NZD], k3[NZD], k4[NZD];",
+            f"    const T h = {h};",
+            *zd_chains,
+            "    for (i = 0; i < NX; ++i) x[i] = s->x_hat[i];",
+            "    for (j = 0; j < NZD; ++j) zeta0[j] = s->z[NB + j];",
+            "    zero_dynamics_stage(y_used, chains, zeta0, s->x_hat, x, s->u, k1);",
+            f"    for (j = 0; j < NZD; ++j) arg[j] = zeta0[j] + {half} * h * k1[j];",
+            "    zero_dynamics_stage(y_used, chains, arg, s->x_hat, x, s->u, k2);",
+            f"    for (j = 0; j < NZD; ++j) arg[j] = zeta0[j] + {half} * h * k2[j];",
+            "    zero_dynamics_stage(y_used, chains, arg, s->x_hat, x, s->u, k3);",
+            "    for (j = 0; j < NZD; ++j) arg[j] = zeta0[j] + h * k3[j];",
+            "    zero_dynamics_stage(y_used, chains, arg, s->x_hat, x, s->u, k4);",
+            f"    for (j = 0; j < NZD; ++j) next[NB + j] = zeta0[j] + (h / {sixth}) * (k1[j] + {two} * (k2[j] + k3[j]) + k4[j]);",
+            "  }"]
     if mc.operating_point is not None:
         init_xhat = [f"  s->x_hat[{i}] = {lit(v)};" for i, v in enumerate(mc.operating_point)]
     else:
@@ -602,17 +696,21 @@ typedef {P}_real T;
 #define NM {nm}
 #define NO {no}
 #define NZ {nz}
+#define NB {nb}  /* the observer bank: z[0 .. NB-1]; then the NZD zero-dynamics coordinates */
+#define NZD {nzd}
 #define NC {nc}
 #define NR {nr}
 {f"#define NQ {mc.nq}" if ne else ""}
 
 {chr(10).join(statics)}
 
-/* x^ = Phi^-1(chains, measured states); x_hat holds the warm start. 0 where it cannot. */
-static int reconstruct(const T y[NM], const T chains[NC], T x_hat[NX]) {{
+{mc.functions}
+/* x^ = Phi^-1(chains, measured states, zero-dynamics coordinates zeta); x_hat holds the warm
+ * start. 0 where it cannot (x_hat then untouched). */
+static int reconstruct(const T y[NM], const T chains[NC], const T* zeta, T x_hat[NX]) {{
 {mc.reconstruct_body}
 }}
-
+{zero_dynamics_fn}
 /* alpha, Gamma{" and the accelerations' drift a and input matrix G" if ne else ""} at x. */
 static void linearization(const T x[NX], T alpha[NY], T gamma[NY][NU]{", T a[NQ], T G[NQ][NU]" if ne else ""}) {{
 {mc.linearization_body}
@@ -632,7 +730,7 @@ static unsigned law({P}_state* s, const T y[NM], const T z[NZ], const T ref[NR])
   int reconstructed, i, j;
 {chr(10).join(chains)}
   for (i = 0; i < NX; ++i) x_hat[i] = s->x_hat[i];
-  reconstructed = reconstruct(y, chains, x_hat);
+  reconstructed = reconstruct(y, chains, z + NB, x_hat);
   if (reconstructed) for (i = 0; i < NX; ++i) s->x_hat[i] = x_hat[i];
 {chr(10).join(feedback)}
   linearization(s->x_hat, alpha, gamma{", a, G" if ne else ""});
@@ -709,6 +807,7 @@ unsigned {P}_step({P}_state* s, const T y[NM], T u[NU]) {{
     const T* w = s->w;
 {_indent(chr(10).join(update), "  ")}
   }}
+{chr(10).join(zero_update)}
   for (i = 0; i < NZ; ++i) s->z[i] = next[i];
   for (j = 0; j < NU; ++j) u[j] = s->u[j];
   s->status = status;
@@ -725,7 +824,7 @@ def _indent(code: str, by: str) -> str:
     return "\n".join(by + line if line else line for line in code.split("\n"))
 
 
-def _solve_code(n: int, lit: _Lit, fabs: str) -> str:
+def _solve_code(n: int, lit: _Lit, fabs: str, size: str = "NY") -> str:
     """detail::solve_partial_pivot<N> as C: N = 1 one division, N = 2 the adjugate, N > 2 Gaussian
     elimination with partial pivoting (the same operations)."""
     one, zero = lit(1.0), lit(0.0)
@@ -746,19 +845,19 @@ def _solve_code(n: int, lit: _Lit, fabs: str) -> str:
   b[1] = (a00 * b1 - a10 * b0) * inv;
   if (p0 == {zero} || det == {zero}) return {zero};
   return (p1 < p0 ? p1 : p0) / (p0 < p1 ? p1 : p0);  /* std::min / std::max */"""
-    return f"""  T a[NY][NY + 1], inv[NY];
-  int row[NY], i, j, k;
+    return f"""  T a[{size}][{size} + 1], inv[{size}];
+  int row[{size}], i, j, k;
   T lo = {huge}, hi = {zero};
-  for (i = 0; i < NY; ++i) {{
+  for (i = 0; i < {size}; ++i) {{
     row[i] = i;
-    for (j = 0; j < NY; ++j) a[i][j] = gamma[i][j];
-    a[i][NY] = b[i];
+    for (j = 0; j < {size}; ++j) a[i][j] = gamma[i][j];
+    a[i][{size}] = b[i];
   }}
-  for (k = 0; k < NY; ++k) {{
+  for (k = 0; k < {size}; ++k) {{
     int p = k, t;
     T best = {fabs}(a[row[k]][k]);
     const T* pivot;
-    for (i = k + 1; i < NY; ++i) {{
+    for (i = k + 1; i < {size}; ++i) {{
       const T v = {fabs}(a[row[i]][k]);
       if (v > best) {{ best = v; p = i; }}
     }}
@@ -768,16 +867,16 @@ def _solve_code(n: int, lit: _Lit, fabs: str) -> str:
     hi = hi < best ? best : hi;  /* std::max */
     pivot = a[row[k]];
     inv[k] = {one} / pivot[k];
-    for (i = k + 1; i < NY; ++i) {{
+    for (i = k + 1; i < {size}; ++i) {{
       T* r = a[row[i]];
       const T l = r[k] * inv[k];
-      for (j = k + 1; j <= NY; ++j) r[j] -= l * pivot[j];
+      for (j = k + 1; j <= {size}; ++j) r[j] -= l * pivot[j];
     }}
   }}
-  for (k = NY - 1; k >= 0; --k) {{
+  for (k = {size} - 1; k >= 0; --k) {{
     const T* r = a[row[k]];
-    T acc = r[NY];
-    for (j = k + 1; j < NY; ++j) acc -= r[j] * b[j];
+    T acc = r[{size}];
+    for (j = k + 1; j < {size}; ++j) acc -= r[j] * b[j];
     b[k] = acc * inv[k];
   }}
   return lo / hi;"""
