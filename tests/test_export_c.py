@@ -106,7 +106,9 @@ def test_exported_files_compile_warning_free_as_c99_and_as_cpp(tmp_path, precisi
         assert forbidden not in text
     if precision == "float":  # single precision throughout: no double literal, no double function
         assert "fabsf(" in text and " fabs(" not in text
-    subprocess.run([HOST_CC, *C_FLAGS, "-c", str(c), "-o", str(tmp_path / "c.o")], check=True)
+    # and with the warnings an embedded project adds (shadowing, implicit float -> double, conversions)
+    subprocess.run([HOST_CC, *C_FLAGS, "-Wshadow", "-Wdouble-promotion", "-Wconversion", "-Wmissing-prototypes",
+                    "-c", str(c), "-o", str(tmp_path / "c.o")], check=True)
     cxx = shutil.which("g++") or shutil.which("c++")
     subprocess.run([cxx, "-x", "c++", "-std=c++17", "-Wall", "-Wextra", "-Wpedantic", "-Werror", "-c", str(c),
                     "-o", str(tmp_path / "cpp.o")], check=True)
@@ -262,6 +264,13 @@ def test_bad_directory_is_refused_and_the_files_are_written_atomically(tmp_path)
     paper(observer="luenberger").export_c(tmp_path, TS)  # replaced whole, no temporary left
     assert sorted(p.name for p in tmp_path.iterdir()) == ["file", "pi_ctrl.c", "pi_ctrl.h"]
     assert c.read_text() != first and "LuenbergerObservers" in c.read_text()
+    # each file is replaced atomically; a header left from another export is refused by the .c
+    old_header = h.read_text()
+    paper().export_c(tmp_path, TS)
+    h.write_text(old_header)
+    proc = subprocess.run([HOST_CC, *C_FLAGS, "-c", str(c), "-o", str(tmp_path / "c.o")], capture_output=True,
+                          text=True)
+    assert proc.returncode != 0 and "come from different exports" in proc.stderr
 
 
 class _StandIn:

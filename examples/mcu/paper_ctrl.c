@@ -4,6 +4,10 @@
 
 #include <math.h>
 
+#if PAPER_CTRL_EXPORT_ID != 0xCAB59685UL
+#error "paper_ctrl.h and paper_ctrl.c come from different exports: export them again"
+#endif
+
 typedef paper_ctrl_real T;
 #define NX 6
 #define NU 2

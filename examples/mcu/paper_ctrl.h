@@ -18,6 +18,7 @@ typedef float paper_ctrl_real;
 #define PAPER_CTRL_NR 8  /* reference state: per output y_ref, y_ref', ..., y_ref^(r_i) */
 #define PAPER_CTRL_NO 3  /* observers (output chains, then extra velocity observers) */
 #define PAPER_CTRL_SAMPLE_TIME 0.0001  /* [s]: call paper_ctrl_step at this period */
+#define PAPER_CTRL_EXPORT_ID 0xCAB59685UL  /* the export this header belongs to (paper_ctrl.c checks it) */
 
 /* Status bits paper_ctrl_step returns (pi_robust::ControlStatus; 0 = nominal). */
 #define PAPER_CTRL_MEASUREMENT_MISSING 1u

@@ -25,6 +25,8 @@ reference and may be written before every step (the C++ ``set_reference_state``)
 
 from __future__ import annotations
 
+import hashlib
+import os
 import re
 import warnings
 from pathlib import Path
@@ -36,7 +38,7 @@ from sympy.codegen.ast import float32, real as sympy_real
 from sympy.printing.c import C99CodePrinter
 
 from . import codegen
-from ._validation import real, write_atomic
+from ._validation import integer, real, write_atomic
 
 __all__ = ["PRECISIONS", "FLOAT32_TOLERANCE", "export_c", "float32_observer_error"]
 
@@ -50,7 +52,7 @@ FLOAT32_TOLERANCE = 1e-2
 _STATUS = (("MEASUREMENT_MISSING", 1), ("SATURATED", 2), ("SINGULAR_DECOUPLING", 4), ("NON_FINITE_INPUT", 8),
            ("RECONSTRUCTION_FAILED", 32))
 
-#: C99 keywords (and the names the export defines itself are prefixed), which a prefix must not be.
+#: The C99 keywords, which a prefix must not be.
 _C_KEYWORDS = frozenset(
     "auto break case char const continue default do double else enum extern float for goto if inline int long "
     "register restrict return short signed sizeof static struct switch typedef union unsigned void volatile while "
@@ -99,8 +101,12 @@ class _Lit:
         if not np.isfinite(v):
             raise ValueError(f"a non-finite constant ({v}) cannot be exported")
         if self.single:
-            text = repr(float(np.float32(v)))
-            return text + "F"
+            with np.errstate(over="ignore"):
+                f = np.float32(v)
+            if not np.isfinite(f):
+                raise ValueError(f"the constant {v!r} of the design exceeds float's range (3.4e38): "
+                                 "export it with precision='double'")
+            return repr(float(f)) + "F"
         return repr(v)
 
     def array(self, values, per_line: int = 4, indent: str = "    ") -> str:
@@ -281,7 +287,7 @@ def _generated(plant, lit: _Lit, printer: _C99Printer) -> _ModelC:
         if rec.solution is not None:  # the closed form
             body = [printed("solution"), "    for (i = 0; i < NX; ++i) if (!isfinite(s[i])) return 0;"]
         else:  # Newton's method (the generated header's newton()), from x_hat, then from the operating point
-            mc.functions = _newton_code(rec, printed("newton", indent="      "), lit, printer)
+            mc.functions = _newton_code(rec, printed("newton", indent="      "), lit)
             body = ["    if (!newton(chains, s)) {  /* once more from the operating point, the known entries kept */",
                     op.replace("      s[", "      s["), *["  " + line for line in known],
                     "      if (!newton(chains, s)) return 0;",
@@ -303,7 +309,7 @@ def _generated(plant, lit: _Lit, printer: _C99Printer) -> _ModelC:
 NEWTON_TOLERANCE = {"double": 1e-12, "float": 1e-5}
 
 
-def _newton_code(rec, residuals: str, lit: _Lit, printer: _C99Printer) -> str:
+def _newton_code(rec, residuals: str, lit: _Lit) -> str:
     """The generated header's newton(): at most codegen.NEWTON_ITERATIONS iterations on the chain
     equations in the unknown states, a pivoted solve of J dx = r, False on a singular or
     non-finite Jacobian or without convergence."""
@@ -385,7 +391,13 @@ def float32_observer_error(controller, sample_time: float, *, samples_per_period
     (index), ``name``, ``form``, ``error``, and the largest magnitudes ``max_phi``, ``max_gy``
     and ``max_correction`` (None in the ZOH form) of its update.
     """
+    from .controller import IoLinearizingController
+
+    if not isinstance(controller, IoLinearizingController):
+        raise TypeError(f"controller must be a pi_robust.IoLinearizingController, got {type(controller).__name__}")
     ts = real(sample_time, "sample_time", positive=True)
+    samples_per_period = integer(samples_per_period, "samples_per_period", minimum=4)
+    periods = integer(periods, "periods", minimum=1)
     phi, gv, gy = controller.discretization(ts)
     corr = controller.correction(ts)
     core = controller._core_type
@@ -401,8 +413,7 @@ def float32_observer_error(controller, sample_time: float, *, samples_per_period
         for dtype in blocks:
             ph, v_g, y_g = (np.asarray(a, dtype=dtype) for a in (phi[sl, sl], gv[sl], gy[sl]))
             m = None if corr is None else np.asarray(corr[sl], dtype=dtype)
-            z = np.zeros(dim, dtype=dtype)
-            z[0] = dtype(0.0)
+            z = np.zeros(dim, dtype=dtype)  # at rest at y(0) = 0
             hist = np.empty((n_steps, dim))
             for n in range(n_steps):
                 t = n * ts
@@ -443,15 +454,12 @@ def export_c(controller, directory, sample_time, *, precision: str = "double", p
     if not isinstance(precision, str) or precision not in PRECISIONS:
         raise ValueError(f"precision must be one of {PRECISIONS}, got {precision!r}")
     prefix = _check_name(prefix)
-    if isinstance(directory, (bytes, bytearray)) or not isinstance(directory, (str, Path)) and \
-            not hasattr(directory, "__fspath__"):
+    if not isinstance(directory, (str, os.PathLike)):
         raise TypeError(f"directory must be a path (str or os.PathLike), got {type(directory).__name__}")
     directory = Path(directory)
     if not directory.is_dir():
         raise ValueError(f"directory must be an existing directory, got {str(directory)!r}"
                          + (" (a file)" if directory.exists() else " (it does not exist)"))
-    import os
-
     if not os.access(directory, os.W_OK | os.X_OK):
         raise ValueError(f"directory {str(directory)!r} is not writable")
 
@@ -651,6 +659,7 @@ typedef {real_type} {P}_real;
 #define {U}_NR {nr}  /* reference state: per output y_ref, y_ref', ..., y_ref^(r_i) */
 #define {U}_NO {no}  /* observers (output chains, then extra velocity observers) */
 #define {U}_SAMPLE_TIME {ts!r}  /* [s]: call {P}_step at this period */
+#define {U}_EXPORT_ID @STAMP@  /* the export this header belongs to ({P}.c checks it) */
 
 /* Status bits {P}_step returns (pi_robust::ControlStatus; 0 = nominal). */
 """ + "\n".join(f"#define {U}_{name} {value}u" for name, value in _STATUS) + f"""
@@ -688,6 +697,10 @@ unsigned {P}_step({P}_state* s, const {P}_real y[{U}_NM], {P}_real u[{U}_NU]);
 #include "{P}.h"
 
 #include <math.h>
+
+#if {U}_EXPORT_ID != @STAMP@
+#error "{P}.h and {P}.c come from different exports: export them again"
+#endif
 
 typedef {P}_real T;
 #define NX {nx}
@@ -817,6 +830,10 @@ unsigned {P}_step({P}_state* s, const T y[NM], T u[NU]) {{
     known = set(_MATH_FUNCTIONS)
     used = sorted({f for f in _CALL.findall(source) if f in known})
     header = header.replace("@MATH@", ", ".join(used) if used else "none")
+    # the pair's stamp: each file is written atomically, the .c refuses a header of another export
+    stamp = "0x" + hashlib.sha256((header + source).encode()).hexdigest()[:8].upper() + "UL"
+    header = header.replace("@STAMP@", stamp)
+    source = source.replace("@STAMP@", stamp)
     return header, source
 
 
