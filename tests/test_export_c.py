@@ -5,7 +5,6 @@ Cortex-M4F with PyPI's ziglang, in the unicorn emulator against the host build o
 import ctypes
 import shutil
 import subprocess
-import sys
 import warnings
 
 import numpy as np
@@ -225,6 +224,22 @@ def test_cortex_m4f_build_in_the_emulator_equals_the_host_build_bit_for_bit(tmp_
         assert 0 < instructions and 0 < stack < mcu.RAM_SIZE
 
 
+@pytest.mark.parametrize("precision", ["float", "double"])
+def test_a_model_with_sin_and_cos_runs_on_the_target_with_compiler_rt(tmp_path, mcu, mechanical, precision):
+    """The flexible joint arm's sin and cos come from zig's compiler-rt on the target and from
+    glibc on the host: both within an ulp, not required to round alike; measured equal on these
+    400 samples (float and double). Asserted: 1e-12 relative in double, 1e-6 in float (the
+    float export's own error against the C++ step is 7e-5)."""
+    ctrl = pr.IoLinearizingController(mechanical["arm"], [(-20.0,) * 4], observer_form="current",
+                                      observer_bandwidth=400.0, reference=(0.5,))
+    ys = recorded_measurements(ctrl, 400, disturbance=[0.2, 0.3])
+    ctrl.export_c(tmp_path, TS, precision=precision, prefix="arm")
+    host_u, host_status = HostBuild(tmp_path, "arm", precision).run(ys, 1)
+    emu_u, emu_status = mcu.Emulator(mcu.Target(tmp_path, "arm", precision)).run(ys, 1)
+    np.testing.assert_array_equal(emu_status, host_status)
+    assert relative_error(emu_u, host_u) <= (1e-6 if precision == "float" else 1e-12)
+
+
 # ---- bad input ------------------------------------------------------------------------------------
 
 
@@ -366,3 +381,27 @@ def test_newton_and_zero_dynamics_models_reproduce_the_cpp_step(tmp_path, maglev
         assert relative_error(got_u, want_u) <= 1e-12, name
     assert "newton(chains, s)" in (tmp_path / "newton.c").read_text()
     assert "zero_dynamics_stage" in (tmp_path / "tank.c").read_text()
+
+
+@pytest.fixture(scope="module")
+def mechanical():
+    """Generated models of the mechanical class (extra velocity observers, the joint
+    linearization): the paper's plant from sympy, and the flexible joint arm (sin of an angle)."""
+    return {"tmc": systems.three_mass_chain().compile(), "arm": systems.flexible_joint_arm().compile()}
+
+
+@pytest.mark.parametrize("observer", ["pi", "luenberger"])
+def test_generated_mechanical_models_reproduce_the_cpp_step(tmp_path, mechanical, observer):
+    cases = (("tmc", pr.IoLinearizingController(mechanical["tmc"], POLES, observer=observer, reference=(0.25, 0.3),
+                                                 input_limits=[(-60.0, 60.0), (-1500.0, 1500.0)]), [5.0, 0.0, 2.0]),
+             ("arm", pr.IoLinearizingController(mechanical["arm"], [(-20.0,) * 4], observer=observer,
+                                                 observer_form="current", observer_bandwidth=400.0,
+                                                 reference=(0.5,)), [0.2, 0.3]))
+    for name, ctrl, dist in cases:
+        ys = recorded_measurements(ctrl, 400, disturbance=dist)
+        want_u, want_status = cpp_steps(ctrl, ys)
+        ctrl.export_c(tmp_path, TS, prefix=name)
+        got_u, got_status = HostBuild(tmp_path, name, "double").run(ys, ctrl.plant.n_inputs)
+        np.testing.assert_array_equal(got_status, want_status)
+        assert relative_error(got_u, want_u) <= 1e-12, name
+    assert "sin(" in (tmp_path / "arm.c").read_text() and "sin" in (tmp_path / "arm.h").read_text()

@@ -250,14 +250,6 @@ def _generated(plant, lit: _Lit, printer: _C99Printer) -> _ModelC:
         if not np.isfinite(num):
             raise ValueError(f"export_c: the constant {expr} of {what} is not finite at the parameters {params}")
         consts.append(num)
-    statics = []
-    if params:
-        statics.append(f"static const T p_[{len(params)}] = {{{', '.join(lit(v) for v in params)}}};  "
-                       f"/* {', '.join(str(p) for p in system.params)} */")
-    if consts:
-        statics.append(f"static const T c_[{len(consts)}] = {{\n    {lit.array(consts)}}};  "
-                       "/* parameter-only subexpressions */")
-    mc.statics = "\n".join(statics) + "\n"
 
     def printed(key, **kw):
         try:
@@ -300,6 +292,16 @@ def _generated(plant, lit: _Lit, printer: _C99Printer) -> _ModelC:
     else:
         mc.reconstruct_body = _mechanical_reconstruct(mc)
         mc.linearization_body = printed("joint")
+    # the parameters and constants the printed code uses (an unused static const is a warning)
+    code = mc.functions + mc.reconstruct_body + mc.linearization_body + mc.zero_rate_body
+    statics = []
+    if params and "p_[" in code:
+        statics.append(f"static const T p_[{len(params)}] = {{{', '.join(lit(v) for v in params)}}};  "
+                       f"/* {', '.join(str(p) for p in system.params)} */")
+    if consts and "c_[" in code:
+        statics.append(f"static const T c_[{len(consts)}] = {{\n    {lit.array(consts)}}};  "
+                       "/* parameter-only subexpressions */")
+    mc.statics = "\n".join(statics) + "\n"
     return mc
 
 
@@ -512,7 +514,6 @@ def _render(controller, ts: float, mc: _ModelC, lit: _Lit, prefix: str, single: 
     limits = controller.input_limits
     P = prefix
     U = prefix.upper()
-    T = "T"
     real_type = "float" if single else "double"
     fabs = "fabsf" if single else "fabs"
     zero = lit(0.0)
@@ -548,7 +549,6 @@ def _render(controller, ts: float, mc: _ModelC, lit: _Lit, prefix: str, single: 
         feedback.append(f"    v[{i}] = ref[{roff + r}] - acc;")
         feedback.append("  }")
         koff += r
-    lin_args = "x_hat, alpha, gamma, a, G" if ne else "x_hat, alpha, gamma"
     solve = _solve_code(ny, lit, fabs)
     clip = []
     if limits is not None:
@@ -559,7 +559,7 @@ def _render(controller, ts: float, mc: _ModelC, lit: _Lit, prefix: str, single: 
             if np.isfinite(hi):
                 clip.append(f"  if (u[{j}] > {lit(hi)}) u[{j}] = {lit(hi)};")
     if clip:
-        clip = ([f"  for (j = 0; j < NU; ++j) unclipped[j] = u[j];"] + clip
+        clip = (["  for (j = 0; j < NU; ++j) unclipped[j] = u[j];"] + clip
                 + ["  for (j = 0; j < NU; ++j) if (u[j] != unclipped[j]) status |= " + U + "_SATURATED;"])
     extra = []
     if ne:
