@@ -291,7 +291,9 @@ def _generated(plant, lit: _Lit, printer: _C99Printer) -> _ModelC:
             mc.zero_rate_body = printed("zrate")
     else:
         mc.reconstruct_body = _mechanical_reconstruct(mc)
-        mc.linearization_body = printed("joint")
+        # with extra observers the joint evaluation (alpha, Gamma, a, G), else alpha and Gamma
+        # alone: the two linearization() overloads the C++ law chooses between
+        mc.linearization_body = printed("joint" if mc.ne else "lin")
     # the parameters and constants the printed code uses (an unused static const is a warning)
     code = mc.functions + mc.reconstruct_body + mc.linearization_body + mc.zero_rate_body
     statics = []
