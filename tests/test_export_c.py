@@ -405,3 +405,24 @@ def test_generated_mechanical_models_reproduce_the_cpp_step(tmp_path, mechanical
         np.testing.assert_array_equal(got_status, want_status)
         assert relative_error(got_u, want_u) <= 1e-12, name
     assert "sin(" in (tmp_path / "arm.c").read_text() and "sin" in (tmp_path / "arm.h").read_text()
+
+
+def test_every_model_the_suite_compiles_exports_and_reproduces_the_cpp_step(tmp_path, compiled):
+    """Every generated model of the suite (conftest's builds: mechanical, general, Newton, zero
+    dynamics, measured states, a Piecewise): exported in double, warning-free, equal to the C++
+    step to 1e-12 relative on 150 measurements around the operating point (a slow sine on every
+    sensor, one missing sample), PI-observers in the current form."""
+    ts = 1e-3
+    k = np.arange(150)
+    for name, plant in compiled.items():
+        ctrl = pr.IoLinearizingController(plant, [(-5.0,) * r for r in plant.relative_degree],
+                                          observer_form="current")
+        y0 = np.asarray(plant.measure(plant.default_state), dtype=float)
+        ys = y0 + 1e-3 * (1.0 + np.abs(y0)) * np.sin(2 * np.pi * k / 150)[:, None]
+        ys[70, 0] = np.nan
+        want_u, want_status = cpp_steps(ctrl, ys, ts)
+        ctrl.export_c(tmp_path, ts, prefix=f"m_{name}")
+        got_u, got_status = HostBuild(tmp_path, f"m_{name}", "double").run(ys, plant.n_inputs)
+        np.testing.assert_array_equal(got_status, want_status, err_msg=name)
+        scale = np.maximum(np.abs(want_u).max(axis=0), 1e-300)
+        assert np.max(np.abs(got_u - want_u).max(axis=0) / scale) <= 1e-12, name
