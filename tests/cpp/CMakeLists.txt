@@ -27,8 +27,17 @@ function(pi_robust_add_test name)
   set_tests_properties(${name} PROPERTIES TIMEOUT 300)  # a guard against hangs (sanitized -O0 runs take minutes)
 endfunction()
 
+# Under the sanitizers (tests/cpp/run.sh --sanitize sets PI_ROBUST_TEST_SANITIZED) two tests are
+# left out, as what they run is run there by others and what they check is not what a sanitizer
+# finds: test_chain_observer's observer updates run in every closed loop of test_simulation, and
+# test_no_malloc counts heap allocations (under AddressSanitizer the allocator is the sanitizer's)
+# in the loop test_simulation runs. Their -O0 sanitized builds took 19 and 18 s, the run 18 s.
+option(PI_ROBUST_TEST_SANITIZED "The C++ tests are built with sanitizers (leaves out the two that add nothing there)" OFF)
+
 pi_robust_add_test(test_rk4)
-pi_robust_add_test(test_chain_observer)
+if(NOT PI_ROBUST_TEST_SANITIZED)
+  pi_robust_add_test(test_chain_observer)
+endif()
 pi_robust_add_test(test_three_mass_chain)
 pi_robust_add_test(test_controller)
 pi_robust_add_test(test_simulation)
@@ -38,9 +47,11 @@ pi_robust_add_test(test_lanes)
 
 # "No heap allocation in step": Eigen's runtime guard, which reports through eigen_assert, so
 # this target must keep assertions on whatever the build type (-UNDEBUG after -DNDEBUG).
-pi_robust_add_test(test_no_malloc)
-target_compile_definitions(test_no_malloc PRIVATE EIGEN_RUNTIME_NO_MALLOC)
-target_compile_options(test_no_malloc PRIVATE -UNDEBUG)
+if(NOT PI_ROBUST_TEST_SANITIZED)
+  pi_robust_add_test(test_no_malloc)
+  target_compile_definitions(test_no_malloc PRIVATE EIGEN_RUNTIME_NO_MALLOC)
+  target_compile_options(test_no_malloc PRIVATE -UNDEBUG)
+endif()
 
 # The general class (model.hpp) on a hand-written model with an integrated zero dynamics; it
 # also proves step() allocation-free there, so it needs the same guard.
@@ -53,10 +64,8 @@ pi_robust_add_test(test_fault_monitor)
 target_compile_definitions(test_fault_monitor PRIVATE EIGEN_RUNTIME_NO_MALLOC)
 target_compile_options(test_fault_monitor PRIVATE -UNDEBUG)
 
-# ctest --parallel starts the tests with the highest COST first. Under the sanitizers (-O0)
-# test_fault_monitor took 53 s, test_simulation 29, test_lanes 18, test_no_malloc 18 and the rest
-# a few seconds together (2026-12-18): started last, test_fault_monitor ran alone for half a
-# minute; started first, it runs beside all the others.
-set_tests_properties(test_fault_monitor PROPERTIES COST 50)
+# ctest --parallel starts the tests with the highest COST first: the longest under the
+# sanitizers (-O0), test_simulation (26 s on 2026-12-22), test_fault_monitor (22 s), test_lanes (16 s).
 set_tests_properties(test_simulation PROPERTIES COST 30)
-set_tests_properties(test_lanes test_no_malloc PROPERTIES COST 20)
+set_tests_properties(test_fault_monitor PROPERTIES COST 25)
+set_tests_properties(test_lanes PROPERTIES COST 20)

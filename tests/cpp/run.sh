@@ -2,7 +2,8 @@
 # Configure, build and run the C++ tests (ctest) in build/cpp-tests.
 #
 #   tests/cpp/run.sh               -O2 build, all tests
-#   tests/cpp/run.sh --sanitize    the same under ASan + UBSan, in build/cpp-tests-sanitize
+#   tests/cpp/run.sh --sanitize    the same under ASan + UBSan, in build/cpp-tests-sanitize (without the
+#                                  two tests that add nothing there: tests/cpp/CMakeLists.txt)
 #   tests/cpp/run.sh --example     then also install the CMake package to a temporary prefix and
 #                                  build/run examples/cpp against it (examples/cpp/build_and_run.sh)
 #   tests/cpp/run.sh --install-eigen   if there is no Eigen at all, pip-install cmeel-eigen into
@@ -39,7 +40,8 @@ if [ "$sanitize" = 1 ]; then
   # over 20 minutes on test_simulation.cpp alone under the sanitizers (the flattened closed loops
   # instantiated for every sink); at -O0 it compiles in 34 s and runs in 37 s.
   san="-fsanitize=address,undefined -fno-omit-frame-pointer -g1"
-  flags+=("-DCMAKE_CXX_FLAGS=$san" "-DCMAKE_EXE_LINKER_FLAGS=$san" "-DPI_ROBUST_TEST_OPTIMIZATION=-O0")
+  flags+=("-DCMAKE_CXX_FLAGS=$san" "-DCMAKE_EXE_LINKER_FLAGS=$san" "-DPI_ROBUST_TEST_OPTIMIZATION=-O0"
+         "-DPI_ROBUST_TEST_SANITIZED=ON")
   export UBSAN_OPTIONS="halt_on_error=1:print_stacktrace=1${UBSAN_OPTIONS:+:$UBSAN_OPTIONS}"
   export ASAN_OPTIONS="detect_leaks=1${ASAN_OPTIONS:+:$ASAN_OPTIONS}"
 fi

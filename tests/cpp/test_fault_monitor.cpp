@@ -229,11 +229,11 @@ void design_file_carries_the_monitor() {
 pi_robust::SimulationLog run(const std::vector<pi_robust::SignalFault>& faults,
                              const std::vector<pi_robust::PlantChange<ThreeMassChain>>& changes,
                              const std::vector<pi_robust::Signal>& disturbance, const ThreeMassChain& plant,
-                             long sample_every) {
+                             long sample_every, double t_final = 1.5) {
   const Ctrl ctrl = paper_controller(1e-4);
   const ThreeMassChain::State x0 = ThreeMassChain::State::Zero();
   pi_robust::SimulationOptions opt;
-  opt.t_final = 1.5;
+  opt.t_final = t_final;
   opt.dt = 1e-4;
   opt.sample_every = sample_every;
   opt.faults = faults;
@@ -244,23 +244,28 @@ void faults_in_the_loop() {
   using pi_robust::FaultKind;
   using pi_robust::SignalFault;
   const ThreeMassChain plant;
+  // The equalities below hold sample for sample, so 0.3 s runs show them (a tenth of the steps
+  // of 1.5 s runs under the sanitizers, where this test took 54 s); the settling checks run 1.5 s.
+  const double brief = 0.3;
   for (long sample_every : {0L, 1L}) {
     // u1 + b reaches mass 1 as a disturbance d1 = b does (the forces add)
     const auto biased = run({SignalFault{FaultKind::kActuatorBias, 0, 3.0, 0.0}}, {},
-                            {pi_robust::Signal(0.0), pi_robust::Signal(0.0), pi_robust::Signal(0.0)}, plant, sample_every);
+                            {pi_robust::Signal(0.0), pi_robust::Signal(0.0), pi_robust::Signal(0.0)}, plant, sample_every,
+                            brief);
     const auto disturbed = run({}, {}, {pi_robust::Signal(3.0), pi_robust::Signal(0.0), pi_robust::Signal(0.0)}, plant,
-                               sample_every);
-    PR_CHECK(!biased.diverged && !disturbed.diverged);
+                               sample_every, brief);
+    PR_CHECK(!biased.diverged && !disturbed.diverged && biased.x.cols() == 3001);
+    PR_CHECK(biased.x.rightCols(1).cwiseAbs().maxCoeff() > 1e-3);  // it moved: the equality is not at rest
     PR_CHECK_MAT_NEAR(biased.x, disturbed.x, 0.0);
     // a plant change at t = 0 is the changed plant
     const ThreeMassChain cracked(0.5, 0.8 * 217.0, 63.5);
-    const auto changed = run({}, {{0.0, cracked}}, paper_disturbance(), plant, sample_every);
-    const auto direct = run({}, {}, paper_disturbance(), cracked, sample_every);
+    const auto changed = run({}, {{0.0, cracked}}, paper_disturbance(), plant, sample_every, brief);
+    const auto direct = run({}, {}, paper_disturbance(), cracked, sample_every, brief);
     PR_CHECK_MAT_NEAR(changed.x, direct.x, 0.0);
     // and a later one only from its time on
-    const auto later = run({}, {{1.0, cracked}}, paper_disturbance(), plant, sample_every);
-    const auto nominal = run({}, {}, paper_disturbance(), plant, sample_every);
-    PR_CHECK_MAT_NEAR(later.x.leftCols(10000), nominal.x.leftCols(10000), 0.0);
+    const auto later = run({}, {{0.2, cracked}}, paper_disturbance(), plant, sample_every, brief);
+    const auto nominal = run({}, {}, paper_disturbance(), plant, sample_every, brief);
+    PR_CHECK_MAT_NEAR(later.x.leftCols(2000), nominal.x.leftCols(2000), 0.0);
     PR_CHECK((later.x.rightCols(100) - nominal.x.rightCols(100)).cwiseAbs().maxCoeff() > 1e-7);
     // a sensor bias b on x3: the controller tracks the biased reading, so x3 settles at 0.3 - b
     // (a constant disturbance: the sines leave a tracking error of a few 1e-4 that would hide it)
