@@ -2,6 +2,7 @@
 trajectories, dask, and bad input."""
 
 import dataclasses
+import importlib
 import pickle
 import runpy
 import sys
@@ -131,7 +132,7 @@ def test_result_container(reference_batch):
     assert isinstance(reference_batch, BatchResult) and len(reference_batch) == 9
     assert all(not col.flags.writeable for col in reference_batch.table.values())
     assert reference_batch.info["settling_time"] == SETTLE
-    pd = pytest.importorskip("pandas")
+    pd = importlib.import_module("pandas")
     df = reference_batch.to_pandas()
     assert isinstance(df, pd.DataFrame) and df.shape == (9, len(reference_batch.table))
 
@@ -205,7 +206,7 @@ def test_simulate_batch_rejects_bad_input(scenarios, kwargs, error, match):
 
 
 def test_dask_path_equals_the_local_path(mixed, reference_batch):
-    distributed = pytest.importorskip("dask.distributed")
+    distributed = importlib.import_module("dask.distributed")
     with distributed.LocalCluster(n_workers=2, threads_per_worker=1, processes=False,
                                   dashboard_address=None) as cluster, distributed.Client(cluster) as client:
         out = simulate_batch(mixed, client=client, **RUN)

@@ -2,8 +2,10 @@
 of a run spread over worker processes equals the local one, column by column, exactly.
 
 Worker processes (not threads) so that every scenario really travels pickled to another Python
-process and its C++ objects are rebuilt there. Skipped when dask.distributed is not installed
-(the pi_robust[dask] extra)."""
+process and its C++ objects are rebuilt there. dask.distributed comes with the test extra;
+without it these tests fail (no skip)."""
+
+import importlib
 
 import numpy as np
 import pytest
@@ -11,7 +13,7 @@ import pytest
 import pi_robust as pr
 from pi_robust.batch import Scenario, simulate_batch
 
-distributed = pytest.importorskip("dask.distributed")
+distributed = importlib.import_module("dask.distributed")
 
 PAPER_D = [pr.Constant(5.0), pr.Sine(10.0, 5.0), pr.Sine(20.0, 10.0)]
 RUN = dict(t_final=0.4, dt=1e-4, settling_time=0.2, progress=False)

@@ -1,6 +1,7 @@
 """bench/peers_adrc.py (pi_robust against pyadrc): its command line, the reference derivatives it
-feeds forward, and its shared plant loop against pi_robust.simulate. Skipped without pyadrc
-(pip install .[peers]); the built-in ThreeMassChain only, so nothing is compiled."""
+feeds forward, and its shared plant loop against pi_robust.simulate. pyadrc comes with the test
+extra (pip install ".[test]"); without it these tests fail, they do not skip. The built-in
+ThreeMassChain only, so nothing is compiled."""
 
 import importlib.util
 import sys
@@ -9,9 +10,9 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-pytest.importorskip("pyadrc")
+import pyadrc  # noqa: F401  (a missing peer fails here)
 
-import pi_robust as pr  # noqa: E402
+import pi_robust as pr
 
 SCRIPT = Path(__file__).resolve().parent.parent / "bench" / "peers_adrc.py"
 

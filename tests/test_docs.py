@@ -3,6 +3,7 @@ there, the site needs no network to be read (every script and stylesheet it load
 included, is one of its own files), and the repository stands alone: nothing links outside it or
 names a machine's paths; every relative link of the README leads to a file of the repository."""
 
+import importlib
 import re
 import subprocess
 import sys
@@ -18,9 +19,9 @@ ROOT = Path(__file__).resolve().parents[1]
 @pytest.fixture(scope="module")
 def site(tmp_path_factory):
     """The HTML site, built once for the tests of this file."""
-    pytest.importorskip("sphinx")
+    importlib.import_module("sphinx")
     for name in ("numpydoc", "sphinx_gallery", "pydata_sphinx_theme", "myst_parser", "sphinx-mathjax-offline"):
-        pytest.importorskip(name)
+        importlib.import_module(name)
     out = tmp_path_factory.mktemp("docs") / "html"
     proc = subprocess.run([sys.executable, "-m", "sphinx", "-W", "-q", "-b", "html", str(ROOT / "docs"), str(out)],
                           capture_output=True, text=True, timeout=600)

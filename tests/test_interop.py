@@ -2,6 +2,7 @@
 StateSpace objects."""
 
 import builtins
+import importlib
 import sys
 
 import numpy as np
@@ -10,7 +11,7 @@ import pytest
 import pi_robust as pr
 from pi_robust import interop
 
-control = pytest.importorskip("control")
+control = importlib.import_module("control")
 
 DIST = [pr.Constant(5.0), pr.Sine(10.0, 5.0), pr.Sine(20.0, 10.0)]
 
