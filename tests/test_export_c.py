@@ -184,6 +184,17 @@ def test_float32_warning_names_the_observer_and_the_figure(tmp_path):
         zoh.export_c(tmp_path, 1e-3, precision="double")  # double: no warning
 
 
+@pytest.mark.parametrize("kw, what", [({"reference": (0.25, 0.3), "reference_shaper": 15.0}, "reference_shaper=15 rad/s"),
+                                      ({"reference": (pr.Step(0.25, 0.5), 0.3)}, "a reference signal")])
+def test_a_reference_signal_the_step_does_not_generate_is_said(tmp_path, kw, what):
+    """The shaper and a Step command belong to the loop, not to the step: the export says the
+    firmware writes s->reference (the paper's constant reference says nothing: the test above)."""
+    ctrl = pr.IoLinearizingController(pr.ThreeMassChain(), pr.PAPER["feedback_poles"], observer_bandwidth=500.0, **kw)
+    with pytest.warns(RuntimeWarning, match=what + r".*write the reference state"):
+        h, _ = ctrl.export_c(tmp_path, 1e-4)
+    assert "reference[" in h.read_text()
+
+
 # ---- on the Cortex-M4F, emulated ----------------------------------------------------------------
 
 

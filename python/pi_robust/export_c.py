@@ -449,6 +449,13 @@ def export_c(controller, directory, sample_time, *, precision: str = "double", p
         A bad `sample_time` (not a finite number > 0), `precision` (not "double" or "float"),
         `prefix` (not a C identifier), a `directory` that is not a writable directory, a model
         whose expressions use a function C99 lacks.
+
+    Warns
+    -----
+    RuntimeWarning
+        In float, an observer that loses more than FLOAT32_TOLERANCE to float32 rounding; a design
+        whose reference is a signal (a reference_shaper, a Step or Sine command), which the
+        exported step, like the C++ step, does not generate: the firmware writes ``s->reference``.
     """
     from .controller import IoLinearizingController
 
@@ -471,6 +478,7 @@ def export_c(controller, directory, sample_time, *, precision: str = "double", p
     lit = _Lit(single)
     printer = _C99Printer(single)
     model = _model_c(controller.plant, lit, printer)
+    _warn_reference_signals(controller)
     if single:
         _warn_float32(controller, ts)
     header, source = _render(controller, ts, model, lit, prefix, single)
@@ -478,6 +486,21 @@ def export_c(controller, directory, sample_time, *, precision: str = "double", p
     write_atomic(h_path, lambda fh: fh.write(header), binary=False)
     write_atomic(c_path, lambda fh: fh.write(source), binary=False)
     return h_path, c_path
+
+
+def _warn_reference_signals(controller) -> None:
+    """A design whose reference is a signal (a reference_shaper, a Step or Sine command) exports
+    the step alone, as the C++ ``step`` is: the signal is the loop's, not the controller's."""
+    if controller.reference_signals() is None:
+        return
+    what = (f"reference_shaper={controller.reference_shaper:g} rad/s" if controller.reference_shaper is not None
+            else "a reference signal")
+    warnings.warn(
+        f"export_c: the design's reference is {what}, which the exported step does not generate (as the C++ "
+        f"step does not: the loop feeds it); the step tracks s->reference, which starts at the constant "
+        f"{tuple(float(r) for r in controller.reference)}: write the reference state (per output y_ref and its "
+        f"derivatives up to r_i) before each step, as set_reference_state does in C++",
+        RuntimeWarning, stacklevel=3)
 
 
 def _warn_float32(controller, ts: float) -> None:
