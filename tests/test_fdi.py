@@ -145,6 +145,52 @@ def test_statistics_equal_the_formulas(kind):
     assert np.all(s[:, :10] == 0)
 
 
+def test_the_default_settling_time_follows_the_design():
+    """Q(m, a t) = e^(-a t) sum_{j<m} (a t)^j / j! = 1e-3 for the slowest chain: the paper's
+    double pole at -10 (m = 2), checked by its closed form; a reference shaper's order r + 1
+    pole and a slower design move it."""
+    paper = pr.paper_controller()
+    t = fdi.design_settling_time(paper)
+    assert math.exp(-10 * t) * (1 + 10 * t) == pytest.approx(1e-3, rel=1e-9) and 0.92 < t < 0.93
+    assert fdi.Detector(paper).settling_time == t
+    assert fdi.design_settling_time(paper, 1e-2) < t
+    slow = pr.IoLinearizingController(pr.ThreeMassChain(), [(-5, -5), (-50,) * 4], observer_bandwidth=500.0)
+    assert fdi.design_settling_time(slow) == pytest.approx(2 * t, rel=1e-12)
+    shaped = pr.IoLinearizingController(pr.ThreeMassChain(), pr.PAPER["feedback_poles"], observer_bandwidth=500.0,
+                                        reference_shaper=4.0)
+    x = 4.0 * fdi.design_settling_time(shaped)  # the shaper's pole -4, of order r + 1 = 5 on x3's chain
+    assert math.exp(-x) * sum(x**j / math.factorial(j) for j in range(5)) == pytest.approx(1e-3, rel=1e-9)
+    with pytest.raises(ValueError, match=r"fraction must be in \(0, 1\)"):
+        fdi.design_settling_time(paper, 1.0)
+    with pytest.raises(TypeError, match="controller must be"):
+        fdi.design_settling_time(pr.ThreeMassChain())
+
+
+def test_a_bias_inside_the_spread_of_the_plants_is_found_once_the_transient_is_over(ctrl):
+    """Issue 25's case: 200 fault-free runs of plants within +-5 % in m and k, 1 % false alarms,
+    a 2 N bias on u1 at 1.2 s in 20 runs of new plants. Watching from the design's settling time
+    (0.923 s) the GLR finds it within 100 ms in every run (measured 20 of 20, median delay 1.1 ms;
+    a 0.5 N bias too, 20 of 20); watching from 0.5 s, inside the reference transient that the
+    calibration then takes for fault-free spread, in 2 of 20."""
+    rng = np.random.default_rng(0)
+    calib = [Scenario(p, ctrl, sample_time=TS, disturbance=D) for p in spread(rng, 200)]
+    faulty, healthy = spread(rng, 20), spread(rng, 40)
+    found = {}
+    for settling in (None, 0.5):
+        det = fdi.Detector(ctrl, "glr", settling_time=settling)
+        det.calibrate(calib, false_alarm_rate=0.01, t_final=T_FINAL, dt=1e-4)
+        out = simulate_batch([Scenario(p, ctrl, sample_time=TS, disturbance=D, monitor=det,
+                                       faults=[F.ActuatorBias("u1", 2.0, 1.2)]) for p in faulty],
+                             t_final=T_FINAL, dt=1e-4, settling_time=1.0, progress=False)
+        at = out.table["alarm_time"]
+        found[settling] = int(np.sum(np.isfinite(at) & (at >= 1.2) & (at <= 1.3)))
+        if settling is None:
+            new = simulate_batch([Scenario(p, ctrl, sample_time=TS, disturbance=D, monitor=det) for p in healthy],
+                                 t_final=T_FINAL, dt=1e-4, settling_time=1.0, progress=False)
+            assert np.isfinite(new.table["alarm_time"]).sum() <= 4  # 40 runs at 1 %: P(X > 4) < 1e-4
+    assert found[None] >= 19 and found[0.5] <= 5, found
+
+
 def test_calibration_is_the_conformal_quantile_and_needs_enough_runs(ctrl, fault_free):
     det = fdi.Detector(ctrl, "glr", window=16).calibrate(fault_free, false_alarm_rate=0.1)
     cal = det.calibration

@@ -57,7 +57,41 @@ from .faults import _with_parameters
 from .monitoring import DETECTORS, MonitorSettings
 from .result import SimulationResult
 
-__all__ = ["Detector", "FdiReport", "Alarm", "Isolation", "DETECTORS"]
+__all__ = ["Detector", "FdiReport", "Alarm", "Isolation", "DETECTORS", "SETTLING_FRACTION", "design_settling_time"]
+
+#: What is left of the slowest closed-loop mode's start-up transient when the monitor starts
+#: watching by default (:func:`design_settling_time`).
+SETTLING_FRACTION = 1e-3
+
+
+def design_settling_time(controller, fraction: float = SETTLING_FRACTION) -> float:
+    """When the start-up transient of `controller`'s closed loop has decayed to `fraction` [s]:
+    per output chain, for each real part -a of its feedback poles with multiplicity m (the poles
+    of the chain with that real part; a complex pair counts twice), the time t at which
+    e^(-a t) sum_{j<m} (a t)^j / j! -- the slowest term of the chain's response, the regularized
+    upper incomplete gamma function Q(m, a t) -- equals `fraction`; with a ``reference_shaper``
+    omega also its order r_i + 1 pole at -omega. The largest over the chains. The paper's design
+    (poles -10, -10 and -50 x 4): Q(2, 10 t) = 1e-3 at t = 0.923 s.
+
+    Raises TypeError for a controller that is not an IoLinearizingController, ValueError for a
+    fraction outside (0, 1).
+    """
+    if not isinstance(controller, IoLinearizingController):
+        raise TypeError(f"controller must be a pi_robust.IoLinearizingController, got {type(controller).__name__}")
+    fraction = real(fraction, "fraction", positive=True)
+    if not fraction < 1.0:
+        raise ValueError(f"fraction must be in (0, 1), got {fraction!r}")
+    from scipy.special import gammainccinv
+
+    worst = 0.0
+    for poles, r in zip(controller.feedback_poles, controller.plant.relative_degree):
+        rates = [-float(np.real(p)) for p in poles]
+        if controller.reference_shaper is not None:
+            rates += [float(controller.reference_shaper)] * (r + 1)
+        for a in set(rates):
+            m = sum(1 for b in rates if math.isclose(b, a, rel_tol=1e-9))
+            worst = max(worst, float(gammainccinv(m, fraction)) / a)
+    return worst
 
 #: The smallest threshold: a statistic that was 0 in every fault-free run alarms when positive.
 _TINY = 1e-300
@@ -160,9 +194,13 @@ class Detector:
         than about 2 nu are not accumulated.
     window : int, default 32
         GLR's window W in samples, 1 .. ``pi_robust._core.MAX_GLR_WINDOW`` (128).
-    settling_time : float, default 0.5
+    settling_time : float, optional
         The monitor watches from this time on [s] (the loop's start-up transient is not a fault);
-        calibration uses the same window.
+        calibration uses the same window. Default: :func:`design_settling_time` of `controller`,
+        when its slowest closed-loop mode has decayed to SETTLING_FRACTION (the paper's design:
+        0.923 s). Watching earlier puts the transient into the calibration: measured on the
+        paper's loop (plants +-5 % in m and k, 200 calibration runs, 1 % false alarms), a 2 N bias
+        on u1 was found within 100 ms in 2 of 20 runs from 0.5 s, in 20 of 20 from 0.923 s.
     channels : sequence of str or int, optional
         The residual channels to watch (names from :attr:`channel_names`, or indices); default
         all. The others are computed but never alarm.
@@ -174,7 +212,7 @@ class Detector:
     """
 
     def __init__(self, controller, kind: str = "cusum", *, drift: float = 0.5, window: int = 32,
-                 settling_time: float = 0.5, channels=None) -> None:
+                 settling_time: Optional[float] = None, channels=None) -> None:
         if not isinstance(controller, IoLinearizingController):
             raise TypeError(f"controller must be a pi_robust.IoLinearizingController, got {type(controller).__name__}")
         if kind not in DETECTORS:
@@ -185,7 +223,8 @@ class Detector:
         self._window = integer(window, "window", minimum=1)
         if self._window > _core.MAX_GLR_WINDOW:
             raise ValueError(f"window must be in [1, {_core.MAX_GLR_WINDOW}], got {self._window}")
-        self._settling = real(settling_time, "settling_time", nonnegative=True)
+        self._settling = design_settling_time(controller) if settling_time is None else \
+            real(settling_time, "settling_time", nonnegative=True)
         core_type = controller._core_type
         plant = controller.plant
         self._offsets = list(core_type.observer_offsets)
@@ -262,6 +301,11 @@ class Detector:
     def __repr__(self) -> str:
         state = "calibrated" if self.calibrated else "not calibrated"
         return f"Detector({self._kind!r}, {len(self._names)} channels, {state})"
+
+    @property
+    def settling_time(self) -> float:
+        """The time from which the monitor watches [s]."""
+        return self._settling
 
     def _start_sample(self, period: float) -> int:
         return int(math.ceil(self._settling / period - 1e-9))
