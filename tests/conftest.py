@@ -35,6 +35,9 @@ def _factories():
         return system.compile(reconstruction="newton", **kw)
 
     return {
+        # the longest build first (66 s here): the pool's last round is then a short one
+        "quadrotor": lambda **kw: systems.quadrotor().dynamic_extension().system.compile(
+            measured_states=["T", "T_d1"], **kw),
         "three_mass_chain": lambda **kw: systems.three_mass_chain().compile(**kw),
         "flexible_joint_arm": lambda **kw: systems.flexible_joint_arm().compile(**kw),
         "two_link_manipulator": lambda **kw: systems.two_link_manipulator().compile(**kw),

@@ -28,6 +28,25 @@ def test_walkthrough(tmp_path, capsys):
     assert "relative degree: (2,)" in capsys.readouterr().out
 
 
+@pytest.mark.parametrize("sample_time", [None, 1e-3])
+def test_quadrotor_takes_one_extra_call_and_the_pi_design_is_ten_times_better(compiled, sample_time, tmp_path,
+                                                                                capsys):
+    """Issue 21: the quadrotor's Gamma is singular everywhere, dynamic_extension() fixes it, and on
+    the figure-eight under wind with a 20 % heavier body the PI design's error after the transient
+    is at least 10x smaller on every output, continuous and sampled at 1 kHz (measured 2026-12-22:
+    21x to 43x)."""
+    module = runpy.run_path(str(EXAMPLES / "quadrotor.py"), run_name="example")
+    out = module["run"](out=tmp_path if sample_time is None else None, sample_time=sample_time)
+    printed = capsys.readouterr().out
+    assert "singular at every state" in printed and "relative degree (4, 4, 4, 2)" in printed
+    pi = out["metrics"]["pi"]["max_abs_tracking_error"]
+    classical = out["metrics"]["luenberger"]["max_abs_tracking_error"]
+    assert all(c >= 10 * p for p, c in zip(pi, classical)), (pi, classical)
+    assert max(pi[:3]) < 1e-3  # metres, after 10 s
+    if sample_time is None:
+        assert (tmp_path / "quadrotor.png").stat().st_size > 1000
+
+
 @pytest.mark.parametrize("script", ["magnetic_levitation.py", "quadruple_tank.py", "dc_motor.py"])
 def test_general_class_scripts_write_their_figure(compiled, script, tmp_path, capsys, monkeypatch):
     """Run as a user would (the command line, --out DIR): the table and the figure."""

@@ -13,7 +13,7 @@ import sympy as sp
 from .symbolic import ControlAffineSystem, mechanical_system
 
 __all__ = ["damped_two_mass", "field_controlled_dc_motor", "flexible_joint_arm", "magnetic_levitation",
-           "quadruple_tank", "three_mass_chain", "two_link_manipulator"]
+           "quadrotor", "quadruple_tank", "three_mass_chain", "two_link_manipulator"]
 
 
 def three_mass_chain(m: float = 0.5, k: float = 217.0, kp: float = 63.5) -> ControlAffineSystem:
@@ -198,3 +198,40 @@ def field_controlled_dc_motor(armature_resistance: float = 1.0, armature_inducta
                 Lf: field_inductance, c: motor_constant, J: inertia, b: friction},
         name="FieldControlledDcMotor", disturbance_names=["load_torque"],
         operating_point={i_f: if0, i_a: ia0, w: speed})
+
+
+def quadrotor(mass: float = 0.5, gravity: float = 9.81, inertia=(4.9e-3, 4.9e-3, 8.8e-3)) -> ControlAffineSystem:
+    """A quadrotor: position (X, Y, Z) [m] and its velocity, ZYX Euler angles (phi, theta, psi)
+    [rad] and the body rates (p, q, r) [rad/s]; inputs the total thrust T [N] and the body torques
+    (tau_x, tau_y, tau_z) [N m]; outputs X, Y, Z and the yaw psi:
+
+    ``m (vx, vy, vz)' = T R(phi, theta, psi) e_z - m g e_z + d_force``,
+    ``(phi, theta, psi)' = W(phi, theta) (p, q, r)``,
+    ``I (p, q, r)' = -(p, q, r) x I (p, q, r) + tau + d_torque`` (I diagonal).
+
+    Its vector relative degree is not defined: the thrust reaches X, Y and Z at the second
+    derivative along one direction, the roll and pitch torques two derivatives later, so Gamma
+    has rank 2 at every state. ``dynamic_extension()`` puts two integrators in front of the
+    thrust: relative degree (4, 4, 4, 2), r = n = 14, no zero dynamics, the integrators starting
+    at the hover thrust m g. The unknown inputs are a force on the body (wind, [N]) and the roll
+    and pitch torques [N m] (an off-centre payload).
+    """
+    X, Y, Z, vx, vy, vz, ph, th, ps, p, q, r = sp.symbols("X Y Z vx vy vz phi theta psi p q r")
+    T, tx, ty, tz = sp.symbols("T tau_x tau_y tau_z")
+    m, g, Ix, Iy, Iz = sp.symbols("m g Ix Iy Iz")
+    rates = sp.Matrix([[1, sp.sin(ph) * sp.tan(th), sp.cos(ph) * sp.tan(th)], [0, sp.cos(ph), -sp.sin(ph)],
+                       [0, sp.sin(ph) / sp.cos(th), sp.cos(ph) / sp.cos(th)]]) * sp.Matrix([p, q, r])
+    thrust = sp.Matrix([sp.cos(ph) * sp.sin(th) * sp.cos(ps) + sp.sin(ph) * sp.sin(ps),
+                        sp.cos(ph) * sp.sin(th) * sp.sin(ps) - sp.sin(ph) * sp.cos(ps), sp.cos(ph) * sp.cos(th)])
+    f = [vx, vy, vz, 0, 0, -g, *rates, (Iy - Iz) / Ix * q * r, (Iz - Ix) / Iy * p * r, (Ix - Iy) / Iz * p * q]
+    G = [[0] * 4 for _ in range(12)]
+    E = [[0] * 5 for _ in range(12)]
+    for i in range(3):
+        G[3 + i][0] = thrust[i] / m
+        E[3 + i][i] = 1 / m
+    G[9][1], G[10][2], G[11][3] = 1 / Ix, 1 / Iy, 1 / Iz
+    E[9][3], E[10][4] = 1 / Ix, 1 / Iy
+    return ControlAffineSystem(
+        [X, Y, Z, vx, vy, vz, ph, th, ps, p, q, r], [T, tx, ty, tz], f, G, [X, Y, Z, ps], E=E,
+        params={m: mass, g: gravity, Ix: inertia[0], Iy: inertia[1], Iz: inertia[2]}, name="Quadrotor",
+        disturbance_names=["force_x", "force_y", "force_z", "torque_x", "torque_y"])
