@@ -277,3 +277,25 @@ def test_dynamic_extension_of_the_unicycle_and_the_planar_quadrotor():
     np.testing.assert_allclose(s.check_operating_point(), [[0, -m * 9.81 / (m * J)], [1 / m, 0]], rtol=1e-12)
     with pytest.raises(ValueError, match="is defined already: no dynamic extension is needed"):
         s.dynamic_extension()
+
+
+def test_the_quadrotor_is_extended_by_its_thrust_twice_and_is_singular_at_zero_thrust():
+    """systems.quadrotor(): Gamma of rank 2 of 4 everywhere; extended, relative degree (4, 4, 4, 2)
+    with the integrators at the hover thrust m g, and at hover the closed form X^(4) = g tau_y / Iy,
+    Y^(4) = -g tau_x / Ix, Z^(4) = T_d2 / m, psi^(2) = tau_z / Iz. The extension's own
+    singularity, zero thrust (no attitude torque reaches X, Y), is refused."""
+    m, g, (ix, iy, iz) = 0.5, 9.81, (4.9e-3, 4.9e-3, 8.8e-3)
+    quad = systems.quadrotor(mass=m, gravity=g, inertia=(ix, iy, iz))
+    reach = quad.input_reach()
+    assert reach.generic_rank == 2 and not reach.defined and [reach.input_names[j] for j in reach.blocking] == ["T"]
+    ext = quad.dynamic_extension()
+    assert ext.integrators == (("T", 2),) and ext.system.relative_degree == (4, 4, 4, 2)
+    s = ext.system
+    assert s.n_states == s.total_relative_degree == 14 and s.operating_point[12] == pytest.approx(m * g, rel=1e-14)
+    np.testing.assert_allclose(s.check_operating_point(),
+                               [[0, 0, g / iy, 0], [0, -g / ix, 0, 0], [1 / m, 0, 0, 0], [0, 0, 0, 1 / iz]],
+                               rtol=1e-12, atol=1e-12)
+    at_zero_thrust = np.array(s.operating_point, dtype=float)
+    at_zero_thrust[12] = 0.0
+    with pytest.raises(ValueError, match="singular at the operating point"):
+        s.check_operating_point(at_zero_thrust)
