@@ -244,7 +244,7 @@ void faults_in_the_loop() {
   using pi_robust::FaultKind;
   using pi_robust::SignalFault;
   const ThreeMassChain plant;
-  // The equalities below hold sample for sample, so 0.3 s runs show them (a tenth of the steps
+  // The equalities below hold sample for sample, so 0.3 s runs show them (a fifth of the steps
   // of 1.5 s runs under the sanitizers, where this test took 54 s); the settling checks run 1.5 s.
   const double brief = 0.3;
   for (long sample_every : {0L, 1L}) {
