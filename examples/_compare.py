@@ -54,14 +54,19 @@ def compare_general(plant, *, poles, bandwidth, offset, disturbance, true=None, 
                           sample_time=sample_time, record_every=record_every)
         results[observer], metrics[observer] = res, res.metrics(settling_time=settling_time)
     mode = "continuous time" if sample_time is None else f"sampled at {sample_time:g} s"
-    print(f"{name or plant.system.name} ({mode}): max |y - y_ref| after {settling_time} s")
+    print_table(f"{name or plant.system.name} ({mode})", plant, metrics, settling_time)
+    if out is not None:
+        _figure(results, plant, settling_time, out, name or plant.system.name, units)
+    return {"results": results, "metrics": metrics, "reference": reference}
+
+
+def print_table(title, plant, metrics, settling_time):
+    """Per output, the largest tracking error after `settling_time` of both designs."""
+    print(f"{title}: max |y - y_ref| after {settling_time} s")
     print(f"  {'output':10s} {'PI-observer':>14s} {'classical':>14s}")
     for i, label in enumerate(plant.output_names):
         print(f"  {label:10s} {metrics['pi']['max_abs_tracking_error'][i]:14.3e} "
               f"{metrics['luenberger']['max_abs_tracking_error'][i]:14.3e}")
-    if out is not None:
-        _figure(results, plant, settling_time, out, name or plant.system.name, units)
-    return {"results": results, "metrics": metrics, "reference": reference}
 
 
 def _figure(results, plant, settling_time, out, name, units):

@@ -46,11 +46,7 @@ def run(out=None, sample_time=None):
                           sample_time=sample_time, record_every=10)
         results[observer], metrics[observer] = res, res.metrics(settling_time=CASE["settling_time"])
     mode = "continuous time" if sample_time is None else f"sampled at {sample_time:g} s, {form} form"
-    print(f"Quadrotor ({mode}): max |y - y_ref| after {CASE['settling_time']} s")
-    print(f"  {'output':10s} {'PI-observer':>14s} {'classical':>14s}")
-    for i, label in enumerate(plant.output_names):
-        print(f"  {label:10s} {metrics['pi']['max_abs_tracking_error'][i]:14.3e} "
-              f"{metrics['luenberger']['max_abs_tracking_error'][i]:14.3e}")
+    _compare.print_table(f"Quadrotor ({mode})", plant, metrics, CASE["settling_time"])
     if out is not None:
         _compare._figure(results, plant, CASE["settling_time"], out, "Quadrotor", "")
     return {"results": results, "metrics": metrics}
