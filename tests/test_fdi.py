@@ -160,6 +160,11 @@ def test_the_default_settling_time_follows_the_design():
                                         reference_shaper=4.0)
     x = 4.0 * fdi.design_settling_time(shaped)  # the shaper's pole -4, of order r + 1 = 5 on x3's chain
     assert math.exp(-x) * sum(x**j / math.factorial(j) for j in range(5)) == pytest.approx(1e-3, rel=1e-9)
+    # observers slower than the feedback (5 rad/s, poles on a circle): the slowest pair of the
+    # 5th-order PI-observer of x3's chain, real part -5 cos(72 deg), a pair counted twice
+    slow_observers = pr.paper_controller(observer_bandwidth=5.0)
+    x = 5.0 * math.cos(math.radians(72)) * fdi.design_settling_time(slow_observers)
+    assert math.exp(-x) * (1 + x) == pytest.approx(1e-3, rel=1e-9)
     with pytest.raises(ValueError, match=r"fraction must be in \(0, 1\)"):
         fdi.design_settling_time(paper, 1.0)
     with pytest.raises(TypeError, match="controller must be"):

@@ -70,8 +70,10 @@ def design_settling_time(controller, fraction: float = SETTLING_FRACTION) -> flo
     of the chain with that real part; a complex pair counts twice), the time t at which
     e^(-a t) sum_{j<m} (a t)^j / j! -- the slowest term of the chain's response, the regularized
     upper incomplete gamma function Q(m, a t) -- equals `fraction`; with a ``reference_shaper``
-    omega also its order r_i + 1 pole at -omega. The largest over the chains. The paper's design
-    (poles -10, -10 and -50 x 4): Q(2, 10 t) = 1e-3 at t = 0.923 s.
+    omega also its order r_i + 1 pole at -omega; and the same for every observer's poles (their
+    computed eigenvalues, so real parts within 1 % of each other count as one repeated pole, at
+    the smallest of them). The largest of all. The paper's design (poles -10, -10 and -50 x 4,
+    observers at 500 rad/s): Q(2, 10 t) = 1e-3 at t = 0.923 s.
 
     Raises TypeError for a controller that is not an IoLinearizingController, ValueError for a
     fraction outside (0, 1).
@@ -83,14 +85,25 @@ def design_settling_time(controller, fraction: float = SETTLING_FRACTION) -> flo
         raise ValueError(f"fraction must be in (0, 1), got {fraction!r}")
     from scipy.special import gammainccinv
 
+    def slowest(rates) -> float:
+        """Q(m, a t) = fraction for the groups of `rates` (decay rates) within 1 % of each other."""
+        rates, t, i = sorted(rates), 0.0, 0
+        while i < len(rates):
+            j = i
+            while j + 1 < len(rates) and rates[j + 1] <= rates[i] * 1.01:
+                j += 1
+            t = max(t, float(gammainccinv(j - i + 1, fraction)) / rates[i])
+            i = j + 1
+        return t
+
     worst = 0.0
     for poles, r in zip(controller.feedback_poles, controller.plant.relative_degree):
         rates = [-float(np.real(p)) for p in poles]
         if controller.reference_shaper is not None:
             rates += [float(controller.reference_shaper)] * (r + 1)
-        for a in set(rates):
-            m = sum(1 for b in rates if math.isclose(b, a, rel_tol=1e-9))
-            worst = max(worst, float(gammainccinv(m, fraction)) / a)
+        worst = max(worst, slowest(rates))
+    for poles in controller.observer_poles():
+        worst = max(worst, slowest(-np.real(poles)))
     return worst
 
 #: The smallest threshold: a statistic that was 0 in every fault-free run alarms when positive.
