@@ -35,38 +35,38 @@ def compare(plant, poles, bandwidth, reference, disturbance, *, t_final=3.0, set
     return rows
 
 
-def compare_general(plant, *, poles, bandwidth, offset, disturbance, true=None, t_final, dt, settling_time,
-                    shaper=None, sample_time=None, x0=None, out=None, name=None, record_every=10, units=""):
+def compare_general(plant, *, poles, bandwidth, disturbance, offset=None, reference=None, true=None, t_final, dt,
+                    settling_time, shaper=None, sample_time=None, observer_form="zoh", x0=None, out=None, name=None,
+                    record_every=10, units=""):
     """The proposed design against the classical one (Fig. 3 of the paper) on a compiled plant of
-    the general class: references `offset` away from the operating point's outputs, the true
-    plant with the parameters `true`, the same unknown inputs for both. Prints the table, writes
-    ``<out>/<name>.png`` if `out` is given, returns the results and metrics per observer."""
+    the general class: references `offset` away from the operating point's outputs (or the
+    `reference` given: values or signals), the true plant with the parameters `true`, the same
+    unknown inputs for both. Prints the table, writes ``<out>/<name>.png`` if `out` is given,
+    returns the results and metrics per observer."""
     import numpy as np
 
     true_plant = plant.with_parameters(**(true or {}))
-    y0 = plant.output(plant.default_state)
-    reference = tuple(np.asarray(y0) + np.asarray(offset, dtype=float))
+    if reference is None:
+        y0 = plant.output(plant.default_state)
+        reference = tuple(np.asarray(y0) + np.asarray(offset, dtype=float))
     results, metrics = {}, {}
     for observer in ("pi", "luenberger"):
         ctrl = pr.IoLinearizingController(plant, poles, observer=observer, observer_bandwidth=bandwidth,
-                                          reference=reference, reference_shaper=shaper)
+                                          reference=reference, reference_shaper=shaper, observer_form=observer_form)
         res = pr.simulate(true_plant, ctrl, t_final=t_final, dt=dt, disturbance=disturbance, x0=x0,
                           sample_time=sample_time, record_every=record_every)
         results[observer], metrics[observer] = res, res.metrics(settling_time=settling_time)
     mode = "continuous time" if sample_time is None else f"sampled at {sample_time:g} s"
-    print_table(f"{name or plant.system.name} ({mode})", plant, metrics, settling_time)
-    if out is not None:
-        _figure(results, plant, settling_time, out, name or plant.system.name, units)
-    return {"results": results, "metrics": metrics, "reference": reference}
-
-
-def print_table(title, plant, metrics, settling_time):
-    """Per output, the largest tracking error after `settling_time` of both designs."""
-    print(f"{title}: max |y - y_ref| after {settling_time} s")
+    if observer_form != "zoh":
+        mode += f", {observer_form} form"
+    print(f"{name or plant.system.name} ({mode}): max |y - y_ref| after {settling_time} s")
     print(f"  {'output':10s} {'PI-observer':>14s} {'classical':>14s}")
     for i, label in enumerate(plant.output_names):
         print(f"  {label:10s} {metrics['pi']['max_abs_tracking_error'][i]:14.3e} "
               f"{metrics['luenberger']['max_abs_tracking_error'][i]:14.3e}")
+    if out is not None:
+        _figure(results, plant, settling_time, out, name or plant.system.name, units)
+    return {"results": results, "metrics": metrics, "reference": reference}
 
 
 def _figure(results, plant, settling_time, out, name, units):

@@ -34,22 +34,11 @@ def run(out=None, sample_time=None):
     print(f"dynamic extension: integrators {ext.integrators}, relative degree {ext.system.relative_degree}")
     # the integrator states are the controller's own: measured exactly
     plant = ext.system.compile(measured_states=["T", "T_d1"])
-    true_plant = plant.with_parameters(**CASE["true"])
     # sampled: the current form (ZOH-form observers of this order are stable only below about 1 ms;
     # ctrl.report(sample_time=...) states the largest stable sample time of each form)
-    form = "zoh" if sample_time is None else "current"
-    results, metrics = {}, {}
-    for observer in ("pi", "luenberger"):
-        ctrl = pr.IoLinearizingController(plant, CASE["poles"], observer=observer, observer_bandwidth=CASE["bandwidth"],
-                                          reference=figure_eight(), observer_form=form)
-        res = pr.simulate(true_plant, ctrl, t_final=CASE["t_final"], dt=CASE["dt"], disturbance=CASE["disturbance"],
-                          sample_time=sample_time, record_every=10)
-        results[observer], metrics[observer] = res, res.metrics(settling_time=CASE["settling_time"])
-    mode = "continuous time" if sample_time is None else f"sampled at {sample_time:g} s, {form} form"
-    _compare.print_table(f"Quadrotor ({mode})", plant, metrics, CASE["settling_time"])
-    if out is not None:
-        _compare._figure(results, plant, CASE["settling_time"], out, "Quadrotor", "")
-    return {"results": results, "metrics": metrics}
+    return _compare.compare_general(plant, **CASE, reference=figure_eight(), sample_time=sample_time,
+                                    observer_form="zoh" if sample_time is None else "current", out=out,
+                                    name="Quadrotor")
 
 
 if __name__ == "__main__":
