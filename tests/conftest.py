@@ -7,6 +7,10 @@ import pytest
 
 matplotlib.use("Agg")
 
+# One compiler per model build: the session builds two models at a time, one per core (a build
+# that ran two compilers, one per translation unit, would only add CPU time here).
+os.environ.setdefault("PI_ROBUST_BUILD_JOBS", "1")
+
 
 #: The compiled models whose tests batch them (test_lanes): their batch parts are built with the
 #: rest at the start, on both cores, instead of one at a time when a test first batches.
@@ -43,7 +47,8 @@ def _factories():
         "two_link_manipulator": lambda **kw: systems.two_link_manipulator().compile(**kw),
         "damped_two_mass": lambda **kw: systems.damped_two_mass().compile(**kw),
         # the general class of eq. 1
-        "magnetic_levitation": lambda **kw: systems.magnetic_levitation().compile(**kw),
+        # as a user's build is by default: two translation units at once (its tests exercise both)
+        "magnetic_levitation": lambda **kw: systems.magnetic_levitation().compile(jobs=2, **kw),
         "magnetic_levitation_newton": newton_maglev,
         "quadruple_tank": lambda **kw: systems.quadruple_tank().compile(**kw),
         "dc_motor": lambda **kw: systems.field_controlled_dc_motor().compile(**kw),

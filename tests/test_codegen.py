@@ -59,6 +59,91 @@ def test_a_build_in_another_namespace_per_model_build():
         codegen._module_source(system, header, "m", "all")
 
 
+def test_the_loops_part_as_two_translation_units():
+    """With two compilers the loops part is two sources of one module: the first defines the
+    module, the model and the PI-observer half of register_model_loops and calls the second's
+    function, which registers the Luenberger half; together they bind what the whole binds."""
+    system = systems.magnetic_levitation()
+    header = codegen.generate_header(system)
+    whole, first, second = (codegen._module_source(system, header, "m", "loops", unit=u)
+                            for u in ("whole", "first", "second"))
+    assert 'register_model_loops(m, cls, "", /*local=*/false);' in whole
+    assert "register_second_half" not in whole
+    assert 'register_model_loops_pi(m, cls, "", /*local=*/false);' in first
+    assert "void register_second_half(py::module_& m);" in first and "register_second_half(m);" in first
+    assert "PYBIND11_MODULE" not in second and "void register_second_half(py::module_& m) {" in second
+    assert "register_model_loops_luenberger<pi_robust::generated::MagneticLevitation>" in second
+    with pytest.raises(ValueError, match="unit must be 'whole', or 'first'/'second' for the loops part"):
+        codegen._module_source(system, header, "m", "batch_pi", unit="first")
+    # the halves of register_model_loops are what it is made of
+    own, bindings = codegen._own_headers()
+    text = (bindings / "controller_binding.hpp").read_text()
+    body = text[text.index("void register_model_loops(py::module_& m"):]
+    assert "register_model_loops_pi(m, cls, prefix, local);" in body
+    assert "register_model_loops_luenberger<Model>(m, prefix, local);" in body
+
+
+def test_build_jobs_from_the_environment_or_the_argument(monkeypatch):
+    monkeypatch.delenv("PI_ROBUST_BUILD_JOBS", raising=False)
+    monkeypatch.setattr(codegen.os, "cpu_count", lambda: 2)
+    assert codegen.build_jobs() == 2
+    monkeypatch.setattr(codegen.os, "cpu_count", lambda: 1)
+    assert codegen.build_jobs() == 1
+    monkeypatch.setenv("PI_ROBUST_BUILD_JOBS", "3")
+    assert codegen.build_jobs() == 3
+    for bad in ("0", "two", "-1"):
+        monkeypatch.setenv("PI_ROBUST_BUILD_JOBS", bad)
+        with pytest.raises(ValueError, match=r"PI_ROBUST_BUILD_JOBS must be an integer >= 1"):
+            codegen.build_jobs()
+    with pytest.raises(ValueError, match=r"jobs must be an integer >= 1, got 0"):
+        systems.damped_two_mass().compile(jobs=0)
+
+
+def _gcc_or_skip():
+    cxx = tuple(codegen._compiler())
+    if not codegen._is_gcc(cxx):
+        pytest.skip("precompiled headers are made for GCC only; this compiler is another")
+    return cxx
+
+
+def test_the_precompiled_header_is_valid_for_the_build_flags():
+    """GCC takes the precompiled header (it says so with -H: a line '! <path>.gch') for a
+    translation unit compiled with the flags a model is built with; an invalid one it would
+    silently skip, and every build would parse the headers again."""
+    cxx = _gcc_or_skip()
+    build = codegen._Build(systems.magnetic_levitation(), "", codegen.cache_dir(), verbose=False, quiet=True)
+    flags = [*codegen._FLAGS]
+    pch = build._precompiled_header(flags)
+    assert pch[0] == "-include" and pch[1].endswith("pi_robust_pch.hpp")
+    source = '#include "common.hpp"\n#include "controller_binding.hpp"\nint pi_robust_probe() { return 1; }\n'
+    proc = subprocess.run([*cxx, *[f for f in flags if f != "-shared"], "-fsyntax-only", "-H", *pch,
+                           *[f"-I{d}" for d in build.includes], "-x", "c++", "-"], input=source, capture_output=True,
+                          text=True)
+    assert proc.returncode == 0, proc.stderr[-2000:]
+    used = [ln for ln in proc.stderr.splitlines() if ln.startswith("! ")]
+    assert used and used[0].endswith("pi_robust_pch.hpp.gch"), proc.stderr[:2000]
+
+
+def test_a_precompiled_header_that_fails_is_skipped_once_and_for_all(monkeypatch, tmp_path, capsys):
+    _gcc_or_skip()
+    monkeypatch.setattr(codegen, "_PCH_SOURCE", '#include "pi_robust_no_such_header.hpp"\n')
+    build = codegen._Build(systems.magnetic_levitation(), "", tmp_path, verbose=False, quiet=False)
+    assert build._precompiled_header([*codegen._FLAGS]) == []
+    assert "the precompiled headers did not build" in capsys.readouterr().err
+    (log,) = tmp_path.glob("pch/*/failed.txt")
+    assert "pi_robust_no_such_header.hpp" in log.read_text()
+    assert not list(tmp_path.glob("pch/*/*.gch*"))
+
+    def no_compiler(*args, **kwargs):
+        raise AssertionError("the precompiled header was built again")
+
+    monkeypatch.setattr(codegen, "_run_all", no_compiler)
+    assert build._precompiled_header([*codegen._FLAGS]) == []
+    monkeypatch.setenv("PI_ROBUST_PCH", "0")
+    monkeypatch.setattr(codegen, "_PCH_SOURCE", codegen._PCH_SOURCE + "// another\n")
+    assert build._precompiled_header([*codegen._FLAGS]) == []
+
+
 def test_a_cache_that_cannot_be_created_is_a_clear_error(tmp_path):
     blocker = tmp_path / "a_file"
     blocker.write_text("")

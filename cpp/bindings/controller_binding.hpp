@@ -376,17 +376,31 @@ void bind_open_loop(py::module_& m) {
 /// (`simulate_open_loop`), overloaded on the model type. `local`: the controller types are
 /// registered for this extension alone (the built-in models), or globally, so that a generated
 /// model's batch extension, built later, takes the controllers this one made (the generated
-/// models, whose C++ types are unique per build).
+/// models, whose C++ types are unique per build). In two halves (register_model_loops_pi, then
+/// register_model_loops_luenberger), so that a generated model can compile them as two
+/// translation units at once, one per core (pi_robust.codegen).
 template <class Model>
-void register_model_loops(py::module_& m, py::class_<Model>& cls, const std::string& prefix, bool local = true) {
+void register_model_loops_pi(py::module_& m, py::class_<Model>& cls, const std::string& prefix, bool local = true) {
   bind_model_methods(cls);
   // whether simulate_batch steps several runs of this model at once in SIMD lanes (model.hpp)
   cls.attr("lane_capable") = detail::has_lanes<Model>::value;
   bind_controller<Model, PiObservers>(m, (prefix + "PIController").c_str(), local);
-  bind_controller<Model, LuenbergerObservers>(m, (prefix + "LuenbergerController").c_str(), local);
   bind_closed_loop<Model, PiObservers>(m);
+}
+
+/// The second half of register_model_loops: the Luenberger controller, its closed loop and the
+/// open loop (after register_model_loops_pi, which registers the model type).
+template <class Model>
+void register_model_loops_luenberger(py::module_& m, const std::string& prefix, bool local = true) {
+  bind_controller<Model, LuenbergerObservers>(m, (prefix + "LuenbergerController").c_str(), local);
   bind_closed_loop<Model, LuenbergerObservers>(m);
   bind_open_loop<Model>(m);
+}
+
+template <class Model>
+void register_model_loops(py::module_& m, py::class_<Model>& cls, const std::string& prefix, bool local = true) {
+  register_model_loops_pi(m, cls, prefix, local);
+  register_model_loops_luenberger<Model>(m, prefix, local);
 }
 
 }  // namespace pi_robust::bindings

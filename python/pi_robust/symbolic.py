@@ -1080,7 +1080,7 @@ class ControlAffineSystem:
         return {"identifiable": identifiable, "rank": rank, "unidentifiable_directions": null}
 
     def compile(self, *, measured_states=None, reconstruction: str = "auto", structure: str = "auto",
-                cache_dir=None, verbose: bool = False, quiet: bool = False):
+                cache_dir=None, verbose: bool = False, quiet: bool = False, jobs=None):
         """Generate the C++ model, build it against the installed headers and load it.
 
         Returns a :class:`pi_robust.codegen.CompiledModel` that
@@ -1100,13 +1100,15 @@ class ControlAffineSystem:
             The mechanical class (eq. 19-22: displacements measured, extra velocity observers,
             eq. 30) where the system has it and no measured states are given; otherwise the
             general class of eq. 1.
+        jobs : int, optional
+            Compilers the build runs at once (default: 2 on a machine with two cores or more).
 
-        See :mod:`pi_robust.codegen`.
+        See :mod:`pi_robust.codegen` (:func:`~pi_robust.codegen.compile_system`).
         """
         from .codegen import compile_system
 
         return compile_system(self, measured_states=measured_states, reconstruction=reconstruction,
-                              structure=structure, cache_dir=cache_dir, verbose=verbose, quiet=quiet)
+                              structure=structure, cache_dir=cache_dir, verbose=verbose, quiet=quiet, jobs=jobs)
 
 
 def mechanical_system(q, qdot, accelerations, inputs, outputs, *, input_matrix=None, disturbance_matrix=None,
