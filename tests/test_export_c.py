@@ -28,7 +28,8 @@ def paper(observer="pi", form="zoh", **kw):
 
 @pytest.fixture(scope="module")
 def maglev():
-    return systems.magnetic_levitation().compile()
+    # two translation units, as conftest builds it (whichever process builds it first)
+    return systems.magnetic_levitation().compile(jobs=2)
 
 
 def maglev_controller(plant, observer="pi", form="zoh"):
