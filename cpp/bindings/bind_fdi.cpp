@@ -11,16 +11,40 @@ void bind_fdi(py::module_& m) {
   m.def(
       "monitor_statistics",
       [](const Eigen::MatrixXd& residuals, const Eigen::VectorXd& mean, const Eigen::VectorXd& scale, int kind,
-         double drift, int window, long start_sample) {
+         double drift, int window, long start_sample, const Eigen::MatrixXd& notch, double notch_quality) {
         if (kind < 0 || kind > 2) throw py::value_error("kind must be 0 (threshold), 1 (cusum) or 2 (glr)");
         py::gil_scoped_release release;
         return monitor_statistics(residuals, mean, scale, static_cast<DetectorKind>(kind), drift, window,
-                                  start_sample);
+                                  start_sample, notch, notch_quality);
       },
       py::arg("residuals"), py::arg("mean"), py::arg("scale"), py::arg("kind"), py::arg("drift"), py::arg("window"),
-      py::arg("start_sample"),
+      py::arg("start_sample"), py::arg("notch") = Eigen::MatrixXd(), py::arg("notch_quality") = 1.0,
       "Detector statistics of a residual sequence (rows: channels, columns: samples), as the online monitor "
-      "computes them.");
+      "computes them: the notch stage (per channel the frequencies in radians per sample, 0: none) and the "
+      "detector from start_sample.");
+  m.def(
+      "monitor_filter",
+      [](const Eigen::MatrixXd& residuals, const Eigen::MatrixXd& notch, double notch_quality, long start_sample) {
+        py::gil_scoped_release release;
+        return monitor_filter(residuals, notch, notch_quality, start_sample);
+      },
+      py::arg("residuals"), py::arg("notch"), py::arg("notch_quality"), py::arg("start_sample"),
+      "The residuals after the monitor's notch stage (rows: channels; per channel the frequencies in radians per "
+      "sample, 0: none) from start_sample on, as the online monitor filters them (the columns before it as they "
+      "are).");
+  m.def(
+      "notch_section",
+      [](double theta, double quality) {
+        const double pi = 3.14159265358979323846;
+        if (!(theta > 0.0 && theta < pi)) throw py::value_error("theta must be in (0, pi) radians per sample");
+        if (!(quality > 0.0) || !std::isfinite(quality)) throw py::value_error("quality must be finite and > 0");
+        const NotchSection c = notch_section(theta, quality);
+        return py::make_tuple(std::vector<double>{c.b0, c.b1, c.b2}, std::vector<double>{1.0, c.a1, c.a2});
+      },
+      py::arg("theta"), py::arg("quality"),
+      "The coefficients (b, a) of the monitor's notch section at theta = omega T radians per sample with quality Q, "
+      "as H(z) = (b0 + b1 z^-1 + b2 z^-2) / (a0 + a1 z^-1 + a2 z^-2).");
+  m.attr("MAX_NOTCHES") = kMaxNotches;
   m.attr("MAX_GLR_WINDOW") = kMaxGlrWindow;
 }
 

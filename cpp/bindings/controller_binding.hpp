@@ -153,7 +153,7 @@ void bind_controller(py::module_& m, const char* name, bool local = true) {
       .def(
           "set_monitor",
           [](C& c, int kind, const Vec& mean, const Vec& scale, const Vec& threshold, double drift, int window,
-             long start_sample) {
+             long start_sample, const Eigen::MatrixXd& notch, double notch_quality) {
             if (kind < 0 || kind > 2) throw py::value_error("kind must be 0 (threshold), 1 (cusum) or 2 (glr)");
             typename C::Monitor::Settings st;
             st.kind = static_cast<DetectorKind>(kind);
@@ -163,11 +163,21 @@ void bind_controller(py::module_& m, const char* name, bool local = true) {
             st.drift = drift;
             st.window = window;
             st.start_sample = start_sample;
+            if (notch.size() != 0) {
+              if (notch.rows() != C::NRES || notch.cols() > kMaxNotches)
+                throw py::value_error("notch must have " + std::to_string(C::NRES) + " rows (residual channels) and at "
+                                      "most " + std::to_string(kMaxNotches) + " columns, got " +
+                                      std::to_string(notch.rows()) + " x " + std::to_string(notch.cols()));
+              st.notch.leftCols(notch.cols()) = notch;
+            }
+            st.notch_quality = notch_quality;
             c.set_monitor(st);
           },
           py::arg("kind"), py::arg("mean"), py::arg("scale"), py::arg("threshold"), py::arg("drift"),
-          py::arg("window"), py::arg("start_sample"),
-          "The fault monitor step() runs (fault_monitor.hpp); resets it.")
+          py::arg("window"), py::arg("start_sample"), py::arg("notch") = Eigen::MatrixXd(),
+          py::arg("notch_quality") = 1.0,
+          "The fault monitor step() runs (fault_monitor.hpp); resets it. notch: per residual channel (row) the "
+          "notch stage's frequencies in radians per sample (0: none).")
       .def("clear_monitor", &C::clear_monitor)
       .def("copy", [](const C& c) { return C(c); }, "An independent copy (state, settings, monitor).")
       .def_property_readonly("monitor", [](const C& c) {
@@ -178,6 +188,8 @@ void bind_controller(py::module_& m, const char* name, bool local = true) {
         d["statistic"] = Eigen::VectorXd(mon.statistic());
         d["peak_statistic"] = Eigen::VectorXd(mon.peak_statistic());
         d["threshold"] = Eigen::VectorXd(mon.settings().threshold);
+        d["notch"] = Eigen::MatrixXd(mon.settings().notch);
+        d["notch_quality"] = mon.settings().notch_quality;
         d["samples"] = mon.samples();
         d["alarm_sample"] = mon.alarm_sample();
         d["alarm_channel"] = mon.alarm_channel();

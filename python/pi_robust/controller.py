@@ -52,7 +52,10 @@ OBSERVER_KINDS = tuple(OBSERVERS)
 OBSERVER_FORMS = ("zoh", "current")
 
 #: Version of the design files written by :meth:`IoLinearizingController.export_design`.
-DESIGN_FORMAT_VERSION = 3  # 2: observer_form and the current form's correction gain; 3: the fault monitor
+# 2: observer_form and the current form's correction gain; 3: the fault monitor; 4: its notch stage
+# (written only for a monitor with declared disturbance frequencies, so that an older reader
+# refuses the file rather than run the monitor without the filter its thresholds assume)
+DESIGN_FORMAT_VERSION = 4
 
 #: Default observer bandwidth as a multiple of the fastest feedback pole's magnitude.
 DEFAULT_BANDWIDTH_RATIO = 10.0
@@ -426,7 +429,9 @@ class IoLinearizingController:
         exported (a C++ loop sets its own trajectory with ``set_reference_state``). `monitor`: a
         :class:`pi_robust.fdi.Detector` calibrated on runs sampled at `sample_time` (or its
         :class:`~pi_robust.monitoring.MonitorSettings`), whose
-        thresholds the file carries (``load_controller`` then sets the monitor up).
+        thresholds the file carries (``load_controller`` then sets the monitor up), and its notch
+        stage if it has declared disturbance frequencies (then the file is format version 4,
+        else 3).
         """
         from pathlib import Path
 
@@ -438,8 +443,10 @@ class IoLinearizingController:
         name = getattr(getattr(self._plant, "system", None), "name", type(self._plant).__name__)
 
         line = design_line
+        settings = None if monitor is None else monitoring.resolve(monitor, self, ts)
+        version = DESIGN_FORMAT_VERSION if settings is not None and settings.has_notch else 3
 
-        lines = [f"pi_robust-design {DESIGN_FORMAT_VERSION}", f"model {name}", f"observer {self._observer}",
+        lines = [f"pi_robust-design {version}", f"model {name}", f"observer {self._observer}",
                  f"sample_time {ts!r}", line("parameters", list(self._plant.parameters.values())),
                  line("observer_gains", np.concatenate(self._observer_gains)),
                  line("feedback_gains", np.concatenate(self._feedback_gains)), line("reference", self._reference),
@@ -449,8 +456,8 @@ class IoLinearizingController:
             lines.append(line("correction", self.correction(ts)))
         if self._limits is not None:
             lines += [line("u_min", self._limits[:, 0]), line("u_max", self._limits[:, 1])]
-        if monitor is not None:
-            lines += monitor_lines(monitoring.resolve(monitor, self, ts))
+        if settings is not None:
+            lines += monitor_lines(settings)
         write_atomic(path, lambda fh: fh.write("\n".join(lines) + "\n"), binary=False)
         return path
 
@@ -533,11 +540,16 @@ def design_line(key: str, values) -> str:
 
 
 def monitor_lines(settings: monitoring.MonitorSettings) -> list:
-    """The design-file lines of an online monitor (format version 3; see design_io.hpp)."""
-    return [f"monitor {settings.kind}", design_line("monitor_mean", settings.mean),
-            design_line("monitor_scale", settings.scale), design_line("monitor_threshold", settings.threshold),
-            design_line("monitor_drift", [settings.drift]), design_line("monitor_window", [settings.window]),
-            design_line("monitor_start_sample", [settings.start_sample])]
+    """The design-file lines of an online monitor (format version 3, with a notch stage 4; see
+    design_io.hpp)."""
+    lines = [f"monitor {settings.kind}", design_line("monitor_mean", settings.mean),
+             design_line("monitor_scale", settings.scale), design_line("monitor_threshold", settings.threshold),
+             design_line("monitor_drift", [settings.drift]), design_line("monitor_window", [settings.window]),
+             design_line("monitor_start_sample", [settings.start_sample])]
+    if settings.has_notch:
+        lines += [design_line("monitor_notch_frequencies", settings.notch_frequencies),
+                  design_line("monitor_notch_quality", [settings.notch_quality])]
+    return lines
 
 
 def load_design(path) -> dict:

@@ -8,6 +8,10 @@ fault-free operation. This module turns that into a monitor an engineer can cali
 
 - **residuals**: the ND disturbance estimates d^ and the innovations of the NO observers, the
   channels the C++ monitor watches (``IoLinearizingController::residual``);
+- **disturbances one knows about, removed**: told the frequencies of sinusoidal disturbances
+  (``disturbance_frequencies``), the detector passes each residual through a notch stage, one
+  second-order section per frequency with unit gain at DC (a step passes), before its
+  statistic, offline and online alike (``fault_monitor.hpp`` states the sections);
 - **detectors**: per channel on the normalized residual e = (r - mean) / scale, a fixed threshold
   on ``|e|``, a two-sided CUSUM with drift nu, or a GLR test for a mean change of unknown size and
   onset within a window of W samples (``fault_monitor.hpp`` states the formulas);
@@ -45,19 +49,21 @@ from __future__ import annotations
 import copy
 import math
 from dataclasses import dataclass
+from collections.abc import Mapping
 from typing import Dict, List, Optional, Sequence, Tuple
 
 import numpy as np
 
 from . import _core
-from ._validation import integer, real
+from ._validation import boolean, integer, is_real_scalar, real
 from .batch import BatchResult, Scenario, simulate_batch
 from .controller import IoLinearizingController, monitor_lines
 from .faults import _with_parameters
 from .monitoring import DETECTORS, MonitorSettings
 from .result import SimulationResult
 
-__all__ = ["Detector", "FdiReport", "Alarm", "Isolation", "DETECTORS", "SETTLING_FRACTION", "design_settling_time"]
+__all__ = ["Detector", "FdiReport", "Alarm", "Isolation", "DETECTORS", "SETTLING_FRACTION", "design_settling_time",
+           "NOTCH_QUALITY", "MIN_STEP_PASSAGE"]
 
 #: What is left of the slowest closed-loop mode's start-up transient when the monitor starts
 #: watching by default (:func:`design_settling_time`).
@@ -105,6 +111,13 @@ def design_settling_time(controller, fraction: float = SETTLING_FRACTION) -> flo
     for poles in controller.observer_poles():
         worst = max(worst, slowest(-np.real(poles)))
     return worst
+
+#: The notch sections' default quality Q (their -3 dB width is omega / Q).
+NOTCH_QUALITY = 1.0
+
+#: A declaration that lets less than this fraction of a step through at some time after its
+#: onset makes a channel blind (:class:`Detector` refuses it).
+MIN_STEP_PASSAGE = 0.1
 
 #: The smallest threshold: a statistic that was 0 in every fault-free run alarms when positive.
 _TINY = 1e-300
@@ -217,6 +230,28 @@ class Detector:
     channels : sequence of str or int, optional
         The residual channels to watch (names from :attr:`channel_names`, or indices); default
         all. The others are computed but never alarm.
+    disturbance_frequencies : sequence of float, or mapping, optional
+        The disturbances one knows about: sinusoids of these angular frequencies [rad/s], whose
+        part is removed from the residuals before their statistic by a notch stage -- per
+        frequency omega one second-order section, the matched z-transform of (s^2 + omega^2) /
+        (s^2 + (omega / Q) s + omega^2) at unit gain at DC, so a step passes in the end
+        (``fault_monitor.hpp``) -- started with the detector at `settling_time`, in its steady
+        state for the first watched sample (the loop's start-up transient, orders of magnitude
+        above the residuals' steady spread, never enters the notches' memory), by the same C++
+        arithmetic offline (:meth:`evaluate`, :meth:`calibrate`) and online. A sequence applies to
+        every residual channel; a mapping ``{channel: frequencies}`` (names from
+        :attr:`channel_names`, or indices) to the channels it names. At most
+        ``pi_robust._core.MAX_NOTCHES`` (8) per channel, each finite, > 0, declared once, and
+        below the Nyquist rate pi / T of the residual sampling (checked where T is known: at
+        :meth:`calibrate`, :meth:`evaluate`, :meth:`monitor_settings`). Default: none (the
+        residuals unfiltered, as without the argument).
+    notch_quality : float, default NOTCH_QUALITY (1.0)
+        The sections' Q (> 0): a notch's -3 dB width is omega / Q and its poles decay as
+        e^(-omega t / (2 Q)). A narrower notch (larger Q) takes a step through with less dip but
+        remembers the loop's start-up transient longer. A declaration whose cascade lets less than
+        MIN_STEP_PASSAGE (10 %) of a step through at some time after its onset (on the
+        continuous-time sections) is refused: it would make the channel blind to a step fault
+        for that while.
 
     Raises
     ------
@@ -225,7 +260,8 @@ class Detector:
     """
 
     def __init__(self, controller, kind: str = "cusum", *, drift: float = 0.5, window: int = 32,
-                 settling_time: Optional[float] = None, channels=None) -> None:
+                 settling_time: Optional[float] = None, channels=None, disturbance_frequencies=None,
+                 notch_quality: float = NOTCH_QUALITY) -> None:
         if not isinstance(controller, IoLinearizingController):
             raise TypeError(f"controller must be a pi_robust.IoLinearizingController, got {type(controller).__name__}")
         if kind not in DETECTORS:
@@ -265,12 +301,79 @@ class Detector:
             if not watched.any():
                 raise ValueError("channels must name at least one residual channel")
         self._watched = watched
+        self._notch_quality = real(notch_quality, "notch_quality", positive=True)
+        self._notch = self._declared_frequencies(disturbance_frequencies)
         self._mean = np.zeros(n)
         self._scale = np.ones(n)
         self._threshold = np.full(n, np.inf)
         self._period: Optional[float] = None   # the residual sample period of the calibration runs
         self._sampled: Optional[bool] = None  # calibrated on sampled (True) or continuous (False) runs
         self._calibration: Optional[dict] = None
+
+    def _channel_index(self, c, where: str) -> int:
+        if isinstance(c, str):
+            if c not in self._names:
+                raise ValueError(f"{where}: no residual channel {c!r}; valid: {list(self._names)}")
+            return self._names.index(c)
+        i = integer(c, f"{where} entry", minimum=0)
+        if i >= len(self._names):
+            raise ValueError(f"{where}: index must be in [0, {len(self._names)}), got {i}")
+        return i
+
+    def _declared_frequencies(self, declared) -> np.ndarray:
+        """The notch stage's frequencies [rad/s] per channel (rows, 0-padded; (n, 0): none), from
+        the `disturbance_frequencies` argument, checked (see the class docstring)."""
+        n, where = len(self._names), "disturbance_frequencies"
+        per_channel: List[List[float]] = [[] for _ in range(n)]
+        if declared is None:
+            return np.zeros((n, 0))
+        if isinstance(declared, (str, bytes)) or is_real_scalar(declared):
+            raise TypeError(f"{where} must be a sequence of frequencies [rad/s] (e.g. [5.0, 10.0]) or a mapping "
+                            f"{{channel: frequencies}}, got {declared!r}")
+        if isinstance(declared, Mapping):
+            items = [(self._channel_index(c, where), f) for c, f in declared.items()]
+        else:
+            items = [(i, declared) for i in range(n)]
+        for i, freqs in items:
+            label = f"{where}[{self._names[i]!r}]" if isinstance(declared, Mapping) else where
+            if isinstance(freqs, (str, bytes)) or is_real_scalar(freqs):
+                raise TypeError(f"{label} must be a sequence of frequencies [rad/s], got {freqs!r}")
+            values = [real(f, f"{label} entry", positive=True) for f in freqs]
+            if len(set(values)) != len(values):
+                raise ValueError(f"{label}: a frequency is declared twice in {values} (one notch per frequency)")
+            if len(values) > _core.MAX_NOTCHES:
+                raise ValueError(f"{label}: at most {_core.MAX_NOTCHES} frequencies per residual channel, got "
+                                 f"{len(values)}")
+            per_channel[i] = values
+        width = max(len(v) for v in per_channel)
+        out = np.zeros((n, width))
+        for i, v in enumerate(per_channel):
+            out[i, :len(v)] = v
+        blind: Dict[Tuple[float, ...], List[str]] = {}
+        for i, v in enumerate(per_channel):
+            if v:
+                blind.setdefault(tuple(v), []).append(self._names[i])
+        for freqs, names in blind.items():
+            low, when = _step_passage(freqs, self._notch_quality)
+            if low < MIN_STEP_PASSAGE:
+                raise ValueError(
+                    f"{where}: the notches at {list(freqs)} rad/s with notch_quality={self._notch_quality!r} make "
+                    f"channel{'s' if len(names) > 1 else ''} {', '.join(names)} blind to a step fault: a step passes "
+                    f"at {low:.3g} of its size {when:.3g} s after its onset (at least {MIN_STEP_PASSAGE} is needed); "
+                    f"declare fewer or farther apart frequencies, or a larger notch_quality (narrower notches)")
+        return out
+
+    def _notch_theta(self, period: float, where: str) -> np.ndarray:
+        """The notch stage in radians per sample at residual sample period `period`; ValueError
+        for a declared frequency at or above the Nyquist rate pi / period."""
+        if self._notch.size:
+            nyquist = math.pi / period
+            top = float(self._notch.max())
+            if top >= nyquist:
+                raise ValueError(
+                    f"disturbance_frequencies: {top!r} rad/s is at or above the Nyquist rate pi / T = {nyquist:.6g} "
+                    f"rad/s of the residuals sampled every T = {period!r} s ({where}); declare frequencies below it")
+        return np.ascontiguousarray(self._notch * period)
 
     # ---- description --------------------------------------------------------------------
 
@@ -314,6 +417,31 @@ class Detector:
     def __repr__(self) -> str:
         state = "calibrated" if self.calibrated else "not calibrated"
         return f"Detector({self._kind!r}, {len(self._names)} channels, {state})"
+
+    @property
+    def disturbance_frequencies(self) -> Dict[str, Tuple[float, ...]]:
+        """The declared disturbance frequencies [rad/s] per residual channel (channels with
+        none are left out; empty: no notch stage)."""
+        return {self._names[i]: tuple(float(f) for f in row if f != 0) for i, row in enumerate(self._notch)
+                if np.any(row != 0)}
+
+    @property
+    def notch_quality(self) -> float:
+        return self._notch_quality
+
+    def notch_sections(self, sample_time: float) -> Dict[str, List[Tuple[np.ndarray, np.ndarray]]]:
+        """The notch stage's sections at residual sample period `sample_time` per channel that
+        has one: a list of ``(b, a)`` coefficient arrays, H(z) = (b0 + b1 z^-1 + b2 z^-2) / (1 +
+        a1 z^-1 + a2 z^-2), as ``scipy.signal.lfilter`` takes them, in the order the cascade runs
+        them (computed by the C++ monitor's own function)."""
+        ts = real(sample_time, "sample_time", positive=True)
+        theta = self._notch_theta(ts, "notch_sections")
+        out = {}
+        for i, row in enumerate(theta):
+            secs = [tuple(np.array(c) for c in _core.notch_section(float(th), self._notch_quality)) for th in row if th != 0]
+            if secs:
+                out[self._names[i]] = secs
+        return out
 
     @property
     def settling_time(self) -> float:
@@ -362,16 +490,22 @@ class Detector:
                 f"of dt): simulate with a record_every that divides it (e.g. 1) to evaluate a sampled run")
         return ts, True, slice(None, None, n_sample // every)
 
-    def residuals(self, result) -> Tuple[np.ndarray, np.ndarray]:
+    def residuals(self, result, *, filtered: bool = False) -> Tuple[np.ndarray, np.ndarray]:
         """The residual channels of a recorded run, at its samples (every record of a
         continuous-time run): ``(t, R)`` with R shaped (channels, samples). An innovation whose
-        measurement is missing (NaN) is NaN."""
+        measurement is missing (NaN) is NaN. With ``filtered=True`` after the notch stage of the
+        declared disturbance frequencies (at the run's own sample period, from the settling time
+        on; the samples before it as they are), as the monitor's statistics see them."""
         self._check_result(result)
-        _, _, rows = self._sampling(result)
+        period, _, rows = self._sampling(result)
         t = np.asarray(result.t)[rows]
         y, z = np.asarray(result.y)[:, rows], np.asarray(result.z)[:, rows]
         innov = np.array([y[c] - z[o] for c, o in zip(self._coords, self._offsets)])
-        return t, np.vstack([np.asarray(result.d_hat)[:, rows], innov])
+        r = np.vstack([np.asarray(result.d_hat)[:, rows], innov])
+        if boolean(filtered, "filtered") and self._notch.size:
+            r = _core.monitor_filter(np.ascontiguousarray(r), self._notch_theta(period, "residuals"),
+                                     self._notch_quality, self._start_sample(period))
+        return t, r
 
     def statistics(self, result) -> Tuple[np.ndarray, np.ndarray]:
         """The detector statistics of a recorded run, ``(t, S)`` (channels x samples), zero
@@ -385,7 +519,8 @@ class Detector:
     def _statistics(self, r: np.ndarray, period: float, mean=None, scale=None) -> np.ndarray:
         return _core.monitor_statistics(np.ascontiguousarray(r), self._mean if mean is None else mean,
                                         self._scale if scale is None else scale, DETECTORS[self._kind],
-                                        self._drift, self._window, self._start_sample(period))
+                                        self._drift, self._window, self._start_sample(period),
+                                        self._notch_theta(period, "the statistics"), self._notch_quality)
 
     def _require_calibrated(self) -> None:
         if not self.calibrated:
@@ -482,7 +617,7 @@ class Detector:
 
     def _peaks_from_results(self, runs):
         period = sampled = None
-        residuals = []
+        residuals, seen = [], []
         for i, r in enumerate(runs):
             where = f"fault_free_runs[{i}]"
             self._check_result(r, where)
@@ -497,8 +632,11 @@ class Detector:
             if res.shape[1] <= start:
                 raise ValueError(f"{where} has no sample after settling_time = {self._settling!r} s")
             residuals.append(res)
+            # the moments are those of what the statistic sees: the residuals after the notch stage
+            seen.append(_core.monitor_filter(np.ascontiguousarray(res), self._notch_theta(period, "calibrate"),
+                                             self._notch_quality, self._start_sample(period)) if self._notch.size else res)
         start = self._start_sample(period)
-        pooled = np.hstack([res[:, start:] for res in residuals])
+        pooled = np.hstack([res[:, start:] for res in seen])
         with np.errstate(invalid="ignore"):
             mean = np.nanmean(pooled, axis=1)
             scale = np.nanstd(pooled, axis=1)
@@ -518,6 +656,7 @@ class Detector:
             raise ValueError(f"fault_free_runs: the scenarios have different sample times {sorted(ts)}: calibrate "
                              "on runs sampled alike")
         period = ts.pop()
+        self._notch_theta(period, "calibrate")
         for i, s in enumerate(scenarios):
             if s.controller.plant.__class__ is not self._controller.plant.__class__ or \
                     s.controller.observer != self._controller.observer or \
@@ -569,13 +708,15 @@ class Detector:
                 f"{'sampled runs' if self._sampled else 'continuous-time runs'} with period {self._period!r} s; the "
                 f"online monitor needs a calibration on runs sampled every {ts!r} s (the statistics depend on it)")
         plant = self._controller.plant
+        self._notch_theta(ts, "monitor_settings")
         return MonitorSettings(self._kind, self._mean, self._scale, self._threshold, self._drift, self._window,
                                self._start_sample(ts), ts, self._controller.observer, self._names,
-                               getattr(plant, "_core_module", None))
+                               getattr(plant, "_core_module", None), self._notch, self._notch_quality)
 
     def settings(self, sample_time: float) -> dict:
         """The monitor settings for a sampled controller at `sample_time` as a dict: kind, mean,
-        scale, threshold, drift, window, start_sample (see :meth:`monitor_settings`)."""
+        scale, threshold, drift, window, start_sample, notch_frequencies, notch_quality (see
+        :meth:`monitor_settings`)."""
         return self.monitor_settings(sample_time).as_dict()
 
     # ---- evaluation -----------------------------------------------------------------------
@@ -763,3 +904,21 @@ def _measured_states(plant) -> List[int]:
         if hit.size == 1 and abs(diff[hit[0]] - 1.0) < 1e-12:
             out.append(i)
     return out
+
+
+def _step_passage(frequencies, quality: float) -> Tuple[float, float]:
+    """The least fraction of a unit step that the cascade of the continuous-time notches
+    (s^2 + w^2) / (s^2 + (w / Q) s + w^2), w in `frequencies`, lets through after its onset, and
+    when [s]: the minimum of the cascade's step response (until its slowest pole has decayed to
+    1e-6)."""
+    from scipy import signal
+
+    num, den = np.array([1.0]), np.array([1.0])
+    for w in frequencies:
+        num, den = np.polymul(num, [1.0, 0.0, w * w]), np.polymul(den, [1.0, w / quality, w * w])
+    slowest = min(float(-np.real(p)) for p in np.roots(den))
+    t = np.linspace(0.0, 14.0 / slowest, 20001)
+    _, y = signal.step((num, den), T=t)
+    k = int(np.argmin(y))
+    return float(y[k]), float(t[k])
+

@@ -2,7 +2,8 @@
 
 :class:`MonitorSettings` is what the C++ monitor (``fault_monitor.hpp``) runs inside a sampled
 controller's step: the detector kind, the per-channel normalization and thresholds, the CUSUM
-drift, the GLR window and the sample the monitor starts at. :class:`pi_robust.fdi.Detector`
+drift, the GLR window, the sample the monitor starts at and the notch stage that removes declared
+disturbance frequencies. :class:`pi_robust.fdi.Detector`
 produces it (:meth:`~pi_robust.fdi.Detector.monitor_settings`); the loop assembly
 (:mod:`pi_robust.loop`) and the design file (:meth:`~pi_robust.IoLinearizingController.export_design`)
 consume it. It sits low in the package so that what runs a loop never needs the module that
@@ -47,6 +48,12 @@ class MonitorSettings:
     model : object
         The compiled model module of the design (compared by identity), not part of the value's
         meaning beyond "this design's model".
+    notch_frequencies : numpy.ndarray
+        The notch stage (read-only): per residual channel (row) the declared disturbance
+        frequencies [rad/s], 0 where a channel has fewer than the others; shape (channels, 0):
+        none. The monitor runs them at radians per sample ``notch_frequencies * sample_time``.
+    notch_quality : float
+        The notch sections' Q.
     """
 
     kind: str
@@ -60,6 +67,8 @@ class MonitorSettings:
     observer: str
     channel_names: Tuple[str, ...]
     model: Any = field(repr=False, default=None)
+    notch_frequencies: Any = None
+    notch_quality: float = 1.0
 
     def __post_init__(self) -> None:
         if self.kind not in DETECTORS:
@@ -71,17 +80,34 @@ class MonitorSettings:
                                  f"got shape {arr.shape}")
             arr.setflags(write=False)
             object.__setattr__(self, name, arr)
+        n = len(self.channel_names)
+        notch = np.zeros((n, 0)) if self.notch_frequencies is None else np.array(self.notch_frequencies, dtype=float)
+        if notch.ndim != 2 or notch.shape[0] != n:
+            raise ValueError(f"notch_frequencies must have one row per residual channel ({n}), got shape {notch.shape}")
+        notch.setflags(write=False)
+        object.__setattr__(self, "notch_frequencies", notch)
+
+    @property
+    def has_notch(self) -> bool:
+        """Whether some channel has a notch section (a declared disturbance frequency)."""
+        return bool(np.any(self.notch_frequencies != 0))
+
+    def notch_theta(self) -> np.ndarray:
+        """The notch stage's frequencies in radians per sample (what the C++ monitor runs)."""
+        return np.ascontiguousarray(self.notch_frequencies * self.sample_time)
 
     def as_dict(self) -> dict:
-        """kind, mean, scale, threshold, drift, window, start_sample (copies)."""
+        """kind, mean, scale, threshold, drift, window, start_sample, notch_frequencies,
+        notch_quality (copies)."""
         return {"kind": self.kind, "mean": self.mean.copy(), "scale": self.scale.copy(),
                 "threshold": self.threshold.copy(), "drift": self.drift, "window": self.window,
-                "start_sample": self.start_sample}
+                "start_sample": self.start_sample, "notch_frequencies": self.notch_frequencies.copy(),
+                "notch_quality": self.notch_quality}
 
     def install(self, core) -> None:
         """Set this monitor on a controller core (``set_monitor``; resets the core's monitor)."""
         core.set_monitor(DETECTORS[self.kind], self.mean, self.scale, self.threshold, self.drift, self.window,
-                         self.start_sample)
+                         self.start_sample, self.notch_theta(), self.notch_quality)
 
 
 def resolve(monitor, controller, sample_time, where: str = "") -> MonitorSettings:

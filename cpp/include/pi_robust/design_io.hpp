@@ -11,7 +11,10 @@
 //   monitor threshold|cusum|glr    (version 3, optional) the calibrated fault monitor, with
 //                                  monitor_mean, monitor_scale, monitor_threshold (per residual
 //                                  channel; inf: not watched), monitor_drift, monitor_window,
-//                                  monitor_start_sample
+//                                  monitor_start_sample; (version 4) with its notch stage,
+//                                  monitor_notch_frequencies (per residual channel K declared
+//                                  disturbance frequencies in rad/s, row by row, 0: none; K =
+//                                  count / channels, at most kMaxNotches) and monitor_notch_quality
 //
 // Values are read as C numbers (strtod): inf and -inf are valid (an unlimited input bound, a
 // channel the monitor does not watch).
@@ -36,8 +39,10 @@ namespace pi_robust {
 
 /// 1: the ZOH form; 2: adds `observer_form zoh|current` and, for the current form, the
 /// correction gain `correction` (version-1 files are read as the ZOH form); 3: adds the fault
-/// monitor (`monitor <kind>` and its settings), optional.
-inline constexpr int kDesignFormatVersion = 3;
+/// monitor (`monitor <kind>` and its settings), optional; 4: adds the monitor's notch stage
+/// (written only by a monitor that has one, so that an older reader refuses the file rather than
+/// run the monitor without the filter its thresholds were calibrated for).
+inline constexpr int kDesignFormatVersion = 4;
 
 /// The parsed file: header fields and named vectors.
 struct DesignFile {
@@ -155,6 +160,21 @@ IoLinearizingController<Model, Observers> load_controller(const DesignFile& f, c
       throw std::runtime_error("design file: monitor_start_sample must be an integer >= 0");
     mon.window = static_cast<int>(window);
     mon.start_sample = static_cast<long>(start);
+    if (f.values.count("monitor_notch_frequencies")) {
+      const std::vector<double>& w = f.values.at("monitor_notch_frequencies");
+      const std::size_t rows = static_cast<std::size_t>(C::NRES);
+      if (w.empty() || w.size() % rows != 0 || w.size() / rows > static_cast<std::size_t>(kMaxNotches))
+        throw std::runtime_error("design file: monitor_notch_frequencies must hold K values per residual channel (" +
+                                 std::to_string(C::NRES) + " channels, 1 <= K <= " + std::to_string(kMaxNotches) +
+                                 "), got " + std::to_string(w.size()));
+      const std::size_t k = w.size() / rows;
+      for (std::size_t i = 0; i < rows; ++i)
+        for (std::size_t j = 0; j < k; ++j)
+          mon.notch(static_cast<Eigen::Index>(i), static_cast<Eigen::Index>(j)) = w[i * k + j] * f.sample_time;
+      mon.notch_quality = f.get("monitor_notch_quality", 1)[0];
+    } else if (f.values.count("monitor_notch_quality")) {
+      throw std::runtime_error("design file: monitor_notch_quality without monitor_notch_frequencies");
+    }
     try {
       c.set_monitor(mon);
     } catch (const std::invalid_argument& e) {

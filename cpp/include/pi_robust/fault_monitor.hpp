@@ -9,9 +9,24 @@
 //   GLR        S_k = max_{1 <= n <= W} (e_{k-n+1} + ... + e_k)^2 / (2 n)   (a mean change of unknown
 //              size and onset within the last W samples, unit variance)
 //
-// with e_k = (r_k - mean) / scale. An alarm is raised at a sample where S_k exceeds the channel's
+// with e_k = (f_k - mean) / scale and f_k the residual r_k after the channel's notch stage. An alarm is raised at a sample where S_k exceeds the channel's
 // threshold. The thresholds come from pi_robust.fdi.Detector.calibrate (fault-free runs, a stated
 // false-alarm rate). Fixed sizes and no heap: the monitor runs inside IoLinearizingController::step.
+//
+// The notch stage removes the disturbances one knows about, sinusoids of declared frequencies
+// omega (pi_robust.fdi.Detector's disturbance_frequencies), from each residual before its
+// statistic: per declared frequency one second-order section, the matched z-transform of the
+// analog notch (s^2 + omega^2) / (s^2 + (omega / Q) s + omega^2) -- zeros e^(+-j omega T) on the
+// unit circle, poles e^(p T) for the analog poles p -- scaled to unit gain at DC:
+//
+//   H(z) = g (1 - 2 cos(theta) z^-1 + z^-2) / (1 + a1 z^-1 + a2 z^-2),   theta = omega T,
+//   g = (1 + a1 + a2) / (2 - 2 cos(theta)),
+//
+// a cascade of them per channel (direct form II transposed). The stage starts with the detector,
+// at start_sample: at the channel's first watched (finite) sample r its sections are set to their
+// steady state for a constant input r (so f = r there), which keeps the loop's start-up
+// transient, orders of magnitude above the residuals' steady spread, out of the notches' memory.
+// With no section f_k = r_k exactly.
 
 #include <Eigen/Core>
 
@@ -29,6 +44,80 @@ enum class DetectorKind : int { kThreshold = 0, kCusum = 1, kGlr = 2 };
 
 /// The longest GLR window (samples) the fixed-size monitor holds.
 inline constexpr int kMaxGlrWindow = 128;
+
+/// The most notch sections (declared disturbance frequencies) of one residual channel.
+inline constexpr int kMaxNotches = 8;
+
+/// One notch section, H(z) = (b0 + b1 z^-1 + b2 z^-2) / (1 + a1 z^-1 + a2 z^-2).
+struct NotchSection {
+  double b0 = 1.0, b1 = 0.0, b2 = 0.0, a1 = 0.0, a2 = 0.0;
+};
+
+/// The section of the notch at theta = omega T radians per sample (0 < theta < pi) with quality
+/// Q > 0 (the analog notch's -3 dB width is omega / Q): see the header comment. No checks.
+inline NotchSection notch_section(double theta, double quality) noexcept {
+  // the analog poles: -sigma +- j omega sqrt(1 - 1 / (4 Q^2)), real for Q <= 1/2; per sample
+  const double sigma = theta / (2.0 * quality);
+  const double disc = 1.0 - 1.0 / (4.0 * quality * quality);
+  const double a2 = std::exp(-2.0 * sigma);
+  const double a1 = disc >= 0.0 ? -2.0 * std::exp(-sigma) * std::cos(theta * std::sqrt(disc))
+                                : -2.0 * std::exp(-sigma) * std::cosh(theta * std::sqrt(-disc));
+  const double c = std::cos(theta);
+  const double g = (1.0 + a1 + a2) / (2.0 - 2.0 * c);
+  NotchSection s;
+  s.b0 = g;
+  s.b1 = -2.0 * c * g;
+  s.b2 = g;
+  s.a1 = a1;
+  s.a2 = a2;
+  return s;
+}
+
+/// The notch stage of one residual channel: a cascade of up to kMaxNotches sections.
+class NotchCascade {
+ public:
+  /// Sections for the nonzero entries of theta[0 .. kMaxNotches) (radians per sample), in order.
+  template <class Row>
+  void configure(const Row& theta, double quality) noexcept {
+    count_ = 0;
+    for (int j = 0; j < kMaxNotches; ++j)
+      if (theta(j) != 0.0) sections_[static_cast<std::size_t>(count_++)] = notch_section(theta(j), quality);
+    reset();
+  }
+  /// Feeds one sample, returns the filtered one (x itself without sections). The first sample
+  /// after reset sets every section to its steady state for a constant input x (unit DC gain:
+  /// each section's input and output are x; direct form II transposed: s0 = (1 - b0) x,
+  /// s1 = (b2 - a2) x).
+  double filter(double x) noexcept {
+    if (!primed_) {
+      for (int j = 0; j < count_; ++j) {
+        const NotchSection& c = sections_[static_cast<std::size_t>(j)];
+        state_[static_cast<std::size_t>(j)] = {(1.0 - c.b0) * x, (c.b2 - c.a2) * x};
+      }
+      primed_ = true;
+    }
+    for (int j = 0; j < count_; ++j) {
+      const NotchSection& c = sections_[static_cast<std::size_t>(j)];
+      std::array<double, 2>& s = state_[static_cast<std::size_t>(j)];
+      const double y = c.b0 * x + s[0];
+      s[0] = c.b1 * x - c.a1 * y + s[1];
+      s[1] = c.b2 * x - c.a2 * y;
+      x = y;
+    }
+    return x;
+  }
+  void reset() noexcept {
+    for (auto& s : state_) s = {0.0, 0.0};
+    primed_ = false;
+  }
+  int sections() const noexcept { return count_; }
+
+ private:
+  std::array<NotchSection, kMaxNotches> sections_{};
+  std::array<std::array<double, 2>, kMaxNotches> state_{};
+  int count_ = 0;
+  bool primed_ = false;
+};
 
 inline const char* detector_name(DetectorKind kind) noexcept {
   switch (kind) {
@@ -105,6 +194,10 @@ struct MonitorSettings {
   double drift = 0.5;   ///< CUSUM's nu (in units of scale)
   int window = 32;      ///< GLR's W, 1 .. kMaxGlrWindow
   long start_sample = 0;  ///< samples after reset before the monitor watches (the loop's transient)
+  /// The notch stage: per channel (row) the declared frequencies in radians per sample (omega T,
+  /// in (0, pi)); 0: no section. All zero: no notch stage (the residuals unfiltered).
+  Eigen::Matrix<double, N, kMaxNotches> notch = Eigen::Matrix<double, N, kMaxNotches>::Zero();
+  double notch_quality = 1.0;  ///< the sections' Q (> 0)
 };
 
 /// Throws std::invalid_argument, naming the setting, unless `s` is usable.
@@ -122,6 +215,16 @@ void check_monitor_settings(const MonitorSettings<N>& s) {
     throw std::invalid_argument("monitor window must be in [1, " + std::to_string(kMaxGlrWindow) + "], got " +
                                 std::to_string(s.window));
   if (s.start_sample < 0) throw std::invalid_argument("monitor start_sample must be >= 0");
+  const double pi = 3.14159265358979323846;
+  for (int i = 0; i < N; ++i)
+    for (int j = 0; j < kMaxNotches; ++j) {
+      const double th = s.notch(i, j);
+      if (th != 0.0 && !(th > 0.0 && th < pi))
+        throw std::invalid_argument("monitor notch frequencies must be in (0, pi) radians per sample (0: none), got " +
+                                    std::to_string(th) + " (channel " + std::to_string(i) + ")");
+    }
+  if (!(s.notch_quality > 0.0) || !std::isfinite(s.notch_quality))
+    throw std::invalid_argument("monitor notch_quality must be finite and > 0");
 }
 
 /// The monitor of N residual channels: statistics, alarms, the first alarm latched.
@@ -136,6 +239,7 @@ class FaultMonitor {
     check_monitor_settings(s);
     settings_ = s;
     inv_scale_ = s.scale.cwiseInverse();
+    for (int i = 0; i < N; ++i) filters_[static_cast<std::size_t>(i)].configure(s.notch.row(i), s.notch_quality);
     enabled_ = true;
     reset();
   }
@@ -148,6 +252,7 @@ class FaultMonitor {
 
   void reset() noexcept {
     for (ChannelDetector& c : channels_) c.reset();
+    for (NotchCascade& f : filters_) f.reset();
     statistic_.setZero();
     peak_.setZero();
     sum_.setZero();
@@ -160,8 +265,9 @@ class FaultMonitor {
   }
 
   /// One sample of the residuals. Returns whether some watched channel's statistic exceeds its
-  /// threshold at this sample. A non-finite residual entry leaves its channel's detector as it
-  /// was (a missing sample is no evidence).
+  /// threshold at this sample. A non-finite residual entry leaves its channel's notch stage and
+  /// detector as they were (a missing sample is no evidence). The notch stage and the detectors
+  /// run from start_sample on.
   bool update(const Vector& r) noexcept {
     const long k = samples_++;
     if (!enabled_ || k < settings_.start_sample) return false;
@@ -170,10 +276,11 @@ class FaultMonitor {
     int worst_channel = -1;
     for (int i = 0; i < N; ++i) {
       if (!std::isfinite(r(i))) continue;
-      sum_(i) += r(i);
-      sum_squares_(i) += r(i) * r(i);
+      const double f = filters_[static_cast<std::size_t>(i)].filter(r(i));
+      sum_(i) += f;
+      sum_squares_(i) += f * f;
       count_(i) += 1.0;
-      const double e = (r(i) - settings_.mean(i)) * inv_scale_(i);
+      const double e = (f - settings_.mean(i)) * inv_scale_(i);
       const double s = channels_[static_cast<std::size_t>(i)].update(e, settings_.kind, settings_.drift,
                                                                      settings_.window);
       statistic_(i) = s;
@@ -200,8 +307,9 @@ class FaultMonitor {
   const Vector& statistic() const noexcept { return statistic_; }
   /// The largest statistic of each channel since reset (what calibration reads).
   const Vector& peak_statistic() const noexcept { return peak_; }
-  /// Sums of the watched (finite, from start_sample on) raw residual samples, of their squares,
-  /// and their count, per channel: the fault-free mean and spread for calibration.
+  /// Sums of the watched (finite, from start_sample on) residual samples after the notch stage
+  /// (the raw ones without it), of their squares, and their count, per channel: the fault-free
+  /// mean and spread for calibration.
   const Vector& residual_sum() const noexcept { return sum_; }
   const Vector& residual_sum_squares() const noexcept { return sum_squares_; }
   const Vector& residual_count() const noexcept { return count_; }
@@ -219,6 +327,7 @@ class FaultMonitor {
   Settings settings_;
   Vector inv_scale_ = Vector::Ones();
   std::array<ChannelDetector, static_cast<std::size_t>(N)> channels_{};
+  std::array<NotchCascade, static_cast<std::size_t>(N)> filters_{};
   Vector statistic_ = Vector::Zero(), peak_ = Vector::Zero();
   Vector sum_ = Vector::Zero(), sum_squares_ = Vector::Zero(), count_ = Vector::Zero();
   long samples_ = 0, alarm_sample_ = -1, alarm_samples_ = 0;
@@ -230,14 +339,58 @@ class FaultMonitor {
 
 namespace pi_robust {
 
+namespace detail {
+/// The notch settings of an offline call checked (one row per channel, at most kMaxNotches
+/// columns, entries 0 or in (0, pi); quality > 0), padded to kMaxNotches columns.
+inline Eigen::Matrix<double, Eigen::Dynamic, kMaxNotches> offline_notch(const Eigen::MatrixXd& notch, Eigen::Index n,
+                                                                       double quality) {
+  Eigen::Matrix<double, Eigen::Dynamic, kMaxNotches> out =
+      Eigen::Matrix<double, Eigen::Dynamic, kMaxNotches>::Zero(n, kMaxNotches);
+  if (notch.size() == 0) return out;
+  if (notch.rows() != n || notch.cols() > kMaxNotches)
+    throw std::invalid_argument("notch must have one row per residual channel (" + std::to_string(n) + ") and at most " +
+                                std::to_string(kMaxNotches) + " columns");
+  out.leftCols(notch.cols()) = notch;
+  MonitorSettings<1> probe;
+  probe.notch_quality = quality;
+  for (Eigen::Index i = 0; i < n; ++i) {
+    probe.notch = out.row(i);
+    check_monitor_settings(probe);
+  }
+  return out;
+}
+}  // namespace detail
+
+/// The residuals after the notch stage (rows: channels, columns: samples), offline, by the same
+/// arithmetic as FaultMonitor::update: each row through the cascade of its row of `notch`
+/// (radians per sample, 0: no section) from column `start_sample` on (the columns before it are
+/// returned as they are); a non-finite entry is passed through and leaves the cascade as it
+/// was. Allocates; throws std::invalid_argument for mismatched sizes or invalid settings.
+inline Eigen::MatrixXd monitor_filter(const Eigen::MatrixXd& residuals, const Eigen::MatrixXd& notch,
+                                      double notch_quality, long start_sample) {
+  const auto theta = detail::offline_notch(notch, residuals.rows(), notch_quality);
+  Eigen::MatrixXd out = residuals;
+  for (Eigen::Index i = 0; i < residuals.rows(); ++i) {
+    NotchCascade f;
+    f.configure(theta.row(i), notch_quality);
+    if (f.sections() == 0) continue;
+    for (Eigen::Index k = std::max<Eigen::Index>(start_sample, 0); k < residuals.cols(); ++k)
+      if (std::isfinite(residuals(i, k))) out(i, k) = f.filter(residuals(i, k));
+  }
+  return out;
+}
+
 /// The statistics of a recorded residual sequence, offline (rows: channels, columns: samples),
 /// computed by the same arithmetic as FaultMonitor::update, so that an alarm found here from a
-/// log is the alarm the monitor raises online from the same samples. Columns before
-/// `start_sample` are 0 (not watched). Not on the per-step path: allocates; throws
-/// std::invalid_argument for mismatched sizes or invalid settings.
+/// log is the alarm the monitor raises online from the same samples: the notch stage
+/// (`notch`, `notch_quality`: see MonitorSettings; empty: none) and the detector from
+/// `start_sample`. Columns before `start_sample` are 0 (not watched). Not on the
+/// per-step path: allocates; throws std::invalid_argument for mismatched sizes or invalid
+/// settings.
 inline Eigen::MatrixXd monitor_statistics(const Eigen::MatrixXd& residuals, const Eigen::VectorXd& mean,
                                           const Eigen::VectorXd& scale, DetectorKind kind, double drift, int window,
-                                          long start_sample) {
+                                          long start_sample, const Eigen::MatrixXd& notch = Eigen::MatrixXd(),
+                                          double notch_quality = 1.0) {
   const Eigen::Index n = residuals.rows();
   if (mean.size() != n || scale.size() != n)
     throw std::invalid_argument("mean and scale must have one entry per residual channel (" + std::to_string(n) + ")");
@@ -247,6 +400,7 @@ inline Eigen::MatrixXd monitor_statistics(const Eigen::MatrixXd& residuals, cons
   probe.window = window;
   probe.start_sample = start_sample;
   check_monitor_settings(probe);
+  const Eigen::MatrixXd filtered = monitor_filter(residuals, notch, notch_quality, start_sample);
   Eigen::MatrixXd out = Eigen::MatrixXd::Zero(n, residuals.cols());
   for (Eigen::Index i = 0; i < n; ++i) {
     if (!(scale(i) > 0.0) || !std::isfinite(scale(i)) || !std::isfinite(mean(i)))
@@ -255,7 +409,7 @@ inline Eigen::MatrixXd monitor_statistics(const Eigen::MatrixXd& residuals, cons
     const double inv = 1.0 / scale(i);
     double s = 0.0;
     for (Eigen::Index k = start_sample; k < residuals.cols(); ++k) {
-      const double r = residuals(i, k);
+      const double r = filtered(i, k);
       if (std::isfinite(r)) s = c.update((r - mean(i)) * inv, kind, drift, window);
       out(i, k) = s;
     }
