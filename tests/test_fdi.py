@@ -391,3 +391,131 @@ def test_design_file_carries_the_calibrated_monitor(tmp_path, ctrl, fault_free):
     assert alarm == pytest.approx(res.info["monitor"]["alarm_time"], abs=1e-12)
     with pytest.raises(ValueError, match="calibrated on sampled runs with period 0.0001"):
         ctrl.export_design(tmp_path / "d2.txt", 2e-4, monitor=det)
+
+
+# ---- disturbances one knows about, removed (issue 25, item 2) -------------------------------------
+
+
+def test_notch_sections_zero_at_declared_frequencies_and_one_at_dc(ctrl):
+    from scipy import signal
+
+    det = fdi.Detector(ctrl, "glr", disturbance_frequencies=[5.0, 10.0])
+    secs = det.notch_sections(TS)
+    assert set(secs) == set(det.channel_names) and det.disturbance_frequencies["d_hat:d1"] == (5.0, 10.0)
+    for (b, a), w in zip(secs["d_hat:d1"], (5.0, 10.0)):
+        _, h = signal.freqz(b, a, worN=[0.0, w * TS, 3.0 * w * TS])
+        assert abs(h[0]) == pytest.approx(1.0, abs=1e-12) and abs(h[1]) < 1e-8
+        assert 0.5 < abs(h[2]) < 1.0  # and it passes what is away from the notch
+    # the cascade is what scipy's lfilter computes from the same coefficients
+    rng = np.random.default_rng(3)
+    r = rng.normal(size=(6, 4000)) + 2.0
+    out = pr._core.monitor_filter(r, np.full((6, 2), [5.0 * TS, 10.0 * TS]), 1.0, 100)
+    ref = r[:, 100:].copy()
+    for b, a in secs["d_hat:d1"]:
+        zi = signal.lfilter_zi(b, a)
+        ref = np.array([signal.lfilter(b, a, row, zi=zi * row[0])[0] for row in ref])
+    np.testing.assert_allclose(out[:, 100:], ref, rtol=0, atol=1e-9)
+    np.testing.assert_array_equal(out[:, :100], r[:, :100])
+
+
+def test_a_declared_sinusoid_is_removed_and_a_step_passes():
+    t = np.arange(0.0, 6.0, TS)
+    sine = 3.0 * np.sin(5.0 * t + 0.4) + 1.5 * np.sin(10.0 * t)
+    step = np.where(t >= 2.0, 0.7, 0.0)
+    notch = np.full((2, 2), [5.0 * TS, 10.0 * TS])
+    out = pr._core.monitor_filter(np.vstack([sine, step]), notch, fdi.NOTCH_QUALITY, 0)
+    late = t >= 4.0
+    assert np.max(np.abs(out[0, late])) < 1e-3 * 3.0  # the sinusoids gone once the notches settle
+    assert np.max(np.abs(out[1, t < 2.0])) == 0.0 and out[1, t >= 2.0][0] == pytest.approx(0.7, rel=1e-3)
+    assert out[1, -1] == pytest.approx(0.7, rel=1e-3)  # unit DC gain: the step passes
+    assert np.min(out[1, t >= 2.0]) > fdi.MIN_STEP_PASSAGE * 0.7
+
+
+def test_declared_frequencies_alarm_online_where_offline_and_calibrate_alike(ctrl, fault_free):
+    det = fdi.Detector(ctrl, "glr", disturbance_frequencies=[5.0, 10.0]).calibrate(fault_free, false_alarm_rate=0.1)
+    # the calibrated moments are those of the filtered residuals (what the statistic sees)
+    start = int(math.ceil(det.settling_time / TS - 1e-9))
+    pooled = np.hstack([det.residuals(r, filtered=True)[1][:, start:] for r in fault_free])
+    np.testing.assert_allclose(det.mean, pooled.mean(axis=1), rtol=1e-9, atol=1e-15)
+    raw = np.hstack([det.residuals(r)[1][:, start:] for r in fault_free])
+    assert det.scale[2] < 0.2 * raw.std(axis=1)[2]  # d^3 = 20 sin 10t + ...: mostly removed
+    faulty = [F.ActuatorBias("u1", 1.0, 1.2)]
+    res = pr.simulate(pr.ThreeMassChain(m=0.51, k=212.0), ctrl, t_final=1.3, dt=1e-4, sample_time=TS,
+                      disturbance=D, faults=faulty, monitor=det)
+    report = det.evaluate(res, fault_time=1.2)
+    assert report.detected and 0 <= report.delay < 0.05
+    assert res.info["monitor"]["alarm_time"] == pytest.approx(report.detection_time, abs=1e-12)
+    assert det.channel_names[res.info["monitor"]["alarm_channel"]] == report.residual
+    t, s = det.statistics(res)
+    over = (s > det.thresholds[:, None]).any(axis=0)
+    assert over.sum() == res.info["monitor"]["alarm_samples"]
+    # calibrated from scenarios (the monitor's own two passes): the same normalization
+    plants = spread(np.random.default_rng(7), 40)
+    b = fdi.Detector(ctrl, "glr", disturbance_frequencies=[5.0, 10.0]).calibrate(
+        [Scenario(p, ctrl, disturbance=D, sample_time=TS) for p in plants], false_alarm_rate=0.1, t_final=T_FINAL,
+        dt=1e-4)
+    np.testing.assert_allclose(b.mean, det.mean, rtol=1e-6, atol=1e-12)
+    np.testing.assert_allclose(b.thresholds, det.thresholds, rtol=1e-5)
+    out = simulate_batch([Scenario(pr.ThreeMassChain(m=0.51, k=212.0), ctrl, disturbance=D, sample_time=TS,
+                                   monitor=det, faults=faulty)], t_final=1.3, dt=1e-4, settling_time=1.0,
+                         progress=False)
+    np.testing.assert_array_equal(out.info["monitor"]["peak_statistic"][0], s.max(axis=1))
+
+
+def test_design_file_carries_the_declared_frequencies(tmp_path, ctrl, fault_free):
+    det = fdi.Detector(ctrl, "cusum", drift=3.0, disturbance_frequencies={"d_hat:d2": [5.0], "d_hat:d3": [10.0, 5.0]})
+    det.calibrate(fault_free, false_alarm_rate=0.1)
+    assert det.disturbance_frequencies == {"d_hat:d2": (5.0,), "d_hat:d3": (10.0, 5.0)}
+    path = ctrl.export_design(tmp_path / "design.txt", TS, monitor=det)
+    data = pr.load_design(path)
+    assert data["version"] == 4 and data["monitor_notch_quality"][0] == fdi.NOTCH_QUALITY
+    np.testing.assert_array_equal(data["monitor_notch_frequencies"].reshape(6, 2)[1:3], [[5.0, 0.0], [10.0, 5.0]])
+    core = type(ctrl.to_core(TS)).load_design(str(path), ctrl.plant._core)
+    np.testing.assert_array_equal(core.monitor["notch"][:, :2], det.monitor_settings(TS).notch_theta())
+    res = pr.simulate(pr.ThreeMassChain(), ctrl, t_final=T_FINAL, dt=1e-4, sample_time=TS, disturbance=D,
+                      faults=[F.ActuatorGain("u2", 0.7, 1.0)], monitor=det)
+    y = res.y
+    core.reset(y[:, 0])
+    alarm = None
+    for k in range(res.t.size):  # the loaded controller raises the alarm the Python-configured one raises
+        core.step(y[:, k])
+        if core.last_evaluation()["status"] & 64 and alarm is None:
+            alarm = res.t[k]
+    assert alarm is not None and alarm == pytest.approx(res.info["monitor"]["alarm_time"], abs=1e-12)
+    # nothing declared: the file stays at version 3
+    plain = fdi.Detector(ctrl, "cusum", drift=3.0).calibrate(fault_free, false_alarm_rate=0.1)
+    assert pr.load_design(ctrl.export_design(tmp_path / "plain.txt", TS, monitor=plain))["version"] == 3
+
+
+def test_bad_declarations_are_refused_naming_the_argument(ctrl, fault_free):
+    for bad, err, match in [
+            ([5.0, -1.0], ValueError, r"disturbance_frequencies entry must be > 0, got -1.0"),
+            ([float("inf")], ValueError, r"disturbance_frequencies entry must be finite"),
+            ([5.0, 5.0], ValueError, r"disturbance_frequencies: a frequency is declared twice"),
+            (5.0, TypeError, r"disturbance_frequencies must be a sequence of frequencies"),
+            ({"d9": [5.0]}, ValueError, r"disturbance_frequencies: no residual channel 'd9'; valid: \['d_hat:d1'"),
+            (list(range(1, 10)), ValueError, r"at most 8 frequencies per residual channel, got 9")]:
+        with pytest.raises(err, match=match):
+            fdi.Detector(ctrl, disturbance_frequencies=bad)
+    # too wide notches blind a channel to a step: it says which and what would pass
+    with pytest.raises(ValueError, match=r"notch_quality=0.5 make channel d_hat:d1 blind to a step fault: a step "
+                                         r"passes at 0.0\d+ of its size .*\(at least 0.1 is needed\)"):
+        fdi.Detector(ctrl, disturbance_frequencies={"d_hat:d1": [5.0, 10.0]}, notch_quality=0.5)
+    with pytest.raises(ValueError, match="notch_quality must be > 0"):
+        fdi.Detector(ctrl, disturbance_frequencies=[5.0], notch_quality=0.0)
+    # at or above the Nyquist rate of the residual sampling, where the sample period is known
+    fast = fdi.Detector(ctrl, disturbance_frequencies=[5.0, 40000.0])
+    with pytest.raises(ValueError, match=r"40000.0 rad/s is at or above the Nyquist rate pi / T = 31415.9 rad/s of "
+                                         r"the residuals sampled every T = 0.0001 s \(calibrate\)"):
+        fast.calibrate(fault_free, false_alarm_rate=0.1)
+    with pytest.raises(ValueError, match=r"Nyquist rate .* \(calibrate\)"):
+        fast.calibrate([Scenario(pr.ThreeMassChain(), ctrl, disturbance=D, sample_time=TS)] * 10,
+                       false_alarm_rate=0.1, t_final=1.0, dt=1e-4)
+    with pytest.raises(ValueError, match=r"Nyquist rate pi / T = 15708 rad/s .* \(notch_sections\)"):
+        fast.notch_sections(2e-4)
+    det = fdi.Detector(ctrl, disturbance_frequencies=[5.0, 10.0]).calibrate(fault_free, false_alarm_rate=0.1)
+    with pytest.raises(ValueError, match=r"Nyquist .* \(residuals\)"):
+        fdi.Detector(ctrl, disturbance_frequencies=[40000.0]).residuals(fault_free[0], filtered=True)
+    # too few calibration runs for the rate: the same message with the notch stage
+    with pytest.raises(ValueError, match=r"40 runs cannot support false_alarm_rate=0.01: it needs at least 99"):
+        det.calibrate(fault_free, false_alarm_rate=0.01)
