@@ -1,6 +1,6 @@
 // The fault monitor (fault_monitor.hpp) and the injected faults (faults.hpp), in C++ alone:
 // - the detectors' statistics against their closed forms and a brute-force GLR;
-// - inside IoLinearizingController::step: the alarm bit and the latched first alarm, equal to
+// - inside IoLinearizingController::step (without and with a notch stage): the alarm bit and the latched first alarm, equal to
 //   the offline statistics of the same residuals, and no heap allocation;
 // - a version-3 design file carries the monitor (inf thresholds included) into load_controller;
 // - in the loop: an actuator bias equals a disturbance on the same channel, a plant change at
@@ -97,7 +97,8 @@ void settings_are_checked() {
 
 /// The monitor in step: statistics equal the offline ones of the same residuals, the alarm bit
 /// is set from the first sample above a threshold on, the first alarm is latched, no heap.
-void monitor_in_step() {
+// with `notch`, the notch stage of disturbance frequencies 5 and 10 rad/s on every channel too
+void monitor_in_step(bool notch) {
   const double ts = 1e-4;
   Ctrl ctrl = paper_controller(ts);
   typename Ctrl::Monitor::Settings s;
@@ -109,6 +110,10 @@ void monitor_in_step() {
   s.threshold(1) = 40.0;  // watch d2 only
   s.drift = 1.0;
   s.start_sample = 5000;  // from t = 0.5 s
+  if (notch) {
+    s.notch.col(0).setConstant(5.0 * ts);
+    s.notch.col(1).setConstant(10.0 * ts);
+  }
   ctrl.set_monitor(s);
   const ThreeMassChain plant;
   ThreeMassChain::State x = ThreeMassChain::State::Zero();
@@ -155,7 +160,7 @@ void monitor_in_step() {
   Eigen::internal::set_is_malloc_allowed(true);
   PR_CHECK(g_news.load() == before);
   const Eigen::MatrixXd offline = pi_robust::monitor_statistics(residuals, s.mean, s.scale, s.kind, s.drift, s.window,
-                                                                s.start_sample);
+                                                                s.start_sample, Eigen::MatrixXd(s.notch), s.notch_quality);
   PR_CHECK_MAT_NEAR(online, offline, 0.0);
   const auto& mon = ctrl.monitor();
   PR_CHECK(mon.alarm_sample() >= 10000 && mon.alarm_sample() < 10300);  // after the onset, within 30 ms
@@ -168,8 +173,8 @@ void monitor_in_step() {
   PR_CHECK(first == mon.alarm_sample());
   // the fault-free part of d2's statistic stays below the threshold (the positive control of the alarm)
   PR_CHECK(offline.block(1, 0, 1, 10000).maxCoeff() < s.threshold(1));
-  std::printf("monitor: first alarm at sample %ld (t = %.4f s), channel %d\n", mon.alarm_sample(),
-              static_cast<double>(mon.alarm_sample()) * ts, mon.alarm_channel());
+  std::printf("monitor%s: first alarm at sample %ld (t = %.4f s), channel %d\n", notch ? " (notch 5, 10 rad/s)" : "",
+              mon.alarm_sample(), static_cast<double>(mon.alarm_sample()) * ts, mon.alarm_channel());
 }
 
 void design_file_carries_the_monitor() {
@@ -292,7 +297,8 @@ void faults_in_the_loop() {
 int main() {
   detectors_match_their_closed_forms();
   settings_are_checked();
-  monitor_in_step();
+  monitor_in_step(false);
+  monitor_in_step(true);
   design_file_carries_the_monitor();
   faults_in_the_loop();
   return pi_robust_test::finish("test_fault_monitor");
