@@ -299,6 +299,42 @@ def derived_gain_theta(res, det, after, factor, window=0.5, points=400):
     return float(np.sum(u2 * (d_eq - det.mean[1])) / np.sum(u2 * u2))
 
 
+def test_collinear_signatures_are_ambiguous_never_one_of_them_certain(ctrl, fault_free):
+    """Issue 25, item 3: a 2 N bias on u1 in a plant of the spread. Its departure of d^ is fitted
+    best by ParameterChange(m), by 12 % of R^2, but the signatures of the mass change, the bias
+    and kp are collinear over the window (squared cosines 0.97): the result is ambiguous, none
+    named. The old rule (R^2 margin alone: collinearity=1) named the mass change, the wrong
+    fault, as certain."""
+    det = fdi.Detector(ctrl, "glr").calibrate(fault_free, false_alarm_rate=0.1)
+    res = pr.simulate(pr.ThreeMassChain(m=0.51, k=212.0), ctrl, t_final=T_FINAL, dt=1e-4, sample_time=TS,
+                      disturbance=D, faults=[F.ActuatorBias("u1", 2.0, 1.0)])
+    report = det.evaluate(res, fault_time=1.0, isolate=True)
+    iso = report.isolation
+    assert report.detected and report.delay < 0.05
+    assert iso.ambiguous and report.fault is None
+    assert {"ParameterChange(m)", "ActuatorBias(u1)"} <= set(iso.tied)
+    assert iso.overlaps[0] == pytest.approx(1.0) and all(0.0 <= o <= 1.0 + 1e-12 for o in iso.overlaps)
+    assert iso.candidates[0][1] - iso.candidates[1][1] > 0.05  # the R^2 margin alone would name it
+    old = det.evaluate(res, fault_time=1.0, isolate=True, collinearity=1.0)
+    assert old.fault == "ParameterChange(m)" and not old.isolation.ambiguous
+    # an overlap against its closed form: the bias and the loss of effectiveness of u1 act on d1
+    # alone through the constant E^+ df/du1, as s and s u1, so their squared cosine over the
+    # window's samples is (sum u1)^2 / (N sum u1^2)
+    after = report.detection_time
+    iso = det.isolate(res, after=after, candidates=["ActuatorBias", "ActuatorGain"])
+    names = [c[0] for c in iso.candidates]
+    assert names[0] == "ActuatorBias(u1)"
+    t = np.asarray(res.t)
+    sel = np.flatnonzero((t >= after - 1e-12) & (t <= after + 0.5 + 1e-12))
+    sel = sel[np.unique(np.linspace(0, sel.size - 1, min(400, sel.size)).round().astype(int))]
+    u1 = res.u[0, sel]
+    assert iso.overlaps[names.index("ActuatorGain(u1)")] == pytest.approx(np.sum(u1) ** 2 / (u1.size * np.sum(u1**2)),
+                                                                         rel=1e-9)
+    for bad in (1.5, -0.1):
+        with pytest.raises(ValueError, match="collinearity"):
+            det.isolate(res, after=after, collinearity=bad)
+
+
 @pytest.mark.parametrize("fault, expected", [
     (F.ActuatorGain("u2", 0.7, 1.0), "ActuatorGain(u2)"),
     (F.ParameterChange("k", 0.8 * 217.0, 1.0), "ParameterChange(k)"),

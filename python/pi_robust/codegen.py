@@ -9,7 +9,9 @@ Builds are cached by a hash of everything that goes into them (code, compiler, f
 under ``$PI_ROBUST_CACHE_DIR`` or ``~/.cache/pi_robust``; the second build of the same model
 costs nothing. A model's extension comes in parts (:data:`PARTS`): what `simulate` needs,
 built by :func:`compile_system`, and per observer kind the batch, built when `simulate_batch`
-first runs that kind.
+first runs that kind. The first part is two translation units compiled at once where there are
+two cores (:func:`build_jobs`), and with GCC every build includes the headers all models share
+precompiled once into the cache's ``pch`` folder (``PI_ROBUST_PCH=0``: not).
 """
 
 from __future__ import annotations

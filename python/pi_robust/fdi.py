@@ -144,6 +144,12 @@ class Isolation:
     #: disturbances enter, E), so the test cannot see them: e.g. a loss of effectiveness of an
     #: input that does not act where a disturbance does
     untestable: Tuple[str, ...] = ()
+    #: per candidate (in the order of `candidates`), the squared cosine between its signature and
+    #: the best one's over the run's window (1 for the best itself): how collinear they are
+    overlaps: Tuple[float, ...] = ()
+    #: the squared cosine from which two signatures count as collinear: the test cannot tell such
+    #: candidates apart in this run, whatever their R^2 (noise and model error decide the order)
+    collinearity: float = 0.95
 
     @property
     def best(self) -> Optional[str]:
@@ -151,12 +157,16 @@ class Isolation:
 
     @property
     def tied(self) -> Tuple[str, ...]:
-        """The candidates within `margin` of the best (more than one: the signatures are nearly
-        collinear in this run and the test cannot tell them apart)."""
+        """The candidates the test cannot tell apart from the best in this run (more than one:
+        ambiguous): those within `margin` of its R^2, and those whose signature is collinear with
+        its signature (squared cosine >= `collinearity`), e.g. a bias and a loss of effectiveness
+        of one input while that input is nearly constant."""
         if not self.candidates:
             return ()
         top = self.candidates[0][1]
-        return tuple(c[0] for c in self.candidates if c[1] >= top - self.margin)
+        overlaps = self.overlaps if len(self.overlaps) == len(self.candidates) else (0.0,) * len(self.candidates)
+        return tuple(c[0] for c, o in zip(self.candidates, overlaps)
+                     if c[1] >= top - self.margin or o >= self.collinearity)
 
     @property
     def ambiguous(self) -> bool:
@@ -191,7 +201,7 @@ class FdiReport:
     fault : str or None
         The isolated fault (with ``isolate=True``): the best candidate of the signature test if
         it explains at least `min_r2` (default 0.5) of the departure of d^ and no other comes
-        within the margin (``isolation.ambiguous``); else, if an innovation raised the first
+        tied with it (within the margin, or collinear: ``isolation.ambiguous``); else, if an innovation raised the first
         alarm and no signature explains the departure, ``SensorFault(<measured signal>)``; else
         None (detected, not isolated: see ``isolation.tied``).
     """
@@ -722,7 +732,8 @@ class Detector:
     # ---- evaluation -----------------------------------------------------------------------
 
     def evaluate(self, result, *, fault_time: Optional[float] = None, isolate: bool = False,
-                 min_r2: float = 0.5, margin: float = 0.01, candidates: Optional[Sequence[str]] = None) -> FdiReport:
+                 min_r2: float = 0.5, margin: float = 0.01, candidates: Optional[Sequence[str]] = None,
+                 collinearity: float = 0.95) -> FdiReport:
         """Run the detectors over a recorded run (see :class:`FdiReport`).
 
         Parameters
@@ -740,6 +751,9 @@ class Detector:
             The R^2 lead the best signature needs over the next one.
         candidates : sequence of str, optional
             The fault families the signature test considers (see :meth:`isolate`).
+        collinearity : float, default 0.95
+            The squared cosine from which two signatures count as collinear in the run: such
+            candidates are tied (ambiguous), whatever their R^2 (see :meth:`isolate`).
         """
         self._require_calibrated()
         self._check_sampling(result)
@@ -771,7 +785,8 @@ class Detector:
         iso, fault = None, None
         if isolate:
             min_r2 = real(min_r2, "min_r2")
-            iso = self.isolate(result, after=detection, margin=margin, candidates=candidates)
+            iso = self.isolate(result, after=detection, margin=margin, candidates=candidates,
+                               collinearity=collinearity)
             explained = bool(iso.candidates) and iso.candidates[0][1] >= min_r2
             if explained and not iso.ambiguous:
                 fault = iso.candidates[0][0]
@@ -781,7 +796,7 @@ class Detector:
 
     def isolate(self, result, *, after: float, window: float = 0.5, points: int = 400,
                 parameters: Optional[Sequence[str]] = None, candidates: Optional[Sequence[str]] = None,
-                margin: float = 0.01) -> Isolation:
+                margin: float = 0.01, collinearity: float = 0.95) -> Isolation:
         """The signature test: which candidate fault explains the departure of d^ after `after`.
 
         Over [after, after + window] (at most `points` samples), the departure Delta(t) = d^(t) -
@@ -798,8 +813,12 @@ class Detector:
 
         Candidates are ranked by ``R^2 = 1 - |Delta - theta s_h|^2 / |Delta|^2``. `candidates`
         restricts the families (e.g. ``["ParameterChange"]``: which parameter changed, the
-        structural-health question), `parameters` the parameters; `margin` is kept in the result
-        (:attr:`Isolation.tied`).
+        structural-health question), `parameters` the parameters. The test tells the best
+        candidate apart from another only if it leads it by `margin` in R^2 *and* their
+        signatures are not collinear over the window: squared cosine (in the same weighted inner
+        product) below `collinearity`; otherwise both are in :attr:`Isolation.tied` and the
+        result is ambiguous (a bias and a mass change that shift d^ alike in this run are never
+        told apart by which fits 1 % better).
         """
         self._require_calibrated()
         self._check_result(result)
@@ -822,6 +841,9 @@ class Detector:
             if c not in families:
                 raise ValueError(f"candidates: unknown fault family {c!r}; valid: {list(families)}")
         margin = real(margin, "margin", nonnegative=True)
+        collinearity = real(collinearity, "collinearity", nonnegative=True)
+        if collinearity > 1.0:
+            raise ValueError(f"collinearity must be a squared cosine in [0, 1], got {collinearity!r}")
         for p in names:
             if p not in params:
                 raise ValueError(f"parameters: the plant has no parameter {p!r}; valid: {sorted(params)}")
@@ -856,7 +878,7 @@ class Detector:
                 xs[i] += h
                 sig[f"SensorBias({nominal.state_names[i]})"][:, n] = pinv @ (plant.dynamics(xs, uu, zero_d) - f0) / h
         total = float(np.sum(delta**2))
-        ranking, untestable = [], []
+        ranking, untestable, weighted = [], [], {}
         for key, s in sig.items():
             if key.split("(")[0] not in chosen:
                 continue
@@ -870,8 +892,13 @@ class Detector:
             theta = float(np.sum(s * delta) / ss)
             r2 = 1.0 - float(np.sum((delta - theta * s) ** 2)) / total
             ranking.append((key, r2, theta))
+            weighted[key] = s / math.sqrt(ss)
         ranking.sort(key=lambda c: -c[1])
-        return Isolation(tuple(ranking), margin, tuple(untestable))
+        overlaps = ()
+        if ranking:
+            top = weighted[ranking[0][0]]
+            overlaps = tuple(float(np.sum(weighted[c[0]] * top)) ** 2 for c in ranking)
+        return Isolation(tuple(ranking), margin, tuple(untestable), overlaps, collinearity)
 
     # ---- persistence ------------------------------------------------------------------------
 
