@@ -367,6 +367,10 @@ class ControlAffineSystem:
         if len(self.disturbance_names) != self.E.shape[1]:
             raise ValueError(f"disturbance_names must have {self.E.shape[1]} entries")
         self.operating_point = self._state_vector(operating_point, "operating_point")
+        #: a dynamic extension's integrator states (set by dynamic_extension): state -> (plant
+        #: input, derivative order), and their default operating-point values
+        self._extension_states: Dict[sp.Symbol, Tuple[str, int]] = {}
+        self._extension_defaults: Dict[sp.Symbol, float] = {}
 
     def _state_vector(self, value, name) -> np.ndarray:
         """A state given as a mapping state -> value (others 0) or an array of n values."""
@@ -557,9 +561,52 @@ class ControlAffineSystem:
                     f"system.dynamic_extension() builds it")
             raise ValueError(
                 f"the decoupling matrix Gamma is singular at the operating point x0 = {x0.tolist()} "
-                f"(singular values {s.tolist()}): the linearizing law u = Gamma^-1 (v - alpha) is undefined there"
+                f"(states {[str(v) for v in self.states]}; singular values {s.tolist()}): the linearizing law "
+                f"u = Gamma^-1 (v - alpha) is undefined there" + self._singularity_hint(x0)
             )
         return gamma
+
+    def _singularity_hint(self, x0) -> str:
+        """Where Gamma is singular (det Gamma, when small enough to show), which states leave the
+        singularity when moved alone, and, for a dynamic extension's integrators among them, how
+        to give an operating point away from it (in motion, for a vehicle's delayed speed)."""
+        parts = []
+        if self.n_outputs <= 3:
+            det = sp.factor(sp.simplify(self.decoupling_matrix.det()))
+            det = det.xreplace({c: sp.Integer(int(c)) for c in det.atoms(sp.Float) if float(c).is_integer()})
+            if len(str(det)) <= 120:
+                parts.append(f"det Gamma = {det}, which vanishes there")
+        fn = self.lambdify(self.decoupling_matrix)
+        movers = []
+        for k in range(self.n_states):
+            x = np.array(x0, dtype=float)
+            x[k] += 1.0 if x[k] == 0 else 0.5 * abs(x[k])
+            with np.errstate(all="ignore"):
+                g = np.array(fn(x), dtype=float).reshape(self.n_outputs, -1)
+            if np.all(np.isfinite(g)):
+                sv = np.linalg.svd(g, compute_uv=False)
+                if sv[-1] > 1e-6 * max(sv[0], 1e-300):
+                    movers.append(self.states[k])
+        if movers:
+            parts.append("Gamma becomes regular when " + " or ".join(str(v) for v in movers) + " alone moves away "
+                         "from its value here (" + ", ".join(f"{v} = {x0[self.states.index(v)]:g}" for v in movers)
+                         + ")")
+        for v in movers:
+            if v not in self._extension_states:
+                continue
+            plant_input, order = self._extension_states[v]
+            value = x0[self.states.index(v)]
+            what = f"the plant's input {plant_input}" if order == 0 else \
+                f"derivative {order} of the plant's input {plant_input}"
+            text = f"{v} is an integrator of the dynamic extension ({what})"
+            if value == self._extension_defaults.get(v):
+                text += (f"; by default it starts where it holds the plant's operating point in equilibrium, "
+                         f"{v} = {value:g}, and that is where the extension is singular: this system needs an "
+                         f"operating point with {v} away from {value:g} (in motion, if {plant_input} is a speed)")
+            else:
+                text += f": choose an operating point with {v} away from {value:g}"
+            parts.append(text + f"; give it with dynamic_extension(operating_point={{{str(v)!r}: ...}})")
+        return ("; " + "; ".join(parts)) if parts else ""
 
     def _gamma_samples(self) -> np.ndarray:
         """Gamma at the random states of the numeric zero tests (k, m, l); non-finite ones dropped."""
@@ -617,7 +664,7 @@ class ControlAffineSystem:
         return InputReach(orders, tuple(searched), int(rank), tuple(blocking),
                           tuple(str(e) for e in self.h), tuple(str(u) for u in self.inputs))
 
-    def dynamic_extension(self, *, max_steps: Optional[int] = None) -> DynamicExtension:
+    def dynamic_extension(self, *, max_steps: Optional[int] = None, operating_point=None) -> DynamicExtension:
         """The system with integrators in front of the inputs that reach the outputs too early,
         until the vector relative degree is defined (a dynamic extension, Isidori, *Nonlinear
         Control Systems*, sec. 5.4).
@@ -631,10 +678,25 @@ class ControlAffineSystem:
         integrator states are part of the plant (give them as ``measured_states`` when compiling:
         the controller knows them exactly).
 
+        The extension may create a singularity of its own where the default operating point
+        sits: the unicycle's speed v, delayed once, gives Gamma = [[cos th, -v sin th],
+        [sin th, v cos th]] with det Gamma = v, singular at rest, where the default puts the
+        integrator. Such a system needs an operating point in motion: give it as
+        `operating_point` (checked here, instead of assigning ``ext.system.operating_point``
+        by hand, unchecked); :meth:`check_operating_point` (and :meth:`compile`) say so when
+        the default lands on the singularity.
+
         Parameters
         ----------
         max_steps : int, optional
             At most this many steps (default n).
+        operating_point : mapping name -> float, optional
+            Values for the extended system's operating point, by state name: the plant's states
+            (the others keep the plant's `operating_point`) and/or the integrators (the delayed
+            inputs, named like them, and their derivatives ``<u>_d1``, ...; the others keep
+            their default: the input that holds the plant's point, as given here, in
+            equilibrium, and zero derivatives). For the unicycle moving along x at 1 m/s:
+            ``{"v": 1.0}``. Gamma must be regular there.
 
         Returns
         -------
@@ -645,7 +707,21 @@ class ControlAffineSystem:
         ValueError
             If the relative degree is defined already (nothing to extend), or if no step finds an
             input to delay, or if `max_steps` steps do not define it: no extension of this kind
-            helps.
+            helps. If `operating_point` names neither a plant state nor an integrator, gives a
+            value that is not a finite real number, or a point where the extended Gamma is
+            singular or not finite.
+        TypeError
+            If `operating_point` is not a mapping.
+
+        Examples
+        --------
+        >>> import sympy as sp
+        >>> x, y, th, v, w = sp.symbols("x y th v w")
+        >>> uni = ControlAffineSystem([x, y, th], [v, w], [0, 0, 0],
+        ...                           [[sp.cos(th), 0], [sp.sin(th), 0], [0, 1]], [x, y])
+        >>> ext = uni.dynamic_extension(operating_point={"v": 1.0})
+        >>> [str(s) for s in ext.system.states], ext.system.operating_point.tolist()
+        (['x', 'y', 'th', 'v'], [0.0, 0.0, 0.0, 1.0])
         """
         limit = self.n_states if max_steps is None else int(max_steps)
         if limit < 1:
@@ -653,13 +729,10 @@ class ControlAffineSystem:
         if self.input_reach().defined:
             raise ValueError(f"{self.name}: the vector relative degree {self.relative_degree} is defined already: "
                              "no dynamic extension is needed")
+        if operating_point is not None and not isinstance(operating_point, Mapping):
+            raise TypeError("operating_point must be a mapping from state names (the plant's or the "
+                            f"integrators') to values, got {operating_point!r}")
         system, counts = self, {}
-        x0 = self.operating_point
-        with np.errstate(all="ignore"):
-            f0 = np.array(self.lambdify(self.f)(x0), dtype=float).ravel()
-            g0 = np.array(self.lambdify(self.g)(x0), dtype=float).reshape(self.n_states, self.n_inputs)
-        u0 = np.linalg.lstsq(g0, -f0, rcond=None)[0] if np.all(np.isfinite(g0)) and np.all(np.isfinite(f0)) \
-            else np.zeros(self.n_inputs)
         # per plant input: the symbols of its chain (value, first derivative, ...); last = current input
         chains = [[u] for u in self.inputs]
         for _ in range(limit):
@@ -675,15 +748,52 @@ class ControlAffineSystem:
             raise ValueError(f"{self.name}: {limit} steps of dynamic extension did not define the vector relative "
                              f"degree (Gamma's rank at random states: {system.input_reach().generic_rank} of "
                              f"{self.n_outputs})")
-        point = list(self.operating_point)
+        given = self._extension_point(operating_point, system, chains)
+        x0 = np.array(self.operating_point, dtype=float)
+        for k, sym in enumerate(self.states):
+            x0[k] = given.get(sym, x0[k])
+        with np.errstate(all="ignore"):
+            f0 = np.array(self.lambdify(self.f)(x0), dtype=float).ravel()
+            g0 = np.array(self.lambdify(self.g)(x0), dtype=float).reshape(self.n_states, self.n_inputs)
+        u0 = np.linalg.lstsq(g0, -f0, rcond=None)[0] if np.all(np.isfinite(g0)) and np.all(np.isfinite(f0)) \
+            else np.zeros(self.n_inputs)
+        point = list(x0)
         for j, chain in enumerate(chains):
-            point += [float(u0[j]) if k == 0 else 0.0 for k in range(len(chain) - 1)]
+            for k, state in enumerate(chain[:-1]):
+                system._extension_states[state] = (str(self.inputs[j]), k)
+                system._extension_defaults[state] = float(u0[j]) if k == 0 else 0.0
+                point.append(given.get(state, system._extension_defaults[state]))
         system.operating_point = system._state_vector(np.array(point), "operating_point")
         system.name = f"{self.name}Extended"
+        if operating_point is not None:
+            try:
+                system.check_operating_point()
+            except ValueError as exc:
+                raise ValueError(f"operating_point={dict(operating_point)!r}: {exc}") from None
         index = {s: k for k, s in enumerate(system.states)}
         input_states = tuple(index[chain[0]] if len(chain) > 1 else -1 for chain in chains)
         integrators = tuple((str(self.inputs[j]), len(chain) - 1) for j, chain in enumerate(chains) if len(chain) > 1)
         return DynamicExtension(system, integrators, input_states)
+
+    def _extension_point(self, operating_point, system, chains) -> Dict[sp.Symbol, float]:
+        """The `operating_point` of :meth:`dynamic_extension`, checked: state symbol -> value."""
+        given: Dict[sp.Symbol, float] = {}
+        if operating_point is None:
+            return given
+        integrators = [s for chain in chains for s in chain[:-1]]
+        for key, value in operating_point.items():
+            sym = sp.Symbol(key) if isinstance(key, str) else key
+            if not isinstance(sym, sp.Symbol) or sym not in system.states:
+                if sym in self.inputs:
+                    raise ValueError(f"operating_point: {key!r} is an input the extension does not delay (it stays "
+                                     "an input, not a state): it has no operating-point value")
+                raise ValueError(f"operating_point: {key!r} is neither a state of {self.name} "
+                                 f"({[str(x) for x in self.states]}) nor an integrator of its extension "
+                                 f"({[str(x) for x in integrators]})")
+            if isinstance(value, bool) or not isinstance(value, numbers.Real) or not np.isfinite(float(value)):
+                raise ValueError(f"operating_point[{key!r}] must be a finite real number, got {value!r}")
+            given[sym] = float(value)
+        return given
 
     def _delayed(self, blocking, chains, counts) -> "ControlAffineSystem":
         """One step of dynamic extension: each input in `blocking` becomes a state, its derivative
@@ -990,7 +1100,38 @@ class ControlAffineSystem:
                 break
             if not progress:
                 return None
-        return tuple(solved)
+        return tuple((k, self._angle_from_two_chains(self.states[k], expr, values)) for k, expr in solved)
+
+    def _angle_from_two_chains(self, var, expr, values):
+        """An angle solved as asin or acos of one chain (th = asin(y' / v): defined only on half
+        the circle) is taken instead from two chains A cos(th), A sin(th) with A free of th, by
+        atan2, on the whole circle but where A = 0 (the unicycle's x' = v cos th, y' = v sin th).
+        The branch reproduces the operating point; `expr` is kept when no such pair exists."""
+        if not expr.atoms(sp.asin, sp.acos):
+            return expr
+        cos_of, sin_of = {}, {}
+        for i in range(self.n_outputs):
+            for j, chain in enumerate(self._analysis[3][i]):
+                if var not in chain.free_symbols:
+                    continue
+                for store, fn in ((cos_of, sp.cos), (sin_of, sp.sin)):
+                    amplitude = sp.simplify(chain / fn(var))
+                    if var not in amplitude.free_symbols:
+                        store[(i, j)] = amplitude
+        for c_key, a in cos_of.items():
+            for s_key, b in sin_of.items():
+                if sp.simplify(a - b) != 0:
+                    continue
+                amp = float(sp.sympify(a).subs(values).evalf())
+                if not np.isfinite(amp) or amp == 0:
+                    continue
+                sign = 1 if amp > 0 else -1
+                angle = sp.atan2(sign * chain_symbol(*s_key), sign * chain_symbol(*c_key))
+                chains = {chain_symbol(*key): self._analysis[3][key[0]][key[1]].subs(values) for key in (c_key, s_key)}
+                at = float(angle.subs(chains).evalf())
+                turns = round((values[var] - at) / (2 * np.pi))
+                return angle + 2 * sp.pi * turns if turns else angle
+        return expr
 
     # ---- the mechanical class (eq. 19-22) and disturbance reconstruction (section 4.2) -------
     @cached_property
