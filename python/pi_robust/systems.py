@@ -7,13 +7,14 @@ eq. 1 (electro-mechanical, process, relative degree 1). Each returns an analysed
 from __future__ import annotations
 
 import math
+import numbers
 
 import sympy as sp
 
 from .symbolic import ControlAffineSystem, mechanical_system
 
 __all__ = ["damped_two_mass", "field_controlled_dc_motor", "flexible_joint_arm", "magnetic_levitation",
-           "quadrotor", "quadruple_tank", "three_mass_chain", "two_link_manipulator"]
+           "quadrotor", "quadruple_tank", "three_mass_chain", "two_link_manipulator", "unicycle"]
 
 
 def three_mass_chain(m: float = 0.5, k: float = 217.0, kp: float = 63.5) -> ControlAffineSystem:
@@ -235,3 +236,40 @@ def quadrotor(mass: float = 0.5, gravity: float = 9.81, inertia=(4.9e-3, 4.9e-3,
         [X, Y, Z, vx, vy, vz, ph, th, ps, p, q, r], [T, tx, ty, tz], f, G, [X, Y, Z, ps], E=E,
         params={m: mass, g: gravity, Ix: inertia[0], Iy: inertia[1], Iz: inertia[2]}, name="Quadrotor",
         disturbance_names=["force_x", "force_y", "force_z", "torque_x", "torque_y"])
+
+
+def unicycle(heading_gain: float = 1.0) -> ControlAffineSystem:
+    """A unicycle (a kinematic car, a differential-drive robot): position (x, y) [m] and heading
+    th [rad]; inputs the speed v [m/s] and the turn rate w [rad/s]; outputs x and y:
+
+    ``x' = v cos(th)``, ``y' = v sin(th)``, ``th' = k_w w + slip``,
+
+    with ``k_w`` the gain of the heading rate (`heading_gain`, 1 in the model; a plant whose
+    wheels turn it 15 % faster has 1.15: ``plant.with_parameters(k_w=1.15)``) and ``slip`` [rad/s]
+    the unknown input, a slip of the heading.
+
+    Its vector relative degree is not defined: v reaches x' and y' along one direction,
+    (cos th, sin th), and w not before the second derivative, so Gamma has rank 1 at every state
+    (``check_operating_point()`` says so and names v). ``dynamic_extension()`` puts one
+    integrator in front of v (the speed becomes a state, its rate ``v_d1`` the new input):
+    states (x, y, th, v), relative degree (2, 2), r = n = 4, no zero dynamics, and
+    Gamma = [[cos th, -k_w v sin th], [sin th, k_w v cos th]], det Gamma = k_w v: singular at
+    v = 0, which is where the default operating point (the equilibrium, at rest) puts the
+    integrator. The extension needs an operating point in motion,
+    ``dynamic_extension(operating_point={"v": 0.5})``; a design keeps it away from v = 0 as
+    long as its reference moves. The slip reaches both outputs at the second derivative
+    (x'' = ... - v sin(th) slip, y'' = ... + v cos(th) slip).
+
+    Raises
+    ------
+    ValueError
+        If `heading_gain` is not a finite non-zero real number (at 0 the turn rate never
+        reaches the outputs).
+    """
+    if isinstance(heading_gain, bool) or not isinstance(heading_gain, numbers.Real) or \
+            not math.isfinite(heading_gain) or heading_gain == 0:
+        raise ValueError(f"heading_gain must be a finite non-zero real number, got {heading_gain!r}")
+    x, y, th, v, w, kw = sp.symbols("x y th v w k_w")
+    return ControlAffineSystem([x, y, th], [v, w], [0, 0, 0], [[sp.cos(th), 0], [sp.sin(th), 0], [0, kw]], [x, y],
+                               E=[[0], [0], [1]], params={kw: float(heading_gain)}, name="Unicycle",
+                               disturbance_names=["slip"])
