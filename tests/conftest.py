@@ -38,6 +38,9 @@ def _factories():
         # the longest build first (66 s here): the pool's last round is then a short one
         "quadrotor": lambda **kw: systems.quadrotor().dynamic_extension().system.compile(
             measured_states=["T", "T_d1"], **kw),
+        # examples/unicycle.py's system (in motion at 0.5 m/s: at rest the extension is singular)
+        "unicycle": lambda **kw: systems.unicycle().dynamic_extension(operating_point={"v": 0.5}).system.compile(
+            measured_states=["v"], **kw),
         "three_mass_chain": lambda **kw: systems.three_mass_chain().compile(**kw),
         "flexible_joint_arm": lambda **kw: systems.flexible_joint_arm().compile(**kw),
         "two_link_manipulator": lambda **kw: systems.two_link_manipulator().compile(**kw),

@@ -3,7 +3,10 @@
 import runpy
 from pathlib import Path
 
+import numpy as np
 import pytest
+
+import pi_robust as pr
 
 EXAMPLES = Path(__file__).resolve().parent.parent / "examples"
 
@@ -45,6 +48,62 @@ def test_quadrotor_takes_one_extra_call_and_the_pi_design_is_ten_times_better(co
     assert max(pi[:3]) < 1e-3  # metres, after 10 s
     if sample_time is None:
         assert (tmp_path / "quadrotor.png").stat().st_size > 1000
+
+
+@pytest.mark.parametrize("sample_time", [None, 1e-3])
+def test_unicycle_on_a_circle_under_slip_the_pi_design_is_fifteen_times_better(compiled, sample_time, tmp_path,
+                                                                                capsys):
+    """Issue 21: the unicycle's Gamma is singular everywhere, dynamic_extension(operating_point=
+    {"v": 0.5}) extends it in motion (at rest, the default, it is singular: the example prints
+    why), and on the circle under a constant heading slip with a 15 % stronger heading rate the
+    PI design's position error after 10 s is at least 15x smaller, continuous and sampled at
+    1 kHz with the ZOH form (measured 2026-12-22: 6.76e-4 m vs 2.09e-2 m, 31x; sampled 3.69e-4 m
+    vs 2.10e-2 m, 57x)."""
+    module = runpy.run_path(str(EXAMPLES / "unicycle.py"), run_name="example")
+    out = module["run"](out=tmp_path if sample_time is None else None, sample_time=sample_time)
+    printed = capsys.readouterr().out
+    assert "singular at every state" in printed and "relative degree (2, 2)" in printed
+    assert "det Gamma = v, which vanishes there" in printed and "(in motion" in printed
+    pi, classical = out["position_error"]["pi"], out["position_error"]["luenberger"]
+    assert classical >= 15 * pi, (pi, classical)
+    assert pi < 1.5e-3 and classical > 1e-2  # metres
+    # on the per-output table too
+    e_pi, e_cl = out["metrics"]["pi"]["max_abs_tracking_error"], out["metrics"]["luenberger"]["max_abs_tracking_error"]
+    assert all(c >= 15 * p for p, c in zip(e_pi, e_cl)), (e_pi, e_cl)
+    res = out["results"]["pi"]
+    # more than two turns (the heading through +-pi/2 and beyond pi: the reconstruction's atan2),
+    # never at the singularity v = 0
+    assert res.x[2].max() > 4 * np.pi and out["lowest_speed"]["pi"] > 0.05
+    if sample_time is None:
+        assert (tmp_path / "unicycle.png").stat().st_size > 10000
+
+
+def test_unicycle_batch_agrees_with_simulate(compiled):
+    """The example's PI design through simulate_batch, continuous and sampled at 1 kHz: each
+    run's tracking metrics as pr.simulate's run of it recorded at every step gives them."""
+    from pi_robust.batch import Scenario, simulate_batch
+
+    module = runpy.run_path(str(EXAMPLES / "unicycle.py"), run_name="example")
+    case, plant = module["CASE"], compiled["unicycle"]
+    true = plant.with_parameters(**case["true"])
+    ctrl = pr.IoLinearizingController(plant, case["poles"], observer="pi", observer_bandwidth=case["bandwidth"],
+                                      reference=module["circle"]())
+    times = [None, 1e-3]
+    # the batch's x0 defaults to zeros (at rest: singular); the operating point, as simulate starts
+    runs = [Scenario(true, ctrl, disturbance=case["disturbance"], x0=plant.default_state, sample_time=ts)
+            for ts in times]
+    kw = dict(t_final=case["t_final"], dt=case["dt"])
+    batch = simulate_batch(runs, settling_time=case["settling_time"], progress=False, **kw)
+    assert not batch.table["diverged"].any(), batch.table["message"]
+    for i, ts in enumerate(times):
+        metrics = pr.simulate(true, ctrl, disturbance=case["disturbance"], sample_time=ts, record_every=1,
+                              **kw).metrics(settling_time=case["settling_time"])
+        for j, name in enumerate(plant.output_names):
+            got = batch.table[f"max_abs_tracking_error_{name}"][i]
+            np.testing.assert_allclose(got, metrics["max_abs_tracking_error"][j], rtol=1e-12)
+            np.testing.assert_allclose(batch.table[f"rms_tracking_error_{name}"][i],
+                                       metrics["rms_tracking_error"][j], rtol=1e-9)
+            assert got < 1.5e-3  # the example's PI error, through the batch
 
 
 @pytest.mark.parametrize("script", ["magnetic_levitation.py", "quadruple_tank.py", "dc_motor.py"])

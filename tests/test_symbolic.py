@@ -6,7 +6,7 @@ import sympy as sp
 
 import pi_robust as pr
 from pi_robust import codegen, systems
-from pi_robust.symbolic import ControlAffineSystem, mechanical_system
+from pi_robust.symbolic import ControlAffineSystem, chain_symbol, mechanical_system
 
 
 @pytest.fixture(scope="module")
@@ -299,3 +299,100 @@ def test_the_quadrotor_is_extended_by_its_thrust_twice_and_is_singular_at_zero_t
     at_zero_thrust[12] = 0.0
     with pytest.raises(ValueError, match="singular at the operating point"):
         s.check_operating_point(at_zero_thrust)
+
+
+def test_the_extended_unicycle_has_det_gamma_v_and_its_slip_enters_both_chains():
+    """systems.unicycle(): Gamma of rank 1 everywhere; extended in v, Gamma = [[cos th, -k_w v
+    sin th], [sin th, k_w v cos th]], det Gamma = k_w v (sympy, exactly), and the heading slip
+    reaches x'' and y'' as -v sin(th) slip, v cos(th) slip."""
+    uni = systems.unicycle()
+    reach = uni.input_reach()
+    assert reach.generic_rank == 1 and [reach.input_names[j] for j in reach.blocking] == ["v"]
+    s = uni.dynamic_extension(operating_point={"v": 0.5}).system
+    x, y, th, v = s.states
+    assert s.relative_degree == (2, 2) and s.n_states == s.total_relative_degree == 4
+    assert sp.simplify(s.decoupling_matrix.det() - v) == 0
+    s12 = systems.unicycle(heading_gain=1.2).dynamic_extension(operating_point={"v": 0.5}).system
+    assert sp.simplify(s12.decoupling_matrix.det() - 1.2 * v) == 0
+    assert sp.simplify(s12.decoupling_matrix - sp.Matrix([[sp.cos(th), -1.2 * v * sp.sin(th)],
+                                                          [sp.sin(th), 1.2 * v * sp.cos(th)]])) == sp.zeros(2, 2)
+    slip = sp.Function("slip")(sp.Symbol("t"))
+    assert sp.simplify(s.transformed_disturbance - sp.Matrix([-v * sp.sin(th) * slip, v * sp.cos(th) * slip])) \
+        == sp.zeros(2, 1)
+    with pytest.raises(ValueError, match="heading_gain must be a finite non-zero real number, got 0"):
+        systems.unicycle(heading_gain=0)
+    with pytest.raises(ValueError, match="heading_gain"):
+        systems.unicycle(heading_gain=float("nan"))
+
+
+def test_the_operating_point_of_a_dynamic_extension_is_checked():
+    uni = systems.unicycle()
+    # at rest, the default: the extension's own singularity, explained
+    at_rest = uni.dynamic_extension().system
+    np.testing.assert_array_equal(at_rest.operating_point, [0, 0, 0, 0])
+    with pytest.raises(ValueError, match=r"singular at the operating point.*det Gamma = v, which vanishes there"
+                                         r".*regular when v alone moves away.*v = 0.*integrator of the dynamic "
+                                         r"extension.*by default.*operating point with v away from 0 \(in motion"
+                                         r".*dynamic_extension\(operating_point=\{'v': \.\.\.\}\)"):
+        at_rest.check_operating_point()
+    moving = uni.dynamic_extension(operating_point={"v": 0.5, "th": 0.3})
+    np.testing.assert_array_equal(moving.system.operating_point, [0, 0, 0.3, 0.5])
+    th, v = 0.3, 0.5
+    np.testing.assert_allclose(moving.system.check_operating_point(),
+                               [[np.cos(th), -v * np.sin(th)], [np.sin(th), v * np.cos(th)]], rtol=1e-14)
+    assert moving.integrators == (("v", 1),)
+    np.testing.assert_array_equal(uni.dynamic_extension(operating_point={sp.Symbol("v"): -1}).system.operating_point,
+                                  [0, 0, 0, -1])
+    bad = [({"q": 1.0}, ValueError, r"operating_point: 'q' is neither a state of Unicycle \(\['x', 'y', 'th'\]\) "
+                                    r"nor an integrator of its extension \(\['v'\]\)"),
+           ({"w": 1.0}, ValueError, "operating_point: 'w' is an input the extension does not delay"),
+           ({"v_d1": 1.0}, ValueError, "'v_d1' is neither a state"),
+           ({"v": float("nan")}, ValueError, r"operating_point\['v'\] must be a finite real number, got nan"),
+           ({"v": float("inf")}, ValueError, r"operating_point\['v'\] must be a finite real number"),
+           ({"th": True}, ValueError, r"operating_point\['th'\] must be a finite real number, got True"),
+           ({"v": "1"}, ValueError, r"operating_point\['v'\] must be a finite real number"),
+           ([0.5], TypeError, "operating_point must be a mapping"),
+           ({"v": 0.0, "th": 1.0}, ValueError, r"operating_point=\{'v': 0.0, 'th': 1.0\}: the decoupling matrix "
+                                               r"Gamma is singular at the operating point x0 = \[0.0, 0.0, 1.0, 0.0\]"
+                                               r".*det Gamma = v")]
+    for value, kind, message in bad:
+        with pytest.raises(kind, match=message):
+            uni.dynamic_extension(operating_point=value)
+    # the planar quadrotor (extended twice in its thrust): a plant state given keeps the hover
+    # thrust; the thrust given overrides it; zero thrust, the extension's singularity, is refused
+    # naming T (not at its default: no "in motion" there)
+    m, g = 0.5, 9.81
+    quad = _planar_quadrotor(m=m, grav=g)
+    np.testing.assert_allclose(quad.dynamic_extension(operating_point={"X": 1.0}).system.operating_point,
+                               [1.0, 0, 0, 0, 0, 0, m * g, 0], rtol=1e-14)
+    # tilted, no thrust holds it: the least-squares one, m g cos(phi), at the point given
+    np.testing.assert_allclose(quad.dynamic_extension(operating_point={"phi": 0.1}).system.operating_point,
+                               [0, 0, 0.1, 0, 0, 0, m * g * np.cos(0.1), 0], rtol=1e-12)
+    np.testing.assert_array_equal(quad.dynamic_extension(operating_point={"T": 6.0, "T_d1": 0.5}).system
+                                  .operating_point, [0, 0, 0, 0, 0, 0, 6.0, 0.5])
+    with pytest.raises(ValueError, match=r"operating_point=\{'T': 0.0\}: .*singular.*regular when T alone moves"
+                                         r".*T is an integrator of the dynamic extension \(the plant's input T\): "
+                                         r"choose an operating point with T away from 0") as info:
+        quad.dynamic_extension(operating_point={"T": 0.0})
+    assert "in motion" not in str(info.value)
+
+
+def test_the_unicycle_heading_is_reconstructed_by_atan2_on_the_whole_circle():
+    """With the speed measured, th = asin(y' / v) from one chain would hold on half the circle
+    only; from both chains, th = atan2(y', x'), checked against the states it came from at every
+    heading (and the branch reproduces an operating point beyond pi, backwards)."""
+    s = systems.unicycle().dynamic_extension(operating_point={"v": 0.5}).system
+    rec = s.reconstruction(["v"])
+    assert rec.method == "closed form" and rec.measured == (3,)
+    heading = dict(rec.solution)[2]
+    assert heading == sp.atan2(chain_symbol(1, 1), chain_symbol(0, 1))
+    chains = [s.lambdify(s.output_chain(i)[1]) for i in range(2)]
+    for th in np.linspace(-np.pi + 1e-3, np.pi - 1e-3, 37):
+        x = np.array([0.3, -0.2, th, 0.7])
+        got = float(heading.subs({chain_symbol(0, 1): chains[0](x), chain_symbol(1, 1): chains[1](x)}))
+        assert got == pytest.approx(th, abs=1e-12)
+    back = systems.unicycle().dynamic_extension(operating_point={"v": -0.5, "th": 4.0}).system
+    heading = dict(back.reconstruction(["v"]).solution)[2]
+    x = np.array([0.0, 0.0, 4.0, -0.5])
+    values = {chain_symbol(i, 1): back.lambdify(back.output_chain(i)[1])(x) for i in range(2)}
+    assert float(heading.subs(values)) == pytest.approx(4.0, abs=1e-12)
