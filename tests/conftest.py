@@ -8,9 +8,10 @@ import pytest
 matplotlib.use("Agg")
 
 
-#: The compiled models whose tests batch them (test_lanes): their batch parts are built with the
-#: rest at the start, on both cores, instead of one at a time when a test first batches.
-BATCHED = ("dc_motor", "magnetic_levitation_newton", "piecewise_spring")
+#: The compiled models whose tests batch them (test_lanes; the unicycle in test_example_scripts):
+#: their batch parts are built with the rest at the start, on both cores, instead of one at a time
+#: when a test first batches.
+BATCHED = ("dc_motor", "magnetic_levitation_newton", "piecewise_spring", "unicycle")
 
 
 def piecewise_spring():
@@ -38,9 +39,6 @@ def _factories():
         # the longest build first (66 s here): the pool's last round is then a short one
         "quadrotor": lambda **kw: systems.quadrotor().dynamic_extension().system.compile(
             measured_states=["T", "T_d1"], **kw),
-        # examples/unicycle.py's system (in motion at 0.5 m/s: at rest the extension is singular)
-        "unicycle": lambda **kw: systems.unicycle().dynamic_extension(operating_point={"v": 0.5}).system.compile(
-            measured_states=["v"], **kw),
         "three_mass_chain": lambda **kw: systems.three_mass_chain().compile(**kw),
         "flexible_joint_arm": lambda **kw: systems.flexible_joint_arm().compile(**kw),
         "two_link_manipulator": lambda **kw: systems.two_link_manipulator().compile(**kw),
@@ -54,6 +52,9 @@ def _factories():
         "three_mass_chain_general": lambda **kw: systems.three_mass_chain().compile(
             structure="general", measured_states=["x2"], **kw),
         "piecewise_spring": lambda **kw: piecewise_spring().compile(**kw),
+        # (a short build, last) examples/unicycle.py's system (in motion at 0.5 m/s: at rest the extension is singular)
+        "unicycle": lambda **kw: systems.unicycle().dynamic_extension(operating_point={"v": 0.5}).system.compile(
+            measured_states=["v"], **kw),
     }
 
 
