@@ -12,9 +12,10 @@ matplotlib.use("Agg")
 os.environ.setdefault("PI_ROBUST_BUILD_JOBS", "1")
 
 
-#: The compiled models whose tests batch them (test_lanes): their batch parts are built with the
-#: rest at the start, on both cores, instead of one at a time when a test first batches.
-BATCHED = ("dc_motor", "magnetic_levitation_newton", "piecewise_spring")
+#: The compiled models whose tests batch them (test_lanes; the unicycle in test_example_scripts):
+#: their batch parts are built with the rest at the start, on both cores, instead of one at a time
+#: when a test first batches.
+BATCHED = ("dc_motor", "magnetic_levitation_newton", "piecewise_spring", "unicycle")
 
 
 def piecewise_spring():
@@ -56,6 +57,9 @@ def _factories():
         "three_mass_chain_general": lambda **kw: systems.three_mass_chain().compile(
             structure="general", measured_states=["x2"], **kw),
         "piecewise_spring": lambda **kw: piecewise_spring().compile(**kw),
+        # (a short build, last) examples/unicycle.py's system (in motion at 0.5 m/s: at rest the extension is singular)
+        "unicycle": lambda **kw: systems.unicycle().dynamic_extension(operating_point={"v": 0.5}).system.compile(
+            measured_states=["v"], **kw),
     }
 
 
