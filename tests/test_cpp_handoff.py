@@ -1,6 +1,7 @@
 """Handing a design from Python to C++: the exported design file, the installed headers and CMake
 package, and a generated model in a plain C++ loop."""
 
+import re
 import runpy
 import subprocess
 import sys
@@ -11,7 +12,6 @@ import pytest
 
 import pi_robust as pr
 from pi_robust import _core
-from pi_robust.controller import DESIGN_FORMAT_VERSION
 
 POLES = [(-10, -10), (-50,) * 4]
 EXAMPLES = Path(__file__).resolve().parent.parent / "examples"
@@ -48,7 +48,9 @@ def test_design_file_errors(tmp_path):
     ctrl = pr.IoLinearizingController(plant, POLES)
     path = ctrl.export_design(tmp_path / "d.txt", sample_time=1e-4)
     newer = tmp_path / "newer.txt"
-    newer.write_text(path.read_text().replace(f"pi_robust-design {DESIGN_FORMAT_VERSION}", "pi_robust-design 99"))
+    text = path.read_text()
+    assert re.search(r"^pi_robust-design \d+$", text, re.M)
+    newer.write_text(re.sub(r"^pi_robust-design \d+$", "pi_robust-design 99", text, count=1, flags=re.M))
     with pytest.raises(ValueError, match="newer pi_robust"):
         pr.load_design(newer)
     with pytest.raises(ValueError, match="newer pi_robust"):

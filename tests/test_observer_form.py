@@ -239,7 +239,8 @@ def test_design_file_carries_the_form_and_its_gain(tmp_path):
     ctrl = controller()
     path = ctrl.export_design(tmp_path / "d.txt", sample_time=1e-3)
     back = pr.load_design(path)
-    assert back["version"] == pr.controller.DESIGN_FORMAT_VERSION == 3 and back["observer_form"] == "current"
+    # a design without a monitor notch stage keeps version 3 (4, the newest, only with one)
+    assert back["version"] == 3 < pr.controller.DESIGN_FORMAT_VERSION and back["observer_form"] == "current"
     np.testing.assert_array_equal(back["correction"], ctrl.correction(1e-3))
     plant = pr.ThreeMassChain()
     loaded = _core.ThreeMassChainPIController.load_design(str(path), plant._core)
