@@ -112,7 +112,8 @@ def test_the_precompiled_header_is_valid_for_the_build_flags():
     silently skip, and every build would parse the headers again."""
     cxx = _gcc_or_skip()
     build = codegen._Build(systems.magnetic_levitation(), "", codegen.cache_dir(), verbose=False, quiet=True)
-    flags = [*codegen._FLAGS]
+    flags = codegen._loops_flags()
+    assert "-O2" in flags and "-O3" not in flags  # the loops part's level (its precompiled header's)
     pch = build._precompiled_header(flags)
     assert pch[0] == "-include" and pch[1].endswith("pi_robust_pch.hpp")
     source = '#include "common.hpp"\n#include "controller_binding.hpp"\nint pi_robust_probe() { return 1; }\n'
@@ -128,7 +129,7 @@ def test_a_precompiled_header_that_fails_is_skipped_once_and_for_all(monkeypatch
     _gcc_or_skip()
     monkeypatch.setattr(codegen, "_PCH_SOURCE", '#include "pi_robust_no_such_header.hpp"\n')
     build = codegen._Build(systems.magnetic_levitation(), "", tmp_path, verbose=False, quiet=False)
-    assert build._precompiled_header([*codegen._FLAGS]) == []
+    assert build._precompiled_header(codegen._loops_flags()) == []
     assert "the precompiled headers did not build" in capsys.readouterr().err
     (log,) = tmp_path.glob("pch/*/failed.txt")
     assert "pi_robust_no_such_header.hpp" in log.read_text()
@@ -138,10 +139,10 @@ def test_a_precompiled_header_that_fails_is_skipped_once_and_for_all(monkeypatch
         raise AssertionError("the precompiled header was built again")
 
     monkeypatch.setattr(codegen, "_run_all", no_compiler)
-    assert build._precompiled_header([*codegen._FLAGS]) == []
+    assert build._precompiled_header(codegen._loops_flags()) == []
     monkeypatch.setenv("PI_ROBUST_PCH", "0")
     monkeypatch.setattr(codegen, "_PCH_SOURCE", codegen._PCH_SOURCE + "// another\n")
-    assert build._precompiled_header([*codegen._FLAGS]) == []
+    assert build._precompiled_header(codegen._loops_flags()) == []
 
 
 def test_a_cache_that_cannot_be_created_is_a_clear_error(tmp_path):

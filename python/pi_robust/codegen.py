@@ -942,6 +942,17 @@ def _compiler() -> List[str]:
 _FLAGS = ["-O3", "-std=c++17", "-shared", "-fPIC", "-fvisibility=hidden", "-ffp-contract=off", "-DNDEBUG",
           "-DPI_ROBUST_VERSION=\"gen\""]
 
+#: The loops part's optimization instead of _FLAGS' -O3 (the batch parts keep it: their lane
+#: loops are what their speed is). Measured on a 3-state model, 2026-12-22: the generated loop at
+#: -O2 took 0.93-0.94x the paper loop's time per RK4 step, at -O3 0.95-1.01x (two runs each, best
+#: of 7 in one process), and the build 34.5 s instead of 38.0 s.
+_LOOPS_OPTIMIZATION = "-O2"
+
+
+def _loops_flags() -> List[str]:
+    """The compiler flags of a model's loops part."""
+    return [_LOOPS_OPTIMIZATION if f == "-O3" else f for f in _FLAGS]
+
 
 def _lane_flags() -> List[str]:
     """A generated model's batch part compiles the lane loops for one width, this CPU's default
@@ -1022,7 +1033,8 @@ class _Build:
         self.cxx = _compiler()
         self.includes = include_dirs()
         probe = _module_source(system, header, "@MODULE@", "loops")
-        digest = "\n".join([probe, _header_digest(*self.includes[:2], probe), " ".join(self.cxx), " ".join(_FLAGS),
+        digest = "\n".join([probe, _header_digest(*self.includes[:2], probe), " ".join(self.cxx),
+                            " ".join(_loops_flags()),
                             _core.__version__, sys.version, sysconfig.get_config_var("EXT_SUFFIX") or ""])
         self.key = hashlib.sha256(digest.encode()).hexdigest()[:20]
         self.name = f"_pirobust_{system.name.lower()}_{self.key}"
@@ -1047,7 +1059,7 @@ class _Build:
         """The loaded extension of `part`, compiled first if the cache does not hold it."""
         module_name, extra = self._part(part)
         suffix = sysconfig.get_config_var("EXT_SUFFIX") or ".so"
-        flags = [*_FLAGS, *extra]
+        flags = [*(_loops_flags() if part == "loops" else _FLAGS), *extra]
         # in the file name, what the part depends on beyond the loops part's key: its flags (a
         # cache shared by machines with other vector units) and its own headers
         tag = ""

@@ -297,7 +297,11 @@ void faults_in_the_loop() {
 int main() {
   detectors_match_their_closed_forms();
   settings_are_checked();
+#if !defined(__SANITIZE_ADDRESS__)
+  // under the sanitizers the run with a notch stage alone: it runs this one's code and the
+  // notch stage's (each run is 1.5 s of the loop at 10 kHz, 10 s under ASan)
   monitor_in_step(false);
+#endif
   monitor_in_step(true);
   design_file_carries_the_monitor();
   faults_in_the_loop();
