@@ -1,5 +1,6 @@
 import os
 import sys
+from collections.abc import Mapping
 from concurrent.futures import ThreadPoolExecutor
 
 import matplotlib
@@ -63,10 +64,14 @@ def _factories():
     }
 
 
-def _build_all(quiet: bool) -> dict:
-    """Every model of _factories (and the batch parts of BATCHED), two builds at a time."""
+def _build_all(quiet: bool, announce=None) -> dict:
+    """Every model of _factories (and the batch parts of BATCHED), two builds at a time;
+    `announce(name)` is called as each model's build ends (done or failed)."""
     with ThreadPoolExecutor(max_workers=max(1, os.cpu_count() or 1)) as pool:
         futures = {name: pool.submit(f, quiet=quiet) for name, f in _factories().items()}
+        if announce is not None:
+            for name, fut in futures.items():
+                fut.add_done_callback(lambda _, name=name: announce(name))
         batches = [pool.submit(lambda fut=futures[name]: fut.result().prepare_batch()) for name in BATCHED]
         models = {name: fut.result() for name, fut in futures.items()}
         for fut in batches:
@@ -74,11 +79,41 @@ def _build_all(quiet: bool) -> dict:
     return models
 
 
+class _Models(Mapping):
+    """(pytest-xdist worker) The session's models, each loaded when a test first asks for it,
+    once the controller's build of it has ended (its marker file), so that a worker runs the
+    tests of the models built first while the controller still builds the others. A model whose
+    build failed there is built here, and its error raised in the test that asks."""
+
+    def __init__(self, folder) -> None:
+        self._folder, self._loaded = folder, {}
+        self._names = list(_factories())
+
+    def __getitem__(self, name):
+        if name not in self._names:
+            raise KeyError(name)
+        if name not in self._loaded:
+            import time
+
+            while not ((self._folder / name).exists() or (self._folder / "done").exists()):
+                time.sleep(0.2)
+            self._loaded[name] = _factories()[name](quiet=True)
+        return self._loaded[name]
+
+    def __iter__(self):
+        return iter(self._names)
+
+    def __len__(self) -> int:
+        return len(self._names)
+
+
 def pytest_sessionstart(session):
     """Under pytest-xdist, for the whole suite, the controller builds the models in the
     background while the workers run the tests that need none, with its build progress on the
-    terminal (a worker's output is not shown); a worker whose test needs them waits until the
-    controller is done (the marker file of pytest_configure_node), then loads them."""
+    terminal (a worker's output is not shown); a worker whose test needs a model waits until the
+    controller's build of that model has ended (a marker file per model beside the one of
+    pytest_configure_node), then loads it: the tests of the models built first run while the
+    controller builds the rest."""
     config = session.config
     if hasattr(config, "workerinput") or getattr(config.option, "numprocesses", None) in (None, 0):
         return
@@ -96,7 +131,7 @@ def pytest_sessionstart(session):
     def build():
         with capture.global_and_fixture_disabled():  # the controller runs no test itself
             try:
-                _build_all(quiet=False)
+                _build_all(quiet=False, announce=lambda name: (marker.parent / name).write_text("built"))
             except Exception as exc:  # the workers' fixture builds again and raises it there
                 print(f"conftest: building the models failed: {exc}", file=sys.stderr, flush=True)
             finally:
@@ -120,7 +155,8 @@ def pytest_sessionfinish(session):
     if builds is not None:
         builds.join()
         marker = session.config._pi_robust_marker
-        marker.unlink(missing_ok=True)
+        for path in marker.parent.iterdir():
+            path.unlink()
         marker.parent.rmdir()
 
 
@@ -135,11 +171,9 @@ def compiled(pytestconfig):
     if worker is not None:
         marker = worker.get("pi_robust_builds_done")
         if marker:
-            import time
             from pathlib import Path
 
-            while not Path(marker).exists():
-                time.sleep(0.5)
+            return _Models(Path(marker).parent)
         return _build_all(quiet=True)
     capture = pytestconfig.pluginmanager.getplugin("capturemanager")
     with capture.global_and_fixture_disabled():
