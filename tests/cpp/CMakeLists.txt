@@ -27,12 +27,16 @@ function(pi_robust_add_test name)
   set_tests_properties(${name} PROPERTIES TIMEOUT 300)  # a guard against hangs (sanitized -O0 runs take minutes)
 endfunction()
 
-# Under the sanitizers (tests/cpp/run.sh --sanitize sets PI_ROBUST_TEST_SANITIZED) two tests are
-# left out, as what they run is run there by others and what they check is not what a sanitizer
-# finds: test_chain_observer's observer updates run in every closed loop of test_simulation, and
-# test_no_malloc counts heap allocations (under AddressSanitizer the allocator is the sanitizer's)
-# in the loop test_simulation runs. Their -O0 sanitized builds took 19 and 18 s, the run 18 s.
-option(PI_ROBUST_TEST_SANITIZED "The C++ tests are built with sanitizers (leaves out the two that add nothing there)" OFF)
+# Under the sanitizers (tests/cpp/run.sh --sanitize sets PI_ROBUST_TEST_SANITIZED) three tests are
+# left out. Two, as what they run is run there by others and what they check is not what a
+# sanitizer finds: test_chain_observer's observer updates run in every closed loop of
+# test_simulation, and test_no_malloc counts heap allocations (under AddressSanitizer the
+# allocator is the sanitizer's) in the loop test_simulation runs; their -O0 sanitized builds took
+# 19 and 18 s, the run 18 s. The third, test_lanes (the batch's lane loops against the scalar
+# loop), for the test command's 12 minutes: under ASan it ran 14.9 s after the two longest, on
+# the critical path; the lane loops are not run under the sanitizers (pytest's test_lanes and the
+# plain C++ run check them).
+option(PI_ROBUST_TEST_SANITIZED "The C++ tests are built with sanitizers (leaves out three: see above)" OFF)
 
 pi_robust_add_test(test_rk4)
 if(NOT PI_ROBUST_TEST_SANITIZED)
@@ -43,7 +47,9 @@ pi_robust_add_test(test_controller)
 pi_robust_add_test(test_simulation)
 pi_robust_add_test(test_small_solve)
 pi_robust_add_test(test_signal_grid)
-pi_robust_add_test(test_lanes)
+if(NOT PI_ROBUST_TEST_SANITIZED)
+  pi_robust_add_test(test_lanes)
+endif()
 
 # "No heap allocation in step": Eigen's runtime guard, which reports through eigen_assert, so
 # this target must keep assertions on whatever the build type (-UNDEBUG after -DNDEBUG).

@@ -3,7 +3,7 @@
 #
 #   tests/cpp/run.sh               -O2 build, all tests
 #   tests/cpp/run.sh --sanitize    the same under ASan + UBSan, in build/cpp-tests-sanitize (without the
-#                                  two tests that add nothing there: tests/cpp/CMakeLists.txt)
+#                                  three tests: tests/cpp/CMakeLists.txt says which and why)
 #   tests/cpp/run.sh --example     then also install the CMake package to a temporary prefix and
 #                                  build/run examples/cpp against it (examples/cpp/build_and_run.sh)
 #   tests/cpp/run.sh --install-eigen   if there is no Eigen at all, pip-install cmeel-eigen into
