@@ -13,10 +13,10 @@ matplotlib.use("Agg")
 os.environ.setdefault("PI_ROBUST_BUILD_JOBS", "1")
 
 
-#: The compiled models whose tests batch them (test_lanes; the unicycle in test_example_scripts):
+#: The compiled models whose tests batch them (test_lanes):
 #: their batch parts are built with the rest at the start, on both cores, instead of one at a time
 #: when a test first batches.
-BATCHED = ("dc_motor", "magnetic_levitation_newton", "piecewise_spring", "unicycle")
+BATCHED = ("dc_motor", "magnetic_levitation_newton", "piecewise_spring")
 
 
 def piecewise_spring():

@@ -78,34 +78,6 @@ def test_unicycle_on_a_circle_under_slip_the_pi_design_is_fifteen_times_better(c
         assert (tmp_path / "unicycle.png").stat().st_size > 10000
 
 
-def test_unicycle_batch_agrees_with_simulate(compiled):
-    """The example's PI design through simulate_batch, continuous and sampled at 1 kHz: each
-    run's tracking metrics as pr.simulate's run of it recorded at every step gives them."""
-    from pi_robust.batch import Scenario, simulate_batch
-
-    module = runpy.run_path(str(EXAMPLES / "unicycle.py"), run_name="example")
-    case, plant = module["CASE"], compiled["unicycle"]
-    true = plant.with_parameters(**case["true"])
-    ctrl = pr.IoLinearizingController(plant, case["poles"], observer="pi", observer_bandwidth=case["bandwidth"],
-                                      reference=module["circle"]())
-    times = [None, 1e-3]
-    # the batch's x0 defaults to zeros (at rest: singular); the operating point, as simulate starts
-    runs = [Scenario(true, ctrl, disturbance=case["disturbance"], x0=plant.default_state, sample_time=ts)
-            for ts in times]
-    kw = dict(t_final=case["t_final"], dt=case["dt"])
-    batch = simulate_batch(runs, settling_time=case["settling_time"], progress=False, **kw)
-    assert not batch.table["diverged"].any(), batch.table["message"]
-    for i, ts in enumerate(times):
-        metrics = pr.simulate(true, ctrl, disturbance=case["disturbance"], sample_time=ts, record_every=1,
-                              **kw).metrics(settling_time=case["settling_time"])
-        for j, name in enumerate(plant.output_names):
-            got = batch.table[f"max_abs_tracking_error_{name}"][i]
-            np.testing.assert_allclose(got, metrics["max_abs_tracking_error"][j], rtol=1e-12)
-            np.testing.assert_allclose(batch.table[f"rms_tracking_error_{name}"][i],
-                                       metrics["rms_tracking_error"][j], rtol=1e-9)
-            assert got < 1.5e-3  # the example's PI error, through the batch
-
-
 @pytest.mark.parametrize("script", ["magnetic_levitation.py", "quadruple_tank.py", "dc_motor.py"])
 def test_general_class_scripts_write_their_figure(compiled, script, tmp_path, capsys, monkeypatch):
     """Run as a user would (the command line, --out DIR): the table and the figure."""

@@ -71,7 +71,10 @@ target_compile_definitions(test_fault_monitor PRIVATE EIGEN_RUNTIME_NO_MALLOC)
 target_compile_options(test_fault_monitor PRIVATE -UNDEBUG)
 
 # ctest --parallel starts the tests with the highest COST first: the longest under the
-# sanitizers (-O0), test_simulation (26 s on 2026-12-22), test_fault_monitor (22 s), test_lanes (16 s).
+# sanitizers (-O0), test_simulation (26 s on 2026-12-22), test_fault_monitor (22 s), and
+# test_lanes (16 s; not built there).
 set_tests_properties(test_simulation PROPERTIES COST 30)
 set_tests_properties(test_fault_monitor PROPERTIES COST 25)
-set_tests_properties(test_lanes PROPERTIES COST 20)
+if(NOT PI_ROBUST_TEST_SANITIZED)
+  set_tests_properties(test_lanes PROPERTIES COST 20)
+endif()
