@@ -35,9 +35,12 @@ void bind_fdi(py::module_& m) {
   m.def(
       "notch_section",
       [](double theta, double quality) {
-        const double pi = 3.14159265358979323846;
-        if (!(theta > 0.0 && theta < pi)) throw py::value_error("theta must be in (0, pi) radians per sample");
-        if (!(quality > 0.0) || !std::isfinite(quality)) throw py::value_error("quality must be finite and > 0");
+        MonitorSettings<1> probe;  // the monitor's own checks of a notch frequency and its Q
+        probe.notch(0, 0) = theta;
+        probe.notch_quality = quality;
+        if (!(theta > 0.0)) throw py::value_error("theta must be in (0, pi) radians per sample, got " +
+                                                  std::to_string(theta));
+        check_monitor_settings(probe);
         const NotchSection c = notch_section(theta, quality);
         return py::make_tuple(std::vector<double>{c.b0, c.b1, c.b2}, std::vector<double>{1.0, c.a1, c.a2});
       },

@@ -299,15 +299,7 @@ class Detector:
             if isinstance(channels, (str, int)):
                 raise TypeError("channels must be a sequence of channel names or indices, e.g. ['d_hat:d2']")
             for c in channels:
-                if isinstance(c, str):
-                    if c not in self._names:
-                        raise ValueError(f"channels: no residual channel {c!r}; valid: {list(self._names)}")
-                    watched[self._names.index(c)] = True
-                else:
-                    i = integer(c, "channels entry", minimum=0)
-                    if i >= n:
-                        raise ValueError(f"channels: index must be in [0, {n}), got {i}")
-                    watched[i] = True
+                watched[self._channel_index(c, "channels")] = True
             if not watched.any():
                 raise ValueError("channels must name at least one residual channel")
         self._watched = watched
@@ -512,10 +504,15 @@ class Detector:
         y, z = np.asarray(result.y)[:, rows], np.asarray(result.z)[:, rows]
         innov = np.array([y[c] - z[o] for c, o in zip(self._coords, self._offsets)])
         r = np.vstack([np.asarray(result.d_hat)[:, rows], innov])
-        if boolean(filtered, "filtered") and self._notch.size:
-            r = _core.monitor_filter(np.ascontiguousarray(r), self._notch_theta(period, "residuals"),
-                                     self._notch_quality, self._start_sample(period))
-        return t, r
+        return t, (self._filtered(r, period, "residuals") if boolean(filtered, "filtered") else r)
+
+    def _filtered(self, r: np.ndarray, period: float, where: str) -> np.ndarray:
+        """Residuals (channels x samples) after the notch stage, from the settling time on, by
+        the monitor's own arithmetic (r itself when nothing is declared)."""
+        if not self._notch.size:
+            return r
+        return _core.monitor_filter(np.ascontiguousarray(r), self._notch_theta(period, where), self._notch_quality,
+                                    self._start_sample(period))
 
     def statistics(self, result) -> Tuple[np.ndarray, np.ndarray]:
         """The detector statistics of a recorded run, ``(t, S)`` (channels x samples), zero
@@ -643,8 +640,7 @@ class Detector:
                 raise ValueError(f"{where} has no sample after settling_time = {self._settling!r} s")
             residuals.append(res)
             # the moments are those of what the statistic sees: the residuals after the notch stage
-            seen.append(_core.monitor_filter(np.ascontiguousarray(res), self._notch_theta(period, "calibrate"),
-                                             self._notch_quality, self._start_sample(period)) if self._notch.size else res)
+            seen.append(self._filtered(res, period, "calibrate"))
         start = self._start_sample(period)
         pooled = np.hstack([res[:, start:] for res in seen])
         with np.errstate(invalid="ignore"):
@@ -903,7 +899,8 @@ class Detector:
     # ---- persistence ------------------------------------------------------------------------
 
     def design_lines(self, sample_time: float) -> List[str]:
-        """The design-file lines of the monitor (format version 3; see design_io.hpp)."""
+        """The design-file lines of the monitor (format version 3, with a notch stage 4; see
+        design_io.hpp)."""
         return monitor_lines(self.monitor_settings(sample_time))
 
 
