@@ -14,8 +14,10 @@
 // which made the continuous loop about 25 % slower (numbers at continuous_loop).
 #if defined(__GNUC__) || defined(__clang__)
 #define PI_ROBUST_FLATTEN __attribute__((flatten))
+#define PI_ROBUST_NOINLINE __attribute__((noinline))
 #else
 #define PI_ROBUST_FLATTEN
+#define PI_ROBUST_NOINLINE
 #endif
 
 namespace pi_robust {

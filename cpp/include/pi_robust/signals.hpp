@@ -215,20 +215,38 @@ class Signal {
       }
       const double tau = omega_ * (t - time_);
       const double decay = decay_given ? *decay_given : std::exp(-tau);
-      // the powers of tau once, then each derivative a sum of independent products (not one
-      // Horner chain per derivative: those are latency-bound)
-      double power[kMaxDerivative];
-      power[0] = 1.0;
-      for (int j = 1; j < n_; ++j) power[j] = power[j - 1] * tau;
-      out[0] += height_ + decay * polynomial(0, power);
-      for (int k = 1; k <= order; ++k) out[k] += decay * polynomial(k, power);
+      switch (n_) {  // the polynomials' degree a compile-time constant: unrolled, no loop exits
+        case 1: return add_polynomials<1>(tau, decay, order, out);
+        case 2: return add_polynomials<2>(tau, decay, order, out);
+        case 3: return add_polynomials<3>(tau, decay, order, out);
+        case 4: return add_polynomials<4>(tau, decay, order, out);
+        case 5: return add_polynomials<5>(tau, decay, order, out);
+        case 6: return add_polynomials<6>(tau, decay, order, out);
+        case 7: return add_polynomials<7>(tau, decay, order, out);
+        case 8: return add_polynomials<8>(tau, decay, order, out);
+        case 9: return add_polynomials<9>(tau, decay, order, out);
+        case 10: return add_polynomials<10>(tau, decay, order, out);
+        case 11: return add_polynomials<11>(tau, decay, order, out);
+        default: return add_polynomials<kMaxDerivative>(tau, decay, order, out);  // n_ = 12 (checked)
+      }
     }
 
    private:
-    double polynomial(int k, const double* power) const noexcept {
+    // N = n_: the powers of tau once, then each derivative a sum of independent products (not
+    // one Horner chain per derivative: those are latency-bound)
+    template <int N>
+    void add_polynomials(double tau, double decay, int order, double* out) const noexcept {
+      std::array<double, static_cast<std::size_t>(N)> power;
+      power[0] = 1.0;
+      for (std::size_t j = 1; j < power.size(); ++j) power[j] = power[j - 1] * tau;
+      out[0] += height_ + decay * polynomial(0, power);
+      for (int k = 1; k <= order; ++k) out[k] += decay * polynomial(k, power);
+    }
+    template <std::size_t N>
+    double polynomial(int k, const std::array<double, N>& power) const noexcept {
       const auto& c = coef_[static_cast<std::size_t>(k)];
       double v = 0.0;
-      for (int j = 0; j < n_; ++j) v += c[static_cast<std::size_t>(j)] * power[j];
+      for (std::size_t j = 0; j < N; ++j) v += c[j] * power[j];
       return v;
     }
     double time_, height_, omega_;
@@ -272,7 +290,6 @@ class SignalGrid {
         o.phase = s.phase;
         o.rot_sin = std::sin(s.omega * half_);
         o.rot_cos = std::cos(s.omega * half_);
-        o.channel = c;
         osc_.push_back(o);
       }
       ch.last = static_cast<int>(osc_.size());
@@ -291,9 +308,7 @@ class SignalGrid {
     }
     std::sort(switches_.begin(), switches_.end());
     decay_values_.resize(decays_.size());
-    values_.resize(channels_.size());
     anchor(0);
-    evaluate();
   }
 
   /// Whether some value or derivative may differ between grid points `from` and `to`: always,
@@ -330,16 +345,19 @@ class SignalGrid {
     } else {
       anchor(j);
     }
-    evaluate();
   }
 
-  /// Value of channel c at the current grid point (its tables and steps evaluated here, so a
+  /// Value of channel c at the current grid point (its terms summed here, not in `seek`, so a
   /// grid read only through `derivatives` never evaluates them twice; the steps' decays are the
   /// carried ones, as in `derivatives`).
   double value(std::size_t c) const noexcept {
     const Channel& ch = channels_[c];
-    return ch.direct ? values_[c] + signals_[c].tables_and_steps(t_, decay_values_.data() + ch.first_decay)
-                     : values_[c];
+    double v = ch.constant;
+    for (int k = ch.first; k < ch.last; ++k) {
+      const Oscillator& o = osc_[static_cast<std::size_t>(k)];
+      v += o.amplitude * o.sin;
+    }
+    return ch.direct ? v + signals_[c].tables_and_steps(t_, decay_values_.data() + ch.first_decay) : v;
   }
 
   /// out[k] = k-th derivative of channel c at the current grid point, k = 0..order (see
@@ -360,7 +378,6 @@ class SignalGrid {
     double amplitude = 0.0, omega = 0.0, phase = 0.0;
     double rot_sin = 0.0, rot_cos = 1.0;  // rotation by omega dt / 2
     double sin = 0.0, cos = 1.0;          // of the phase at the current point
-    std::size_t channel = 0;
   };
   struct Channel {
     double constant = 0.0;
@@ -378,10 +395,6 @@ class SignalGrid {
     decay_values_[i] = std::exp(-decays_[i].omega * (t_ - decays_[i].time));
   }
 
-  void evaluate() noexcept {
-    for (std::size_t c = 0; c < channels_.size(); ++c) values_[c] = channels_[c].constant;
-    for (const Oscillator& o : osc_) values_[o.channel] += o.amplitude * o.sin;
-  }
   double time_of(long j) const noexcept {
     const double t = static_cast<double>(j / 2) * dt_;
     return (j % 2 == 0) ? t : t + half_;
@@ -403,7 +416,6 @@ class SignalGrid {
   double dt_, half_;
   std::vector<Oscillator> osc_;
   std::vector<Channel> channels_;
-  std::vector<double> values_;  // of every channel at the current point: constant + sines
   std::vector<Decay> decays_;   // of every step of every channel, in channel then step order
   std::vector<double> decay_values_;  // their e^-omega (t - time) at the current point
   std::vector<double> switches_;      // every step time, sorted

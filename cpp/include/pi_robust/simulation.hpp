@@ -115,17 +115,22 @@ class GridReference {
   bool varying() const noexcept { return grid_.size() > 0; }
   const typename Ctrl::ReferenceState& at(long j) noexcept {
     if (varying() && j != j_ && !grid_.changes_between(j_, j)) j_ = j;  // constants and raw steps: as they were
-    if (varying() && j != j_) {
-      grid_.seek(j);
-      for (int i = 0; i < Model::NY; ++i)
-        grid_.derivatives(static_cast<std::size_t>(i), detail::at(Model::relative_degree, i),
-                          value_.data() + detail::at(Ctrl::reference_offset, i));
-      j_ = j;
-    }
+    if (varying() && j != j_) refresh(j);
     return value_;
   }
 
  private:
+  // out of the loop's line (its caller is flattened), itself flattened with each output's order
+  // a constant: the signal terms' loops unrolled
+  PI_ROBUST_NOINLINE PI_ROBUST_FLATTEN void refresh(long j) noexcept {
+    grid_.seek(j);
+    static_for<Model::NY>([&](auto index) {
+      constexpr int i = decltype(index)::value;
+      grid_.derivatives(static_cast<std::size_t>(i), detail::at(Model::relative_degree, i),
+                        value_.data() + detail::at(Ctrl::reference_offset, i));
+    });
+    j_ = j;
+  }
   SignalGrid grid_;
   typename Ctrl::ReferenceState value_;
   long j_ = -1;
