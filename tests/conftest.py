@@ -11,6 +11,10 @@ matplotlib.use("Agg")
 # One compiler per model build: the session builds two models at a time, one per core (a build
 # that ran two compilers, one per translation unit, would only add CPU time here).
 os.environ.setdefault("PI_ROBUST_BUILD_JOBS", "1")
+# The session's generated models at -O1 (users' builds: loops -O2, batch parts -O3): the same
+# arithmetic (no fast math, no contraction) at a fifth less compile time (pi_robust.codegen.optimization);
+# the C++ tests (tests/cpp) compile the headers at -O2 as users do.
+os.environ.setdefault("PI_ROBUST_OPTIMIZATION", "-O1")
 
 
 #: The compiled models whose tests batch them (test_lanes):

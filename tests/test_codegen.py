@@ -99,6 +99,28 @@ def test_build_jobs_from_the_environment_or_the_argument(monkeypatch):
         systems.damped_two_mass().compile(jobs=0)
 
 
+def test_the_optimization_of_each_part_from_the_environment(monkeypatch):
+    """Users' builds: the loops part at -O2, the batch parts at -O3; $PI_ROBUST_OPTIMIZATION sets
+    every part's, is in the cache key of each (another level, another file), and a value that is
+    no optimization flag is refused naming it."""
+    monkeypatch.delenv("PI_ROBUST_OPTIMIZATION", raising=False)
+    assert codegen.optimization("loops") == "-O2" and codegen.optimization("batch_pi") == "-O3"
+    assert "-O2" in codegen._part_flags("loops") and "-O3" in codegen._part_flags("batch_luenberger")
+    system = systems.damped_two_mass()
+    header = codegen.generate_header(system)
+    default = codegen._Build(system, header, codegen.cache_dir(), verbose=False, quiet=True).key
+    monkeypatch.setenv("PI_ROBUST_OPTIMIZATION", " -O1 ")
+    assert codegen.optimization("loops") == codegen.optimization("batch_pi") == "-O1"
+    assert "-O1" in codegen._part_flags("batch_pi") and "-O3" not in codegen._part_flags("batch_pi")
+    assert codegen._Build(system, header, codegen.cache_dir(), verbose=False, quiet=True).key != default
+    for bad in ("-O4", "fast", "-Ofast"):
+        monkeypatch.setenv("PI_ROBUST_OPTIMIZATION", bad)
+        with pytest.raises(ValueError, match=r"PI_ROBUST_OPTIMIZATION must be one of -O0, -O1, -O2, -O3, -Os, -Og"):
+            codegen.optimization()
+    with pytest.raises(ValueError, match="part must be one of"):
+        codegen.optimization("lanes")
+
+
 def _gcc_or_skip():
     cxx = tuple(codegen._compiler())
     if not codegen._is_gcc(cxx):
@@ -113,7 +135,8 @@ def test_the_precompiled_header_is_valid_for_the_build_flags():
     cxx = _gcc_or_skip()
     build = codegen._Build(systems.magnetic_levitation(), "", codegen.cache_dir(), verbose=False, quiet=True)
     flags = codegen._loops_flags()
-    assert "-O2" in flags and "-O3" not in flags  # the loops part's level (its precompiled header's)
+    level = codegen.optimization("loops")  # -O2, or the session's $PI_ROBUST_OPTIMIZATION
+    assert level in flags and not {"-O0", "-O1", "-O2", "-O3"} - {level} & set(flags)
     pch = build._precompiled_header(flags)
     assert pch[0] == "-include" and pch[1].endswith("pi_robust_pch.hpp")
     source = '#include "common.hpp"\n#include "controller_binding.hpp"\nint pi_robust_probe() { return 1; }\n'

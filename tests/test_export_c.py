@@ -438,3 +438,54 @@ def test_every_model_the_suite_compiles_exports_and_reproduces_the_cpp_step(tmp_
         np.testing.assert_array_equal(got_status, want_status, err_msg=name)
         scale = np.maximum(np.abs(want_u).max(axis=0), 1e-300)
         assert np.max(np.abs(got_u - want_u).max(axis=0) / scale) <= 1e-12, name
+
+
+def test_a_dynamic_extension_exports_its_plant_side_and_it_reproduces_sampled_step(tmp_path, compiled):
+    """Issue 21: the extended unicycle's export has P_plant_step, SampledStep in C: the plant's
+    measurements (x, y) in, the plant's inputs (v, w) out, the speed integrator inside. On 300
+    samples of a closed-loop run (one missing sample) it gives SampledStep's inputs to 1e-13
+    relative and the same status bits, and its integrator the same value; a plant with no
+    extension exports no plant side (the paper's, above)."""
+    plant = compiled["unicycle"]
+    ctrl = pr.IoLinearizingController(plant, [(-2.0, -2.0)] * 2, observer_bandwidth=30.0, reference=(0.3, 0.2),
+                                      observer_form="current")
+    ts, n = 1e-3, 300
+    step = ctrl.to_step(ts)
+    x = np.zeros(3)  # the unicycle as written, driven by the step (k_w = 1, no slip)
+    ys, want_u, want_status = [], [], []
+    step.reset(x[:2])
+    for k in range(n):
+        y = x[:2].copy()
+        if k == 120:
+            y[0] = np.nan
+        u = step.step(y)
+        ys.append(y), want_u.append(u), want_status.append(step.last_evaluation()["status"])
+        x = x + ts * np.array([u[0] * np.cos(x[2]), u[0] * np.sin(x[2]), u[1]])
+    ys, want_u = np.array(ys), np.array(want_u)
+    assert want_status[120] & 1 and not want_status[119]
+    h, c = ctrl.export_c(tmp_path, ts, prefix="uni")
+    assert "uni_plant_step" in h.read_text() and "#define UNI_NP 2" in h.read_text()
+    wrapper = tmp_path / "uni_size.c"
+    wrapper.write_text('#include <stddef.h>\n#include "uni.h"\n'
+                       "size_t uni_plant_size(void) { return sizeof(uni_plant_state); }\n"
+                       "double uni_xi(const uni_plant_state* s) { return s->xi[0]; }\n")
+    lib = tmp_path / "libuni.so"
+    subprocess.run([HOST_CC, *C_FLAGS, "-O2", "-ffp-contract=off", "-shared", "-fPIC", "-o", str(lib), str(c),
+                    str(wrapper), "-lm"], check=True, capture_output=True)
+    so = ctypes.CDLL(str(lib))
+    so.uni_plant_size.restype, so.uni_plant_step.restype, so.uni_xi.restype = ctypes.c_size_t, ctypes.c_uint, \
+        ctypes.c_double
+    state = ctypes.create_string_buffer(so.uni_plant_size())
+    arr = ctypes.c_double * 2
+    so.uni_plant_init(state)
+    so.uni_plant_reset(state, arr(*ys[0]))
+    got_u, got_status = [], []
+    for y in ys:
+        u = arr()
+        got_status.append(so.uni_plant_step(state, arr(*y), u))
+        got_u.append(u[:])
+    np.testing.assert_array_equal(got_status, want_status)
+    assert relative_error(np.array(got_u), want_u) <= 1e-13
+    assert so.uni_xi(state) == pytest.approx(step.integrator_state[0], rel=1e-13)
+    paper().export_c(tmp_path, TS, prefix="plain")
+    assert "plant_step" not in (tmp_path / "plain.h").read_text() + (tmp_path / "plain.c").read_text()

@@ -14,7 +14,7 @@ except ImportError as exc:  # pragma: no cover - depends on the installation
     ) from exc
 
 from .batch import BatchResult, Scenario, simulate_batch
-from .controller import IoLinearizingController, load_design
+from .controller import IoLinearizingController, SampledStep, load_design
 from .design import (
     chain_feedback_gains,
     discretize_observer,
@@ -59,6 +59,7 @@ __all__ = [
     "simulate_batch",
     "Constant",
     "IoLinearizingController",
+    "SampledStep",
     "PAPER",
     "Signal",
     "SimulationDiverged",

@@ -949,9 +949,37 @@ _FLAGS = ["-O3", "-std=c++17", "-shared", "-fPIC", "-fvisibility=hidden", "-ffp-
 _LOOPS_OPTIMIZATION = "-O2"
 
 
+#: What $PI_ROBUST_OPTIMIZATION may be (:func:`optimization`).
+OPTIMIZATION_LEVELS = ("-O0", "-O1", "-O2", "-O3", "-Os", "-Og")
+
+
+def optimization(part: str = "loops") -> str:
+    """The optimization flag a generated model's `part` is compiled with: $PI_ROBUST_OPTIMIZATION
+    for every part where it is set (one of OPTIMIZATION_LEVELS), else -O2 for the loops part and
+    -O3 for the batch parts. The flag is part of the cache key. Measured on a 2-state model,
+    2026-12-23 (two compilers at once, no precompiled header): the loops part 38.5 s at -O1
+    against 46.3 s at -O2, the PI batch part 35.4 s at -O1 against 44.9 s at -O3; the test
+    session builds its models at -O1 (tests/conftest.py), as the same arithmetic (no fast math,
+    no contraction) gives the same numbers at every level."""
+    if part not in PARTS:
+        raise ValueError(f"part must be one of {PARTS}, got {part!r}")
+    value = os.environ.get("PI_ROBUST_OPTIMIZATION", "").strip()
+    if not value:
+        return _LOOPS_OPTIMIZATION if part == "loops" else "-O3"
+    if value not in OPTIMIZATION_LEVELS:
+        raise ValueError(f"PI_ROBUST_OPTIMIZATION must be one of {', '.join(OPTIMIZATION_LEVELS)} (or unset), "
+                         f"got {value!r}")
+    return value
+
+
+def _part_flags(part: str) -> List[str]:
+    """The compiler flags of a model's `part` (its optimization: :func:`optimization`)."""
+    return [optimization(part) if f == "-O3" else f for f in _FLAGS]
+
+
 def _loops_flags() -> List[str]:
     """The compiler flags of a model's loops part."""
-    return [_LOOPS_OPTIMIZATION if f == "-O3" else f for f in _FLAGS]
+    return _part_flags("loops")
 
 
 def _lane_flags() -> List[str]:
@@ -1059,13 +1087,13 @@ class _Build:
         """The loaded extension of `part`, compiled first if the cache does not hold it."""
         module_name, extra = self._part(part)
         suffix = sysconfig.get_config_var("EXT_SUFFIX") or ".so"
-        flags = [*(_loops_flags() if part == "loops" else _FLAGS), *extra]
+        flags = [*_part_flags(part), *extra]
         # in the file name, what the part depends on beyond the loops part's key: its flags (a
-        # cache shared by machines with other vector units) and its own headers
+        # cache shared by machines with other vector units, another optimization) and its own headers
         tag = ""
         if part != "loops":
             probe = _module_source(self.system, self.header, "@MODULE@", part)
-            tag = "_" + hashlib.sha256("\n".join([" ".join(extra), _header_digest(*self.includes[:2], probe)])
+            tag = "_" + hashlib.sha256("\n".join([" ".join(flags), _header_digest(*self.includes[:2], probe)])
                                        .encode()).hexdigest()[:8]
         target = self.out_dir / f"{module_name}{tag}{suffix}"
         if not target.exists():

@@ -10,12 +10,12 @@ from typing import Callable, Optional, Sequence, Tuple
 import numpy as np
 from scipy.linalg import block_diag
 
-from . import design, monitoring
-from ._validation import real, vector
+from . import _core, design, monitoring
+from ._validation import real, real_array, vector
 from .signals import Constant, Signal, Step, Sum, as_signals
 
 __all__ = ["DESIGN_FORMAT_VERSION", "IoLinearizingController", "OBSERVERS", "OBSERVER_FORMS", "OBSERVER_KINDS",
-           "ObserverKind",
+           "ObserverKind", "SampledStep",
            "load_design"]
 
 @dataclass(frozen=True)
@@ -405,6 +405,15 @@ class IoLinearizingController:
         core.min_rcond = self._min_rcond
         return core
 
+    def to_step(self, sample_time: float) -> "SampledStep":
+        """The sampled controller as a real loop runs it (:class:`SampledStep`): ``step(y)``
+        takes the plant's measurements and returns the plant's inputs, once per sample. For a
+        plant compiled from a dynamic extension (:meth:`ControlAffineSystem.dynamic_extension`),
+        the extension's integrators run inside it, so a quadrotor's step takes (X, Y, Z, psi)
+        and returns the thrust and the torques; for any other plant it is :meth:`to_core`'s
+        ``step``."""
+        return SampledStep(self, sample_time)
+
     def __getstate__(self) -> dict:
         state = dict(self.__dict__)
         state.pop("_cores", None)  # C++ objects: rebuilt where needed (e.g. on a dask worker)
@@ -531,6 +540,142 @@ class IoLinearizingController:
             + ("" if self._form == "zoh" else f"observer_form={self._form!r}, ")
             + f"observer_bandwidth={self._bandwidth!r}, reference={self._reference.tolist()!r})"
         )
+
+
+class SampledStep:
+    """The sampled controller of a design, from the plant's measurements to the plant's inputs
+    (:meth:`IoLinearizingController.to_step`).
+
+    For a plant compiled from a dynamic extension, the extension's integrators are the
+    controller's own states: at each sample, ``step(y)`` hands the C++ step (:meth:`to_core`)
+    the plant's measurements together with the integrators (the compiled model's measured
+    states: they are known exactly), gets the extended input v_k (a quadrotor's T'', the torques),
+    returns the plant's input u_k = C xi_k + D v_k, and advances xi_{k+1} = A xi_k + B v_k,
+    exactly for v held over the sample (:func:`pi_robust.design.input_integrators`; a delayed
+    input's u_k is its integrator's mean over the sample, an undelayed one is v_k). The
+    integrators start at the operating point's values (the hover thrust, by default).
+    For any other plant the step is the C++ step itself, with no integrators. A design with
+    reference signals (a :class:`~pi_robust.Sine`, a :class:`~pi_robust.Step`, the shaper)
+    has its reference state set at every sample, at the time k Ts after :meth:`reset`, as the
+    sampled loop of :func:`pi_robust.simulate` sets it.
+
+    Attributes
+    ----------
+    core : the C++ controller (``to_core(sample_time)``) the step drives.
+    sample_time : float
+    input_names, measurement_names : tuple of str
+        The plant's: what ``step`` returns and takes (a dynamic extension's integrators are in
+        neither).
+    A, B, C, D : ndarray
+        The integrators' sampled form (empty for a plant with none).
+    """
+
+    def __init__(self, controller: "IoLinearizingController", sample_time: float) -> None:
+        ts = real(sample_time, "sample_time", positive=True)
+        plant = controller._plant
+        system = getattr(plant, "system", None)
+        chains = () if system is None else system.extension_integrators
+        names = tuple(plant.measurement_names)
+        states = tuple(plant.state_names)
+        positions = []
+        for k, _, _ in chains:
+            if states[k] not in names:
+                wanted = [states[i] for i, _, _ in chains]
+                raise ValueError(
+                    f"to_step: the dynamic extension's integrators {wanted} are the controller's own states, known "
+                    f"exactly, so the plant must measure them: compile the extended system with "
+                    f"measured_states={wanted} (this one measures {list(names)})")
+            positions.append(names.index(states[k]))
+        self.sample_time = ts
+        self.core = controller.to_core(ts)
+        self._positions = np.array(positions, dtype=int)
+        self._plant_rows = np.array([i for i in range(len(names)) if i not in positions], dtype=int)
+        self.measurement_names = tuple(names[i] for i in self._plant_rows)
+        n_in = len(plant.input_names)
+        if chains:
+            inputs = list(plant.input_names)
+            for k, j, order in chains:
+                if order == 0:
+                    inputs[j] = states[k]  # the delayed input's own name (the chain's first state)
+            self.input_names = tuple(inputs)
+        else:
+            self.input_names = tuple(plant.input_names)
+        self.A, self.B, self.C, self.D = design.input_integrators([(j, order) for _, j, order in chains], n_in, ts) \
+            if chains else (np.zeros((0, 0)), np.zeros((0, n_in)), np.zeros((n_in, 0)), np.eye(n_in))
+        # from the operating point (the hover thrust; a unicycle's speed as given to the extension)
+        self._default = np.array([plant.operating_point[k] for k, _, _ in chains], dtype=float)
+        self._xi = self._default.copy()
+        self._y = np.zeros(len(names))
+        self._controller = controller
+        self._outputs = np.array(plant.output_coordinates, dtype=int)
+        self._orders = tuple(int(r) for r in plant.relative_degree)
+        self._k = 0
+        self._signals = self._core_signals(controller.reference_signals())
+
+    @staticmethod
+    def _core_signals(signals):
+        """The reference signals as C++ signals (their derivatives per sample), or None."""
+        if signals is None:
+            return None
+        out = []
+        for sig in signals:
+            c, sines, tables, steps = sig._spec()
+            out.append(_core.Signal(c, sines, [_core.Table(t, v) for t, v in tables], steps))
+        return out
+
+    @property
+    def time(self) -> float:
+        """The time of the next sample, k Ts after the last :meth:`reset` (the reference
+        signals are evaluated there)."""
+        return self._k * self.sample_time
+
+    @property
+    def integrator_state(self) -> np.ndarray:
+        """The integrators xi (a copy; empty without a dynamic extension), in the extended
+        state's order."""
+        return self._xi.copy()
+
+    def _measurement(self, y, name: str) -> np.ndarray:
+        arr = real_array(y, name)
+        if arr.shape != (self._plant_rows.size,):
+            raise ValueError(f"{name} must have {self._plant_rows.size} entries ({list(self.measurement_names)}), got "
+                             f"shape {arr.shape}")
+        self._y[self._plant_rows] = arr
+        self._y[self._positions] = self._xi
+        return self._y
+
+    def reset(self, y0, integrators=None) -> None:
+        """Observers at rest at the plant's measurements `y0` (finite), the integrators at
+        `integrators` (default: their values at the operating point), the time
+        back to 0 (a shaped reference starts its transition at y0's outputs)."""
+        xi = self._default if integrators is None else vector(integrators, "integrators", self._default.size)
+        y0 = vector(y0, "y0", self._plant_rows.size)
+        self._xi = np.array(xi, dtype=float)
+        y_ext = self._measurement(y0, "y0")
+        self.core.reset(y_ext)
+        self._k = 0
+        if self._controller.reference_shaper is not None:  # the shaped transition starts at y0's outputs
+            self._signals = self._core_signals(self._controller.reference_signals(initial_output=y_ext[self._outputs]))
+
+    def step(self, y) -> np.ndarray:
+        """u_k from the plant's measurements y_k (a non-finite entry is a missing sample, as in
+        the C++ step), tracking the design's reference signals at :attr:`time` (a constant
+        reference: the controller's own); the integrators and the time advance to the next
+        sample."""
+        y_ext = self._measurement(y, "y")
+        if self._signals is not None:  # the design's reference signals at this sample
+            t = self._k * self.sample_time
+            self.core.reference_state = np.concatenate([sig.derivatives(t, r) for sig, r in zip(self._signals,
+                                                                                                self._orders)])
+        v = self.core.step(y_ext)
+        self._k += 1
+        u = self.C @ self._xi + self.D @ v
+        self._xi = self.A @ self._xi + self.B @ v
+        return u
+
+    def last_evaluation(self) -> dict:
+        """The C++ step's last evaluation (``u`` there is the extended input v)."""
+        return self.core.last_evaluation()
 
 
 def design_line(key: str, values) -> str:

@@ -44,6 +44,7 @@ __all__ = [
     "observer_poles",
     "discretize_observer",
     "current_observer",
+    "input_integrators",
     "chain_closed_loop_matrix",
 ]
 
@@ -407,6 +408,98 @@ def _observer_arguments(gains, integral, sample_time):
                      what=" for a PI-observer (order + 1 gains)" if integral
                      else " for a Luenberger observer")
     return L, integral, _check_positive_scalar(sample_time, "sample_time")
+
+
+def input_integrators(integrators, n_inputs, sample_time):
+    """The exact sampled form of a dynamic extension's integrators, for a controller that runs
+    them itself (:meth:`pi_robust.IoLinearizingController.to_step`).
+
+    A dynamic extension puts k_j integrators in front of plant input j: the states
+    ``xi = (u_j, u_j', ..., u_j^(k_j - 1))`` and the extended input ``v_j = u_j^(k_j)``. With ``v``
+    held over one sample (as the sampled loop holds it),
+
+        xi_{k+1} = A xi_k + B v_k           (exact)
+        u_k      = C xi_k + D v_k
+
+    where ``u_k`` is the value the plant holds over the sample: for a delayed input, the mean of
+    ``u_j(t)`` over the sample, the held value whose integral over the sample is the integrator's
+    (so a plant that is linear in u_j, as a thrust is, receives the extended design's impulse
+    per sample); for an undelayed input, ``v_j`` itself.
+
+    Parameters
+    ----------
+    integrators : sequence of (int, int)
+        Per integrator state, in the order of ``xi``: (j, k), the input's index and the state's
+        derivative order; each delayed input's orders are 0 .. k_j - 1, each once.
+    n_inputs : int
+        The number of plant inputs (= extended inputs), >= 1.
+    sample_time : float
+        Finite and > 0.
+
+    Returns
+    -------
+    A : ndarray (n_xi, n_xi)
+    B : ndarray (n_xi, n_inputs)
+    C : ndarray (n_inputs, n_xi)
+    D : ndarray (n_inputs, n_inputs)
+
+    Raises
+    ------
+    ValueError
+        If an index is out of range, an input's orders are not 0 .. k_j - 1 each once, or
+        `sample_time` is not finite and > 0.
+
+    Notes
+    -----
+    One :func:`scipy.linalg.expm` of ``[[M, I], [0, 0]] Ts``, with ``M`` the continuous
+    integrators acting on ``(xi, v)``, gives ``expm(M Ts)`` (A, B) and ``int_0^Ts expm(M s) ds``
+    (the sample's mean: C, D).
+
+    Examples
+    --------
+    >>> A, B, C, D = input_integrators([(0, 0)], 2, 0.1)   # one integrator in front of input 0
+    >>> [m.round(12).tolist() for m in (A, B, C, D)]
+    [[[1.0]], [[0.1, 0.0]], [[1.0], [0.0]], [[0.05, 0.0], [0.0, 1.0]]]
+    """
+    ts = real(sample_time, "sample_time", positive=True)
+    l = integer(n_inputs, "n_inputs", minimum=1)
+    pairs = []
+    for i, item in enumerate(integrators):
+        try:
+            j, k = item
+        except (TypeError, ValueError):
+            raise ValueError(f"integrators[{i}] must be a pair (input index, derivative order), got {item!r}") from None
+        j, k = integer(j, f"integrators[{i}][0]", minimum=0), integer(k, f"integrators[{i}][1]", minimum=0)
+        if j >= l:
+            raise ValueError(f"integrators[{i}]: input index {j} is out of range for {l} inputs")
+        pairs.append((j, k))
+    position = {}
+    for i, (j, k) in enumerate(pairs):
+        if (j, k) in position:
+            raise ValueError(f"integrators: input {j} has derivative order {k} twice")
+        position[(j, k)] = i
+    orders = {}
+    for j, k in pairs:
+        orders[j] = max(orders.get(j, -1), k)
+    for j, top in orders.items():
+        missing = [k for k in range(top + 1) if (j, k) not in position]
+        if missing:
+            raise ValueError(f"integrators: input {j} has orders up to {top} but not {missing} (each of 0 .. k - 1 once)")
+    nx = len(pairs)
+    n = nx + l
+    M = np.zeros((n, n))
+    for (j, k), i in position.items():
+        # d/dt u_j^(k) = u_j^(k+1): the next state of the chain, or the extended input at its top
+        M[i, position[(j, k + 1)] if (j, k + 1) in position else nx + j] = 1.0
+    W = np.zeros((2 * n, 2 * n))
+    W[:n, :n] = M
+    W[:n, n:] = np.eye(n)
+    E = scipy.linalg.expm(W * ts)
+    step, mean = E[:n, :n], E[:n, n:] / ts
+    rows = [position[(j, 0)] if j in orders else nx + j for j in range(l)]
+    A, B = step[:nx, :nx].copy(), step[:nx, nx:].copy()
+    C, D = mean[rows, :nx].copy(), mean[rows, nx:].copy()
+    return A, B, C, D
 
 
 def current_observer(gains, sample_time, *, integral=True):

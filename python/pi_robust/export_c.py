@@ -21,6 +21,16 @@ The exported API (``P`` the prefix, ``T`` ``P_real``, double or float)::
 ``P_RECONSTRUCTION_FAILED`` 32; the fault monitor's 64 is not exported). The reference state
 ``s->reference`` (per output y_ref, y_ref', ..., y_ref^(r_i)) starts at the design's constant
 reference and may be written before every step (the C++ ``set_reference_state``).
+
+For a plant compiled from a dynamic extension (a quadrotor, a unicycle), the export adds the
+plant's side, :class:`pi_robust.SampledStep` in C: the extension's integrators run there, so the
+firmware gives the plant's measurements and gets the plant's inputs::
+
+    void P_plant_init(P_plant_state* s);              /* P_init, integrators at the operating point */
+    void P_plant_reset(P_plant_state* s, const T y[]);   /* P_reset with them, integrators likewise */
+    unsigned P_plant_step(P_plant_state* s, const T y[], T u[]);   /* the plant's u_k, status bits */
+
+(``s->controller`` is the extended system's ``P_state``, ``s->xi`` the integrators.)
 """
 
 from __future__ import annotations
@@ -707,7 +717,7 @@ void {P}_reset({P}_state* s, const {P}_real y[{U}_NM]);
 /* One sample: u (NU entries, to hold until the next sample) from y (NM entries; NaN/inf for
  * a missing sample); then the observers advance. Returns the status bits. */
 unsigned {P}_step({P}_state* s, const {P}_real y[{U}_NM], {P}_real u[{U}_NU]);
-
+@PLANT@
 #ifdef __cplusplus
 }}
 #endif
@@ -852,6 +862,9 @@ unsigned {P}_step({P}_state* s, const T y[NM], T u[NU]) {{
   return status;
 }}
 """
+    plant_header, plant_source = _plant_step_code(controller, ts, lit, P, U)
+    header = header.replace("@PLANT@\n", plant_header + "\n")
+    source += plant_source
     known = set(_MATH_FUNCTIONS)
     used = sorted({f for f in _CALL.findall(source) if f in known})
     header = header.replace("@MATH@", ", ".join(used) if used else "none")
@@ -859,6 +872,103 @@ unsigned {P}_step({P}_state* s, const T y[NM], T u[NU]) {{
     stamp = "0x" + hashlib.sha256((header + source).encode()).hexdigest()[:8].upper() + "UL"
     header = header.replace("@STAMP@", stamp)
     source = source.replace("@STAMP@", stamp)
+    return header, source
+
+
+def _plant_step_code(controller, ts: float, lit: _Lit, P: str, U: str) -> Tuple[str, str]:
+    """The plant's side of a dynamic extension (SampledStep's integrators and measurement
+    assembly, the same matrices and positions), as header and source text; empty for a plant
+    with no extension integrators."""
+    from .controller import SampledStep
+
+    system = getattr(controller.plant, "system", None)
+    if system is None or not system.extension_integrators:
+        return "", ""
+    step = SampledStep(controller, ts)
+    rows, xi_rows = step._plant_rows, step._positions
+    np_, nxi = rows.size, xi_rows.size
+    plant = controller.plant
+    xi_names = [plant.measurement_names[i] for i in xi_rows]
+
+    def matrix(name, m):
+        return (f"static const T {name}[{m.shape[0]}][{m.shape[1]}] = {{\n    "
+                + ",\n    ".join("{" + lit.array(row, m.shape[1]) + "}" for row in m) + "};")
+
+    header = f"""
+/* The plant's side of the dynamic extension (pi_robust.SampledStep): the integrators
+ * ({", ".join(xi_names)}) run here, so {P}_plant_step takes the plant's measurements and returns
+ * the plant's inputs; a delayed input is its integrator's mean over the sample. */
+#define {U}_NP {np_}  /* the plant's measurements ({", ".join(step.measurement_names)}) */
+#define {U}_NXI {nxi}  /* the extension's integrators ({", ".join(xi_names)}) */
+typedef struct {{
+  {P}_state controller;        /* the extended system's controller */
+  {P}_real xi[{U}_NXI];          /* the integrators */
+}} {P}_plant_state;
+
+/* {P}_init of the controller; the integrators at the operating point's values. */
+void {P}_plant_init({P}_plant_state* s);
+/* {P}_reset of the controller at the measurements y (NP entries) with the integrators at the
+ * operating point's values. */
+void {P}_plant_reset({P}_plant_state* s, const {P}_real y[{U}_NP]);
+/* One sample: the plant's inputs u (NU entries: {", ".join(step.input_names)}) from its
+ * measurements y (NP entries; NaN/inf for a missing sample); the integrators advance exactly
+ * for the extended input held over the sample. Returns {P}_step's status bits. */
+unsigned {P}_plant_step({P}_plant_state* s, const {P}_real y[{U}_NP], {P}_real u[{U}_NU]);
+"""
+    source = f"""
+/* ---- the plant's side of the dynamic extension (pi_robust.SampledStep) ---- */
+#define NP {np_}
+#define NXI {nxi}
+{matrix("xi_a_", step.A)}
+{matrix("xi_b_", step.B)}
+{matrix("xi_c_", step.C)}
+{matrix("xi_d_", step.D)}
+static const T xi0_[NXI] = {{{lit.array(step.integrator_state, nxi)}}};
+static const int plant_row_[NP] = {{{", ".join(str(int(i)) for i in rows)}}};  /* y[i] -> measurement */
+static const int xi_row_[NXI] = {{{", ".join(str(int(i)) for i in xi_rows)}}};  /* xi[i] -> measurement */
+
+static void plant_measurement(const {P}_plant_state* s, const T y[NP], T ym[NM]) {{
+  int i;
+  for (i = 0; i < NP; ++i) ym[plant_row_[i]] = y[i];
+  for (i = 0; i < NXI; ++i) ym[xi_row_[i]] = s->xi[i];
+}}
+
+void {P}_plant_init({P}_plant_state* s) {{
+  int i;
+  {P}_init(&s->controller);
+  for (i = 0; i < NXI; ++i) s->xi[i] = xi0_[i];
+}}
+
+void {P}_plant_reset({P}_plant_state* s, const T y[NP]) {{
+  T ym[NM];
+  int i;
+  for (i = 0; i < NXI; ++i) s->xi[i] = xi0_[i];
+  plant_measurement(s, y, ym);
+  {P}_reset(&s->controller, ym);
+}}
+
+unsigned {P}_plant_step({P}_plant_state* s, const T y[NP], T u[NU]) {{
+  T ym[NM], v[NU], next[NXI];
+  int i, j;
+  unsigned status;
+  plant_measurement(s, y, ym);
+  status = {P}_step(&s->controller, ym, v);
+  for (i = 0; i < NU; ++i) {{
+    T acc = {lit(0.0)};
+    for (j = 0; j < NXI; ++j) acc += xi_c_[i][j] * s->xi[j];
+    for (j = 0; j < NU; ++j) acc += xi_d_[i][j] * v[j];
+    u[i] = acc;
+  }}
+  for (i = 0; i < NXI; ++i) {{
+    T acc = {lit(0.0)};
+    for (j = 0; j < NXI; ++j) acc += xi_a_[i][j] * s->xi[j];
+    for (j = 0; j < NU; ++j) acc += xi_b_[i][j] * v[j];
+    next[i] = acc;
+  }}
+  for (i = 0; i < NXI; ++i) s->xi[i] = next[i];
+  return status;
+}}
+"""
     return header, source
 
 

@@ -368,8 +368,8 @@ class ControlAffineSystem:
             raise ValueError(f"disturbance_names must have {self.E.shape[1]} entries")
         self.operating_point = self._state_vector(operating_point, "operating_point")
         #: a dynamic extension's integrator states (set by dynamic_extension): state -> (plant
-        #: input, derivative order), and their default operating-point values
-        self._extension_states: Dict[sp.Symbol, Tuple[str, int]] = {}
+        #: input, derivative order, the input's index), and their default operating-point values
+        self._extension_states: Dict[sp.Symbol, Tuple[str, int, int]] = {}
         self._extension_defaults: Dict[sp.Symbol, float] = {}
 
     def _state_vector(self, value, name) -> np.ndarray:
@@ -419,15 +419,31 @@ class ControlAffineSystem:
         """s, the columns of E."""
         return self.E.shape[1]
 
+    @property
+    def extension_integrators(self) -> Tuple[Tuple[int, int, int], ...]:
+        """The integrator states a dynamic extension added (empty for any other system), in
+        state order: per state (its index in the state, the index j of the input whose chain it
+        is, k: the state is plant input j's k-th derivative). The chain of input j ends in the
+        extended system's input j; an input with no integrator is the plant's own."""
+        return tuple((i, self._extension_states[s][2], self._extension_states[s][1])
+                     for i, s in enumerate(self.states) if s in self._extension_states)
+
     def __repr__(self) -> str:
         return (f"ControlAffineSystem(name={self.name!r}, n={self.n_states}, inputs={list(map(str, self.inputs))}, "
                 f"outputs={[str(e) for e in self.h]})")
 
     # ---- Lie derivatives --------------------------------------------------------------------
     def lie_derivative(self, phi, field) -> sp.Expr:
-        """L_field phi = (d phi / d x) field."""
-        x = sp.Matrix(self.states)
-        return (sp.Matrix([phi]).jacobian(x) * sp.Matrix(field))[0, 0]
+        """L_field phi = (d phi / d x) field (kept per system: the analysis, input_reach and the
+        code generation ask for the same ones)."""
+        memo = self.__dict__.setdefault("_lie_memo", {})
+        field = sp.Matrix(field)
+        key = (sp.sympify(phi), tuple(field))
+        out = memo.get(key)
+        if out is None:
+            x = sp.Matrix(self.states)
+            out = memo[key] = (sp.Matrix([phi]).jacobian(x) * field)[0, 0]
+        return out
 
     @cached_property
     def _numeric_points(self) -> np.ndarray:
@@ -445,6 +461,14 @@ class ControlAffineSystem:
 
     @cached_property
     def _analysis(self):
+        """(relative degrees, Gamma simplified, alpha, the output chains), parameters symbolic."""
+        degrees, rows, alphas, chains = self._structure
+        return degrees, sp.Matrix([[sp.simplify(e) for e in row] for row in rows]), alphas, chains
+
+    @cached_property
+    def _structure(self):
+        """_analysis with Gamma's rows as differentiated (not simplified): all that the relative
+        degree and the numeric rank tests need (input_reach, dynamic_extension's steps)."""
         n = self.n_states
         degrees, rows, alphas, chains = [], [], [], []
         for i in range(self.n_outputs):
@@ -454,7 +478,7 @@ class ControlAffineSystem:
                 row = [self.lie_derivative(phi, self.g[:, j]) for j in range(self.n_inputs)]
                 if not all(self._is_zero(e) for e in row):
                     degrees.append(r)
-                    rows.append([sp.simplify(e) for e in row])
+                    rows.append(row)
                     alphas.append(self.lie_derivative(phi, self.f))
                     chains.append(chain)
                     break
@@ -465,12 +489,12 @@ class ControlAffineSystem:
                     f"output {i} (h = {self.h[i]}): the inputs never appear in its derivatives up to order "
                     f"n = {n}, so its relative degree is not defined and the output cannot be linearized"
                 )
-        return tuple(degrees), sp.Matrix(rows), sp.Matrix(alphas), chains
+        return tuple(degrees), rows, sp.Matrix(alphas), chains
 
     @property
     def relative_degree(self) -> Tuple[int, ...]:
         """r_i: the smallest order of y_i's derivative in which an input appears."""
-        return self._analysis[0]
+        return self._structure[0]
 
     @property
     def total_relative_degree(self) -> int:
@@ -594,7 +618,7 @@ class ControlAffineSystem:
         for v in movers:
             if v not in self._extension_states:
                 continue
-            plant_input, order = self._extension_states[v]
+            plant_input, order, _ = self._extension_states[v]
             value = x0[self.states.index(v)]
             what = f"the plant's input {plant_input}" if order == 0 else \
                 f"derivative {order} of the plant's input {plant_input}"
@@ -609,8 +633,9 @@ class ControlAffineSystem:
         return ("; " + "; ".join(parts)) if parts else ""
 
     def _gamma_samples(self) -> np.ndarray:
-        """Gamma at the random states of the numeric zero tests (k, m, l); non-finite ones dropped."""
-        fn = self.lambdify(self.decoupling_matrix)
+        """Gamma at the random states of the numeric zero tests (k, m, l); non-finite ones dropped
+        (from its rows as differentiated: the same numbers without the simplification)."""
+        fn = self.lambdify(sp.Matrix(self._structure[1]))
         out = []
         with np.errstate(all="ignore"):
             for p in self._numeric_points:
@@ -618,6 +643,11 @@ class ControlAffineSystem:
                 if np.all(np.isfinite(g)):
                     out.append(g)
         return np.array(out)
+
+    def _generic_rank(self, samples=None) -> int:
+        """Gamma's rank at generic states (the largest at the random states of _gamma_samples)."""
+        samples = self._gamma_samples() if samples is None else samples
+        return max((self._rank(g) for g in samples), default=0)
 
     def input_reach(self) -> InputReach:
         """Which input appears in which output's derivative first, the generic rank of Gamma and
@@ -652,7 +682,7 @@ class ControlAffineSystem:
                     break
                 phi = self.lie_derivative(phi, self.f)
         samples = self._gamma_samples()
-        rank = max((self._rank(g) for g in samples), default=0)
+        rank = self._generic_rank(samples)
         blocking = []
         if rank < m and samples.size:
             g = samples[0]
@@ -726,7 +756,7 @@ class ControlAffineSystem:
         limit = self.n_states if max_steps is None else int(max_steps)
         if limit < 1:
             raise ValueError(f"max_steps must be >= 1, got {max_steps!r}")
-        if self.input_reach().defined:
+        if self._generic_rank() == self.n_outputs:  # input_reach().defined, without its table
             raise ValueError(f"{self.name}: the vector relative degree {self.relative_degree} is defined already: "
                              "no dynamic extension is needed")
         if operating_point is not None and not isinstance(operating_point, Mapping):
@@ -736,9 +766,9 @@ class ControlAffineSystem:
         # per plant input: the symbols of its chain (value, first derivative, ...); last = current input
         chains = [[u] for u in self.inputs]
         for _ in range(limit):
-            reach = system.input_reach()
-            if reach.defined:
+            if system._generic_rank() == system.n_outputs:  # defined: the table is not needed
                 break
+            reach = system.input_reach()
             if not reach.blocking:
                 raise ValueError(f"{self.name}: Gamma stays singular at every state (rank {reach.generic_rank} of "
                                  f"{self.n_outputs}) and no input blocks it alone: a dynamic extension of this kind "
@@ -746,7 +776,7 @@ class ControlAffineSystem:
             system = system._delayed(reach.blocking, chains, counts)
         else:
             raise ValueError(f"{self.name}: {limit} steps of dynamic extension did not define the vector relative "
-                             f"degree (Gamma's rank at random states: {system.input_reach().generic_rank} of "
+                             f"degree (Gamma's rank at random states: {system._generic_rank()} of "
                              f"{self.n_outputs})")
         given = self._extension_point(operating_point, system, chains)
         x0 = np.array(self.operating_point, dtype=float)
@@ -760,7 +790,7 @@ class ControlAffineSystem:
         point = list(x0)
         for j, chain in enumerate(chains):
             for k, state in enumerate(chain[:-1]):
-                system._extension_states[state] = (str(self.inputs[j]), k)
+                system._extension_states[state] = (str(self.inputs[j]), k, j)
                 system._extension_defaults[state] = float(u0[j]) if k == 0 else 0.0
                 point.append(given.get(state, system._extension_defaults[state]))
         system.operating_point = system._state_vector(np.array(point), "operating_point")

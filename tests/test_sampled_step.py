@@ -1,0 +1,200 @@
+"""IoLinearizingController.to_step (SampledStep): the sampled controller from the plant's
+measurements to the plant's inputs, with a dynamic extension's integrators inside (issue 21)."""
+
+import math
+
+import numpy as np
+import pytest
+
+import pi_robust as pr
+from pi_robust import design
+
+TS = 1e-3
+
+
+def test_input_integrators_are_the_exact_zoh_of_the_chains_and_their_sample_means():
+    """Analytic values: a double integrator in front of input 0 of four (the quadrotor's thrust
+    T, T'), and two chains whose states interleave (as two extension steps append them)."""
+    ts = 2e-3
+    A, B, C, D = design.input_integrators([(0, 0), (0, 1)], 4, ts)
+    B_ref, C_ref, D_ref = np.zeros((2, 4)), np.zeros((4, 2)), np.eye(4)
+    B_ref[:, 0] = [ts ** 2 / 2, ts]  # T_k+1 = T + Ts T' + Ts^2/2 T'', T'_k+1 = T' + Ts T''
+    C_ref[0] = [1.0, ts / 2]  # the thrust's mean over the sample: T + Ts/2 T' + Ts^2/6 T''
+    D_ref[0, 0] = ts ** 2 / 6
+    np.testing.assert_allclose(A, [[1.0, ts], [0.0, 1.0]], rtol=1e-14, atol=1e-18)
+    np.testing.assert_allclose(B, B_ref, rtol=1e-13, atol=1e-18)
+    np.testing.assert_allclose(C, C_ref, rtol=1e-13, atol=1e-18)
+    np.testing.assert_allclose(D, D_ref, rtol=1e-13, atol=1e-18)
+    # xi = (u1, u0, u1'): input 1 twice delayed, input 0 once
+    A, B, C, D = design.input_integrators([(1, 0), (0, 0), (1, 1)], 2, ts)
+    np.testing.assert_allclose(A, [[1, 0, ts], [0, 1, 0], [0, 0, 1]], rtol=1e-14, atol=1e-18)
+    np.testing.assert_allclose(B, [[0, ts ** 2 / 2], [ts, 0], [0, ts]], rtol=1e-13, atol=1e-18)
+    np.testing.assert_allclose(C, [[0, 1, 0], [1, 0, ts / 2]], rtol=1e-13, atol=1e-18)
+    np.testing.assert_allclose(D, [[ts / 2, 0], [0, ts ** 2 / 6]], rtol=1e-13, atol=1e-18)
+
+
+@pytest.mark.parametrize("integrators, n_inputs, ts, match", [
+    ([(0, 1)], 1, TS, r"input 0 has orders up to 1 but not \[0\]"),
+    ([(2, 0)], 2, TS, "input index 2 is out of range for 2 inputs"),
+    ([(0, 0), (0, 0)], 1, TS, "input 0 has derivative order 0 twice"),
+    ([(0,)], 1, TS, r"integrators\[0\] must be a pair"),
+    ([(0, 0)], 0, TS, "n_inputs"),
+    ([(0, 0)], 1, 0.0, "sample_time"),
+])
+def test_input_integrators_refuse_what_is_no_chain(integrators, n_inputs, ts, match):
+    with pytest.raises(ValueError, match=match):
+        design.input_integrators(integrators, n_inputs, ts)
+
+
+def _circle():
+    return (pr.Sine(1.0, 0.5), pr.Constant(1.0) + pr.Sine(1.0, 0.5, -math.pi / 2))
+
+
+def _unicycle_rhs(k_w, slip):
+    """The plant as written (x, y, th; inputs v, w), and its extension (x, y, th, v; inputs v', w),
+    in numpy: independent of the generated code."""
+    def plant(x, u):
+        return np.array([u[0] * math.cos(x[2]), u[0] * math.sin(x[2]), k_w * u[1] + slip])
+
+    def extended(x, a):
+        return np.array([x[3] * math.cos(x[2]), x[3] * math.sin(x[2]), k_w * a[1] + slip, a[0]])
+
+    return plant, extended
+
+
+def _rk4(rhs, x, u, dt, n):
+    for _ in range(n):
+        k1 = rhs(x, u)
+        k2 = rhs(x + dt / 2 * k1, u)
+        k3 = rhs(x + dt / 2 * k2, u)
+        k4 = rhs(x + dt * k3, u)
+        x = x + dt / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
+    return x
+
+
+def test_the_unicycle_s_step_takes_positions_returns_speed_and_turn_rate_and_runs_the_real_plant(compiled):
+    """The extended unicycle (an integrator in front of its speed) on the circle, slip 0.1 rad/s,
+    heading gain 15 % off, sampled at 1 kHz: (1) driving the extended plant with the step's
+    extended input reproduces pr.simulate's sampled loop (the same C++ step, the reference set
+    per sample, the integrator equal to the plant's speed state); (2) the plant as written, with
+    (x, y) in and (v, w) out, tracks the circle as well as the extended simulation does."""
+    plant = compiled["unicycle"]
+    ctrl = pr.IoLinearizingController(plant, [(-2.0, -2.0)] * 2, observer_bandwidth=30.0, reference=_circle())
+    step = ctrl.to_step(TS)
+    assert step.measurement_names == ("x", "y") and step.input_names == ("v", "w")
+    np.testing.assert_array_equal(step.integrator_state, [0.5])  # the extension's operating point
+    k_w, slip, t_final, dt = 1.15, 0.1, 12.0, 5e-4
+    sub = round(TS / dt)
+    samples = round(t_final / TS)
+    ref = pr.simulate(plant.with_parameters(k_w=k_w), ctrl, t_final=t_final, dt=dt, sample_time=TS,
+                      disturbance=[pr.Constant(slip)], record_every=sub)
+    real_rhs, ext_rhs = _unicycle_rhs(k_w, slip)
+
+    # (1) the extended plant driven by the step's v_k: the sampled loop of pr.simulate
+    x = np.array(plant.operating_point, dtype=float)
+    step.reset(x[:2])
+    ext = np.empty((samples + 1, 4))
+    ext[0] = x
+    for k in range(samples):
+        u = step.step(x[:2])
+        a = step.last_evaluation()["u"]
+        assert u[1] == a[1] and u[0] == pytest.approx(x[3] + TS / 2 * a[0], rel=1e-14)
+        x = _rk4(ext_rhs, x, a, dt, sub)
+        ext[k + 1] = x
+        assert step.integrator_state[0] == pytest.approx(x[3], rel=1e-12, abs=1e-13)
+    np.testing.assert_allclose(ext.T, ref.x, rtol=0, atol=1e-9)
+    assert step.time == pytest.approx(t_final, rel=1e-12)
+
+    # (2) the plant as written: positions in, (v, w) out, held over each sample
+    x = np.zeros(3)
+    step.reset(x[:2])
+    real = np.empty((samples + 1, 3))
+    real[0] = x
+    for k in range(samples):
+        u = step.step(x[:2])
+        x = _rk4(real_rhs, x, u, dt, sub)
+        real[k + 1] = x
+    late = ref.t >= 10.0
+    position = np.hypot(*(real[:, :2].T - ref.reference)[:, late]).max()
+    extended = np.hypot(*(ref.output - ref.reference)[:, late]).max()
+    # measured 2026-12-23: 3.687e-4 m both; the runs at most 7.3e-8 m apart (holding the
+    # integrator's value at the sample instead of its mean: 1.5e-4 m apart)
+    assert position < 1.5e-3 and position < 1.1 * extended, (position, extended)
+    assert np.abs(real[:, :2].T - ref.x[:2]).max() < 1e-6
+
+
+def test_a_plant_without_extension_steps_as_its_core_and_bad_measurements_are_refused():
+    """The paper's model: no integrators, the step is the C++ step (bit for bit), the same
+    measurement names; a wrong length names y; a missing sample is the C++ step's."""
+    ctrl = pr.paper_controller("pi")
+    step, core = ctrl.to_step(1e-4), ctrl.to_core(1e-4)
+    assert step.input_names == ("u1", "u2") and step.measurement_names == ("x1", "x2", "x3")
+    assert step.integrator_state.size == 0 and step.A.shape == (0, 0)
+    step.reset([0.0, 0.0, 0.0])
+    core.reset([0.0, 0.0, 0.0])
+    rng = np.random.default_rng(3)
+    for _ in range(50):
+        y = rng.normal(scale=1e-3, size=3)
+        np.testing.assert_array_equal(step.step(y), core.step(y))
+    y = np.array([np.nan, 0.0, 0.0])
+    np.testing.assert_array_equal(step.step(y), core.step(y))
+    assert step.last_evaluation()["status"] & pr.loop.STATUS_BITS["measurement_missing"]
+    with pytest.raises(ValueError, match=r"y must have 3 entries \(\['x1', 'x2', 'x3'\]\), got shape \(2,\)"):
+        step.step([0.0, 0.0])
+    with pytest.raises(ValueError, match="y0 must be finite"):
+        step.reset([0.0, np.nan, 0.0])
+    with pytest.raises(ValueError, match="integrators must have 0 entries"):
+        step.reset([0.0, 0.0, 0.0], integrators=[1.0])
+    with pytest.raises(ValueError, match="sample_time"):
+        ctrl.to_step(-1.0)
+
+
+def test_the_quadrotor_s_step_returns_the_hover_thrust_and_torques(compiled):
+    """The extended quadrotor (two integrators in front of the thrust): the step takes X, Y, Z,
+    psi and returns (T, tau_x, tau_y, tau_z); at hover on its reference it holds T = m g and no
+    torque, and its thrust integrators stay there."""
+    plant = compiled["quadrotor"]
+    ctrl = pr.IoLinearizingController(plant, [(-2.0,) * 4] * 3 + [(-2.0,) * 2], observer_bandwidth=60.0)
+    step = ctrl.to_step(TS)
+    assert plant.system.extension_integrators == ((12, 0, 0), (13, 0, 1))  # T, T' (T'' the new input)
+    assert step.measurement_names == ("X", "Y", "Z", "psi") and step.input_names == ("T", "tau_x", "tau_y", "tau_z")
+    m, g = plant.parameters["m"], plant.parameters["g"]
+    np.testing.assert_allclose(step.integrator_state, [m * g, 0.0], rtol=1e-14, atol=0)
+    step.reset(np.zeros(4))
+    for _ in range(20):
+        u = step.step(np.zeros(4))
+    np.testing.assert_allclose(u, [m * g, 0.0, 0.0, 0.0], rtol=1e-12, atol=1e-9)
+    np.testing.assert_allclose(step.integrator_state, [m * g, 0.0], rtol=1e-12, atol=1e-9)
+
+
+def test_an_extension_whose_integrators_are_not_measured_is_refused_with_the_call_that_fixes_it():
+    """The integrators are the controller's own states: a plant compiled without them among its
+    measured states would have the observers estimate what the controller knows. (The check
+    comes before any C++ object is made: a stand-in for the compiled plant suffices.)"""
+    from types import SimpleNamespace
+
+    from pi_robust import systems
+
+    ext = systems.unicycle().dynamic_extension(operating_point={"v": 0.5})
+    assert ext.system.extension_integrators == ((3, 0, 0),)
+    assert systems.unicycle().extension_integrators == ()
+    plant = SimpleNamespace(system=ext.system, measurement_names=("x", "y"), state_names=("x", "y", "th", "v"))
+    with pytest.raises(ValueError, match=r"integrators \['v'\] .* measured_states=\['v'\] \(this one measures "
+                                         r"\['x', 'y'\]\)"):
+        pr.SampledStep(SimpleNamespace(_plant=plant), TS)
+
+
+def test_a_quadrotor_run_starting_at_zero_thrust_is_refused_by_name(compiled):
+    """The extension's own singularity (issue 21, item 4): at zero thrust no torque reaches X or
+    Y (Gamma's rank drops) and the attitude cannot be read off the chains (the reconstruction
+    divides by T). A run starting there is refused before it starts, naming the state. (A run
+    whose thrust integrator crosses zero mid-flight is not flagged: docs/user_guide/models.rst.)"""
+    plant = compiled["quadrotor"]
+    ctrl = pr.IoLinearizingController(plant, [(-2.0,) * 4] * 3 + [(-2.0,) * 2], observer_bandwidth=60.0)
+    x0 = np.array(plant.operating_point, dtype=float)
+    x0[12] = 0.0  # T = 0: falling
+    with pytest.raises(ValueError, match=r"x0: the state reconstruction fails at the initial state x0 = \[0\.0, "):
+        pr.simulate(plant, ctrl, t_final=1.0, dt=1e-3, x0=x0)
+    x0[12] = 1e-3 * plant.parameters["m"] * plant.parameters["g"]  # just above: the run starts
+    res = pr.simulate(plant, ctrl, t_final=0.05, dt=1e-3, x0=x0)
+    assert np.isfinite(res.u).all() and res.t[-1] == pytest.approx(0.05)
