@@ -212,8 +212,12 @@ def test_compiler_failure_is_a_clear_error(monkeypatch, tmp_path):
     """Both translation units fail (two compilers at once): the error says so, keeps the source,
     and leaves no module in the cache."""
     monkeypatch.setenv("PI_ROBUST_PCH", "0")  # no precompiled headers in this empty cache
-    monkeypatch.setattr(codegen, "generate_header", lambda system, **kw: "#error deliberately broken model\n")
-    with pytest.raises(codegen.CompilationError, match="(?s)did not compile.*deliberately broken") as info:
+    # a missing header first, which stops each compiler at once (an #error in the model, after the
+    # includes, let GCC go on through pybind11 and Eigen: 8.7 s of the suite)
+    source = codegen._module_source
+    monkeypatch.setattr(codegen, "_module_source", lambda *a, **kw: '#include "pi_robust_deliberately_missing.hpp"\n'
+                        + source(*a, **kw))
+    with pytest.raises(codegen.CompilationError, match="(?s)did not compile.*deliberately_missing") as info:
         systems.damped_two_mass(k=22.0).compile(cache_dir=tmp_path, jobs=2)
     assert "source kept at" in str(info.value)
     assert not list(tmp_path.glob("*.so")) and not list(tmp_path.glob("tmp*"))

@@ -547,9 +547,9 @@ class SampledStep:
     (:meth:`IoLinearizingController.to_step`).
 
     For a plant compiled from a dynamic extension, the extension's integrators are the
-    controller's own states: at each sample, ``step(y)`` hands the C++ step (:meth:`to_core`)
-    the plant's measurements together with the integrators (the compiled model's measured
-    states: they are known exactly), gets the extended input v_k (a quadrotor's T'', the torques),
+    controller's own states: at each sample, ``step(y)`` hands the C++ step
+    (:meth:`IoLinearizingController.to_core`) the plant's measurements together with the
+    integrators (the compiled model's measured states: they are known exactly), gets the extended input v_k (a quadrotor's T'', the torques),
     returns the plant's input u_k = C xi_k + D v_k, and advances xi_{k+1} = A xi_k + B v_k,
     exactly for v held over the sample (:func:`pi_robust.design.input_integrators`; a delayed
     input's u_k is its integrator's mean over the sample, an undelayed one is v_k). The
