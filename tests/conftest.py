@@ -12,7 +12,7 @@ matplotlib.use("Agg")
 # that ran two compilers, one per translation unit, would only add CPU time here).
 os.environ.setdefault("PI_ROBUST_BUILD_JOBS", "1")
 # The session's generated models at -O1 (users' builds: loops -O2, batch parts -O3): the same
-# arithmetic (no fast math, no contraction) at a fifth less compile time (pi_robust.codegen.optimization);
+# arithmetic (no fast math, no contraction) at 17-21 % less compile time (pi_robust.codegen.optimization);
 # the C++ tests (tests/cpp) compile the headers at -O2 as users do.
 os.environ.setdefault("PI_ROBUST_OPTIMIZATION", "-O1")
 

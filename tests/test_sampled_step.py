@@ -170,10 +170,12 @@ def test_the_quadrotor_s_step_returns_the_hover_thrust_and_torques(compiled):
 def test_an_extension_whose_integrators_are_not_measured_is_refused_with_the_call_that_fixes_it():
     """The integrators are the controller's own states: a plant compiled without them among its
     measured states would have the observers estimate what the controller knows. (The check
-    comes before any C++ object is made: a stand-in for the compiled plant suffices.)"""
+    to_step makes, on a stand-in for a plant compiled without measured states: another build of
+    the unicycle would cost 40 s of the suite.) And to_step's controller must be one."""
     from types import SimpleNamespace
 
     from pi_robust import systems
+    from pi_robust.controller import _extension_measurements
 
     ext = systems.unicycle().dynamic_extension(operating_point={"v": 0.5})
     assert ext.system.extension_integrators == ((3, 0, 0),)
@@ -181,6 +183,10 @@ def test_an_extension_whose_integrators_are_not_measured_is_refused_with_the_cal
     plant = SimpleNamespace(system=ext.system, measurement_names=("x", "y"), state_names=("x", "y", "th", "v"))
     with pytest.raises(ValueError, match=r"integrators \['v'\] .* measured_states=\['v'\] \(this one measures "
                                          r"\['x', 'y'\]\)"):
+        _extension_measurements(plant)
+    measured = SimpleNamespace(system=ext.system, measurement_names=("x", "y", "v"), state_names=plant.state_names)
+    assert _extension_measurements(measured) == (((3, 0, 0),), [2])
+    with pytest.raises(TypeError, match="controller must be a pi_robust.IoLinearizingController, got SimpleNamespace"):
         pr.SampledStep(SimpleNamespace(_plant=plant), TS)
 
 

@@ -956,11 +956,11 @@ OPTIMIZATION_LEVELS = ("-O0", "-O1", "-O2", "-O3", "-Os", "-Og")
 def optimization(part: str = "loops") -> str:
     """The optimization flag a generated model's `part` is compiled with: $PI_ROBUST_OPTIMIZATION
     for every part where it is set (one of OPTIMIZATION_LEVELS), else -O2 for the loops part and
-    -O3 for the batch parts. The flag is part of the cache key. Measured on a 2-state model,
-    2026-12-23 (two compilers at once, no precompiled header): the loops part 38.5 s at -O1
-    against 46.3 s at -O2, the PI batch part 35.4 s at -O1 against 44.9 s at -O3; the test
-    session builds its models at -O1 (tests/conftest.py), as the same arithmetic (no fast math,
-    no contraction) gives the same numbers at every level."""
+    -O3 for the batch parts. The flag is part of the cache key. Measured on the damped two-mass
+    system (4 states), 2026-12-23 (two compilers at once, no precompiled header): the loops part
+    38.5 s at -O1 against 46.3 s at -O2, the PI batch part 35.4 s at -O1 against 44.9 s at -O3;
+    the test session builds its models at -O1 (tests/conftest.py), as the same arithmetic (no
+    fast math, no contraction) gives the same numbers at every level."""
     if part not in PARTS:
         raise ValueError(f"part must be one of {PARTS}, got {part!r}")
     value = os.environ.get("PI_ROBUST_OPTIMIZATION", "").strip()

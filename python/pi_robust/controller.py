@@ -549,9 +549,10 @@ class SampledStep:
     For a plant compiled from a dynamic extension, the extension's integrators are the
     controller's own states: at each sample, ``step(y)`` hands the C++ step
     (:meth:`IoLinearizingController.to_core`) the plant's measurements together with the
-    integrators (the compiled model's measured states: they are known exactly), gets the extended input v_k (a quadrotor's T'', the torques),
-    returns the plant's input u_k = C xi_k + D v_k, and advances xi_{k+1} = A xi_k + B v_k,
-    exactly for v held over the sample (:func:`pi_robust.design.input_integrators`; a delayed
+    integrators (the compiled model's measured states: they are known exactly), gets the
+    extended input v_k (a quadrotor's T'', the torques), returns the plant's input
+    u_k = C xi_k + D v_k, and advances xi_{k+1} = A xi_k + B v_k, exactly for v held over the
+    sample (:func:`pi_robust.design.input_integrators`; a delayed
     input's u_k is its integrator's mean over the sample, an undelayed one is v_k). The
     integrators start at the operating point's values (the hover thrust, by default).
     For any other plant the step is the C++ step itself, with no integrators. A design with
@@ -571,35 +572,23 @@ class SampledStep:
     """
 
     def __init__(self, controller: "IoLinearizingController", sample_time: float) -> None:
+        if not isinstance(controller, IoLinearizingController):
+            raise TypeError(f"controller must be a pi_robust.IoLinearizingController, got {type(controller).__name__}")
         ts = real(sample_time, "sample_time", positive=True)
         plant = controller._plant
-        system = getattr(plant, "system", None)
-        chains = () if system is None else system.extension_integrators
-        names = tuple(plant.measurement_names)
-        states = tuple(plant.state_names)
-        positions = []
-        for k, _, _ in chains:
-            if states[k] not in names:
-                wanted = [states[i] for i, _, _ in chains]
-                raise ValueError(
-                    f"to_step: the dynamic extension's integrators {wanted} are the controller's own states, known "
-                    f"exactly, so the plant must measure them: compile the extended system with "
-                    f"measured_states={wanted} (this one measures {list(names)})")
-            positions.append(names.index(states[k]))
+        chains, positions = _extension_measurements(plant)
+        names, states = tuple(plant.measurement_names), tuple(plant.state_names)
         self.sample_time = ts
         self.core = controller.to_core(ts)
         self._positions = np.array(positions, dtype=int)
         self._plant_rows = np.array([i for i in range(len(names)) if i not in positions], dtype=int)
         self.measurement_names = tuple(names[i] for i in self._plant_rows)
         n_in = len(plant.input_names)
-        if chains:
-            inputs = list(plant.input_names)
-            for k, j, order in chains:
-                if order == 0:
-                    inputs[j] = states[k]  # the delayed input's own name (the chain's first state)
-            self.input_names = tuple(inputs)
-        else:
-            self.input_names = tuple(plant.input_names)
+        inputs = list(plant.input_names)
+        for k, j, order in chains:
+            if order == 0:
+                inputs[j] = states[k]  # a delayed input's own name (its chain's first state)
+        self.input_names = tuple(inputs)
         self.A, self.B, self.C, self.D = design.input_integrators([(j, order) for _, j, order in chains], n_in, ts) \
             if chains else (np.zeros((0, 0)), np.zeros((0, n_in)), np.zeros((n_in, 0)), np.eye(n_in))
         # from the operating point (the hover thrust; a unicycle's speed as given to the extension)
@@ -676,6 +665,23 @@ class SampledStep:
     def last_evaluation(self) -> dict:
         """The C++ step's last evaluation (``u`` there is the extended input v)."""
         return self.core.last_evaluation()
+
+
+def _extension_measurements(plant):
+    """A plant's dynamic-extension integrators (ControlAffineSystem.extension_integrators; none
+    for a plant that is no extension) and where each is in its measurement vector; a ValueError
+    naming measured_states where one is not measured."""
+    system = getattr(plant, "system", None)
+    chains = () if system is None else system.extension_integrators
+    names, states = tuple(plant.measurement_names), tuple(plant.state_names)
+    missing = [states[k] for k, _, _ in chains if states[k] not in names]
+    if missing:
+        wanted = [states[k] for k, _, _ in chains]
+        raise ValueError(
+            f"to_step: the dynamic extension's integrators {wanted} are the controller's own states, known "
+            f"exactly, so the plant must measure them: compile the extended system with "
+            f"measured_states={wanted} (this one measures {list(names)})")
+    return chains, [names.index(states[k]) for k, _, _ in chains]
 
 
 def design_line(key: str, values) -> str:
