@@ -39,10 +39,8 @@ def test_observer_update_is_the_exact_discretization(order):
 
 def test_core_signal_matches_python_signal():
     sig = pr.Constant(1.5) + pr.Sine(2.0, 3.0, 0.4) + pr.Table([0.0, 1.0, 2.0], [0.0, 4.0, -1.0])
-    from pi_robust.loop import signal_specs
-
-    c, sines, tables, steps = signal_specs([sig])[0]
-    core = _core.Signal(c, sines, [_core.Table(t, v) for t, v in tables], steps)
+    core = sig._to_core()
+    assert isinstance(core, _core.Signal)
     t = np.linspace(-1, 3, 101)
     np.testing.assert_allclose(core.evaluate(t), sig(t), rtol=1e-14, atol=1e-14)
 

@@ -5,16 +5,13 @@ import pytest
 import sympy as sp
 
 import pi_robust as pr
-from pi_robust import _core
-from pi_robust.loop import signal_specs
 
 POLES = [(-10, -10), (-50,) * 4]
 PAPER_D = [pr.Constant(5.0), pr.Sine(10.0, 5.0), pr.Sine(20.0, 10.0)]
 
 
 def core_signal(sig):
-    c, sines, tables, steps = signal_specs([sig])[0]
-    return _core.Signal(c, sines, [_core.Table(t, v) for t, v in tables], steps)
+    return sig._to_core()
 
 
 @pytest.mark.parametrize("order", [1, 2, 3, 5, 8])

@@ -10,7 +10,7 @@ from typing import Callable, Optional, Sequence, Tuple
 import numpy as np
 from scipy.linalg import block_diag
 
-from . import _core, design, monitoring
+from . import design, monitoring
 from ._validation import real, real_array, vector
 from .signals import Constant, Signal, Step, Sum, as_signals
 
@@ -604,13 +604,7 @@ class SampledStep:
     @staticmethod
     def _core_signals(signals):
         """The reference signals as C++ signals (their derivatives per sample), or None."""
-        if signals is None:
-            return None
-        out = []
-        for sig in signals:
-            c, sines, tables, steps = sig._spec()
-            out.append(_core.Signal(c, sines, [_core.Table(t, v) for t, v in tables], steps))
-        return out
+        return None if signals is None else [sig._to_core() for sig in signals]
 
     @property
     def time(self) -> float:

@@ -462,7 +462,7 @@ def input_integrators(integrators, n_inputs, sample_time):
     [[[1.0]], [[0.1, 0.0]], [[1.0], [0.0]], [[0.05, 0.0], [0.0, 1.0]]]
     """
     ts = real(sample_time, "sample_time", positive=True)
-    l = integer(n_inputs, "n_inputs", minimum=1)
+    n_in = integer(n_inputs, "n_inputs", minimum=1)
     pairs = []
     for i, item in enumerate(integrators):
         try:
@@ -470,8 +470,8 @@ def input_integrators(integrators, n_inputs, sample_time):
         except (TypeError, ValueError):
             raise ValueError(f"integrators[{i}] must be a pair (input index, derivative order), got {item!r}") from None
         j, k = integer(j, f"integrators[{i}][0]", minimum=0), integer(k, f"integrators[{i}][1]", minimum=0)
-        if j >= l:
-            raise ValueError(f"integrators[{i}]: input index {j} is out of range for {l} inputs")
+        if j >= n_in:
+            raise ValueError(f"integrators[{i}]: input index {j} is out of range for {n_in} inputs")
         pairs.append((j, k))
     position = {}
     for i, (j, k) in enumerate(pairs):
@@ -486,7 +486,7 @@ def input_integrators(integrators, n_inputs, sample_time):
         if missing:
             raise ValueError(f"integrators: input {j} has orders up to {top} but not {missing} (each of 0 .. k - 1 once)")
     nx = len(pairs)
-    n = nx + l
+    n = nx + n_in
     M = np.zeros((n, n))
     for (j, k), i in position.items():
         # d/dt u_j^(k) = u_j^(k+1): the next state of the chain, or the extended input at its top
@@ -496,7 +496,7 @@ def input_integrators(integrators, n_inputs, sample_time):
     W[:n, n:] = np.eye(n)
     E = scipy.linalg.expm(W * ts)
     step, mean = E[:n, :n], E[:n, n:] / ts
-    rows = [position[(j, 0)] if j in orders else nx + j for j in range(l)]
+    rows = [position[(j, 0)] if j in orders else nx + j for j in range(n_in)]
     A, B = step[:nx, :nx].copy(), step[:nx, nx:].copy()
     C, D = mean[rows, :nx].copy(), mean[rows, nx:].copy()
     return A, B, C, D

@@ -33,6 +33,7 @@ from typing import Any
 
 import numpy as np
 
+from . import _core
 from ._validation import is_real_scalar, real, vector
 
 __all__ = [
@@ -178,6 +179,12 @@ class Signal:
                 [(float(t), float(h), float(w), int(n)) for t, h, w, n in self._steps()])
         self._spec_cache = spec
         return spec
+
+    def _to_core(self):
+        """The signal as a C++ signal (``pi_robust._core.Signal``: its value and exact
+        derivatives at any time, as the loops evaluate it)."""
+        c, sines, tables, steps = self._spec()
+        return _core.Signal(c, sines, [_core.Table(t, v) for t, v in tables], steps)
 
     # -- arithmetic ---------------------------------------------------------
     def __add__(self, other: Any) -> Sum:
