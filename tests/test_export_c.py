@@ -442,14 +442,16 @@ def test_every_model_the_suite_compiles_exports_and_reproduces_the_cpp_step(tmp_
 
 def test_a_dynamic_extension_exports_its_plant_side_and_it_reproduces_sampled_step(tmp_path, compiled):
     """Issue 21: the extended unicycle's export has P_plant_step, SampledStep in C: the plant's
-    measurements (x, y) in, the plant's inputs (v, w) out, the speed integrator inside. On 300
-    samples of a closed-loop run (one missing sample) it gives SampledStep's inputs to 1e-13
-    relative and the same status bits, and its integrator the same value; a plant with no
-    extension exports no plant side (the paper's, above)."""
+    measurements (x, y) in, the plant's inputs (v, w) out, the speed integrator inside. On 320
+    samples of a closed-loop run (one missing sample; from sample 300 on, x read 1 m too far,
+    so the speed is driven through v = 0, the extension's singular surface: det Gamma = v) it
+    gives SampledStep's inputs to 1e-13 relative and the same status bits, the singular
+    decoupling flagged from the crossing on in both, and its integrator the same value; a plant
+    with no extension exports no plant side (the paper's, above)."""
     plant = compiled["unicycle"]
     ctrl = pr.IoLinearizingController(plant, [(-2.0, -2.0)] * 2, observer_bandwidth=30.0, reference=(0.3, 0.2),
                                       observer_form="current")
-    ts, n = 1e-3, 300
+    ts, n = 1e-3, 320
     step = ctrl.to_step(ts)
     x = np.zeros(3)  # the unicycle as written, driven by the step (k_w = 1, no slip)
     ys, want_u, want_status = [], [], []
@@ -458,11 +460,16 @@ def test_a_dynamic_extension_exports_its_plant_side_and_it_reproduces_sampled_st
         y = x[:2].copy()
         if k == 120:
             y[0] = np.nan
+        if k >= 300:
+            y[0] += 1.0
         u = step.step(y)
         ys.append(y), want_u.append(u), want_status.append(step.last_evaluation()["status"])
         x = x + ts * np.array([u[0] * np.cos(x[2]), u[0] * np.sin(x[2]), u[1]])
     ys, want_u = np.array(ys), np.array(want_u)
     assert want_status[120] & 1 and not want_status[119]
+    singular = [k for k, st in enumerate(want_status) if st & pr.loop.STATUS_BITS["singular_decoupling"]]
+    assert 300 < singular[0] < 310 and singular == list(range(singular[0], n))
+    assert step.integrator_state[0] < 0.0  # (the held extended input keeps the speed falling)
     h, c = ctrl.export_c(tmp_path, ts, prefix="uni")
     assert "uni_plant_step" in h.read_text() and "#define UNI_NP 2" in h.read_text()
     wrapper = tmp_path / "uni_size.c"

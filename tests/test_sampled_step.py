@@ -194,7 +194,7 @@ def test_a_quadrotor_run_starting_at_zero_thrust_is_refused_by_name(compiled):
     """The extension's own singularity (issue 21, item 4): at zero thrust no torque reaches X or
     Y (Gamma's rank drops) and the attitude cannot be read off the chains (the reconstruction
     divides by T). A run starting there is refused before it starts, naming the state. (A run
-    whose thrust integrator crosses zero mid-flight is not flagged: docs/user_guide/models.rst.)"""
+    whose thrust crosses zero mid-flight: the next test.)"""
     plant = compiled["quadrotor"]
     ctrl = pr.IoLinearizingController(plant, [(-2.0,) * 4] * 3 + [(-2.0,) * 2], observer_bandwidth=60.0)
     x0 = np.array(plant.operating_point, dtype=float)
@@ -204,3 +204,30 @@ def test_a_quadrotor_run_starting_at_zero_thrust_is_refused_by_name(compiled):
     x0[12] = 1e-3 * plant.parameters["m"] * plant.parameters["g"]  # just above: the run starts
     res = pr.simulate(plant, ctrl, t_final=0.05, dt=1e-3, x0=x0)
     assert np.isfinite(res.u).all() and res.t[-1] == pytest.approx(0.05)
+
+
+@pytest.mark.parametrize("sample_time", [None, 1e-3])
+def test_a_quadrotor_whose_thrust_crosses_zero_mid_flight_is_stopped_by_name(compiled, sample_time):
+    """det Gamma = c T**2 cos(phi) / cos(theta) keeps its sign through T = 0, and the discrete
+    evaluations step over the surface, where Gamma is regular again: a 20 m drop asked in one Z
+    step drove T to -16 N with no flag before the law watched the sign of T (a factor of det
+    Gamma, ControlAffineSystem.singular_factors). Now the run stops at the crossing, in both loop
+    modes, naming the factor and its values, with T still positive at the last record; a 1 m
+    drop, whose thrust stays above 3.8 N, runs through."""
+    plant = compiled["quadrotor"]
+    poles = [(-4.0,) * 4] * 3 + [(-4.0,) * 2]
+    mg = plant.parameters["m"] * plant.parameters["g"]
+    drop = pr.IoLinearizingController(plant, poles, observer_bandwidth=60.0, reference=(0.0, 0.0, -20.0, 0.0))
+    with pytest.raises(pr.SimulationDiverged, match=r"x\^ crossed a surface where it is singular .* factors of det "
+                                                     r"Gamma that can vanish, .*: T = 4\.905 -> "):
+        pr.simulate(plant, drop, t_final=1.0, dt=1e-4, sample_time=sample_time)
+    try:
+        pr.simulate(plant, drop, t_final=1.0, dt=1e-4, sample_time=sample_time)
+    except pr.SimulationDiverged as stop:
+        thrust = stop.result.x[12]
+        assert abs(thrust[-1]) < 0.05 * mg and thrust.min() > -0.05 * mg  # (sampled: T crosses within a hold)
+        assert 0.05 < stop.time < 0.1
+        assert plant.singular_factor_values(stop.result.x[:, 0]) == pytest.approx([mg, 1.0, 1.0], rel=1e-14)
+    gentle = pr.IoLinearizingController(plant, poles, observer_bandwidth=60.0, reference=(0.0, 0.0, -1.0, 0.0))
+    res = pr.simulate(plant, gentle, t_final=2.0, dt=1e-4, sample_time=sample_time)
+    assert res.t[-1] == pytest.approx(2.0) and res.x[12].min() > 3.5 and -1.5 < res.x[2, -1] < -0.5

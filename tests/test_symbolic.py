@@ -309,6 +309,26 @@ def test_the_quadrotor_is_extended_by_its_thrust_twice_and_is_singular_at_zero_t
         s.check_operating_point(at_zero_thrust)
 
 
+def test_singular_factors_are_the_factors_of_det_gamma_that_can_vanish():
+    """ControlAffineSystem.singular_factors, against det Gamma written out by hand: the extended
+    quadrotor's det Gamma = T**2 cos(phi) / (Ix Iy Iz m**3 cos(theta)) gives T, cos(phi) and
+    cos(theta) (the factor sin**2 + cos**2 sympy's factor leaves is a constant, dropped); the
+    extended unicycle's k_w v gives v; a det Gamma that is constant (the damped two-mass chain)
+    or bounded away from zero (2 + cos(x2): [1, 3]) gives none."""
+    quad = systems.quadrotor().dynamic_extension().system
+    T, ph, th = (quad.states[k] for k in (12, 6, 7))
+    assert set(quad.singular_factors) == {T, sp.cos(ph), sp.cos(th)}
+    assert sp.simplify(quad.decoupling_matrix.det() * sp.cos(th) / (T**2 * sp.cos(ph))).free_symbols == set()
+    uni = systems.unicycle().dynamic_extension(operating_point={"v": 0.5}).system
+    assert uni.singular_factors == (uni.states[3],)
+    assert systems.damped_two_mass().singular_factors == ()
+    x1, x2, u = sp.symbols("x1 x2 u")
+    bounded = ControlAffineSystem([x1, x2], [u], [x2, -x1], [[0], [2 + sp.cos(x2)]], [x1])
+    assert bounded.singular_factors == ()
+    vanishing = ControlAffineSystem([x1, x2], [u], [x2, -x1], [[0], [x1 * (1 + x2**2)]], [x1])
+    assert vanishing.singular_factors == (x1,)
+
+
 def test_the_extended_unicycle_has_det_gamma_v_and_its_slip_enters_both_chains():
     """systems.unicycle(): Gamma of rank 1 everywhere; extended in v, Gamma = [[cos th, -k_w v
     sin th], [sin th, k_w v cos th]], det Gamma = k_w v (sympy, exactly), and the heading slip

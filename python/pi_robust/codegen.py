@@ -326,8 +326,29 @@ def _mechanical_items(system, mech) -> dict:
                       + [(f"G({i}, {j})", raw(g_raw[nq + i, j])) for i in range(nq) for j in range(nu)])
     items["dmap"] = [(f"M({i}, {j})", raw(m_rows[i][j])) for i in range(ny + ne) for j in range(nq)]
     items["emat"] = [(f"Ea_({i}, {j})", raw(E_a[i, j])) for i in range(nq) for j in range(nd)]
+    items["singular"] = [(f"s({k})", raw(e)) for k, e in enumerate(system.singular_factors)]
     items["constants"] = [(str(sym), sp.sympify(expr).xreplace(sub)) for expr, sym in hoist.table.items()]
     return items
+
+
+def _singular_code(system, items) -> Tuple[str, str]:
+    """The NSF constant and the `singular_factors` method of a generated model (none where
+    det Gamma has no factor that can vanish): ControlAffineSystem.singular_factors, watched by
+    the controller's law (model.hpp)."""
+    block = items["singular"]
+    constant = (f"  static constexpr int NSF = {len(block)};  // factors of det Gamma that can vanish "
+                f"(singular_factors)")
+    if not block:
+        return constant, ""
+    names = ", ".join(str(e) for e in system.singular_factors).replace("*/", "* /")
+    return constant, f"""
+  /// The factors of det Gamma(x) that can vanish, {names}: the controller's law flags a
+  /// sign change of any of them between evaluations (kSingularDecoupling; pi_robust/model.hpp).
+  void singular_factors(const State& x, Eigen::Matrix<S, NSF, 1>& s) const noexcept {{
+    (void)x;
+{_cse_block(block)}
+  }}
+"""
 
 
 def _mechanical_header(system, mech) -> str:
@@ -341,7 +362,8 @@ def _mechanical_header(system, mech) -> str:
         _cse_block(items[key]) for key in ("drift", "accel", "dyn", "gmat", "lin", "joint", "dmap", "emat",
                                            "constants"))
     n_const = len(items["constants"])
-    lanes = lane_capable("\n".join([drift, accel, dyn, gmat, lin, joint]))
+    nsf, singular = _singular_code(system, items)
+    lanes = lane_capable("\n".join([drift, accel, dyn, gmat, lin, joint, singular]))
 
     def arr(values):
         return ", ".join(str(v) for v in values)
@@ -376,6 +398,7 @@ class {name}Tpl {{
   static constexpr int NZD = 0;
   static constexpr int NP = {len(params)};
   static constexpr int NC = {sum(system.relative_degree) + 2 * ne};
+{nsf}
   static constexpr std::array<int, NY> relative_degree{{{{{arr(system.relative_degree)}}}}};
   static constexpr std::array<int, NY> output_coordinate{{{{{arr(mech["output_coordinates"])}}}}};
   static constexpr std::array<int, NE> extra_coordinate{{{{{arr(mech["extra_coordinates"])}}}}};
@@ -440,7 +463,7 @@ class {name}Tpl {{
     (void)x;
 {lin}
   }}
-
+{singular}
   /// The same, with the drift a(q, q') and input matrix G(q, q') of the accelerations, all from
   /// one block of shared subexpressions (the controller's law needs all four at one point).
   void linearization(const State& x, Output& alpha, Decoupling& gamma, Position& a,
@@ -513,6 +536,7 @@ def _general_items(system, rec) -> dict:
     m_rows = sp.Matrix([list(sp.Matrix([chains_raw[i][r - 1]]).jacobian(x)) for i, r in enumerate(system.relative_degree)])
     ME = m_rows * E
     items["dmap"] = [(f"ME({i}, {k})", coded(ME[i, k])) for i in range(ny) for k in range(nd)]
+    items["singular"] = [(f"s({k})", coded(e)) for k, e in enumerate(system.singular_factors)]
     if rec.solution is not None:
         # the closed-form x^ = Phi^-1: s(k) for every unknown state, in terms of the chains and
         # the known entries of s (measured states, zero-dynamics coordinates)
@@ -593,7 +617,8 @@ def _general_header(system, rec) -> str:
         method = f"Newton's method (at most {NEWTON_ITERATIONS} iterations)"
     consts = _cse_block(model["constants"])
     n_const = len(model["constants"])
-    lanes = lane_capable("\n".join([dyn, lin, meas, outp, zrate]))
+    nsf, singular = _singular_code(system, model)
+    lanes = lane_capable("\n".join([dyn, lin, meas, outp, zrate, singular]))
     lane_note = ("lane-capable: the batch steps several runs of it at once (pi_robust/lanes.hpp), the "
                  "reconstruction and the least squares lane by lane" if lanes else
                  "not lane-capable (its expressions need more than arithmetic and pi_robust::math)")
@@ -635,6 +660,7 @@ class {name}Tpl {{
   static constexpr int NZD = {nzd};
   static constexpr int NP = {len(params)};
   static constexpr int NC = {nc};
+{nsf}
   static constexpr int kNewtonIterations = {NEWTON_ITERATIONS};
   static constexpr std::array<int, NY> relative_degree{{{{{arr(system.relative_degree)}}}}};
   static constexpr std::array<int, NY> output_coordinate{{{{{arr(range(ny))}}}}};
@@ -684,7 +710,7 @@ class {name}Tpl {{
     (void)x;
 {lin}
   }}
-
+{singular}
   /// x^ = Phi^-1(chains, measured states, zeta); x_hat holds the warm start on entry.
   MaskOf<S> reconstruct(const Measurement& y, const Chains& chains, const ZeroState& zeta,
                         State& x_hat) const noexcept {{
@@ -1530,6 +1556,18 @@ class CompiledModel:
     def measure(self, x) -> np.ndarray:
         """The sensor vector of state `x` (noise-free), by the generated code."""
         return self._core.measure(vector(x, "x", self.n_states))
+
+    def singular_factor_values(self, x) -> np.ndarray:
+        """The factors of det Gamma that can vanish (``system.singular_factors``: the surfaces
+        the controller's law watches) at state `x`, with this instance's parameters; empty where
+        there are none. A sign that differs from the start's means the state is beyond one."""
+        x = vector(x, "x", self.n_states)
+        factors = self.system.singular_factors
+        if not factors:
+            return np.zeros(0)
+        subs = {p: self._parameters[str(p)] for p in self.system.params}
+        fn = sp.lambdify([self.system.states], [sp.sympify(e).subs(subs) for e in factors], "numpy")
+        return np.array(fn(x), dtype=float)
 
     def output(self, x) -> np.ndarray:
         """The controlled outputs h(x), by the generated code."""

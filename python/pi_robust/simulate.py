@@ -151,8 +151,24 @@ def simulate(
     info = functools.partial(_loop.run_info, loop, run, log, dt=dt, t_final=t_final, record_every=record_every)
     result = _loop.result(log, info)
     if log["diverged"]:
-        raise SimulationDiverged(log["message"], log["failure_time"], result)
+        raise SimulationDiverged(_name_singular_factors(log["message"], loop.plant, result), log["failure_time"],
+                                 result)
     return result
+
+
+def _name_singular_factors(message: str, plant, result) -> str:
+    """A stop at a singular Gamma, for a generated model that watches factors of det Gamma: the
+    message names them and their values at the first and the last recorded x^."""
+    values = getattr(plant, "singular_factor_values", None)
+    if values is None or "det Gamma" not in message or result.x_hat.shape[1] == 0:
+        return message
+    factors = plant.system.singular_factors
+    if not factors:
+        return message
+    first, last = values(result.x_hat[:, 0]), values(result.x_hat[:, -1])
+    named = ", ".join(f"{f} = {a:.4g} -> {b:.4g}" for f, a, b in zip(factors, first, last))
+    return (f"{message}. This model's factors of det Gamma that can vanish, from t = {result.t[0]:.6g} s to the "
+            f"last record t = {result.t[-1]:.6g} s: {named}")
 
 
 def simulate_open_loop(plant, *, t_final: float, dt: float, input=None, disturbance=None, x0=None,

@@ -46,6 +46,24 @@ __all__ = [
 _ZERO_TOL = 1e-10  # |value| / scale under which a numerically evaluated Lie derivative counts as 0
 
 
+def _bounded_away_from_zero(expr: sp.Expr, states) -> bool:
+    """Whether `expr` provably never vanishes for real states: sympy says it is positive or
+    negative with the states real (1 + x2**2), or, with every sin and cos replaced by the interval
+    [-1, 1], it becomes a number or an interval that excludes 0 (2 + cos(x2): [1, 3])."""
+    real = expr.xreplace({s: sp.Dummy(s.name, real=True) for s in states})
+    if real.is_positive or real.is_negative:
+        return True
+    try:
+        bounds = expr.replace(lambda e: isinstance(e, (sp.sin, sp.cos)), lambda e: sp.AccumBounds(-1, 1))
+        if bounds.free_symbols:
+            return False
+        if isinstance(bounds, sp.AccumBounds):
+            return bool(bounds.min > 0 or bounds.max < 0)
+        return bool(bounds.is_nonzero)
+    except (TypeError, ValueError, NotImplementedError):
+        return False
+
+
 def _symbol_list(items, name) -> Tuple[sp.Symbol, ...]:
     if isinstance(items, (str, bytes)) or not isinstance(items, (Sequence, sp.MatrixBase)):
         raise TypeError(f"{name} must be a sequence of sympy Symbols, got {items!r}")
@@ -510,6 +528,38 @@ class ControlAffineSystem:
     def decoupling_matrix(self) -> sp.Matrix:
         """Gamma(x) = [L_{g_j} L_f^{r_i - 1} h_i] (eq. 4), parameters substituted."""
         return self._analysis[1].subs(self.params)
+
+    @cached_property
+    def singular_factors(self) -> Tuple[sp.Expr, ...]:
+        """The factors of det Gamma(x) that can vanish (parameters symbolic): the surfaces where
+        the linearizing law is undefined. det Gamma is written as a product (sympy's factor,
+        numerator and denominator), and each factor that depends on the state and is not bounded
+        away from zero (sin and cos taken as [-1, 1]) is kept, in the order of the product. The
+        quadrotor extended: det Gamma = c T**2 cos(phi) / cos(theta), factors (T, cos(phi),
+        cos(theta)) -- zero thrust, roll at 90 degrees, pitch at 90 degrees. The controller
+        flags a sign change of any of them between evaluations as kSingularDecoupling: the
+        discrete evaluations can step over such a surface (T**2 keeps its sign through T = 0,
+        and Gamma is regular again beyond it), so a small pivot alone would not see it. Empty
+        where det Gamma is a constant (the three-mass chain) or bounded away from zero."""
+        gamma = self._analysis[1]
+        det = gamma[0, 0] if gamma.shape == (1, 1) else gamma.det(method="berkowitz")
+        try:  # (not simplify: 0.05 s instead of 0.7 s for the quadrotor, whose factors it gives)
+            det = sp.factor(det)
+        except (sp.PolynomialError, NotImplementedError):  # not a rational function of its generators
+            pass
+        states = set(self.states)
+        first = dict(zip(self.states, self._numeric_points[0]))
+        out = []
+        for term in sp.Mul.make_args(det):
+            base, _ = term.as_base_exp()
+            if not base.free_symbols & states or _bounded_away_from_zero(base, states):
+                continue
+            if any(self._is_zero(base - o) or self._is_zero(base + o) for o in out):  # a surface watched already
+                continue
+            if self._is_zero(base - base.subs(self.params).subs(first)):  # a constant (sin**2 + cos**2)
+                continue
+            out.append(base)
+        return tuple(out)
 
     @property
     def alpha(self) -> sp.Matrix:

@@ -2,8 +2,9 @@
 // and one zero-dynamics coordinate the controller integrates. Checks the layout (bank + zeta),
 // the continuous derivative and the per-sample RK4 of zeta against their closed forms, the
 // refused discretization without a sample time, a held input when the reconstruction fails,
-// no heap allocation in step(), and a closed loop whose zeta estimate converges at the rate of
-// the zero dynamics.
+// no heap allocation in step(), a closed loop whose zeta estimate converges at the rate of
+// the zero dynamics, and (a second model, Gamma = x) a law that holds its input where x^ stepped
+// over the singular surface x = 0, in double and in lanes.
 //
 //   x1' = -x1 + x2 + u + d,  x2' = x1 - 2 x2,  y = x1:  r = 1 < n = 2, zero dynamics x2' = -2 x2.
 
@@ -176,6 +177,93 @@ void zeta_estimate_converges_at_the_zero_dynamics_rate() {
   }
 }
 
+/// y' = x u + d, y = x: Gamma = x, singular on the surface x = 0, which a law evaluated at
+/// discrete points steps over to a Gamma that is regular again (model.hpp: NSF and
+/// singular_factors, det Gamma's factors that can vanish). A template on its scalar type, so
+/// that W controllers of it run side by side in lanes.
+template <class S>
+struct CrossingTpl {
+  using Scalar = S;
+  static constexpr int NX = 1, NU = 1, NY = 1, ND = 1, NM = 1, NE = 0, NZD = 0, NSF = 1;
+  static constexpr std::array<int, 1> relative_degree{{1}};
+  static constexpr std::array<int, 1> output_coordinate{{0}};
+  using State = Eigen::Matrix<S, 1, 1>;
+  using Input = State;
+  using Output = State;
+  using Decoupling = State;
+  using Disturbance = State;
+  using Measurement = State;
+  using Estimates = State;
+  using Chains = State;
+  using ZeroState = Eigen::Matrix<S, 0, 1>;
+  template <class T>
+  using Rebind = CrossingTpl<T>;
+  static CrossingTpl gather(const CrossingTpl<double>* const*) { return {}; }
+  CrossingTpl<double> lane(int) const { return {}; }
+
+  void measure(const State& x, Measurement& y) const noexcept { y = x; }
+  void output(const State& x, Output& y) const noexcept { y = x; }
+  void dynamics(const State& x, const Input& u, const Disturbance& d, State& dx) const noexcept {
+    dx(0) = x(0) * u(0) + d(0);
+  }
+  void linearization(const State& x, Output& alpha, Decoupling& gamma) const noexcept {
+    alpha(0) = S(0.0);
+    gamma(0, 0) = x(0);
+  }
+  pi_robust::MaskOf<S> reconstruct(const Measurement&, const Chains& chains, const ZeroState&, State& x) const noexcept {
+    x(0) = chains(0);
+    return pi_robust::MaskOf<S>(true);
+  }
+  void singular_factors(const State& x, Eigen::Matrix<S, 1, 1>& s) const noexcept { s(0) = x(0); }
+  void disturbance_estimate(const State&, const Estimates& eta, Disturbance& d) const noexcept { d = eta; }
+};
+
+void a_crossed_singular_surface_holds_the_input() {
+  using Model = CrossingTpl<double>;
+  using C = pi_robust::IoLinearizingController<Model, pi_robust::PiObservers>;
+  typename C::FeedbackGains K;
+  K << 5.0;
+  const C c(Model{}, C::ObserverGains(butterworth_gains(2, 50.0)), K, C::Output(0.0));
+  PR_CHECK(C::NSF == 1);
+  const C::ObserverState z = C::ObserverState::Zero();
+  // x^ = y: 0.5, then -0.25 (x = 0 stepped over: Gamma = -0.25 is regular), -0.5, then 0.75
+  const double ys[4] = {0.5, -0.25, -0.5, 0.75};
+  const unsigned want[4] = {pi_robust::kNominal, pi_robust::kSingularDecoupling, pi_robust::kSingularDecoupling,
+                            pi_robust::kNominal};
+  C::Evaluation ev = c.initial_evaluation();
+  PR_CHECK(ev.side(0) == 0.0);  // nothing to compare with at the first evaluation
+  double u[4], side[4];
+  for (int k = 0; k < 4; ++k) {
+    c.law(C::Measurement(ys[k]), z, ev);
+    u[k] = ev.u(0);
+    side[k] = ev.side(0);
+    PR_CHECK(ev.status == want[k]);
+  }
+  PR_CHECK_NEAR(u[0], -5.0 * 0.5 / 0.5, 1e-15);  // v / Gamma, v = -K y (y_ref = 0, eta^ = 0)
+  PR_CHECK(u[1] == 0.0 && u[2] == 0.0);          // the held input (zero before any step)
+  PR_CHECK_NEAR(u[3], -5.0, 1e-15);              // back on the side it started: the law again
+  PR_CHECK(side[0] == 0.5 && side[1] == 0.5 && side[2] == 0.5 && side[3] == 0.75);  // kept while flagged
+#if defined(PI_ROBUST_HAS_LANES)
+  // the same decisions per lane: lane 0 steps over x = 0, lane 1 stays on its side
+  using LC = pi_robust::IoLinearizingController<CrossingTpl<pi_robust::Lanes<2>>, pi_robust::PiObservers>;
+  const C* pair[2] = {&c, &c};
+  const LC g = LC::gather(pair);
+  LC::Evaluation lev = g.initial_evaluation();
+  const LC::ObserverState lz = LC::ObserverState::Zero();
+  const double other[4] = {0.5, 0.25, 0.5, 0.75};
+  for (int k = 0; k < 4; ++k) {
+    LC::Measurement y;
+    pi_robust::set_lane_of(y, 0, Eigen::Matrix<double, 1, 1>(ys[k]));
+    pi_robust::set_lane_of(y, 1, Eigen::Matrix<double, 1, 1>(other[k]));
+    g.law(y, lz, lev);
+    PR_CHECK(lev.status[0] == want[k] && lev.status[1] == pi_robust::kNominal);
+    PR_CHECK(pi_robust::lane_of(lev.u, 0)(0) == u[k]);
+    PR_CHECK(pi_robust::lane_of(lev.side, 0)(0) == side[k] && pi_robust::lane_of(lev.side, 1)(0) == other[k]);
+    PR_CHECK_NEAR(pi_robust::lane_of(lev.u, 1)(0), -5.0, 1e-15);
+  }
+#endif
+}
+
 }  // namespace
 
 int main() {
@@ -184,5 +272,6 @@ int main() {
   failed_reconstruction_holds_the_input();
   no_allocation_in_step();
   zeta_estimate_converges_at_the_zero_dynamics_rate();
+  a_crossed_singular_surface_holds_the_input();
   return pi_robust_test::finish("test_general_model");
 }

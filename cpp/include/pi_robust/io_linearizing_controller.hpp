@@ -186,7 +186,9 @@ enum ControlStatus : unsigned {
   kNominal = 0u,
   kMeasurementMissing = 1u,   ///< a measurement was NaN/inf: replaced by the observer's prediction
   kSaturated = 2u,            ///< u was clipped to the input limits
-  kSingularDecoupling = 4u,   ///< Gamma(x^) near-singular (pivot ratio below min_rcond): previous input held
+  kSingularDecoupling = 4u,   ///< Gamma(x^) near-singular (pivot ratio below min_rcond), or x^ crossed a
+                              ///< surface where it is singular (a model's singular_factors changed
+                              ///< sign): previous input held
   kNonFiniteInput = 8u,       ///< the law gave a non-finite u: the previous input is held
   kNotDiscretized = 16u,      ///< `step` was called before `set_discretization`: observers not advanced
   kReconstructionFailed = 32u,  ///< x^ = Phi^-1(...) could not be computed (no convergence, singular
@@ -208,6 +210,10 @@ struct ControlEvaluation {
       Eigen::Matrix<S, Model::NY + Model::NE, 1>::Zero();  ///< observer inputs: v_i, then a_j
   Eigen::Matrix<S, Model::NX, 1> x_hat = Eigen::Matrix<S, Model::NX, 1>::Zero();  ///< x^
   StatusOf<S> status{kNominal};  ///< ControlStatus flags (one per lane for S = Lanes<W>)
+  /// The model's singular factors (det Gamma's that can vanish, model.hpp) at the last evaluation
+  /// that gave an input (0: none yet): the law compares their signs with the new ones.
+  Eigen::Matrix<S, detail::singular_factor_count<Model>(), 1> side =
+      Eigen::Matrix<S, detail::singular_factor_count<Model>(), 1>::Zero();
 };
 
 namespace detail {
@@ -254,6 +260,7 @@ class IoLinearizingController {
  public:
   static constexpr int NX = Model::NX, NU = Model::NU, NY = Model::NY, NM = Model::NM;
   static constexpr int ND = Model::ND, NE = Model::NE, NO = NY + NE, NZD = Model::NZD;
+  static constexpr int NSF = detail::singular_factor_count<Model>();  ///< det Gamma factors watched (model.hpp)
   static constexpr bool integral = Observers::integral;
   using Kind = Observers;
   using Scalar = ScalarOf<Model>;  ///< double, or Lanes<W> for W controllers side by side
@@ -341,6 +348,7 @@ class IoLinearizingController {
       set_lane_of(g.last_.w, l, c.last_.w);
       set_lane_of(g.last_.x_hat, l, c.last_.x_hat);
       set_lane(g.last_.status, l, c.last_.status);
+      set_lane_of(g.last_.side, l, c.last_.side);
       set_lane_of(g.u_min_, l, c.u_min_);
       set_lane_of(g.u_max_, l, c.u_max_);
       set_lane_of(g.held_u_, l, c.held_u_);
@@ -529,24 +537,35 @@ class IoLinearizingController {
     }
     Status status{kNominal};
     Input u = v - alpha;
+    // a singular surface stepped over: a factor of det Gamma with another sign than at the last
+    // evaluation that gave an input (the product of the two values is negative)
+    [[maybe_unused]] Mask crossed(false);
+    [[maybe_unused]] Eigen::Matrix<Scalar, NSF, 1> factors;
+    if constexpr (NSF > 0) {
+      model_.singular_factors(ev.x_hat, factors);
+      for (int k = 0; k < NSF; ++k) crossed |= factors(k) * ev.side(k) < 0.0;
+    }
     if constexpr (!is_lanes_v<Scalar>) {
       if (!reconstructed) {
         status |= kReconstructionFailed;
         u = held_u_;
-      } else if (!(detail::solve_partial_pivot<NY>(gamma, u) >= min_rcond_)) {
+      } else if (crossed || !(detail::solve_partial_pivot<NY>(gamma, u) >= min_rcond_)) {
         status |= kSingularDecoupling;
         u = held_u_;
       } else if (!u.allFinite()) {
         status |= kNonFiniteInput;
         u = held_u_;
+      } else if constexpr (NSF > 0) {
+        ev.side = factors;
       }
     } else {  // the same decisions per lane
-      const Mask invertible = detail::solve_partial_pivot<NY>(gamma, u) >= min_rcond_;
+      const Mask invertible = (detail::solve_partial_pivot<NY>(gamma, u) >= min_rcond_) & !crossed;
       const Mask finite = all_finite(u);
       status |= flag(!reconstructed, kReconstructionFailed);
       status |= flag(reconstructed & !invertible, kSingularDecoupling);
       status |= flag(reconstructed & invertible & !finite, kNonFiniteInput);
       const Mask good = reconstructed & invertible & finite;
+      if constexpr (NSF > 0) select_into(good, factors, ev.side);
       if (!all_of(good)) {
         Input held = held_u_;
         select_into(good, u, held);

@@ -31,6 +31,12 @@
 //   extras    (NE > 0) nominal_acceleration(x, u, a), or the joint
 //             linearization(x, alpha, gamma, a, G) (a + G u: the accelerations; used if present)
 //   optional  operating_point(x)                the state the reconstruction is warm-started from
+//             NSF, singular_factors(x, s)       s = the NSF factors of det Gamma(x) that can vanish
+//                                               (Eigen::Matrix<Scalar, NSF, 1>): the law flags a sign
+//                                               change of any of them between evaluations
+//                                               (kSingularDecoupling), as discrete evaluations can step
+//                                               over a singular surface (the quadrotor's T = 0, where
+//                                               det Gamma ~ T^2 keeps its sign); NSF = 0 if absent
 //
 // Models are immutable after construction (parameters, constants); everything per run lives in
 // the controller and the loop.
@@ -233,6 +239,11 @@ PI_ROBUST_MODEL_TRAIT(has_nominal_acceleration,
                                                 std::declval<Eigen::Matrix<ScalarOf<M>, M::NQ, 1>&>())))
 PI_ROBUST_MODEL_TRAIT(has_operating_point,
                       std::declval<const M&>().operating_point(std::declval<typename M::State&>()))
+PI_ROBUST_MODEL_TRAIT(has_singular_count, M::NSF)
+PI_ROBUST_MODEL_TRAIT(has_singular_factors,
+                      std::declval<const M&>().singular_factors(
+                          std::declval<const typename M::State&>(),
+                          std::declval<Eigen::Matrix<ScalarOf<M>, M::NSF, 1>&>()))
 
 /// Whether the model offers the optional joint evaluation `linearization(x, alpha, gamma, a, G)`:
 /// alpha and Gamma together with the drift a(x) and input matrix G(x) of the accelerations,
@@ -256,6 +267,16 @@ struct has_lanes<M, std::void_t<decltype(M::template Rebind<Lanes<2>>::gather(
 #endif
 
 #undef PI_ROBUST_MODEL_TRAIT
+
+/// How many factors of det Gamma the law watches: M::NSF, or 0 for a model that does not name it.
+template <class M>
+constexpr int singular_factor_count() {
+  if constexpr (has_singular_count<M>::value) {
+    return M::NSF;
+  } else {
+    return 0;
+  }
+}
 
 template <class M>
 constexpr bool degrees_valid() {
@@ -308,6 +329,11 @@ constexpr bool check_model() {
                         detail::has_joint_linearization<M>::value,
                     "pi_robust model: NE > 0 needs extra_coordinate[NE] and nominal_acceleration(const State&, const "
                     "Input&, Matrix<NQ,1>&) const (or the joint linearization)");
+      static_assert(detail::singular_factor_count<M>() >= 0, "pi_robust model: NSF must be >= 0");
+      if constexpr (detail::singular_factor_count<M>() > 0) {
+        static_assert(detail::has_singular_factors<M>::value,
+                      "pi_robust model: NSF > 0 needs singular_factors(const State&, Matrix<Scalar, NSF, 1>&) const");
+      }
     }
   }
   return true;

@@ -251,8 +251,9 @@ inline std::string stop_message(unsigned status) {
   if (status & kReconstructionFailed)
     return "the state reconstruction x^ = Phi^-1(chains, measured states, zero-dynamics coordinates) failed (no "
            "convergence or a singular Jacobian): the estimates left the region where the chain map can be inverted";
-  return "the decoupling matrix Gamma(x^) became singular to working precision (rcond below min_rcond) or the law "
-         "gave a non-finite input";
+  return "the decoupling matrix Gamma(x^) became singular to working precision (rcond below min_rcond), x^ crossed "
+         "a surface where it is singular (a factor of det Gamma changed sign: the model's singular_factors), or the "
+         "law gave a non-finite input";
 }
 
 // The two loops of run_closed_loop, each a function of its own, so that the continuous one can be
