@@ -303,6 +303,11 @@ def test_the_quadrotor_is_extended_by_its_thrust_twice_and_is_singular_at_zero_t
     np.testing.assert_allclose(s.check_operating_point(),
                                [[0, 0, g / iy, 0], [0, -g / ix, 0, 0], [1 / m, 0, 0, 0], [0, 0, 0, 1 / iz]],
                                rtol=1e-12, atol=1e-12)
+    # det Gamma = T**2 cos(phi) / (Ix Iy Iz m**3 cos(theta)): the factors that can vanish are
+    # T, cos(phi) and cos(theta) (the factor sin**2 + cos**2 sympy's factor leaves is a constant)
+    T, ph, th = (s.states[k] for k in (12, 6, 7))
+    assert set(s.singular_factors) == {T, sp.cos(ph), sp.cos(th)}
+    assert sp.simplify(s.decoupling_matrix.det() * sp.cos(th) / (T**2 * sp.cos(ph))).free_symbols == set()
     at_zero_thrust = np.array(s.operating_point, dtype=float)
     at_zero_thrust[12] = 0.0
     with pytest.raises(ValueError, match="singular at the operating point"):
@@ -310,17 +315,9 @@ def test_the_quadrotor_is_extended_by_its_thrust_twice_and_is_singular_at_zero_t
 
 
 def test_singular_factors_are_the_factors_of_det_gamma_that_can_vanish():
-    """ControlAffineSystem.singular_factors, against det Gamma written out by hand: the extended
-    quadrotor's det Gamma = T**2 cos(phi) / (Ix Iy Iz m**3 cos(theta)) gives T, cos(phi) and
-    cos(theta) (the factor sin**2 + cos**2 sympy's factor leaves is a constant, dropped); the
-    extended unicycle's k_w v gives v; a det Gamma that is constant (the damped two-mass chain)
-    or bounded away from zero (2 + cos(x2): [1, 3]) gives none."""
-    quad = systems.quadrotor().dynamic_extension().system
-    T, ph, th = (quad.states[k] for k in (12, 6, 7))
-    assert set(quad.singular_factors) == {T, sp.cos(ph), sp.cos(th)}
-    assert sp.simplify(quad.decoupling_matrix.det() * sp.cos(th) / (T**2 * sp.cos(ph))).free_symbols == set()
-    uni = systems.unicycle().dynamic_extension(operating_point={"v": 0.5}).system
-    assert uni.singular_factors == (uni.states[3],)
+    """ControlAffineSystem.singular_factors (the extended quadrotor's and unicycle's: in their
+    tests below): a det Gamma that is constant (the damped two-mass chain) or bounded away from
+    zero (2 + cos(x2): [1, 3]; 1 + x2**2 for real x2) gives none; x1 (1 + x2**2) gives x1."""
     assert systems.damped_two_mass().singular_factors == ()
     x1, x2, u = sp.symbols("x1 x2 u")
     bounded = ControlAffineSystem([x1, x2], [u], [x2, -x1], [[0], [2 + sp.cos(x2)]], [x1])
@@ -340,6 +337,7 @@ def test_the_extended_unicycle_has_det_gamma_v_and_its_slip_enters_both_chains()
     x, y, th, v = s.states
     assert s.relative_degree == (2, 2) and s.n_states == s.total_relative_degree == 4
     assert sp.simplify(s.decoupling_matrix.det() - v) == 0
+    assert s.singular_factors == (v,)
     s12 = systems.unicycle(heading_gain=1.2).dynamic_extension(operating_point={"v": 0.5}).system
     assert sp.simplify(s12.decoupling_matrix.det() - 1.2 * v) == 0
     assert sp.simplify(s12.decoupling_matrix - sp.Matrix([[sp.cos(th), -1.2 * v * sp.sin(th)],

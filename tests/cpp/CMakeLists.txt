@@ -2,9 +2,12 @@
 # check helper of test_support.hpp; each prints "name: N passed, N failed" and exits non-zero on
 # any failed check. Run them all with tests/cpp/run.sh.
 
-# -O2 by default; tests/cpp/run.sh --sanitize uses -O0 (a sanitized -O1 or -O2 build of these
-# Eigen-heavy files took g++ 12 tens of minutes to compile).
-set(PI_ROBUST_TEST_OPTIMIZATION "-O2" CACHE STRING "Optimization flag of the C++ tests")
+# -O1 by default: the tests run in 0.2 s, and their build is the cost (test_simulation.cpp
+# 30.4 s at -O1 against 38.5 s at -O2, 2026-12-23); the arithmetic is the same at every level
+# (-ffp-contract=off, no fast math), and the consumer example (examples/cpp) builds the headers
+# at Release with warnings on. tests/cpp/run.sh --sanitize uses -O0 (a sanitized -O1 or -O2
+# build of these Eigen-heavy files took g++ 12 tens of minutes to compile).
+set(PI_ROBUST_TEST_OPTIMIZATION "-O1" CACHE STRING "Optimization flag of the C++ tests")
 set(_pi_robust_test_options ${PI_ROBUST_TEST_OPTIMIZATION})
 # The headers are compiled here as a user who includes them directly (not as a SYSTEM
 # directory) would, with the strict warnings such projects use; a warning fails the build

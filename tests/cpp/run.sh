@@ -1,7 +1,7 @@
 #!/usr/bin/env bash
 # Configure, build and run the C++ tests (ctest) in build/cpp-tests.
 #
-#   tests/cpp/run.sh               -O2 build, all tests
+#   tests/cpp/run.sh               -O1 build (PI_ROBUST_TEST_OPTIMIZATION), all tests
 #   tests/cpp/run.sh --sanitize    the same under ASan + UBSan, in build/cpp-tests-sanitize (without the
 #                                  three tests: tests/cpp/CMakeLists.txt says which and why)
 #   tests/cpp/run.sh --example     then also install the CMake package to a temporary prefix and
