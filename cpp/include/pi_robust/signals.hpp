@@ -242,11 +242,16 @@ class Signal {
       out[0] += height_ + decay * polynomial(0, power);
       for (int k = 1; k <= order; ++k) out[k] += decay * polynomial(k, power);
     }
+    // derivative k >= 1 has the terms tau^(n-k) .. tau^(n-1) only (P_1 = tau^(n-1) / (n-1)!, and
+    // P' - P adds one lower power): for k < n the lower coefficients are exact zeros, and adding
+    // their products to the +0 the sum starts from changes nothing, so they are skipped (the
+    // same result to the bit; 21 products instead of 34 for the paper's orders 3 and 5)
     template <std::size_t N>
     double polynomial(int k, const std::array<double, N>& power) const noexcept {
       const auto& c = coef_[static_cast<std::size_t>(k)];
+      const std::size_t first = (k >= 1 && static_cast<std::size_t>(k) < N) ? N - static_cast<std::size_t>(k) : 0;
       double v = 0.0;
-      for (std::size_t j = 0; j < N; ++j) v += c[j] * power[j];
+      for (std::size_t j = first; j < N; ++j) v += c[j] * power[j];
       return v;
     }
     double time_, height_, omega_;
