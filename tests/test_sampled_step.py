@@ -212,22 +212,19 @@ def test_a_quadrotor_whose_thrust_crosses_zero_mid_flight_is_stopped_by_name(com
     evaluations step over the surface, where Gamma is regular again: a 20 m drop asked in one Z
     step drove T to -16 N with no flag before the law watched the sign of T (a factor of det
     Gamma, ControlAffineSystem.singular_factors). Now the run stops at the crossing, in both loop
-    modes, naming the factor and its values, with T still positive at the last record; a 1 m
-    drop, whose thrust stays above 3.8 N, runs through."""
+    modes, naming the factor and its values, with T within 5 % of m g of zero at the last record
+    (sampled: T crosses within a hold); a 1 m drop, whose thrust stays above 3.8 N, runs through."""
     plant = compiled["quadrotor"]
     poles = [(-4.0,) * 4] * 3 + [(-4.0,) * 2]
     mg = plant.parameters["m"] * plant.parameters["g"]
     drop = pr.IoLinearizingController(plant, poles, observer_bandwidth=60.0, reference=(0.0, 0.0, -20.0, 0.0))
     with pytest.raises(pr.SimulationDiverged, match=r"x\^ crossed a surface where it is singular .* factors of det "
-                                                     r"Gamma that can vanish, .*: T = 4\.905 -> "):
+                                                     r"Gamma that can vanish, .*: T = 4\.905 -> ") as stop:
         pr.simulate(plant, drop, t_final=1.0, dt=1e-4, sample_time=sample_time)
-    try:
-        pr.simulate(plant, drop, t_final=1.0, dt=1e-4, sample_time=sample_time)
-    except pr.SimulationDiverged as stop:
-        thrust = stop.result.x[12]
-        assert abs(thrust[-1]) < 0.05 * mg and thrust.min() > -0.05 * mg  # (sampled: T crosses within a hold)
-        assert 0.05 < stop.time < 0.1
-        assert plant.singular_factor_values(stop.result.x[:, 0]) == pytest.approx([mg, 1.0, 1.0], rel=1e-14)
+    thrust = stop.value.result.x[12]
+    assert abs(thrust[-1]) < 0.05 * mg and thrust.min() > -0.05 * mg
+    assert 0.05 < stop.value.time < 0.1
+    assert plant.singular_factor_values(stop.value.result.x[:, 0]) == pytest.approx([mg, 1.0, 1.0], rel=1e-14)
     gentle = pr.IoLinearizingController(plant, poles, observer_bandwidth=60.0, reference=(0.0, 0.0, -1.0, 0.0))
     res = pr.simulate(plant, gentle, t_final=2.0, dt=1e-4, sample_time=sample_time)
     assert res.t[-1] == pytest.approx(2.0) and res.x[12].min() > 3.5 and -1.5 < res.x[2, -1] < -0.5

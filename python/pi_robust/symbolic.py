@@ -540,7 +540,10 @@ class ControlAffineSystem:
         flags a sign change of any of them between evaluations as kSingularDecoupling: the
         discrete evaluations can step over such a surface (T**2 keeps its sign through T = 0,
         and Gamma is regular again beyond it), so a small pivot alone would not see it. Empty
-        where det Gamma is a constant (the three-mass chain) or bounded away from zero."""
+        where det Gamma is a constant (the damped two-mass chain) or bounded away from zero. A
+        factor positive only for positive parameters stays (the three-mass chain's
+        k + 3 kp (x2 - x3)**2: the parameters are not known to be positive); it never changes
+        sign, so it never flags."""
         gamma = self._analysis[1]
         det = gamma[0, 0] if gamma.shape == (1, 1) else gamma.det(method="berkowitz")
         try:  # (not simplify: 0.05 s instead of 0.7 s for the quadrotor, whose factors it gives)
