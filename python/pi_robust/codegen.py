@@ -340,7 +340,7 @@ def _singular_code(system, items) -> Tuple[str, str]:
                 f"(singular_factors)")
     if not block:
         return constant, ""
-    names = ", ".join(str(e) for e in system.singular_factors).replace("*/", "* /")
+    names = ", ".join(str(e) for e in system.singular_factors)
     return constant, f"""
   /// The factors of det Gamma(x) that can vanish, {names}: the controller's law flags a
   /// sign change of any of them between evaluations (kSingularDecoupling; pi_robust/model.hpp).
