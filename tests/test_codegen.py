@@ -16,15 +16,13 @@ from pi_robust.batch import Scenario, simulate_batch
 
 
 def test_the_batch_is_its_own_part_and_takes_the_loops_types(compiled, monkeypatch):
-    """simulate_batch comes from the batch extension of the controllers' observer kind, a module
-    of its own, loaded after the loops extension; it accepts the models and controllers the loops
-    extension made (shared types), and gives what the runs alone give."""
+    """simulate_batch comes from the batch library of the controllers' observer kind, a library
+    of its own, loaded after the loops library; it accepts the models and controllers the loops
+    library made, gives what the runs alone give, and refuses controllers of the other kind."""
     plant = compiled["dc_motor"]  # a BATCHED model: its PI batch part is built by the fixture
     facade = plant._core_module
     batch = facade.batch_module("pi")
-    assert batch is not facade._loops and batch.__name__ == facade.__name__ + "_batch_pi"
-    assert not hasattr(facade._loops, "simulate_batch")
-    assert hasattr(batch, "simulate_batch") and not hasattr(batch, "simulate")
+    assert isinstance(batch, pr._core.BatchLibrary) and isinstance(facade._library, pr._core.ModelLibrary)
     assert "batch_luenberger" not in facade._batches  # no batch of that kind ran: not built
     monkeypatch.setattr(facade._build, "module", None)  # looked up once: no second build or hash
     assert facade.batch_module("pi") is batch and facade.batch_module() is batch
@@ -37,9 +35,14 @@ def test_the_batch_is_its_own_part_and_takes_the_loops_types(compiled, monkeypat
                          progress=False)
     alone = pr.simulate(plant, ctrl, t_final=0.05, dt=1e-4)
     np.testing.assert_array_equal(out.results[0].x, alone.x)
-    # the PI part holds the PI batch alone: its one signature takes PI controllers
-    doc = batch.simulate_batch.__doc__
-    assert "PIController" in doc and "LuenbergerController" not in doc and "Overloaded" not in doc
+    # the PI part runs the PI kind alone: a Luenberger controller is refused (by the library's own
+    # C++ code, its exception reaching Python as a ValueError)
+    classical = pr.IoLinearizingController(plant, [(-20.0,) * r for r in plant.system.relative_degree],
+                                           observer="luenberger", observer_bandwidth=150.0,
+                                           reference=tuple(plant.output(op))).to_core()
+    z0 = classical.initial_observer_state(plant.measure(op))
+    with pytest.raises(ValueError, match="this batch library runs the 'pi' observer kind, got 'luenberger'"):
+        pr._core.simulate_batch_with(batch, [plant._core], [classical], [[]], [[]], [op], [z0], [0], 0.01, 1e-4, 0.0)
 
 
 def test_a_build_in_another_namespace_per_model_build():
@@ -51,8 +54,8 @@ def test_a_build_in_another_namespace_per_model_build():
     b = codegen._module_source(system, header, "m", "loops", tag="b2")
     assert "inline namespace b1 {" in a and "inline namespace b2 {" in b
     assert a.replace("b1", "b2") == b
-    assert "bind_closed_loop_batch<pi_robust::generated::MagneticLevitation, pi_robust::PiObservers>" in \
-        codegen._module_source(system, header, "m", "batch_pi", tag="b1")
+    assert "run_batch<Model, pi_robust::PiObservers>" in codegen._module_source(system, header, "m", "batch_pi",
+                                                                               tag="b1")
     assert "pi_robust::LuenbergerObservers>" in codegen._module_source(system, header, "m", "batch_luenberger")
     assert codegen.PARTS == ("loops", "batch_pi", "batch_luenberger")
     with pytest.raises(ValueError, match="part must be one of"):
@@ -60,27 +63,35 @@ def test_a_build_in_another_namespace_per_model_build():
 
 
 def test_the_loops_part_as_two_translation_units():
-    """With two compilers the loops part is two sources of one module: the first defines the
-    module, the model and the PI-observer half of register_model_loops and calls the second's
-    function, which registers the Luenberger half; together they bind what the whole binds."""
+    """With two compilers the loops part is two sources of one library: the first defines the
+    model and the PI-observer controller and exports the library, declaring the Luenberger
+    controller and the open loop extern; the second instantiates exactly those."""
     system = systems.magnetic_levitation()
     header = codegen.generate_header(system)
     whole, first, second = (codegen._module_source(system, header, "m", "loops", unit=u)
                             for u in ("whole", "first", "second"))
-    assert 'register_model_loops(m, cls, "", /*local=*/false);' in whole
-    assert "register_second_half" not in whole
-    assert 'register_model_loops_pi(m, cls, "", /*local=*/false);' in first
-    assert "void register_second_half(py::module_& m);" in first and "register_second_half(m);" in first
-    assert "PYBIND11_MODULE" not in second and "void register_second_half(py::module_& m) {" in second
-    assert "register_model_loops_luenberger<pi_robust::generated::MagneticLevitation>" in second
+    for source in (whole, first, second):
+        assert "pybind11" not in source and "Python.h" not in source
+    assert "const pi_robust::erased::Library* pi_robust_model_library()" in whole
+    assert "PI_ROBUST_ERASED" not in whole
+    assert "pi_robust_model_library()" in first
+    assert "PI_ROBUST_ERASED_EXTERN_LUENBERGER(pi_robust::generated::MagneticLevitation)" in first
+    assert "pi_robust_model_library" not in second
+    assert "PI_ROBUST_ERASED_SECOND_UNIT(pi_robust::generated::MagneticLevitation)" in second
     with pytest.raises(ValueError, match="unit must be 'whole', or 'first'/'second' for the loops part"):
         codegen._module_source(system, header, "m", "batch_pi", unit="first")
-    # the halves of register_model_loops are what it is made of
+    # what the first unit declares extern is what the second instantiates
     own, bindings = codegen._own_headers()
-    text = (bindings / "controller_binding.hpp").read_text()
-    body = text[text.index("void register_model_loops(py::module_& m"):]
-    assert "register_model_loops_pi(m, cls, prefix, local);" in body
-    assert "register_model_loops_luenberger<Model>(m, prefix, local);" in body
+    text = (bindings / "erased.hpp").read_text()
+
+    def macro(name):
+        body = text[text.index(f"#define {name}(M)"):]
+        body = body.split("\n\n")[0]
+        return " ".join(body.replace("\\", " ").split()[2:])
+
+    declared, defined = macro("PI_ROBUST_ERASED_EXTERN_LUENBERGER"), macro("PI_ROBUST_ERASED_SECOND_UNIT")
+    assert declared.count("extern template") == 3
+    assert declared.replace("extern template", "template") == defined
 
 
 def test_build_jobs_from_the_environment_or_the_argument(monkeypatch):
@@ -119,53 +130,6 @@ def test_the_optimization_of_each_part_from_the_environment(monkeypatch):
             codegen.optimization()
     with pytest.raises(ValueError, match="part must be one of"):
         codegen.optimization("lanes")
-
-
-def _gcc_or_skip():
-    cxx = tuple(codegen._compiler())
-    if not codegen._is_gcc(cxx):
-        pytest.skip("precompiled headers are made for GCC only; this compiler is another")
-    return cxx
-
-
-def test_the_precompiled_header_is_valid_for_the_build_flags():
-    """GCC takes the precompiled header (it says so with -H: a line '! <path>.gch') for a
-    translation unit compiled with the flags a model is built with; an invalid one it would
-    silently skip, and every build would parse the headers again."""
-    cxx = _gcc_or_skip()
-    build = codegen._Build(systems.magnetic_levitation(), "", codegen.cache_dir(), verbose=False, quiet=True)
-    flags = codegen._loops_flags()
-    level = codegen.optimization("loops")  # -O2, or the session's $PI_ROBUST_OPTIMIZATION
-    assert level in flags and not {"-O0", "-O1", "-O2", "-O3"} - {level} & set(flags)
-    pch = build._precompiled_header(flags)
-    assert pch[0] == "-include" and pch[1].endswith("pi_robust_pch.hpp")
-    source = '#include "common.hpp"\n#include "controller_binding.hpp"\nint pi_robust_probe() { return 1; }\n'
-    proc = subprocess.run([*cxx, *[f for f in flags if f != "-shared"], "-fsyntax-only", "-H", *pch,
-                           *[f"-I{d}" for d in build.includes], "-x", "c++", "-"], input=source, capture_output=True,
-                          text=True)
-    assert proc.returncode == 0, proc.stderr[-2000:]
-    used = [ln for ln in proc.stderr.splitlines() if ln.startswith("! ")]
-    assert used and used[0].endswith("pi_robust_pch.hpp.gch"), proc.stderr[:2000]
-
-
-def test_a_precompiled_header_that_fails_is_skipped_once_and_for_all(monkeypatch, tmp_path, capsys):
-    _gcc_or_skip()
-    monkeypatch.setattr(codegen, "_PCH_SOURCE", '#include "pi_robust_no_such_header.hpp"\n')
-    build = codegen._Build(systems.magnetic_levitation(), "", tmp_path, verbose=False, quiet=False)
-    assert build._precompiled_header(codegen._loops_flags()) == []
-    assert "the precompiled headers did not build" in capsys.readouterr().err
-    (log,) = tmp_path.glob("pch/*/failed.txt")
-    assert "pi_robust_no_such_header.hpp" in log.read_text()
-    assert not list(tmp_path.glob("pch/*/*.gch*"))
-
-    def no_compiler(*args, **kwargs):
-        raise AssertionError("the precompiled header was built again")
-
-    monkeypatch.setattr(codegen, "_run_all", no_compiler)
-    assert build._precompiled_header(codegen._loops_flags()) == []
-    monkeypatch.setenv("PI_ROBUST_PCH", "0")
-    monkeypatch.setattr(codegen, "_PCH_SOURCE", codegen._PCH_SOURCE + "// another\n")
-    assert build._precompiled_header(codegen._loops_flags()) == []
 
 
 def test_a_cache_that_cannot_be_created_is_a_clear_error(tmp_path):
@@ -232,7 +196,7 @@ def test_a_header_change_rebuilds_only_the_parts_that_include_it(tmp_path):
 
     names = {part: [n for n, _ in codegen._header_closure(own_copy, bindings_copy, src)] for part, src in sources.items()}
     assert "pi_robust/lane_loops.hpp" not in names["loops"] and "pi_robust/lane_loops.hpp" in names["batch_pi"]
-    assert "pi_robust/signals.hpp" in names["loops"] and "bindings/batch_binding.hpp" in names["batch_pi"]
+    assert "pi_robust/signals.hpp" in names["loops"] and "bindings/erased_batch.hpp" in names["batch_pi"]
     assert names["batch_pi"] == names["batch_luenberger"]
     before = digests()
     (own_copy / "pi_robust" / "models" / "three_mass_chain.hpp").write_text("// edited\n")

@@ -410,7 +410,7 @@ def test_design_file_carries_the_calibrated_monitor(tmp_path, ctrl, fault_free):
     assert data["version"] == 3 and data["monitor"] == "cusum"
     np.testing.assert_array_equal(data["monitor_threshold"], det.thresholds)
     assert np.isinf(data["monitor_threshold"][3:]).all()
-    core = type(ctrl.to_core(TS)).load_design(str(path), ctrl.plant._core)
+    core = ctrl._core_type.load_design(str(path), ctrl.plant._core)
     mon = core.monitor
     assert mon["enabled"] and mon["kind"] == "cusum"
     np.testing.assert_array_equal(mon["threshold"], det.thresholds)
@@ -506,7 +506,7 @@ def test_design_file_carries_the_declared_frequencies(tmp_path, ctrl, fault_free
     data = pr.load_design(path)
     assert data["version"] == 4 and data["monitor_notch_quality"][0] == fdi.NOTCH_QUALITY
     np.testing.assert_array_equal(data["monitor_notch_frequencies"].reshape(6, 2)[1:3], [[5.0, 0.0], [10.0, 5.0]])
-    core = type(ctrl.to_core(TS)).load_design(str(path), ctrl.plant._core)
+    core = ctrl._core_type.load_design(str(path), ctrl.plant._core)
     np.testing.assert_array_equal(core.monitor["notch"][:, :2], det.monitor_settings(TS).notch_theta())
     res = pr.simulate(pr.ThreeMassChain(), ctrl, t_final=T_FINAL, dt=1e-4, sample_time=TS, disturbance=D,
                       faults=[F.ActuatorGain("u2", 0.7, 1.0)], monitor=det)

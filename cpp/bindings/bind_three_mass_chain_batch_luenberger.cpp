@@ -1,7 +1,8 @@
-// simulate_batch for ThreeMassChain with LuenbergerObservers, instantiated here (see bind_three_mass_chain.cpp).
-#include <pi_robust/batch.hpp>
+// The batch of ThreeMassChain with LuenbergerObservers (erased_batch.hpp), instantiated here (see bind_three_mass_chain.cpp).
+#include "erased_batch.hpp"
+
 #include <pi_robust/models/three_mass_chain.hpp>
 
-template std::vector<pi_robust::RunSummary<pi_robust::ThreeMassChain>> pi_robust::simulate_batch(
-    const std::vector<pi_robust::BatchRun<pi_robust::ThreeMassChain, pi_robust::LuenbergerObservers>>&,
-    const pi_robust::BatchOptions&);
+template std::vector<pi_robust::erased::BatchSummary> pi_robust::erased::run_batch<pi_robust::ThreeMassChain,
+                                                                                   pi_robust::LuenbergerObservers>(
+    const std::vector<pi_robust::erased::BatchRunSpec>&, const pi_robust::BatchOptions&);

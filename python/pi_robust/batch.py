@@ -457,7 +457,7 @@ def simulate_batch(
     n = len(scenarios)
     groups: Dict[tuple, List[int]] = {}
     for i, s in enumerate(scenarios):
-        groups.setdefault((type(s.plant._core), s.controller.observer), []).append(i)
+        groups.setdefault((id(s.plant._core_module), s.controller.observer), []).append(i)
 
     if client is not None:
         task_threads = 1 if threads is None else threads

@@ -174,7 +174,6 @@ class IoLinearizingController:
                         f"{list(plant.measurement_names)}; measured states are chosen for compiled models of the "
                         "general class (ControlAffineSystem(...).compile())")
                 plant = plant.with_measured_states(wanted)
-            cores = plant._core_controllers
         if not isinstance(observer, str) or observer not in OBSERVER_KINDS:
             raise ValueError(f"observer must be one of {OBSERVER_KINDS}, got {observer!r}")
         if not isinstance(observer_form, str) or observer_form not in OBSERVER_FORMS:
@@ -183,7 +182,6 @@ class IoLinearizingController:
         self._observer = observer
         self._form = observer_form
         kind = OBSERVERS[observer]
-        self._core_type = cores[observer]
         integral = kind.integral
 
         ny = plant.n_outputs
@@ -413,6 +411,12 @@ class IoLinearizingController:
         and returns the thrust and the torques; for any other plant it is :meth:`to_core`'s
         ``step``."""
         return SampledStep(self, sample_time)
+
+    @property
+    def _core_type(self):
+        """The C++ controller type of this design (``_core.ControllerType``: the plant's, for the
+        observer kind; looked up, not kept, so that a design pickles without C++ objects)."""
+        return self._plant._core_controllers[self._observer]
 
     def __getstate__(self) -> dict:
         state = dict(self.__dict__)
