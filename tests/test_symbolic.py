@@ -211,7 +211,6 @@ def test_missing_compiler_is_a_clear_error(monkeypatch, tmp_path):
 def test_compiler_failure_is_a_clear_error(monkeypatch, tmp_path):
     """Both translation units fail (two compilers at once): the error says so, keeps the source,
     and leaves no module in the cache."""
-    monkeypatch.setenv("PI_ROBUST_PCH", "0")  # no precompiled headers in this empty cache
     # a missing header first, which stops each compiler at once (an #error in the model, after the
     # includes, let GCC go on through pybind11 and Eigen: 8.7 s of the suite)
     source = codegen._module_source
