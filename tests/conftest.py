@@ -69,7 +69,8 @@ def _factories():
 
 
 def _build_all(quiet: bool, announce=None) -> dict:
-    """Every model of _factories (and the batch parts of BATCHED), two builds at a time;
+    """Every model of _factories (and the batch parts of BATCHED, then the Luenberger parts of
+    all), two builds at a time;
     `announce(name)` is called as each model's build ends (done or failed)."""
     with ThreadPoolExecutor(max_workers=max(1, os.cpu_count() or 1)) as pool:
         futures = {name: pool.submit(f, quiet=quiet) for name, f in _factories().items()}
@@ -77,8 +78,12 @@ def _build_all(quiet: bool, announce=None) -> dict:
             for name, fut in futures.items():
                 fut.add_done_callback(lambda _, name=name: announce(name))
         batches = [pool.submit(lambda fut=futures[name]: fut.result().prepare_batch()) for name in BATCHED]
+        # then the Luenberger controllers' parts (built when a classical design first needs one
+        # otherwise: a worker that needs one first builds it, and the pool then finds it built)
+        classical = [pool.submit(lambda fut=fut: fut.result().prepare_controllers("luenberger"))
+                     for fut in futures.values()]
         models = {name: fut.result() for name, fut in futures.items()}
-        for fut in batches:
+        for fut in batches + classical:
             fut.result()
     return models
 

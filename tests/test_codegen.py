@@ -24,11 +24,17 @@ def test_the_batch_is_its_own_part_and_takes_the_loops_types(compiled, monkeypat
     batch = facade.batch_module("pi")
     assert isinstance(batch, pr._core.BatchLibrary) and isinstance(facade._library, pr._core.ModelLibrary)
     assert "batch_luenberger" not in facade._batches  # no batch of that kind ran: not built
+    op = plant.operating_point
+    classical = pr.IoLinearizingController(plant, [(-20.0,) * r for r in plant.system.relative_degree],
+                                           observer="luenberger", observer_bandwidth=150.0,
+                                           reference=tuple(plant.output(op))).to_core()  # its loops part
+    assert plant.prepare_controllers("luenberger") is plant and list(plant._core_controllers) == ["pi", "luenberger"]
+    with pytest.raises(ValueError, match=r"observer must be one of \['pi', 'luenberger'\], got 'kalman'"):
+        plant.prepare_controllers("kalman")
     monkeypatch.setattr(facade._build, "module", None)  # looked up once: no second build or hash
     assert facade.batch_module("pi") is batch and facade.batch_module() is batch
     with pytest.raises(ValueError, match=r"observer must be one of \['pi', 'luenberger'\], got 'kalman'"):
         facade.batch_module("kalman")
-    op = plant.operating_point
     ctrl = pr.IoLinearizingController(plant, [(-20.0,) * r for r in plant.system.relative_degree],
                                       observer_bandwidth=150.0, reference=tuple(plant.output(op)))
     out = simulate_batch([Scenario(plant, ctrl)], t_final=0.05, dt=1e-4, settling_time=0.0, record_every=1,
@@ -37,9 +43,6 @@ def test_the_batch_is_its_own_part_and_takes_the_loops_types(compiled, monkeypat
     np.testing.assert_array_equal(out.results[0].x, alone.x)
     # the PI part runs the PI kind alone: a Luenberger controller is refused (by the library's own
     # C++ code, its exception reaching Python as a ValueError)
-    classical = pr.IoLinearizingController(plant, [(-20.0,) * r for r in plant.system.relative_degree],
-                                           observer="luenberger", observer_bandwidth=150.0,
-                                           reference=tuple(plant.output(op))).to_core()
     z0 = classical.initial_observer_state(plant.measure(op))
     with pytest.raises(ValueError, match="this batch library runs the 'pi' observer kind, got 'luenberger'"):
         pr._core.simulate_batch_with(batch, [plant._core], [classical], [[]], [[]], [op], [z0], [0], 0.01, 1e-4, 0.0)
@@ -57,41 +60,43 @@ def test_a_build_in_another_namespace_per_model_build():
     assert "run_batch<Model, pi_robust::PiObservers>" in codegen._module_source(system, header, "m", "batch_pi",
                                                                                tag="b1")
     assert "pi_robust::LuenbergerObservers>" in codegen._module_source(system, header, "m", "batch_luenberger")
-    assert codegen.PARTS == ("loops", "batch_pi", "batch_luenberger")
+    assert codegen.PARTS == ("loops", "loops_luenberger", "batch_pi", "batch_luenberger")
     with pytest.raises(ValueError, match="part must be one of"):
         codegen._module_source(system, header, "m", "all")
 
 
-def test_the_loops_part_as_two_translation_units():
-    """With two compilers the loops part is two sources of one library: the first defines the
-    model and the PI-observer controller and exports the library, declaring the Luenberger
-    controller and the open loop extern; the second instantiates exactly those."""
+def test_the_loops_parts_as_two_translation_units():
+    """A loops part is one observer kind's library ("loops": the PI-observers, with the model;
+    "loops_luenberger": the classical one); with two compilers, two sources of it: the first holds
+    the model, the controller's methods and the export, declaring the closed loops (continuous and
+    sampled) extern; the second instantiates exactly those."""
     system = systems.magnetic_levitation()
     header = codegen.generate_header(system)
-    whole, first, second = (codegen._module_source(system, header, "m", "loops", unit=u)
-                            for u in ("whole", "first", "second"))
-    for source in (whole, first, second):
-        assert "pybind11" not in source and "Python.h" not in source
-    assert "const pi_robust::erased::Library* pi_robust_model_library()" in whole
-    assert "PI_ROBUST_ERASED" not in whole
-    assert "pi_robust_model_library()" in first
-    assert "PI_ROBUST_ERASED_EXTERN_LUENBERGER(pi_robust::generated::MagneticLevitation)" in first
-    assert "pi_robust_model_library" not in second
-    assert "PI_ROBUST_ERASED_SECOND_UNIT(pi_robust::generated::MagneticLevitation)" in second
-    with pytest.raises(ValueError, match="unit must be 'whole', or 'first'/'second' for the loops part"):
+    model = "pi_robust::generated::MagneticLevitation"
+    for part, kind in (("loops", "PiObservers"), ("loops_luenberger", "LuenbergerObservers")):
+        whole, first, second = (codegen._module_source(system, header, "m", part, unit=u)
+                                for u in ("whole", "first", "second"))
+        for source in (whole, first, second):
+            assert "pybind11" not in source and "Python.h" not in source
+        assert "const pi_robust::erased::Library* pi_robust_model_library()" in whole
+        assert f"LibraryOf<Model, pi_robust::{kind}>::make" in whole and "PI_ROBUST_ERASED" not in whole
+        assert "pi_robust_model_library()" in first
+        assert f"PI_ROBUST_ERASED_EXTERN_LOOPS({model}, pi_robust::{kind})" in first
+        assert "pi_robust_model_library" not in second
+        assert f"PI_ROBUST_ERASED_LOOPS_UNIT({model}, pi_robust::{kind})" in second
+    with pytest.raises(ValueError, match="unit must be 'whole', or 'first'/'second' for a loops part"):
         codegen._module_source(system, header, "m", "batch_pi", unit="first")
-    # what the first unit declares extern is what the second instantiates
+    # what the first unit declares extern is what the second instantiates: one signature
     own, bindings = codegen._own_headers()
     text = (bindings / "erased.hpp").read_text()
+    extern = text[text.index("#define PI_ROBUST_ERASED_EXTERN_LOOPS(M, Obs)"):]
+    extern = extern[:extern.index("#define", 10)]
+    unit = text[text.index("#define PI_ROBUST_ERASED_LOOPS_UNIT(M, Obs)"):].split("\n\n")[0]
 
-    def macro(name):
-        body = text[text.index(f"#define {name}(M)"):]
-        body = body.split("\n\n")[0]
-        return " ".join(body.replace("\\", " ").split()[2:])
+    def signatures(macro):
+        return " ".join(macro.replace("\\", " ").replace("extern template", "template").split()[3:])
 
-    declared, defined = macro("PI_ROBUST_ERASED_EXTERN_LUENBERGER"), macro("PI_ROBUST_ERASED_SECOND_UNIT")
-    assert declared.count("extern template") == 3
-    assert declared.replace("extern template", "template") == defined
+    assert extern.count("extern template") == 2 and signatures(extern) == signatures(unit)
 
 
 def test_build_jobs_from_the_environment_or_the_argument(monkeypatch):

@@ -309,7 +309,7 @@ class _StandIn:
         def __init__(self, parameters):
             self.parameters = parameters
 
-    PIController = LuenbergerController = object
+    controller_types = {"pi": object, "luenberger": object}
 
 
 def _stand_in_controller(system, **compile_kw):

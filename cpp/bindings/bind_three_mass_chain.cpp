@@ -39,7 +39,7 @@ std::vector<erased::BatchSummary> run_batch(const std::string& kind, const std::
 
 void bind_three_mass_chain(py::module_& m) {
   // the built-in model's library: what a generated model's library offers, compiled into _core
-  static const erased::Library library = erased::LibraryOf<M>::make("ThreeMassChain", 3, &make_model);
+  static const erased::Library library = erased::LibraryOf<M, PiObservers, LuenbergerObservers>::make("ThreeMassChain", 3, &make_model);
   static const erased::BatchLibrary batch{erased::kAbiVersion, &run_batch};
   bind_erased(m, library, batch);
   py::class_<Impl, erased::AnyModel>(m, "ThreeMassChain")

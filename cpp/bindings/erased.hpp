@@ -1,10 +1,11 @@
 #pragma once
 // A model type and its two controllers behind one run-time interface (no pybind11 here), so that
 // the Python glue is compiled once, in _core, for every model: the built-in ThreeMassChain and
-// each generated model. A generated model's library (pi_robust.codegen) is plain C++ -- the
-// model, IoLinearizingController for both observer kinds, their closed loops and the open loop,
-// instantiated from the same templates as everywhere else -- and exports one C function,
-// `pi_robust_model_library`, that _core's bindings call through (erased_binding.cpp).
+// each generated model. A generated model's libraries (pi_robust.codegen) are plain C++ -- the
+// model, IoLinearizingController of one observer kind, its closed loops and the open loop,
+// instantiated from the same templates as everywhere else; one library per observer kind, the
+// PI-observers' built first and the Luenberger one when first needed -- each exporting one C
+// function, `pi_robust_model_library`, that _core's bindings call through (erased_binding.cpp).
 //
 // Why: a generated model's build was nearly all pybind11's bindings (measured on a 3-state
 // model: the model with its Python methods alone 15-18 s of a 38 s translation unit); here a
@@ -195,7 +196,8 @@ class AnyController {
 /// controllers. Its functions throw std::invalid_argument for bad arguments.
 struct Library {
   int abi_version = kAbiVersion;
-  const char* name = "";  ///< the model type's name
+  const char* name = "";   ///< the model type's name
+  const char* kinds = "";  ///< the observer kinds whose controllers it makes, quoted: "'pi'"
   int n_parameters = 0;
   std::unique_ptr<AnyModel> (*make_model)(const std::vector<double>& parameters) = nullptr;
   const ControllerShape& (*controller_shape)(const std::string& kind) = nullptr;
@@ -265,17 +267,6 @@ Matrix outputs_of(const M& plant, const Matrix& x) {
     out.col(j) = y;
   }
   return out;
-}
-
-/// The open loop of a model, a free function so that a library can instantiate it in another
-/// translation unit than the model's methods (extern template).
-template <class M>
-LoopResult open_loop(const M& plant, const std::vector<Signal>& input, const std::vector<Signal>& disturbance,
-                     const Vector& x0, const SimulationOptions& options) {
-  LoopResult r;
-  r.log = simulate_open_loop(plant, input, disturbance, sized<typename M::State>(x0, "x0"), options);
-  r.output = outputs_of(plant, r.log.x);
-  return r;
 }
 
 template <class M>
@@ -349,7 +340,10 @@ class ModelImpl : public AnyModel {
   }
   LoopResult simulate_open_loop(const std::vector<Signal>& input, const std::vector<Signal>& disturbance,
                                 const Vector& x0, const SimulationOptions& options) const override {
-    return open_loop(m_, input, disturbance, x0, options);
+    LoopResult r;
+    r.log = pi_robust::simulate_open_loop(m_, input, disturbance, sized<typename M::State>(x0, "x0"), options);
+    r.output = outputs_of(m_, r.log.x);
+    return r;
   }
 
  private:
@@ -533,8 +527,7 @@ class ControllerImpl : public AnyController {
   C c_;
 };
 
-/// The library functions of one observer kind, a free function each, so that a library can
-/// compile the two kinds in two translation units (extern template).
+/// The library functions of one observer kind.
 template <class M, class Observers>
 std::unique_ptr<AnyController> make_controller(const AnyModel& model, const Vector& observer_gains,
                                                const Vector& feedback_gains, const Vector& reference) {
@@ -551,28 +544,47 @@ const ControllerShape& controller_shape_of() {
   return s;
 }
 
-/// The library of model type M: `make` builds a model from its parameter values.
-template <class M>
+[[noreturn]] inline void unknown_kind(const std::string& kind, const char* kinds) {
+  throw std::invalid_argument("this library makes controllers of the observer kind(s) " + std::string(kinds) +
+                              ", got '" + kind + "'");
+}
+
+/// The library of model type M with the controllers of the observer kinds `Kinds`: `make`
+/// builds it around `make_model`, which makes a model from its parameter values.
+template <class M, class... Kinds>
 struct LibraryOf {
+  static_assert(sizeof...(Kinds) >= 1, "a library makes the controllers of one observer kind at least");
+  static const char* kinds() {
+    static const std::string names = [] {
+      std::string s;
+      ((s += (s.empty() ? "'" : ", '") + std::string(Kinds::name) + "'"), ...);
+      return s;
+    }();
+    return names.c_str();
+  }
   static const ControllerShape& shape(const std::string& kind) {
-    if (kind == PiObservers::name) return controller_shape_of<M, PiObservers>();
-    if (kind == LuenbergerObservers::name) return controller_shape_of<M, LuenbergerObservers>();
-    throw std::invalid_argument("observer kind must be 'pi' or 'luenberger', got '" + kind + "'");
+    const ControllerShape* s = nullptr;
+    ((s == nullptr && kind == Kinds::name ? (s = &controller_shape_of<M, Kinds>(), 0) : 0), ...);
+    if (s == nullptr) unknown_kind(kind, kinds());
+    return *s;
   }
   static std::unique_ptr<AnyController> controller(const std::string& kind, const AnyModel& model, const Vector& og,
                                                    const Vector& fg, const Vector& ref) {
-    if (kind == PiObservers::name) return make_controller<M, PiObservers>(model, og, fg, ref);
-    if (kind == LuenbergerObservers::name) return make_controller<M, LuenbergerObservers>(model, og, fg, ref);
-    throw std::invalid_argument("observer kind must be 'pi' or 'luenberger', got '" + kind + "'");
+    std::unique_ptr<AnyController> c;
+    ((!c && kind == Kinds::name ? (c = make_controller<M, Kinds>(model, og, fg, ref), 0) : 0), ...);
+    if (!c) unknown_kind(kind, kinds());
+    return c;
   }
   static std::unique_ptr<AnyController> design(const std::string& kind, const std::string& path, const AnyModel& model) {
-    if (kind == PiObservers::name) return load_design<M, PiObservers>(path, model);
-    if (kind == LuenbergerObservers::name) return load_design<M, LuenbergerObservers>(path, model);
-    throw std::invalid_argument("observer kind must be 'pi' or 'luenberger', got '" + kind + "'");
+    std::unique_ptr<AnyController> c;
+    ((!c && kind == Kinds::name ? (c = load_design<M, Kinds>(path, model), 0) : 0), ...);
+    if (!c) unknown_kind(kind, kinds());
+    return c;
   }
   static Library make(const char* name, int n_parameters, std::unique_ptr<AnyModel> (*make_model)(const std::vector<double>&)) {
     Library lib;
     lib.name = name;
+    lib.kinds = kinds();
     lib.n_parameters = n_parameters;
     lib.make_model = make_model;
     lib.controller_shape = &shape;
@@ -584,29 +596,25 @@ struct LibraryOf {
 
 }  // namespace pi_robust::erased
 
-/// In one translation unit of a library whose other unit instantiates the Luenberger kind
-/// (PI_ROBUST_ERASED_SECOND_UNIT): what that unit provides.
-#define PI_ROBUST_ERASED_EXTERN_LUENBERGER(M)                                                                    \
-  extern template std::unique_ptr<pi_robust::erased::AnyController>                                              \
-  pi_robust::erased::make_controller<M, pi_robust::LuenbergerObservers>(                                         \
-      const pi_robust::erased::AnyModel&, const pi_robust::erased::Vector&, const pi_robust::erased::Vector&,    \
-      const pi_robust::erased::Vector&);                                                                         \
-  extern template std::unique_ptr<pi_robust::erased::AnyController>                                              \
-  pi_robust::erased::load_design<M, pi_robust::LuenbergerObservers>(const std::string&,                          \
-                                                                    const pi_robust::erased::AnyModel&);         \
-  extern template pi_robust::erased::LoopResult pi_robust::erased::open_loop<M>(                                 \
-      const M&, const std::vector<pi_robust::Signal>&, const std::vector<pi_robust::Signal>&,                    \
-      const pi_robust::erased::Vector&, const pi_robust::SimulationOptions&);
-
-/// The other translation unit: the Luenberger kind and the open loop.
-#define PI_ROBUST_ERASED_SECOND_UNIT(M)                                                                          \
-  template std::unique_ptr<pi_robust::erased::AnyController>                                                     \
-  pi_robust::erased::make_controller<M, pi_robust::LuenbergerObservers>(                                         \
-      const pi_robust::erased::AnyModel&, const pi_robust::erased::Vector&, const pi_robust::erased::Vector&,    \
-      const pi_robust::erased::Vector&);                                                                         \
-  template std::unique_ptr<pi_robust::erased::AnyController>                                                     \
-  pi_robust::erased::load_design<M, pi_robust::LuenbergerObservers>(const std::string&,                          \
-                                                                    const pi_robust::erased::AnyModel&);         \
-  template pi_robust::erased::LoopResult pi_robust::erased::open_loop<M>(                                        \
-      const M&, const std::vector<pi_robust::Signal>&, const std::vector<pi_robust::Signal>&,                    \
-      const pi_robust::erased::Vector&, const pi_robust::SimulationOptions&);
+/// The two loops of `simulate` for model M and observer kind Obs (simulation.hpp's
+/// detail::continuous_loop and detail::sampled_loop with simulate's log sink), more than half of
+/// a controller's build: a library compiles them in a translation unit of their own, declared
+/// extern in the unit that holds the rest (PI_ROBUST_ERASED_EXTERN_LOOPS) and instantiated in the
+/// other (PI_ROBUST_ERASED_LOOPS_UNIT), so that two compilers build the library at once.
+#define PI_ROBUST_ERASED_LOOP_ARGUMENTS(M, Obs)                                                             \
+  const M&, const pi_robust::IoLinearizingController<M, Obs>&, pi_robust::detail::GridSignals<M::ND>&,      \
+      pi_robust::detail::GridReference<pi_robust::IoLinearizingController<M, Obs>, M>&, const M::State&,    \
+      const pi_robust::IoLinearizingController<M, Obs>::ObserverState&, const pi_robust::SimulationOptions&, \
+      long, pi_robust::detail::LogSink<M, Obs>&, const pi_robust::detail::FaultedPlant<M>&
+#define PI_ROBUST_ERASED_CONTINUOUS_SIGNATURE(M, Obs)                                                       \
+  pi_robust::LoopOutcome pi_robust::detail::continuous_loop<M, Obs, pi_robust::detail::LogSink<M, Obs>>(    \
+      PI_ROBUST_ERASED_LOOP_ARGUMENTS(M, Obs))
+#define PI_ROBUST_ERASED_SAMPLED_SIGNATURE(M, Obs)                                                          \
+  pi_robust::LoopOutcome pi_robust::detail::sampled_loop<M, Obs, pi_robust::detail::LogSink<M, Obs>>(       \
+      PI_ROBUST_ERASED_LOOP_ARGUMENTS(M, Obs), pi_robust::IoLinearizingController<M, Obs>::Monitor*)
+#define PI_ROBUST_ERASED_EXTERN_LOOPS(M, Obs)                 \
+  extern template PI_ROBUST_ERASED_CONTINUOUS_SIGNATURE(M, Obs); \
+  extern template PI_ROBUST_ERASED_SAMPLED_SIGNATURE(M, Obs);
+#define PI_ROBUST_ERASED_LOOPS_UNIT(M, Obs)                   \
+  template PI_ROBUST_ERASED_CONTINUOUS_SIGNATURE(M, Obs);     \
+  template PI_ROBUST_ERASED_SAMPLED_SIGNATURE(M, Obs);

@@ -471,6 +471,8 @@ void bind_erased(py::module_& m, const Library& builtin, const BatchLibrary& bui
            py::arg("address"), py::arg("keep") = py::none())
       .def_property_readonly("name", [](const LibraryRef& r) { return std::string(r.lib->name); })
       .def_property_readonly("n_parameters", [](const LibraryRef& r) { return r.lib->n_parameters; })
+      .def_property_readonly("kinds", [](const LibraryRef& r) { return std::string(r.lib->kinds); },
+                             "The observer kinds whose controllers it makes, quoted.")
       .def("model", [](const LibraryRef& r, const std::vector<double>& p) { return r.lib->make_model(p); },
            py::arg("parameters"))
       .def("controller_type",

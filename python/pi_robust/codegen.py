@@ -29,6 +29,7 @@ import tempfile
 import threading
 import time
 from pathlib import Path
+from collections.abc import Mapping
 from typing import Dict, List, Optional, Sequence, Tuple
 
 import numpy as np
@@ -280,6 +281,27 @@ def model_items(system, config: dict) -> dict:
     return _mechanical_items(system, config["mechanical"])
 
 
+def _full_column_rank(matrix: sp.Matrix) -> bool:
+    """Whether `matrix` (of the states and parameters) has at least as many rows as columns and
+    full column rank at generic points: checked numerically at two random points (seeded), so a
+    generated model solves its disturbance estimate by pi_robust::least_squares (a few loops)
+    instead of Eigen's complete orthogonal decomposition (about 7 s of compile time)."""
+    rows, cols = matrix.shape
+    if cols == 0 or rows < cols:
+        return False
+    symbols = sorted(matrix.free_symbols, key=str)
+    rng = np.random.default_rng(26)
+    for _ in range(2):
+        values = {s: float(v) for s, v in zip(symbols, rng.uniform(0.3, 1.7, len(symbols)))}
+        try:
+            numeric = np.array(matrix.xreplace(values).evalf(), dtype=float)
+        except (TypeError, ValueError):
+            return False
+        if not np.all(np.isfinite(numeric)) or np.linalg.matrix_rank(numeric) < cols:
+            return False
+    return True
+
+
 def _mechanical_items(system, mech) -> dict:
     nq = mech["n_positions"]
     nu, ny, nd = system.n_inputs, system.n_outputs, system.n_disturbances
@@ -324,6 +346,8 @@ def _mechanical_items(system, mech) -> dict:
                       + [(f"G({i}, {j})", raw(g_raw[nq + i, j])) for i in range(nq) for j in range(nu)])
     items["dmap"] = [(f"M({i}, {j})", raw(m_rows[i][j])) for i in range(ny + ne) for j in range(nq)]
     items["emat"] = [(f"Ea_({i}, {j})", raw(E_a[i, j])) for i in range(nq) for j in range(nd)]
+    items["dmap_full_rank"] = _full_column_rank(sp.Matrix(m_rows))
+    items["emat_full_rank"] = _full_column_rank(sp.Matrix(E_a))
     items["singular"] = [(f"s({k})", raw(e)) for k, e in enumerate(system.singular_factors)]
     items["constants"] = [(str(sym), sp.sympify(expr).xreplace(sub)) for expr, sym in hoist.table.items()]
     return items
@@ -362,6 +386,13 @@ def _mechanical_header(system, mech) -> str:
     n_const = len(items["constants"])
     nsf, singular = _singular_code(system, items)
     lanes = lane_capable("\n".join([drift, accel, dyn, gmat, lin, joint, singular]))
+    # least squares by a few loops where the matrices have full column rank (as they generically
+    # do), Eigen's rank-revealing decompositions otherwise
+    m_solve = ("least_squares<NY + NE, NQ>(M, eta)" if items["dmap_full_rank"] else
+               "M.colPivHouseholderQr().solve(eta)")
+    ea_pinv = ("    for (int j = 0; j < NQ; ++j)\n"
+               "      Ea_pinv_.col(j) = least_squares<NQ, ND>(Ea_, Eigen::Matrix<double, NQ, 1>::Unit(j));"
+               if items["emat_full_rank"] else "    Ea_pinv_ = Ea_.completeOrthogonalDecomposition().pseudoInverse();")
 
     def arr(values):
         return ", ".join(str(v) for v in values)
@@ -377,6 +408,7 @@ def _mechanical_header(system, mech) -> str:
 // Use: pi_robust::IoLinearizingController<pi_robust::generated::{name}> ctrl(model, L, K, ref);
 
 {_INCLUDES}
+#include <pi_robust/least_squares.hpp>
 #include <pi_robust/model.hpp>
 
 namespace pi_robust {{
@@ -414,8 +446,7 @@ class {name}Tpl {{
   using Chains = Eigen::Matrix<S, NC, 1>;
   using Parameters = std::array<double, NP>;
 
-{_parameter_code(system, name, consts + chr(10) + emat + chr(10) +
-                  "    Ea_pinv_ = Ea_.completeOrthogonalDecomposition().pseudoInverse();", n_const, lanes)}
+{_parameter_code(system, name, consts + chr(10) + emat + chr(10) + ea_pinv, n_const, lanes)}
   /// The sensors: the displacements.
   void measure(const State& x, Measurement& y) const noexcept {{ y = x.template head<NQ>(); }}
 
@@ -478,7 +509,7 @@ class {name}Tpl {{
       (void)x;
       Eigen::Matrix<double, NY + NE, NQ> M;
 {_indent(dmap)}
-      const Position w = M.colPivHouseholderQr().solve(eta);
+      const Position w = {m_solve};
       d.noalias() = Ea_pinv_ * w;
     }}
   }}
@@ -534,6 +565,7 @@ def _general_items(system, rec) -> dict:
     m_rows = sp.Matrix([list(sp.Matrix([chains_raw[i][r - 1]]).jacobian(x)) for i, r in enumerate(system.relative_degree)])
     ME = m_rows * E
     items["dmap"] = [(f"ME({i}, {k})", coded(ME[i, k])) for i in range(ny) for k in range(nd)]
+    items["dmap_full_rank"] = _full_column_rank(ME)
     items["singular"] = [(f"s({k})", coded(e)) for k, e in enumerate(system.singular_factors)]
     if rec.solution is not None:
         # the closed-form x^ = Phi^-1: s(k) for every unknown state, in terms of the chains and
@@ -617,6 +649,8 @@ def _general_header(system, rec) -> str:
     n_const = len(model["constants"])
     nsf, singular = _singular_code(system, model)
     lanes = lane_capable("\n".join([dyn, lin, meas, outp, zrate, singular]))
+    me_solve = ("least_squares<NY, ND>(ME, eta)" if model["dmap_full_rank"] else
+                "ME.completeOrthogonalDecomposition().solve(eta)")
     lane_note = ("lane-capable: the batch steps several runs of it at once (pi_robust/lanes.hpp), the "
                  "reconstruction and the least squares lane by lane" if lanes else
                  "not lane-capable (its expressions need more than arithmetic and pi_robust::math)")
@@ -640,6 +674,7 @@ def _general_header(system, rec) -> str:
 
 {_INCLUDES}
 #include <pi_robust/io_linearizing_controller.hpp>
+#include <pi_robust/least_squares.hpp>
 #include <pi_robust/model.hpp>
 
 namespace pi_robust {{
@@ -747,7 +782,7 @@ class {name}Tpl {{
       (void)x;
       Eigen::Matrix<double, NY, ND> ME;
 {_indent(dmap)}
-      d = ME.completeOrthogonalDecomposition().solve(eta);
+      d = {me_solve};
     }}
   }}
 {newton_fn}}};
@@ -760,12 +795,19 @@ using {name} = {name}Tpl<double>;
 """
 
 
-#: The parts of a generated model's extension, each its own shared library built when first
-#: needed: "loops" (the model, both controllers, the closed and the open loop: all a first
-#: `simulate` needs), and per observer kind "batch_pi" and "batch_luenberger" (`simulate_batch`
-#: of that kind with its lane loops, loaded after "loops", whose types they take). A batch of
-#: PI-observer runs builds only its own part (36 s here, against 48-49 s for both kinds in one).
-PARTS = ("loops", "batch_pi", "batch_luenberger")
+#: The parts of a generated model's libraries, each its own shared library built when first
+#: needed: "loops" (the model, its PI-observer controller, the closed and the open loop: all a
+#: first `simulate` of the paper's controller needs), "loops_luenberger" (the Luenberger
+#: controller, when a classical design of the model is first made), and per observer kind
+#: "batch_pi" and "batch_luenberger" (`simulate_batch` of that kind with its lane loops).
+PARTS = ("loops", "loops_luenberger", "batch_pi", "batch_luenberger")
+
+#: The C++ observer kind of each loops part: the model with the PI-observer controller (what
+#: `compile` builds), and the Luenberger controller (built when first asked for).
+_LOOPS_OBSERVERS = {"loops": "PiObservers", "loops_luenberger": "LuenbergerObservers"}
+
+#: The loops part of each observer kind.
+_KIND_PARTS = {"pi": "loops", "luenberger": "loops_luenberger"}
 
 #: The C++ observer kind of each batch part.
 _BATCH_OBSERVERS = {"batch_pi": "PiObservers", "batch_luenberger": "LuenbergerObservers"}
@@ -786,19 +828,20 @@ def _unique_types(header: str, tag: str) -> str:
 
 def _module_source(system, header: str, module_name: str, part: str = "loops", tag: str = "build",
                    unit: str = "whole") -> str:
-    """The C++ source of one part of a model's library: plain C++ (no pybind11, no Python
+    """The C++ source of one part of a model's libraries: plain C++ (no pybind11, no Python
     headers) behind the interface of pi_robust_bindings/erased.hpp, whose Python glue is compiled
-    once in ``_core``. The loops part exports ``pi_robust_model_library`` (the model, both
-    controllers, their closed loops and the open loop) and comes as two translation units of one
-    library (`unit` "first": the model and the PI-observer controller; "second": the Luenberger
-    controller and the open loop), which two compilers build at once (_Build.jobs >= 2); a batch
-    part exports ``pi_robust_batch_library`` for its observer kind. `module_name` is kept for the
-    cache key's probe (the source names no module)."""
+    once in ``_core``. A loops part ("loops": the model and the PI-observer controller;
+    "loops_luenberger": the Luenberger controller) exports ``pi_robust_model_library`` and comes
+    as two translation units of one library (`unit` "first": the model, the controller's
+    methods and the open loop; "second": the controller's closed loops, continuous and sampled,
+    the larger half), which two compilers build at once (_Build.jobs >= 2); a batch part exports
+    ``pi_robust_batch_library`` for its observer kind. `module_name` is kept for the cache key's
+    probe (the source names no module)."""
     name = system.name
     if part not in PARTS:
         raise ValueError(f"part must be one of {PARTS}, got {part!r}")
-    if unit not in ("whole", "first", "second") or (unit != "whole" and part != "loops"):
-        raise ValueError(f"unit must be 'whole', or 'first'/'second' for the loops part, got {unit!r}")
+    if unit not in ("whole", "first", "second") or (unit != "whole" and part not in _LOOPS_OBSERVERS):
+        raise ValueError(f"unit must be 'whole', or 'first'/'second' for a loops part, got {unit!r}")
     body = _unique_types(header, tag)
     export = 'extern "C" __attribute__((visibility("default")))'
     if part in _BATCH_OBSERVERS:
@@ -826,16 +869,19 @@ std::vector<pi_robust::erased::BatchSummary> run(const std::string& kind,
   return &library;
 }}
 """
+    observers = _LOOPS_OBSERVERS[part]
     if unit == "second":
-        return f"""// Generated by pi_robust.codegen: the library of model "{name}", its second translation unit.
+        return f"""// Generated by pi_robust.codegen: the {observers} library of model "{name}", its second translation
+// unit: the closed loops (continuous and sampled).
 #include "erased.hpp"
 
 {body}
 
-PI_ROBUST_ERASED_SECOND_UNIT(pi_robust::generated::{name})
+PI_ROBUST_ERASED_LOOPS_UNIT(pi_robust::generated::{name}, pi_robust::{observers})
 """
-    extern = f"\nPI_ROBUST_ERASED_EXTERN_LUENBERGER(pi_robust::generated::{name})\n" if unit == "first" else ""
-    return f"""// Generated by pi_robust.codegen: the library of model "{name}".
+    extern = (f"\nPI_ROBUST_ERASED_EXTERN_LOOPS(pi_robust::generated::{name}, pi_robust::{observers})\n"
+              if unit == "first" else "")
+    return f"""// Generated by pi_robust.codegen: the {observers} library of model "{name}".
 #include "erased.hpp"
 
 {body}
@@ -854,7 +900,7 @@ std::unique_ptr<pi_robust::erased::AnyModel> make_model(const std::vector<double
 
 {export} const pi_robust::erased::Library* pi_robust_model_library() {{
   static const pi_robust::erased::Library library =
-      pi_robust::erased::LibraryOf<Model>::make("{name}", Model::NP, &make_model);
+      pi_robust::erased::LibraryOf<Model, pi_robust::{observers}>::make("{name}", Model::NP, &make_model);
   return &library;
 }}
 """
@@ -976,7 +1022,7 @@ OPTIMIZATION_LEVELS = ("-O0", "-O1", "-O2", "-O3", "-Os", "-Og")
 
 def optimization(part: str = "loops") -> str:
     """The optimization flag a generated model's `part` is compiled with: $PI_ROBUST_OPTIMIZATION
-    for every part where it is set (one of OPTIMIZATION_LEVELS), else -O2 for the loops part and
+    for every part where it is set (one of OPTIMIZATION_LEVELS), else -O2 for the loops parts and
     -O3 for the batch parts. The flag is part of the cache key. Measured on the damped two-mass
     system (4 states), 2026-12-23 (two compilers at once, no precompiled header): the loops part
     38.5 s at -O1 against 46.3 s at -O2, the PI batch part 35.4 s at -O1 against 44.9 s at -O3;
@@ -986,7 +1032,7 @@ def optimization(part: str = "loops") -> str:
         raise ValueError(f"part must be one of {PARTS}, got {part!r}")
     value = os.environ.get("PI_ROBUST_OPTIMIZATION", "").strip()
     if not value:
-        return _LOOPS_OPTIMIZATION if part == "loops" else "-O3"
+        return _LOOPS_OPTIMIZATION if part in _LOOPS_OBSERVERS else "-O3"
     if value not in OPTIMIZATION_LEVELS:
         raise ValueError(f"PI_ROBUST_OPTIMIZATION must be one of {', '.join(OPTIMIZATION_LEVELS)} (or unset), "
                          f"got {value!r}")
@@ -1021,9 +1067,10 @@ def cache_dir(path=None) -> Path:
 def compile_system(system, *, measured_states=None, reconstruction: str = "auto", structure: str = "auto",
                    cache_dir=None, verbose: bool = False, quiet: bool = False,
                    jobs: Optional[int] = None) -> "CompiledModel":
-    """Generate, build (or reuse from the cache) and load the extension of `system`: its
-    "loops" part (the model, both controllers, the closed and the open loop); the batch part
-    follows when `simulate_batch` first needs it (:meth:`CompiledModel.prepare_batch`).
+    """Generate, build (or reuse from the cache) and load the library of `system`: its "loops"
+    part (the model, the PI-observer controller, the closed and the open loop); the Luenberger
+    controller's part follows when a classical design of it is first made, a batch part when
+    `simulate_batch` first needs it (:meth:`CompiledModel.prepare_batch`).
 
     Parameters
     ----------
@@ -1102,7 +1149,7 @@ class _Build:
         """The module name and the extra compiler flags of one part."""
         if part == "loops":
             return self.name, []
-        return f"{self.name}_{part}", _lane_flags()
+        return f"{self.name}_{part}", ([] if part in _LOOPS_OBSERVERS else _lane_flags())
 
     def module(self, part: str):
         """The loaded extension of `part`, compiled first if the cache does not hold it."""
@@ -1126,10 +1173,11 @@ class _Build:
         return _load(target, part)
 
     def _compile(self, part: str, module_name: str, flags: List[str], target: Path) -> None:
-        units = ["first", "second"] if part == "loops" and self.jobs >= 2 else ["whole"]
+        units = ["first", "second"] if part in _LOOPS_OBSERVERS and self.jobs >= 2 else ["whole"]
         sources = [_module_source(self.system, self.header, module_name, part, tag=f"b{self.key}", unit=u)
                    for u in units]
-        what = "model, controllers and loops" if part == "loops" else \
+        what = {"loops": "the model, its PI-observer controller and loops",
+                "loops_luenberger": "its Luenberger controller and loops"}.get(part) or \
             f"the batch of its {'PI-observer' if part == 'batch_pi' else 'Luenberger'} controllers and its lane loops"
         if len(units) > 1:
             what += f" ({len(units)} compilers at once)"
@@ -1220,22 +1268,38 @@ def _run_all(commands: List[List[str]], compiler: str) -> Optional[Tuple[int, st
 
 
 class _ModelModule:
-    """A generated model's library as what Python reads of a model's C++ side (as ``_core`` is
+    """A generated model's libraries as what Python reads of a model's C++ side (as ``_core`` is
     for the built-in model): ``Model(parameters)``, the controller types ``PIController`` and
-    ``LuenbergerController``, ``simulate``, ``simulate_open_loop`` (``_core``'s, which take any
-    model), and ``simulate_batch`` through the batch part of the controllers' observer kind,
-    built and loaded the first time a batch of that kind is run."""
+    ``LuenbergerController`` (also as the mapping ``controller_types``), ``simulate`` and
+    ``simulate_open_loop`` (``_core``'s, which take any model), and ``simulate_batch`` through
+    the batch part of the controllers' observer kind. The PI-observer controller comes with the
+    model (the loops part, what `compile` builds); the Luenberger controller's part and each
+    kind's batch are built and loaded the first time they are asked for."""
 
     def __init__(self, build: _Build, library) -> None:
         self._build = build
         self._library = library
+        self._lock = threading.Lock()
         self._batches: Dict[str, object] = {}
+        self._controllers = {"pi": library.controller_type("pi")}
         self.__name__ = build.name
         self.Model = library.model
-        self.PIController = library.controller_type("pi")
-        self.LuenbergerController = library.controller_type("luenberger")
         self.simulate = _core.simulate
         self.simulate_open_loop = _core.simulate_open_loop
+        self.controller_types = _ControllerTypes(self)
+
+    def controller_type(self, observer: str):
+        """The C++ controller type of an observer kind ("pi" or "luenberger"), its part compiled
+        now if the cache does not hold it."""
+        if observer not in _KIND_PARTS:
+            raise ValueError(f"observer must be one of {list(_KIND_PARTS)}, got {observer!r}")
+        with self._lock:
+            if observer not in self._controllers:
+                self._controllers[observer] = self._build.module(_KIND_PARTS[observer]).controller_type(observer)
+            return self._controllers[observer]
+
+    PIController = property(lambda self: self.controller_type("pi"))
+    LuenbergerController = property(lambda self: self.controller_type("luenberger"))
 
     def simulate_batch(self, plants, controllers, *args):
         """The C++ batch of `controllers` (one observer kind, as a chunk of simulate_batch holds)."""
@@ -1248,12 +1312,31 @@ class _ModelModule:
         if part not in _BATCH_OBSERVERS:
             raise ValueError(f"observer must be one of {[p.split('_', 1)[1] for p in _BATCH_OBSERVERS]}, "
                              f"got {observer!r}")
-        if part not in self._batches:
-            self._batches[part] = self._build.module(part)
-        return self._batches[part]
+        with self._lock:
+            if part not in self._batches:
+                self._batches[part] = self._build.module(part)
+            return self._batches[part]
 
     def __repr__(self) -> str:
         return f"<generated library {self.__name__!r}>"
+
+
+class _ControllerTypes(Mapping):
+    """A generated model's controller types by observer kind, each part built when first read."""
+
+    def __init__(self, facade: _ModelModule) -> None:
+        self._facade = facade
+
+    def __getitem__(self, observer: str):
+        if observer not in _KIND_PARTS:
+            raise KeyError(observer)
+        return self._facade.controller_type(observer)
+
+    def __iter__(self):
+        return iter(_KIND_PARTS)
+
+    def __len__(self) -> int:
+        return len(_KIND_PARTS)
 
 
 class _CacheLock:
@@ -1324,7 +1407,7 @@ def _write_atomically(path: Path, text: str) -> None:
 
 def _load(path: Path, part: str):
     """The library `path` of a part, loaded once per process (ctypes; never unloaded, as its
-    models and controllers may live on): the loops part as a ``_core.ModelLibrary``, a batch
+    models and controllers may live on): a loops part as a ``_core.ModelLibrary``, a batch
     part as a ``_core.BatchLibrary``."""
     key = str(path)
     if key not in _LOADED:
@@ -1334,13 +1417,14 @@ def _load(path: Path, part: str):
             handle = ctypes.CDLL(key)
         except OSError as exc:
             raise CompilationError(f"the model library {path} does not load ({exc}): delete it to rebuild") from None
-        entry = "pi_robust_model_library" if part == "loops" else "pi_robust_batch_library"
+        loops = part in _LOOPS_OBSERVERS
+        entry = "pi_robust_model_library" if loops else "pi_robust_batch_library"
         try:
             address = ctypes.cast(getattr(handle, entry), ctypes.c_void_p).value
         except AttributeError:
             raise CompilationError(f"the model library {path} has no {entry}: delete it to rebuild") from None
         try:
-            _LOADED[key] = (_core.ModelLibrary(address, handle) if part == "loops" else _core.BatchLibrary(address),
+            _LOADED[key] = (_core.ModelLibrary(address, handle) if loops else _core.BatchLibrary(address),
                             handle)
         except ValueError as exc:
             raise CompilationError(f"the model library {path}: {exc}") from None
@@ -1379,9 +1463,7 @@ class CompiledModel:
         self.header_path = header_path
         self._config = config
         self._core_module = module
-        from .controller import OBSERVERS
-
-        self._core_controllers = {name: getattr(module, kind.core) for name, kind in OBSERVERS.items()}
+        self._core_controllers = module.controller_types  # each kind's part built when first read
         names = [str(p) for p in system.params]
         values = {str(p): v for p, v in system.params.items()}
         if parameters:
@@ -1432,6 +1514,18 @@ class CompiledModel:
             raise ValueError("observers must name at least one observer kind ('pi', 'luenberger')")
         for kind in kinds:
             self._core_module.batch_module(kind)
+        return self
+
+    def prepare_controllers(self, observers=("pi", "luenberger")) -> "CompiledModel":
+        """Build the loops parts of the controllers of the observer kinds `observers` ("pi",
+        "luenberger" or a sequence of them) now: the PI-observer part comes with `compile`, the
+        Luenberger part is built when a classical design of this model first makes its C++
+        controller otherwise. Returns self."""
+        kinds = (observers,) if isinstance(observers, str) else tuple(observers)
+        if not kinds:
+            raise ValueError("observers must name at least one observer kind ('pi', 'luenberger')")
+        for kind in kinds:
+            self._core_module.controller_type(kind)
         return self
 
     @property

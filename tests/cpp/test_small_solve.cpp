@@ -1,6 +1,8 @@
-// detail::solve_partial_pivot<N> (the law's division by Gamma) against Eigen's PartialPivLU.
+// detail::solve_partial_pivot<N> (the law's division by Gamma) against Eigen's PartialPivLU, and
+// least_squares<R, C> (the generated models' disturbance estimate) against the normal equations.
 
 #include <pi_robust/io_linearizing_controller.hpp>
+#include <pi_robust/least_squares.hpp>
 
 #include <Eigen/LU>
 
@@ -56,6 +58,52 @@ void check_solve(std::mt19937_64& rng) {
   PR_CHECK_NEAR((perm * u - rhs).norm(), 0.0, 1e-15);
 }
 
+/// least_squares<R, C> on random matrices of full column rank: the solution of the normal
+/// equations A^T A x = A^T b (solved by LU, an independent computation), and the residual
+/// orthogonal to the columns; with a column twice another, that column gets 0 and the others
+/// the least-squares solution without it.
+template <int R, int C>
+void check_least_squares(std::mt19937_64& rng) {
+  using A = Eigen::Matrix<double, R, C>;
+  using B = Eigen::Matrix<double, R, 1>;
+  using X = Eigen::Matrix<double, C, 1>;
+  std::normal_distribution<double> gauss(0.0, 1.0);
+  for (int trial = 0; trial < 100; ++trial) {
+    A a;
+    B b;
+    for (int i = 0; i < R; ++i) {
+      b(i) = gauss(rng);
+      for (int j = 0; j < C; ++j) a(i, j) = gauss(rng);
+    }
+    const X x = pi_robust::least_squares<R, C>(a, b);
+    const Eigen::Matrix<double, C, C> normal = a.transpose() * a;
+    const X expected = normal.partialPivLu().solve(a.transpose() * b);
+    const double cond = normal.norm() * normal.inverse().norm();
+    PR_CHECK_NEAR((x - expected).norm() / expected.norm(), 0.0, 1e-14 * cond);
+    PR_CHECK_NEAR((a.transpose() * (a * x - b)).norm() / (a.norm() * b.norm()), 0.0, 1e-13);
+  }
+  if constexpr (C >= 2) {
+    A a;
+    B b;
+    for (int i = 0; i < R; ++i) {
+      b(i) = gauss(rng);
+      for (int j = 0; j < C; ++j) a(i, j) = gauss(rng);
+    }
+    a.col(1) = 2.0 * a.col(0);  // column 1 depends on column 0
+    const X x = pi_robust::least_squares<R, C>(a, b);
+    PR_CHECK(x(1) == 0.0);
+    Eigen::Matrix<double, R, C - 1> kept;
+    kept.col(0) = a.col(0);
+    for (int j = 2; j < C; ++j) kept.col(j - 1) = a.col(j);
+    const Eigen::Matrix<double, C - 1, C - 1> normal = kept.transpose() * kept;
+    const Eigen::Matrix<double, C - 1, 1> reduced = normal.partialPivLu().solve(kept.transpose() * b);
+    PR_CHECK_NEAR(x(0), reduced(0), 1e-10);
+    for (int j = 2; j < C; ++j) PR_CHECK_NEAR(x(j), reduced(j - 1), 1e-10);
+  }
+  // a zero matrix: every column skipped, x = 0 (finite)
+  PR_CHECK((pi_robust::least_squares<R, C>(A::Zero(), B::Ones()).array() == 0.0).all());
+}
+
 }  // namespace
 
 int main() {
@@ -64,5 +112,9 @@ int main() {
   check_solve<2>(rng);
   check_solve<3>(rng);
   check_solve<5>(rng);
+  check_least_squares<1, 1>(rng);
+  check_least_squares<3, 3>(rng);
+  check_least_squares<5, 3>(rng);
+  check_least_squares<4, 2>(rng);
   return pi_robust_test::finish("test_small_solve");
 }
