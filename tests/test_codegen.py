@@ -214,3 +214,25 @@ def test_a_header_change_rebuilds_only_the_parts_that_include_it(tmp_path):
         f.write("// edited\n")
     last = digests()
     assert last["loops"] != after["loops"] and last["batch_pi"] != after["batch_pi"]
+
+
+def test_the_disturbance_estimate_is_solved_by_loops_where_the_rank_allows():
+    """Eigen's complete orthogonal decomposition costs about 7 s of compile time per unit, so
+    generated code solves eta = M E d by pi_robust::least_squares (full column rank),
+    min_norm_solve (fewer rows, full row rank) or as zero (M E = 0), and keeps the decomposition
+    only where the rank, checked at random points, is deficient."""
+    import sympy as sp
+
+    a, b, x = sp.symbols("a b x")
+    assert codegen._solve_kind(sp.Matrix([[0, 0], [0, 0]])) == "zero"
+    assert codegen._solve_kind(sp.Matrix([[1, a], [x, 2], [0, b]])) == "least_squares"
+    assert codegen._solve_kind(sp.Matrix([[1, a, 0], [x, 2, b]])) == "min_norm"
+    assert codegen._solve_kind(sp.Matrix([[x, 2 * x], [a, 2 * a]])) == "decomposition"  # rank 1
+    assert codegen._solve_kind(sp.Matrix([[1, 0, 0], [2, 0, 0]])) == "decomposition"
+    general = codegen.generate_header(systems.field_controlled_dc_motor())
+    assert "d = least_squares<NY, ND>(ME, eta);" in general and "completeOrthogonal" not in general
+    zero = codegen.generate_header(systems.magnetic_levitation())
+    assert "d = Eigen::Matrix<double, ND, 1>::Zero();" in zero and "completeOrthogonal" not in zero
+    mechanical = codegen.generate_header(systems.three_mass_chain())
+    assert "least_squares<NY + NE, NQ>(M, eta)" in mechanical and "least_squares<NQ, ND>(Ea_" in mechanical
+    assert "completeOrthogonal" not in mechanical and "colPivHouseholderQr" not in mechanical

@@ -104,3 +104,40 @@ def test_fault_detection_script_detects_and_isolates(tmp_path, capsys, monkeypat
     assert glr["1 mm bias of the x3 sensor"]["isolated_correctly"] == 2
     assert glr["20 % stiffness loss"]["parameter_isolated_correctly"] == 2
     assert (tmp_path / "fdi_three_mass_chain.png").stat().st_size > 10000
+
+
+@pytest.mark.parametrize("script, model, reference, sampled_form, factor", [
+    ("unicycle.py", "unicycle", "circle", "zoh", 15.0),
+    ("quadrotor.py", "quadrotor", "figure_eight", "current", 10.0),
+])
+def test_the_extended_systems_through_simulate_batch(compiled, script, model, reference, sampled_form, factor):
+    """Issue 21, item 3: the unicycle's and the quadrotor's cases of their examples through
+    simulate_batch: both designs, continuous and sampled at 1 kHz (the examples' observer forms),
+    in one batch; each run's trajectory is simulate's to the bit, and on the batch's own metrics
+    the PI design's error after the settling time is the smaller by the examples' factors on
+    every output."""
+    from pi_robust.batch import Scenario, simulate_batch
+
+    module = runpy.run_path(str(EXAMPLES / script), run_name="example")
+    case, ref = module["CASE"], module[reference]()
+    plant = compiled[model]
+    true = plant.with_parameters(**case["true"])
+    scenarios = []
+    for sample_time in (None, 1e-3):
+        for observer in ("pi", "luenberger"):
+            ctrl = pr.IoLinearizingController(plant, case["poles"], observer=observer,
+                                              observer_bandwidth=case["bandwidth"], reference=ref,
+                                              observer_form="zoh" if sample_time is None else sampled_form)
+            scenarios.append(Scenario(true, ctrl, disturbance=case["disturbance"], sample_time=sample_time,
+                                      label=f"{observer} {sample_time}"))
+    run = dict(t_final=case["t_final"], dt=case["dt"])
+    out = simulate_batch(scenarios, settling_time=case["settling_time"], record_every=50, progress=False, **run)
+    for s, res in zip(scenarios, out.results):
+        alone = pr.simulate(s.plant, s.controller, disturbance=case["disturbance"], sample_time=s.sample_time,
+                            record_every=50, **run)
+        np.testing.assert_array_equal(res.x, alone.x, err_msg=s.label)
+    assert not out.table["diverged"].any()
+    errors = np.array([[out.table[f"max_abs_tracking_error_{name}"][i] for name in plant.output_names]
+                       for i in range(len(scenarios))])
+    for pi, classical in ((errors[0], errors[1]), (errors[2], errors[3])):
+        assert np.all(classical >= factor * pi), (pi, classical)

@@ -281,14 +281,19 @@ def model_items(system, config: dict) -> dict:
     return _mechanical_items(system, config["mechanical"])
 
 
-def _full_column_rank(matrix: sp.Matrix) -> bool:
-    """Whether `matrix` (of the states and parameters) has at least as many rows as columns and
-    full column rank at generic points: checked numerically at two random points (seeded), so a
-    generated model solves its disturbance estimate by pi_robust::least_squares (a few loops)
-    instead of Eigen's complete orthogonal decomposition (about 7 s of compile time)."""
+def _solve_kind(matrix: sp.Matrix) -> str:
+    """How generated code solves ``matrix x = b`` for the disturbance estimate (least squares, the
+    minimum-norm solution where it is underdetermined): "zero" for a matrix that is identically
+    zero (x = 0); "least_squares" where it has at least as many rows as columns and full column
+    rank at generic points, "min_norm" where it has fewer rows and full row rank
+    (pi_robust/least_squares.hpp: a few loops); else "decomposition" (Eigen's complete
+    orthogonal decomposition, about 7 s of compile time). The rank is checked numerically at two
+    random points (seeded) of the states and parameters."""
     rows, cols = matrix.shape
-    if cols == 0 or rows < cols:
-        return False
+    if cols == 0 or rows == 0:
+        return "decomposition"
+    if all(sp.simplify(e) == 0 for e in matrix):
+        return "zero"
     symbols = sorted(matrix.free_symbols, key=str)
     rng = np.random.default_rng(26)
     for _ in range(2):
@@ -296,10 +301,10 @@ def _full_column_rank(matrix: sp.Matrix) -> bool:
         try:
             numeric = np.array(matrix.xreplace(values).evalf(), dtype=float)
         except (TypeError, ValueError):
-            return False
-        if not np.all(np.isfinite(numeric)) or np.linalg.matrix_rank(numeric) < cols:
-            return False
-    return True
+            return "decomposition"
+        if not np.all(np.isfinite(numeric)) or np.linalg.matrix_rank(numeric) < min(rows, cols):
+            return "decomposition"
+    return "least_squares" if rows >= cols else "min_norm"
 
 
 def _mechanical_items(system, mech) -> dict:
@@ -346,8 +351,8 @@ def _mechanical_items(system, mech) -> dict:
                       + [(f"G({i}, {j})", raw(g_raw[nq + i, j])) for i in range(nq) for j in range(nu)])
     items["dmap"] = [(f"M({i}, {j})", raw(m_rows[i][j])) for i in range(ny + ne) for j in range(nq)]
     items["emat"] = [(f"Ea_({i}, {j})", raw(E_a[i, j])) for i in range(nq) for j in range(nd)]
-    items["dmap_full_rank"] = _full_column_rank(sp.Matrix(m_rows))
-    items["emat_full_rank"] = _full_column_rank(sp.Matrix(E_a))
+    items["dmap_solve"] = _solve_kind(sp.Matrix(m_rows))
+    items["emat_solve"] = _solve_kind(sp.Matrix(E_a))
     items["singular"] = [(f"s({k})", raw(e)) for k, e in enumerate(system.singular_factors)]
     items["constants"] = [(str(sym), sp.sympify(expr).xreplace(sub)) for expr, sym in hoist.table.items()]
     return items
@@ -388,11 +393,12 @@ def _mechanical_header(system, mech) -> str:
     lanes = lane_capable("\n".join([drift, accel, dyn, gmat, lin, joint, singular]))
     # least squares by a few loops where the matrices have full column rank (as they generically
     # do), Eigen's rank-revealing decompositions otherwise
-    m_solve = ("least_squares<NY + NE, NQ>(M, eta)" if items["dmap_full_rank"] else
+    m_solve = ("least_squares<NY + NE, NQ>(M, eta)" if items["dmap_solve"] == "least_squares" else
                "M.colPivHouseholderQr().solve(eta)")
     ea_pinv = ("    for (int j = 0; j < NQ; ++j)\n"
                "      Ea_pinv_.col(j) = least_squares<NQ, ND>(Ea_, Eigen::Matrix<double, NQ, 1>::Unit(j));"
-               if items["emat_full_rank"] else "    Ea_pinv_ = Ea_.completeOrthogonalDecomposition().pseudoInverse();")
+               if items["emat_solve"] == "least_squares" else
+               "    Ea_pinv_ = Ea_.completeOrthogonalDecomposition().pseudoInverse();")
 
     def arr(values):
         return ", ".join(str(v) for v in values)
@@ -565,7 +571,7 @@ def _general_items(system, rec) -> dict:
     m_rows = sp.Matrix([list(sp.Matrix([chains_raw[i][r - 1]]).jacobian(x)) for i, r in enumerate(system.relative_degree)])
     ME = m_rows * E
     items["dmap"] = [(f"ME({i}, {k})", coded(ME[i, k])) for i in range(ny) for k in range(nd)]
-    items["dmap_full_rank"] = _full_column_rank(ME)
+    items["dmap_solve"] = _solve_kind(ME)
     items["singular"] = [(f"s({k})", coded(e)) for k, e in enumerate(system.singular_factors)]
     if rec.solution is not None:
         # the closed-form x^ = Phi^-1: s(k) for every unknown state, in terms of the chains and
@@ -649,8 +655,9 @@ def _general_header(system, rec) -> str:
     n_const = len(model["constants"])
     nsf, singular = _singular_code(system, model)
     lanes = lane_capable("\n".join([dyn, lin, meas, outp, zrate, singular]))
-    me_solve = ("least_squares<NY, ND>(ME, eta)" if model["dmap_full_rank"] else
-                "ME.completeOrthogonalDecomposition().solve(eta)")
+    me_solve = {"zero": "Eigen::Matrix<double, ND, 1>::Zero()", "least_squares": "least_squares<NY, ND>(ME, eta)",
+                "min_norm": "min_norm_solve<NY, ND>(ME, eta)"}.get(
+        model["dmap_solve"], "ME.completeOrthogonalDecomposition().solve(eta)")
     lane_note = ("lane-capable: the batch steps several runs of it at once (pi_robust/lanes.hpp), the "
                  "reconstruction and the least squares lane by lane" if lanes else
                  "not lane-capable (its expressions need more than arithmetic and pi_robust::math)")

@@ -1,5 +1,6 @@
 // detail::solve_partial_pivot<N> (the law's division by Gamma) against Eigen's PartialPivLU, and
-// least_squares<R, C> (the generated models' disturbance estimate) against the normal equations.
+// least_squares<R, C> and min_norm_solve<R, C> (the generated models' disturbance estimate)
+// against the normal equations.
 
 #include <pi_robust/io_linearizing_controller.hpp>
 #include <pi_robust/least_squares.hpp>
@@ -104,6 +105,44 @@ void check_least_squares(std::mt19937_64& rng) {
   PR_CHECK((pi_robust::least_squares<R, C>(A::Zero(), B::Ones()).array() == 0.0).all());
 }
 
+/// min_norm_solve<R, C> on random matrices of full row rank: A^T (A A^T)^-1 b (solved by LU, an
+/// independent computation): it solves A x = b and is the shortest solution; with an equation
+/// twice another (and b consistent), that equation is dropped and the solution is the same.
+template <int R, int C>
+void check_min_norm(std::mt19937_64& rng) {
+  using A = Eigen::Matrix<double, R, C>;
+  using B = Eigen::Matrix<double, R, 1>;
+  using X = Eigen::Matrix<double, C, 1>;
+  std::normal_distribution<double> gauss(0.0, 1.0);
+  for (int trial = 0; trial < 100; ++trial) {
+    A a;
+    B b;
+    for (int i = 0; i < R; ++i) {
+      b(i) = gauss(rng);
+      for (int j = 0; j < C; ++j) a(i, j) = gauss(rng);
+    }
+    const X x = pi_robust::min_norm_solve<R, C>(a, b);
+    const Eigen::Matrix<double, R, R> gram = a * a.transpose();
+    const X expected = a.transpose() * gram.partialPivLu().solve(b);
+    const double cond = gram.norm() * gram.inverse().norm();
+    PR_CHECK_NEAR((x - expected).norm() / expected.norm(), 0.0, 1e-14 * cond);
+    PR_CHECK_NEAR((a * x - b).norm() / (a.norm() * x.norm() + b.norm()), 0.0, 1e-14 * cond);
+  }
+  if constexpr (R >= 2) {
+    A a;
+    for (int i = 0; i < R; ++i)
+      for (int j = 0; j < C; ++j) a(i, j) = gauss(rng);
+    a.row(1) = 2.0 * a.row(0);
+    B b;
+    for (int i = 0; i < R; ++i) b(i) = gauss(rng);
+    b(1) = 2.0 * b(0);  // consistent
+    const X x = pi_robust::min_norm_solve<R, C>(a, b);
+    PR_CHECK_NEAR((a * x - b).norm(), 0.0, 1e-10);
+    PR_CHECK(x.allFinite());
+  }
+  PR_CHECK((pi_robust::min_norm_solve<R, C>(A::Zero(), B::Ones()).array() == 0.0).all());
+}
+
 }  // namespace
 
 int main() {
@@ -116,5 +155,8 @@ int main() {
   check_least_squares<3, 3>(rng);
   check_least_squares<5, 3>(rng);
   check_least_squares<4, 2>(rng);
+  check_min_norm<1, 1>(rng);
+  check_min_norm<4, 5>(rng);
+  check_min_norm<2, 5>(rng);
   return pi_robust_test::finish("test_small_solve");
 }

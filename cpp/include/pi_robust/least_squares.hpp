@@ -1,11 +1,12 @@
 #pragma once
 // The least-squares solution of a small system of fixed size whose matrix has (generically) full
-// column rank, by Householder reflections written out over plain loops: what a generated model's
+// column rank, and the minimum-norm solution of one of full row rank, by Householder reflections
+// written out over plain loops: what a generated model's
 // disturbance estimate (eta = M(x) E d, section 4.2) solves at every logged step. Eigen's
 // complete orthogonal decomposition of the same 1 x 1 to 3 x 3 matrices costs about 7 s of
 // compile time per translation unit that uses it (measured on a 3-state model, g++ 12 -O2); this
-// costs next to nothing, and for a matrix of full column rank its solution is the same one
-// (there is exactly one), to rounding.
+// costs next to nothing, and for a matrix of full column (row) rank its solution is the same one
+// (the least-squares, the minimum-norm solution: there is exactly one), to rounding.
 
 #include <Eigen/Core>
 
@@ -68,6 +69,68 @@ Eigen::Matrix<double, C, 1> least_squares(Eigen::Matrix<double, R, C> a, Eigen::
     x(k) = s / diag(k);
   }
   return x;
+}
+
+/// The minimum-norm solution of A x = b for A with R <= C rows of full row rank (a generated model
+/// with more disturbances than observers): x = Q y, with A^T = Q R by the same Householder
+/// reflections and R^T y = b. An equation that is numerically dependent on the ones before it is
+/// dropped (its y_k = 0), so the result stays finite where A drops rank. Allocates nothing, throws
+/// nothing.
+template <int R, int C>
+Eigen::Matrix<double, C, 1> min_norm_solve(const Eigen::Matrix<double, R, C>& a,
+                                           const Eigen::Matrix<double, R, 1>& b) noexcept {
+  static_assert(C >= R && R >= 1, "min_norm_solve: needs at most as many rows as columns, and one row");
+  Eigen::Matrix<double, C, R> t = a.transpose();
+  double scale = 0.0;
+  for (int k = 0; k < R; ++k) {
+    double s = 0.0;
+    for (int i = 0; i < C; ++i) s += t(i, k) * t(i, k);
+    scale = std::fmax(scale, std::sqrt(s));
+  }
+  const double tol = 1e-12 * scale;
+  Eigen::Matrix<double, R, 1> diag, vv;
+  Eigen::Matrix<int, R, 1> row;  // the pivot row of column k of A^T, or -1 for a dropped equation
+  int p = 0;
+  for (int k = 0; k < R; ++k) {
+    row(k) = -1;
+    diag(k) = vv(k) = 0.0;
+    if (p >= C) continue;
+    double s = 0.0;
+    for (int i = p; i < C; ++i) s += t(i, k) * t(i, k);
+    const double norm = std::sqrt(s);
+    if (!(norm > tol)) continue;
+    const double alpha = t(p, k) > 0.0 ? -norm : norm;
+    t(p, k) -= alpha;
+    double v2 = 0.0;
+    for (int i = p; i < C; ++i) v2 += t(i, k) * t(i, k);
+    for (int j = k + 1; j < R; ++j) {
+      double dot = 0.0;
+      for (int i = p; i < C; ++i) dot += t(i, k) * t(i, j);
+      const double f = 2.0 * dot / v2;
+      for (int i = p; i < C; ++i) t(i, j) -= f * t(i, k);
+    }
+    diag(k) = alpha;
+    vv(k) = v2;
+    row(k) = p++;
+  }
+  // R^T y = b, forward; y sits at the pivot rows of z = [y; 0]
+  Eigen::Matrix<double, C, 1> z = Eigen::Matrix<double, C, 1>::Zero();
+  for (int k = 0; k < R; ++k) {
+    if (row(k) < 0) continue;
+    double s = b(k);
+    for (int j = 0; j < k; ++j)
+      if (row(j) >= 0) s -= t(row(j), k) * z(row(j));
+    z(row(k)) = s / diag(k);
+  }
+  // x = Q z = H_0 H_1 ... z: the reflections in reverse order
+  for (int k = R - 1; k >= 0; --k) {
+    if (row(k) < 0) continue;
+    double dot = 0.0;
+    for (int i = row(k); i < C; ++i) dot += t(i, k) * z(i);
+    const double f = 2.0 * dot / vv(k);
+    for (int i = row(k); i < C; ++i) z(i) -= f * t(i, k);
+  }
+  return z;
 }
 
 }  // namespace pi_robust
