@@ -219,8 +219,9 @@ def test_a_header_change_rebuilds_only_the_parts_that_include_it(tmp_path):
 def test_the_disturbance_estimate_is_solved_by_loops_where_the_rank_allows():
     """Eigen's complete orthogonal decomposition costs about 7 s of compile time per unit, so
     generated code solves eta = M E d by pi_robust::least_squares (full column rank),
-    min_norm_solve (fewer rows, full row rank) or as zero (M E = 0), and keeps the decomposition
-    only where the rank, checked at random points, is deficient."""
+    min_norm_solve (fewer rows, full row rank) or as zero (M E = 0), after taking out rows and
+    columns that are identically zero, and keeps the decomposition only where the rank, checked at
+    random points, is deficient even then."""
     import sympy as sp
 
     a, b, x = sp.symbols("a b x")
@@ -233,6 +234,10 @@ def test_the_disturbance_estimate_is_solved_by_loops_where_the_rank_allows():
     assert "d = least_squares<NY, ND>(ME, eta);" in general and "completeOrthogonal" not in general
     zero = codegen.generate_header(systems.magnetic_levitation())
     assert "d = Eigen::Matrix<double, ND, 1>::Zero();" in zero and "completeOrthogonal" not in zero
+    # the quadrotor's M E (4 x 5, rank 2): its three zero columns taken out, a 4 x 2 least squares
+    quadrotor = codegen.generate_header(systems.quadrotor().dynamic_extension().system)
+    assert "least_squares<4, 2>(A, e);" in quadrotor and "completeOrthogonal" not in quadrotor
+    assert "d.setZero();\n      d(3) = solved(0);\n      d(4) = solved(1);" in quadrotor
     mechanical = codegen.generate_header(systems.three_mass_chain())
     assert "least_squares<NY + NE, NQ>(M, eta)" in mechanical and "least_squares<NQ, ND>(Ea_" in mechanical
     assert "completeOrthogonal" not in mechanical and "colPivHouseholderQr" not in mechanical

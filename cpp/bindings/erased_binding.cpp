@@ -542,66 +542,37 @@ void bind_erased(py::module_& m, const Library& builtin, const BatchLibrary& bui
       py::arg("plant"), py::arg("input"), py::arg("disturbance"), py::arg("x0"), py::arg("t_final"), py::arg("dt"),
       py::arg("record_every") = 1, py::arg("max_abs_state") = 1e6);
 
-  const char* batch_doc =
-      "Runs many closed loops of one model and observer type on `threads` C++ threads (0 = all cores) with the "
-      "GIL released, runs of a lane-capable model `lanes` at a time in SIMD lanes (0 = the default width, 1 = one "
-      "at a time; the results are the same). Returns per-run metrics (rows = runs), per-run error messages "
-      "(non-empty where the run raised) and, with record_every > 0, each run's log.";
-  auto batch_args = [](auto&&... extra) {
-    return std::make_tuple(extra...,
-                           py::arg("plants"), py::arg("controllers"), py::arg("disturbances"), py::arg("references"),
-                           py::arg("x0"), py::arg("z0"), py::arg("sample_every"), py::arg("t_final"), py::arg("dt"),
-                           py::arg("settling_time"), py::arg("record_every") = 0, py::arg("max_abs_state") = 1e6,
-                           py::arg("threads") = 0, py::arg("delay_steps") = std::vector<long>{},
-                           py::arg("faults") = std::vector<std::vector<FaultSpec>>{},
-                           py::arg("plant_changes") = std::vector<std::vector<ChangeSpec>>{},
-                           py::arg("noise_std") = std::vector<std::vector<double>>{},
-                           py::arg("noise_seed") = std::vector<std::uint64_t>{},
-                           py::arg("dropouts") = std::vector<std::vector<DropoutSpec>>{}, py::arg("lanes") = 0);
-  };
-  std::apply(
-      [&](auto&&... args) {
-        m.def(
-            "simulate_batch",
-            [&builtin_batch](const std::vector<const AnyModel*>& plants, const std::vector<const AnyController*>& controllers,
-                             const std::vector<std::vector<SignalSpec>>& disturbances,
-                             const std::vector<std::vector<SignalSpec>>& references,
-                             const std::vector<Eigen::VectorXd>& x0, const std::vector<Eigen::VectorXd>& z0,
-                             const std::vector<long>& sample_every, double t_final, double dt, double settling_time,
-                             long record_every, double max_abs_state, unsigned threads,
-                             const std::vector<long>& delay_steps, const std::vector<std::vector<FaultSpec>>& faults,
-                             const std::vector<std::vector<ChangeSpec>>& plant_changes,
-                             const std::vector<std::vector<double>>& noise_std,
-                             const std::vector<std::uint64_t>& noise_seed,
-                             const std::vector<std::vector<DropoutSpec>>& dropouts, int lanes) {
-              return batch_dict(builtin_batch, plants, controllers, disturbances, references, x0, z0, sample_every,
-                                t_final, dt, settling_time, record_every, max_abs_state, threads, delay_steps, faults,
-                                plant_changes, noise_std, noise_seed, dropouts, lanes);
-            },
-            args..., batch_doc);
+  m.def(
+      "simulate_batch_with",
+      [](const BatchLibrary& lib, const std::vector<const AnyModel*>& plants,
+         const std::vector<const AnyController*>& controllers, const std::vector<std::vector<SignalSpec>>& disturbances,
+         const std::vector<std::vector<SignalSpec>>& references, const std::vector<Eigen::VectorXd>& x0,
+         const std::vector<Eigen::VectorXd>& z0, const std::vector<long>& sample_every, double t_final, double dt,
+         double settling_time, long record_every, double max_abs_state, unsigned threads,
+         const std::vector<long>& delay_steps, const std::vector<std::vector<FaultSpec>>& faults,
+         const std::vector<std::vector<ChangeSpec>>& plant_changes, const std::vector<std::vector<double>>& noise_std,
+         const std::vector<std::uint64_t>& noise_seed, const std::vector<std::vector<DropoutSpec>>& dropouts,
+         int lanes) {
+        return batch_dict(lib, plants, controllers, disturbances, references, x0, z0, sample_every, t_final, dt,
+                          settling_time, record_every, max_abs_state, threads, delay_steps, faults, plant_changes,
+                          noise_std, noise_seed, dropouts, lanes);
       },
-      batch_args());
-  std::apply(
-      [&](auto&&... args) {
-        m.def(
-            "simulate_batch_with",
-            [](const BatchLibrary& lib, const std::vector<const AnyModel*>& plants,
-               const std::vector<const AnyController*>& controllers,
-               const std::vector<std::vector<SignalSpec>>& disturbances,
-               const std::vector<std::vector<SignalSpec>>& references, const std::vector<Eigen::VectorXd>& x0,
-               const std::vector<Eigen::VectorXd>& z0, const std::vector<long>& sample_every, double t_final,
-               double dt, double settling_time, long record_every, double max_abs_state, unsigned threads,
-               const std::vector<long>& delay_steps, const std::vector<std::vector<FaultSpec>>& faults,
-               const std::vector<std::vector<ChangeSpec>>& plant_changes,
-               const std::vector<std::vector<double>>& noise_std, const std::vector<std::uint64_t>& noise_seed,
-               const std::vector<std::vector<DropoutSpec>>& dropouts, int lanes) {
-              return batch_dict(lib, plants, controllers, disturbances, references, x0, z0, sample_every, t_final, dt,
-                                settling_time, record_every, max_abs_state, threads, delay_steps, faults,
-                                plant_changes, noise_std, noise_seed, dropouts, lanes);
-            },
-            args..., "simulate_batch with a generated model's batch library (the first argument).");
-      },
-      batch_args(py::arg("library")));
+      py::arg("library"), py::arg("plants"), py::arg("controllers"), py::arg("disturbances"), py::arg("references"),
+      py::arg("x0"), py::arg("z0"), py::arg("sample_every"), py::arg("t_final"), py::arg("dt"),
+      py::arg("settling_time"), py::arg("record_every") = 0, py::arg("max_abs_state") = 1e6, py::arg("threads") = 0,
+      py::arg("delay_steps") = std::vector<long>{}, py::arg("faults") = std::vector<std::vector<FaultSpec>>{},
+      py::arg("plant_changes") = std::vector<std::vector<ChangeSpec>>{},
+      py::arg("noise_std") = std::vector<std::vector<double>>{}, py::arg("noise_seed") = std::vector<std::uint64_t>{},
+      py::arg("dropouts") = std::vector<std::vector<DropoutSpec>>{}, py::arg("lanes") = 0,
+      "Runs many closed loops of one model and observer type, through `library` (a model's batch library), on "
+      "`threads` C++ threads (0 = all cores) with the GIL released, runs of a lane-capable model `lanes` at a time "
+      "in SIMD lanes (0 = the default width, 1 = one at a time; the results are the same). Returns per-run metrics "
+      "(rows = runs), per-run error messages (non-empty where the run raised) and, with record_every > 0, each "
+      "run's log.");
+  // the built-in model's batch: simulate_batch_with its library, as a generated model's facade does
+  m.attr("three_mass_chain_batch") = py::cast(builtin_batch);
+  m.attr("simulate_batch") =
+      py::module_::import("functools").attr("partial")(m.attr("simulate_batch_with"), m.attr("three_mass_chain_batch"));
 }
 
 }  // namespace pi_robust::bindings

@@ -572,6 +572,16 @@ def _general_items(system, rec) -> dict:
     ME = m_rows * E
     items["dmap"] = [(f"ME({i}, {k})", coded(ME[i, k])) for i in range(ny) for k in range(nd)]
     items["dmap_solve"] = _solve_kind(ME)
+    # rows and columns of M E that are identically zero: a zero column's disturbance is 0 in the
+    # minimum-norm solution, a zero row's equation adds only a constant to the residual; so the
+    # solve is the reduced matrix's (the quadrotor's M E: 4 x 5 with three zero columns)
+    rows = [i for i in range(ny) if any(sp.simplify(ME[i, k]) != 0 for k in range(nd))]
+    cols = [k for k in range(nd) if any(sp.simplify(ME[i, k]) != 0 for i in range(ny))]
+    items["dmap_reduced"] = None
+    if rows and cols and (len(rows), len(cols)) != (ny, nd):
+        kind = _solve_kind(ME.extract(rows, cols))
+        if kind in ("least_squares", "min_norm"):
+            items["dmap_reduced"] = (kind, rows, cols)
     items["singular"] = [(f"s({k})", coded(e)) for k, e in enumerate(system.singular_factors)]
     if rec.solution is not None:
         # the closed-form x^ = Phi^-1: s(k) for every unknown state, in terms of the chains and
@@ -655,9 +665,24 @@ def _general_header(system, rec) -> str:
     n_const = len(model["constants"])
     nsf, singular = _singular_code(system, model)
     lanes = lane_capable("\n".join([dyn, lin, meas, outp, zrate, singular]))
-    me_solve = {"zero": "Eigen::Matrix<double, ND, 1>::Zero()", "least_squares": "least_squares<NY, ND>(ME, eta)",
-                "min_norm": "min_norm_solve<NY, ND>(ME, eta)"}.get(
-        model["dmap_solve"], "ME.completeOrthogonalDecomposition().solve(eta)")
+    me_solve = "      d = " + {"zero": "Eigen::Matrix<double, ND, 1>::Zero()",
+                               "least_squares": "least_squares<NY, ND>(ME, eta)",
+                               "min_norm": "min_norm_solve<NY, ND>(ME, eta)"}.get(
+        model["dmap_solve"], "ME.completeOrthogonalDecomposition().solve(eta)") + ";"
+    if model["dmap_solve"] == "decomposition" and model["dmap_reduced"] is not None:
+        kind, rows, cols = model["dmap_reduced"]
+        fn = "least_squares" if kind == "least_squares" else "min_norm_solve"
+        nr, nk = len(rows), len(cols)
+        lines = [f"      // M E without its zero rows {[i for i in range(ny) if i not in rows]} and columns "
+                 f"{[k for k in range(nd) if k not in cols]} (those disturbances 0: the minimum-norm solution)",
+                 f"      Eigen::Matrix<double, {nr}, {nk}> A;",
+                 f"      Eigen::Matrix<double, {nr}, 1> e;"]
+        lines += [f"      A({a}, {b}) = ME({i}, {k});" for a, i in enumerate(rows) for b, k in enumerate(cols)]
+        lines += [f"      e({a}) = eta({i});" for a, i in enumerate(rows)]
+        lines += [f"      const Eigen::Matrix<double, {nk}, 1> solved = {fn}<{nr}, {nk}>(A, e);",
+                  "      d.setZero();"]
+        lines += [f"      d({k}) = solved({b});" for b, k in enumerate(cols)]
+        me_solve = "\n".join(lines)
     lane_note = ("lane-capable: the batch steps several runs of it at once (pi_robust/lanes.hpp), the "
                  "reconstruction and the least squares lane by lane" if lanes else
                  "not lane-capable (its expressions need more than arithmetic and pi_robust::math)")
@@ -789,7 +814,7 @@ class {name}Tpl {{
       (void)x;
       Eigen::Matrix<double, NY, ND> ME;
 {_indent(dmap)}
-      d = {me_solve};
+{me_solve}
     }}
   }}
 {newton_fn}}};
@@ -1438,6 +1463,14 @@ def _load(path: Path, part: str):
     return _LOADED[key][0]
 
 
+def _observer_kinds(observers) -> Tuple[str, ...]:
+    """`observers` ("pi", "luenberger" or a sequence of them) as a tuple of at least one kind."""
+    kinds = (observers,) if isinstance(observers, str) else tuple(observers)
+    if not kinds:
+        raise ValueError("observers must name at least one observer kind ('pi', 'luenberger')")
+    return kinds
+
+
 class CompiledModel:
     """A compiled symbolic model: what :class:`pi_robust.IoLinearizingController` and
     :func:`pi_robust.simulate` take, exactly like :class:`pi_robust.ThreeMassChain`.
@@ -1511,15 +1544,12 @@ class CompiledModel:
         self.operating_point.setflags(write=False)
 
     def prepare_batch(self, observers=("pi",)) -> "CompiledModel":
-        """Build the batch parts of this model's extension now for the observer kinds `observers`
+        """Build the batch parts of this model's libraries now for the observer kinds `observers`
         ("pi", "luenberger" or a sequence of them; ``simulate_batch`` builds a kind's part when
         it first batches that kind otherwise): each about as long as the first build, so a
         script that will batch can start it early, for example in a thread while it simulates
         single runs. Returns self."""
-        kinds = (observers,) if isinstance(observers, str) else tuple(observers)
-        if not kinds:
-            raise ValueError("observers must name at least one observer kind ('pi', 'luenberger')")
-        for kind in kinds:
+        for kind in _observer_kinds(observers):
             self._core_module.batch_module(kind)
         return self
 
@@ -1528,10 +1558,7 @@ class CompiledModel:
         "luenberger" or a sequence of them) now: the PI-observer part comes with `compile`, the
         Luenberger part is built when a classical design of this model first makes its C++
         controller otherwise. Returns self."""
-        kinds = (observers,) if isinstance(observers, str) else tuple(observers)
-        if not kinds:
-            raise ValueError("observers must name at least one observer kind ('pi', 'luenberger')")
-        for kind in kinds:
+        for kind in _observer_kinds(observers):
             self._core_module.controller_type(kind)
         return self
 
