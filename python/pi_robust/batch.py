@@ -221,7 +221,7 @@ def _run_chunk(scenarios: Sequence[Scenario], settings: dict, threads: int, indi
     run = getattr(module, "simulate_batch", None)
     if run is None:
         raise TypeError(
-            f"simulate_batch: the model {plant!r} has no compiled batch runner (its extension "
+            f"simulate_batch: the model {plant!r} has no compiled batch runner (its C++ side "
             f"{getattr(module, '__name__', module)!r} binds no simulate_batch)"
         )
     runs = [_loop.lower(s, settings["t_final"], settings["dt"], "Scenario: ") for s in scenarios]
@@ -377,7 +377,7 @@ def simulate_batch(
         ThreeMassChain and generated models whose expressions are arithmetic and elementary
         functions; ``plant.lane_capable``): None (default) :func:`default_lane_width` (the
         widest the CPU has: 8 with AVX-512, 4 with AVX2, 2 otherwise), 1 every run alone, or
-        2, 4, 8 (capped at :func:`max_lane_width`). A generated model's extension is compiled
+        2, 4, 8 (capped at :func:`max_lane_width`). A generated model's batch library is compiled
         for the default width only and uses it for any value above 1. Scenarios with faults,
         and all of them when trajectories are kept, run alone. The table is the same whatever
         the value: each lane computes bit for bit what the run alone computes.

@@ -1178,13 +1178,13 @@ class _Build:
         self.header_path = out_dir / f"{self.name}.hpp"
 
     def _part(self, part: str) -> Tuple[str, List[str]]:
-        """The module name and the extra compiler flags of one part."""
+        """The file name stem and the extra compiler flags of one part."""
         if part == "loops":
             return self.name, []
         return f"{self.name}_{part}", ([] if part in _LOOPS_OBSERVERS else _lane_flags())
 
     def module(self, part: str):
-        """The loaded extension of `part`, compiled first if the cache does not hold it."""
+        """The loaded library of `part` (_load), compiled first if the cache does not hold it."""
         module_name, extra = self._part(part)
         suffix = ".so"  # a plain shared library (no Python module): loaded with ctypes (_load)
         flags = [*_part_flags(part), *extra]

@@ -32,7 +32,8 @@ class ObserverKind:
     gains : callable
         ``gains(order, bandwidth=w)``: the default gain design for a chain of that order.
     core : str
-        The suffix of the bound controller class (``<Model>`` + core) in a model's extension.
+        The name of the kind's controller type on a model's C++ side (``ThreeMassChain`` + core in
+        ``pi_robust._core``; ``PIController`` / ``LuenbergerController`` of a generated model).
     """
 
     name: str
