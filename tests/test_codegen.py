@@ -225,11 +225,13 @@ def test_the_disturbance_estimate_is_solved_by_loops_where_the_rank_allows():
     import sympy as sp
 
     a, b, x = sp.symbols("a b x")
-    assert codegen._solve_kind(sp.Matrix([[0, 0], [0, 0]])) == "zero"
-    assert codegen._solve_kind(sp.Matrix([[1, a], [x, 2], [0, b]])) == "least_squares"
-    assert codegen._solve_kind(sp.Matrix([[1, a, 0], [x, 2, b]])) == "min_norm"
-    assert codegen._solve_kind(sp.Matrix([[x, 2 * x], [a, 2 * a]])) == "decomposition"  # rank 1
-    assert codegen._solve_kind(sp.Matrix([[1, 0, 0], [2, 0, 0]])) == "decomposition"
+    assert codegen._solve_kind(sp.Matrix([[0, 0], [0, 0]])) == ("zero", [], [])
+    assert codegen._solve_kind(sp.Matrix([[1, a], [x, 2], [0, b]])) == ("least_squares", [0, 1, 2], [0, 1])
+    assert codegen._solve_kind(sp.Matrix([[1, a, 0], [x, 2, b]])) == ("min_norm", [0, 1], [0, 1, 2])
+    assert codegen._solve_kind(sp.Matrix([[x, 2 * x], [a, 2 * a]]))[0] == "decomposition"  # rank 1
+    # zero rows and columns out first: [[1], [2]] (rank 1, least squares)
+    assert codegen._solve_kind(sp.Matrix([[1, 0, 0], [2, 0, 0]])) == ("least_squares", [0, 1], [0])
+    assert codegen._solve_kind(sp.Matrix([[1, 0, x], [0, 0, 0], [2, 0, 2 * x]]))[0] == "decomposition"
     general = codegen.generate_header(systems.field_controlled_dc_motor())
     assert "d = least_squares<NY, ND>(ME, eta);" in general and "completeOrthogonal" not in general
     zero = codegen.generate_header(systems.magnetic_levitation())

@@ -40,7 +40,7 @@
 namespace pi_robust::erased {
 
 /// The version of this interface: a library built against another is refused by _core.
-inline constexpr int kAbiVersion = 1;
+inline constexpr int kAbiVersion = 2;
 
 using Vector = Eigen::VectorXd;
 using Matrix = Eigen::MatrixXd;
@@ -49,7 +49,6 @@ using Matrix = Eigen::MatrixXd;
 struct ModelShape {
   int nx = 0, nu = 0, ny = 0, nd = 0, nm = 0, ne = 0, nzd = 0, nc = 0;
   int nq = -1;  ///< positions of the mechanical class; -1 for a model without them
-  int nsf = 0;  ///< singular factors of det Gamma watched
   std::vector<int> relative_degree, output_coordinate, extra_coordinate;
   bool lane_capable = false;
 };
@@ -138,8 +137,6 @@ class AnyModel {
   virtual Vector disturbance_estimate(const Vector& x, const Vector& eta) const = 0;
   /// The mechanical class's nominal accelerations; throws std::logic_error for other models.
   virtual Vector nominal_acceleration(const Vector& x, const Vector& u) const = 0;
-  /// The controlled outputs of every column of states `x`.
-  virtual Matrix outputs(const Matrix& x) const = 0;
   virtual LoopResult simulate_open_loop(const std::vector<Signal>& input, const std::vector<Signal>& disturbance,
                                         const Vector& x0, const SimulationOptions& options) const = 0;
 };
@@ -250,7 +247,6 @@ ModelShape model_shape() {
   s.nx = M::NX, s.nu = M::NU, s.ny = M::NY, s.nd = M::ND, s.nm = M::NM, s.ne = M::NE, s.nzd = M::NZD;
   s.nc = ChainLayout<M>::NC;
   if constexpr (detail::has_positions<M>::value) s.nq = M::NQ;
-  s.nsf = pi_robust::detail::singular_factor_count<M>();
   s.relative_degree.assign(M::relative_degree.begin(), M::relative_degree.end());
   s.output_coordinate.assign(M::output_coordinate.begin(), M::output_coordinate.end());
   for (int j = 0; j < M::NE; ++j) s.extra_coordinate.push_back(observer_coordinate<M>(M::NY + j));
@@ -334,10 +330,6 @@ class ModelImpl : public AnyModel {
     } else {
       throw std::logic_error("nominal_acceleration is defined for models of the mechanical class only");
     }
-  }
-  Matrix outputs(const Matrix& x) const override {
-    if (x.rows() != M::NX) size_error("x (rows)", M::NX, static_cast<long>(x.rows()));
-    return outputs_of(m_, x);
   }
   LoopResult simulate_open_loop(const std::vector<Signal>& input, const std::vector<Signal>& disturbance,
                                 const Vector& x0, const SimulationOptions& options) const override {

@@ -281,30 +281,35 @@ def model_items(system, config: dict) -> dict:
     return _mechanical_items(system, config["mechanical"])
 
 
-def _solve_kind(matrix: sp.Matrix) -> str:
+def _solve_kind(matrix: sp.Matrix) -> Tuple[str, List[int], List[int]]:
     """How generated code solves ``matrix x = b`` for the disturbance estimate (least squares, the
-    minimum-norm solution where it is underdetermined): "zero" for a matrix that is identically
-    zero (x = 0); "least_squares" where it has at least as many rows as columns and full column
-    rank at generic points, "min_norm" where it has fewer rows and full row rank
-    (pi_robust/least_squares.hpp: a few loops); else "decomposition" (Eigen's complete
-    orthogonal decomposition, about 7 s of compile time). The rank is checked numerically at two
-    random points (seeded) of the states and parameters."""
-    rows, cols = matrix.shape
-    if cols == 0 or rows == 0:
-        return "decomposition"
-    if all(sp.simplify(e) == 0 for e in matrix):
-        return "zero"
-    symbols = sorted(matrix.free_symbols, key=str)
+    minimum-norm solution where it is underdetermined), as (kind, rows, cols): the rows and the
+    columns that are not identically zero (a zero column's x is 0 in the minimum-norm solution, a
+    zero row's equation adds only a constant to the residual, so the solve is the reduced
+    matrix's), and the kind of that solve: "zero" (no such row: x = 0), "least_squares" where the
+    reduced matrix has at least as many rows as columns and full column rank at generic points,
+    "min_norm" where it has fewer rows and full row rank (pi_robust/least_squares.hpp: a few
+    loops), else "decomposition" (Eigen's complete orthogonal decomposition of the whole matrix,
+    about 7 s of compile time). The rank is checked numerically at two random points (seeded) of
+    the states and parameters."""
+    n_rows, n_cols = matrix.shape
+    nonzero = [[sp.simplify(matrix[i, k]) != 0 for k in range(n_cols)] for i in range(n_rows)]
+    rows = [i for i in range(n_rows) if any(nonzero[i])]
+    cols = [k for k in range(n_cols) if any(nonzero[i][k] for i in range(n_rows))]
+    if not rows:
+        return "zero", rows, cols
+    reduced = matrix.extract(rows, cols)
+    symbols = sorted(reduced.free_symbols, key=str)
     rng = np.random.default_rng(26)
     for _ in range(2):
-        values = {s: float(v) for s, v in zip(symbols, rng.uniform(0.3, 1.7, len(symbols)))}
+        values = {sym: float(v) for sym, v in zip(symbols, rng.uniform(0.3, 1.7, len(symbols)))}
         try:
-            numeric = np.array(matrix.xreplace(values).evalf(), dtype=float)
+            numeric = np.array(reduced.xreplace(values).evalf(), dtype=float)
         except (TypeError, ValueError):
-            return "decomposition"
-        if not np.all(np.isfinite(numeric)) or np.linalg.matrix_rank(numeric) < min(rows, cols):
-            return "decomposition"
-    return "least_squares" if rows >= cols else "min_norm"
+            return "decomposition", rows, cols
+        if not np.all(np.isfinite(numeric)) or np.linalg.matrix_rank(numeric) < min(len(rows), len(cols)):
+            return "decomposition", rows, cols
+    return ("least_squares" if len(rows) >= len(cols) else "min_norm"), rows, cols
 
 
 def _mechanical_items(system, mech) -> dict:
@@ -393,11 +398,15 @@ def _mechanical_header(system, mech) -> str:
     lanes = lane_capable("\n".join([drift, accel, dyn, gmat, lin, joint, singular]))
     # least squares by a few loops where the matrices have full column rank (as they generically
     # do), Eigen's rank-revealing decompositions otherwise
-    m_solve = ("least_squares<NY + NE, NQ>(M, eta)" if items["dmap_solve"] == "least_squares" else
+    def whole_least_squares(solve, n_rows, n_cols):  # least squares on the matrix as it is
+        kind, rows, cols = solve
+        return kind == "least_squares" and (len(rows), len(cols)) == (n_rows, n_cols)
+
+    m_solve = ("least_squares<NY + NE, NQ>(M, eta)" if whole_least_squares(items["dmap_solve"], ny + ne, nq) else
                "M.colPivHouseholderQr().solve(eta)")
     ea_pinv = ("    for (int j = 0; j < NQ; ++j)\n"
                "      Ea_pinv_.col(j) = least_squares<NQ, ND>(Ea_, Eigen::Matrix<double, NQ, 1>::Unit(j));"
-               if items["emat_solve"] == "least_squares" else
+               if whole_least_squares(items["emat_solve"], nq, system.n_disturbances) else
                "    Ea_pinv_ = Ea_.completeOrthogonalDecomposition().pseudoInverse();")
 
     def arr(values):
@@ -571,17 +580,7 @@ def _general_items(system, rec) -> dict:
     m_rows = sp.Matrix([list(sp.Matrix([chains_raw[i][r - 1]]).jacobian(x)) for i, r in enumerate(system.relative_degree)])
     ME = m_rows * E
     items["dmap"] = [(f"ME({i}, {k})", coded(ME[i, k])) for i in range(ny) for k in range(nd)]
-    items["dmap_solve"] = _solve_kind(ME)
-    # rows and columns of M E that are identically zero: a zero column's disturbance is 0 in the
-    # minimum-norm solution, a zero row's equation adds only a constant to the residual; so the
-    # solve is the reduced matrix's (the quadrotor's M E: 4 x 5 with three zero columns)
-    rows = [i for i in range(ny) if any(sp.simplify(ME[i, k]) != 0 for k in range(nd))]
-    cols = [k for k in range(nd) if any(sp.simplify(ME[i, k]) != 0 for i in range(ny))]
-    items["dmap_reduced"] = None
-    if rows and cols and (len(rows), len(cols)) != (ny, nd):
-        kind = _solve_kind(ME.extract(rows, cols))
-        if kind in ("least_squares", "min_norm"):
-            items["dmap_reduced"] = (kind, rows, cols)
+    items["dmap_solve"] = _solve_kind(ME)  # (the quadrotor's M E: 4 x 5 with three zero columns)
     items["singular"] = [(f"s({k})", coded(e)) for k, e in enumerate(system.singular_factors)]
     if rec.solution is not None:
         # the closed-form x^ = Phi^-1: s(k) for every unknown state, in terms of the chains and
@@ -665,13 +664,12 @@ def _general_header(system, rec) -> str:
     n_const = len(model["constants"])
     nsf, singular = _singular_code(system, model)
     lanes = lane_capable("\n".join([dyn, lin, meas, outp, zrate, singular]))
+    kind, rows, cols = model["dmap_solve"]
+    fn = "least_squares" if kind == "least_squares" else "min_norm_solve"
     me_solve = "      d = " + {"zero": "Eigen::Matrix<double, ND, 1>::Zero()",
-                               "least_squares": "least_squares<NY, ND>(ME, eta)",
-                               "min_norm": "min_norm_solve<NY, ND>(ME, eta)"}.get(
-        model["dmap_solve"], "ME.completeOrthogonalDecomposition().solve(eta)") + ";"
-    if model["dmap_solve"] == "decomposition" and model["dmap_reduced"] is not None:
-        kind, rows, cols = model["dmap_reduced"]
-        fn = "least_squares" if kind == "least_squares" else "min_norm_solve"
+                               "decomposition": "ME.completeOrthogonalDecomposition().solve(eta)"}.get(
+        kind, f"{fn}<NY, ND>(ME, eta)") + ";"
+    if kind in ("least_squares", "min_norm") and (len(rows), len(cols)) != (ny, nd):
         nr, nk = len(rows), len(cols)
         lines = [f"      // M E without its zero rows {[i for i in range(ny) if i not in rows]} and columns "
                  f"{[k for k in range(nd) if k not in cols]} (those disturbances 0: the minimum-norm solution)",

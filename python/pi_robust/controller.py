@@ -31,21 +31,17 @@ class ObserverKind:
         It estimates the lumped input (a disturbance state per observer, eq. 12).
     gains : callable
         ``gains(order, bandwidth=w)``: the default gain design for a chain of that order.
-    core : str
-        The name of the kind's controller type on a model's C++ side (``ThreeMassChain`` + core in
-        ``pi_robust._core``; ``PIController`` / ``LuenbergerController`` of a generated model).
     """
 
     name: str
     integral: bool
     gains: Callable
-    core: str
 
 
 #: The observer kinds, by name: a new kind is one entry here and one policy type in C++.
 OBSERVERS = {
-    "pi": ObserverKind("pi", True, design.pi_observer_gains, "PIController"),
-    "luenberger": ObserverKind("luenberger", False, design.luenberger_gains, "LuenbergerController"),
+    "pi": ObserverKind("pi", True, design.pi_observer_gains),
+    "luenberger": ObserverKind("luenberger", False, design.luenberger_gains),
 }
 OBSERVER_KINDS = tuple(OBSERVERS)
 #: How the observers run in the sampled loop: exact ZOH of the continuous observer, or the

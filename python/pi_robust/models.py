@@ -62,7 +62,6 @@ class ThreeMassChain:
 
     _core_module = _core
     _core_controllers = {"pi": _core.ThreeMassChainPIController, "luenberger": _core.ThreeMassChainLuenbergerController}
-    # (the names follow pi_robust.controller.OBSERVERS: "ThreeMassChain" + kind.core)
 
     def __init__(self, m: float = 0.5, k: float = 217.0, kp: float = 63.5) -> None:
         self._m = real(m, "m", positive=True)
