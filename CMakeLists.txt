@@ -98,6 +98,14 @@ if(PI_ROBUST_BUILD_PYTHON)
     set(CMAKE_INTERPROCEDURAL_OPTIMIZATION OFF)
   endif()
   pybind11_add_module(_core ${_pi_robust_binding_sources})
+  # The small glue units (the module, the signals, the observers', the monitor's and the
+  # integrators' bindings) in one unity unit: each alone pays pybind11's and Eigen's parsing
+  # (about 10 s at -O3); measured on g++ 12, four of them took 48 s one by one and 21 s as one.
+  # The units with the loops stay apart, to compile in parallel.
+  set_source_files_properties(cpp/bindings/module.cpp cpp/bindings/bind_signals.cpp cpp/bindings/bind_fdi.cpp
+                              cpp/bindings/bind_pi_observer.cpp cpp/bindings/bind_input_integrators.cpp
+                              PROPERTIES UNITY_GROUP glue)
+  set_target_properties(_core PROPERTIES UNITY_BUILD ON UNITY_BUILD_MODE GROUP)
   target_link_libraries(_core PRIVATE pi_robust)
   target_compile_definitions(_core PRIVATE PI_ROBUST_VERSION="${PROJECT_VERSION}")
   if(CMAKE_CXX_COMPILER_ID MATCHES "GNU|Clang")

@@ -228,3 +228,85 @@ def test_a_quadrotor_whose_thrust_crosses_zero_mid_flight_is_stopped_by_name(com
     gentle = pr.IoLinearizingController(plant, poles, observer_bandwidth=60.0, reference=(0.0, 0.0, -1.0, 0.0))
     res = pr.simulate(plant, gentle, t_final=2.0, dt=1e-4, sample_time=sample_time)
     assert res.t[-1] == pytest.approx(2.0) and res.x[12].min() > 3.5 and -1.5 < res.x[2, -1] < -0.5
+
+
+def test_the_design_file_carries_the_integrators_and_the_cpp_step_replays_python_s(compiled, tmp_path):
+    """Issue 21: export_design of the extended unicycle writes the integrators (format version
+    5: positions, initial values, A, B, C, D, equal to to_step's), and the C++ program
+    examples/generated_cpp/replay_step.cpp -- pi_robust::load_step on the generated model, plant
+    measurements in, plant inputs out -- returns what SampledStep returns over a closed-loop run
+    of the plant as written (300 samples; the same arithmetic in both, so to 1e-13 relative),
+    with the same status bits. A plant that does not measure its integrators cannot be
+    exported (the message names export_design)."""
+    import subprocess
+    from pathlib import Path
+    from types import SimpleNamespace
+
+    from pi_robust import codegen, systems
+
+    plant = compiled["unicycle"]
+    ctrl = pr.IoLinearizingController(plant, [(-2.0, -2.0)] * 2, observer_bandwidth=30.0, reference=(1.0, 0.3))
+    path = ctrl.export_design(tmp_path / "design.txt", TS)
+    back = pr.load_design(path)
+    step = ctrl.to_step(TS)
+    assert back["version"] == 5 == pr.controller.DESIGN_FORMAT_VERSION
+    np.testing.assert_array_equal(back["extension_positions"], [2])  # v, after x and y
+    np.testing.assert_array_equal(back["extension_initial"], [0.5])
+    for key, m in (("a", step.A), ("b", step.B), ("c", step.C), ("d", step.D)):
+        np.testing.assert_array_equal(back[f"extension_{key}"], m.ravel())
+
+    # a closed loop of the plant as written, through Python's SampledStep
+    real_rhs, _ = _unicycle_rhs(1.0, 0.1)
+    x, ys, us, flags = np.zeros(3), [], [], []
+    step.reset(x[:2])
+    ys.append(x[:2].copy())
+    for _ in range(300):
+        ys.append(x[:2].copy())
+        us.append(step.step(x[:2]))
+        flags.append(step.last_evaluation()["status"])
+        x = _rk4(real_rhs, x, us[-1], 5e-4, 2)
+    assert np.ptp(np.array(us)[:, 0]) > 0.1  # the integrator moves the speed
+
+    system = systems.unicycle().dynamic_extension(operating_point={"v": 0.5}).system
+    header = codegen.generate_header(system, measured_states=["v"])
+    (tmp_path / "model.hpp").write_text(header + f"\nnamespace example {{ using Model = pi_robust::generated::"
+                                                 f"{system.name}; }}\n")
+    measurements = tmp_path / "y.txt"
+    measurements.write_text("\n".join(" ".join(repr(float(v)) for v in y) for y in ys) + "\n")
+    exe = tmp_path / "replay_step"
+    source = Path(__file__).resolve().parent.parent / "examples" / "generated_cpp" / "replay_step.cpp"
+    subprocess.run([*codegen._compiler(), "-O1", "-std=c++17", "-ffp-contract=off", f"-I{pr.get_include()}",
+                    f"-I{codegen.eigen_include()}", f"-I{tmp_path}", str(source), "-o", str(exe)], check=True)
+    out = subprocess.run([str(exe), str(path), str(measurements)], check=True, capture_output=True, text=True).stdout
+    rows = np.array([[float(v) for v in line.split()] for line in out.splitlines()])
+    assert rows.shape == (300, 3)
+    np.testing.assert_allclose(rows[:, :2], np.array(us), rtol=1e-13, atol=1e-13)
+    np.testing.assert_array_equal(rows[:, 2], flags)
+
+    unmeasured = SimpleNamespace(system=system, measurement_names=("x", "y"), state_names=("x", "y", "th", "v"))
+    fake = object.__new__(pr.IoLinearizingController)
+    fake.__dict__.update(ctrl.__dict__, _plant=unmeasured)
+    with pytest.raises(ValueError, match=r"export_design: the dynamic extension's integrators \['v'\] .* "
+                                         r"measured_states=\['v'\]"):
+        fake.export_design(tmp_path / "never.txt", TS)
+    assert not (tmp_path / "never.txt").exists()
+
+
+def test_the_cpp_integrators_refuse_wrong_sizes_by_name():
+    """_core.InputIntegrators (what SampledStep and load_step run): the quadrotor's T, T' at
+    positions 4 and 5 of six measurements; a v or y of the wrong length, repeated positions and a
+    B of the wrong shape are refused, naming them."""
+    from pi_robust import _core
+
+    A, B, C, D = design.input_integrators([(0, 0), (0, 1)], 4, TS)
+    xi = _core.InputIntegrators(A, B, C, D, [4, 5], [4.905, 0.0])
+    np.testing.assert_array_equal(xi.extend(np.arange(4.0)), [0, 1, 2, 3, 4.905, 0])
+    with pytest.raises(ValueError, match=r"v must have 4 entries \(the extended inputs\), got 3"):
+        xi.advance(np.zeros(3))
+    with pytest.raises(ValueError, match="y: 3 plant measurements and 2 integrators make 5 measurements, an "
+                                         "integrator sits at position 5"):
+        xi.extend(np.zeros(3))
+    with pytest.raises(ValueError, match="position 4 is given twice"):
+        _core.InputIntegrators(A, B, C, D, [4, 4], [0.0, 0.0])
+    with pytest.raises(ValueError, match="B must be 2 x 4, got 1 x 4"):
+        _core.InputIntegrators(A, B[:1], C, D, [4, 5], [0.0, 0.0])

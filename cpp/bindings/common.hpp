@@ -16,5 +16,6 @@ void bind_signals(py::module_& m);
 void bind_pi_observer(py::module_& m);
 void bind_three_mass_chain(py::module_& m);
 void bind_fdi(py::module_& m);
+void bind_input_integrators(py::module_& m);
 
 }  // namespace pi_robust::bindings

@@ -12,6 +12,7 @@ PYBIND11_MODULE(_core, m) {
   bind_pi_observer(m);
   bind_three_mass_chain(m);
   bind_fdi(m);
+  bind_input_integrators(m);
   m.def("max_lane_width", &pi_robust::max_lane_width,
         "The widest lane group simulate_batch can use on this CPU: 8 with AVX-512, 4 with AVX2, 2 otherwise.");
   m.def("default_lane_width", &pi_robust::default_lane_width,

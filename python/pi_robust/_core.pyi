@@ -7,7 +7,7 @@ import functools
 import numpy
 import numpy.typing
 import typing
-__all__: list[str] = ['BatchLibrary', 'Controller', 'ControllerType', 'MAX_GLR_WINDOW', 'MAX_NOTCHES', 'Model', 'ModelLibrary', 'Signal', 'Table', 'ThreeMassChain', 'ThreeMassChainLuenbergerController', 'ThreeMassChainPIController', 'chain_observer_derivative', 'chain_observer_update', 'default_lane_width', 'lane_isa', 'max_lane_width', 'monitor_filter', 'monitor_statistics', 'notch_section', 'simulate', 'simulate_batch', 'simulate_batch_with', 'simulate_open_loop', 'three_mass_chain_batch']
+__all__: list[str] = ['BatchLibrary', 'Controller', 'ControllerType', 'InputIntegrators', 'MAX_GLR_WINDOW', 'MAX_NOTCHES', 'Model', 'ModelLibrary', 'Signal', 'Table', 'ThreeMassChain', 'ThreeMassChainLuenbergerController', 'ThreeMassChainPIController', 'chain_observer_derivative', 'chain_observer_update', 'default_lane_width', 'lane_isa', 'max_lane_width', 'monitor_filter', 'monitor_statistics', 'notch_section', 'simulate', 'simulate_batch', 'simulate_batch_with', 'simulate_open_loop', 'three_mass_chain_batch']
 class Table:
     def __call__(self, t: typing.SupportsFloat | typing.SupportsIndex) -> float:
         ...
@@ -310,6 +310,61 @@ class ThreeMassChain(Model):
         ...
     @property
     def m(self) -> float:
+        ...
+class InputIntegrators:
+    """
+    A dynamic extension's integrators on the controller's side (input_integrators.hpp): u = C xi + D v, xi <- A xi + B v per sample; the plant's measurements extended by xi.
+    """
+    @typing.overload
+    def __init__(self, inputs: typing.SupportsInt | typing.SupportsIndex) -> None:
+        ...
+    @typing.overload
+    def __init__(self, a: typing.Annotated[numpy.typing.NDArray[numpy.float64], "[m, n]", "flags.f_contiguous"], b: typing.Annotated[numpy.typing.NDArray[numpy.float64], "[m, n]", "flags.f_contiguous"], c: typing.Annotated[numpy.typing.NDArray[numpy.float64], "[m, n]", "flags.f_contiguous"], d: typing.Annotated[numpy.typing.NDArray[numpy.float64], "[m, n]", "flags.f_contiguous"], positions: collections.abc.Sequence[typing.SupportsInt | typing.SupportsIndex], initial: typing.Annotated[numpy.typing.NDArray[numpy.float64], "[m, 1]"]) -> None:
+        ...
+    def advance(self, v: typing.Annotated[numpy.typing.NDArray[numpy.float64], "[m, 1]"]) -> typing.Annotated[numpy.typing.NDArray[numpy.float64], "[m, 1]"]:
+        """
+        u = C xi + D v (the plant's inputs over the sample), then xi <- A xi + B v.
+        """
+    def extend(self, y: typing.Annotated[numpy.typing.NDArray[numpy.float64], "[m, 1]"]) -> typing.Annotated[numpy.typing.NDArray[numpy.float64], "[m, 1]"]:
+        """
+        The extended model's measurements: y in order, the integrators at their positions.
+        """
+    @typing.overload
+    def reset(self) -> None:
+        """
+        The integrators back at their initial values.
+        """
+    @typing.overload
+    def reset(self, xi: typing.Annotated[numpy.typing.NDArray[numpy.float64], "[m, 1]"]) -> None:
+        """
+        The integrators at xi.
+        """
+    @property
+    def a(self) -> typing.Annotated[numpy.typing.NDArray[numpy.float64], "[m, n]"]:
+        ...
+    @property
+    def b(self) -> typing.Annotated[numpy.typing.NDArray[numpy.float64], "[m, n]"]:
+        ...
+    @property
+    def c(self) -> typing.Annotated[numpy.typing.NDArray[numpy.float64], "[m, n]"]:
+        ...
+    @property
+    def d(self) -> typing.Annotated[numpy.typing.NDArray[numpy.float64], "[m, n]"]:
+        ...
+    @property
+    def initial(self) -> typing.Annotated[numpy.typing.NDArray[numpy.float64], "[m, 1]"]:
+        ...
+    @property
+    def inputs(self) -> int:
+        ...
+    @property
+    def positions(self) -> list[int]:
+        ...
+    @property
+    def state(self) -> typing.Annotated[numpy.typing.NDArray[numpy.float64], "[m, 1]"]:
+        ...
+    @property
+    def states(self) -> int:
         ...
 def chain_observer_derivative(gains: typing.Annotated[numpy.typing.NDArray[numpy.float64], "[m, 1]"], integral: bool, z: typing.Annotated[numpy.typing.NDArray[numpy.float64], "[m, 1]"], v: typing.SupportsFloat | typing.SupportsIndex, y: typing.SupportsFloat | typing.SupportsIndex) -> typing.Annotated[numpy.typing.NDArray[numpy.float64], "[m, 1]"]:
     ...

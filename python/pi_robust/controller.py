@@ -10,7 +10,7 @@ from typing import Callable, Optional, Sequence, Tuple
 import numpy as np
 from scipy.linalg import block_diag
 
-from . import design, monitoring
+from . import _core, design, monitoring
 from ._validation import real, real_array, vector
 from .signals import Constant, Signal, Step, Sum, as_signals
 
@@ -51,8 +51,9 @@ OBSERVER_FORMS = ("zoh", "current")
 #: Version of the design files written by :meth:`IoLinearizingController.export_design`.
 # 2: observer_form and the current form's correction gain; 3: the fault monitor; 4: its notch stage
 # (written only for a monitor with declared disturbance frequencies, so that an older reader
-# refuses the file rather than run the monitor without the filter its thresholds assume)
-DESIGN_FORMAT_VERSION = 4
+# refuses the file rather than run the monitor without the filter its thresholds assume); 5: a
+# dynamic extension's integrators (written only for such a design, which load_step runs)
+DESIGN_FORMAT_VERSION = 5
 
 #: Default observer bandwidth as a multiple of the fastest feedback pole's magnitude.
 DEFAULT_BANDWIDTH_RATIO = 10.0
@@ -442,6 +443,15 @@ class IoLinearizingController:
         thresholds the file carries (``load_controller`` then sets the monitor up), and its notch
         stage if it has declared disturbance frequencies (then the file is format version 4,
         else 3).
+
+        For a plant compiled from a dynamic extension (a quadrotor, a unicycle), the file also
+        carries the extension's integrators as :meth:`to_step` runs them -- where each is in the
+        extended measurement vector, their values at reset (the operating point's: the hover
+        thrust) and their exact sampled form A, B, C, D -- and is format version 5:
+        ``pi_robust::load_step<Model>(path, model)`` (``input_integrators.hpp``) then gives the
+        C++ step from the plant's measurements to the plant's inputs, the integrators inside.
+        Such a plant must measure its integrators (ValueError naming ``measured_states``
+        otherwise), as for :meth:`to_step`.
         """
         from pathlib import Path
 
@@ -454,7 +464,10 @@ class IoLinearizingController:
 
         line = design_line
         settings = None if monitor is None else monitoring.resolve(monitor, self, ts)
-        version = DESIGN_FORMAT_VERSION if settings is not None and settings.has_notch else 3
+        extension = []
+        if _extension_measurements(self._plant, "export_design")[0]:
+            extension = SampledStep(self, ts).design_lines()
+        version = 5 if extension else 4 if settings is not None and settings.has_notch else 3
 
         lines = [f"pi_robust-design {version}", f"model {name}", f"observer {self._observer}",
                  f"sample_time {ts!r}", line("parameters", list(self._plant.parameters.values())),
@@ -468,6 +481,7 @@ class IoLinearizingController:
             lines += [line("u_min", self._limits[:, 0]), line("u_max", self._limits[:, 1])]
         if settings is not None:
             lines += monitor_lines(settings)
+        lines += extension
         write_atomic(path, lambda fh: fh.write("\n".join(lines) + "\n"), binary=False)
         return path
 
@@ -594,8 +608,9 @@ class SampledStep:
             if chains else (np.zeros((0, 0)), np.zeros((0, n_in)), np.zeros((n_in, 0)), np.eye(n_in))
         # from the operating point (the hover thrust; a unicycle's speed as given to the extension)
         self._default = np.array([plant.operating_point[k] for k, _, _ in chains], dtype=float)
-        self._xi = self._default.copy()
-        self._y = np.zeros(len(names))
+        # the arithmetic per sample is the C++ one (input_integrators.hpp), as load_step runs it
+        self._integrators = _core.InputIntegrators(self.A, self.B, self.C, self.D, list(positions), self._default) \
+            if chains else _core.InputIntegrators(n_in)
         self._controller = controller
         self._outputs = np.array(plant.output_coordinates, dtype=int)
         self._orders = tuple(int(r) for r in plant.relative_degree)
@@ -617,16 +632,14 @@ class SampledStep:
     def integrator_state(self) -> np.ndarray:
         """The integrators xi (a copy; empty without a dynamic extension), in the extended
         state's order."""
-        return self._xi.copy()
+        return self._integrators.state
 
     def _measurement(self, y, name: str) -> np.ndarray:
         arr = real_array(y, name)
         if arr.shape != (self._plant_rows.size,):
             raise ValueError(f"{name} must have {self._plant_rows.size} entries ({list(self.measurement_names)}), got "
                              f"shape {arr.shape}")
-        self._y[self._plant_rows] = arr
-        self._y[self._positions] = self._xi
-        return self._y
+        return self._integrators.extend(arr)
 
     def reset(self, y0, integrators=None) -> None:
         """Observers at rest at the plant's measurements `y0` (finite), the integrators at
@@ -634,7 +647,7 @@ class SampledStep:
         back to 0 (a shaped reference starts its transition at y0's outputs)."""
         xi = self._default if integrators is None else vector(integrators, "integrators", self._default.size)
         y0 = vector(y0, "y0", self._plant_rows.size)
-        self._xi = np.array(xi, dtype=float)
+        self._integrators.reset(np.asarray(xi, dtype=float))
         y_ext = self._measurement(y0, "y0")
         self.core.reset(y_ext)
         self._k = 0
@@ -653,19 +666,27 @@ class SampledStep:
                                                                                                 self._orders)])
         v = self.core.step(y_ext)
         self._k += 1
-        u = self.C @ self._xi + self.D @ v
-        self._xi = self.A @ self._xi + self.B @ v
-        return u
+        return self._integrators.advance(v)
+
+    def design_lines(self) -> list:
+        """The design-file lines of the integrators (format version 5; see design_io.hpp): where
+        each is in the extended measurement vector, their values at reset, A, B, C, D row-major.
+        Empty for a plant without a dynamic extension."""
+        if self._default.size == 0:
+            return []
+        return [design_line("extension_positions", self._positions), design_line("extension_initial", self._default),
+                design_line("extension_a", self.A), design_line("extension_b", self.B),
+                design_line("extension_c", self.C), design_line("extension_d", self.D)]
 
     def last_evaluation(self) -> dict:
         """The C++ step's last evaluation (``u`` there is the extended input v)."""
         return self.core.last_evaluation()
 
 
-def _extension_measurements(plant):
+def _extension_measurements(plant, where: str = "to_step"):
     """A plant's dynamic-extension integrators (ControlAffineSystem.extension_integrators; none
     for a plant that is no extension) and where each is in its measurement vector; a ValueError
-    naming measured_states where one is not measured."""
+    (from `where`) naming measured_states where one is not measured."""
     system = getattr(plant, "system", None)
     chains = () if system is None else system.extension_integrators
     names, states = tuple(plant.measurement_names), tuple(plant.state_names)
@@ -673,7 +694,7 @@ def _extension_measurements(plant):
     if missing:
         wanted = [states[k] for k, _, _ in chains]
         raise ValueError(
-            f"to_step: the dynamic extension's integrators {wanted} are the controller's own states, known "
+            f"{where}: the dynamic extension's integrators {wanted} are the controller's own states, known "
             f"exactly, so the plant must measure them: compile the extended system with "
             f"measured_states={wanted} (this one measures {list(names)})")
     return chains, [names.index(states[k]) for k, _, _ in chains]

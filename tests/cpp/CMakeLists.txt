@@ -73,6 +73,11 @@ pi_robust_add_test(test_fault_monitor)
 target_compile_definitions(test_fault_monitor PRIVATE EIGEN_RUNTIME_NO_MALLOC)
 target_compile_options(test_fault_monitor PRIVATE -UNDEBUG)
 
+# A dynamic extension's integrators and load_step; also proves SampledStep::step allocation-free.
+pi_robust_add_test(test_input_integrators)
+target_compile_definitions(test_input_integrators PRIVATE EIGEN_RUNTIME_NO_MALLOC)
+target_compile_options(test_input_integrators PRIVATE -UNDEBUG)
+
 # ctest --parallel starts the tests with the highest COST first: the longest under the
 # sanitizers (-O0), test_simulation (26 s on 2026-12-22), test_fault_monitor (22 s), and
 # test_lanes (16 s; not built there).

@@ -15,6 +15,11 @@
 //                                  monitor_notch_frequencies (per residual channel K declared
 //                                  disturbance frequencies in rad/s, row by row, 0: none; K =
 //                                  count / channels, at most kMaxNotches) and monitor_notch_quality
+//   extension_positions, extension_initial, extension_a, extension_b, extension_c, extension_d
+//                                  (version 5, only for a design of a dynamic extension) the
+//                                  integrators the controller runs (input_integrators.hpp): where
+//                                  each is in the extended measurement vector, their values at
+//                                  reset, and the sampled form A, B, C, D (row-major)
 //
 // Values are read as C numbers (strtod): inf and -inf are valid (an unlimited input bound, a
 // channel the monitor does not watch).
@@ -33,6 +38,7 @@
 #include <string>
 #include <vector>
 
+#include "input_integrators.hpp"
 #include "io_linearizing_controller.hpp"
 
 namespace pi_robust {
@@ -41,8 +47,9 @@ namespace pi_robust {
 /// correction gain `correction` (version-1 files are read as the ZOH form); 3: adds the fault
 /// monitor (`monitor <kind>` and its settings), optional; 4: adds the monitor's notch stage
 /// (written only by a monitor that has one, so that an older reader refuses the file rather than
-/// run the monitor without the filter its thresholds were calibrated for).
-inline constexpr int kDesignFormatVersion = 4;
+/// run the monitor without the filter its thresholds were calibrated for); 5: adds a dynamic
+/// extension's integrators (`extension_*`, written only for such a design, read by load_step).
+inline constexpr int kDesignFormatVersion = 5;
 
 /// The parsed file: header fields and named vectors.
 struct DesignFile {
@@ -187,6 +194,56 @@ IoLinearizingController<Model, Observers> load_controller(const DesignFile& f, c
 template <class Model, class Observers = PiObservers>
 IoLinearizingController<Model, Observers> load_controller(const std::string& path, const Model& model) {
   return load_controller<Model, Observers>(read_design(path), model);
+}
+
+/// The integrators of a design file's dynamic extension for a model with `inputs` plant inputs
+/// (none, u = v, for a file without `extension_positions`).
+inline InputIntegrators load_integrators(const DesignFile& f, int inputs) {
+  if (!f.values.count("extension_positions")) {
+    for (const char* key : {"extension_initial", "extension_a", "extension_b", "extension_c", "extension_d"})
+      if (f.values.count(key)) throw std::runtime_error(std::string("design file: '") + key + "' without 'extension_positions'");
+    return InputIntegrators(inputs);
+  }
+  const std::vector<double>& pos = f.values.at("extension_positions");
+  const Eigen::Index n = static_cast<Eigen::Index>(pos.size()), m = inputs;
+  std::vector<int> positions;
+  for (double p : pos) {
+    if (!(p >= 0.0 && p < 1e6) || p != std::floor(p))
+      throw std::runtime_error("design file: extension_positions must be integers >= 0");
+    positions.push_back(static_cast<int>(p));
+  }
+  const auto mat = [&f](const std::string& key, Eigen::Index rows, Eigen::Index cols) {
+    const std::vector<double>& v = f.get(key, static_cast<std::size_t>(rows * cols));
+    return Eigen::Map<const Eigen::Matrix<double, Eigen::Dynamic, Eigen::Dynamic, Eigen::RowMajor>>(v.data(), rows,
+                                                                                                   cols)
+        .eval();
+  };
+  try {
+    return InputIntegrators(mat("extension_a", n, n), mat("extension_b", n, m), mat("extension_c", m, n),
+                            mat("extension_d", m, m), positions, mat("extension_initial", n, 1));
+  } catch (const std::invalid_argument& e) {
+    throw std::runtime_error(std::string("design file: ") + e.what());
+  }
+}
+
+/// The sampled step of a design file for `model`, from the plant's measurements to the plant's
+/// inputs: load_controller's controller with the dynamic extension's integrators the file
+/// carries (a file without them: the controller's own step). `Model` is the model the design was
+/// made for (for an extension, the extended one, as pi_robust.codegen generates it).
+template <class Model, class Observers = PiObservers>
+SampledStep<IoLinearizingController<Model, Observers>> load_step(const DesignFile& f, const Model& model) {
+  auto controller = load_controller<Model, Observers>(f, model);
+  InputIntegrators integrators = load_integrators(f, Model::NU);
+  try {
+    return SampledStep<IoLinearizingController<Model, Observers>>(std::move(controller), std::move(integrators));
+  } catch (const std::invalid_argument& e) {
+    throw std::runtime_error(std::string("design file: ") + e.what());
+  }
+}
+
+template <class Model, class Observers = PiObservers>
+SampledStep<IoLinearizingController<Model, Observers>> load_step(const std::string& path, const Model& model) {
+  return load_step<Model, Observers>(read_design(path), model);
 }
 
 }  // namespace pi_robust
