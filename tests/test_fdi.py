@@ -363,6 +363,30 @@ def test_detection_and_isolation_of_the_issue_faults(ctrl, fault_free, fault, ex
         assert theta == pytest.approx(derived_gain_theta(res, det, report.detection_time, 0.7), abs=1e-2)
     if expected.startswith("SensorFault"):
         assert report.sensor == 2
+        assert report.sensor_step > 0.9  # the step test: the bias is one jump of the measurement
+
+
+def test_an_innovation_that_grows_over_many_samples_is_no_sensor_fault(ctrl, fault_free):
+    """The step test of SensorFault (fdi.SENSOR_STEP_FRACTION): watching x1's innovation alone,
+    a 2 N bias on u1 alarms there first, and no signature explains d^ alone; the innovation grew
+    over many samples (the mass accelerates), its largest one-sample increment a small fraction
+    of its departure (0.15-0.18 measured), so no sensor fault is named -- before the test, 4 of
+    20 such runs in bench/fdi_isolation.py were named SensorFault(x1). The same fraction for a
+    1 mm bias of the x3 sensor is about 1."""
+    det = fdi.Detector(ctrl, "glr", channels=["innovation:x1"]).calibrate(fault_free, false_alarm_rate=0.1)
+    res = pr.simulate(pr.ThreeMassChain(m=0.51, k=212.0), ctrl, t_final=T_FINAL, dt=1e-4, sample_time=TS,
+                      disturbance=D, faults=[F.ActuatorBias("u1", 2.0, 1.0)])
+    report = det.evaluate(res, fault_time=1.0, isolate=True, candidates=["SensorBias"])
+    assert report.detected and report.residual == "innovation:x1" and report.delay < 0.05
+    assert 0.0 < report.sensor_step < fdi.SENSOR_STEP_FRACTION / 2
+    assert report.fault is None
+    # the fraction against its definition, from the recorded innovation
+    t, r = det.residuals(res)
+    k = int(np.flatnonzero(np.isclose(t, report.detection_time, rtol=0, atol=1e-9))[0])
+    w = fdi.SENSOR_STEP_WINDOW
+    x1 = r[det.channel_names.index("innovation:x1")]
+    expected = np.abs(np.diff(x1[k - w:k + 1])).max() / abs(x1[k] - x1[k - 2 * w:k - w].mean())
+    assert report.sensor_step == pytest.approx(expected, rel=1e-12)
 
 
 def test_detector_refuses_what_it_was_not_made_for(ctrl, fault_free):

@@ -63,7 +63,7 @@ from .monitoring import DETECTORS, MonitorSettings
 from .result import SimulationResult
 
 __all__ = ["Detector", "FdiReport", "Alarm", "Isolation", "DETECTORS", "SETTLING_FRACTION", "design_settling_time",
-           "NOTCH_QUALITY", "MIN_STEP_PASSAGE"]
+           "NOTCH_QUALITY", "MIN_STEP_PASSAGE", "SENSOR_STEP_FRACTION", "SENSOR_STEP_WINDOW"]
 
 #: What is left of the slowest closed-loop mode's start-up transient when the monitor starts
 #: watching by default (:func:`design_settling_time`).
@@ -118,6 +118,17 @@ NOTCH_QUALITY = 1.0
 #: A declaration that lets less than this fraction of a step through at some time after its
 #: onset makes a channel blind (:class:`Detector` refuses it).
 MIN_STEP_PASSAGE = 0.1
+
+#: The step test of a sensor fault (:meth:`Detector.evaluate`): an innovation alarm is named a
+#: sensor fault only if at least this fraction of the innovation's departure happened in one
+#: sample (a measurement can jump; the plant's motion, which an actuator or a parameter fault
+#: changes, cannot).
+SENSOR_STEP_FRACTION = 0.5
+
+#: The samples of the step test's window (see SENSOR_STEP_FRACTION): the largest one-sample
+#: increment over the last SENSOR_STEP_WINDOW samples up to the alarm, against the departure from
+#: the mean of the SENSOR_STEP_WINDOW samples before them.
+SENSOR_STEP_WINDOW = 32
 
 #: The smallest threshold: a statistic that was 0 in every fault-free run alarms when positive.
 _TINY = 1e-300
@@ -202,8 +213,15 @@ class FdiReport:
         The isolated fault (with ``isolate=True``): the best candidate of the signature test if
         it explains at least `min_r2` (default 0.5) of the departure of d^ and no other comes
         tied with it (within the margin, or collinear: ``isolation.ambiguous``); else, if an innovation raised the first
-        alarm and no signature explains the departure, ``SensorFault(<measured signal>)``; else
-        None (detected, not isolated: see ``isolation.tied``).
+        alarm, no signature explains the departure and the innovation passes the step test
+        (`sensor_step` >= SENSOR_STEP_FRACTION), ``SensorFault(<measured signal>)``; else None
+        (detected, not isolated: see ``isolation.tied``).
+    sensor_step : float or None
+        With ``isolate=True`` and an innovation's first alarm: the step test's value, the largest
+        one-sample increment of that innovation over the SENSOR_STEP_WINDOW samples up to the
+        alarm divided by its departure there from the mean of the window before (about 1 for a
+        sensor bias, which jumps; 0.15-0.18 measured for actuator faults on the paper's loop,
+        whose innovations grow over many samples).
     """
 
     detected: bool
@@ -215,6 +233,7 @@ class FdiReport:
     alarms: Tuple[Alarm, ...]
     isolation: Optional[Isolation] = None
     fault: Optional[str] = None
+    sensor_step: Optional[float] = None
 
 
 class Detector:
@@ -778,17 +797,19 @@ class Detector:
         delay = None if fault_time is None or detection < fault_time else detection - fault_time
         channel = c if c < self._nd else None
         sensor = None if c < self._nd else self._coords[c - self._nd]
-        iso, fault = None, None
+        iso, fault, step = None, None, None
         if isolate:
             min_r2 = real(min_r2, "min_r2")
             iso = self.isolate(result, after=detection, margin=margin, candidates=candidates,
                                collinearity=collinearity)
             explained = bool(iso.candidates) and iso.candidates[0][1] >= min_r2
+            if sensor is not None:
+                step = _step_fraction(r[c], k, self._start_sample(self._period))
             if explained and not iso.ambiguous:
                 fault = iso.candidates[0][0]
-            elif not explained and sensor is not None:
+            elif not explained and step is not None and step >= SENSOR_STEP_FRACTION:
                 fault = f"SensorFault({self._controller.plant.measurement_names[sensor]})"
-        return FdiReport(True, detection, delay, channel, sensor, self._names[c], tuple(alarms), iso, fault)
+        return FdiReport(True, detection, delay, channel, sensor, self._names[c], tuple(alarms), iso, fault, step)
 
     def isolate(self, result, *, after: float, window: float = 0.5, points: int = 400,
                 parameters: Optional[Sequence[str]] = None, candidates: Optional[Sequence[str]] = None,
@@ -928,6 +949,24 @@ def _measured_states(plant) -> List[int]:
         if hit.size == 1 and abs(diff[hit[0]] - 1.0) < 1e-12:
             out.append(i)
     return out
+
+
+def _step_fraction(r: np.ndarray, k: int, start: int) -> float:
+    """The step test of one residual row `r` at the alarm sample `k` (see SENSOR_STEP_FRACTION):
+    the largest |r_j - r_(j-1)| for j in (k - W, k] over |r_k - mean(r over [k - 2W, k - W))|,
+    the windows cut at the first watched sample `start`; non-finite samples are left out; 0 when
+    there is no departure or no sample to compare with."""
+    w = SENSOR_STEP_WINDOW
+    lo = max(k - w, start)
+    recent = r[lo:k + 1]
+    before = r[max(k - 2 * w, start):lo]
+    before = before[np.isfinite(before)]
+    inc = np.diff(recent)
+    inc = inc[np.isfinite(inc)]
+    if before.size == 0 or inc.size == 0 or not np.isfinite(r[k]):
+        return 0.0
+    departure = abs(float(r[k] - before.mean()))
+    return float(np.abs(inc).max() / departure) if departure > 0 else 0.0
 
 
 def _step_passage(frequencies, quality: float) -> Tuple[float, float]:
