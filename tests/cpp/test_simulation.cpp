@@ -296,9 +296,48 @@ void sample_time_checked() {
   PR_CHECK(std::isnan(paper_controller<true>(0.0).sample_time()));  // never discretized
 }
 
+/// The loop's reference (detail::GridReference): for an output whose signal is a constant and
+/// shaped steps of order r_i + 1 (what reference_shaper makes) it skips the general dispatch;
+/// the values must be those of SignalGrid::derivatives bit for bit, at every grid point, before,
+/// during and after the steps; an output with another signal (a sine added, a step of another
+/// order) takes the general path and agrees too.
+void shaped_reference_equals_the_general_evaluation() {
+  using pi_robust::Signal;
+  using pi_robust::Step;
+  using Ctrl = pi_robust::IoLinearizingController<ThreeMassChain, pi_robust::PiObservers>;
+  const double dt = 1e-4;
+  const Ctrl ctrl = paper_controller<true>(0.0);
+  const std::vector<std::vector<Signal>> cases{
+      {Signal(0.1, {}, {}, {Step{0.0, 0.25, 20.0, 3}, Step{0.01, -0.05, 50.0, 3}}),
+       Signal(-0.2, {}, {}, {Step{0.002, 0.3, 20.0, 5}})},
+      {Signal(0.1, {pi_robust::Sine{0.01, 5.0, 0.0}}, {}, {Step{0.0, 0.25, 20.0, 3}}),
+       Signal(0.0, {}, {}, {Step{0.0, 0.3, 20.0, 4}})},
+  };
+  for (const std::vector<Signal>& signals : cases) {
+    pi_robust::detail::GridReference<Ctrl, ThreeMassChain> refs(signals, ctrl, dt);
+    pi_robust::SignalGrid grid(signals, dt);
+    bool same = true;
+    double largest = 0.0;
+    for (long j = 0; j < 800; ++j) {
+      const Ctrl::ReferenceState& r = refs.at(j);
+      grid.seek(j);
+      double out[8];
+      grid.derivatives(0, 2, out);
+      grid.derivatives(1, 4, out + 3);
+      for (int k = 0; k < 8; ++k) {
+        same = same && r(k) == out[k];
+        largest = std::max(largest, std::abs(out[k]));
+      }
+    }
+    PR_CHECK(same);
+    PR_CHECK(largest > 1.0);  // the derivatives of the transitions were exercised
+  }
+}
+
 }  // namespace
 
 int main() {
+  shaped_reference_equals_the_general_evaluation();
   paper_continuous_and_sampled();
   sampled_converges_to_continuous();
   luenberger_offset();

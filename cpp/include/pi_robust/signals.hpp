@@ -112,6 +112,21 @@ class Signal {
     return value;
   }
 
+  /// Whether the signal is a constant and shaped steps of order n alone (no sine, table or step
+  /// of another order): what GridReference evaluates with n known at compile time.
+  bool shaped_steps_only(int n) const noexcept {
+    return sines_.empty() && tables_.empty() && !steps_.empty() &&
+           std::all_of(steps_.begin(), steps_.end(), [n](const Step& s) { return s.order == n; });
+  }
+
+  /// out[k] += k-th derivative of step `s` alone at t, k = 0..order, its order N known at compile
+  /// time (N = steps()[s].order >= 1, not checked) and its decay e^-omega (t - time) given: the
+  /// evaluation of add_tables_and_steps_derivatives without its dispatch.
+  template <int N>
+  void add_shaped_step_derivatives(std::size_t s, double t, int order, double decay, double* out) const noexcept {
+    shapes_[s].template add_known<N>(t, order, decay, out);
+  }
+
   /// Whether the signal is constant between its raw steps: no sine, table or shaped step.
   bool piecewise_constant() const noexcept {
     return sines_.empty() && tables_.empty() &&
@@ -231,6 +246,13 @@ class Signal {
       }
     }
 
+    /// add_derivatives with N = n_ known at compile time and the decay given.
+    template <int N>
+    void add_known(double t, int order, double decay, double* out) const noexcept {
+      if (t < time_) return;
+      add_polynomials<N>(omega_ * (t - time_), decay, order, out);
+    }
+
    private:
     // N = n_: the powers of tau once, then each derivative a sum of independent products (not
     // one Horner chain per derivative: those are latency-bound)
@@ -327,6 +349,10 @@ class SignalGrid {
 
   std::size_t size() const noexcept { return channels_.size(); }
   double time() const noexcept { return t_; }
+  /// The carried decays e^-omega (t - time) of channel c's steps at the current point (steps()
+  /// order; entries of steps not yet begun unused).
+  const double* decays(std::size_t c) const noexcept { return decay_values_.data() + channels_[c].first_decay; }
+  const Signal& signal(std::size_t c) const noexcept { return signals_[c]; }
 
   /// Moves to grid point j: one rotation from the previous point, else an exact anchoring.
   void seek(long j) noexcept {

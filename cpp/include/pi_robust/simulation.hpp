@@ -111,7 +111,10 @@ template <class Ctrl, class Model>
 class GridReference {
  public:
   GridReference(const std::vector<Signal>& signals, const Ctrl& controller, double dt)
-      : grid_(signals, dt), value_(controller.reference_state()) {}
+      : grid_(signals, dt), value_(controller.reference_state()) {
+    for (std::size_t i = 0; i < grid_.size() && i < shaped_.size(); ++i)
+      shaped_[i] = grid_.signal(i).shaped_steps_only(detail::at(Model::relative_degree, static_cast<int>(i)) + 1);
+  }
   bool varying() const noexcept { return grid_.size() > 0; }
   const typename Ctrl::ReferenceState& at(long j) noexcept {
     if (varying() && j != j_ && !grid_.changes_between(j_, j)) j_ = j;  // constants and raw steps: as they were
@@ -121,18 +124,34 @@ class GridReference {
 
  private:
   // out of the loop's line (its caller is flattened), itself flattened with each output's order
-  // a constant: the signal terms' loops unrolled
+  // a constant: the signal terms' loops unrolled. An output whose signal is a constant and shaped
+  // steps of order r_i + 1 (what reference_shaper makes) skips the general evaluation's dispatch:
+  // the same terms, summed in the same order, with the polynomials' degree and the derivative
+  // order compile-time constants (the shaped reference at 1.1x the constant one, issue 26).
   PI_ROBUST_NOINLINE PI_ROBUST_FLATTEN void refresh(long j) noexcept {
     grid_.seek(j);
     static_for<Model::NY>([&](auto index) {
       constexpr int i = decltype(index)::value;
-      grid_.derivatives(static_cast<std::size_t>(i), detail::at(Model::relative_degree, i),
-                        value_.data() + detail::at(Ctrl::reference_offset, i));
+      constexpr int r = detail::at(Model::relative_degree, i);
+      double* out = value_.data() + detail::at(Ctrl::reference_offset, i);
+      if constexpr (r + 1 > kMaxDerivative) {  // no shaped step has that order
+        grid_.derivatives(static_cast<std::size_t>(i), r, out);
+      } else if (shaped_[static_cast<std::size_t>(i)]) {
+        const Signal& sig = grid_.signal(static_cast<std::size_t>(i));
+        const double* decay = grid_.decays(static_cast<std::size_t>(i));
+        out[0] = sig.constant();
+        for (int k = 1; k <= r; ++k) out[k] = 0.0;
+        for (std::size_t s = 0; s < sig.steps().size(); ++s)
+          sig.template add_shaped_step_derivatives<r + 1>(s, grid_.time(), r, decay[s], out);
+      } else {
+        grid_.derivatives(static_cast<std::size_t>(i), r, out);
+      }
     });
     j_ = j;
   }
   SignalGrid grid_;
   typename Ctrl::ReferenceState value_;
+  std::array<bool, static_cast<std::size_t>(Model::NY)> shaped_{};
   long j_ = -1;
 };
 
