@@ -243,3 +243,30 @@ def test_the_disturbance_estimate_is_solved_by_loops_where_the_rank_allows():
     mechanical = codegen.generate_header(systems.three_mass_chain())
     assert "least_squares<NY + NE, NQ>(M, eta)" in mechanical and "least_squares<NQ, ND>(Ea_" in mechanical
     assert "completeOrthogonal" not in mechanical and "colPivHouseholderQr" not in mechanical
+
+
+@pytest.mark.parametrize("name", ["quadrotor", "unicycle", "dc_motor", "magnetic_levitation", "quadruple_tank"])
+def test_the_generated_disturbance_solve_is_numpy_s_minimum_norm_least_squares(compiled, name):
+    """The generated code's solve of eta = M(x) E d (the zero rows and columns of M E taken out,
+    then least squares, the minimum-norm solve, or zero) against numpy's minimum-norm
+    least-squares solution (np.linalg.lstsq, an SVD) of the whole M E, built from the sympy
+    model, at random states near the operating point and random eta: the quadrotor's 4 x 5 M E
+    with three zero columns (its reduced 4 x 2 least squares), the magnetic levitation's zero M E
+    (d^ = 0), and three full ones."""
+    plant = compiled[name]
+    system = plant.system
+    rng = np.random.default_rng(7)
+    E = np.array(system.E.subs(system.params).evalf(), dtype=float)
+    m_of_x = system.lambdify(system.disturbance_map)
+    op = np.array(plant.operating_point, dtype=float)
+    for _ in range(5):
+        x = op + rng.normal(scale=0.05, size=op.size) * np.maximum(1.0, np.abs(op))
+        ME = np.array(m_of_x(x), dtype=float).reshape(-1, system.n_states) @ E
+        eta = rng.normal(size=ME.shape[0])
+        expected = np.linalg.lstsq(ME, eta, rcond=None)[0]
+        got = plant.disturbance_estimate(x, eta)
+        np.testing.assert_allclose(got, expected, rtol=1e-9, atol=1e-12 * max(1.0, np.abs(expected).max()))
+        if name == "quadrotor":
+            assert np.count_nonzero(np.abs(ME).max(axis=0) == 0.0) == 3 and np.all(got[:3] == 0.0)
+        if name == "magnetic_levitation":
+            assert np.all(ME == 0.0) and np.all(got == 0.0)

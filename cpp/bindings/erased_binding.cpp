@@ -543,20 +543,7 @@ void bind_erased(py::module_& m, const Library& builtin, const BatchLibrary& bui
       py::arg("record_every") = 1, py::arg("max_abs_state") = 1e6);
 
   m.def(
-      "simulate_batch_with",
-      [](const BatchLibrary& lib, const std::vector<const AnyModel*>& plants,
-         const std::vector<const AnyController*>& controllers, const std::vector<std::vector<SignalSpec>>& disturbances,
-         const std::vector<std::vector<SignalSpec>>& references, const std::vector<Eigen::VectorXd>& x0,
-         const std::vector<Eigen::VectorXd>& z0, const std::vector<long>& sample_every, double t_final, double dt,
-         double settling_time, long record_every, double max_abs_state, unsigned threads,
-         const std::vector<long>& delay_steps, const std::vector<std::vector<FaultSpec>>& faults,
-         const std::vector<std::vector<ChangeSpec>>& plant_changes, const std::vector<std::vector<double>>& noise_std,
-         const std::vector<std::uint64_t>& noise_seed, const std::vector<std::vector<DropoutSpec>>& dropouts,
-         int lanes) {
-        return batch_dict(lib, plants, controllers, disturbances, references, x0, z0, sample_every, t_final, dt,
-                          settling_time, record_every, max_abs_state, threads, delay_steps, faults, plant_changes,
-                          noise_std, noise_seed, dropouts, lanes);
-      },
+      "simulate_batch_with", &batch_dict,
       py::arg("library"), py::arg("plants"), py::arg("controllers"), py::arg("disturbances"), py::arg("references"),
       py::arg("x0"), py::arg("z0"), py::arg("sample_every"), py::arg("t_final"), py::arg("dt"),
       py::arg("settling_time"), py::arg("record_every") = 0, py::arg("max_abs_state") = 1e6, py::arg("threads") = 0,
