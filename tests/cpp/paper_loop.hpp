@@ -9,6 +9,8 @@
 #include <pi_robust/pi_observer.hpp>
 #include <pi_robust/signals.hpp>
 
+#include <sstream>
+#include <string>
 #include <vector>
 
 #include "test_support.hpp"
@@ -44,6 +46,31 @@ inline pi_robust::IoLinearizingController<ThreeMassChain, pi_robust::ObserverKin
     ctrl.set_discretization(phi, gv, gy, ts);
   }
   return ctrl;
+}
+
+/// The paper's PI design sampled at 1e-4 s as a design file of format `version` (design_io.hpp):
+/// the header, gains, references and the discretization, every value printed exactly.
+inline std::string paper_design_file(int version) {
+  using Ctrl = pi_robust::IoLinearizingController<ThreeMassChain, pi_robust::PiObservers>;
+  const Ctrl base = paper_controller(1e-4);
+  std::ostringstream os;
+  os.precision(17);
+  os << "pi_robust-design " << version << "\nmodel ThreeMassChain\nobserver pi\nobserver_form zoh\nsample_time 0.0001\n";
+  auto line = [&](const char* key, const Eigen::VectorXd& v) {
+    os << key << ' ' << v.size();
+    for (Eigen::Index i = 0; i < v.size(); ++i) os << ' ' << v(i);
+    os << '\n';
+  };
+  line("observer_gains", base.observer_gains());
+  line("feedback_gains", base.feedback_gains());
+  line("reference", base.reference());
+  Eigen::VectorXd phi(Ctrl::NB * Ctrl::NB);
+  for (int i = 0; i < Ctrl::NB; ++i)
+    for (int j = 0; j < Ctrl::NB; ++j) phi(i * Ctrl::NB + j) = base.discretization_matrix()(i, j);
+  line("phi", phi);
+  line("gv", base.discretization_gv());
+  line("gy", base.discretization_gy());
+  return os.str();
 }
 
 }  // namespace pi_robust_test

@@ -178,26 +178,7 @@ void monitor_in_step(bool notch) {
 }
 
 void design_file_carries_the_monitor() {
-  const Ctrl base = paper_controller(1e-4);
-  std::ostringstream os;
-  os << "pi_robust-design 3\nmodel ThreeMassChain\nobserver pi\nobserver_form zoh\nsample_time 0.0001\n";
-  auto line = [&](const char* key, const Eigen::VectorXd& v) {
-    os << key << ' ' << v.size();
-    for (Eigen::Index i = 0; i < v.size(); ++i) os << ' ' << v(i);
-    os << '\n';
-  };
-  line("observer_gains", base.observer_gains());
-  line("feedback_gains", base.feedback_gains());
-  line("reference", base.reference());
-  Eigen::VectorXd phi(Ctrl::NB * Ctrl::NB);
-  for (int i = 0; i < Ctrl::NB; ++i)
-    for (int j = 0; j < Ctrl::NB; ++j) phi(i * Ctrl::NB + j) = base.discretization_matrix()(i, j);
-  os.precision(17);
-  line("phi", phi);
-  line("gv", base.discretization_gv());
-  line("gy", base.discretization_gy());
-  os << "u_min 2 -inf -50\nu_max 2 inf 50\n";
-  const std::string common = os.str();
+  const std::string common = paper_design_file(3) + "u_min 2 -inf -50\nu_max 2 inf 50\n";
   const std::string monitor =
       "monitor glr\nmonitor_mean 6 5 0 0 0 0 0\nmonitor_scale 6 1 1 1 1 1 1\n"
       "monitor_threshold 6 inf 7.5 inf inf inf inf\nmonitor_drift 1 0.5\nmonitor_window 1 24\n"

@@ -95,27 +95,7 @@ void integrators_refuse_what_does_not_fit() {
 }
 
 /// The paper's design as a design file (format version `version`), plus `extra` lines.
-std::string paper_design(int version, const std::string& extra) {
-  const Ctrl base = paper_controller(1e-4);
-  std::ostringstream os;
-  os.precision(17);
-  os << "pi_robust-design " << version << "\nmodel ThreeMassChain\nobserver pi\nobserver_form zoh\nsample_time 0.0001\n";
-  auto line = [&](const char* key, const Eigen::VectorXd& v) {
-    os << key << ' ' << v.size();
-    for (Eigen::Index i = 0; i < v.size(); ++i) os << ' ' << v(i);
-    os << '\n';
-  };
-  line("observer_gains", base.observer_gains());
-  line("feedback_gains", base.feedback_gains());
-  line("reference", base.reference());
-  Eigen::VectorXd phi(Ctrl::NB * Ctrl::NB);
-  for (int i = 0; i < Ctrl::NB; ++i)
-    for (int j = 0; j < Ctrl::NB; ++j) phi(i * Ctrl::NB + j) = base.discretization_matrix()(i, j);
-  line("phi", phi);
-  line("gv", base.discretization_gv());
-  line("gy", base.discretization_gy());
-  return os.str() + extra;
-}
+std::string paper_design(int version, const std::string& extra) { return paper_design_file(version) + extra; }
 
 // One integrator in front of u1 (of two), measured as the model's third signal: not a real
 // extension of the chain, a stand-in that exercises the file and the step on a compiled model.
