@@ -220,7 +220,7 @@ class FdiReport:
         With ``isolate=True`` and an innovation's first alarm: the step test's value, the largest
         one-sample increment of that innovation over the SENSOR_STEP_WINDOW samples up to the
         alarm divided by its departure there from the mean of the window before (about 1 for a
-        sensor bias, which jumps; 0.15-0.18 measured for actuator faults on the paper's loop,
+        sensor bias, which jumps; 0.08-0.18 measured for actuator faults on the paper's loop,
         whose innovations grow over many samples).
     """
 

@@ -127,7 +127,8 @@ class GridReference {
   // a constant: the signal terms' loops unrolled. An output whose signal is a constant and shaped
   // steps of order r_i + 1 (what reference_shaper makes) skips the general evaluation's dispatch:
   // the same terms, summed in the same order, with the polynomials' degree and the derivative
-  // order compile-time constants (the shaped reference at 1.1x the constant one, issue 26).
+  // order compile-time constants (issue 26; the paper's loop: 2629 -> 2503 instructions per RK4
+  // step, bench/README.md).
   PI_ROBUST_NOINLINE PI_ROBUST_FLATTEN void refresh(long j) noexcept {
     grid_.seek(j);
     static_for<Model::NY>([&](auto index) {
