@@ -89,6 +89,9 @@ def test_the_unicycle_s_step_takes_positions_returns_speed_and_turn_rate_and_run
     ref = pr.simulate(plant.with_parameters(k_w=k_w), ctrl, t_final=t_final, dt=dt, sample_time=TS,
                       disturbance=[pr.Constant(slip)], record_every=sub)
     real_rhs, ext_rhs = _unicycle_rhs(k_w, slip)
+    # what the plant as written receives in the simulation: the speed (the integrator's state), w
+    assert ref.plant_input_names == list(step.input_names) == ["v", "w"] and ref.names("u")[1] == "w"
+    np.testing.assert_array_equal(ref.plant_inputs, np.vstack([ref.x[3], ref.u[1]]))
 
     # (1) the extended plant driven by the step's v_k: the sampled loop of pr.simulate
     x = np.array(plant.operating_point, dtype=float)
@@ -129,6 +132,9 @@ def test_a_plant_without_extension_steps_as_its_core_and_bad_measurements_are_re
     ctrl = pr.paper_controller("pi")
     step, core = ctrl.to_step(1e-4), ctrl.to_core(1e-4)
     assert step.input_names == ("u1", "u2") and step.measurement_names == ("x1", "x2", "x3")
+    res = pr.simulate(pr.ThreeMassChain(), ctrl, t_final=0.01, dt=1e-4)
+    assert res.info["extension_integrators"] is None and res.plant_input_names == ["u1", "u2"]
+    np.testing.assert_array_equal(res.plant_inputs, res.u)
     assert step.integrator_state.size == 0 and step.A.shape == (0, 0)
     step.reset([0.0, 0.0, 0.0])
     core.reset([0.0, 0.0, 0.0])

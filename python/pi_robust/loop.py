@@ -269,6 +269,9 @@ def run_info(loop: Loop, run: CoreRun, log, *, dt, t_final, record_every) -> dic
         "t_final": t_final,
         "record_every": record_every,
         "plant": {"type": type(plant).__name__, **plant.parameters},
+        # a dynamic extension's integrators ([state, plant input, order]): SimulationResult.plant_inputs
+        "extension_integrators": [list(c) for c in getattr(getattr(plant, "system", None), "extension_integrators",
+                                                           ())] or None,
         "controller": controller.describe(),
         "disturbance": [s._repr() for s in loop.disturbance],
         "x0": np.asarray(loop.x0).tolist(),

@@ -438,6 +438,35 @@ class SimulationResult:
         """numpy.ndarray, shape (nd, N): ``d_hat - d``."""
         return self.d_hat - self.d
 
+    def _extension(self) -> list:
+        """The dynamic extension's integrators of the run's plant, [state, input, order] each
+        (``info["extension_integrators"]``; empty for any other plant or an older file)."""
+        return [tuple(int(v) for v in item) for item in (self.info.get("extension_integrators") or [])]
+
+    @property
+    def plant_inputs(self) -> np.ndarray:
+        """numpy.ndarray, shape (nu, N): what the plant as written receives. For a plant compiled
+        from a dynamic extension (a quadrotor, a unicycle) the simulated plant is the extended
+        one, whose ``u`` is the extended input (the quadrotor's T''); a delayed input is then its
+        integrator's state (T, a state of ``x``), an undelayed one ``u`` itself. For any other
+        plant, ``u``. Names: :attr:`plant_input_names`."""
+        out = np.array(self.u, dtype=float, copy=True)
+        for state, j, order in self._extension():
+            if order == 0:
+                out[j] = self.x[state]
+        return out
+
+    @property
+    def plant_input_names(self) -> list:
+        """The names of :attr:`plant_inputs`: a delayed input's own (its integrator's state
+        name, e.g. ``T``), the others the inputs' names."""
+        names = self.names("u")
+        states = self.names("x")
+        for state, j, order in self._extension():
+            if order == 0:
+                names[j] = states[state]
+        return names
+
     # ------------------------------------------------------------------
     def metrics(self, settling_time: float | None = None) -> dict[str, Any]:
         """Summary figures of merit, JSON-serialisable.
