@@ -1,5 +1,7 @@
 """A measurement for issue 25, item 1, before a design: change detection against a baseline learned
-in the run itself, offline, in numpy -- not (yet) the library's monitor.
+in the run itself, offline, in numpy. The library's monitor has it since (fdi.Detector(...,
+baseline="run"), fault_monitor.hpp), and reproduces this table's first two rows; this script stays
+as the independent computation of the same statistic.
 
     python bench/fdi_baseline.py [--frequencies 10] [--degree 0] [--calibration 200] [--faulty 20]
                                  [--fault-free 200] [--seed 3]

@@ -579,3 +579,69 @@ def test_bad_declarations_are_refused_naming_the_argument(ctrl, fault_free):
     # too few calibration runs for the rate: the same message with the notch stage
     with pytest.raises(ValueError, match=r"40 runs cannot support false_alarm_rate=0.01: it needs at least 99"):
         det.calibrate(fault_free, false_alarm_rate=0.01)
+
+
+# ---- a baseline learned in the run (issue 25, item 1) --------------------------------------------
+
+
+def test_a_baseline_learned_in_the_run_finds_the_mass_change_the_population_cannot(ctrl):
+    """Issue 25's scenario, 1 % false alarms calibrated on 200 fault-free runs of the spread, the
+    10 rad/s disturbance declared. Against the fault-free runs' mean and spread (with a notch at
+    10 rad/s) the mass change 0.5 -> 0.6 kg at 1.2 s is not found within 200 ms; against a
+    baseline learned in each run over [0.923, 1.199] s it is, in every run (measured 20 of 20,
+    the first alarms 1.7-2.6 ms after the onset; with a 0.25 s window, 8 of 20). New fault-free
+    runs stay within the rate (measured 0 to 2 of 200 for the three detector kinds). The online
+    monitor's first alarm is the offline evaluation's."""
+    rng = np.random.default_rng(3)
+
+    def scenarios(n, **kw):
+        return [Scenario(p, ctrl, sample_time=TS, disturbance=D, **kw) for p in spread(rng, n)]
+
+    calibration = scenarios(200)
+    run = fdi.Detector(ctrl, "threshold", baseline="run", disturbance_frequencies=[10.0], learning_time=0.276)
+    population = fdi.Detector(ctrl, "threshold", disturbance_frequencies=[10.0])
+    for det in (run, population):
+        det.calibrate(calibration, false_alarm_rate=0.01, t_final=T_FINAL, dt=TS)
+    assert run.monitor_settings(TS).baseline_samples == 2760 and run.baseline == "run"
+    mass = [F.ParameterChange("m", 0.6, 1.2)]
+    plants = spread(rng, 20)
+    found = {}
+    for name, det in (("run", run), ("population", population)):
+        out = simulate_batch([Scenario(p, ctrl, sample_time=TS, disturbance=D, monitor=det, faults=mass) for p in plants],
+                             t_final=T_FINAL, dt=TS, settling_time=1.0, progress=False)
+        at = out.table["alarm_time"]
+        found[name] = int((np.isfinite(at) & (at >= 1.2 - 1e-12) & (at <= 1.4 + 1e-12)).sum())
+    assert found["run"] >= 19 and found["population"] <= 2, found
+    healthy = simulate_batch([Scenario(s.plant, ctrl, sample_time=TS, disturbance=D, monitor=run)
+                              for s in scenarios(100)], t_final=T_FINAL, dt=TS, settling_time=1.0, progress=False)
+    assert int(np.isfinite(healthy.table["alarm_time"]).sum()) <= 4  # 1 % of 100; P(> 4) = 0.003
+    res = pr.simulate(plants[0], ctrl, t_final=T_FINAL, dt=TS, sample_time=TS, disturbance=D, monitor=run, faults=mass)
+    report = run.evaluate(res, fault_time=1.2)
+    assert report.detected and report.detection_time == pytest.approx(res.info["monitor"]["alarm_time"], abs=1e-12)
+    assert report.residual == run.channel_names[res.info["monitor"]["alarm_channel"]] == "innovation:x2"
+    # the statistic is 0 while the baseline learns (from the settling time, for 2760 samples)
+    t, s = run.statistics(res)
+    assert np.all(s[:, t < 0.923 + 0.276 - 1e-9] == 0.0) and s[:, t >= 1.2].max() > 0
+
+
+def test_the_run_baseline_in_the_design_file_and_bad_arguments(tmp_path, ctrl, fault_free):
+    det = fdi.Detector(ctrl, "glr", baseline="run", disturbance_frequencies=[10.0], learning_time=0.2)
+    det.calibrate(fault_free, false_alarm_rate=0.1)
+    assert det.notch_sections(TS) == {}  # the frequency is the baseline's, not notched
+    path = ctrl.export_design(tmp_path / "design.txt", TS, monitor=det)
+    data = pr.load_design(path)
+    assert data["version"] == 6 == pr.controller.DESIGN_FORMAT_VERSION
+    assert data["monitor_baseline_samples"][0] == 2000
+    core = ctrl._core_type.load_design(str(path), ctrl.plant._core)
+    assert core.monitor["baseline_samples"] == 2000
+    np.testing.assert_array_equal(core.monitor["notch"][:, 0], np.full(6, 10.0 * TS))
+    level = fdi.Detector(ctrl, "glr", baseline="run").calibrate(fault_free, false_alarm_rate=0.1)
+    data = pr.load_design(ctrl.export_design(tmp_path / "level.txt", TS, monitor=level))
+    assert "monitor_notch_frequencies" not in data and data["monitor_baseline_samples"][0] == 2500
+    with pytest.raises(ValueError, match=r"baseline must be one of \['population', 'run'\], got 'own'"):
+        fdi.Detector(ctrl, baseline="own")
+    with pytest.raises(ValueError, match="learning_time"):
+        fdi.Detector(ctrl, baseline="run", learning_time=0.0)
+    with pytest.raises(ValueError, match="baseline_samples must be at least twice the baseline's terms"):
+        pr._core.monitor_statistics(np.zeros((1, 10)), np.zeros(1), np.ones(1), 0, 0.5, 8, 0, np.array([[0.1]]), 1.0,
+                                    5)

@@ -255,7 +255,7 @@ def test_the_design_file_carries_the_integrators_and_the_cpp_step_replays_python
     path = ctrl.export_design(tmp_path / "design.txt", TS)
     back = pr.load_design(path)
     step = ctrl.to_step(TS)
-    assert back["version"] == 5 == pr.controller.DESIGN_FORMAT_VERSION
+    assert back["version"] == 5 < pr.controller.DESIGN_FORMAT_VERSION
     np.testing.assert_array_equal(back["extension_positions"], [2])  # v, after x and y
     np.testing.assert_array_equal(back["extension_initial"], [0.5])
     for key, m in (("a", step.A), ("b", step.B), ("c", step.C), ("d", step.D)):

@@ -40,7 +40,7 @@
 namespace pi_robust::erased {
 
 /// The version of this interface: a library built against another is refused by _core.
-inline constexpr int kAbiVersion = 2;
+inline constexpr int kAbiVersion = 3;
 
 using Vector = Eigen::VectorXd;
 using Matrix = Eigen::MatrixXd;
@@ -74,6 +74,7 @@ struct MonitorView {
   Vector statistic, peak_statistic, threshold;
   Matrix notch;
   double notch_quality = 1.0;
+  long baseline_samples = 0;
   long samples = 0, alarm_sample = -1, alarm_samples = 0;
   int alarm_channel = -1;
 };
@@ -179,7 +180,8 @@ class AnyController {
   virtual Vector correction() const = 0;
   virtual Vector corrected_state() const = 0;
   virtual void set_monitor(int kind, const Vector& mean, const Vector& scale, const Vector& threshold, double drift,
-                           int window, long start_sample, const Matrix& notch, double notch_quality) = 0;
+                           int window, long start_sample, const Matrix& notch, double notch_quality,
+                           long baseline_samples) = 0;
   virtual void clear_monitor() = 0;
   virtual MonitorView monitor() const = 0;
   virtual Vector residual(const Vector& y, const Vector& z, const Vector& x_hat) const = 0;
@@ -443,7 +445,7 @@ class ControllerImpl : public AnyController {
   Vector correction() const override { return c_.correction(); }
   Vector corrected_state() const override { return c_.corrected_state(); }
   void set_monitor(int kind, const Vector& mean, const Vector& scale, const Vector& threshold, double drift, int window,
-                   long start_sample, const Matrix& notch, double notch_quality) override {
+                   long start_sample, const Matrix& notch, double notch_quality, long baseline_samples) override {
     if (kind < 0 || kind > 2) throw std::invalid_argument("kind must be 0 (threshold), 1 (cusum) or 2 (glr)");
     typename C::Monitor::Settings st;
     st.kind = static_cast<DetectorKind>(kind);
@@ -462,6 +464,7 @@ class ControllerImpl : public AnyController {
       st.notch.leftCols(notch.cols()) = notch;
     }
     st.notch_quality = notch_quality;
+    st.baseline_samples = baseline_samples;
     c_.set_monitor(st);
   }
   void clear_monitor() override { c_.clear_monitor(); }
@@ -475,6 +478,7 @@ class ControllerImpl : public AnyController {
     v.threshold = mon.settings().threshold;
     v.notch = mon.settings().notch;
     v.notch_quality = mon.settings().notch_quality;
+    v.baseline_samples = mon.settings().baseline_samples;
     v.samples = mon.samples();
     v.alarm_sample = mon.alarm_sample();
     v.alarm_channel = mon.alarm_channel();

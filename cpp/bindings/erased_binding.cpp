@@ -398,12 +398,14 @@ void bind_erased(py::module_& m, const Library& builtin, const BatchLibrary& bui
       .def(
           "set_monitor",
           [](AnyController& c, int kind, const Vec& mean, const Vec& scale, const Vec& threshold, double drift,
-             int window, long start_sample, const Eigen::MatrixXd& notch, double notch_quality) {
-            c.set_monitor(kind, mean, scale, threshold, drift, window, start_sample, notch, notch_quality);
+             int window, long start_sample, const Eigen::MatrixXd& notch, double notch_quality,
+             long baseline_samples) {
+            c.set_monitor(kind, mean, scale, threshold, drift, window, start_sample, notch, notch_quality,
+                          baseline_samples);
           },
           py::arg("kind"), py::arg("mean"), py::arg("scale"), py::arg("threshold"), py::arg("drift"),
           py::arg("window"), py::arg("start_sample"), py::arg("notch") = Eigen::MatrixXd(),
-          py::arg("notch_quality") = 1.0,
+          py::arg("notch_quality") = 1.0, py::arg("baseline_samples") = 0,
           "The fault monitor step() runs (fault_monitor.hpp); resets it. notch: per residual channel (row) the "
           "notch stage's frequencies in radians per sample (0: none).")
       .def("clear_monitor", &AnyController::clear_monitor)
@@ -419,6 +421,7 @@ void bind_erased(py::module_& m, const Library& builtin, const BatchLibrary& bui
                                d["threshold"] = mon.threshold;
                                d["notch"] = mon.notch;
                                d["notch_quality"] = mon.notch_quality;
+                               d["baseline_samples"] = mon.baseline_samples;
                                d["samples"] = mon.samples;
                                d["alarm_sample"] = mon.alarm_sample;
                                d["alarm_channel"] = mon.alarm_channel;

@@ -52,8 +52,9 @@ OBSERVER_FORMS = ("zoh", "current")
 # 2: observer_form and the current form's correction gain; 3: the fault monitor; 4: its notch stage
 # (written only for a monitor with declared disturbance frequencies, so that an older reader
 # refuses the file rather than run the monitor without the filter its thresholds assume); 5: a
-# dynamic extension's integrators (written only for such a design, which load_step runs)
-DESIGN_FORMAT_VERSION = 5
+# dynamic extension's integrators (written only for such a design, which load_step runs); 6: the
+# monitor's baseline learned in the run (written only when it is on)
+DESIGN_FORMAT_VERSION = 6
 
 #: Default observer bandwidth as a multiple of the fastest feedback pole's magnitude.
 DEFAULT_BANDWIDTH_RATIO = 10.0
@@ -467,7 +468,8 @@ class IoLinearizingController:
         extension = []
         if _extension_measurements(self._plant, "export_design")[0]:
             extension = SampledStep(self, ts).design_lines()
-        version = 5 if extension else 4 if settings is not None and settings.has_notch else 3
+        version = 6 if settings is not None and settings.has_baseline else 5 if extension else \
+            4 if settings is not None and settings.has_notch else 3
 
         lines = [f"pi_robust-design {version}", f"model {name}", f"observer {self._observer}",
                  f"sample_time {ts!r}", line("parameters", list(self._plant.parameters.values())),
@@ -713,9 +715,11 @@ def monitor_lines(settings: monitoring.MonitorSettings) -> list:
              design_line("monitor_scale", settings.scale), design_line("monitor_threshold", settings.threshold),
              design_line("monitor_drift", [settings.drift]), design_line("monitor_window", [settings.window]),
              design_line("monitor_start_sample", [settings.start_sample])]
-    if settings.has_notch:
+    if settings.has_notch or (settings.has_baseline and np.any(settings.notch_frequencies != 0)):
         lines += [design_line("monitor_notch_frequencies", settings.notch_frequencies),
                   design_line("monitor_notch_quality", [settings.notch_quality])]
+    if settings.has_baseline:
+        lines.append(design_line("monitor_baseline_samples", [settings.baseline_samples]))
     return lines
 
 

@@ -15,6 +15,9 @@ fault-free operation. This module turns that into a monitor an engineer can cali
 - **detectors**: per channel on the normalized residual e = (r - mean) / scale, a fixed threshold
   on ``|e|``, a two-sided CUSUM with drift nu, or a GLR test for a mean change of unknown size and
   onset within a window of W samples (``fault_monitor.hpp`` states the formulas);
+- **a baseline learned in the run** (``baseline="run"``): e is instead the departure from a level
+  and the declared sinusoids fitted in the run itself over a learning window and frozen, over the
+  fit's residual spread -- a change in the run, not a departure from other runs;
 - **calibration** from fault-free runs for a stated false-alarm rate alpha (the probability that
   a fault-free run raises an alarm): each run's peak statistic per channel, normalized by the
   channel's median peak, gives one score per run, and the threshold is the
@@ -63,7 +66,8 @@ from .monitoring import DETECTORS, MonitorSettings
 from .result import SimulationResult
 
 __all__ = ["Detector", "FdiReport", "Alarm", "Isolation", "DETECTORS", "SETTLING_FRACTION", "design_settling_time",
-           "NOTCH_QUALITY", "MIN_STEP_PASSAGE", "SENSOR_STEP_FRACTION", "SENSOR_STEP_WINDOW"]
+           "NOTCH_QUALITY", "MIN_STEP_PASSAGE", "SENSOR_STEP_FRACTION", "SENSOR_STEP_WINDOW", "BASELINES",
+           "LEARNING_TIME"]
 
 #: What is left of the slowest closed-loop mode's start-up transient when the monitor starts
 #: watching by default (:func:`design_settling_time`).
@@ -114,6 +118,13 @@ def design_settling_time(controller, fraction: float = SETTLING_FRACTION) -> flo
 
 #: The notch sections' default quality Q (their -3 dB width is omega / Q).
 NOTCH_QUALITY = 1.0
+
+#: How residuals are compared (:class:`Detector`'s `baseline`): against the fault-free runs'
+#: mean and spread, or against a baseline learned in each run.
+BASELINES = ("population", "run")
+
+#: The default learning window of ``baseline="run"`` [s], from the settling time.
+LEARNING_TIME = 0.25
 
 #: A declaration that lets less than this fraction of a step through at some time after its
 #: onset makes a channel blind (:class:`Detector` refuses it).
@@ -274,6 +285,19 @@ class Detector:
         below the Nyquist rate pi / T of the residual sampling (checked where T is known: at
         :meth:`calibrate`, :meth:`evaluate`, :meth:`monitor_settings`). Default: none (the
         residuals unfiltered, as without the argument).
+    baseline : {"population", "run"}, default "population"
+        What a residual is compared with. "population": the fault-free runs' mean and spread (the
+        calibration's), the declared frequencies removed by the notch stage. "run": a baseline
+        learned in each run itself (``fault_monitor.hpp``): from `settling_time`, for
+        `learning_time`, each channel fits a level and, per declared disturbance frequency, a
+        sinusoid by least squares, then freezes it; the statistic's input is the departure from
+        it over the fit's own residual spread, and the channel is not watched while it learns (a
+        fault during the learning becomes part of the baseline). Calibration is the same, so the
+        false-alarm bound holds for this statistic. Measured on issue 25's scenario
+        (docs/user_guide/faults.rst): with 10 rad/s declared it finds the mass change 0.5 -> 0.6 kg
+        that the population comparison cannot.
+    learning_time : float, default LEARNING_TIME (0.25)
+        With ``baseline="run"``: the learning window [s] (> 0), from `settling_time`.
     notch_quality : float, default NOTCH_QUALITY (1.0)
         The sections' Q (> 0): a notch's -3 dB width is omega / Q and its poles decay as
         e^(-omega t / (2 Q)). A narrower notch (larger Q) takes a step through with less dip but
@@ -290,7 +314,8 @@ class Detector:
 
     def __init__(self, controller, kind: str = "cusum", *, drift: float = 0.5, window: int = 32,
                  settling_time: Optional[float] = None, channels=None, disturbance_frequencies=None,
-                 notch_quality: float = NOTCH_QUALITY) -> None:
+                 notch_quality: float = NOTCH_QUALITY, baseline: str = "population",
+                 learning_time: float = LEARNING_TIME) -> None:
         if not isinstance(controller, IoLinearizingController):
             raise TypeError(f"controller must be a pi_robust.IoLinearizingController, got {type(controller).__name__}")
         if kind not in DETECTORS:
@@ -322,6 +347,10 @@ class Detector:
             if not watched.any():
                 raise ValueError("channels must name at least one residual channel")
         self._watched = watched
+        if baseline not in BASELINES:
+            raise ValueError(f"baseline must be one of {list(BASELINES)}, got {baseline!r}")
+        self._baseline = baseline
+        self._learning_time = real(learning_time, "learning_time", positive=True)
         self._notch_quality = real(notch_quality, "notch_quality", positive=True)
         self._notch = self._declared_frequencies(disturbance_frequencies)
         self._mean = np.zeros(n)
@@ -374,7 +403,7 @@ class Detector:
         for i, v in enumerate(per_channel):
             if v:
                 blind.setdefault(tuple(v), []).append(self._names[i])
-        for freqs, names in blind.items():
+        for freqs, names in (blind.items() if self._baseline == "population" else ()):  # notches only
             low, when = _step_passage(freqs, self._notch_quality)
             if low < MIN_STEP_PASSAGE:
                 raise ValueError(
@@ -437,7 +466,8 @@ class Detector:
 
     def __repr__(self) -> str:
         state = "calibrated" if self.calibrated else "not calibrated"
-        return f"Detector({self._kind!r}, {len(self._names)} channels, {state})"
+        base = ", baseline learned in the run" if self._baseline == "run" else ""
+        return f"Detector({self._kind!r}, {len(self._names)} channels{base}, {state})"
 
     @property
     def disturbance_frequencies(self) -> Dict[str, Tuple[float, ...]]:
@@ -454,10 +484,13 @@ class Detector:
         """The notch stage's sections at residual sample period `sample_time` per channel that
         has one: a list of ``(b, a)`` coefficient arrays, H(z) = (b0 + b1 z^-1 + b2 z^-2) / (1 +
         a1 z^-1 + a2 z^-2), as ``scipy.signal.lfilter`` takes them, in the order the cascade runs
-        them (computed by the C++ monitor's own function)."""
+        them (computed by the C++ monitor's own function). Empty with ``baseline="run"`` (the
+        declared frequencies are the baseline's, not notched)."""
         ts = real(sample_time, "sample_time", positive=True)
         theta = self._notch_theta(ts, "notch_sections")
         out = {}
+        if self._baseline == "run":
+            return out
         for i, row in enumerate(theta):
             secs = [tuple(np.array(c) for c in _core.notch_section(float(th), self._notch_quality)) for th in row if th != 0]
             if secs:
@@ -471,6 +504,21 @@ class Detector:
 
     def _start_sample(self, period: float) -> int:
         return int(math.ceil(self._settling / period - 1e-9))
+
+    def _baseline_samples(self, period: float) -> int:
+        """The learning window in samples of `period` (0: the population normalization)."""
+        return max(1, int(round(self._learning_time / period))) if self._baseline == "run" else 0
+
+    @property
+    def baseline(self) -> str:
+        """"population" (each residual normalized by the fault-free runs' mean and spread) or
+        "run" (a baseline learned in each run itself, see the class docstring)."""
+        return self._baseline
+
+    @property
+    def learning_time(self) -> float:
+        """With ``baseline="run"``: how long the baseline learns, from the settling time [s]."""
+        return self._learning_time
 
     # ---- residuals ----------------------------------------------------------------------
 
@@ -528,7 +576,7 @@ class Detector:
     def _filtered(self, r: np.ndarray, period: float, where: str) -> np.ndarray:
         """Residuals (channels x samples) after the notch stage, from the settling time on, by
         the monitor's own arithmetic (r itself when nothing is declared)."""
-        if not self._notch.size:
+        if not self._notch.size or self._baseline == "run":
             return r
         return _core.monitor_filter(np.ascontiguousarray(r), self._notch_theta(period, where), self._notch_quality,
                                     self._start_sample(period))
@@ -546,7 +594,8 @@ class Detector:
         return _core.monitor_statistics(np.ascontiguousarray(r), self._mean if mean is None else mean,
                                         self._scale if scale is None else scale, DETECTORS[self._kind],
                                         self._drift, self._window, self._start_sample(period),
-                                        self._notch_theta(period, "the statistics"), self._notch_quality)
+                                        self._notch_theta(period, "the statistics"), self._notch_quality,
+                                        self._baseline_samples(period))
 
     def _require_calibrated(self) -> None:
         if not self.calibrated:
@@ -736,12 +785,13 @@ class Detector:
         self._notch_theta(ts, "monitor_settings")
         return MonitorSettings(self._kind, self._mean, self._scale, self._threshold, self._drift, self._window,
                                self._start_sample(ts), ts, self._controller.observer, self._names,
-                               getattr(plant, "_core_module", None), self._notch, self._notch_quality)
+                               getattr(plant, "_core_module", None), self._notch, self._notch_quality,
+                               self._baseline_samples(ts))
 
     def settings(self, sample_time: float) -> dict:
         """The monitor settings for a sampled controller at `sample_time` as a dict: kind, mean,
-        scale, threshold, drift, window, start_sample, notch_frequencies, notch_quality (see
-        :meth:`monitor_settings`)."""
+        scale, threshold, drift, window, start_sample, notch_frequencies, notch_quality,
+        baseline_samples (see :meth:`monitor_settings`)."""
         return self.monitor_settings(sample_time).as_dict()
 
     # ---- evaluation -----------------------------------------------------------------------

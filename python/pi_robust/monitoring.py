@@ -54,6 +54,10 @@ class MonitorSettings:
         none. The monitor runs them at radians per sample ``notch_frequencies * sample_time``.
     notch_quality : float
         The notch sections' Q.
+    baseline_samples : int
+        > 0: the baseline learned in the run over this many samples from start_sample, the
+        declared frequencies its sinusoids instead of a notch stage (``fault_monitor.hpp``); 0:
+        off (mean and scale normalize, the notch stage removes the frequencies).
     """
 
     kind: str
@@ -69,6 +73,7 @@ class MonitorSettings:
     model: Any = field(repr=False, default=None)
     notch_frequencies: Any = None
     notch_quality: float = 1.0
+    baseline_samples: int = 0
 
     def __post_init__(self) -> None:
         if self.kind not in DETECTORS:
@@ -89,8 +94,14 @@ class MonitorSettings:
 
     @property
     def has_notch(self) -> bool:
-        """Whether some channel has a notch section (a declared disturbance frequency)."""
-        return bool(np.any(self.notch_frequencies != 0))
+        """Whether some channel has a notch section (a declared disturbance frequency, without
+        the baseline learned in the run)."""
+        return not self.has_baseline and bool(np.any(self.notch_frequencies != 0))
+
+    @property
+    def has_baseline(self) -> bool:
+        """Whether the monitor learns a baseline in the run (baseline_samples > 0)."""
+        return self.baseline_samples > 0
 
     def notch_theta(self) -> np.ndarray:
         """The notch stage's frequencies in radians per sample (what the C++ monitor runs)."""
@@ -98,16 +109,16 @@ class MonitorSettings:
 
     def as_dict(self) -> dict:
         """kind, mean, scale, threshold, drift, window, start_sample, notch_frequencies,
-        notch_quality (copies)."""
+        notch_quality, baseline_samples (copies)."""
         return {"kind": self.kind, "mean": self.mean.copy(), "scale": self.scale.copy(),
                 "threshold": self.threshold.copy(), "drift": self.drift, "window": self.window,
                 "start_sample": self.start_sample, "notch_frequencies": self.notch_frequencies.copy(),
-                "notch_quality": self.notch_quality}
+                "notch_quality": self.notch_quality, "baseline_samples": self.baseline_samples}
 
     def install(self, core) -> None:
         """Set this monitor on a controller core (``set_monitor``; resets the core's monitor)."""
         core.set_monitor(DETECTORS[self.kind], self.mean, self.scale, self.threshold, self.drift, self.window,
-                         self.start_sample, self.notch_theta(), self.notch_quality)
+                         self.start_sample, self.notch_theta(), self.notch_quality, self.baseline_samples)
 
 
 def resolve(monitor, controller, sample_time, where: str = "") -> MonitorSettings:

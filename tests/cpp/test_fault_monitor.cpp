@@ -97,8 +97,10 @@ void settings_are_checked() {
 
 /// The monitor in step: statistics equal the offline ones of the same residuals, the alarm bit
 /// is set from the first sample above a threshold on, the first alarm is latched, no heap.
-// with `notch`, the notch stage of disturbance frequencies 5 and 10 rad/s on every channel too
-void monitor_in_step(bool notch) {
+// with `notch`, the notch stage of disturbance frequencies 5 and 10 rad/s on every channel too;
+// with `baseline`, those frequencies in a baseline learned in the run instead (from 0.5 s, over
+// 0.3 s), the threshold then ten times the largest fault-free statistic of the offline run
+void monitor_in_step(bool notch, bool baseline = false) {
   const double ts = 1e-4;
   Ctrl ctrl = paper_controller(ts);
   typename Ctrl::Monitor::Settings s;
@@ -110,11 +112,11 @@ void monitor_in_step(bool notch) {
   s.threshold(1) = 40.0;  // watch d2 only
   s.drift = 1.0;
   s.start_sample = 5000;  // from t = 0.5 s
-  if (notch) {
+  if (notch || baseline) {
     s.notch.col(0).setConstant(5.0 * ts);
     s.notch.col(1).setConstant(10.0 * ts);
   }
-  ctrl.set_monitor(s);
+  if (baseline) s.baseline_samples = 3000;
   const ThreeMassChain plant;
   ThreeMassChain::State x = ThreeMassChain::State::Zero();
   ThreeMassChain::Input u = ThreeMassChain::Input::Zero();
@@ -154,13 +156,22 @@ void monitor_in_step(bool notch) {
       rk4.step(rhs, t, ts, xt);
     }
   }
+  auto statistics = [&]() {
+    return pi_robust::monitor_statistics(residuals, s.mean, s.scale, s.kind, s.drift, s.window, s.start_sample,
+                                         Eigen::MatrixXd(s.notch), s.notch_quality, s.baseline_samples);
+  };
+  if (baseline) {
+    const Eigen::MatrixXd probe = statistics();
+    PR_CHECK(probe.block(1, 0, 1, 8000).maxCoeff() == 0.0);  // not watched while it learns
+    s.threshold(1) = 10.0 * probe.block(1, 0, 1, 10000).maxCoeff();
+  }
+  ctrl.set_monitor(s);
   const long before = g_news.load();
   Eigen::internal::set_is_malloc_allowed(false);
   run();
   Eigen::internal::set_is_malloc_allowed(true);
   PR_CHECK(g_news.load() == before);
-  const Eigen::MatrixXd offline = pi_robust::monitor_statistics(residuals, s.mean, s.scale, s.kind, s.drift, s.window,
-                                                                s.start_sample, Eigen::MatrixXd(s.notch), s.notch_quality);
+  const Eigen::MatrixXd offline = statistics();
   PR_CHECK_MAT_NEAR(online, offline, 0.0);
   const auto& mon = ctrl.monitor();
   PR_CHECK(mon.alarm_sample() >= 10000 && mon.alarm_sample() < 10300);  // after the onset, within 30 ms
@@ -173,8 +184,43 @@ void monitor_in_step(bool notch) {
   PR_CHECK(first == mon.alarm_sample());
   // the fault-free part of d2's statistic stays below the threshold (the positive control of the alarm)
   PR_CHECK(offline.block(1, 0, 1, 10000).maxCoeff() < s.threshold(1));
-  std::printf("monitor%s: first alarm at sample %ld (t = %.4f s), channel %d\n", notch ? " (notch 5, 10 rad/s)" : "",
+  std::printf("monitor%s: first alarm at sample %ld (t = %.4f s), channel %d\n",
+              baseline ? " (baseline 5, 10 rad/s learned in the run)" : notch ? " (notch 5, 10 rad/s)" : "",
               mon.alarm_sample(), static_cast<double>(mon.alarm_sample()) * ts, mon.alarm_channel());
+}
+
+/// RunBaseline against its closed form: r = 3 + 0.7 sin(theta n + 0.4) plus a small term at
+/// another frequency (the "noise"), learned over 2000 samples; afterwards the same signal leaves
+/// e of the order of 1, a step of 1e-3 on it about 1e-3 / spread; the spread is the noise's
+/// root mean square. Settings that cannot be fitted are refused.
+void run_baseline_fits_a_level_and_sinusoids() {
+  const double theta = 10.0 * 1e-4, noise = 1e-6;
+  Eigen::Matrix<double, 1, pi_robust::kMaxNotches> row = Eigen::Matrix<double, 1, pi_robust::kMaxNotches>::Zero();
+  row(0) = theta;
+  pi_robust::RunBaseline b;
+  b.configure(row, 2000);
+  PR_CHECK(b.on() && b.terms() == 3);
+  auto signal = [&](long n) {
+    const double t = static_cast<double>(n);
+    return 3.0 + 0.7 * std::sin(theta * t + 0.4) + noise * std::sin(1.7 * t);
+  };
+  bool learning = true;
+  for (long n = 0; n < 2000; ++n) learning = learning && std::isnan(b.update(signal(n), n));
+  PR_CHECK(learning && b.learned());
+  PR_CHECK(std::abs(b.spread() - noise / std::sqrt(2.0)) < 0.05 * noise);
+  double worst = 0.0;
+  for (long n = 2000; n < 4000; ++n) worst = std::max(worst, std::abs(b.update(signal(n), n)));
+  PR_CHECK(worst < 3.0);
+  const double stepped = b.update(signal(4000) + 1e-3, 4000);
+  PR_CHECK(std::abs(stepped * b.spread() - 1e-3) < 5.0 * noise);
+  b.reset();
+  PR_CHECK(!b.learned() && std::isnan(b.update(1.0, 0)));
+  pi_robust::MonitorSettings<1> s;
+  s.notch(0, 0) = theta;
+  s.baseline_samples = 5;  // 3 terms need at least 6
+  PR_CHECK(throws_invalid([&] { pi_robust::check_monitor_settings(s); }, "at least twice the baseline's terms (3"));
+  s.baseline_samples = -1;
+  PR_CHECK(throws_invalid([&] { pi_robust::check_monitor_settings(s); }, "baseline_samples must be >= 0"));
 }
 
 void design_file_carries_the_monitor() {
@@ -206,6 +252,11 @@ void design_file_carries_the_monitor() {
     return false;
   };
   PR_CHECK(fails(common + "monitor sprt\n", "monitor must be"));
+  std::istringstream learned(common + monitor + "monitor_baseline_samples 1 3000\n");
+  const Ctrl with_baseline = pi_robust::load_controller<ThreeMassChain, pi_robust::PiObservers>(
+      pi_robust::read_design(learned), ThreeMassChain());
+  PR_CHECK(with_baseline.monitor().settings().baseline_samples == 3000);
+  PR_CHECK(fails(common + monitor + "monitor_baseline_samples 1 2.5\n", "monitor_baseline_samples must be an integer"));
   std::string bad_window = monitor;
   bad_window.replace(bad_window.find("window 1 24"), 11, "window 1 999");
   PR_CHECK(fails(common + bad_window, "monitor_window"));
@@ -284,6 +335,8 @@ int main() {
   monitor_in_step(false);
 #endif
   monitor_in_step(true);
+  monitor_in_step(false, true);
+  run_baseline_fits_a_level_and_sinusoids();
   design_file_carries_the_monitor();
   faults_in_the_loop();
   return pi_robust_test::finish("test_fault_monitor");

@@ -157,7 +157,7 @@ void a_file_whose_extension_does_not_fit_is_refused() {
   PR_CHECK(fails(paper_design(5, "extension_a 1 1\n"), "'extension_a' without 'extension_positions'"));
   PR_CHECK(fails(paper_design(5, std::string(ext).replace(ext.find("positions 1 2"), 13, "positions 1 -1")),
                  "extension_positions must be integers >= 0"));
-  PR_CHECK(fails(paper_design(6, kExtension), "format version 6 was written by a newer pi_robust"));
+  PR_CHECK(fails(paper_design(7, kExtension), "format version 7 was written by a newer pi_robust"));
 }
 
 }  // namespace

@@ -14,7 +14,9 @@
 //                                  monitor_start_sample; (version 4) with its notch stage,
 //                                  monitor_notch_frequencies (per residual channel K declared
 //                                  disturbance frequencies in rad/s, row by row, 0: none; K =
-//                                  count / channels, at most kMaxNotches) and monitor_notch_quality
+//                                  count / channels, at most kMaxNotches) and monitor_notch_quality;
+//                                  (version 6) monitor_baseline_samples, the baseline learned in
+//                                  the run (the notch frequencies then its sinusoids)
 //   extension_positions, extension_initial, extension_a, extension_b, extension_c, extension_d
 //                                  (version 5, only for a design of a dynamic extension) the
 //                                  integrators the controller runs (input_integrators.hpp): where
@@ -48,8 +50,9 @@ namespace pi_robust {
 /// monitor (`monitor <kind>` and its settings), optional; 4: adds the monitor's notch stage
 /// (written only by a monitor that has one, so that an older reader refuses the file rather than
 /// run the monitor without the filter its thresholds were calibrated for); 5: adds a dynamic
-/// extension's integrators (`extension_*`, written only for such a design, read by load_step).
-inline constexpr int kDesignFormatVersion = 5;
+/// extension's integrators (`extension_*`, written only for such a design, read by load_step); 6:
+/// the monitor's baseline learned in the run (`monitor_baseline_samples`, written only when on).
+inline constexpr int kDesignFormatVersion = 6;
 
 /// The parsed file: header fields and named vectors.
 struct DesignFile {
@@ -181,6 +184,12 @@ IoLinearizingController<Model, Observers> load_controller(const DesignFile& f, c
       mon.notch_quality = f.get("monitor_notch_quality", 1)[0];
     } else if (f.values.count("monitor_notch_quality")) {
       throw std::runtime_error("design file: monitor_notch_quality without monitor_notch_frequencies");
+    }
+    if (f.values.count("monitor_baseline_samples")) {
+      const double b = f.get("monitor_baseline_samples", 1)[0];
+      if (!(b >= 0.0 && b < 1e15) || b != std::floor(b))
+        throw std::runtime_error("design file: monitor_baseline_samples must be an integer >= 0");
+      mon.baseline_samples = static_cast<long>(b);
     }
     try {
       c.set_monitor(mon);

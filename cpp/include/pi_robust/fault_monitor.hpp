@@ -27,6 +27,17 @@
 // steady state for a constant input r (so f = r there), which keeps the loop's start-up
 // transient, orders of magnitude above the residuals' steady spread, out of the notches' memory.
 // With no section f_k = r_k exactly.
+//
+// Or a baseline learned in the run (baseline_samples > 0; the issue-25 design measured in
+// bench/fdi_baseline.py): the declared frequencies are then not notched but modelled. From
+// start_sample on, for baseline_samples samples, each channel fits by least squares
+//
+//   r_n ~ c_0 + sum_j (a_j sin(theta_j n) + b_j cos(theta_j n)),   n = k - start_sample,
+//
+// (a Givens-updated triangular factor, so the residual sum of squares accumulates stably), then
+// freezes it; from there on e_k = (r_k - fit_k) / spread, spread the fit's residual root mean
+// square over the window (mean and scale are not used). While it learns the channel's statistic
+// stays 0. A fault that starts during the learning is part of the baseline.
 
 #include <Eigen/Core>
 
@@ -119,6 +130,110 @@ class NotchCascade {
   bool primed_ = false;
 };
 
+/// The baseline of one residual channel learned in the run (see the header comment): a level
+/// and a sinusoid per declared frequency, fitted over the first `samples` samples and frozen.
+class RunBaseline {
+ public:
+  static constexpr int kMaxTerms = 1 + 2 * kMaxNotches;
+
+  /// Terms for the nonzero entries of theta[0 .. kMaxNotches) (radians per sample); `samples`
+  /// the learning window (0: off).
+  template <class Row>
+  void configure(const Row& theta, long samples) noexcept {
+    count_ = 0;
+    for (int j = 0; j < kMaxNotches; ++j)
+      if (theta(j) != 0.0) theta_[static_cast<std::size_t>(count_++)] = theta(j);
+    samples_ = samples;
+    reset();
+  }
+  bool on() const noexcept { return samples_ > 0; }
+  int terms() const noexcept { return 1 + 2 * count_; }
+  bool learned() const noexcept { return learned_; }
+  double spread() const noexcept { return spread_; }
+
+  void reset() noexcept {
+    for (auto& row : r_) row.fill(0.0);
+    qy_.fill(0.0);
+    coef_.fill(0.0);
+    rss_ = 0.0;
+    fed_ = 0;
+    learned_ = false;
+    spread_ = 0.0;
+    inv_spread_ = 0.0;
+  }
+
+  /// Feeds the finite sample r at n samples after the start; returns (r - fit) / spread once the
+  /// baseline is frozen, NaN while it learns (the last learning sample freezes it).
+  double update(double r, long n) noexcept {
+    std::array<double, kMaxTerms> phi;
+    regressors(n, phi);
+    const int p = terms();
+    if (!learned_) {
+      add_row(phi, r);
+      if (++fed_ >= samples_) freeze();
+      return std::numeric_limits<double>::quiet_NaN();
+    }
+    double fit = 0.0;
+    for (int i = 0; i < p; ++i) fit += coef_[static_cast<std::size_t>(i)] * phi[static_cast<std::size_t>(i)];
+    return (r - fit) * inv_spread_;
+  }
+
+ private:
+  void regressors(long n, std::array<double, kMaxTerms>& phi) const noexcept {
+    phi[0] = 1.0;
+    const double t = static_cast<double>(n);
+    for (int j = 0; j < count_; ++j) {
+      const double a = theta_[static_cast<std::size_t>(j)] * t;
+      phi[static_cast<std::size_t>(1 + 2 * j)] = std::sin(a);
+      phi[static_cast<std::size_t>(2 + 2 * j)] = std::cos(a);
+    }
+  }
+  // one row (phi, y) rotated into the triangular factor R (Givens): what is left of y is the
+  // row's part of the residual sum of squares
+  void add_row(std::array<double, kMaxTerms>& phi, double y) noexcept {
+    const int p = terms();
+    for (int i = 0; i < p; ++i) {
+      const std::size_t ui = static_cast<std::size_t>(i);
+      if (phi[ui] == 0.0) continue;
+      const double h = std::hypot(r_[ui][ui], phi[ui]);
+      const double c = r_[ui][ui] / h, s = phi[ui] / h;
+      r_[ui][ui] = h;
+      for (int j = i + 1; j < p; ++j) {
+        const std::size_t uj = static_cast<std::size_t>(j);
+        const double a = r_[ui][uj];
+        r_[ui][uj] = c * a + s * phi[uj];
+        phi[uj] = c * phi[uj] - s * a;
+      }
+      const double q = qy_[ui];
+      qy_[ui] = c * q + s * y;
+      y = c * y - s * q;
+    }
+    rss_ += y * y;
+  }
+  // back substitution R c = Q^T y (a term whose pivot is zero, never excited, gets 0)
+  void freeze() noexcept {
+    const int p = terms();
+    for (int i = p - 1; i >= 0; --i) {
+      const std::size_t ui = static_cast<std::size_t>(i);
+      double v = qy_[ui];
+      for (int j = i + 1; j < p; ++j) v -= r_[ui][static_cast<std::size_t>(j)] * coef_[static_cast<std::size_t>(j)];
+      coef_[ui] = r_[ui][ui] != 0.0 ? v / r_[ui][ui] : 0.0;
+    }
+    spread_ = std::sqrt(rss_ / static_cast<double>(std::max<long>(fed_ - p, 1)));
+    // a channel with no spread at all while learning: any departure counts
+    inv_spread_ = 1.0 / std::max(spread_, std::numeric_limits<double>::min());
+    learned_ = true;
+  }
+
+  std::array<double, kMaxNotches> theta_{};
+  std::array<std::array<double, kMaxTerms>, kMaxTerms> r_{};
+  std::array<double, kMaxTerms> qy_{}, coef_{};
+  double rss_ = 0.0, spread_ = 0.0, inv_spread_ = 0.0;
+  long samples_ = 0, fed_ = 0;
+  int count_ = 0;
+  bool learned_ = false;
+};
+
 inline const char* detector_name(DetectorKind kind) noexcept {
   switch (kind) {
     case DetectorKind::kThreshold: return "threshold";
@@ -198,6 +313,9 @@ struct MonitorSettings {
   /// in (0, pi)); 0: no section. All zero: no notch stage (the residuals unfiltered).
   Eigen::Matrix<double, N, kMaxNotches> notch = Eigen::Matrix<double, N, kMaxNotches>::Zero();
   double notch_quality = 1.0;  ///< the sections' Q (> 0)
+  /// > 0: the baseline learned in the run over this many samples from start_sample, with the
+  /// `notch` frequencies as its sinusoids (no notch stage; mean and scale unused); 0: off.
+  long baseline_samples = 0;
 };
 
 /// Throws std::invalid_argument, naming the setting, unless `s` is usable.
@@ -225,6 +343,16 @@ void check_monitor_settings(const MonitorSettings<N>& s) {
     }
   if (!(s.notch_quality > 0.0) || !std::isfinite(s.notch_quality))
     throw std::invalid_argument("monitor notch_quality must be finite and > 0");
+  if (s.baseline_samples < 0) throw std::invalid_argument("monitor baseline_samples must be >= 0 (0: off)");
+  if (s.baseline_samples > 0)
+    for (int i = 0; i < N; ++i) {
+      int terms = 1;
+      for (int j = 0; j < kMaxNotches; ++j) terms += s.notch(i, j) != 0.0 ? 2 : 0;
+      if (s.baseline_samples < 2L * terms)
+        throw std::invalid_argument("monitor baseline_samples must be at least twice the baseline's terms (" +
+                                    std::to_string(terms) + " for channel " + std::to_string(i) + "), got " +
+                                    std::to_string(s.baseline_samples));
+    }
 }
 
 /// The monitor of N residual channels: statistics, alarms, the first alarm latched.
@@ -239,7 +367,12 @@ class FaultMonitor {
     check_monitor_settings(s);
     settings_ = s;
     inv_scale_ = s.scale.cwiseInverse();
-    for (int i = 0; i < N; ++i) filters_[static_cast<std::size_t>(i)].configure(s.notch.row(i), s.notch_quality);
+    const Eigen::Matrix<double, N, kMaxNotches> none = Eigen::Matrix<double, N, kMaxNotches>::Zero();
+    const bool baseline = s.baseline_samples > 0;  // the declared frequencies modelled, not notched
+    for (int i = 0; i < N; ++i) {
+      filters_[static_cast<std::size_t>(i)].configure((baseline ? none : s.notch).row(i), s.notch_quality);
+      baselines_[static_cast<std::size_t>(i)].configure(s.notch.row(i), s.baseline_samples);
+    }
     enabled_ = true;
     reset();
   }
@@ -253,6 +386,7 @@ class FaultMonitor {
   void reset() noexcept {
     for (ChannelDetector& c : channels_) c.reset();
     for (NotchCascade& f : filters_) f.reset();
+    for (RunBaseline& b : baselines_) b.reset();
     statistic_.setZero();
     peak_.setZero();
     sum_.setZero();
@@ -280,7 +414,9 @@ class FaultMonitor {
       sum_(i) += f;
       sum_squares_(i) += f * f;
       count_(i) += 1.0;
-      const double e = (f - settings_.mean(i)) * inv_scale_(i);
+      RunBaseline& base = baselines_[static_cast<std::size_t>(i)];
+      const double e = base.on() ? base.update(f, k - settings_.start_sample) : (f - settings_.mean(i)) * inv_scale_(i);
+      if (std::isnan(e)) continue;  // the baseline is still learning
       const double s = channels_[static_cast<std::size_t>(i)].update(e, settings_.kind, settings_.drift,
                                                                      settings_.window);
       statistic_(i) = s;
@@ -328,6 +464,7 @@ class FaultMonitor {
   Vector inv_scale_ = Vector::Ones();
   std::array<ChannelDetector, static_cast<std::size_t>(N)> channels_{};
   std::array<NotchCascade, static_cast<std::size_t>(N)> filters_{};
+  std::array<RunBaseline, static_cast<std::size_t>(N)> baselines_{};
   Vector statistic_ = Vector::Zero(), peak_ = Vector::Zero();
   Vector sum_ = Vector::Zero(), sum_squares_ = Vector::Zero(), count_ = Vector::Zero();
   long samples_ = 0, alarm_sample_ = -1, alarm_samples_ = 0;
@@ -390,7 +527,7 @@ inline Eigen::MatrixXd monitor_filter(const Eigen::MatrixXd& residuals, const Ei
 inline Eigen::MatrixXd monitor_statistics(const Eigen::MatrixXd& residuals, const Eigen::VectorXd& mean,
                                           const Eigen::VectorXd& scale, DetectorKind kind, double drift, int window,
                                           long start_sample, const Eigen::MatrixXd& notch = Eigen::MatrixXd(),
-                                          double notch_quality = 1.0) {
+                                          double notch_quality = 1.0, long baseline_samples = 0) {
   const Eigen::Index n = residuals.rows();
   if (mean.size() != n || scale.size() != n)
     throw std::invalid_argument("mean and scale must have one entry per residual channel (" + std::to_string(n) + ")");
@@ -399,18 +536,30 @@ inline Eigen::MatrixXd monitor_statistics(const Eigen::MatrixXd& residuals, cons
   probe.drift = drift;
   probe.window = window;
   probe.start_sample = start_sample;
+  probe.baseline_samples = baseline_samples;
   check_monitor_settings(probe);
-  const Eigen::MatrixXd filtered = monitor_filter(residuals, notch, notch_quality, start_sample);
+  const auto theta = detail::offline_notch(notch, n, notch_quality);
+  for (Eigen::Index i = 0; i < n && baseline_samples > 0; ++i) {  // the baseline's own check, per channel
+    probe.notch = theta.row(i);
+    check_monitor_settings(probe);
+  }
+  const Eigen::MatrixXd filtered =
+      baseline_samples > 0 ? residuals : monitor_filter(residuals, notch, notch_quality, start_sample);
   Eigen::MatrixXd out = Eigen::MatrixXd::Zero(n, residuals.cols());
   for (Eigen::Index i = 0; i < n; ++i) {
     if (!(scale(i) > 0.0) || !std::isfinite(scale(i)) || !std::isfinite(mean(i)))
       throw std::invalid_argument("scale must be finite and > 0 and mean finite (channel " + std::to_string(i) + ")");
     ChannelDetector c;
+    RunBaseline base;
+    base.configure(theta.row(i), baseline_samples);
     const double inv = 1.0 / scale(i);
     double s = 0.0;
     for (Eigen::Index k = start_sample; k < residuals.cols(); ++k) {
       const double r = filtered(i, k);
-      if (std::isfinite(r)) s = c.update((r - mean(i)) * inv, kind, drift, window);
+      if (std::isfinite(r)) {
+        const double e = base.on() ? base.update(r, static_cast<long>(k) - start_sample) : (r - mean(i)) * inv;
+        if (!std::isnan(e)) s = c.update(e, kind, drift, window);
+      }
       out(i, k) = s;
     }
   }
