@@ -4,7 +4,7 @@ baseline="run"), fault_monitor.hpp), and reproduces this table's first two rows;
 as the independent computation of the same statistic.
 
     python bench/fdi_baseline.py [--frequencies 10] [--degree 0] [--calibration 200] [--faulty 20]
-                                 [--fault-free 200] [--seed 3]
+                                 [--fault-free 200] [--seed 3] [--memory TAU [--warm-up S]]
 
 The issue's scenario: the paper's loop sampled at 10 kHz under the paper's disturbances d = (5,
 10 sin 5t, 20 sin 10t), plants with m and k drawn uniformly within +-5 %, faults at t = 1.2 s. Per
@@ -27,6 +27,15 @@ fault, 200 new fault-free runs, seed 3):
 | a level alone ('') | 0 / 20 | 20 / 20 (0.5 ms) | 18 / 20 (1.2 ms) | 3 / 200 |
 | level and 10 rad/s ('10') | 20 / 20 (median 1.9 ms) | 20 / 20 (0.5 ms) | 20 / 20 (1.4 ms) | 1 / 200 |
 | level, 5 and 10 rad/s ('5,10') | 13 / 20 (4.8 ms) | 20 / 20 (2.2 ms) | 13 / 20 (5.3 ms) | 0 / 200 |
+
+--memory TAU: a baseline that keeps adapting instead of the frozen fit (what the library does
+not have yet): the same terms fitted by exponentially weighted least squares with memory TAU [s]
+(weights e^(-age / TAU)), the statistic the a-priori residual (the sample against the fit of the
+samples before it) over its own exponentially weighted root mean square, watched from the settling
+time + --warm-up (default 0.1 s). Measured on 2026-12-24 (01:10 UTC, 10 rad/s, the defaults
+otherwise): TAU = 0.1 s and 0.3 s both found the mass change in 19 of 20 runs within 200 ms and
+the 0.3 N bias in 20 of 20, watching from 1.023 s, so without a learning window that must reach
+the fault (the frozen fit needs one: with 0.25 s, 8 of 20).
 
 The mass change's signature in d^2 is 0.1 kg times the acceleration x2'', which the controller
 makes follow the unmatched d3 = 20 sin 10t (x2 moves about 0.09 m at 10 rad/s): a 10 rad/s
@@ -53,7 +62,8 @@ FAULTS = {"mass 0.5 -> 0.6 kg": (F.ParameterChange("m", 0.6, ONSET), 0.2),
           "0.3 N bias on u1": (F.ActuatorBias("u1", 0.3, ONSET), 0.1)}
 
 
-def main(frequencies=(10.0,), degree=0, calibration=200, faulty=20, fault_free=200, seed=3, alpha=0.01) -> dict:
+def main(frequencies=(10.0,), degree=0, calibration=200, faulty=20, fault_free=200, seed=3, alpha=0.01,
+         memory=None, warm_up=0.1) -> dict:
     rng = np.random.default_rng(seed)
     ctrl = pr.paper_controller()
     det = fdi.Detector(ctrl, "threshold")  # its residual channels and settling time only
@@ -66,7 +76,30 @@ def main(frequencies=(10.0,), degree=0, calibration=200, faulty=20, fault_free=2
     def run(plant, faults=()):
         return pr.simulate(plant, ctrl, t_final=T_FINAL, dt=TS, sample_time=TS, disturbance=D, faults=list(faults))
 
+    def adaptive(res):
+        from scipy.signal import lfilter
+
+        lam = math.exp(-TS / memory)
+        t, r = det.residuals(res)
+        keep = t >= det.settling_time - 1e-12
+        t, r = t[keep], r[:, keep]
+        X = np.column_stack([(t - learn[0]) ** p for p in range(degree + 1)]
+                            + [f(w * t) for w in frequencies for f in (np.sin, np.cos)])
+        n, p = X.shape
+        G = lfilter([1.0], [1.0, -lam], np.einsum("ni,nj->nij", X, X).reshape(n, -1), axis=0).reshape(n, p, p)
+        z = np.zeros_like(r)
+        for c in range(r.shape[0]):
+            b = lfilter([1.0], [1.0, -lam], X * r[c][:, None], axis=0)
+            coef = np.linalg.solve(G[:-1] + 1e-12 * np.eye(p), b[:-1][..., None])[..., 0]  # samples before
+            e = np.concatenate([[0.0], r[c, 1:] - np.einsum("ni,ni->n", X[1:], coef)])
+            ms = lfilter([1.0 - lam], [1.0, -lam], e ** 2)
+            z[c, 1:] = np.abs(e[1:]) / np.sqrt(np.maximum(ms[:-1], 1e-300))
+        watched = t >= det.settling_time + warm_up
+        return t[watched], z[:, watched]
+
     def statistic(res):
+        if memory is not None:
+            return adaptive(res)
         t, r = det.residuals(res)
         basis = [(t - learn[0]) ** p for p in range(degree + 1)]
         basis += [f(w * t) for w in frequencies for f in (np.sin, np.cos)]
@@ -91,7 +124,7 @@ def main(frequencies=(10.0,), degree=0, calibration=200, faulty=20, fault_free=2
         over = (z > threshold[:, None]).any(axis=0)
         return float(t[np.argmax(over)]) if over.any() else None
 
-    out = {"frequencies": list(frequencies), "degree": degree}
+    out = {"frequencies": list(frequencies), "degree": degree, "memory": memory}
     for name, (fault, within) in FAULTS.items():
         delays = []
         for p in plants(faulty):
@@ -117,8 +150,12 @@ if __name__ == "__main__":
     parser.add_argument("--faulty", type=int, default=20)
     parser.add_argument("--fault-free", type=int, default=200)
     parser.add_argument("--seed", type=int, default=3)
+    parser.add_argument("--memory", type=float, default=None, help="an adapting baseline's memory [s]")
+    parser.add_argument("--warm-up", type=float, default=0.1, help="with --memory: watched from settling + this [s]")
     a = parser.parse_args()
     if a.degree < 0 or a.calibration < 1 or a.faulty < 1 or a.fault_free < 0:
         parser.error("--degree must be >= 0 and the run counts positive")
+    if (a.memory is not None and not a.memory > 0) or not a.warm_up >= 0:
+        parser.error("--memory must be > 0 and --warm-up >= 0")
     main(tuple(float(v) for v in a.frequencies.split(",") if v.strip()), a.degree, a.calibration, a.faulty,
-         a.fault_free, a.seed)
+         a.fault_free, a.seed, memory=a.memory, warm_up=a.warm_up)
