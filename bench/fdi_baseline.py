@@ -1,7 +1,7 @@
 """A measurement for issue 25, item 1, before a design: change detection against a baseline learned
-in the run itself, offline, in numpy. The library's monitor has it since (fdi.Detector(...,
-baseline="run"), fault_monitor.hpp), and reproduces this table's first two rows; this script stays
-as the independent computation of the same statistic.
+in the run itself, offline, in numpy. The library's monitor has both since (fdi.Detector(...,
+baseline="run"), adapting by default, memory=None for the frozen fit; fault_monitor.hpp), and
+reproduces these tables; this script stays as the independent computation of the same statistics.
 
     python bench/fdi_baseline.py [--frequencies 10] [--degree 0] [--calibration 200] [--faulty 20]
                                  [--fault-free 200] [--seed 3] [--memory TAU [--warm-up S]]
@@ -28,14 +28,15 @@ fault, 200 new fault-free runs, seed 3):
 | level and 10 rad/s ('10') | 20 / 20 (median 1.9 ms) | 20 / 20 (0.5 ms) | 20 / 20 (1.4 ms) | 1 / 200 |
 | level, 5 and 10 rad/s ('5,10') | 13 / 20 (4.8 ms) | 20 / 20 (2.2 ms) | 13 / 20 (5.3 ms) | 0 / 200 |
 
---memory TAU: a baseline that keeps adapting instead of the frozen fit (what the library does
-not have yet): the same terms fitted by exponentially weighted least squares with memory TAU [s]
+--memory TAU: a baseline that keeps adapting instead of the frozen fit: the same terms fitted by exponentially weighted least squares with memory TAU [s]
 (weights e^(-age / TAU)), the statistic the a-priori residual (the sample against the fit of the
 samples before it) over its own exponentially weighted root mean square, watched from the settling
 time + --warm-up (default 0.1 s). Measured on 2026-12-24 (01:10 UTC, 10 rad/s, the defaults
 otherwise): TAU = 0.1 s and 0.3 s both found the mass change in 19 of 20 runs within 200 ms and
 the 0.3 N bias in 20 of 20, watching from 1.023 s, so without a learning window that must reach
-the fault (the frozen fit needs one: with 0.25 s, 8 of 20).
+the fault (the frozen fit needs one: with 0.25 s, 8 of 20). With nothing declared (--frequencies
+'' --memory 0.01): the mass change 20 of 20 within 200 ms (median 4.6 ms), the 2 N bias 19 of 20
+within 100 ms, the 0.3 N bias 20 of 20, 0 false alarms in 200.
 
 The mass change's signature in d^2 is 0.1 kg times the acceleration x2'', which the controller
 makes follow the unmatched d3 = 20 sin 10t (x2 moves about 0.09 m at 10 rad/s): a 10 rad/s

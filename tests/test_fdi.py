@@ -1,6 +1,8 @@
 """Fault injection (pi_robust.faults) and fault detection and isolation (pi_robust.fdi)."""
 
 import dataclasses
+import tempfile
+from pathlib import Path
 import math
 
 import numpy as np
@@ -598,7 +600,8 @@ def test_a_baseline_learned_in_the_run_finds_the_mass_change_the_population_cann
         return [Scenario(p, ctrl, sample_time=TS, disturbance=D, **kw) for p in spread(rng, n)]
 
     calibration = scenarios(200)
-    run = fdi.Detector(ctrl, "threshold", baseline="run", disturbance_frequencies=[10.0], learning_time=0.276)
+    run = fdi.Detector(ctrl, "threshold", baseline="run", disturbance_frequencies=[10.0], learning_time=0.276,
+                       memory=None)
     population = fdi.Detector(ctrl, "threshold", disturbance_frequencies=[10.0])
     for det in (run, population):
         det.calibrate(calibration, false_alarm_rate=0.01, t_final=T_FINAL, dt=TS)
@@ -625,7 +628,7 @@ def test_a_baseline_learned_in_the_run_finds_the_mass_change_the_population_cann
 
 
 def test_the_run_baseline_in_the_design_file_and_bad_arguments(tmp_path, ctrl, fault_free):
-    det = fdi.Detector(ctrl, "glr", baseline="run", disturbance_frequencies=[10.0], learning_time=0.2)
+    det = fdi.Detector(ctrl, "glr", baseline="run", disturbance_frequencies=[10.0], learning_time=0.2, memory=None)
     det.calibrate(fault_free, false_alarm_rate=0.1)
     assert det.notch_sections(TS) == {}  # the frequency is the baseline's, not notched
     path = ctrl.export_design(tmp_path / "design.txt", TS, monitor=det)
@@ -635,7 +638,7 @@ def test_the_run_baseline_in_the_design_file_and_bad_arguments(tmp_path, ctrl, f
     core = ctrl._core_type.load_design(str(path), ctrl.plant._core)
     assert core.monitor["baseline_samples"] == 2000
     np.testing.assert_array_equal(core.monitor["notch"][:, 0], np.full(6, 10.0 * TS))
-    level = fdi.Detector(ctrl, "glr", baseline="run").calibrate(fault_free, false_alarm_rate=0.1)
+    level = fdi.Detector(ctrl, "glr", baseline="run", memory=None).calibrate(fault_free, false_alarm_rate=0.1)
     data = pr.load_design(ctrl.export_design(tmp_path / "level.txt", TS, monitor=level))
     assert "monitor_notch_frequencies" not in data and data["monitor_baseline_samples"][0] == 2500
     with pytest.raises(ValueError, match=r"baseline must be one of \['population', 'run'\], got 'own'"):
@@ -645,3 +648,39 @@ def test_the_run_baseline_in_the_design_file_and_bad_arguments(tmp_path, ctrl, f
     with pytest.raises(ValueError, match="baseline_samples must be at least twice the baseline's terms"):
         pr._core.monitor_statistics(np.zeros((1, 10)), np.zeros(1), np.ones(1), 0, 0.5, 8, 0, np.array([[0.1]]), 1.0,
                                     5)
+
+
+def test_the_adapting_baseline_meets_the_issue_targets_with_nothing_declared(ctrl):
+    """Issue 25's targets, nothing declared, 1 % false alarms on 200 fault-free runs of the
+    spread: ``baseline="run"`` with its defaults (an adapting level, memory 0.01 s, watched from
+    0.1 s after the settling time) finds the 2 N bias on u1 within 100 ms and the mass change
+    0.5 -> 0.6 kg within 200 ms in at least 19 of 20 new plants each (measured with the threshold
+    detector: 19 and 20 of 20, median delays 0.1 and 4.6 ms; 0 false alarms in 200), where the
+    population comparison finds the mass change in none; new fault-free runs stay within the
+    rate; the monitor's first alarm is the offline evaluation's."""
+    rng = np.random.default_rng(3)
+    calibration = [Scenario(p, ctrl, sample_time=TS, disturbance=D) for p in spread(rng, 200)]
+    det = fdi.Detector(ctrl, "threshold", baseline="run")
+    det.calibrate(calibration, false_alarm_rate=0.01, t_final=T_FINAL, dt=TS)
+    settings = det.monitor_settings(TS)
+    assert det.memory == fdi.MEMORY == 0.01 and det.learning_time == 0.1
+    assert settings.baseline_samples == 1000 and settings.baseline_memory == pytest.approx(100.0)
+    found = {}
+    for name, fault, within in (("bias", F.ActuatorBias("u1", 2.0, 1.2), 0.1),
+                                ("mass", F.ParameterChange("m", 0.6, 1.2), 0.2)):
+        out = simulate_batch([Scenario(p, ctrl, sample_time=TS, disturbance=D, monitor=det, faults=[fault])
+                              for p in spread(rng, 20)], t_final=T_FINAL, dt=TS, settling_time=1.0, progress=False)
+        at = out.table["alarm_time"]
+        found[name] = int((np.isfinite(at) & (at >= 1.2 - 1e-12) & (at <= 1.2 + within + 1e-12)).sum())
+    assert found["bias"] >= 19 and found["mass"] >= 19, found
+    healthy = simulate_batch([Scenario(p, ctrl, sample_time=TS, disturbance=D, monitor=det) for p in spread(rng, 100)],
+                             t_final=T_FINAL, dt=TS, settling_time=1.0, progress=False)
+    assert int(np.isfinite(healthy.table["alarm_time"]).sum()) <= 4
+    res = pr.simulate(spread(rng, 1)[0], ctrl, t_final=T_FINAL, dt=TS, sample_time=TS, disturbance=D, monitor=det,
+                      faults=[F.ParameterChange("m", 0.6, 1.2)])
+    report = det.evaluate(res, fault_time=1.2)
+    assert report.detected and report.detection_time == pytest.approx(res.info["monitor"]["alarm_time"], abs=1e-12)
+    data = pr.load_design(ctrl.export_design(Path(tempfile.mkdtemp()) / "d.txt", TS, monitor=det))
+    assert data["version"] == 6 and data["monitor_baseline_memory"][0] == pytest.approx(100.0)
+    with pytest.raises(ValueError, match="memory"):
+        fdi.Detector(ctrl, baseline="run", memory=-1.0)

@@ -75,6 +75,7 @@ struct MonitorView {
   Matrix notch;
   double notch_quality = 1.0;
   long baseline_samples = 0;
+  double baseline_memory = 0.0;
   long samples = 0, alarm_sample = -1, alarm_samples = 0;
   int alarm_channel = -1;
 };
@@ -181,7 +182,7 @@ class AnyController {
   virtual Vector corrected_state() const = 0;
   virtual void set_monitor(int kind, const Vector& mean, const Vector& scale, const Vector& threshold, double drift,
                            int window, long start_sample, const Matrix& notch, double notch_quality,
-                           long baseline_samples) = 0;
+                           long baseline_samples, double baseline_memory) = 0;
   virtual void clear_monitor() = 0;
   virtual MonitorView monitor() const = 0;
   virtual Vector residual(const Vector& y, const Vector& z, const Vector& x_hat) const = 0;
@@ -445,7 +446,8 @@ class ControllerImpl : public AnyController {
   Vector correction() const override { return c_.correction(); }
   Vector corrected_state() const override { return c_.corrected_state(); }
   void set_monitor(int kind, const Vector& mean, const Vector& scale, const Vector& threshold, double drift, int window,
-                   long start_sample, const Matrix& notch, double notch_quality, long baseline_samples) override {
+                   long start_sample, const Matrix& notch, double notch_quality, long baseline_samples,
+                   double baseline_memory) override {
     if (kind < 0 || kind > 2) throw std::invalid_argument("kind must be 0 (threshold), 1 (cusum) or 2 (glr)");
     typename C::Monitor::Settings st;
     st.kind = static_cast<DetectorKind>(kind);
@@ -465,6 +467,7 @@ class ControllerImpl : public AnyController {
     }
     st.notch_quality = notch_quality;
     st.baseline_samples = baseline_samples;
+    st.baseline_memory = baseline_memory;
     c_.set_monitor(st);
   }
   void clear_monitor() override { c_.clear_monitor(); }
@@ -479,6 +482,7 @@ class ControllerImpl : public AnyController {
     v.notch = mon.settings().notch;
     v.notch_quality = mon.settings().notch_quality;
     v.baseline_samples = mon.settings().baseline_samples;
+    v.baseline_memory = mon.settings().baseline_memory;
     v.samples = mon.samples();
     v.alarm_sample = mon.alarm_sample();
     v.alarm_channel = mon.alarm_channel();

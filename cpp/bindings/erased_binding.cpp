@@ -399,13 +399,13 @@ void bind_erased(py::module_& m, const Library& builtin, const BatchLibrary& bui
           "set_monitor",
           [](AnyController& c, int kind, const Vec& mean, const Vec& scale, const Vec& threshold, double drift,
              int window, long start_sample, const Eigen::MatrixXd& notch, double notch_quality,
-             long baseline_samples) {
+             long baseline_samples, double baseline_memory) {
             c.set_monitor(kind, mean, scale, threshold, drift, window, start_sample, notch, notch_quality,
-                          baseline_samples);
+                          baseline_samples, baseline_memory);
           },
           py::arg("kind"), py::arg("mean"), py::arg("scale"), py::arg("threshold"), py::arg("drift"),
           py::arg("window"), py::arg("start_sample"), py::arg("notch") = Eigen::MatrixXd(),
-          py::arg("notch_quality") = 1.0, py::arg("baseline_samples") = 0,
+          py::arg("notch_quality") = 1.0, py::arg("baseline_samples") = 0, py::arg("baseline_memory") = 0.0,
           "The fault monitor step() runs (fault_monitor.hpp); resets it. notch: per residual channel (row) the "
           "notch stage's frequencies in radians per sample (0: none).")
       .def("clear_monitor", &AnyController::clear_monitor)
@@ -422,6 +422,7 @@ void bind_erased(py::module_& m, const Library& builtin, const BatchLibrary& bui
                                d["notch"] = mon.notch;
                                d["notch_quality"] = mon.notch_quality;
                                d["baseline_samples"] = mon.baseline_samples;
+                               d["baseline_memory"] = mon.baseline_memory;
                                d["samples"] = mon.samples;
                                d["alarm_sample"] = mon.alarm_sample;
                                d["alarm_channel"] = mon.alarm_channel;

@@ -720,6 +720,8 @@ def monitor_lines(settings: monitoring.MonitorSettings) -> list:
                   design_line("monitor_notch_quality", [settings.notch_quality])]
     if settings.has_baseline:
         lines.append(design_line("monitor_baseline_samples", [settings.baseline_samples]))
+        if settings.baseline_memory > 0:
+            lines.append(design_line("monitor_baseline_memory", [settings.baseline_memory]))
     return lines
 
 

@@ -67,7 +67,7 @@ from .result import SimulationResult
 
 __all__ = ["Detector", "FdiReport", "Alarm", "Isolation", "DETECTORS", "SETTLING_FRACTION", "design_settling_time",
            "NOTCH_QUALITY", "MIN_STEP_PASSAGE", "SENSOR_STEP_FRACTION", "SENSOR_STEP_WINDOW", "BASELINES",
-           "LEARNING_TIME"]
+           "LEARNING_TIME", "MEMORY"]
 
 #: What is left of the slowest closed-loop mode's start-up transient when the monitor starts
 #: watching by default (:func:`design_settling_time`).
@@ -123,8 +123,12 @@ NOTCH_QUALITY = 1.0
 #: mean and spread, or against a baseline learned in each run.
 BASELINES = ("population", "run")
 
-#: The default learning window of ``baseline="run"`` [s], from the settling time.
-LEARNING_TIME = 0.25
+#: The default learning window of ``baseline="run"`` [s], from the settling time: the warm-up
+#: of the adapting baseline, the fitting window of the frozen one (``memory=None``).
+LEARNING_TIME = {"adapting": 0.1, "frozen": 0.25}
+
+#: The default memory of ``baseline="run"`` [s]: how long the adapting baseline remembers.
+MEMORY = 0.01
 
 #: A declaration that lets less than this fraction of a step through at some time after its
 #: onset makes a channel blind (:class:`Detector` refuses it).
@@ -292,12 +296,20 @@ class Detector:
         `learning_time`, each channel fits a level and, per declared disturbance frequency, a
         sinusoid by least squares, then freezes it; the statistic's input is the departure from
         it over the fit's own residual spread, and the channel is not watched while it learns (a
-        fault during the learning becomes part of the baseline). Calibration is the same, so the
-        false-alarm bound holds for this statistic. Measured on issue 25's scenario
-        (docs/user_guide/faults.rst): with 10 rad/s declared it finds the mass change 0.5 -> 0.6 kg
-        that the population comparison cannot.
-    learning_time : float, default LEARNING_TIME (0.25)
-        With ``baseline="run"``: the learning window [s] (> 0), from `settling_time`.
+        fault during the learning becomes part of the baseline). With a `memory` the baseline
+        keeps adapting instead (exponentially weighted least squares, weights e^(-age / memory)),
+        the statistic's input the a-priori residual -- each sample against the fit of the ones
+        before it -- over its own running spread, and `learning_time` is the warm-up. Calibration
+        is the same, so the false-alarm bound holds for this statistic. Measured on issue 25's
+        scenario (docs/user_guide/faults.rst): with nothing declared and the defaults it finds
+        the mass change 0.5 -> 0.6 kg that the population comparison cannot.
+    learning_time : float, optional
+        With ``baseline="run"``: the warm-up [s] (> 0) from `settling_time` of the adapting
+        baseline (default LEARNING_TIME["adapting"], 0.1 s), or the fitting window of the frozen
+        one (default 0.25 s).
+    memory : float or None, default MEMORY (0.01)
+        With ``baseline="run"``: the adapting baseline's memory [s] (> 0); None: fitted over
+        `learning_time` and frozen.
     notch_quality : float, default NOTCH_QUALITY (1.0)
         The sections' Q (> 0): a notch's -3 dB width is omega / Q and its poles decay as
         e^(-omega t / (2 Q)). A narrower notch (larger Q) takes a step through with less dip but
@@ -315,7 +327,7 @@ class Detector:
     def __init__(self, controller, kind: str = "cusum", *, drift: float = 0.5, window: int = 32,
                  settling_time: Optional[float] = None, channels=None, disturbance_frequencies=None,
                  notch_quality: float = NOTCH_QUALITY, baseline: str = "population",
-                 learning_time: float = LEARNING_TIME) -> None:
+                 learning_time: Optional[float] = None, memory: Optional[float] = MEMORY) -> None:
         if not isinstance(controller, IoLinearizingController):
             raise TypeError(f"controller must be a pi_robust.IoLinearizingController, got {type(controller).__name__}")
         if kind not in DETECTORS:
@@ -350,6 +362,9 @@ class Detector:
         if baseline not in BASELINES:
             raise ValueError(f"baseline must be one of {list(BASELINES)}, got {baseline!r}")
         self._baseline = baseline
+        self._memory = None if memory is None else real(memory, "memory", positive=True)
+        if learning_time is None:
+            learning_time = LEARNING_TIME["frozen" if self._memory is None else "adapting"]
         self._learning_time = real(learning_time, "learning_time", positive=True)
         self._notch_quality = real(notch_quality, "notch_quality", positive=True)
         self._notch = self._declared_frequencies(disturbance_frequencies)
@@ -509,6 +524,15 @@ class Detector:
         """The learning window in samples of `period` (0: the population normalization)."""
         return max(1, int(round(self._learning_time / period))) if self._baseline == "run" else 0
 
+    def _baseline_memory(self, period: float) -> float:
+        """The adapting baseline's memory in samples of `period` (0: frozen, or no baseline)."""
+        return self._memory / period if self._baseline == "run" and self._memory is not None else 0.0
+
+    @property
+    def memory(self) -> Optional[float]:
+        """With ``baseline="run"``: the adapting baseline's memory [s]; None: frozen."""
+        return self._memory
+
     @property
     def baseline(self) -> str:
         """"population" (each residual normalized by the fault-free runs' mean and spread) or
@@ -595,7 +619,7 @@ class Detector:
                                         self._scale if scale is None else scale, DETECTORS[self._kind],
                                         self._drift, self._window, self._start_sample(period),
                                         self._notch_theta(period, "the statistics"), self._notch_quality,
-                                        self._baseline_samples(period))
+                                        self._baseline_samples(period), self._baseline_memory(period))
 
     def _require_calibrated(self) -> None:
         if not self.calibrated:
@@ -786,12 +810,12 @@ class Detector:
         return MonitorSettings(self._kind, self._mean, self._scale, self._threshold, self._drift, self._window,
                                self._start_sample(ts), ts, self._controller.observer, self._names,
                                getattr(plant, "_core_module", None), self._notch, self._notch_quality,
-                               self._baseline_samples(ts))
+                               self._baseline_samples(ts), self._baseline_memory(ts))
 
     def settings(self, sample_time: float) -> dict:
         """The monitor settings for a sampled controller at `sample_time` as a dict: kind, mean,
         scale, threshold, drift, window, start_sample, notch_frequencies, notch_quality,
-        baseline_samples (see :meth:`monitor_settings`)."""
+        baseline_samples, baseline_memory (see :meth:`monitor_settings`)."""
         return self.monitor_settings(sample_time).as_dict()
 
     # ---- evaluation -----------------------------------------------------------------------

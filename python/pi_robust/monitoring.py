@@ -58,6 +58,9 @@ class MonitorSettings:
         > 0: the baseline learned in the run over this many samples from start_sample, the
         declared frequencies its sinusoids instead of a notch stage (``fault_monitor.hpp``); 0:
         off (mean and scale normalize, the notch stage removes the frequencies).
+    baseline_memory : float
+        With the baseline: > 0 its memory in samples (it keeps adapting, and baseline_samples is
+        its warm-up); 0: fitted over baseline_samples and frozen.
     """
 
     kind: str
@@ -74,6 +77,7 @@ class MonitorSettings:
     notch_frequencies: Any = None
     notch_quality: float = 1.0
     baseline_samples: int = 0
+    baseline_memory: float = 0.0
 
     def __post_init__(self) -> None:
         if self.kind not in DETECTORS:
@@ -109,16 +113,18 @@ class MonitorSettings:
 
     def as_dict(self) -> dict:
         """kind, mean, scale, threshold, drift, window, start_sample, notch_frequencies,
-        notch_quality, baseline_samples (copies)."""
+        notch_quality, baseline_samples, baseline_memory (copies)."""
         return {"kind": self.kind, "mean": self.mean.copy(), "scale": self.scale.copy(),
                 "threshold": self.threshold.copy(), "drift": self.drift, "window": self.window,
                 "start_sample": self.start_sample, "notch_frequencies": self.notch_frequencies.copy(),
-                "notch_quality": self.notch_quality, "baseline_samples": self.baseline_samples}
+                "notch_quality": self.notch_quality, "baseline_samples": self.baseline_samples,
+                "baseline_memory": self.baseline_memory}
 
     def install(self, core) -> None:
         """Set this monitor on a controller core (``set_monitor``; resets the core's monitor)."""
         core.set_monitor(DETECTORS[self.kind], self.mean, self.scale, self.threshold, self.drift, self.window,
-                         self.start_sample, self.notch_theta(), self.notch_quality, self.baseline_samples)
+                         self.start_sample, self.notch_theta(), self.notch_quality, self.baseline_samples,
+                         self.baseline_memory)
 
 
 def resolve(monitor, controller, sample_time, where: str = "") -> MonitorSettings:

@@ -100,7 +100,7 @@ void settings_are_checked() {
 // with `notch`, the notch stage of disturbance frequencies 5 and 10 rad/s on every channel too;
 // with `baseline`, those frequencies in a baseline learned in the run instead (from 0.5 s, over
 // 0.3 s), the threshold then ten times the largest fault-free statistic of the offline run
-void monitor_in_step(bool notch, bool baseline = false) {
+void monitor_in_step(bool notch, bool baseline = false, double memory = 0.0) {
   const double ts = 1e-4;
   Ctrl ctrl = paper_controller(ts);
   typename Ctrl::Monitor::Settings s;
@@ -116,7 +116,10 @@ void monitor_in_step(bool notch, bool baseline = false) {
     s.notch.col(0).setConstant(5.0 * ts);
     s.notch.col(1).setConstant(10.0 * ts);
   }
-  if (baseline) s.baseline_samples = 3000;
+  if (baseline) {
+    s.baseline_samples = 3000;
+    s.baseline_memory = memory;  // > 0: the adapting baseline, 3000 samples its warm-up
+  }
   const ThreeMassChain plant;
   ThreeMassChain::State x = ThreeMassChain::State::Zero();
   ThreeMassChain::Input u = ThreeMassChain::Input::Zero();
@@ -158,7 +161,8 @@ void monitor_in_step(bool notch, bool baseline = false) {
   }
   auto statistics = [&]() {
     return pi_robust::monitor_statistics(residuals, s.mean, s.scale, s.kind, s.drift, s.window, s.start_sample,
-                                         Eigen::MatrixXd(s.notch), s.notch_quality, s.baseline_samples);
+                                         Eigen::MatrixXd(s.notch), s.notch_quality, s.baseline_samples,
+                                         s.baseline_memory);
   };
   if (baseline) {
     const Eigen::MatrixXd probe = statistics();
@@ -185,7 +189,8 @@ void monitor_in_step(bool notch, bool baseline = false) {
   // the fault-free part of d2's statistic stays below the threshold (the positive control of the alarm)
   PR_CHECK(offline.block(1, 0, 1, 10000).maxCoeff() < s.threshold(1));
   std::printf("monitor%s: first alarm at sample %ld (t = %.4f s), channel %d\n",
-              baseline ? " (baseline 5, 10 rad/s learned in the run)" : notch ? " (notch 5, 10 rad/s)" : "",
+              baseline ? (memory > 0 ? " (adapting baseline 5, 10 rad/s, memory 0.01 s)" : " (baseline 5, 10 rad/s learned in the run)")
+                       : notch ? " (notch 5, 10 rad/s)" : "",
               mon.alarm_sample(), static_cast<double>(mon.alarm_sample()) * ts, mon.alarm_channel());
 }
 
@@ -223,6 +228,39 @@ void run_baseline_fits_a_level_and_sinusoids() {
   PR_CHECK(throws_invalid([&] { pi_robust::check_monitor_settings(s); }, "baseline_samples must be >= 0"));
 }
 
+/// The adapting RunBaseline (memory M samples): on a level and a sinusoid at the declared
+/// frequency plus a small term at another, the a-priori residual over its running spread stays of
+/// order 1 after the warm-up (the fit of the samples before predicts each one); a step of 1e-3 on
+/// the signal gives about 1e-3 / spread at that very sample; afterwards the baseline takes it in.
+void adapting_baseline_predicts_and_sees_a_step() {
+  const double theta = 10.0 * 1e-4, noise = 1e-6;
+  Eigen::Matrix<double, 1, pi_robust::kMaxNotches> row = Eigen::Matrix<double, 1, pi_robust::kMaxNotches>::Zero();
+  row(0) = theta;
+  pi_robust::RunBaseline b;
+  b.configure(row, 1000, 500.0);
+  PR_CHECK(b.on() && b.adaptive());
+  auto signal = [&](long n) {
+    const double t = static_cast<double>(n);
+    return 3.0 + 0.7 * std::sin(theta * t + 0.4) + noise * std::sin(1.7 * t);
+  };
+  bool warm = true;
+  for (long n = 0; n < 1000; ++n) warm = warm && std::isnan(b.update(signal(n), n));
+  PR_CHECK(warm);
+  double worst = 0.0;
+  for (long n = 1000; n < 4000; ++n) worst = std::max(worst, std::abs(b.update(signal(n), n)));
+  PR_CHECK(worst > 0.1 && worst < 5.0);
+  const double jump = b.update(signal(4000) + 1e-3, 4000);
+  PR_CHECK(jump > 300.0);  // 1e-3 against a spread of about 1e-6
+  for (long n = 4001; n < 9000; ++n) (void)b.update(signal(n) + 1e-3, n);  // ten memories on the step
+  double later = 0.0;
+  for (long n = 9000; n < 10000; ++n) later = std::max(later, std::abs(b.update(signal(n) + 1e-3, n)));
+  PR_CHECK(later < 5.0);  // taken in: the fit's level moved to the step
+  pi_robust::MonitorSettings<1> s;
+  s.baseline_samples = 10;
+  s.baseline_memory = -1.0;
+  PR_CHECK(throws_invalid([&] { pi_robust::check_monitor_settings(s); }, "baseline_memory must be finite and >= 0"));
+}
+
 void design_file_carries_the_monitor() {
   const std::string common = paper_design_file(3) + "u_min 2 -inf -50\nu_max 2 inf 50\n";
   const std::string monitor =
@@ -256,6 +294,11 @@ void design_file_carries_the_monitor() {
   const Ctrl with_baseline = pi_robust::load_controller<ThreeMassChain, pi_robust::PiObservers>(
       pi_robust::read_design(learned), ThreeMassChain());
   PR_CHECK(with_baseline.monitor().settings().baseline_samples == 3000);
+  PR_CHECK(with_baseline.monitor().settings().baseline_memory == 0.0);
+  std::istringstream adapting(common + monitor + "monitor_baseline_samples 1 1000\nmonitor_baseline_memory 1 100\n");
+  const Ctrl with_memory = pi_robust::load_controller<ThreeMassChain, pi_robust::PiObservers>(
+      pi_robust::read_design(adapting), ThreeMassChain());
+  PR_CHECK(with_memory.monitor().settings().baseline_memory == 100.0);
   PR_CHECK(fails(common + monitor + "monitor_baseline_samples 1 2.5\n", "monitor_baseline_samples must be an integer"));
   std::string bad_window = monitor;
   bad_window.replace(bad_window.find("window 1 24"), 11, "window 1 999");
@@ -336,7 +379,9 @@ int main() {
 #endif
   monitor_in_step(true);
   monitor_in_step(false, true);
+  monitor_in_step(false, true, 100.0);
   run_baseline_fits_a_level_and_sinusoids();
+  adapting_baseline_predicts_and_sees_a_step();
   design_file_carries_the_monitor();
   faults_in_the_loop();
   return pi_robust_test::finish("test_fault_monitor");

@@ -16,7 +16,8 @@
 //                                  disturbance frequencies in rad/s, row by row, 0: none; K =
 //                                  count / channels, at most kMaxNotches) and monitor_notch_quality;
 //                                  (version 6) monitor_baseline_samples, the baseline learned in
-//                                  the run (the notch frequencies then its sinusoids)
+//                                  the run (the notch frequencies then its sinusoids), and
+//                                  monitor_baseline_memory (samples; 0 or absent: frozen)
 //   extension_positions, extension_initial, extension_a, extension_b, extension_c, extension_d
 //                                  (version 5, only for a design of a dynamic extension) the
 //                                  integrators the controller runs (input_integrators.hpp): where
@@ -191,6 +192,7 @@ IoLinearizingController<Model, Observers> load_controller(const DesignFile& f, c
         throw std::runtime_error("design file: monitor_baseline_samples must be an integer >= 0");
       mon.baseline_samples = static_cast<long>(b);
     }
+    if (f.values.count("monitor_baseline_memory")) mon.baseline_memory = f.get("monitor_baseline_memory", 1)[0];
     try {
       c.set_monitor(mon);
     } catch (const std::invalid_argument& e) {

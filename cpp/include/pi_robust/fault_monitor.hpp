@@ -38,6 +38,12 @@
 // freezes it; from there on e_k = (r_k - fit_k) / spread, spread the fit's residual root mean
 // square over the window (mean and scale are not used). While it learns the channel's statistic
 // stays 0. A fault that starts during the learning is part of the baseline.
+//
+// With a memory M > 0 samples (baseline_memory) the baseline keeps adapting instead: the same
+// terms fitted by exponentially weighted least squares, weights lambda^age, lambda = e^(-1/M)
+// (the factor scaled by sqrt(lambda) before each new row), and e_k is the a-priori residual --
+// r_k against the fit of the samples before it -- over the root of its own exponentially
+// weighted mean square before k; baseline_samples is then the warm-up before it is watched.
 
 #include <Eigen/Core>
 
@@ -139,13 +145,17 @@ class RunBaseline {
   /// Terms for the nonzero entries of theta[0 .. kMaxNotches) (radians per sample); `samples`
   /// the learning window (0: off).
   template <class Row>
-  void configure(const Row& theta, long samples) noexcept {
+  void configure(const Row& theta, long samples, double memory = 0.0) noexcept {
     count_ = 0;
     for (int j = 0; j < kMaxNotches; ++j)
       if (theta(j) != 0.0) theta_[static_cast<std::size_t>(count_++)] = theta(j);
     samples_ = samples;
+    lambda_ = memory > 0.0 ? std::exp(-1.0 / memory) : 1.0;
+    root_lambda_ = std::sqrt(lambda_);
+    adaptive_ = memory > 0.0;
     reset();
   }
+  bool adaptive() const noexcept { return adaptive_; }
   bool on() const noexcept { return samples_ > 0; }
   int terms() const noexcept { return 1 + 2 * count_; }
   bool learned() const noexcept { return learned_; }
@@ -156,6 +166,7 @@ class RunBaseline {
     qy_.fill(0.0);
     coef_.fill(0.0);
     rss_ = 0.0;
+    mean_square_ = 0.0;
     fed_ = 0;
     learned_ = false;
     spread_ = 0.0;
@@ -168,6 +179,7 @@ class RunBaseline {
     std::array<double, kMaxTerms> phi;
     regressors(n, phi);
     const int p = terms();
+    if (adaptive_) return adapt(phi, r);
     if (!learned_) {
       add_row(phi, r);
       if (++fed_ >= samples_) freeze();
@@ -210,8 +222,31 @@ class RunBaseline {
     }
     rss_ += y * y;
   }
+  // the adapting baseline: the a-priori residual against the fit so far, normalized by its own
+  // running spread; then the spread and the fit take the sample in (NaN during the warm-up)
+  double adapt(std::array<double, kMaxTerms>& phi, double r) noexcept {
+    const int p = terms();
+    double out = std::numeric_limits<double>::quiet_NaN();
+    if (fed_ > 0) {
+      solve();
+      double fit = 0.0;
+      for (int i = 0; i < p; ++i) fit += coef_[static_cast<std::size_t>(i)] * phi[static_cast<std::size_t>(i)];
+      const double e = r - fit;
+      if (fed_ >= samples_) out = e / std::sqrt(std::max(mean_square_, std::numeric_limits<double>::min()));
+      mean_square_ = lambda_ * mean_square_ + (1.0 - lambda_) * e * e;
+      learned_ = fed_ >= samples_;
+    }
+    for (int i = 0; i < p; ++i) {
+      const std::size_t ui = static_cast<std::size_t>(i);
+      for (int j = i; j < p; ++j) r_[ui][static_cast<std::size_t>(j)] *= root_lambda_;
+      qy_[ui] *= root_lambda_;
+    }
+    add_row(phi, r);
+    ++fed_;
+    return out;
+  }
   // back substitution R c = Q^T y (a term whose pivot is zero, never excited, gets 0)
-  void freeze() noexcept {
+  void solve() noexcept {
     const int p = terms();
     for (int i = p - 1; i >= 0; --i) {
       const std::size_t ui = static_cast<std::size_t>(i);
@@ -219,6 +254,10 @@ class RunBaseline {
       for (int j = i + 1; j < p; ++j) v -= r_[ui][static_cast<std::size_t>(j)] * coef_[static_cast<std::size_t>(j)];
       coef_[ui] = r_[ui][ui] != 0.0 ? v / r_[ui][ui] : 0.0;
     }
+  }
+  void freeze() noexcept {
+    const int p = terms();
+    solve();
     spread_ = std::sqrt(rss_ / static_cast<double>(std::max<long>(fed_ - p, 1)));
     // a channel with no spread at all while learning: any departure counts
     inv_spread_ = 1.0 / std::max(spread_, std::numeric_limits<double>::min());
@@ -228,10 +267,11 @@ class RunBaseline {
   std::array<double, kMaxNotches> theta_{};
   std::array<std::array<double, kMaxTerms>, kMaxTerms> r_{};
   std::array<double, kMaxTerms> qy_{}, coef_{};
-  double rss_ = 0.0, spread_ = 0.0, inv_spread_ = 0.0;
+  double rss_ = 0.0, spread_ = 0.0, inv_spread_ = 0.0, mean_square_ = 0.0;
+  double lambda_ = 1.0, root_lambda_ = 1.0;
   long samples_ = 0, fed_ = 0;
   int count_ = 0;
-  bool learned_ = false;
+  bool learned_ = false, adaptive_ = false;
 };
 
 inline const char* detector_name(DetectorKind kind) noexcept {
@@ -316,6 +356,9 @@ struct MonitorSettings {
   /// > 0: the baseline learned in the run over this many samples from start_sample, with the
   /// `notch` frequencies as its sinusoids (no notch stage; mean and scale unused); 0: off.
   long baseline_samples = 0;
+  /// With the baseline: > 0 its memory in samples (it keeps adapting; baseline_samples is the
+  /// warm-up), 0: learned over baseline_samples and frozen.
+  double baseline_memory = 0.0;
 };
 
 /// Throws std::invalid_argument, naming the setting, unless `s` is usable.
@@ -344,6 +387,8 @@ void check_monitor_settings(const MonitorSettings<N>& s) {
   if (!(s.notch_quality > 0.0) || !std::isfinite(s.notch_quality))
     throw std::invalid_argument("monitor notch_quality must be finite and > 0");
   if (s.baseline_samples < 0) throw std::invalid_argument("monitor baseline_samples must be >= 0 (0: off)");
+  if (!(s.baseline_memory >= 0.0) || !std::isfinite(s.baseline_memory))
+    throw std::invalid_argument("monitor baseline_memory must be finite and >= 0 (0: a frozen baseline)");
   if (s.baseline_samples > 0)
     for (int i = 0; i < N; ++i) {
       int terms = 1;
@@ -371,7 +416,7 @@ class FaultMonitor {
     const bool baseline = s.baseline_samples > 0;  // the declared frequencies modelled, not notched
     for (int i = 0; i < N; ++i) {
       filters_[static_cast<std::size_t>(i)].configure((baseline ? none : s.notch).row(i), s.notch_quality);
-      baselines_[static_cast<std::size_t>(i)].configure(s.notch.row(i), s.baseline_samples);
+      baselines_[static_cast<std::size_t>(i)].configure(s.notch.row(i), s.baseline_samples, s.baseline_memory);
     }
     enabled_ = true;
     reset();
@@ -527,7 +572,8 @@ inline Eigen::MatrixXd monitor_filter(const Eigen::MatrixXd& residuals, const Ei
 inline Eigen::MatrixXd monitor_statistics(const Eigen::MatrixXd& residuals, const Eigen::VectorXd& mean,
                                           const Eigen::VectorXd& scale, DetectorKind kind, double drift, int window,
                                           long start_sample, const Eigen::MatrixXd& notch = Eigen::MatrixXd(),
-                                          double notch_quality = 1.0, long baseline_samples = 0) {
+                                          double notch_quality = 1.0, long baseline_samples = 0,
+                                          double baseline_memory = 0.0) {
   const Eigen::Index n = residuals.rows();
   if (mean.size() != n || scale.size() != n)
     throw std::invalid_argument("mean and scale must have one entry per residual channel (" + std::to_string(n) + ")");
@@ -537,6 +583,7 @@ inline Eigen::MatrixXd monitor_statistics(const Eigen::MatrixXd& residuals, cons
   probe.window = window;
   probe.start_sample = start_sample;
   probe.baseline_samples = baseline_samples;
+  probe.baseline_memory = baseline_memory;
   check_monitor_settings(probe);
   const auto theta = detail::offline_notch(notch, n, notch_quality);
   for (Eigen::Index i = 0; i < n && baseline_samples > 0; ++i) {  // the baseline's own check, per channel
@@ -551,7 +598,7 @@ inline Eigen::MatrixXd monitor_statistics(const Eigen::MatrixXd& residuals, cons
       throw std::invalid_argument("scale must be finite and > 0 and mean finite (channel " + std::to_string(i) + ")");
     ChannelDetector c;
     RunBaseline base;
-    base.configure(theta.row(i), baseline_samples);
+    base.configure(theta.row(i), baseline_samples, baseline_memory);
     const double inv = 1.0 / scale(i);
     double s = 0.0;
     for (Eigen::Index k = start_sample; k < residuals.cols(); ++k) {
