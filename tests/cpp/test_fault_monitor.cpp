@@ -378,7 +378,11 @@ int main() {
   monitor_in_step(false);
 #endif
   monitor_in_step(true);
+#if !defined(__SANITIZE_ADDRESS__)
+  // under the sanitizers the adapting baseline's run alone (the frozen one's arithmetic is the
+  // same RunBaseline's, and each run costs about 10 s there)
   monitor_in_step(false, true);
+#endif
   monitor_in_step(false, true, 100.0);
   run_baseline_fits_a_level_and_sinusoids();
   adapting_baseline_predicts_and_sees_a_step();

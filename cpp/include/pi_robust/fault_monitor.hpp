@@ -137,7 +137,8 @@ class NotchCascade {
 };
 
 /// The baseline of one residual channel learned in the run (see the header comment): a level
-/// and a sinusoid per declared frequency, fitted over the first `samples` samples and frozen.
+/// and a sinusoid per declared frequency, fitted over the first `samples` samples and frozen,
+/// or, with a memory, fitted with forgetting at every sample (`samples` then the warm-up).
 class RunBaseline {
  public:
   static constexpr int kMaxTerms = 1 + 2 * kMaxNotches;
