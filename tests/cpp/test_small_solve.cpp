@@ -10,6 +10,7 @@
 #include <algorithm>
 #include <cmath>
 #include <random>
+#include <utility>
 
 #include "test_support.hpp"
 
@@ -17,18 +18,25 @@ namespace {
 
 using namespace pi_robust_test;
 
+/// A random R x C system: A and b with standard normal entries.
+template <int R, int C>
+std::pair<Eigen::Matrix<double, R, C>, Eigen::Matrix<double, R, 1>> random_system(std::mt19937_64& rng) {
+  std::normal_distribution<double> gauss(0.0, 1.0);
+  Eigen::Matrix<double, R, C> a;
+  Eigen::Matrix<double, R, 1> b;
+  for (int i = 0; i < R; ++i) {
+    b(i) = gauss(rng);
+    for (int j = 0; j < C; ++j) a(i, j) = gauss(rng);
+  }
+  return {a, b};
+}
+
 template <int N>
 void check_solve(std::mt19937_64& rng) {
   using M = Eigen::Matrix<double, N, N>;
   using V = Eigen::Matrix<double, N, 1>;
-  std::normal_distribution<double> gauss(0.0, 1.0);
   for (int trial = 0; trial < 200; ++trial) {
-    M a;
-    V b;
-    for (int i = 0; i < N; ++i) {
-      b(i) = gauss(rng);
-      for (int j = 0; j < N; ++j) a(i, j) = gauss(rng);
-    }
+    auto [a, b] = random_system<N, N>(rng);
     if (trial % 4 == 0) a.diagonal() *= 1e-3;  // forces row exchanges
     const Eigen::PartialPivLU<M> lu(a);
     const V expected = lu.solve(b);
@@ -68,14 +76,8 @@ void check_least_squares(std::mt19937_64& rng) {
   using A = Eigen::Matrix<double, R, C>;
   using B = Eigen::Matrix<double, R, 1>;
   using X = Eigen::Matrix<double, C, 1>;
-  std::normal_distribution<double> gauss(0.0, 1.0);
   for (int trial = 0; trial < 100; ++trial) {
-    A a;
-    B b;
-    for (int i = 0; i < R; ++i) {
-      b(i) = gauss(rng);
-      for (int j = 0; j < C; ++j) a(i, j) = gauss(rng);
-    }
+    auto [a, b] = random_system<R, C>(rng);
     const X x = pi_robust::least_squares<R, C>(a, b);
     const Eigen::Matrix<double, C, C> normal = a.transpose() * a;
     const X expected = normal.partialPivLu().solve(a.transpose() * b);
@@ -84,12 +86,7 @@ void check_least_squares(std::mt19937_64& rng) {
     PR_CHECK_NEAR((a.transpose() * (a * x - b)).norm() / (a.norm() * b.norm()), 0.0, 1e-13);
   }
   if constexpr (C >= 2) {
-    A a;
-    B b;
-    for (int i = 0; i < R; ++i) {
-      b(i) = gauss(rng);
-      for (int j = 0; j < C; ++j) a(i, j) = gauss(rng);
-    }
+    auto [a, b] = random_system<R, C>(rng);
     a.col(1) = 2.0 * a.col(0);  // column 1 depends on column 0
     const X x = pi_robust::least_squares<R, C>(a, b);
     PR_CHECK(x(1) == 0.0);
@@ -113,14 +110,8 @@ void check_min_norm(std::mt19937_64& rng) {
   using A = Eigen::Matrix<double, R, C>;
   using B = Eigen::Matrix<double, R, 1>;
   using X = Eigen::Matrix<double, C, 1>;
-  std::normal_distribution<double> gauss(0.0, 1.0);
   for (int trial = 0; trial < 100; ++trial) {
-    A a;
-    B b;
-    for (int i = 0; i < R; ++i) {
-      b(i) = gauss(rng);
-      for (int j = 0; j < C; ++j) a(i, j) = gauss(rng);
-    }
+    auto [a, b] = random_system<R, C>(rng);
     const X x = pi_robust::min_norm_solve<R, C>(a, b);
     const Eigen::Matrix<double, R, R> gram = a * a.transpose();
     const X expected = a.transpose() * gram.partialPivLu().solve(b);
@@ -129,12 +120,8 @@ void check_min_norm(std::mt19937_64& rng) {
     PR_CHECK_NEAR((a * x - b).norm() / (a.norm() * x.norm() + b.norm()), 0.0, 1e-14 * cond);
   }
   if constexpr (R >= 2) {
-    A a;
-    for (int i = 0; i < R; ++i)
-      for (int j = 0; j < C; ++j) a(i, j) = gauss(rng);
+    auto [a, b] = random_system<R, C>(rng);
     a.row(1) = 2.0 * a.row(0);
-    B b;
-    for (int i = 0; i < R; ++i) b(i) = gauss(rng);
     b(1) = 2.0 * b(0);  // consistent
     const X x = pi_robust::min_norm_solve<R, C>(a, b);
     PR_CHECK_NEAR((a * x - b).norm(), 0.0, 1e-10);

@@ -14,15 +14,16 @@
 
 namespace pi_robust {
 
-/// x minimizing |A x - b| for A with R >= C rows. A column that is numerically dependent on the
-/// ones before it (the norm of what the reflections leave of it at most 1e-12 times the largest
-/// column norm of A) gets x_k = 0 and is skipped: the basic solution there, where a rank-revealing
-/// decomposition would give the minimum-norm one (a generated model uses this only where its
-/// matrix has full column rank at generic states; at a state where it drops rank, the estimate
-/// stays finite). Allocates nothing, throws nothing.
-template <int R, int C>
-Eigen::Matrix<double, C, 1> least_squares(Eigen::Matrix<double, R, C> a, Eigen::Matrix<double, R, 1> b) noexcept {
-  static_assert(R >= C && C >= 1, "least_squares: needs at least as many rows as columns, and one column");
+namespace detail {
+/// Householder triangularization of the first C columns of `a` (R rows), each reflection also
+/// applied to the columns after them (N >= C: a right-hand side appended as column C is reduced
+/// with them). A column whose remainder has a norm of at most 1e-12 times the largest column norm
+/// of the first C is skipped: row(k) = -1. Otherwise row(k) is its pivot row, diag(k) the diagonal
+/// entry of R there, vv(k) = |v|^2 of its reflection, whose v is left in a(row(k):, k).
+template <int R, int C, int N>
+void householder_columns(Eigen::Matrix<double, R, N>& a, Eigen::Matrix<double, C, 1>& diag,
+                         Eigen::Matrix<double, C, 1>& vv, Eigen::Matrix<int, C, 1>& row) noexcept {
+  static_assert(N >= C, "householder_columns: the columns to triangularize are the first C of N");
   double scale = 0.0;
   for (int k = 0; k < C; ++k) {
     double s = 0.0;
@@ -30,12 +31,10 @@ Eigen::Matrix<double, C, 1> least_squares(Eigen::Matrix<double, R, C> a, Eigen::
     scale = std::fmax(scale, std::sqrt(s));
   }
   const double tol = 1e-12 * scale;
-  Eigen::Matrix<double, C, 1> diag;
-  Eigen::Matrix<int, C, 1> row;  // the pivot row of column k, or -1 for a skipped column
   int p = 0;
   for (int k = 0; k < C; ++k) {
     row(k) = -1;
-    diag(k) = 0.0;
+    diag(k) = vv(k) = 0.0;
     if (p >= R) continue;
     double s = 0.0;
     for (int i = p; i < R; ++i) s += a(i, k) * a(i, k);
@@ -43,29 +42,45 @@ Eigen::Matrix<double, C, 1> least_squares(Eigen::Matrix<double, R, C> a, Eigen::
     if (!(norm > tol)) continue;
     const double alpha = a(p, k) > 0.0 ? -norm : norm;
     a(p, k) -= alpha;  // v = a(p:, k) - alpha e_p, in place
-    double vv = 0.0;
-    for (int i = p; i < R; ++i) vv += a(i, k) * a(i, k);
-    for (int j = k + 1; j < C; ++j) {
+    double v2 = 0.0;
+    for (int i = p; i < R; ++i) v2 += a(i, k) * a(i, k);
+    for (int j = k + 1; j < N; ++j) {
       double dot = 0.0;
       for (int i = p; i < R; ++i) dot += a(i, k) * a(i, j);
-      const double f = 2.0 * dot / vv;
+      const double f = 2.0 * dot / v2;
       for (int i = p; i < R; ++i) a(i, j) -= f * a(i, k);
     }
-    double dot = 0.0;
-    for (int i = p; i < R; ++i) dot += a(i, k) * b(i);
-    const double f = 2.0 * dot / vv;
-    for (int i = p; i < R; ++i) b(i) -= f * a(i, k);
     diag(k) = alpha;
+    vv(k) = v2;
     row(k) = p++;
   }
+}
+}  // namespace detail
+
+/// x minimizing |A x - b| for A with R >= C rows. A column that is numerically dependent on the
+/// ones before it (the norm of what the reflections leave of it at most 1e-12 times the largest
+/// column norm of A) gets x_k = 0 and is skipped: the basic solution there, where a rank-revealing
+/// decomposition would give the minimum-norm one (a generated model uses this only where its
+/// matrix has full column rank at generic states; at a state where it drops rank, the estimate
+/// stays finite). Allocates nothing, throws nothing.
+template <int R, int C>
+Eigen::Matrix<double, C, 1> least_squares(const Eigen::Matrix<double, R, C>& a,
+                                          const Eigen::Matrix<double, R, 1>& b) noexcept {
+  static_assert(R >= C && C >= 1, "least_squares: needs at least as many rows as columns, and one column");
+  Eigen::Matrix<double, R, C + 1> ab;  // b reduced with the columns, as column C
+  ab.template leftCols<C>() = a;
+  ab.col(C) = b;
+  Eigen::Matrix<double, C, 1> diag, vv;
+  Eigen::Matrix<int, C, 1> row;  // the pivot row of column k, or -1 for a skipped column
+  detail::householder_columns<R, C, C + 1>(ab, diag, vv, row);
   Eigen::Matrix<double, C, 1> x;
   for (int k = C - 1; k >= 0; --k) {
     if (row(k) < 0) {
       x(k) = 0.0;
       continue;
     }
-    double s = b(row(k));
-    for (int j = k + 1; j < C; ++j) s -= a(row(k), j) * x(j);
+    double s = ab(row(k), C);
+    for (int j = k + 1; j < C; ++j) s -= ab(row(k), j) * x(j);
     x(k) = s / diag(k);
   }
   return x;
@@ -81,38 +96,9 @@ Eigen::Matrix<double, C, 1> min_norm_solve(const Eigen::Matrix<double, R, C>& a,
                                            const Eigen::Matrix<double, R, 1>& b) noexcept {
   static_assert(C >= R && R >= 1, "min_norm_solve: needs at most as many rows as columns, and one row");
   Eigen::Matrix<double, C, R> t = a.transpose();
-  double scale = 0.0;
-  for (int k = 0; k < R; ++k) {
-    double s = 0.0;
-    for (int i = 0; i < C; ++i) s += t(i, k) * t(i, k);
-    scale = std::fmax(scale, std::sqrt(s));
-  }
-  const double tol = 1e-12 * scale;
   Eigen::Matrix<double, R, 1> diag, vv;
   Eigen::Matrix<int, R, 1> row;  // the pivot row of column k of A^T, or -1 for a dropped equation
-  int p = 0;
-  for (int k = 0; k < R; ++k) {
-    row(k) = -1;
-    diag(k) = vv(k) = 0.0;
-    if (p >= C) continue;
-    double s = 0.0;
-    for (int i = p; i < C; ++i) s += t(i, k) * t(i, k);
-    const double norm = std::sqrt(s);
-    if (!(norm > tol)) continue;
-    const double alpha = t(p, k) > 0.0 ? -norm : norm;
-    t(p, k) -= alpha;
-    double v2 = 0.0;
-    for (int i = p; i < C; ++i) v2 += t(i, k) * t(i, k);
-    for (int j = k + 1; j < R; ++j) {
-      double dot = 0.0;
-      for (int i = p; i < C; ++i) dot += t(i, k) * t(i, j);
-      const double f = 2.0 * dot / v2;
-      for (int i = p; i < C; ++i) t(i, j) -= f * t(i, k);
-    }
-    diag(k) = alpha;
-    vv(k) = v2;
-    row(k) = p++;
-  }
+  detail::householder_columns<C, R, R>(t, diag, vv, row);
   // R^T y = b, forward; y sits at the pivot rows of z = [y; 0]
   Eigen::Matrix<double, C, 1> z = Eigen::Matrix<double, C, 1>::Zero();
   for (int k = 0; k < R; ++k) {
