@@ -263,6 +263,54 @@ def test_online_monitor_alarms_when_offline_evaluation_does(ctrl, fault_free):
                     monitor=settings.as_dict())
 
 
+def test_a_reference_step_restarts_the_settling_window(ctrl, fault_free):
+    """Issue 25, item 1: a new set-point is a transient of the loop, not a fault. At the first
+    sample that sees a reference step the monitor's settling window starts over (watched again
+    a settling time later, its detector fresh), online in simulate and in the batch's lane loops
+    and offline alike; without the restart the step's transient alarms within 4 ms."""
+    det = fdi.Detector(ctrl, "glr").calibrate(fault_free, false_alarm_rate=0.1)
+
+    def stepped(at):
+        return pr.IoLinearizingController(ctrl.plant, ctrl.feedback_poles, observer_bandwidth=ctrl.observer_bandwidth,
+                                          reference=[pr.Constant(0.25), pr.Constant(0.3) + pr.Step(0.05, at)])
+
+    plant = pr.ThreeMassChain(m=0.51, k=214.0)
+    run = lambda c, **kw: pr.simulate(plant, c, t_final=2.6, dt=1e-4, sample_time=TS, disturbance=D, monitor=det, **kw)
+    res = run(stepped(1.0))
+    assert res.info["reference_changes"] == [pytest.approx(1.0, abs=1e-12)]
+    t, s = det.statistics(res)
+    window = (t >= 1.0 - 1e-12) & (t < 1.0 + det.settling_time - 1e-9)
+    assert np.all(s[:, window] == 0) and np.all(s[:, t > 1.0 + det.settling_time + 0.01].max(axis=1) > 0)
+    assert res.info["monitor"]["alarm_time"] is None and not det.evaluate(res).detected
+    _, r, restarts = det._residuals(res)
+    assert restarts == [int(np.flatnonzero(t >= 1.0 - 1e-12)[0])]
+    without = det._statistics(r, TS) > det.thresholds[:, None]  # the same samples, never restarted
+    first = t[without.any(axis=0)][0]
+    assert 1.0 <= first < 1.004
+    # a fault after the restarted window: found, online at the sample offline finds it
+    faulty = run(stepped(1.0), faults=[F.ActuatorBias("u1", 2.0, 2.2)])
+    report = det.evaluate(faulty, fault_time=2.2)
+    assert report.detected and 0 <= report.delay < 0.1
+    assert faulty.info["monitor"]["alarm_time"] == pytest.approx(report.detection_time, abs=1e-12)
+    # the lane loops (fault-free runs) restart each lane at its own steps: the monitor's peaks of
+    # the runs one by one, bit for bit
+    cases = [stepped(1.0), stepped(1.3), ctrl, stepped(2.15)]
+    batch = lambda lanes: simulate_batch([Scenario(plant, c, disturbance=D, sample_time=TS, monitor=det) for c in cases],
+                                         t_final=2.6, dt=1e-4, settling_time=0.5, progress=False, lanes=lanes)
+    lanes, alone = batch(4), batch(1)
+    assert list(lanes.info["lane_width"]) == [4] * 4 and list(alone.info["lane_width"]) == [1] * 4
+    np.testing.assert_array_equal(lanes.info["monitor"]["peak_statistic"], alone.info["monitor"]["peak_statistic"])
+    np.testing.assert_array_equal(lanes.info["monitor"]["residual_count"], alone.info["monitor"]["residual_count"])
+    assert np.all(np.isnan(lanes.table["alarm_time"]))
+    # the later a step, the fewer samples watched (each window a settling time long)
+    count = alone.info["monitor"]["residual_count"][:, 0]
+    n_settle = det.monitor_settings(TS).start_sample
+    assert count[2] - count[0] == n_settle and count[2] - count[1] == n_settle
+    # a step 50 ms before a fault hides it: its window is still running (the price of the restart)
+    hidden = run(stepped(2.15), faults=[F.ActuatorBias("u1", 2.0, 2.2)])
+    assert hidden.info["monitor"]["alarm_time"] is None and not det.evaluate(hidden).detected
+
+
 def test_calibration_from_scenarios_equals_calibration_from_results(ctrl, fault_free):
     plants = spread(np.random.default_rng(7), 40)
     scen = [Scenario(p, ctrl, disturbance=D, sample_time=TS) for p in plants]

@@ -12,30 +12,33 @@ void bind_fdi(py::module_& m) {
       "monitor_statistics",
       [](const Eigen::MatrixXd& residuals, const Eigen::VectorXd& mean, const Eigen::VectorXd& scale, int kind,
          double drift, int window, long start_sample, const Eigen::MatrixXd& notch, double notch_quality,
-         long baseline_samples, double baseline_memory) {
+         long baseline_samples, double baseline_memory, const std::vector<long>& restarts) {
         if (kind < 0 || kind > 2) throw py::value_error("kind must be 0 (threshold), 1 (cusum) or 2 (glr)");
         py::gil_scoped_release release;
         return monitor_statistics(residuals, mean, scale, static_cast<DetectorKind>(kind), drift, window,
-                                  start_sample, notch, notch_quality, baseline_samples, baseline_memory);
+                                  start_sample, notch, notch_quality, baseline_samples, baseline_memory, restarts);
       },
       py::arg("residuals"), py::arg("mean"), py::arg("scale"), py::arg("kind"), py::arg("drift"), py::arg("window"),
       py::arg("start_sample"), py::arg("notch") = Eigen::MatrixXd(), py::arg("notch_quality") = 1.0,
-      py::arg("baseline_samples") = 0, py::arg("baseline_memory") = 0.0,
+      py::arg("baseline_samples") = 0, py::arg("baseline_memory") = 0.0, py::arg("restarts") = std::vector<long>(),
       "Detector statistics of a residual sequence (rows: channels, columns: samples), as the online monitor "
       "computes them: the notch stage (per channel the frequencies in radians per sample, 0: none) and the "
       "detector from start_sample; with baseline_samples > 0 the baseline learned in the run over that many "
       "samples, those frequencies its sinusoids, instead of the notch stage and mean/scale (baseline_memory > 0: "
-      "an adapting baseline of that memory in samples, baseline_samples its warm-up).");
+      "an adapting baseline of that memory in samples, baseline_samples its warm-up); the monitor restarted "
+      "before the samples in restarts (increasing: the reference changes).");
   m.def(
       "monitor_filter",
-      [](const Eigen::MatrixXd& residuals, const Eigen::MatrixXd& notch, double notch_quality, long start_sample) {
+      [](const Eigen::MatrixXd& residuals, const Eigen::MatrixXd& notch, double notch_quality, long start_sample,
+         const std::vector<long>& restarts) {
         py::gil_scoped_release release;
-        return monitor_filter(residuals, notch, notch_quality, start_sample);
+        return monitor_filter(residuals, notch, notch_quality, start_sample, restarts);
       },
       py::arg("residuals"), py::arg("notch"), py::arg("notch_quality"), py::arg("start_sample"),
+      py::arg("restarts") = std::vector<long>(),
       "The residuals after the monitor's notch stage (rows: channels; per channel the frequencies in radians per "
-      "sample, 0: none) from start_sample on, as the online monitor filters them (the columns before it as they "
-      "are).");
+      "sample, 0: none) from start_sample on, the monitor restarted before the samples in restarts, as the online "
+      "monitor filters them (the columns it does not watch as they are).");
   m.def(
       "notch_section",
       [](double theta, double quality) {

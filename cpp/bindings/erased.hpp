@@ -40,7 +40,7 @@
 namespace pi_robust::erased {
 
 /// The version of this interface: a library built against another is refused by _core.
-inline constexpr int kAbiVersion = 3;
+inline constexpr int kAbiVersion = 4;
 
 using Vector = Eigen::VectorXd;
 using Matrix = Eigen::MatrixXd;
@@ -76,7 +76,7 @@ struct MonitorView {
   double notch_quality = 1.0;
   long baseline_samples = 0;
   double baseline_memory = 0.0;
-  long samples = 0, alarm_sample = -1, alarm_samples = 0;
+  long samples = 0, alarm_sample = -1, alarm_samples = 0, watch_from = 0;
   int alarm_channel = -1;
 };
 
@@ -184,6 +184,7 @@ class AnyController {
                            int window, long start_sample, const Matrix& notch, double notch_quality,
                            long baseline_samples, double baseline_memory) = 0;
   virtual void clear_monitor() = 0;
+  virtual void restart_monitor() = 0;
   virtual MonitorView monitor() const = 0;
   virtual Vector residual(const Vector& y, const Vector& z, const Vector& x_hat) const = 0;
   virtual std::tuple<Matrix, Vector, Vector> discretization() const = 0;
@@ -471,6 +472,7 @@ class ControllerImpl : public AnyController {
     c_.set_monitor(st);
   }
   void clear_monitor() override { c_.clear_monitor(); }
+  void restart_monitor() override { c_.restart_monitor(); }
   MonitorView monitor() const override {
     const auto& mon = c_.monitor();
     MonitorView v;
@@ -487,6 +489,7 @@ class ControllerImpl : public AnyController {
     v.alarm_sample = mon.alarm_sample();
     v.alarm_channel = mon.alarm_channel();
     v.alarm_samples = mon.alarm_samples();
+    v.watch_from = mon.watch_from();
     return v;
   }
   Vector residual(const Vector& y, const Vector& z, const Vector& x_hat) const override {

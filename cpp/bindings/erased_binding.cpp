@@ -71,6 +71,7 @@ py::dict log_dict(LoopResult&& r) {
   d["alarm_time"] = log.alarm_time;
   d["alarm_channel"] = log.alarm_channel;
   d["alarm_samples"] = log.alarm_samples;
+  d["reference_changes"] = log.reference_changes;
   return d;
 }
 
@@ -409,6 +410,9 @@ void bind_erased(py::module_& m, const Library& builtin, const BatchLibrary& bui
           "The fault monitor step() runs (fault_monitor.hpp); resets it. notch: per residual channel (row) the "
           "notch stage's frequencies in radians per sample (0: none).")
       .def("clear_monitor", &AnyController::clear_monitor)
+      .def("restart_monitor", &AnyController::restart_monitor,
+           "A new set-point: the monitor's settling window starts over at the next step (what it has seen "
+           "stays).")
       .def("copy", &AnyController::clone, "An independent copy (state, settings, monitor).")
       .def_property_readonly("monitor",
                              [](const AnyController& c) {
@@ -427,6 +431,7 @@ void bind_erased(py::module_& m, const Library& builtin, const BatchLibrary& bui
                                d["alarm_sample"] = mon.alarm_sample;
                                d["alarm_channel"] = mon.alarm_channel;
                                d["alarm_samples"] = mon.alarm_samples;
+                               d["watch_from"] = mon.watch_from;
                                return d;
                              })
       .def("residual",

@@ -129,6 +129,10 @@ class Controller:
         """
         The fault monitor's residuals: disturbance estimates, then the observers' innovations.
         """
+    def restart_monitor(self) -> None:
+        """
+        A new set-point: the monitor's settling window starts over at the next step (what it has seen stays).
+        """
     def set_correction(self, correction: typing.Annotated[numpy.typing.NDArray[numpy.float64], "[m, 1]"]) -> None:
         """
         The discrete-time current form: step() corrects the prediction with y_k by this gain M (stacked like the bank) before u_k is computed.
@@ -382,13 +386,13 @@ def max_lane_width() -> int:
     """
     The widest lane group simulate_batch can use on this CPU: 8 with AVX-512, 4 with AVX2, 2 otherwise.
     """
-def monitor_filter(residuals: typing.Annotated[numpy.typing.ArrayLike, numpy.float64, "[m, n]"], notch: typing.Annotated[numpy.typing.ArrayLike, numpy.float64, "[m, n]"], notch_quality: typing.SupportsFloat | typing.SupportsIndex, start_sample: typing.SupportsInt | typing.SupportsIndex) -> typing.Annotated[numpy.typing.NDArray[numpy.float64], "[m, n]"]:
+def monitor_filter(residuals: typing.Annotated[numpy.typing.ArrayLike, numpy.float64, "[m, n]"], notch: typing.Annotated[numpy.typing.ArrayLike, numpy.float64, "[m, n]"], notch_quality: typing.SupportsFloat | typing.SupportsIndex, start_sample: typing.SupportsInt | typing.SupportsIndex, restarts: collections.abc.Sequence[typing.SupportsInt | typing.SupportsIndex] = []) -> typing.Annotated[numpy.typing.NDArray[numpy.float64], "[m, n]"]:
     """
-    The residuals after the monitor's notch stage (rows: channels; per channel the frequencies in radians per sample, 0: none) from start_sample on, as the online monitor filters them (the columns before it as they are).
+    The residuals after the monitor's notch stage (rows: channels; per channel the frequencies in radians per sample, 0: none) from start_sample on, the monitor restarted before the samples in restarts, as the online monitor filters them (the columns it does not watch as they are).
     """
-def monitor_statistics(residuals: typing.Annotated[numpy.typing.ArrayLike, numpy.float64, "[m, n]"], mean: typing.Annotated[numpy.typing.ArrayLike, numpy.float64, "[m, 1]"], scale: typing.Annotated[numpy.typing.ArrayLike, numpy.float64, "[m, 1]"], kind: typing.SupportsInt | typing.SupportsIndex, drift: typing.SupportsFloat | typing.SupportsIndex, window: typing.SupportsInt | typing.SupportsIndex, start_sample: typing.SupportsInt | typing.SupportsIndex, notch: typing.Annotated[numpy.typing.ArrayLike, numpy.float64, "[m, n]"] = ..., notch_quality: typing.SupportsFloat | typing.SupportsIndex = 1.0, baseline_samples: typing.SupportsInt | typing.SupportsIndex = 0, baseline_memory: typing.SupportsFloat | typing.SupportsIndex = 0.0) -> typing.Annotated[numpy.typing.NDArray[numpy.float64], "[m, n]"]:
+def monitor_statistics(residuals: typing.Annotated[numpy.typing.ArrayLike, numpy.float64, "[m, n]"], mean: typing.Annotated[numpy.typing.ArrayLike, numpy.float64, "[m, 1]"], scale: typing.Annotated[numpy.typing.ArrayLike, numpy.float64, "[m, 1]"], kind: typing.SupportsInt | typing.SupportsIndex, drift: typing.SupportsFloat | typing.SupportsIndex, window: typing.SupportsInt | typing.SupportsIndex, start_sample: typing.SupportsInt | typing.SupportsIndex, notch: typing.Annotated[numpy.typing.ArrayLike, numpy.float64, "[m, n]"] = ..., notch_quality: typing.SupportsFloat | typing.SupportsIndex = 1.0, baseline_samples: typing.SupportsInt | typing.SupportsIndex = 0, baseline_memory: typing.SupportsFloat | typing.SupportsIndex = 0.0, restarts: collections.abc.Sequence[typing.SupportsInt | typing.SupportsIndex] = []) -> typing.Annotated[numpy.typing.NDArray[numpy.float64], "[m, n]"]:
     """
-    Detector statistics of a residual sequence (rows: channels, columns: samples), as the online monitor computes them: the notch stage (per channel the frequencies in radians per sample, 0: none) and the detector from start_sample; with baseline_samples > 0 the baseline learned in the run over that many samples, those frequencies its sinusoids, instead of the notch stage and mean/scale (baseline_memory > 0: an adapting baseline of that memory in samples, baseline_samples its warm-up).
+    Detector statistics of a residual sequence (rows: channels, columns: samples), as the online monitor computes them: the notch stage (per channel the frequencies in radians per sample, 0: none) and the detector from start_sample; with baseline_samples > 0 the baseline learned in the run over that many samples, those frequencies its sinusoids, instead of the notch stage and mean/scale (baseline_memory > 0: an adapting baseline of that memory in samples, baseline_samples its warm-up); the monitor restarted before the samples in restarts (increasing: the reference changes).
     """
 def notch_section(theta: typing.SupportsFloat | typing.SupportsIndex, quality: typing.SupportsFloat | typing.SupportsIndex) -> tuple[list[float], list[float]]:
     """

@@ -270,7 +270,10 @@ class Detector:
         when its slowest closed-loop mode has decayed to SETTLING_FRACTION (the paper's design:
         0.923 s). Watching earlier puts the transient into the calibration: measured on the
         paper's loop (plants +-5 % in m and k, 200 calibration runs, 1 % false alarms), a 2 N bias
-        on u1 was found within 100 ms in 2 of 20 runs from 0.5 s, in 20 of 20 from 0.923 s.
+        on u1 was found within 100 ms in 2 of 20 runs from 0.5 s, in 20 of 20 from 0.923 s. A step
+        of a reference signal at t > 0 starts the window over: from the first sample that sees it
+        the monitor watches again only after `settling_time`, its detectors and baselines afresh
+        (``result.info["reference_changes"]``; online and offline alike).
     channels : sequence of str or int, optional
         The residual channels to watch (names from :attr:`channel_names`, or indices); default
         all. The others are computed but never alarm.
@@ -589,21 +592,43 @@ class Detector:
         measurement is missing (NaN) is NaN. With ``filtered=True`` after the notch stage of the
         declared disturbance frequencies (at the run's own sample period, from the settling time
         on; the samples before it as they are), as the monitor's statistics see them."""
+        filtered = boolean(filtered, "filtered")
+        period = self._sampling(result)[0] if filtered else None
+        t, r, restarts = self._residuals(result)
+        return t, (self._filtered(r, period, "residuals", restarts) if filtered else r)
+
+    def _residuals(self, result) -> Tuple[np.ndarray, np.ndarray, List[int]]:
+        """(t, R, restarts): the residuals of :meth:`residuals` and the samples at which the run's
+        reference changed (the loop's ``info["reference_changes"]``), where the monitor's settling
+        window started over."""
         self._check_result(result)
         period, _, rows = self._sampling(result)
         t = np.asarray(result.t)[rows]
         y, z = np.asarray(result.y)[:, rows], np.asarray(result.z)[:, rows]
         innov = np.array([y[c] - z[o] for c, o in zip(self._coords, self._offsets)])
         r = np.vstack([np.asarray(result.d_hat)[:, rows], innov])
-        return t, (self._filtered(r, period, "residuals") if boolean(filtered, "filtered") else r)
+        changes = np.asarray(result.info.get("reference_changes") or [], dtype=float)
+        # the loop's instants themselves: the first sample at or after each is the one that saw it
+        restarts = sorted({int(k) for k in np.searchsorted(t, changes, side="left") if 0 < k < t.size})
+        return t, r, restarts
 
-    def _filtered(self, r: np.ndarray, period: float, where: str) -> np.ndarray:
-        """Residuals (channels x samples) after the notch stage, from the settling time on, by
-        the monitor's own arithmetic (r itself when nothing is declared)."""
+    def _watched_samples(self, samples: int, period: float, restarts: Sequence[int]) -> np.ndarray:
+        """Which of `samples` samples the monitor watches: from the settling time on, and after
+        each restart (a reference change) again only from the settling time after it."""
+        start = self._start_sample(period)
+        watch_from = np.full(samples, start)
+        for k in restarts:
+            watch_from[k:] = k + start
+        return np.arange(samples) >= watch_from
+
+    def _filtered(self, r: np.ndarray, period: float, where: str, restarts: Sequence[int] = ()) -> np.ndarray:
+        """Residuals (channels x samples) after the notch stage, from the settling time on (and
+        again from the settling time after each restart), by the monitor's own arithmetic (r
+        itself when nothing is declared)."""
         if not self._notch.size or self._baseline == "run":
             return r
         return _core.monitor_filter(np.ascontiguousarray(r), self._notch_theta(period, where), self._notch_quality,
-                                    self._start_sample(period))
+                                    self._start_sample(period), list(restarts))
 
     def statistics(self, result) -> Tuple[np.ndarray, np.ndarray]:
         """The detector statistics of a recorded run, ``(t, S)`` (channels x samples), zero
@@ -611,15 +636,16 @@ class Detector:
         samples."""
         self._require_calibrated()
         self._check_sampling(result)
-        t, r = self.residuals(result)
-        return t, self._statistics(r, self._period)
+        t, r, restarts = self._residuals(result)
+        return t, self._statistics(r, self._period, restarts=restarts)
 
-    def _statistics(self, r: np.ndarray, period: float, mean=None, scale=None) -> np.ndarray:
+    def _statistics(self, r: np.ndarray, period: float, mean=None, scale=None, restarts: Sequence[int] = ()) -> np.ndarray:
         return _core.monitor_statistics(np.ascontiguousarray(r), self._mean if mean is None else mean,
                                         self._scale if scale is None else scale, DETECTORS[self._kind],
                                         self._drift, self._window, self._start_sample(period),
                                         self._notch_theta(period, "the statistics"), self._notch_quality,
-                                        self._baseline_samples(period), self._baseline_memory(period))
+                                        self._baseline_samples(period), self._baseline_memory(period),
+                                        list(restarts))
 
     def _require_calibrated(self) -> None:
         if not self.calibrated:
@@ -726,21 +752,22 @@ class Detector:
             elif s != sampled or not math.isclose(p, period, rel_tol=1e-9):
                 raise ValueError(f"{where} is sampled every {p!r} s ({'sampled' if s else 'continuous'}), the first "
                                  f"run every {period!r} s: calibrate on runs sampled alike")
-            t, res = self.residuals(r)
-            start = self._start_sample(period)
-            if res.shape[1] <= start:
-                raise ValueError(f"{where} has no sample after settling_time = {self._settling!r} s")
-            residuals.append(res)
-            # the moments are those of what the statistic sees: the residuals after the notch stage
-            seen.append(self._filtered(res, period, "calibrate"))
-        start = self._start_sample(period)
-        pooled = np.hstack([res[:, start:] for res in seen])
+            t, res, restarts = self._residuals(r)
+            watched = self._watched_samples(res.shape[1], period, restarts)
+            if not watched.any():
+                raise ValueError(f"{where} has no sample after settling_time = {self._settling!r} s (after its "
+                                 "start and after each reference change)")
+            residuals.append((res, restarts, watched))
+            # the moments are those of what the statistic sees: the watched residuals after the notch stage
+            seen.append(self._filtered(res, period, "calibrate", restarts)[:, watched])
+        pooled = np.hstack(seen)
         with np.errstate(invalid="ignore"):
             mean = np.nanmean(pooled, axis=1)
             scale = np.nanstd(pooled, axis=1)
         mean = np.where(np.isfinite(mean), mean, 0.0)
         safe = np.where((scale > 0) & np.isfinite(scale), scale, 1.0)
-        peaks = np.array([self._statistics(res, period, mean, safe)[:, start:].max(axis=1) for res in residuals])
+        peaks = np.array([self._statistics(res, period, mean, safe, restarts)[:, watched].max(axis=1)
+                          for res, restarts, watched in residuals])
         return peaks, period, sampled, mean, np.where(np.isfinite(scale), scale, 0.0)
 
     def _peaks_from_scenarios(self, scenarios, t_final, dt, threads):
@@ -848,8 +875,8 @@ class Detector:
         self._check_sampling(result)
         if fault_time is not None:
             fault_time = real(fault_time, "fault_time", nonnegative=True)
-        t, r = self.residuals(result)
-        s = self._statistics(r, self._period)
+        t, r, restarts = self._residuals(result)
+        s = self._statistics(r, self._period, restarts=restarts)
         over = s > self._threshold[:, None]
         alarms: List[Alarm] = []
         for c in range(over.shape[0]):
@@ -878,7 +905,9 @@ class Detector:
                                collinearity=collinearity)
             explained = bool(iso.candidates) and iso.candidates[0][1] >= min_r2
             if sensor is not None:
-                step = _step_fraction(r[c], k, self._start_sample(self._period))
+                # the windows of the step test begin where this stretch of watching began
+                unwatched = np.flatnonzero(~self._watched_samples(r.shape[1], self._period, restarts)[:k + 1])
+                step = _step_fraction(r[c], k, int(unwatched[-1]) + 1 if unwatched.size else 0)
             if explained and not iso.ambiguous:
                 fault = iso.candidates[0][0]
             elif not explained and step is not None and step >= SENSOR_STEP_FRACTION:

@@ -281,6 +281,8 @@ def run_info(loop: Loop, run: CoreRun, log, *, dt, t_final, record_every) -> dic
         "input_delay": float(run.delay_steps * dt),
         "faults": [_faults.describe(f, plant) for f in loop.faults] or None,
         "monitor": None if loop.monitor is None else alarm(log),
+        # the instants a reference step was first seen (the monitor's settling window restarted)
+        "reference_changes": [float(t) for t in log["reference_changes"]] or None,
         "status_counts": {name: counts[bit.bit_length() - 1] for name, bit in STATUS_BITS.items()},
     }
 

@@ -2,6 +2,7 @@
 // - the detectors' statistics against their closed forms and a brute-force GLR;
 // - inside IoLinearizingController::step (without and with a notch stage): the alarm bit and the latched first alarm, equal to
 //   the offline statistics of the same residuals, and no heap allocation;
+// - a restart (a new set-point) starts the settling window over, online as offline;
 // - a version-3 design file carries the monitor (inf thresholds included) into load_controller;
 // - in the loop: an actuator bias equals a disturbance on the same channel, a plant change at
 //   t = 0 equals the changed plant, a sensor bias leaves the true output off by the bias.
@@ -194,6 +195,115 @@ void monitor_in_step(bool notch, bool baseline = false, double memory = 0.0) {
               mon.alarm_sample(), static_cast<double>(mon.alarm_sample()) * ts, mon.alarm_channel());
 }
 
+// A restart (a new set-point) starts the settling window over: the samples of the next
+// start_sample are not watched, the detectors start afresh, what was seen stays; the offline
+// statistics and filter with the same restarts equal the online monitor sample by sample
+// (notch stage and CUSUM, adapting baseline and GLR); no heap; bad restarts refused. And
+// GridReference::change_samples against its rule by brute force.
+void restart_starts_the_window_over() {
+  pi_robust::FaultMonitor<2> m;
+  pi_robust::MonitorSettings<2> s;
+  s.kind = DetectorKind::kCusum;
+  s.drift = 0.0;
+  s.start_sample = 3;
+  s.threshold(0) = 10.0;
+  m.configure(s);
+  const Eigen::Vector2d one(1.0, 1.0), big(100.0, 100.0);
+  for (int k = 0; k < 8; ++k) PR_CHECK(!m.update(one));  // watched from 3: CUSUM 1, 2, 3, 4, 5
+  PR_CHECK(m.statistic()(0) == 5.0 && m.watch_from() == 3);
+  const long before = g_news.load();
+  Eigen::internal::set_is_malloc_allowed(false);
+  m.restart();
+  PR_CHECK(m.watch_from() == 11 && m.statistic()(0) == 0.0);
+  for (int k = 8; k < 11; ++k) PR_CHECK(!m.update(big));  // not watched: no statistic, no alarm
+  PR_CHECK(m.statistic()(0) == 0.0 && m.alarm_sample() < 0 && m.peak_statistic()(0) == 5.0);
+  PR_CHECK(!m.update(one) && m.statistic()(0) == 1.0);  // afresh: 1, not 6
+  PR_CHECK(m.update(Eigen::Vector2d(20.0, 0.0)) && m.alarm_sample() == 12);
+  m.restart();
+  PR_CHECK(m.alarm_sample() == 12 && m.peak_statistic()(0) == 21.0 && m.samples() == 13);  // what was seen stays
+  Eigen::internal::set_is_malloc_allowed(true);
+  PR_CHECK(g_news.load() == before);
+
+  // online = offline with restarts, for both residual paths
+  std::mt19937_64 rng(3);
+  std::normal_distribution<double> gauss(0.0, 1.0);
+  const int n = 3000;
+  Eigen::MatrixXd r(2, n);
+  for (int k = 0; k < n; ++k) r.col(k) = Eigen::Vector2d(2.0 + 0.3 * std::sin(0.05 * k) + 0.1 * gauss(rng),
+                                                         -1.0 + 0.1 * gauss(rng) + (k >= 2200 ? 0.5 : 0.0));
+  r(1, 900) = std::numeric_limits<double>::quiet_NaN();  // a missing sample, in and out of a window
+  r(0, 1505) = std::numeric_limits<double>::quiet_NaN();
+  const std::vector<long> restarts{700, 1500, 1520};
+  for (int variant = 0; variant < 2; ++variant) {
+    pi_robust::MonitorSettings<2> v;
+    v.start_sample = 50;
+    v.mean = Eigen::Vector2d(2.0, -1.0);
+    v.scale = Eigen::Vector2d(0.1, 0.1);
+    if (variant == 0) {
+      v.kind = DetectorKind::kCusum;
+      v.notch.col(0).setConstant(0.05);
+    } else {
+      v.kind = DetectorKind::kGlr;
+      v.notch(0, 0) = 0.05;
+      v.baseline_samples = 40;
+      v.baseline_memory = 80.0;
+    }
+    pi_robust::FaultMonitor<2> on;
+    on.configure(v);
+    Eigen::MatrixXd online(2, n), filtered = r;
+    std::size_t next = 0;
+    for (int k = 0; k < n; ++k) {
+      if (next < restarts.size() && restarts[next] == k) {
+        on.restart();
+        ++next;
+      }
+      on.update(r.col(k));
+      online.col(k) = on.statistic();
+      for (int i = 0; i < 2; ++i)
+        if (k >= on.watch_from() && std::isfinite(r(i, k))) filtered(i, k) = on.filtered()(i);
+    }
+    const Eigen::MatrixXd offline =
+        pi_robust::monitor_statistics(r, v.mean, v.scale, v.kind, v.drift, v.window, v.start_sample,
+                                      Eigen::MatrixXd(v.notch), v.notch_quality, v.baseline_samples,
+                                      v.baseline_memory, restarts);
+    PR_CHECK_MAT_NEAR(online, offline, 0.0);
+    PR_CHECK(offline.block(0, 1500, 2, 70).cwiseAbs().maxCoeff() == 0.0);  // the windows of 1500 and 1520
+    PR_CHECK(offline.block(0, 1650, 2, 10).cwiseAbs().maxCoeff() > 0.0);  // watched again (learned: 1610)
+    if (variant == 0)
+      PR_CHECK_MAT_NEAR(pi_robust::monitor_filter(r, Eigen::MatrixXd(v.notch), v.notch_quality, v.start_sample,
+                                                  restarts),
+                        filtered, 0.0);
+  }
+  PR_CHECK(throws_invalid(
+      [&] {
+        pi_robust::monitor_statistics(r, Eigen::Vector2d::Zero(), Eigen::Vector2d::Ones(), DetectorKind::kCusum, 0.5,
+                                      8, 0, Eigen::MatrixXd(), 1.0, 0, 0.0, {5, 5});
+      },
+      "restarts must be increasing sample indices >= 0, got 5 at position 1"));
+  PR_CHECK(throws_invalid([&] { pi_robust::monitor_filter(r, Eigen::MatrixXd(), 1.0, 0, {-1}); },
+                          "restarts must be increasing"));
+
+  // change_samples: the first sample k (t = (k every) dt) with t >= each step time > 0
+  const Ctrl ctrl = paper_controller(1e-3);
+  using pi_robust::Signal;
+  using pi_robust::Step;
+  const std::vector<Signal> refs{Signal(0.25, {}, {}, {Step{0.0, 1.0}, Step{0.25, 0.1}, Step{0.0123456, 0.1}}),
+                                 Signal(0.3, {}, {}, {Step{0.25, -0.1, 20.0, 5}, Step{0.7, 0.1}, Step{5.0, 0.1}})};
+  const double dt = 1e-4;
+  for (long every : {1L, 10L, 7L}) {
+    pi_robust::detail::GridReference<Ctrl, ThreeMassChain> grid(refs, ctrl, dt);
+    const long last = 20000 / every;
+    std::vector<long> want;
+    for (double time : {0.0123456, 0.25, 0.7}) {
+      long k = 1;
+      while (static_cast<double>(k * every) * dt < time) ++k;
+      if (want.empty() || want.back() != k) want.push_back(k);
+    }
+    PR_CHECK(grid.change_samples(every, dt, last) == want);
+    PR_CHECK(grid.change_samples(every, dt, 5000 / every).size() == 2);  // 0.7 s is beyond the run
+  }
+}
+
 /// RunBaseline against its closed form: r = 3 + 0.7 sin(theta n + 0.4) plus a small term at
 /// another frequency (the "noise"), learned over 2000 samples; afterwards the same signal leaves
 /// e of the order of 1, a step of 1e-3 on it about 1e-3 / spread; the spread is the noise's
@@ -384,6 +494,7 @@ int main() {
   monitor_in_step(false, true);
 #endif
   monitor_in_step(false, true, 100.0);
+  restart_starts_the_window_over();
   run_baseline_fits_a_level_and_sinusoids();
   adapting_baseline_predicts_and_sees_a_step();
   design_file_carries_the_monitor();

@@ -12,6 +12,8 @@
 // with e_k = (f_k - mean) / scale and f_k the residual r_k after the channel's notch stage. An alarm is raised at a sample where S_k exceeds the channel's
 // threshold. The thresholds come from pi_robust.fdi.Detector.calibrate (fault-free runs, a stated
 // false-alarm rate). Fixed sizes and no heap: the monitor runs inside IoLinearizingController::step.
+// It watches from start_sample on (the loop's settling); a restart (a new set-point, restart())
+// starts that window over.
 //
 // The notch stage removes the disturbances one knows about, sinusoids of declared frequencies
 // omega (pi_robust.fdi.Detector's disturbance_frequencies), from each residual before its
@@ -53,6 +55,7 @@
 #include <limits>
 #include <stdexcept>
 #include <string>
+#include <vector>
 
 namespace pi_robust {
 
@@ -430,10 +433,8 @@ class FaultMonitor {
   const Settings& settings() const noexcept { return settings_; }
 
   void reset() noexcept {
-    for (ChannelDetector& c : channels_) c.reset();
-    for (NotchCascade& f : filters_) f.reset();
-    for (RunBaseline& b : baselines_) b.reset();
-    statistic_.setZero();
+    restart_detectors();
+    watch_from_ = settings_.start_sample;
     peak_.setZero();
     sum_.setZero();
     sum_squares_.setZero();
@@ -444,24 +445,39 @@ class FaultMonitor {
     alarm_samples_ = 0;
   }
 
+  /// The loop's operating condition changed (a new set-point): the settling window starts over
+  /// at the next sample -- the monitor watches again from start_sample samples after it, with
+  /// its detectors, notch stages and baselines started afresh (the baseline learned again). What
+  /// it has seen stays: the first alarm, the peaks, the residual moments, the sample count. The
+  /// simulation loops call it at every step of a reference signal after the start
+  /// (reference_change_samples); a C++ loop calls it where it commands a new set-point.
+  void restart() noexcept {
+    restart_detectors();
+    watch_from_ = samples_ + settings_.start_sample;
+  }
+  /// The sample index (from reset) from which the monitor watches: start_sample, or start_sample
+  /// after the last restart.
+  long watch_from() const noexcept { return watch_from_; }
+
   /// One sample of the residuals. Returns whether some watched channel's statistic exceeds its
   /// threshold at this sample. A non-finite residual entry leaves its channel's notch stage and
   /// detector as they were (a missing sample is no evidence). The notch stage and the detectors
-  /// run from start_sample on.
+  /// run from start_sample on (from start_sample after the last restart).
   bool update(const Vector& r) noexcept {
     const long k = samples_++;
-    if (!enabled_ || k < settings_.start_sample) return false;
+    if (!enabled_ || k < watch_from_) return false;
     bool alarm = false;
     double worst = 0.0;
     int worst_channel = -1;
     for (int i = 0; i < N; ++i) {
       if (!std::isfinite(r(i))) continue;
       const double f = filters_[static_cast<std::size_t>(i)].filter(r(i));
+      filtered_(i) = f;
       sum_(i) += f;
       sum_squares_(i) += f * f;
       count_(i) += 1.0;
       RunBaseline& base = baselines_[static_cast<std::size_t>(i)];
-      const double e = base.on() ? base.update(f, k - settings_.start_sample) : (f - settings_.mean(i)) * inv_scale_(i);
+      const double e = base.on() ? base.update(f, k - watch_from_) : (f - settings_.mean(i)) * inv_scale_(i);
       if (std::isnan(e)) continue;  // the baseline is still learning
       const double s = channels_[static_cast<std::size_t>(i)].update(e, settings_.kind, settings_.drift,
                                                                      settings_.window);
@@ -487,6 +503,9 @@ class FaultMonitor {
   }
 
   const Vector& statistic() const noexcept { return statistic_; }
+  /// Each channel's last watched finite residual after the notch stage (the residual itself
+  /// without one).
+  const Vector& filtered() const noexcept { return filtered_; }
   /// The largest statistic of each channel since reset (what calibration reads).
   const Vector& peak_statistic() const noexcept { return peak_; }
   /// Sums of the watched (finite, from start_sample on) residual samples after the notch stage
@@ -506,14 +525,22 @@ class FaultMonitor {
   long alarm_samples() const noexcept { return alarm_samples_; }
 
  private:
+  void restart_detectors() noexcept {
+    for (ChannelDetector& c : channels_) c.reset();
+    for (NotchCascade& f : filters_) f.reset();
+    for (RunBaseline& b : baselines_) b.reset();
+    statistic_.setZero();
+    filtered_.setZero();
+  }
+
   Settings settings_;
   Vector inv_scale_ = Vector::Ones();
   std::array<ChannelDetector, static_cast<std::size_t>(N)> channels_{};
   std::array<NotchCascade, static_cast<std::size_t>(N)> filters_{};
   std::array<RunBaseline, static_cast<std::size_t>(N)> baselines_{};
-  Vector statistic_ = Vector::Zero(), peak_ = Vector::Zero();
+  Vector statistic_ = Vector::Zero(), peak_ = Vector::Zero(), filtered_ = Vector::Zero();
   Vector sum_ = Vector::Zero(), sum_squares_ = Vector::Zero(), count_ = Vector::Zero();
-  long samples_ = 0, alarm_sample_ = -1, alarm_samples_ = 0;
+  long samples_ = 0, alarm_sample_ = -1, alarm_samples_ = 0, watch_from_ = 0;
   int alarm_channel_ = -1;
   bool enabled_ = false;
 };
@@ -524,9 +551,8 @@ namespace pi_robust {
 
 namespace detail {
 /// The notch settings of an offline call checked (one row per channel, at most kMaxNotches
-/// columns, entries 0 or in (0, pi); quality > 0), padded to kMaxNotches columns.
-inline Eigen::Matrix<double, Eigen::Dynamic, kMaxNotches> offline_notch(const Eigen::MatrixXd& notch, Eigen::Index n,
-                                                                       double quality) {
+/// columns), padded to kMaxNotches columns; the entries are checked by the monitor's configure.
+inline Eigen::Matrix<double, Eigen::Dynamic, kMaxNotches> offline_notch(const Eigen::MatrixXd& notch, Eigen::Index n) {
   Eigen::Matrix<double, Eigen::Dynamic, kMaxNotches> out =
       Eigen::Matrix<double, Eigen::Dynamic, kMaxNotches>::Zero(n, kMaxNotches);
   if (notch.size() == 0) return out;
@@ -534,81 +560,103 @@ inline Eigen::Matrix<double, Eigen::Dynamic, kMaxNotches> offline_notch(const Ei
     throw std::invalid_argument("notch must have one row per residual channel (" + std::to_string(n) + ") and at most " +
                                 std::to_string(kMaxNotches) + " columns");
   out.leftCols(notch.cols()) = notch;
-  MonitorSettings<1> probe;
-  probe.notch_quality = quality;
-  for (Eigen::Index i = 0; i < n; ++i) {
-    probe.notch = out.row(i);
-    check_monitor_settings(probe);
-  }
   return out;
+}
+
+/// Throws std::invalid_argument unless `restarts` are increasing sample indices >= 0.
+inline void check_restarts(const std::vector<long>& restarts) {
+  for (std::size_t j = 0; j < restarts.size(); ++j)
+    if (restarts[j] < 0 || (j > 0 && restarts[j] <= restarts[j - 1]))
+      throw std::invalid_argument("restarts must be increasing sample indices >= 0, got " +
+                                  std::to_string(restarts[j]) + " at position " + std::to_string(j));
+}
+
+/// Channel i of a recorded residual sequence fed through its own FaultMonitor<1> (the online
+/// monitor's arithmetic itself), restarted before the samples in `restarts`; after each
+/// sample k, `seen(k, monitor, watched)`.
+template <class Seen>
+void replay_channel(const Eigen::MatrixXd& residuals, Eigen::Index i, const MonitorSettings<1>& settings,
+                    const std::vector<long>& restarts, Seen&& seen) {
+  FaultMonitor<1> m;
+  m.configure(settings);
+  Eigen::Matrix<double, 1, 1> r;
+  std::size_t next = 0;
+  for (Eigen::Index k = 0; k < residuals.cols(); ++k) {
+    if (next < restarts.size() && restarts[next] == static_cast<long>(k)) {
+      m.restart();
+      ++next;
+    }
+    r(0) = residuals(i, k);
+    m.update(r);
+    seen(k, m, static_cast<long>(k) >= m.watch_from());
+  }
 }
 }  // namespace detail
 
-/// The residuals after the notch stage (rows: channels, columns: samples), offline, by the same
-/// arithmetic as FaultMonitor::update: each row through the cascade of its row of `notch`
-/// (radians per sample, 0: no section) from column `start_sample` on (the columns before it are
-/// returned as they are); a non-finite entry is passed through and leaves the cascade as it
-/// was. Allocates; throws std::invalid_argument for mismatched sizes or invalid settings.
+/// The residuals after the notch stage (rows: channels, columns: samples), offline, by
+/// FaultMonitor::update itself: each row through the cascade of its row of `notch` (radians per
+/// sample, 0: no section) from column `start_sample` on, the monitor restarted before the
+/// columns in `restarts` (increasing); a column the monitor does not watch (before
+/// start_sample, within start_sample after a restart) and a non-finite entry are returned as
+/// they are. Allocates; throws std::invalid_argument for mismatched sizes or invalid settings.
 inline Eigen::MatrixXd monitor_filter(const Eigen::MatrixXd& residuals, const Eigen::MatrixXd& notch,
-                                      double notch_quality, long start_sample) {
-  const auto theta = detail::offline_notch(notch, residuals.rows(), notch_quality);
+                                      double notch_quality, long start_sample,
+                                      const std::vector<long>& restarts = {}) {
+  const auto theta = detail::offline_notch(notch, residuals.rows());
+  detail::check_restarts(restarts);
   Eigen::MatrixXd out = residuals;
+  MonitorSettings<1> s;
+  s.notch_quality = notch_quality;
+  s.start_sample = start_sample;
   for (Eigen::Index i = 0; i < residuals.rows(); ++i) {
-    NotchCascade f;
-    f.configure(theta.row(i), notch_quality);
-    if (f.sections() == 0) continue;
-    for (Eigen::Index k = std::max<Eigen::Index>(start_sample, 0); k < residuals.cols(); ++k)
-      if (std::isfinite(residuals(i, k))) out(i, k) = f.filter(residuals(i, k));
+    s.notch = theta.row(i);
+    if (!(s.notch.array() != 0.0).any()) continue;  // no section: f = r
+    detail::replay_channel(residuals, i, s, restarts, [&](Eigen::Index k, const FaultMonitor<1>& m, bool watched) {
+      if (watched && std::isfinite(residuals(i, k))) out(i, k) = m.filtered()(0);
+    });
   }
   return out;
 }
 
 /// The statistics of a recorded residual sequence, offline (rows: channels, columns: samples),
-/// computed by the same arithmetic as FaultMonitor::update, so that an alarm found here from a
-/// log is the alarm the monitor raises online from the same samples: the notch stage
-/// (`notch`, `notch_quality`: see MonitorSettings; empty: none) and the detector from
-/// `start_sample`. Columns before `start_sample` are 0 (not watched). Not on the
-/// per-step path: allocates; throws std::invalid_argument for mismatched sizes or invalid
-/// settings.
+/// computed by FaultMonitor::update itself, so that an alarm found here from a log is the alarm
+/// the monitor raises online from the same samples: the notch stage (`notch`, `notch_quality`:
+/// see MonitorSettings; empty: none) or the baseline learned in the run, and the detector from
+/// `start_sample`, the monitor restarted before the columns in `restarts` (increasing: the
+/// reference changes, reference_change_samples). A column the monitor does not watch holds the
+/// statistic as it stands (0 before start_sample and after a restart). Not on the per-step
+/// path: allocates; throws std::invalid_argument for mismatched sizes or invalid settings.
 inline Eigen::MatrixXd monitor_statistics(const Eigen::MatrixXd& residuals, const Eigen::VectorXd& mean,
                                           const Eigen::VectorXd& scale, DetectorKind kind, double drift, int window,
                                           long start_sample, const Eigen::MatrixXd& notch = Eigen::MatrixXd(),
                                           double notch_quality = 1.0, long baseline_samples = 0,
-                                          double baseline_memory = 0.0) {
+                                          double baseline_memory = 0.0, const std::vector<long>& restarts = {}) {
   const Eigen::Index n = residuals.rows();
   if (mean.size() != n || scale.size() != n)
     throw std::invalid_argument("mean and scale must have one entry per residual channel (" + std::to_string(n) + ")");
-  MonitorSettings<1> probe;
-  probe.kind = kind;
-  probe.drift = drift;
-  probe.window = window;
-  probe.start_sample = start_sample;
-  probe.baseline_samples = baseline_samples;
-  probe.baseline_memory = baseline_memory;
-  check_monitor_settings(probe);
-  const auto theta = detail::offline_notch(notch, n, notch_quality);
-  for (Eigen::Index i = 0; i < n && baseline_samples > 0; ++i) {  // the baseline's own check, per channel
-    probe.notch = theta.row(i);
-    check_monitor_settings(probe);
-  }
-  const Eigen::MatrixXd filtered =
-      baseline_samples > 0 ? residuals : monitor_filter(residuals, notch, notch_quality, start_sample);
+  const auto theta = detail::offline_notch(notch, n);
+  detail::check_restarts(restarts);
+  MonitorSettings<1> s;
+  s.kind = kind;
+  s.drift = drift;
+  s.window = window;
+  s.start_sample = start_sample;
+  s.notch_quality = notch_quality;
+  s.baseline_samples = baseline_samples;
+  s.baseline_memory = baseline_memory;
   Eigen::MatrixXd out = Eigen::MatrixXd::Zero(n, residuals.cols());
   for (Eigen::Index i = 0; i < n; ++i) {
-    if (!(scale(i) > 0.0) || !std::isfinite(scale(i)) || !std::isfinite(mean(i)))
-      throw std::invalid_argument("scale must be finite and > 0 and mean finite (channel " + std::to_string(i) + ")");
-    ChannelDetector c;
-    RunBaseline base;
-    base.configure(theta.row(i), baseline_samples, baseline_memory);
-    const double inv = 1.0 / scale(i);
-    double s = 0.0;
-    for (Eigen::Index k = start_sample; k < residuals.cols(); ++k) {
-      const double r = filtered(i, k);
-      if (std::isfinite(r)) {
-        const double e = base.on() ? base.update(r, static_cast<long>(k) - start_sample) : (r - mean(i)) * inv;
-        if (!std::isnan(e)) s = c.update(e, kind, drift, window);
-      }
-      out(i, k) = s;
+    s.mean(0) = mean(i);
+    s.scale(0) = scale(i);
+    s.notch = theta.row(i);
+    try {
+      detail::replay_channel(residuals, i, s, restarts,
+                             [&](Eigen::Index k, const FaultMonitor<1>& m, bool) { out(i, k) = m.statistic()(0); });
+    } catch (const std::invalid_argument& e) {  // the monitor's own message, naming this channel
+      std::string what = e.what();
+      const auto at = what.find("channel 0");
+      if (at == std::string::npos) throw;
+      throw std::invalid_argument(what.replace(at, 9, "channel " + std::to_string(i)));
     }
   }
   return out;

@@ -688,6 +688,19 @@ class IoLinearizingController {
   /// std::invalid_argument for invalid settings. Resets the monitor.
   void set_monitor(const typename Monitor::Settings& settings) { monitor_.configure(settings); }
   void clear_monitor() noexcept { monitor_.disable(); }
+  /// The operating condition changed -- a new set-point commanded: the monitor's settling window
+  /// starts over at the next `step` (FaultMonitor::restart; what it has seen stays). The
+  /// simulation loops call it at each step of a reference signal; a loop of one's own calls it
+  /// where it changes the set-point. For Scalar = Lanes<W>: lane `lane`, or every lane (-1).
+  void restart_monitor(int lane = -1) noexcept {
+    if constexpr (is_lanes_v<Scalar>) {
+      for (int l = 0; l < lane_width_v<Scalar>; ++l)
+        if (lane < 0 || lane == l) detail::at(monitor_, l).restart();
+    } else {
+      (void)lane;
+      monitor_.restart();
+    }
+  }
   /// The fault monitor (for Scalar = Lanes<W>, one per lane).
   const Monitors& monitor() const noexcept { return monitor_; }
 

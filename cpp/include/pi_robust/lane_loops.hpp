@@ -96,6 +96,10 @@ class LaneGridReference {
     if (varying_ && j != j_) refill(j);
     return value_;
   }
+  /// Lane l's GridReference::change_samples.
+  std::vector<long> change_samples(int l, long every, double dt, long last) const {
+    return grids_[static_cast<std::size_t>(l)].change_samples(every, dt, last);
+  }
 
  private:
   PI_ROBUST_COLD void refill(long j) noexcept {
@@ -435,6 +439,18 @@ struct SampledLanes {
                            state_problem(lane_of(x, l), opt.max_abs_state, "the plant state")),
                     dead);
   }
+  /// The monitor of each lane whose next reference change is sample i / sample_every restarted.
+  PI_ROBUST_COLD void restart_monitors(const std::array<std::vector<long>, static_cast<std::size_t>(W)>& changes,
+                                       std::array<std::size_t, static_cast<std::size_t>(W)>& next, long i) {
+    for (int l = 0; l < W; ++l) {
+      const std::vector<long>& c = detail::at(changes, l);
+      std::size_t& n = detail::at(next, l);
+      if (n < c.size() && c[n] * opt.sample_every == i) {
+        ctrl.restart_monitor(l);
+        ++n;
+      }
+    }
+  }
   PI_ROBUST_COLD void complete(Mask& dead) const {
     for (int l = 0; l < W; ++l)
       if (!dead[l]) finish_lane(l, completed(group.steps), dead);
@@ -451,6 +467,14 @@ struct SampledLanes {
     Rk4<Model::NX, Lanes<W>> rk4;
     long next_sample = 0, apply_at = -1;
     Mask dead(false);
+    // each lane's reference steps restart its monitor's settling window (sampled_loop)
+    std::array<std::vector<long>, static_cast<std::size_t>(W)> changes;
+    std::array<std::size_t, static_cast<std::size_t>(W)> next_change{};
+    bool changing = false;
+    for (int l = 0; l < W; ++l) {
+      detail::at(changes, l) = refs.change_samples(l, opt.sample_every, h, steps / opt.sample_every);
+      changing = changing || !detail::at(changes, l).empty();
+    }
     for (long i = 0;; ++i) {
       const double t = static_cast<double>(i) * h;
       if (i == apply_at) u = u_pending;
@@ -460,6 +484,7 @@ struct SampledLanes {
         if (noisy || dropouts) corrupt(t, y_k);
         z_k = ctrl.observer_state();
         if (refs.varying()) ctrl.set_reference_state(refs.at(2 * i));
+        if (changing) restart_monitors(changes, next_change, i);
         if (opt.delay_steps == 0) {
           u = ctrl.step(y_k);
         } else {

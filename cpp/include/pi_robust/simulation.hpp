@@ -6,6 +6,7 @@
 
 #include <Eigen/Core>
 
+#include <algorithm>
 #include <cmath>
 #include <cstdint>
 #include <cstdio>
@@ -57,6 +58,7 @@ struct SimulationLog {
   double alarm_time = std::numeric_limits<double>::quiet_NaN();  ///< its first alarm [s]; NaN if none
   int alarm_channel = -1;  ///< the residual channel of that alarm; -1 if none
   long alarm_samples = 0;  ///< samples with some channel in alarm
+  std::vector<double> reference_changes;  ///< when the reference changed [s] (LoopOutcome)
 };
 
 namespace detail {
@@ -120,6 +122,27 @@ class GridReference {
     if (varying() && j != j_ && !grid_.changes_between(j_, j)) j_ = j;  // constants and raw steps: as they were
     if (varying() && j != j_) refresh(j);
     return value_;
+  }
+  /// The samples at which the reference changes -- where a fault monitor's settling window
+  /// starts over (FaultMonitor::restart): for every step, raw or shaped, of the signals at a time
+  /// s > 0, the first sample k of a loop sampled every `every` RK4 steps of `dt` (sample k at
+  /// t = (k every) dt, the loop's own arithmetic) with t >= s, up to sample `last`; increasing,
+  /// each once. Steps at or before t = 0 are the start, whose window is the monitor's
+  /// start_sample. Sines and tables are trajectories the loop tracks, not changes.
+  std::vector<long> change_samples(long every, double dt, long last) const {
+    std::vector<long> out;
+    const double period = static_cast<double>(every) * dt;
+    for (std::size_t c = 0; c < grid_.size(); ++c)
+      for (const Step& st : grid_.signal(c).steps()) {
+        if (!(st.time > 0.0) || st.time > static_cast<double>(last) * period) continue;
+        long k = std::max(1L, static_cast<long>(std::ceil(st.time / period)));
+        while (k > 1 && static_cast<double>((k - 1) * every) * dt >= st.time) --k;
+        while (static_cast<double>(k * every) * dt < st.time) ++k;
+        if (k <= last) out.push_back(k);
+      }
+    std::sort(out.begin(), out.end());
+    out.erase(std::unique(out.begin(), out.end()), out.end());
+    return out;
   }
 
  private:
@@ -232,6 +255,10 @@ struct LoopOutcome {
   double alarm_time = std::numeric_limits<double>::quiet_NaN();  ///< the fault monitor's first alarm [s]
   int alarm_channel = -1;  ///< its residual channel; -1 if none
   long alarm_samples = 0;  ///< samples with some channel in alarm
+  /// The instants [s] at which the reference changed (GridReference::change_samples: the
+  /// samples, or in continuous time the RK4 instants, first to see a step), up to where the
+  /// run got; in the sampled mode the monitor restarted at each.
+  std::vector<double> reference_changes;
 };
 
 namespace detail {
@@ -260,6 +287,7 @@ inline void finish_log(SimulationLog& log, const LoopOutcome& outcome, Eigen::In
   log.alarm_time = outcome.alarm_time;
   log.alarm_channel = outcome.alarm_channel;
   log.alarm_samples = outcome.alarm_samples;
+  log.reference_changes = outcome.reference_changes;
   if (outcome.diverged) truncate(log, recorded);
 }
 
@@ -429,6 +457,9 @@ LoopOutcome sampled_loop(const Model& plant, const IoLinearizingController<Model
   long next_sample = 0;
   typename Model::Input u_pending = Model::Input::Zero();  // computed, not yet applied (input_delay)
   long apply_at = -1;
+  // a reference step restarts the monitor's settling window at the first sample that sees it
+  const std::vector<long> changes = refs.change_samples(opt.sample_every, h, steps / opt.sample_every);
+  std::size_t next_change = 0;
   // the outcome with what the fault monitor saw (sample k of the monitor is at t = k * Ts)
   auto with_monitor = [&](LoopOutcome out) {
     const auto& mon = ctrl.monitor();
@@ -457,6 +488,10 @@ LoopOutcome sampled_loop(const Model& plant, const IoLinearizingController<Model
         if (t >= drop.start && t < drop.end) y_k(drop.channel) = std::numeric_limits<double>::quiet_NaN();
       z_k = ctrl.observer_state();
       if (refs.varying()) ctrl.set_reference_state(refs.at(2 * i));
+      if (next_change < changes.size() && changes[next_change] * opt.sample_every == i) {
+        ctrl.restart_monitor();
+        ++next_change;
+      }
       if (opt.delay_steps == 0) {
         u = ctrl.step(y_k);
       } else {
@@ -522,9 +557,15 @@ LoopOutcome run_closed_loop(const Model& plant, const IoLinearizingController<Mo
   detail::GridSignals<Model::ND> dist(disturbance, opt.dt);
   detail::GridReference<Ctrl, Model> refs(reference, controller, opt.dt);
   const detail::FaultedPlant<Model> faults(plant, plant_changes, opt.faults, opt.dt);
-  if (opt.sample_every == 0)
-    return detail::continuous_loop(plant, controller, dist, refs, x0, z0, opt, steps, sink, faults);
-  return detail::sampled_loop(plant, controller, dist, refs, x0, z0, opt, steps, sink, faults, monitor_out);
+  const long every = opt.sample_every > 0 ? opt.sample_every : 1;
+  const std::vector<long> changes = refs.change_samples(every, opt.dt, steps / every);
+  LoopOutcome out = opt.sample_every == 0
+                        ? detail::continuous_loop(plant, controller, dist, refs, x0, z0, opt, steps, sink, faults)
+                        : detail::sampled_loop(plant, controller, dist, refs, x0, z0, opt, steps, sink, faults,
+                                               monitor_out);
+  for (long k : changes)
+    if (k * every <= out.steps) out.reference_changes.push_back(static_cast<double>(k * every) * opt.dt);
+  return out;
 }
 
 namespace detail {

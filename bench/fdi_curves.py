@@ -1,0 +1,210 @@
+"""Issue 25, item 4: the fault monitor's figures of merit against fault size, measured.
+
+    python bench/fdi_curves.py [--system paper|dc_motor|both] [--calibration 200] [--faulty 20]
+                               [--fault-free 200] [--seed 5] [--out DIR]
+
+For each system, detector kind (threshold, CUSUM, GLR) and baseline (the fault-free population's
+mean and spread, or the baseline learned in the run, adapting: fdi.Detector's defaults otherwise,
+nothing declared), the detector is calibrated for a 1 % false-alarm rate on --calibration
+fault-free runs of plants drawn from the spread, then checked online (in the batch) on
+--fault-free new fault-free runs, and offline -- the same arithmetic as online -- on --faulty new
+plants per fault family and size:
+
+- the detection probability within the delay the issue asks (100 ms for biases, 200 ms for the
+  mass change) and the mean delay of those runs, against the fault size (the curves);
+- the isolation: named correctly, named wrongly (stated as certain), reported ambiguous, or not
+  named, at each size (``Detector.evaluate(..., isolate=True)``).
+
+Systems: "paper", issue 25's scenario -- the paper's loop sampled at 10 kHz under the paper's
+disturbances d = (5, 10 sin 5t, 20 sin 10t), m and k drawn within +-5 %, faults at 1.2 s, runs to
+1.5 s: a bias on u1 and the mass m changed from 0.5 kg. "dc_motor": the field-controlled DC motor
+of examples/fault_detection.py (load-torque step 0.2 at 0.5 s, J and b within +-5 %, faults at
+1.5 s, runs to 1.8 s): a bias of the field voltage u and of the speed sensor w.
+
+Writes (with --out) fdi_curves_<system>.json and fdi_curves_<system>.png, and prints the tables.
+"""
+
+import argparse
+import json
+import time
+from pathlib import Path
+
+import numpy as np
+
+import pi_robust as pr
+from pi_robust import faults as F
+from pi_robust import fdi
+from pi_robust.batch import Scenario, simulate_batch
+
+KINDS = ("threshold", "cusum", "glr")
+BASELINES = ("population", "run")
+
+
+def paper_case():
+    ctrl = pr.paper_controller()
+
+    def plant(rng):
+        return pr.ThreeMassChain(m=0.5 * rng.uniform(0.95, 1.05), k=217.0 * rng.uniform(0.95, 1.05))
+
+    onset = 1.2
+    return dict(
+        name="paper", title="the paper's loop (10 kHz, m and k within +-5 %)", ctrl=ctrl, plant=plant,
+        t_final=1.5, dt=1e-4, sample_time=1e-4, onset=onset,
+        disturbance=[pr.Constant(5.0), pr.Sine(10.0, 5.0), pr.Sine(20.0, 10.0)],
+        families={
+            "bias on u1 [N]": dict(sizes=[0.05, 0.1, 0.2, 0.3, 0.5, 1.0, 2.0], within=0.1,
+                                   make=lambda p, a: F.ActuatorBias("u1", a, onset), expected="ActuatorBias(u1)"),
+            "mass m: 0.5 kg + [kg]": dict(sizes=[0.01, 0.02, 0.05, 0.1, 0.2], within=0.2,
+                                          make=lambda p, a: F.ParameterChange("m", p.parameters["m"] + a, onset),
+                                          expected="ParameterChange(m)"),
+        })
+
+
+def dc_motor_case():
+    from pi_robust import systems
+
+    model = systems.field_controlled_dc_motor().compile(measured_states=["i_a"])
+    y0 = float(model.output(model.default_state)[0])
+    ctrl = pr.IoLinearizingController(model, [(-20.0, -20.0)], observer_bandwidth=200.0, reference=(y0 + 5.0,),
+                                      reference_shaper=5.0)
+
+    def plant(rng):
+        return model.with_parameters(J=0.02 * rng.uniform(0.95, 1.05), b=0.01 * rng.uniform(0.95, 1.05))
+
+    onset = 1.5
+    return dict(
+        name="dc_motor", title="the field-controlled DC motor (10 kHz, J and b within +-5 %)", ctrl=ctrl,
+        plant=plant, t_final=1.8, dt=1e-4, sample_time=1e-4, onset=onset, disturbance=[pr.Step(0.2, 0.5)],
+        families={
+            "bias of the field voltage u [V]": dict(sizes=[0.01, 0.02, 0.05, 0.1, 0.2, 0.5], within=0.1,
+                                                    make=lambda p, a: F.ActuatorBias("u", a, onset),
+                                                    expected="ActuatorBias(u)"),
+            "bias of the speed sensor w [rad/s]": dict(sizes=[0.01, 0.02, 0.05, 0.1, 0.2, 0.5], within=0.1,
+                                                       make=lambda p, a: F.SensorBias("w", a, onset),
+                                                       expected="SensorFault(w)"),
+        })
+
+
+def measure(case, calibration=200, faulty=20, fault_free=200, seed=5, alpha=0.01):
+    rng = np.random.default_rng(seed)
+    ctrl, ts, dt, t_final, onset = case["ctrl"], case["sample_time"], case["dt"], case["t_final"], case["onset"]
+    common = dict(disturbance=case["disturbance"], sample_time=ts)
+    cal = [Scenario(case["plant"](rng), ctrl, **common) for _ in range(calibration)]
+    new = [case["plant"](rng) for _ in range(fault_free)]
+    plants = [case["plant"](rng) for _ in range(faulty)]
+    t0 = time.perf_counter()
+    recorded = {fam: {a: [pr.simulate(p, ctrl, t_final=t_final, dt=dt, faults=[spec["make"](p, a)], **common)
+                          for p in plants] for a in spec["sizes"]} for fam, spec in case["families"].items()}
+    out = {"system": case["name"], "title": case["title"], "calibration_runs": calibration, "faulty_runs": faulty,
+           "fault_free_runs": fault_free, "false_alarm_rate": alpha, "onset": onset, "seed": seed,
+           "faulty_simulation_s": time.perf_counter() - t0, "detectors": {}}
+    for baseline in BASELINES:
+        for kind in KINDS:
+            t0 = time.perf_counter()
+            det = fdi.Detector(ctrl, kind, baseline=baseline).calibrate(cal, false_alarm_rate=alpha, t_final=t_final,
+                                                                        dt=dt)
+            check = simulate_batch([Scenario(p, ctrl, monitor=det, **common) for p in new], t_final=t_final, dt=dt,
+                                   settling_time=det.settling_time, progress=False)
+            row = {"false_alarms": int(np.isfinite(check.table["alarm_time"]).sum()), "families": {}}
+            for fam, spec in case["families"].items():
+                points = []
+                for a in spec["sizes"]:
+                    reports = [det.evaluate(r, fault_time=onset, isolate=True) for r in recorded[fam][a]]
+                    found = [r for r in reports if r.detected and r.delay is not None and r.delay <= spec["within"]]
+                    points.append({
+                        "size": a,
+                        "detected_within": len(found),
+                        "alarm_before_onset": sum(r.detected and r.delay is None for r in reports),
+                        "mean_delay_ms": 1e3 * float(np.mean([r.delay for r in found])) if found else None,
+                        "isolated_correctly": sum(r.fault == spec["expected"] for r in found),
+                        "isolated_wrongly": sum(r.fault is not None and r.fault != spec["expected"] for r in found),
+                        "ambiguous": sum(r.fault is None and r.isolation is not None and r.isolation.ambiguous
+                                         for r in found),
+                        "wrong_names": sorted({r.fault for r in found if r.fault not in (None, spec["expected"])}),
+                    })
+                row["families"][fam] = {"within_s": spec["within"], "expected": spec["expected"], "points": points}
+            row["seconds"] = time.perf_counter() - t0
+            out["detectors"][f"{kind}, {baseline}"] = row
+            print(f"  {case['name']}: {kind}, {baseline} baseline: {row['seconds']:.1f} s", flush=True)
+    return out
+
+
+def print_tables(out):
+    n = out["faulty_runs"]
+    print(f"\n{out['system']}: {out['title']}; {out['calibration_runs']} calibration runs for "
+          f"{out['false_alarm_rate']:g}, faults at {out['onset']} s in {n} new plants per size")
+    for fam in next(iter(out["detectors"].values()))["families"]:
+        row0 = next(iter(out["detectors"].values()))["families"][fam]
+        sizes = [p["size"] for p in row0["points"]]
+        print(f"\n{fam}, detected within {1e3 * row0['within_s']:.0f} ms of {n} (mean delay ms) "
+              f"[named correctly / wrongly / ambiguous]")
+        print("| detector, baseline | false alarms / " + str(out["fault_free_runs"]) + " | "
+              + " | ".join(f"{a:g}" for a in sizes) + " |")
+        print("| --- " * (2 + len(sizes)) + "|")
+        for name, row in out["detectors"].items():
+            cells = []
+            for p in row["families"][fam]["points"]:
+                d = "-" if p["mean_delay_ms"] is None else f"{p['mean_delay_ms']:.1f}"
+                cells.append(f"{p['detected_within']} ({d}) [{p['isolated_correctly']}/{p['isolated_wrongly']}/"
+                             f"{p['ambiguous']}]")
+            print(f"| {name} | {row['false_alarms']} | " + " | ".join(cells) + " |")
+
+
+def figure(out, path):
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fams = list(next(iter(out["detectors"].values()))["families"])
+    fig, axes = plt.subplots(2, len(fams), figsize=(5.2 * len(fams), 6.4), squeeze=False)
+    n = out["faulty_runs"]
+    for j, fam in enumerate(fams):
+        for i, (name, row) in enumerate(out["detectors"].items()):
+            pts = row["families"][fam]["points"]
+            sizes = [p["size"] for p in pts]
+            style = dict(color=f"C{i % 3}", ls="-" if name.endswith("run") else "--", marker="o", ms=3.5, lw=1.2,
+                         label=f"{name} ({row['false_alarms']} false alarms in {out['fault_free_runs']})")
+            axes[0, j].semilogx(sizes, [p["detected_within"] / n for p in pts], **style)
+            axes[1, j].loglog(sizes, [np.nan if p["mean_delay_ms"] is None else p["mean_delay_ms"] for p in pts],
+                              **style)
+        within = next(iter(out["detectors"].values()))["families"][fam]["within_s"]
+        axes[0, j].set_title(f"{fam}", fontsize=9)
+        axes[0, j].set_ylabel(f"detected within {1e3 * within:.0f} ms")
+        axes[0, j].axhline(0.95, color="0.5", lw=0.8, ls=":")
+        axes[0, j].set_ylim(-0.03, 1.03)
+        axes[1, j].set_ylabel("mean delay of those [ms]")
+        axes[1, j].set_xlabel("fault size")
+        for ax in axes[:, j]:
+            ax.grid(alpha=0.3, which="both")
+    axes[0, 0].legend(fontsize=6.5, loc="upper left")
+    fig.suptitle(f"{out['title']}: {out['calibration_runs']} calibration runs, false-alarm rate "
+                 f"{out['false_alarm_rate']:g}, {n} faulty runs per size; solid: baseline learned in the run, "
+                 "dashed: the population's", fontsize=8.5)
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    return path
+
+
+def main(argv=None):
+    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    parser.add_argument("--system", choices=["paper", "dc_motor", "both"], default="both")
+    parser.add_argument("--calibration", type=int, default=200)
+    parser.add_argument("--faulty", type=int, default=20)
+    parser.add_argument("--fault-free", type=int, default=200)
+    parser.add_argument("--seed", type=int, default=5)
+    parser.add_argument("--out", type=Path, default=None)
+    ns = parser.parse_args(argv)
+    for name in (["paper", "dc_motor"] if ns.system == "both" else [ns.system]):
+        case = paper_case() if name == "paper" else dc_motor_case()
+        out = measure(case, ns.calibration, ns.faulty, ns.fault_free, ns.seed)
+        print_tables(out)
+        if ns.out is not None:
+            ns.out.mkdir(parents=True, exist_ok=True)
+            (ns.out / f"fdi_curves_{name}.json").write_text(json.dumps(out, indent=1))
+            print("wrote", figure(out, ns.out / f"fdi_curves_{name}.png"))
+
+
+if __name__ == "__main__":
+    main()
