@@ -389,6 +389,8 @@ def test_collinear_signatures_are_ambiguous_never_one_of_them_certain(ctrl, faul
     (F.ActuatorGain("u2", 0.7, 1.0), "ActuatorGain(u2)"),
     (F.ParameterChange("k", 0.8 * 217.0, 1.0), "ParameterChange(k)"),
     (F.SensorBias("x3", 1e-3, 1.0), "SensorFault(x3)"),
+    # the signature test named this one ParameterChange(m) before the step test came first
+    (F.SensorBias("x1", 1e-3, 1.0), "SensorFault(x1)"),
 ])
 def test_detection_and_isolation_of_the_issue_faults(ctrl, fault_free, fault, expected):
     det = fdi.Detector(ctrl, "glr").calibrate(fault_free, false_alarm_rate=0.1)
@@ -412,17 +414,17 @@ def test_detection_and_isolation_of_the_issue_faults(ctrl, fault_free, fault, ex
         # -0.382; what is left, 1.0e-3, is the observer's estimation error (held to 10x that).
         assert theta == pytest.approx(derived_gain_theta(res, det, report.detection_time, 0.7), abs=1e-2)
     if expected.startswith("SensorFault"):
-        assert report.sensor == 2
+        assert f"SensorFault({ctrl.plant.measurement_names[report.sensor]})" == expected
         assert report.sensor_step > 0.9  # the step test: the bias is one jump of the measurement
 
 
 def test_an_innovation_that_grows_over_many_samples_is_no_sensor_fault(ctrl, fault_free):
     """The step test of SensorFault (fdi.SENSOR_STEP_FRACTION): watching x1's innovation alone,
-    a 2 N bias on u1 alarms there first, and no signature explains d^ alone; the innovation grew
+    a 2 N bias on u1 alarms there first, and no signature explains d^ alone; the innovation grows
     over many samples (the mass accelerates), its largest one-sample increment a small fraction
-    of its departure (0.15-0.18 measured), so no sensor fault is named -- before the test, 4 of
-    20 such runs in bench/fdi_isolation.py were named SensorFault(x1). The same fraction for a
-    1 mm bias of the x3 sensor is about 1."""
+    of its largest departure around the alarm (0.04 measured), so no sensor fault is named --
+    before the test, 4 of 20 such runs in bench/fdi_isolation.py were named SensorFault(x1). The
+    same fraction for a 1 mm bias of the x3 sensor is about 1."""
     det = fdi.Detector(ctrl, "glr", channels=["innovation:x1"]).calibrate(fault_free, false_alarm_rate=0.1)
     res = pr.simulate(pr.ThreeMassChain(m=0.51, k=212.0), ctrl, t_final=T_FINAL, dt=1e-4, sample_time=TS,
                       disturbance=D, faults=[F.ActuatorBias("u1", 2.0, 1.0)])
@@ -435,7 +437,8 @@ def test_an_innovation_that_grows_over_many_samples_is_no_sensor_fault(ctrl, fau
     k = int(np.flatnonzero(np.isclose(t, report.detection_time, rtol=0, atol=1e-9))[0])
     w = fdi.SENSOR_STEP_WINDOW
     x1 = r[det.channel_names.index("innovation:x1")]
-    expected = np.abs(np.diff(x1[k - w:k + 1])).max() / abs(x1[k] - x1[k - 2 * w:k - w].mean())
+    around = x1[k - w:k + w + 1]
+    expected = np.abs(np.diff(around)).max() / np.abs(around - x1[k - 2 * w:k - w].mean()).max()
     assert report.sensor_step == pytest.approx(expected, rel=1e-12)
 
 
@@ -728,6 +731,16 @@ def test_the_adapting_baseline_meets_the_issue_targets_with_nothing_declared(ctr
                       faults=[F.ParameterChange("m", 0.6, 1.2)])
     report = det.evaluate(res, fault_time=1.2)
     assert report.detected and report.detection_time == pytest.approx(res.info["monitor"]["alarm_time"], abs=1e-12)
+    # this detector alarms within a sample or two of a bias on u1, on x1's innovation: the step
+    # test looks past the alarm, so the innovation's growth is no sensor step (before, 5 of 6
+    # such 0.3 N runs were named SensorFault(x1)); a 1 mm bias of the x1 sensor is one
+    for p in spread(rng, 3):
+        for fault, step in ((F.ActuatorBias("u1", 0.3, 1.2), False), (F.SensorBias("x1", 1e-3, 1.2), True)):
+            res = pr.simulate(p, ctrl, t_final=T_FINAL, dt=TS, sample_time=TS, disturbance=D, faults=[fault])
+            report = det.evaluate(res, fault_time=1.2, isolate=True)
+            assert report.detected and report.residual == "innovation:x1" and report.delay < 0.002
+            assert (report.sensor_step > 0.9) if step else (report.sensor_step < 0.1), report.sensor_step
+            assert (report.fault == "SensorFault(x1)") == step, report.fault
     data = pr.load_design(ctrl.export_design(Path(tempfile.mkdtemp()) / "d.txt", TS, monitor=det))
     assert data["version"] == 6 and data["monitor_baseline_memory"][0] == pytest.approx(100.0)
     with pytest.raises(ValueError, match="memory"):

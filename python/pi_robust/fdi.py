@@ -135,14 +135,14 @@ MEMORY = 0.01
 MIN_STEP_PASSAGE = 0.1
 
 #: The step test of a sensor fault (:meth:`Detector.evaluate`): an innovation alarm is named a
-#: sensor fault only if at least this fraction of the innovation's departure happened in one
-#: sample (a measurement can jump; the plant's motion, which an actuator or a parameter fault
-#: changes, cannot).
+#: sensor fault if at least this fraction of the innovation's largest departure around the alarm
+#: happened in one sample (a measurement can jump; the plant's motion, which an actuator or a
+#: parameter fault changes, cannot).
 SENSOR_STEP_FRACTION = 0.5
 
 #: The samples of the step test's window (see SENSOR_STEP_FRACTION): the largest one-sample
-#: increment over the last SENSOR_STEP_WINDOW samples up to the alarm, against the departure from
-#: the mean of the SENSOR_STEP_WINDOW samples before them.
+#: increment over the SENSOR_STEP_WINDOW samples before the alarm and as many after it, against
+#: the largest departure there from the mean of the SENSOR_STEP_WINDOW samples before them.
 SENSOR_STEP_WINDOW = 32
 
 #: The smallest threshold: a statistic that was 0 in every fault-free run alarms when positive.
@@ -225,18 +225,20 @@ class FdiReport:
     isolation : Isolation or None
         The signature test (with ``evaluate(..., isolate=True)``).
     fault : str or None
-        The isolated fault (with ``isolate=True``): the best candidate of the signature test if
-        it explains at least `min_r2` (default 0.5) of the departure of d^ and no other comes
-        tied with it (within the margin, or collinear: ``isolation.ambiguous``); else, if an innovation raised the first
-        alarm, no signature explains the departure and the innovation passes the step test
-        (`sensor_step` >= SENSOR_STEP_FRACTION), ``SensorFault(<measured signal>)``; else None
-        (detected, not isolated: see ``isolation.tied``).
+        The isolated fault (with ``isolate=True``): ``SensorFault(<measured signal>)`` if an
+        innovation raised the first alarm and passes the step test (`sensor_step` >=
+        SENSOR_STEP_FRACTION: the measurement jumped, which no actuator or parameter fault makes
+        it do); else the best candidate of the signature test if it explains at least `min_r2`
+        (default 0.5) of the departure of d^ and no other comes tied with it (within the margin,
+        or collinear: ``isolation.ambiguous``); else None (detected, not isolated: see
+        ``isolation.tied``).
     sensor_step : float or None
         With ``isolate=True`` and an innovation's first alarm: the step test's value, the largest
-        one-sample increment of that innovation over the SENSOR_STEP_WINDOW samples up to the
-        alarm divided by its departure there from the mean of the window before (about 1 for a
-        sensor bias, which jumps; 0.08-0.18 measured for actuator faults on the paper's loop,
-        whose innovations grow over many samples).
+        one-sample increment of that innovation over the SENSOR_STEP_WINDOW samples before the
+        alarm and as many after it, divided by its largest departure there from the mean of the
+        window before (1.00 measured for sensor biases on the paper's loop, which jump; at most
+        0.04 for actuator biases, a 30 % loss on u2 and a mass change, whose innovations grow
+        over many samples, with either baseline).
     """
 
     detected: bool
@@ -908,10 +910,10 @@ class Detector:
                 # the windows of the step test begin where this stretch of watching began
                 unwatched = np.flatnonzero(~self._watched_samples(r.shape[1], self._period, restarts)[:k + 1])
                 step = _step_fraction(r[c], k, int(unwatched[-1]) + 1 if unwatched.size else 0)
-            if explained and not iso.ambiguous:
-                fault = iso.candidates[0][0]
-            elif not explained and step is not None and step >= SENSOR_STEP_FRACTION:
+            if step is not None and step >= SENSOR_STEP_FRACTION:
                 fault = f"SensorFault({self._controller.plant.measurement_names[sensor]})"
+            elif explained and not iso.ambiguous:
+                fault = iso.candidates[0][0]
         return FdiReport(True, detection, delay, channel, sensor, self._names[c], tuple(alarms), iso, fault, step)
 
     def isolate(self, result, *, after: float, window: float = 0.5, points: int = 400,
@@ -1056,20 +1058,24 @@ def _measured_states(plant) -> List[int]:
 
 def _step_fraction(r: np.ndarray, k: int, start: int) -> float:
     """The step test of one residual row `r` at the alarm sample `k` (see SENSOR_STEP_FRACTION):
-    the largest |r_j - r_(j-1)| for j in (k - W, k] over |r_k - mean(r over [k - 2W, k - W))|,
-    the windows cut at the first watched sample `start`; non-finite samples are left out; 0 when
-    there is no departure or no sample to compare with."""
+    the largest |r_j - r_(j-1)| for j in (k - W, k + W] over the largest |r_j - mean(r over
+    [k - 2W, k - W))| for j in [k - W, k + W], the windows cut at the first watched sample
+    `start` and the end of the run; non-finite samples are left out; 0 when there is no
+    departure or no sample to compare with. (Looking past the alarm: a detector that alarms
+    within a sample or two of an actuator fault sees an innovation that has only just begun to
+    grow, most of it in "one sample".)"""
     w = SENSOR_STEP_WINDOW
     lo = max(k - w, start)
-    recent = r[lo:k + 1]
+    around = r[lo:k + w + 1]
     before = r[max(k - 2 * w, start):lo]
     before = before[np.isfinite(before)]
-    inc = np.diff(recent)
+    inc = np.diff(around)
     inc = inc[np.isfinite(inc)]
-    if before.size == 0 or inc.size == 0 or not np.isfinite(r[k]):
+    departure = np.abs(around - before.mean()) if before.size else np.zeros(0)
+    departure = departure[np.isfinite(departure)]
+    if inc.size == 0 or departure.size == 0 or not departure.max() > 0:
         return 0.0
-    departure = abs(float(r[k] - before.mean()))
-    return float(np.abs(inc).max() / departure) if departure > 0 else 0.0
+    return float(np.abs(inc).max() / departure.max())
 
 
 def _step_passage(frequencies, quality: float) -> Tuple[float, float]:
