@@ -1,6 +1,6 @@
 """How often the signature test names the wrong fault as certain (issue 25, item 3), with the
-collinearity rule (``collinearity=0.95``, the default) and without it (``collinearity=1.0``: the
-R^2 margin alone), on issue 25's scenario: the paper's loop sampled at 10 kHz under the paper's
+collinearity rule (``collinearity=fdi.COLLINEARITY``, 0.9, the default) and without it
+(``collinearity=1.0``: the R^2 margin alone), on issue 25's scenario: the paper's loop sampled at 10 kHz under the paper's
 disturbances, plants with m and k drawn within +-5 %, a GLR detector calibrated for 1 % false
 alarms, faults at t = 1.2 s in new plants from the same spread.
 
@@ -26,6 +26,7 @@ FAULTS = {
     "2 N bias on u1": (F.ActuatorBias("u1", 2.0, ONSET), "ActuatorBias(u1)"),
     "30 % loss on u2": (F.ActuatorGain("u2", 0.7, ONSET), "ActuatorGain(u2)"),
     "mass 0.5 -> 0.6 kg": (F.ParameterChange("m", 0.6, ONSET), "ParameterChange(m)"),
+    "1 mm bias of the x2 sensor": (F.SensorBias("x2", 1e-3, ONSET), "SensorFault(x2)"),
 }
 
 
@@ -40,7 +41,7 @@ def main(runs: int = 120, faulty: int = 10, seed: int = 1) -> dict:
                                               false_alarm_rate=0.01, t_final=T_FINAL, dt=1e-4)
     out = {}
     for name, (fault, truth) in FAULTS.items():
-        counts = {rule: collections.Counter() for rule in (0.95, 1.0)}
+        counts = {rule: collections.Counter() for rule in (fdi.COLLINEARITY, 1.0)}
         for p in plants(faulty):
             res = pr.simulate(p, ctrl, t_final=T_FINAL, dt=1e-4, sample_time=TS, disturbance=D, faults=[fault])
             for rule in counts:

@@ -295,8 +295,9 @@ def test_a_reference_step_restarts_the_settling_window(ctrl, fault_free):
     # the lane loops (fault-free runs) restart each lane at its own steps: the monitor's peaks of
     # the runs one by one, bit for bit
     cases = [stepped(1.0), stepped(1.3), ctrl, stepped(2.15)]
-    batch = lambda lanes: simulate_batch([Scenario(plant, c, disturbance=D, sample_time=TS, monitor=det) for c in cases],
-                                         t_final=2.6, dt=1e-4, settling_time=0.5, progress=False, lanes=lanes)
+    batch = lambda lanes: simulate_batch(
+        [Scenario(plant, c, disturbance=D, sample_time=TS, monitor=det) for c in cases], t_final=2.6, dt=1e-4,
+        settling_time=0.5, progress=False, lanes=lanes)
     lanes, alone = batch(4), batch(1)
     assert list(lanes.info["lane_width"]) == [4] * 4 and list(alone.info["lane_width"]) == [1] * 4
     np.testing.assert_array_equal(lanes.info["monitor"]["peak_statistic"], alone.info["monitor"]["peak_statistic"])
@@ -391,6 +392,7 @@ def test_collinear_signatures_are_ambiguous_never_one_of_them_certain(ctrl, faul
     (F.SensorBias("x3", 1e-3, 1.0), "SensorFault(x3)"),
     # the signature test named this one ParameterChange(m) before the step test came first
     (F.SensorBias("x1", 1e-3, 1.0), "SensorFault(x1)"),
+    (F.SensorBias("x2", 1e-3, 1.0), "SensorFault(x2)"),
 ])
 def test_detection_and_isolation_of_the_issue_faults(ctrl, fault_free, fault, expected):
     det = fdi.Detector(ctrl, "glr").calibrate(fault_free, false_alarm_rate=0.1)
@@ -416,6 +418,7 @@ def test_detection_and_isolation_of_the_issue_faults(ctrl, fault_free, fault, ex
     if expected.startswith("SensorFault"):
         assert f"SensorFault({ctrl.plant.measurement_names[report.sensor]})" == expected
         assert report.sensor_step > 0.9  # the step test: the bias is one jump of the measurement
+        assert f"SensorBias({expected[12:-1]})" not in report.isolation.refuted
 
 
 def test_an_innovation_that_grows_over_many_samples_is_no_sensor_fault(ctrl, fault_free):
@@ -432,6 +435,9 @@ def test_an_innovation_that_grows_over_many_samples_is_no_sensor_fault(ctrl, fau
     assert report.detected and report.residual == "innovation:x1" and report.delay < 0.05
     assert 0.0 < report.sensor_step < fdi.SENSOR_STEP_FRACTION / 2
     assert report.fault is None
+    # no innovation jumped: every sensor-bias candidate is refuted, none ranked
+    assert report.isolation.refuted == ("SensorBias(x1)", "SensorBias(x2)", "SensorBias(x3)")
+    assert report.isolation.candidates == ()
     # the fraction against its definition, from the recorded innovation
     t, r = det.residuals(res)
     k = int(np.flatnonzero(np.isclose(t, report.detection_time, rtol=0, atol=1e-9))[0])
@@ -701,36 +707,52 @@ def test_the_run_baseline_in_the_design_file_and_bad_arguments(tmp_path, ctrl, f
                                     5)
 
 
+def fault_name(fault) -> str:
+    """The name Detector.evaluate gives an injected fault when it isolates it."""
+    return {"ActuatorBias": "ActuatorBias(u1)", "ParameterChange": "ParameterChange(m)"}[type(fault).__name__]
+
+
 def test_the_adapting_baseline_meets_the_issue_targets_with_nothing_declared(ctrl):
-    """Issue 25's targets, nothing declared, 1 % false alarms on 200 fault-free runs of the
-    spread: ``baseline="run"`` with its defaults (an adapting level, memory 0.01 s, watched from
-    0.1 s after the settling time) finds the 2 N bias on u1 within 100 ms and the mass change
-    0.5 -> 0.6 kg within 200 ms in at least 19 of 20 new plants each (measured with the threshold
-    detector: 19 and 20 of 20, median delays 0.1 and 4.6 ms; 0 false alarms in 200), where the
-    population comparison finds the mass change in none; new fault-free runs stay within the
-    rate; the monitor's first alarm is the offline evaluation's."""
+    """Issue 25's table re-run against its targets, nothing declared, 1 % false alarms: plants of
+    the spread, faults at 1.2 s in 20 new plants, runs to 1.8 s. ``baseline="run"`` with its
+    defaults (an adapting level, memory 0.01 s, watched from 0.1 s after the settling time),
+    threshold and GLR detectors: the 2 N bias on u1 within 100 ms and the mass change 0.5 -> 0.6
+    kg within 200 ms in at least 19 of 20 runs each (bench/fdi_curves.py measured 20 of 20 for
+    both, and for biases down to 0.05 N), where the population comparison finds the mass change
+    in none; wrong isolation stated as certain in at most 1 of 20 (measured 0: the bias and the
+    mass change are collinear there, reported ambiguous); at most 6 alarms in 200 new fault-free
+    runs (measured 3; P(>= 7) is 0.5 % at the 1 % rate); the online first alarm is the offline
+    evaluation's, run by run."""
+    t_final = 1.8
     rng = np.random.default_rng(3)
     calibration = [Scenario(p, ctrl, sample_time=TS, disturbance=D) for p in spread(rng, 200)]
-    det = fdi.Detector(ctrl, "threshold", baseline="run")
-    det.calibrate(calibration, false_alarm_rate=0.01, t_final=T_FINAL, dt=TS)
-    settings = det.monitor_settings(TS)
-    assert det.memory == fdi.MEMORY == 0.01 and det.learning_time == 0.1
-    assert settings.baseline_samples == 1000 and settings.baseline_memory == pytest.approx(100.0)
-    found = {}
-    for name, fault, within in (("bias", F.ActuatorBias("u1", 2.0, 1.2), 0.1),
-                                ("mass", F.ParameterChange("m", 0.6, 1.2), 0.2)):
-        out = simulate_batch([Scenario(p, ctrl, sample_time=TS, disturbance=D, monitor=det, faults=[fault])
-                              for p in spread(rng, 20)], t_final=T_FINAL, dt=TS, settling_time=1.0, progress=False)
-        at = out.table["alarm_time"]
-        found[name] = int((np.isfinite(at) & (at >= 1.2 - 1e-12) & (at <= 1.2 + within + 1e-12)).sum())
-    assert found["bias"] >= 19 and found["mass"] >= 19, found
-    healthy = simulate_batch([Scenario(p, ctrl, sample_time=TS, disturbance=D, monitor=det) for p in spread(rng, 100)],
-                             t_final=T_FINAL, dt=TS, settling_time=1.0, progress=False)
-    assert int(np.isfinite(healthy.table["alarm_time"]).sum()) <= 4
-    res = pr.simulate(spread(rng, 1)[0], ctrl, t_final=T_FINAL, dt=TS, sample_time=TS, disturbance=D, monitor=det,
-                      faults=[F.ParameterChange("m", 0.6, 1.2)])
-    report = det.evaluate(res, fault_time=1.2)
-    assert report.detected and report.detection_time == pytest.approx(res.info["monitor"]["alarm_time"], abs=1e-12)
+    faults = {"bias": (F.ActuatorBias("u1", 2.0, 1.2), 0.1), "mass": (F.ParameterChange("m", 0.6, 1.2), 0.2)}
+    plants = {name: spread(rng, 20) for name in faults}
+    healthy = spread(rng, 200)
+    detectors = {}
+    for kind in ("threshold", "glr"):
+        det = detectors[kind] = fdi.Detector(ctrl, kind, baseline="run")
+        det.calibrate(calibration, false_alarm_rate=0.01, t_final=t_final, dt=TS)
+        if kind == "threshold":
+            settings = det.monitor_settings(TS)
+            assert det.memory == fdi.MEMORY == 0.01 and det.learning_time == 0.1
+            assert settings.baseline_samples == 1000 and settings.baseline_memory == pytest.approx(100.0)
+        for name, (fault, within) in faults.items():
+            found = wrong = 0
+            for p in plants[name]:
+                res = pr.simulate(p, ctrl, t_final=t_final, dt=TS, sample_time=TS, disturbance=D, monitor=det,
+                                  faults=[fault])
+                report = det.evaluate(res, fault_time=1.2, isolate=True)
+                online = res.info["monitor"]["alarm_time"]
+                assert (online is None and not report.detected) or online == pytest.approx(report.detection_time,
+                                                                                          abs=1e-12)
+                found += report.detected and report.delay is not None and report.delay <= within + 1e-12
+                wrong += report.fault is not None and report.fault != fault_name(fault)
+            assert found >= 19 and wrong <= 1, (kind, name, found, wrong)
+        out = simulate_batch([Scenario(p, ctrl, sample_time=TS, disturbance=D, monitor=det) for p in healthy],
+                             t_final=t_final, dt=TS, settling_time=1.0, progress=False)
+        assert int(np.isfinite(out.table["alarm_time"]).sum()) <= 6, kind
+    det, rng = detectors["threshold"], np.random.default_rng(4)
     # this detector alarms within a sample or two of a bias on u1, on x1's innovation: the step
     # test looks past the alarm, so the innovation's growth is no sensor step (before, 5 of 6
     # such 0.3 N runs were named SensorFault(x1)); a 1 mm bias of the x1 sensor is one
@@ -741,6 +763,12 @@ def test_the_adapting_baseline_meets_the_issue_targets_with_nothing_declared(ctr
             assert report.detected and report.residual == "innovation:x1" and report.delay < 0.002
             assert (report.sensor_step > 0.9) if step else (report.sensor_step < 0.1), report.sensor_step
             assert (report.fault == "SensorFault(x1)") == step, report.fault
+    # an alarm at the run's last sample: no signature to fit after it, the step test still decides
+    res = pr.simulate(spread(rng, 1)[0], ctrl, t_final=T_FINAL, dt=TS, sample_time=TS, disturbance=D,
+                      faults=[F.SensorBias("x1", 1e-3, T_FINAL)])
+    report = det.evaluate(res, fault_time=T_FINAL, isolate=True)
+    assert report.detection_time == pytest.approx(T_FINAL, abs=1e-12) and report.isolation.candidates == ()
+    assert report.fault == "SensorFault(x1)" and report.sensor_step > 0.9
     data = pr.load_design(ctrl.export_design(Path(tempfile.mkdtemp()) / "d.txt", TS, monitor=det))
     assert data["version"] == 6 and data["monitor_baseline_memory"][0] == pytest.approx(100.0)
     with pytest.raises(ValueError, match="memory"):

@@ -66,8 +66,8 @@ from .monitoring import DETECTORS, MonitorSettings
 from .result import SimulationResult
 
 __all__ = ["Detector", "FdiReport", "Alarm", "Isolation", "DETECTORS", "SETTLING_FRACTION", "design_settling_time",
-           "NOTCH_QUALITY", "MIN_STEP_PASSAGE", "SENSOR_STEP_FRACTION", "SENSOR_STEP_WINDOW", "BASELINES",
-           "LEARNING_TIME", "MEMORY"]
+           "NOTCH_QUALITY", "MIN_STEP_PASSAGE", "SENSOR_STEP_FRACTION", "SENSOR_STEP_WINDOW", "COLLINEARITY",
+           "BASELINES", "LEARNING_TIME", "MEMORY"]
 
 #: What is left of the slowest closed-loop mode's start-up transient when the monitor starts
 #: watching by default (:func:`design_settling_time`).
@@ -145,6 +145,14 @@ SENSOR_STEP_FRACTION = 0.5
 #: the largest departure there from the mean of the SENSOR_STEP_WINDOW samples before them.
 SENSOR_STEP_WINDOW = 32
 
+#: The squared cosine from which the signature test counts two candidates' signatures as
+#: collinear in a run (:meth:`Detector.isolate`): it cannot tell them apart, whatever their R^2.
+#: Measured on issue 25's scenario (a 2 N bias on u1 in 20 plants of the spread, 2026-12-24): the
+#: mass change's and the bias's signatures have squared cosines 0.939-0.964 there, so 0.95 split
+#: the pair and named the mass change as certain in 2 of 20 runs; at 0.9 they stay tied. The
+#: signatures a 30 % loss on u2 is told apart from have at most 0.38.
+COLLINEARITY = 0.9
+
 #: The smallest threshold: a statistic that was 0 in every fault-free run alarms when positive.
 _TINY = 1e-300
 
@@ -175,7 +183,10 @@ class Isolation:
     overlaps: Tuple[float, ...] = ()
     #: the squared cosine from which two signatures count as collinear: the test cannot tell such
     #: candidates apart in this run, whatever their R^2 (noise and model error decide the order)
-    collinearity: float = 0.95
+    collinearity: float = COLLINEARITY
+    #: SensorBias candidates refuted by the step test: a bias of a sensor that an observer
+    #: watches makes its innovation jump, and theirs did not around the alarm (not ranked)
+    refuted: Tuple[str, ...] = ()
 
     @property
     def best(self) -> Optional[str]:
@@ -623,6 +634,12 @@ class Detector:
             watch_from[k:] = k + start
         return np.arange(samples) >= watch_from
 
+    def _step_test(self, row: np.ndarray, k: int, restarts: Sequence[int], period: float) -> float:
+        """The step test (SENSOR_STEP_FRACTION) of one residual row, sampled every `period`, at
+        sample `k`, its windows beginning where that stretch of watching began."""
+        unwatched = np.flatnonzero(~self._watched_samples(row.size, period, restarts)[:k + 1])
+        return _step_fraction(row, k, int(unwatched[-1]) + 1 if unwatched.size else 0)
+
     def _filtered(self, r: np.ndarray, period: float, where: str, restarts: Sequence[int] = ()) -> np.ndarray:
         """Residuals (channels x samples) after the notch stage, from the settling time on (and
         again from the settling time after each restart), by the monitor's own arithmetic (r
@@ -641,7 +658,8 @@ class Detector:
         t, r, restarts = self._residuals(result)
         return t, self._statistics(r, self._period, restarts=restarts)
 
-    def _statistics(self, r: np.ndarray, period: float, mean=None, scale=None, restarts: Sequence[int] = ()) -> np.ndarray:
+    def _statistics(self, r: np.ndarray, period: float, mean=None, scale=None,
+                    restarts: Sequence[int] = ()) -> np.ndarray:
         return _core.monitor_statistics(np.ascontiguousarray(r), self._mean if mean is None else mean,
                                         self._scale if scale is None else scale, DETECTORS[self._kind],
                                         self._drift, self._window, self._start_sample(period),
@@ -851,7 +869,7 @@ class Detector:
 
     def evaluate(self, result, *, fault_time: Optional[float] = None, isolate: bool = False,
                  min_r2: float = 0.5, margin: float = 0.01, candidates: Optional[Sequence[str]] = None,
-                 collinearity: float = 0.95) -> FdiReport:
+                 collinearity: float = COLLINEARITY) -> FdiReport:
         """Run the detectors over a recorded run (see :class:`FdiReport`).
 
         Parameters
@@ -869,7 +887,7 @@ class Detector:
             The R^2 lead the best signature needs over the next one.
         candidates : sequence of str, optional
             The fault families the signature test considers (see :meth:`isolate`).
-        collinearity : float, default 0.95
+        collinearity : float, default COLLINEARITY (0.9)
             The squared cosine from which two signatures count as collinear in the run: such
             candidates are tied (ambiguous), whatever their R^2 (see :meth:`isolate`).
         """
@@ -903,13 +921,15 @@ class Detector:
         iso, fault, step = None, None, None
         if isolate:
             min_r2 = real(min_r2, "min_r2")
-            iso = self.isolate(result, after=detection, margin=margin, candidates=candidates,
-                               collinearity=collinearity)
+            if np.count_nonzero(np.asarray(result.t) >= detection - 1e-12) >= 2:
+                iso = self.isolate(result, after=detection, margin=margin, candidates=candidates,
+                                   collinearity=collinearity)
+            else:  # an alarm at the run's last sample: nothing after it to fit a signature to
+                iso = Isolation((), real(margin, "margin", nonnegative=True), (), (),
+                                real(collinearity, "collinearity", nonnegative=True))
             explained = bool(iso.candidates) and iso.candidates[0][1] >= min_r2
             if sensor is not None:
-                # the windows of the step test begin where this stretch of watching began
-                unwatched = np.flatnonzero(~self._watched_samples(r.shape[1], self._period, restarts)[:k + 1])
-                step = _step_fraction(r[c], k, int(unwatched[-1]) + 1 if unwatched.size else 0)
+                step = self._step_test(r[c], k, restarts, self._period)
             if step is not None and step >= SENSOR_STEP_FRACTION:
                 fault = f"SensorFault({self._controller.plant.measurement_names[sensor]})"
             elif explained and not iso.ambiguous:
@@ -918,7 +938,7 @@ class Detector:
 
     def isolate(self, result, *, after: float, window: float = 0.5, points: int = 400,
                 parameters: Optional[Sequence[str]] = None, candidates: Optional[Sequence[str]] = None,
-                margin: float = 0.01, collinearity: float = 0.95) -> Isolation:
+                margin: float = 0.01, collinearity: float = COLLINEARITY) -> Isolation:
         """The signature test: which candidate fault explains the departure of d^ after `after`.
 
         Over [after, after + window] (at most `points` samples), the departure Delta(t) = d^(t) -
@@ -932,6 +952,11 @@ class Detector:
         - ``ActuatorBias(u_j)``: E^+ (df/du_j);
         - ``SensorBias(x_i)`` for a measured state x_i: E^+ (df/dx_i) (the model evaluated at a
           displaced state; theta: minus the bias).
+
+        A sensor bias makes the innovation of that sensor jump, if an observer watches it: a
+        ``SensorBias(x_i)`` candidate whose innovation fails the step test around `after` (the
+        largest one-sample increment under SENSOR_STEP_FRACTION of the largest departure, see
+        :attr:`FdiReport.sensor_step`) is refuted (``Isolation.refuted``) and not ranked.
 
         Candidates are ranked by ``R^2 = 1 - |Delta - theta s_h|^2 / |Delta|^2``. `candidates`
         restricts the families (e.g. ``["ParameterChange"]``: which parameter changed, the
@@ -954,7 +979,7 @@ class Detector:
         sel = sel[np.unique(np.linspace(0, sel.size - 1, min(points, sel.size)).round().astype(int))]
         # the signatures come from what the monitor knows: the controller's nominal model (the
         # true plant's parameters, recorded in the result, are not used)
-        nominal = plant = self._controller.plant
+        nominal = self._controller.plant
         params = nominal.parameters
         names = list(nominal.parameters) if parameters is None else list(parameters)
         families = ("ParameterChange", "ActuatorGain", "ActuatorBias", "SensorBias")
@@ -969,40 +994,22 @@ class Detector:
         for p in names:
             if p not in params:
                 raise ValueError(f"parameters: the plant has no parameter {p!r}; valid: {sorted(params)}")
-        nu, nd = nominal.n_inputs, nominal.n_disturbances
-        x_hat, u = np.asarray(result.x_hat)[:, sel], np.asarray(result.u)[:, sel]
-        delta = (np.asarray(result.d_hat)[:, sel] - self._mean[:nd, None]) / self._scale[:nd, None]
-        measured_states = _measured_states(nominal)
-        shifted = {p: _with_parameters(nominal, {**params, p: params[p] + _step(params[p])}) for p in names}
-        sig: Dict[str, np.ndarray] = {}
-        for key in ([f"ParameterChange({p})" for p in names] + [f"ActuatorGain({nominal.input_names[j]})" for j in range(nu)]
-                    + [f"ActuatorBias({nominal.input_names[j]})" for j in range(nu)]
-                    + [f"SensorBias({nominal.state_names[i]})" for i in measured_states]):
-            sig[key] = np.zeros((nd, sel.size))
-        zero_d = np.zeros(nd)
-        for n in range(sel.size):
-            x, uu = x_hat[:, n], u[:, n]
-            f0 = plant.dynamics(x, uu, zero_d)
-            e_mat = np.column_stack([plant.dynamics(x, uu, np.eye(nd)[i]) - f0 for i in range(nd)])
-            pinv = np.linalg.pinv(e_mat)
-            for p in names:
-                dp = shifted[p].parameters[p] - params[p]
-                sig[f"ParameterChange({p})"][:, n] = pinv @ (shifted[p].dynamics(x, uu, zero_d) - f0) / dp
-            for j in range(nu):
-                du = np.zeros(nu)
-                du[j] = 1.0
-                g = pinv @ (plant.dynamics(x, uu + du, zero_d) - f0)
-                sig[f"ActuatorGain({nominal.input_names[j]})"][:, n] = g * uu[j]
-                sig[f"ActuatorBias({nominal.input_names[j]})"][:, n] = g
-            for i in measured_states:
-                h = 1e-6 * max(1.0, abs(x[i]))
-                xs = x.copy()
-                xs[i] += h
-                sig[f"SensorBias({nominal.state_names[i]})"][:, n] = pinv @ (plant.dynamics(xs, uu, zero_d) - f0) / h
+        nd = nominal.n_disturbances
+        delta, sig = self._signatures(result, sel, names)
+        refuted = []
+        if "SensorBias" in chosen:
+            ts, r, restarts = self._residuals(result)
+            period = self._sampling(result)[0]
+            k = int(np.searchsorted(ts, after - 1e-12))
+            for i in _measured_states(nominal):
+                if i in self._coords and k < ts.size:
+                    c = self._nd + self._coords.index(i)
+                    if self._step_test(r[c], k, restarts, period) < SENSOR_STEP_FRACTION:
+                        refuted.append(f"SensorBias({nominal.state_names[i]})")
         total = float(np.sum(delta**2))
         ranking, untestable, weighted = [], [], {}
         for key, s in sig.items():
-            if key.split("(")[0] not in chosen:
+            if key.split("(")[0] not in chosen or key in refuted:
                 continue
             s = s / self._scale[:nd, None]
             ss = float(np.sum(s * s))
@@ -1020,7 +1027,47 @@ class Detector:
         if ranking:
             top = weighted[ranking[0][0]]
             overlaps = tuple(float(np.sum(weighted[c[0]] * top)) ** 2 for c in ranking)
-        return Isolation(tuple(ranking), margin, tuple(untestable), overlaps, collinearity)
+        return Isolation(tuple(ranking), margin, tuple(untestable), overlaps, collinearity, tuple(refuted))
+
+    def _signatures(self, result, sel, names):
+        """(Delta, signatures) at the records `sel` of a run: the departure of d^ from the
+        fault-free mean over the fault-free spread, and per candidate its signature (see
+        :meth:`isolate`; the parameter changes of `names`)."""
+        nominal = plant = self._controller.plant
+        params = nominal.parameters
+        nu, nd = nominal.n_inputs, nominal.n_disturbances
+        x_hat, u = np.asarray(result.x_hat)[:, sel], np.asarray(result.u)[:, sel]
+        delta = (np.asarray(result.d_hat)[:, sel] - self._mean[:nd, None]) / self._scale[:nd, None]
+        measured_states = _measured_states(nominal)
+        shifted = {p: _with_parameters(nominal, {**params, p: params[p] + _step(params[p])}) for p in names}
+        inputs = range(nu)
+        sig: Dict[str, np.ndarray] = {}
+        for key in ([f"ParameterChange({p})" for p in names]
+                    + [f"ActuatorGain({nominal.input_names[j]})" for j in inputs]
+                    + [f"ActuatorBias({nominal.input_names[j]})" for j in inputs]
+                    + [f"SensorBias({nominal.state_names[i]})" for i in measured_states]):
+            sig[key] = np.zeros((nd, sel.size))
+        zero_d = np.zeros(nd)
+        for n in range(sel.size):
+            x, uu = x_hat[:, n], u[:, n]
+            f0 = plant.dynamics(x, uu, zero_d)
+            e_mat = np.column_stack([plant.dynamics(x, uu, np.eye(nd)[i]) - f0 for i in range(nd)])
+            pinv = np.linalg.pinv(e_mat)
+            for p in names:
+                dp = shifted[p].parameters[p] - params[p]
+                sig[f"ParameterChange({p})"][:, n] = pinv @ (shifted[p].dynamics(x, uu, zero_d) - f0) / dp
+            for j in inputs:
+                du = np.zeros(nu)
+                du[j] = 1.0
+                g = pinv @ (plant.dynamics(x, uu + du, zero_d) - f0)
+                sig[f"ActuatorGain({nominal.input_names[j]})"][:, n] = g * uu[j]
+                sig[f"ActuatorBias({nominal.input_names[j]})"][:, n] = g
+            for i in measured_states:
+                h = 1e-6 * max(1.0, abs(x[i]))
+                xs = x.copy()
+                xs[i] += h
+                sig[f"SensorBias({nominal.state_names[i]})"][:, n] = pinv @ (plant.dynamics(xs, uu, zero_d) - f0) / h
+        return delta, sig
 
     # ---- persistence ------------------------------------------------------------------------
 
