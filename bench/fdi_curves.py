@@ -83,9 +83,9 @@ def dc_motor_case():
         plant=plant, t_final=3.2, dt=1e-4, sample_time=1e-4, onset=onset, disturbance=[pr.Step(0.2, 0.5)],
         noise=[0.05, 0.05],  # sensor noise, std of w [rad/s] and i_a [A]: without it the settled loop is exact
         families={
-            "bias of the field voltage u [V]": dict(sizes=[0.01, 0.02, 0.05, 0.1, 0.2, 0.5], within=0.1,
-                                                    make=lambda p, a: F.ActuatorBias("u", a, onset),
-                                                    expected="ActuatorBias(u)"),
+            "bias of the field voltage u [V] (1.34 V at the operating point)": dict(
+                sizes=[0.02, 0.05, 0.1, 0.2, 0.5, 1.0], within=0.1, make=lambda p, a: F.ActuatorBias("u", a, onset),
+                expected="ActuatorBias(u)"),
             "bias of the speed sensor w [rad/s]": dict(sizes=[0.05, 0.1, 0.2, 0.5, 1.0, 2.0], within=0.1,
                                                        make=lambda p, a: F.SensorBias("w", a, onset),
                                                        expected="SensorFault(w)"),
@@ -109,6 +109,7 @@ def measure(case, calibration=200, faulty=20, fault_free=200, seed=5, alpha=0.01
                 for fam, spec in case["families"].items()}
     out = {"system": case["name"], "title": case["title"], "calibration_runs": calibration, "faulty_runs": faulty,
            "fault_free_runs": fault_free, "false_alarm_rate": alpha, "onset": onset, "seed": seed,
+           "sample_time": ts, "measurement_noise": case.get("noise"),
            "faulty_simulation_s": time.perf_counter() - t0, "declared_frequencies": declared, "detectors": {}}
     for baseline in BASELINES:
         for kind in KINDS:
@@ -174,7 +175,8 @@ def figure(out, path):
     import matplotlib.ticker
 
     fams = list(next(iter(out["detectors"].values()))["families"])
-    fig, axes = plt.subplots(2, len(fams), figsize=(5.2 * len(fams), 7.0), squeeze=False)
+    fig, axes = plt.subplots(2, len(fams), figsize=(5.2 * len(fams), 7.0), squeeze=False, sharex="col")
+    floor = 0.5e3 * out.get("sample_time", 1e-4)  # an alarm at the onset sample drawn at half a sample
     n = out["faulty_runs"]
     for j, fam in enumerate(fams):
         for i, (name, row) in enumerate(out["detectors"].items()):
@@ -183,14 +185,14 @@ def figure(out, path):
             style = dict(color=f"C{i % 3}", ls="-" if name.endswith("run") else "--", marker="o", ms=3.5, lw=1.2,
                          label=f"{name} ({row['false_alarms']} false alarms in {out['fault_free_runs']})")
             axes[0, j].semilogx(sizes, [p["detected_within"] / n for p in pts], **style)
-            axes[1, j].loglog(sizes, [np.nan if p["mean_delay_ms"] is None else p["mean_delay_ms"] for p in pts],
-                              **style)
+            axes[1, j].loglog(sizes, [np.nan if p["mean_delay_ms"] is None else max(p["mean_delay_ms"], floor)
+                                      for p in pts], **style)
         within = next(iter(out["detectors"].values()))["families"][fam]["within_s"]
         axes[0, j].set_title(f"{fam}", fontsize=9)
         axes[0, j].set_ylabel(f"detected within {1e3 * within:.0f} ms")
         axes[0, j].axhline(0.95, color="0.5", lw=0.8, ls=":")
         axes[0, j].set_ylim(-0.03, 1.03)
-        axes[1, j].set_ylabel("mean delay of those [ms]")
+        axes[1, j].set_ylabel("mean delay of those [ms]\n(half a sample: at the onset sample)", fontsize=8)
         axes[1, j].set_xlabel("fault size")
         for ax in axes[:, j]:
             ax.grid(alpha=0.3, which="both")
@@ -217,7 +219,8 @@ def main(argv=None):
     parser.add_argument("--seed", type=int, default=5)
     parser.add_argument("--out", type=Path, default=None)
     parser.add_argument("--declared", type=str, default="",
-                        help="disturbance frequencies [rad/s] the detectors are told, comma-separated (the paper's: 5,10)")
+                        help="disturbance frequencies [rad/s] the detectors are told, comma-separated "
+                             "(the paper's: 5,10)")
     ns = parser.parse_args(argv)
     for name in (["paper", "dc_motor"] if ns.system == "both" else [ns.system]):
         case = paper_case() if name == "paper" else dc_motor_case()

@@ -245,6 +245,45 @@ def test_the_disturbance_estimate_is_solved_by_loops_where_the_rank_allows():
     assert "completeOrthogonal" not in mechanical and "colPivHouseholderQr" not in mechanical
 
 
+def test_the_small_solves_at_the_batch_parts_own_flags(tmp_path, monkeypatch):
+    """least_squares and min_norm_solve (pi_robust/least_squares.hpp) compiled with the flags of a
+    generated model's batch part at their default optimization (-O3, NDEBUG: the test session
+    builds its models at -O1), against numpy on random systems of every shape a generated model
+    solves. g++ 12.2 once miscompiled the 1 x 1 least squares there (the right-hand side's
+    reflection dropped: -b / a), which flipped a DC motor's d^ between simulate and
+    simulate_batch."""
+    monkeypatch.delenv("PI_ROBUST_OPTIMIZATION", raising=False)
+    flags = [f for f in codegen._part_flags("batch_pi") if f not in ("-shared", "-fPIC")]
+    assert "-O3" in flags and "-DNDEBUG" in flags
+    rng = np.random.default_rng(11)
+    lines, expected = [], []
+    shapes = [("least_squares", r, c) for r, c in ((1, 1), (2, 1), (2, 2), (3, 1), (3, 2), (3, 3), (4, 2))]
+    shapes += [("min_norm_solve", r, c) for r, c in ((1, 2), (1, 3), (2, 3), (2, 5))]
+    for n, (fn, r, c) in enumerate(shapes):
+        for trial in range(3):
+            a, b = rng.normal(size=(r, c)) * 10.0 ** rng.uniform(-2, 2), rng.normal(size=r) * 100.0
+            if trial == 0 and r == c == 1:
+                a = np.array([[-25.0]])  # the DC motor's M E, negative
+            values = ", ".join(repr(float(v)) for v in a.ravel())
+            rhs = ", ".join(repr(float(v)) for v in b)
+            # (the comma initializer fills row by row)
+            lines.append(f"  {{ Eigen::Matrix<double, {r}, {c}> m; m << {values};\n"
+                         f"    Eigen::Matrix<double, {r}, 1> b; b << {rhs};\n"
+                         f"    const auto x = pi_robust::{fn}<{r}, {c}>(m, b);\n"
+                         f"    for (int i = 0; i < {c}; ++i) std::printf(\"%.17g\\n\", x(i)); }}")
+            expected.append(np.linalg.lstsq(a, b, rcond=None)[0])
+    source = ("#include <pi_robust/least_squares.hpp>\n#include <cstdio>\nint main() {\n" + "\n".join(lines)
+              + "\n}\n")
+    (tmp_path / "solve.cpp").write_text(source)
+    exe = tmp_path / "solve"
+    includes = [f"-I{d}" for d in codegen.include_dirs()]
+    subprocess.run(codegen._compiler() + flags + includes + [str(tmp_path / "solve.cpp"), "-o", str(exe)],
+                   check=True, capture_output=True, text=True)
+    got = np.array([float(v) for v in subprocess.run([str(exe)], check=True, capture_output=True,
+                                                     text=True).stdout.split()])
+    np.testing.assert_allclose(got, np.concatenate(expected), rtol=1e-9, atol=1e-12)
+
+
 @pytest.mark.parametrize("name", ["quadrotor", "unicycle", "dc_motor", "magnetic_levitation", "quadruple_tank"])
 def test_the_generated_disturbance_solve_is_numpy_s_minimum_norm_least_squares(compiled, name):
     """The generated code's solve of eta = M(x) E d (the zero rows and columns of M E taken out,

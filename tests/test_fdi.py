@@ -575,6 +575,20 @@ def test_declared_frequencies_alarm_online_where_offline_and_calibrate_alike(ctr
         dt=1e-4)
     np.testing.assert_allclose(b.mean, det.mean, rtol=1e-6, atol=1e-12)
     np.testing.assert_allclose(b.thresholds, det.thresholds, rtol=1e-5)
+    # the signature test weighs d^ by the raw residuals' spread, not the filtered one: with or
+    # without a declaration, and from results or scenarios, the same weights
+    np.testing.assert_allclose(det._isolation_scale, raw.std(axis=1), rtol=1e-9)
+    np.testing.assert_allclose(det._isolation_mean, raw.mean(axis=1), rtol=1e-9, atol=1e-15)
+    np.testing.assert_allclose(b._isolation_scale, det._isolation_scale, rtol=1e-6)
+    np.testing.assert_allclose(b._isolation_mean, det._isolation_mean, rtol=1e-6, atol=1e-12)
+    plain = fdi.Detector(ctrl, "glr").calibrate(fault_free, false_alarm_rate=0.1)
+    np.testing.assert_allclose(plain._isolation_scale, plain.scale, rtol=1e-12)
+    np.testing.assert_allclose(plain._isolation_scale, det._isolation_scale, rtol=1e-12)
+    np.testing.assert_allclose(plain._isolation_mean, det._isolation_mean, rtol=1e-12, atol=1e-15)
+    # so the signature test is the same with or without the declaration
+    worse = pr.simulate(pr.ThreeMassChain(m=0.51, k=212.0), ctrl, t_final=1.8, dt=1e-4, sample_time=TS,
+                        disturbance=D, faults=[F.ActuatorBias("u1", 2.0, 1.2)])
+    assert det.isolate(worse, after=1.2015) == plain.isolate(worse, after=1.2015)
     out = simulate_batch([Scenario(pr.ThreeMassChain(m=0.51, k=212.0), ctrl, disturbance=D, sample_time=TS,
                                    monitor=det, faults=faulty)], t_final=1.3, dt=1e-4, settling_time=1.0,
                          progress=False)

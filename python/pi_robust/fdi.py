@@ -386,6 +386,8 @@ class Detector:
         self._notch = self._declared_frequencies(disturbance_frequencies)
         self._mean = np.zeros(n)
         self._scale = np.ones(n)
+        # the raw residuals' fault-free mean and spread (before any notch stage): the signature test's
+        self._isolation_mean, self._isolation_scale = np.zeros(n), np.ones(n)
         self._threshold = np.full(n, np.inf)
         self._period: Optional[float] = None   # the residual sample period of the calibration runs
         self._sampled: Optional[bool] = None  # calibrated on sampled (True) or continuous (False) runs
@@ -732,12 +734,12 @@ class Detector:
             raise ValueError(f"fault_free_runs: {len(runs)} runs cannot support false_alarm_rate={alpha!r}: it "
                              f"needs at least {needed} runs (ceil((1 - alpha) / alpha))")
         if all(isinstance(r, Scenario) for r in runs):
-            peaks, period, mean, scale = self._peaks_from_scenarios(runs, t_final, dt, threads)
+            peaks, period, mean, scale, raw_mean, raw = self._peaks_from_scenarios(runs, t_final, dt, threads)
             sampled = True
         elif any(isinstance(r, Scenario) for r in runs):
             raise TypeError("fault_free_runs mixes Scenario and SimulationResult entries")
         else:
-            peaks, period, sampled, mean, scale = self._peaks_from_results(runs)
+            peaks, period, sampled, mean, scale, raw_mean, raw = self._peaks_from_results(runs)
         watched = self._watched & (scale > 0) & np.isfinite(scale)
         if not watched.any():
             raise ValueError("fault_free_runs: no watched residual channel varies in these runs (all spreads are "
@@ -753,6 +755,8 @@ class Detector:
         q = float(np.sort(scores)[k - 1])
         self._mean = mean
         self._scale = np.where(watched, scale, 1.0)
+        self._isolation_mean = np.where(np.isfinite(raw_mean), raw_mean, 0.0)
+        self._isolation_scale = np.where((raw > 0) & np.isfinite(raw), raw, 1.0)
         self._threshold = np.where(watched, np.maximum(q * norm, _TINY), np.inf)
         self._period, self._sampled = float(period), bool(sampled)
         self._calibration = {"runs": n, "false_alarm_rate": alpha, "order_statistic": k, "score_threshold": q,
@@ -784,11 +788,13 @@ class Detector:
         with np.errstate(invalid="ignore"):
             mean = np.nanmean(pooled, axis=1)
             scale = np.nanstd(pooled, axis=1)
+            unfiltered = np.hstack([res[:, watched] for res, _, watched in residuals])
+            raw_mean, raw = np.nanmean(unfiltered, axis=1), np.nanstd(unfiltered, axis=1)
         mean = np.where(np.isfinite(mean), mean, 0.0)
         safe = np.where((scale > 0) & np.isfinite(scale), scale, 1.0)
         peaks = np.array([self._statistics(res, period, mean, safe, restarts)[:, watched].max(axis=1)
                           for res, restarts, watched in residuals])
-        return peaks, period, sampled, mean, np.where(np.isfinite(scale), scale, 0.0)
+        return peaks, period, sampled, mean, np.where(np.isfinite(scale), scale, 0.0), raw_mean, raw
 
     def _peaks_from_scenarios(self, scenarios, t_final, dt, threads):
         if t_final is None or dt is None:
@@ -825,11 +831,21 @@ class Detector:
         var = data["residual_sum_squares"].sum(axis=0) / np.maximum(count, 1) - mean**2
         scale = np.sqrt(np.maximum(var, 0.0))
         safe = np.where(scale > 0, scale, 1.0)
+        raw_mean, raw = mean, scale  # the raw residuals' moments: these are, unless a notch stage ran
+        if self._notch.size and self._baseline == "population":
+            probe = self._provisional(settings(np.zeros(n), np.ones(n)), period)
+            probe._notch = self._declared_frequencies(None)
+            out = simulate_batch([_with_monitor(s, probe) for s in scenarios], t_final=t_final, dt=dt,
+                                 threads=threads, settling_time=0.0, progress=False)
+            data = out.info["monitor"]
+            count = np.maximum(data["residual_count"].sum(axis=0), 1)
+            raw_mean = data["residual_sum"].sum(axis=0) / count
+            raw = np.sqrt(np.maximum(data["residual_sum_squares"].sum(axis=0) / count - raw_mean**2, 0.0))
         # pass 2: the statistics' peaks with the fault-free normalization
         probe = self._provisional(settings(mean, safe), period)
         out = simulate_batch([_with_monitor(s, probe) for s in scenarios], t_final=t_final, dt=dt, threads=threads,
                              settling_time=0.0, progress=False)  # (the tracking metrics are not used)
-        return out.info["monitor"]["peak_statistic"], period, mean, scale
+        return out.info["monitor"]["peak_statistic"], period, mean, scale, raw_mean, raw
 
     def _provisional(self, settings: dict, period: float) -> "Detector":
         d = copy.copy(self)
@@ -943,8 +959,10 @@ class Detector:
 
         Over [after, after + window] (at most `points` samples), the departure Delta(t) = d^(t) -
         mean of the fault-free runs is fitted, channel by channel weighted by the fault-free
-        spread, by theta * s_h(t) for each candidate h, with s_h the change of the equivalent
-        disturbance per unit fault at the estimated state x^(t) and input u(t):
+        spread -- both of the raw residuals, before any notch stage: the same test whether
+        disturbance frequencies were declared or not -- by theta * s_h(t) for each candidate h,
+        with s_h the change of the equivalent disturbance per unit fault at the estimated state
+        x^(t) and input u(t):
 
         - ``ParameterChange(p)``: E^+ (f(x^, u; p + dp) - f(x^, u; p)) / dp (f the dynamics of the
           controller's nominal model, E = df/dd its disturbance input matrix);
@@ -1011,7 +1029,7 @@ class Detector:
         for key, s in sig.items():
             if key.split("(")[0] not in chosen or key in refuted:
                 continue
-            s = s / self._scale[:nd, None]
+            s = s / self._isolation_scale[:nd, None]
             ss = float(np.sum(s * s))
             if not ss > 1e-24 * max(total, 1e-300):
                 untestable.append(key)
@@ -1037,7 +1055,8 @@ class Detector:
         params = nominal.parameters
         nu, nd = nominal.n_inputs, nominal.n_disturbances
         x_hat, u = np.asarray(result.x_hat)[:, sel], np.asarray(result.u)[:, sel]
-        delta = (np.asarray(result.d_hat)[:, sel] - self._mean[:nd, None]) / self._scale[:nd, None]
+        delta = (np.asarray(result.d_hat)[:, sel] - self._isolation_mean[:nd, None]) / \
+            self._isolation_scale[:nd, None]
         measured_states = _measured_states(nominal)
         shifted = {p: _with_parameters(nominal, {**params, p: params[p] + _step(params[p])}) for p in names}
         inputs = range(nu)

@@ -24,10 +24,19 @@ template <int R, int C, int N>
 void householder_columns(Eigen::Matrix<double, R, N>& a, Eigen::Matrix<double, C, 1>& diag,
                          Eigen::Matrix<double, C, 1>& vv, Eigen::Matrix<int, C, 1>& row) noexcept {
   static_assert(N >= C, "householder_columns: the columns to triangularize are the first C of N");
+  // The entries through a plain pointer and the storage's own strides, not Eigen's a(i, j): with
+  // a(i, j), g++ 12.2 at -O3 with Eigen's assertions off (NDEBUG: the generated models' batch
+  // parts) dropped the reflection of the right-hand side of the 1 x 1 case (least_squares<1, 1>
+  // returned -b / a; correct at -O2, at -O3 with -fno-tree-vrp or with assertions on). Found
+  // 2026-12-24 as a sign flip of a DC motor's d^ between simulate and simulate_batch;
+  // tests/test_codegen.py checks the solves at the batch parts' own flags.
+  double* const data = a.data();
+  const Eigen::Index rs = a.rowStride(), cs = a.colStride();
+  auto at = [&](int i, int j) -> double& { return data[i * rs + j * cs]; };
   double scale = 0.0;
   for (int k = 0; k < C; ++k) {
     double s = 0.0;
-    for (int i = 0; i < R; ++i) s += a(i, k) * a(i, k);
+    for (int i = 0; i < R; ++i) s += at(i, k) * at(i, k);
     scale = std::fmax(scale, std::sqrt(s));
   }
   const double tol = 1e-12 * scale;
@@ -37,18 +46,18 @@ void householder_columns(Eigen::Matrix<double, R, N>& a, Eigen::Matrix<double, C
     diag(k) = vv(k) = 0.0;
     if (p >= R) continue;
     double s = 0.0;
-    for (int i = p; i < R; ++i) s += a(i, k) * a(i, k);
+    for (int i = p; i < R; ++i) s += at(i, k) * at(i, k);
     const double norm = std::sqrt(s);
     if (!(norm > tol)) continue;
-    const double alpha = a(p, k) > 0.0 ? -norm : norm;
-    a(p, k) -= alpha;  // v = a(p:, k) - alpha e_p, in place
+    const double alpha = at(p, k) > 0.0 ? -norm : norm;
+    at(p, k) -= alpha;  // v = a(p:, k) - alpha e_p, in place
     double v2 = 0.0;
-    for (int i = p; i < R; ++i) v2 += a(i, k) * a(i, k);
+    for (int i = p; i < R; ++i) v2 += at(i, k) * at(i, k);
     for (int j = k + 1; j < N; ++j) {
       double dot = 0.0;
-      for (int i = p; i < R; ++i) dot += a(i, k) * a(i, j);
+      for (int i = p; i < R; ++i) dot += at(i, k) * at(i, j);
       const double f = 2.0 * dot / v2;
-      for (int i = p; i < R; ++i) a(i, j) -= f * a(i, k);
+      for (int i = p; i < R; ++i) at(i, j) -= f * at(i, k);
     }
     diag(k) = alpha;
     vv(k) = v2;
