@@ -32,6 +32,7 @@ tables.
 
 import argparse
 import json
+import sys
 import time
 from pathlib import Path
 
@@ -67,16 +68,12 @@ def paper_case():
 
 
 def dc_motor_case():
-    from pi_robust import systems
+    # the example's motor, design and plant spread (examples/fault_detection.py), its own faults here
+    sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "examples"))
+    import fault_detection
 
-    model = systems.field_controlled_dc_motor().compile(measured_states=["i_a"])
-    y0 = float(model.output(model.default_state)[0])
-    ctrl = pr.IoLinearizingController(model, [(-20.0, -20.0)], observer_bandwidth=200.0, reference=(y0 + 5.0,),
-                                      reference_shaper=5.0)
-
-    def plant(rng):
-        return model.with_parameters(J=0.02 * rng.uniform(0.95, 1.05), b=0.01 * rng.uniform(0.95, 1.05))
-
+    example = fault_detection.dc_motor_case()
+    ctrl, plant = example["ctrl"], example["plant"]
     onset = 2.6  # after the design's settling time (2.25 s: the 5 rad/s shaper) and the run baseline's warm-up
     return dict(
         name="dc_motor", title="the field-controlled DC motor (10 kHz, J and b within +-5 %)", ctrl=ctrl,

@@ -150,7 +150,8 @@ def figure(detector, recorded, case, path):
         if report.detected:
             ax.axvline(report.detection_time, color="C3", lw=1.2, label="alarm")
             what = report.fault or ("not isolated: " + " / ".join(report.isolation.tied))
-            ax.text(report.detection_time, 3.0, f"  alarm +{1e3 * report.delay:.1f} ms: {what}", color="C3", fontsize=8)
+            when = "before the fault" if report.delay is None else f"+{1e3 * report.delay:.1f} ms"
+            ax.text(report.detection_time, 3.0, f"  alarm {when}: {what}", color="C3", fontsize=8)
         ax.set_ylim(1e-3, 1e2)
         ax.set_ylabel("statistic / threshold")
         ax.set_title(label, fontsize=9)
