@@ -310,6 +310,17 @@ def test_a_reference_step_restarts_the_settling_window(ctrl, fault_free):
     # a step 50 ms before a fault hides it: its window is still running (the price of the restart)
     hidden = run(stepped(2.15), faults=[F.ActuatorBias("u1", 2.0, 2.2)])
     assert hidden.info["monitor"]["alarm_time"] is None and not det.evaluate(hidden).detected
+    # a loop of one's own restarts the core's monitor where it changes the set-point
+    settings = det.monitor_settings(TS)
+    core = ctrl.to_core(TS)
+    y0 = np.zeros(3)
+    core.reset(y0)
+    settings.install(core)
+    for _ in range(25):
+        core.step(y0)
+    assert core.monitor["samples"] == 25 and core.monitor["watch_from"] == settings.start_sample
+    core.restart_monitor()
+    assert core.monitor["watch_from"] == 25 + settings.start_sample and core.monitor["samples"] == 25
 
 
 def test_calibration_from_scenarios_equals_calibration_from_results(ctrl, fault_free):
