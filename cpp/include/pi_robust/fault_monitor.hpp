@@ -450,7 +450,7 @@ class FaultMonitor {
   /// its detectors, notch stages and baselines started afresh (the baseline learned again). What
   /// it has seen stays: the first alarm, the peaks, the residual moments, the sample count. The
   /// simulation loops call it at every step of a reference signal after the start
-  /// (reference_change_samples); a C++ loop calls it where it commands a new set-point.
+  /// (GridReference::change_samples); a C++ loop calls it where it commands a new set-point.
   void restart() noexcept {
     restart_detectors();
     watch_from_ = samples_ + settings_.start_sample;
@@ -623,7 +623,7 @@ inline Eigen::MatrixXd monitor_filter(const Eigen::MatrixXd& residuals, const Ei
 /// the monitor raises online from the same samples: the notch stage (`notch`, `notch_quality`:
 /// see MonitorSettings; empty: none) or the baseline learned in the run, and the detector from
 /// `start_sample`, the monitor restarted before the columns in `restarts` (increasing: the
-/// reference changes, reference_change_samples). A column the monitor does not watch holds the
+/// reference changes, GridReference::change_samples). A column the monitor does not watch holds the
 /// statistic as it stands (0 before start_sample and after a restart). Not on the per-step
 /// path: allocates; throws std::invalid_argument for mismatched sizes or invalid settings.
 inline Eigen::MatrixXd monitor_statistics(const Eigen::MatrixXd& residuals, const Eigen::VectorXd& mean,
