@@ -16,8 +16,9 @@ fault-free operation. This module turns that into a monitor an engineer can cali
   on ``|e|``, a two-sided CUSUM with drift nu, or a GLR test for a mean change of unknown size and
   onset within a window of W samples (``fault_monitor.hpp`` states the formulas);
 - **a baseline learned in the run** (``baseline="run"``): e is instead the departure from a level
-  and the declared sinusoids fitted in the run itself over a learning window and frozen, over the
-  fit's residual spread -- a change in the run, not a departure from other runs;
+  and the declared sinusoids fitted in the run itself -- by default adapting (each sample against
+  the fit of the samples before it, over its own running spread), or over a learning window and
+  frozen (``memory=None``) -- a change in the run, not a departure from other runs;
 - **calibration** from fault-free runs for a stated false-alarm rate alpha (the probability that
   a fault-free run raises an alarm): each run's peak statistic per channel, normalized by the
   channel's median peak, gives one score per run, and the threshold is the
@@ -387,6 +388,7 @@ class Detector:
         self._mean = np.zeros(n)
         self._scale = np.ones(n)
         # the raw residuals' fault-free mean and spread (before any notch stage): the signature test's
+        # weights (calibrate sets them)
         self._isolation_mean, self._isolation_scale = np.zeros(n), np.ones(n)
         self._threshold = np.full(n, np.inf)
         self._period: Optional[float] = None   # the residual sample period of the calibration runs
@@ -815,37 +817,36 @@ class Detector:
                 raise ValueError(f"fault_free_runs[{i}] is a scenario of another model or observer than this "
                                  "detector's")
         n = len(self._names)
-        settings = lambda mean, scale: {"mean": mean, "scale": scale, "threshold": np.full(n, np.inf)}
-        # pass 1: raw residual moments
-        probe = self._provisional(settings(np.zeros(n), np.ones(n)), period)
-        out = simulate_batch([_with_monitor(s, probe) for s in scenarios], t_final=t_final, dt=dt, threads=threads,
-                             settling_time=0.0, progress=False)  # (the tracking metrics are not used)
-        data = out.info["monitor"]
-        if np.any(out.table["diverged"]):
-            bad = int(np.flatnonzero(out.table["diverged"])[0])
-            raise ValueError(f"fault_free_runs[{bad}] diverged: {out.table['message'][bad]}")
-        count = data["residual_count"].sum(axis=0)
-        if np.any(count[self._watched] == 0):
-            raise ValueError(f"fault_free_runs have no sample after settling_time = {self._settling!r} s")
-        mean = data["residual_sum"].sum(axis=0) / np.maximum(count, 1)
-        var = data["residual_sum_squares"].sum(axis=0) / np.maximum(count, 1) - mean**2
-        scale = np.sqrt(np.maximum(var, 0.0))
-        safe = np.where(scale > 0, scale, 1.0)
-        raw_mean, raw = mean, scale  # the raw residuals' moments: these are, unless a notch stage ran
-        if self._notch.size and self._baseline == "population":
-            probe = self._provisional(settings(np.zeros(n), np.ones(n)), period)
-            probe._notch = self._declared_frequencies(None)
+
+        def run(mean, scale, notch=True):
+            """The scenarios with a provisional monitor (no threshold): its final state per run."""
+            probe = self._provisional({"mean": mean, "scale": scale, "threshold": np.full(n, np.inf)}, period)
+            if not notch:
+                probe._notch = self._declared_frequencies(None)
             out = simulate_batch([_with_monitor(s, probe) for s in scenarios], t_final=t_final, dt=dt,
-                                 threads=threads, settling_time=0.0, progress=False)
-            data = out.info["monitor"]
+                                 threads=threads, settling_time=0.0, progress=False)  # (metrics unused)
+            if np.any(out.table["diverged"]):
+                bad = int(np.flatnonzero(out.table["diverged"])[0])
+                raise ValueError(f"fault_free_runs[{bad}] diverged: {out.table['message'][bad]}")
+            return out.info["monitor"]
+
+        def moments(data):
+            """The watched residuals' mean and spread over all runs, from the monitors' sums."""
             count = np.maximum(data["residual_count"].sum(axis=0), 1)
-            raw_mean = data["residual_sum"].sum(axis=0) / count
-            raw = np.sqrt(np.maximum(data["residual_sum_squares"].sum(axis=0) / count - raw_mean**2, 0.0))
+            mean = data["residual_sum"].sum(axis=0) / count
+            return mean, np.sqrt(np.maximum(data["residual_sum_squares"].sum(axis=0) / count - mean**2, 0.0))
+
+        # pass 1: the moments of what the statistic sees (after the notch stage, if any)
+        data = run(np.zeros(n), np.ones(n))
+        if np.any(data["residual_count"].sum(axis=0)[self._watched] == 0):
+            raise ValueError(f"fault_free_runs have no sample after settling_time = {self._settling!r} s")
+        mean, scale = moments(data)
+        # the raw residuals' moments (the signature test's): pass 1's, unless a notch stage ran
+        raw_mean, raw = moments(run(np.zeros(n), np.ones(n), notch=False)) \
+            if self._notch.size and self._baseline == "population" else (mean, scale)
         # pass 2: the statistics' peaks with the fault-free normalization
-        probe = self._provisional(settings(mean, safe), period)
-        out = simulate_batch([_with_monitor(s, probe) for s in scenarios], t_final=t_final, dt=dt, threads=threads,
-                             settling_time=0.0, progress=False)  # (the tracking metrics are not used)
-        return out.info["monitor"]["peak_statistic"], period, mean, scale, raw_mean, raw
+        peaks = run(mean, np.where(scale > 0, scale, 1.0))["peak_statistic"]
+        return peaks, period, mean, scale, raw_mean, raw
 
     def _provisional(self, settings: dict, period: float) -> "Detector":
         d = copy.copy(self)

@@ -272,6 +272,15 @@ inline LoopOutcome failed(long steps, double t, long i, const std::string& why) 
   return out;
 }
 
+/// The instants [s] of the change samples `k` (of a loop sampled every `every` RK4 steps of `dt`)
+/// that a run of `done` RK4 steps reached: LoopOutcome::reference_changes.
+inline std::vector<double> change_times(const std::vector<long>& k, long every, double dt, long done) {
+  std::vector<double> out;
+  for (long c : k)
+    if (c * every <= done) out.push_back(static_cast<double>(c * every) * dt);
+  return out;
+}
+
 inline LoopOutcome completed(long steps) {
   LoopOutcome out;
   out.steps = steps;
@@ -460,8 +469,10 @@ LoopOutcome sampled_loop(const Model& plant, const IoLinearizingController<Model
   // a reference step restarts the monitor's settling window at the first sample that sees it
   const std::vector<long> changes = refs.change_samples(opt.sample_every, h, steps / opt.sample_every);
   std::size_t next_change = 0;
-  // the outcome with what the fault monitor saw (sample k of the monitor is at t = k * Ts)
+  // the outcome with what the fault monitor saw (sample k of the monitor is at t = k * Ts) and
+  // the reference changes the run got to
   auto with_monitor = [&](LoopOutcome out) {
+    out.reference_changes = change_times(changes, opt.sample_every, h, out.steps);
     const auto& mon = ctrl.monitor();
     if (mon.alarm_sample() >= 0) {
       out.alarm_time = static_cast<double>(mon.alarm_sample() * opt.sample_every) * h;
@@ -557,14 +568,10 @@ LoopOutcome run_closed_loop(const Model& plant, const IoLinearizingController<Mo
   detail::GridSignals<Model::ND> dist(disturbance, opt.dt);
   detail::GridReference<Ctrl, Model> refs(reference, controller, opt.dt);
   const detail::FaultedPlant<Model> faults(plant, plant_changes, opt.faults, opt.dt);
-  const long every = opt.sample_every > 0 ? opt.sample_every : 1;
-  const std::vector<long> changes = refs.change_samples(every, opt.dt, steps / every);
-  LoopOutcome out = opt.sample_every == 0
-                        ? detail::continuous_loop(plant, controller, dist, refs, x0, z0, opt, steps, sink, faults)
-                        : detail::sampled_loop(plant, controller, dist, refs, x0, z0, opt, steps, sink, faults,
-                                               monitor_out);
-  for (long k : changes)
-    if (k * every <= out.steps) out.reference_changes.push_back(static_cast<double>(k * every) * opt.dt);
+  if (opt.sample_every > 0)
+    return detail::sampled_loop(plant, controller, dist, refs, x0, z0, opt, steps, sink, faults, monitor_out);
+  LoopOutcome out = detail::continuous_loop(plant, controller, dist, refs, x0, z0, opt, steps, sink, faults);
+  out.reference_changes = detail::change_times(refs.change_samples(1, opt.dt, steps), 1, opt.dt, out.steps);
   return out;
 }
 
