@@ -52,9 +52,10 @@ def run(out=None, sample_time=None):
     # the integrator state v is the controller's own: measured exactly (the heading then comes from
     # both velocity chains, th = atan2(y', x'), on the whole circle)
     plant = ext.system.compile(measured_states=["v"])
-    # sampled: the ZOH form suffices at 1 kHz (measured: stable up to a few ms; the current form far
-    # beyond). ctrl.report(sample_time=...) cannot state it here: it linearizes about an
-    # equilibrium, and the unicycle in motion has none (at rest, its only one, Gamma is singular)
+    # sampled: the ZOH form suffices at 1 kHz (measured: tracks as well up to 2 ms, degrades at 5 ms;
+    # the current form far beyond). The loop has no equilibrium (at rest, its only one, Gamma is
+    # singular), so ctrl.report(sample_time=...) analyses the design's linear part: its largest
+    # stable sample time, 38.2 ms, is where the circle is lost in simulation
     out_ = _compare.compare_general(plant, **CASE, reference=circle(), sample_time=sample_time,
                                     observer_form="zoh", out=out, name="Unicycle", units="m")
     position, lowest = {}, {}

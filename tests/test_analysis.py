@@ -498,3 +498,85 @@ def test_analysis_figures_script_runs_and_its_points_agree(tmp_path):
         if m < 0.95 * low or m > 1.05 * high:
             assert not tracks, (m, bw)
     assert any(tracks for *_, tracks in region["points"])
+
+
+# ---------------------------------------------------------------------------
+# A loop with no equilibrium: the design's linear part (issue 21)
+
+def test_the_linear_part_is_the_equilibrium_analysis_at_the_quadrotor_s_hover(compiled):
+    """At an equilibrium of an exactly linearized loop, the sampled chains with v held
+    (chain_linearization) and the full loop under a zero-order hold of u have the same spectral
+    radius (measured 1e-13 apart at 1 ms) and the same largest stable sample time (0.894 ms, ZOH
+    PI-observers at 60 rad/s, poles at -3): the quadrotor at hover has one, and both analyses run."""
+    plant = compiled["quadrotor"]
+    ctrl = pr.IoLinearizingController(plant, [(-3.0,) * 4] * 3 + [(-3.0,) * 2], observer_bandwidth=60.0,
+                                      reference=(1.0, 0.5, 0.2, 0.1))
+    chain = analysis.chain_linearization(ctrl, sample_time=1e-3)
+    full = analysis.closed_loop_linearization(None, ctrl, sample_time=1e-3)
+    assert chain.spectral_radius == pytest.approx(full.spectral_radius, abs=1e-9)
+    assert chain.A.shape == (14 + 18, 14 + 18) and chain.state_names[:5] == ("X", "X'", "X''", "X'''", "Y")
+    ts_chain = analysis.max_stable_sample_time(None, ctrl, linear_part=True)
+    assert ts_chain == pytest.approx(analysis.max_stable_sample_time(None, ctrl), rel=2e-3)
+    assert 0.85e-3 < ts_chain < 0.95e-3
+
+
+def test_the_report_of_a_loop_with_no_equilibrium_analyses_its_linear_part_and_simulation_agrees(compiled):
+    """The unicycle on a circle has no equilibrium (a trajectory; at rest, its only equilibrium,
+    the extension is singular): report(sample_time) analyses the design's linear part and says so.
+    Its largest stable sample time (38.2 ms for ZOH PI-observers at 30 rad/s, poles at -2) is the
+    sampled loop's boundary in simulation: at 0.9 of it the circle is tracked, the error bounded
+    (0.46 m measured at 5-10 s, 0.42 m at 25-30 s), at 1.1 of it the loop diverges."""
+    from test_sampled_step import _circle
+
+    plant = compiled["unicycle"]
+    ctrl = pr.IoLinearizingController(plant, [(-2.0, -2.0)] * 2, observer_bandwidth=30.0, reference=_circle())
+    with pytest.raises(analysis.NoEquilibrium, match="needs a constant reference"):
+        analysis.closed_loop_linearization(None, ctrl)
+    report = ctrl.report(sample_time=1e-3)
+    text = str(report)
+    assert "no equilibrium: controller: the analysis linearizes about an equilibrium" in text
+    assert "analysed: the design's linear part" in text and "local: not given" in text
+    assert report.intervals == () and report.linearization.stable and report.continuous_abscissa < 0
+    ts_max = report.max_sample_time
+    assert ts_max == analysis.max_stable_sample_time(None, ctrl, linear_part=True)
+    assert 0.035 < ts_max < 0.041
+    inside = pr.simulate(plant, ctrl, t_final=30.0, dt=1e-3, sample_time=round(0.9 * ts_max, 3))
+    error = np.hypot(*(inside.output - inside.reference))
+    early, late = error[(inside.t > 5) & (inside.t < 10)].max(), error[inside.t > 25].max()
+    assert late < 1.0 and late < 1.1 * early
+    with pytest.raises(pr.SimulationDiverged):
+        pr.simulate(plant, ctrl, t_final=30.0, dt=1e-3, sample_time=round(1.1 * ts_max, 3))
+    # a constant reference the unicycle would reach at rest, where its extension is singular
+    at_rest = ctrl.with_reference((1.0, 0.3))
+    assert "no equilibrium of the closed loop near" in at_rest.report().no_equilibrium
+
+
+def test_the_linear_part_s_arguments_are_checked_and_its_law_against_the_cpp_code(compiled):
+    """Bad arguments are refused by name; the paper's design (extra velocity observers, not on a
+    chain) is outside the chain analysis and says so; a law of another structure than v = -K e - d^
+    is caught against the C++ law's derivatives."""
+    paper = pr.paper_controller(observer_bandwidth=100.0)
+    with pytest.raises(ValueError, match=r"extra velocity observers on \[1\]"):
+        analysis.chain_linearization(paper)
+    ctrl = pr.IoLinearizingController(compiled["unicycle"], [(-2.0, -2.0)] * 2, observer_bandwidth=30.0)
+    with pytest.raises(ValueError, match="linear_part=True analyses the design's linear part alone: plant, "
+                                         "disturbance must be None"):
+        analysis.max_stable_sample_time(compiled["unicycle"], ctrl, disturbance=[0.0], linear_part=True)
+    with pytest.raises(TypeError, match="linear_part must be a bool, got 'yes'"):
+        analysis.max_stable_sample_time(None, ctrl, linear_part="yes")
+    with pytest.raises(TypeError, match="controller must be a pi_robust.IoLinearizingController"):
+        analysis.chain_linearization(object())
+    with pytest.raises(ValueError, match="sample_time"):
+        analysis.chain_linearization(ctrl, sample_time=-1.0)
+    with pytest.raises(ValueError, match="input_delay must satisfy"):
+        analysis.chain_linearization(ctrl, sample_time=1e-3, input_delay=2e-3)
+    delayed = analysis.chain_linearization(ctrl, sample_time=1e-3, input_delay=1e-3)
+    assert delayed.state_names[-2:] == ("v1[k-1]", "v2[k-1]") and delayed.A.shape == (12, 12)
+    # continuous: the feedback poles and the observer poles, exactly (the chains are the design)
+    eig = np.sort_complex(np.round(analysis.chain_linearization(ctrl).eigenvalues, 4))
+    design = np.sort_complex(np.round(np.concatenate([[-2.0] * 4, *ctrl.observer_poles()]), 4))
+    np.testing.assert_allclose(eig, design, atol=1e-4)
+    plant = compiled["unicycle"]
+    loop = analysis._Loop(plant, ctrl, np.zeros(plant.n_disturbances), np.ones(plant.n_inputs))
+    with pytest.raises(RuntimeError, match=r"does not follow the structure pi_robust.analysis assumes \(v = -K e"):
+        analysis._check_chain_law(loop, np.zeros((2, loop.nq)), np.zeros((2, loop.nz)))

@@ -74,10 +74,13 @@ def _rk4(rhs, x, u, dt, n):
 
 def test_the_unicycle_s_step_takes_positions_returns_speed_and_turn_rate_and_runs_the_real_plant(compiled):
     """The extended unicycle (an integrator in front of its speed) on the circle, slip 0.1 rad/s,
-    heading gain 15 % off, sampled at 1 kHz: (1) driving the extended plant with the step's
-    extended input reproduces pr.simulate's sampled loop (the same C++ step, the reference set
-    per sample, the integrator equal to the plant's speed state); (2) the plant as written, with
-    (x, y) in and (v, w) out, tracks the circle as well as the extended simulation does."""
+    heading gain 15 % off, sampled at 1 kHz. The plant as written -- (x, y, th) in numpy, (x, y)
+    in, (v, w) out, held over each sample -- driven by the step is pr.simulate's sampled loop
+    (issue 21: the integrators run in the controller, the plant holds the real inputs): the same
+    trajectory to rounding (1e-14 m measured; the extended plant driven by v_k instead, the
+    speed moving within the sample, was 7.3e-8 m away) and result.plant_inputs are the step's
+    outputs. The speed is the integrator's mean over each sample (the held value whose integral
+    is the integrator's), and it tracks the circle to 3.7e-4 m after 10 s."""
     plant = compiled["unicycle"]
     ctrl = pr.IoLinearizingController(plant, [(-2.0, -2.0)] * 2, observer_bandwidth=30.0, reference=_circle())
     step = ctrl.to_step(TS)
@@ -88,42 +91,106 @@ def test_the_unicycle_s_step_takes_positions_returns_speed_and_turn_rate_and_run
     samples = round(t_final / TS)
     ref = pr.simulate(plant.with_parameters(k_w=k_w), ctrl, t_final=t_final, dt=dt, sample_time=TS,
                       disturbance=[pr.Constant(slip)], record_every=sub)
-    real_rhs, ext_rhs = _unicycle_rhs(k_w, slip)
-    # what the plant as written receives in the simulation: the speed (the integrator's state), w
+    real_rhs, _ = _unicycle_rhs(k_w, slip)
+    # what the plant as written receives in the simulation: the held speed (the state v), w
     assert ref.plant_input_names == list(step.input_names) == ["v", "w"] and ref.names("u")[1] == "w"
     np.testing.assert_array_equal(ref.plant_inputs, np.vstack([ref.x[3], ref.u[1]]))
 
-    # (1) the extended plant driven by the step's v_k: the sampled loop of pr.simulate
-    x = np.array(plant.operating_point, dtype=float)
-    step.reset(x[:2])
-    ext = np.empty((samples + 1, 4))
-    ext[0] = x
-    for k in range(samples):
-        u = step.step(x[:2])
-        a = step.last_evaluation()["u"]
-        assert u[1] == a[1] and u[0] == pytest.approx(x[3] + TS / 2 * a[0], rel=1e-14)
-        x = _rk4(ext_rhs, x, a, dt, sub)
-        ext[k + 1] = x
-        assert step.integrator_state[0] == pytest.approx(x[3], rel=1e-12, abs=1e-13)
-    np.testing.assert_allclose(ext.T, ref.x, rtol=0, atol=1e-9)
-    assert step.time == pytest.approx(t_final, rel=1e-12)
-
-    # (2) the plant as written: positions in, (v, w) out, held over each sample
     x = np.zeros(3)
     step.reset(x[:2])
-    real = np.empty((samples + 1, 3))
+    real, inputs = np.empty((samples + 1, 3)), np.empty((samples, 2))
     real[0] = x
     for k in range(samples):
-        u = step.step(x[:2])
-        x = _rk4(real_rhs, x, u, dt, sub)
+        xi = step.integrator_state[0]
+        inputs[k] = step.step(x[:2])
+        a = step.last_evaluation()["u"]
+        assert inputs[k, 1] == a[1] and inputs[k, 0] == pytest.approx(xi + TS / 2 * a[0], rel=1e-14)
+        x = _rk4(real_rhs, x, inputs[k], dt, sub)
         real[k + 1] = x
+    assert step.time == pytest.approx(t_final, rel=1e-12)
+    assert np.ptp(inputs[:, 0]) > 0.1  # the integrator moves the speed
+    np.testing.assert_allclose(real.T, ref.x[:3], rtol=0, atol=1e-11)
+    np.testing.assert_allclose(inputs.T, ref.plant_inputs[:, :-1], rtol=0, atol=1e-10)
     late = ref.t >= 10.0
-    position = np.hypot(*(real[:, :2].T - ref.reference)[:, late]).max()
-    extended = np.hypot(*(ref.output - ref.reference)[:, late]).max()
-    # measured 2026-12-23: 3.687e-4 m both; the runs at most 7.3e-8 m apart (holding the
-    # integrator's value at the sample instead of its mean: 1.5e-4 m apart)
-    assert position < 1.5e-3 and position < 1.1 * extended, (position, extended)
-    assert np.abs(real[:, :2].T - ref.x[:2]).max() < 1e-6
+    # measured 2026-12-24: 3.687e-4 m
+    assert np.hypot(*(ref.output - ref.reference)[:, late]).max() < 1.5e-3
+
+
+def test_a_delayed_sampled_loop_holds_the_previous_samples_real_inputs(compiled):
+    """input_delay of one sample with the integrators in the controller: u_k (the speed's mean,
+    the turn rate) reaches the plant as written at t_k+1, as a real loop with a computation delay
+    applies it; pr.simulate gives the numpy loop's trajectory to rounding. A delay of half a sample
+    against the same loop with the switch mid-sample."""
+    plant = compiled["unicycle"]
+    ctrl = pr.IoLinearizingController(plant, [(-2.0, -2.0)] * 2, observer_bandwidth=30.0, reference=(1.0, 0.3))
+    dt, t_final = 5e-4, 2.0
+    sub, samples = round(TS / dt), round(t_final / TS)
+    real_rhs, _ = _unicycle_rhs(1.0, 0.0)
+    for delay_steps in (sub, 1):
+        res = pr.simulate(plant, ctrl, t_final=t_final, dt=dt, sample_time=TS, input_delay=delay_steps * dt,
+                          record_every=sub)
+        step = ctrl.to_step(TS)
+        x = np.zeros(3)
+        step.reset(x[:2])
+        held, real = np.array([0.5, 0.0]), [x.copy()]  # until u_0 applies: x0's speed, no turn (u = 0)
+        for k in range(samples):
+            u = step.step(x[:2]).copy()
+            x = _rk4(real_rhs, x, held, dt, delay_steps)  # the previous input until the delay is over
+            x = _rk4(real_rhs, x, u, dt, sub - delay_steps)
+            held = u
+            real.append(x.copy())
+        np.testing.assert_allclose(np.array(real).T, res.x[:3], rtol=0, atol=1e-11, err_msg=f"delay {delay_steps}")
+        assert np.ptp(res.x[0]) > 0.5
+
+
+def test_the_sampled_loop_s_integrators_are_checked_by_name(compiled):
+    """A sampled run of an extension whose integrators are not measured is refused with the call
+    that fixes it (the controller must know them); faults on an integrator (no sensor, no actuator
+    of its own) and a malformed integrator spec reaching the C++ loop are refused, named."""
+    from types import SimpleNamespace
+
+    from pi_robust import _core, faults as F, loop as _loop, systems
+
+    system = systems.unicycle().dynamic_extension(operating_point={"v": 0.5}).system
+    unmeasured = SimpleNamespace(system=system, measurement_names=("x", "y"), state_names=("x", "y", "th", "v"),
+                                 input_names=("v_d1", "w"))
+    with pytest.raises(ValueError, match=r"simulate \(sampled\): the dynamic extension's integrators \['v'\] .* "
+                                         r"measured_states=\['v'\]"):
+        _loop._integrators(SimpleNamespace(plant=unmeasured, sample_time=TS), np.zeros(4), "")
+    assert _loop._integrators(SimpleNamespace(plant=unmeasured, sample_time=None), np.zeros(4), "") is None
+
+    plant = compiled["unicycle"]
+    ctrl = pr.IoLinearizingController(plant, [(-2.0, -2.0)] * 2, observer_bandwidth=30.0, reference=(1.0, 0.3))
+    with pytest.raises(ValueError, match=r"faults\[0\]: input 0 is a dynamic extension's integrator"):
+        pr.simulate(plant, ctrl, t_final=0.1, dt=5e-4, sample_time=TS, faults=[F.ActuatorBias(0, 0.1, 0.05)])
+    with pytest.raises(ValueError, match=r"faults\[0\]: measured signal 2 is a dynamic extension's integrator"):
+        pr.simulate(plant, ctrl, t_final=0.1, dt=5e-4, sample_time=TS, faults=[F.SensorBias(2, 0.1, 0.05)])
+    # the turn rate's actuator is the plant's own: a fault on it runs
+    pr.simulate(plant, ctrl, t_final=0.1, dt=5e-4, sample_time=TS, faults=[F.ActuatorBias(1, 0.1, 0.05)])
+
+    loop = _loop.Loop(plant, ctrl, sample_time=TS)
+    run = _loop.lower(loop, 0.1, 5e-4)
+    xi, states, inputs = run.integrators
+    assert (states, inputs, xi.positions) == ([3], [0], [2])
+
+    def core(integrators, sample_every=run.sample_every):
+        return _core.simulate(run.plant, run.core, run.disturbance, run.x0, run.z0, 0.1, 5e-4, sample_every,
+                              integrators=integrators)
+
+    for spec, match in [((xi, [4], [0]), r"integrator_states must be in \[0, 4\)"),
+                        ((xi, [3], [2]), r"integrator_inputs must be -1 or in \[0, 2\)"),
+                        ((xi, [3, 2], [0, -1]), r"integrator_states and integrator_inputs must have one entry per "
+                                                r"integrator \(1\), got 2 and 2"),
+                        ((_core.InputIntegrators(*design.input_integrators([(0, 0)], 3, TS), [2], [0.5]), [3], [0]),
+                         "they act on 3 inputs, the model has 2"),
+                        ((_core.InputIntegrators(2), [3], [0]),
+                         "integrator_states and integrator_inputs must be empty without integrators")]:
+        with pytest.raises(ValueError, match=f"integrators: {match}"):
+            core(spec)
+    with pytest.raises(ValueError, match=r"integrators: the controller's integrators need the sampled mode"):
+        core(run.integrators, sample_every=0)
+    np.testing.assert_array_equal(core(run.integrators)["x"], pr.simulate(plant, ctrl, t_final=0.1, dt=5e-4,
+                                                                           sample_time=TS).x)
 
 
 def test_a_plant_without_extension_steps_as_its_core_and_bad_measurements_are_refused():
@@ -230,7 +297,11 @@ def test_a_quadrotor_whose_thrust_crosses_zero_mid_flight_is_stopped_by_name(com
     thrust = stop.value.result.x[12]
     assert abs(thrust[-1]) < 0.05 * mg and thrust.min() > -0.05 * mg
     assert 0.05 < stop.value.time < 0.1
-    assert plant.singular_factor_values(stop.value.result.x[:, 0]) == pytest.approx([mg, 1.0, 1.0], rel=1e-14)
+    assert plant.singular_factor_values(np.array(plant.operating_point)) == pytest.approx([mg, 1.0, 1.0], rel=1e-14)
+    # the run's first record: at hover (sampled: the thrust the plant holds over the first sample,
+    # the integrator's mean over it, as the descent begins)
+    assert plant.singular_factor_values(stop.value.result.x[:, 0]) == pytest.approx(
+        [mg, 1.0, 1.0], rel=1e-14 if sample_time is None else 1e-3)
     gentle = pr.IoLinearizingController(plant, poles, observer_bandwidth=60.0, reference=(0.0, 0.0, -1.0, 0.0))
     res = pr.simulate(plant, gentle, t_final=2.0, dt=1e-4, sample_time=sample_time)
     assert res.t[-1] == pytest.approx(2.0) and res.x[12].min() > 3.5 and -1.5 < res.x[2, -1] < -0.5

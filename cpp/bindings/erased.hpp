@@ -40,7 +40,7 @@
 namespace pi_robust::erased {
 
 /// The version of this interface: a library built against another is refused by _core.
-inline constexpr int kAbiVersion = 4;
+inline constexpr int kAbiVersion = 5;
 
 using Vector = Eigen::VectorXd;
 using Matrix = Eigen::MatrixXd;

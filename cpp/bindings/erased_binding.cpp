@@ -9,6 +9,7 @@
 
 #include <memory>
 #include <optional>
+#include <tuple>
 
 namespace pi_robust::bindings {
 
@@ -79,12 +80,17 @@ py::dict log_dict(LoopResult&& r) {
 using FaultSpec = std::tuple<int, int, double, double>;
 using DropoutSpec = std::tuple<double, double, int>;
 using ChangeSpec = std::pair<double, const AnyModel*>;
+/// A dynamic extension's integrators in the sampled loop (SimulationOptions::integrators): the
+/// integrators, where each is in the plant state, the plant input each holds (or -1).
+using IntegratorSpec = std::tuple<InputIntegrators, std::vector<int>, std::vector<int>>;
 
 SimulationOptions make_options(double t_final, double dt, long sample_every, long record_every, double max_abs_state,
                                std::vector<double> noise_std = {}, std::uint64_t noise_seed = 0,
                                const std::vector<DropoutSpec>& dropouts = {}, long delay_steps = 0,
-                               const std::vector<FaultSpec>& faults = {}) {
+                               const std::vector<FaultSpec>& faults = {},
+                               const std::optional<IntegratorSpec>& integrators = std::nullopt) {
   SimulationOptions o;
+  if (integrators) std::tie(o.integrators, o.integrator_states, o.integrator_inputs) = *integrators;
   for (const auto& [kind, index, value, time] : faults) {
     if (kind < 0 || kind > 3) throw py::value_error("fault kind must be 0 .. 3");
     o.faults.push_back(SignalFault{static_cast<FaultKind>(kind), index, value, time});
@@ -169,7 +175,8 @@ py::dict batch_dict(const BatchLibrary& lib, const std::vector<const AnyModel*>&
                     const std::vector<long>& delay_steps, const std::vector<std::vector<FaultSpec>>& faults,
                     const std::vector<std::vector<ChangeSpec>>& plant_changes,
                     const std::vector<std::vector<double>>& noise_std, const std::vector<std::uint64_t>& noise_seed,
-                    const std::vector<std::vector<DropoutSpec>>& dropouts, int lanes) {
+                    const std::vector<std::vector<DropoutSpec>>& dropouts, int lanes,
+                    const std::vector<std::optional<IntegratorSpec>>& integrators) {
   if (lib.abi_version != kAbiVersion) throw py::value_error("the batch library was built for another interface version");
   const std::size_t n = plants.size();
   auto same_length = [n](std::size_t size, const char* name) {
@@ -191,6 +198,7 @@ py::dict batch_dict(const BatchLibrary& lib, const std::vector<const AnyModel*>&
   if (!noise_std.empty()) same_length(noise_std.size(), "noise_std");
   if (!noise_seed.empty()) same_length(noise_seed.size(), "noise_seed");
   if (!dropouts.empty()) same_length(dropouts.size(), "dropouts");
+  if (!integrators.empty()) same_length(integrators.size(), "integrators");
   if (record_every < 0) throw py::value_error("record_every must be >= 0 (0 = no trajectories)");
   if (n == 0) throw py::value_error("plants must hold at least one run");
   for (std::size_t i = 0; i < n; ++i)
@@ -212,7 +220,8 @@ py::dict batch_dict(const BatchLibrary& lib, const std::vector<const AnyModel*>&
                              noise_seed.empty() ? 0 : noise_seed[i],
                              dropouts.empty() ? std::vector<DropoutSpec>{} : dropouts[i],
                              delay_steps.empty() ? 0L : delay_steps[i],
-                             faults.empty() ? std::vector<FaultSpec>{} : faults[i]);
+                             faults.empty() ? std::vector<FaultSpec>{} : faults[i],
+                             integrators.empty() ? std::nullopt : integrators[i]);
     if (!plant_changes.empty()) r.changes = make_changes(plant_changes[i]);
   }
   BatchOptions batch;
@@ -513,10 +522,11 @@ void bind_erased(py::module_& m, const Library& builtin, const BatchLibrary& bui
          const Vec& x0, const std::optional<Eigen::VectorXd>& z0, double t_final, double dt, long sample_every,
          long record_every, double max_abs_state, const std::vector<SignalSpec>& reference_spec,
          std::vector<double> noise_std, std::uint64_t noise_seed, const std::vector<DropoutSpec>& dropouts,
-         long delay_steps, const std::vector<FaultSpec>& faults, const std::vector<ChangeSpec>& plant_changes) {
+         long delay_steps, const std::vector<FaultSpec>& faults, const std::vector<ChangeSpec>& plant_changes,
+         const std::optional<IntegratorSpec>& integrators) {
         const std::vector<Signal> disturbance = make_signals(disturbance_spec), reference = make_signals(reference_spec);
         const auto opt = make_options(t_final, dt, sample_every, record_every, max_abs_state, std::move(noise_std),
-                                      noise_seed, dropouts, delay_steps, faults);
+                                      noise_seed, dropouts, delay_steps, faults, integrators);
         const std::vector<PlantChangeSpec> changes = make_changes(plant_changes);
         const Eigen::VectorXd x = x0;
         LoopResult r;
@@ -532,7 +542,10 @@ void bind_erased(py::module_& m, const Library& builtin, const BatchLibrary& bui
       py::arg("noise_std") = std::vector<double>{}, py::arg("noise_seed") = 0,
       py::arg("dropouts") = std::vector<DropoutSpec>{}, py::arg("delay_steps") = 0,
       py::arg("faults") = std::vector<FaultSpec>{}, py::arg("plant_changes") = std::vector<ChangeSpec>{},
-      "The closed loop of `plant` under `controller` (a controller of the plant's model type).");
+      py::arg("integrators") = std::nullopt,
+      "The closed loop of `plant` under `controller` (a controller of the plant's model type); `integrators`: a "
+      "dynamic extension's (InputIntegrators, their states in x, the plant input each holds or -1), run in the "
+      "sampled controller.");
 
   m.def(
       "simulate_open_loop",
@@ -560,6 +573,7 @@ void bind_erased(py::module_& m, const Library& builtin, const BatchLibrary& bui
       py::arg("plant_changes") = std::vector<std::vector<ChangeSpec>>{},
       py::arg("noise_std") = std::vector<std::vector<double>>{}, py::arg("noise_seed") = std::vector<std::uint64_t>{},
       py::arg("dropouts") = std::vector<std::vector<DropoutSpec>>{}, py::arg("lanes") = 0,
+      py::arg("integrators") = std::vector<std::optional<IntegratorSpec>>{},
       "Runs many closed loops of one model and observer type, through `library` (a model's batch library), on "
       "`threads` C++ threads (0 = all cores) with the GIL released, runs of a lane-capable model `lanes` at a time "
       "in SIMD lanes (0 = the default width, 1 = one at a time; the results are the same). Returns per-run metrics "

@@ -45,6 +45,8 @@ __all__ = [
     "ClosedLoopLinearization",
     "DesignReport",
     "StabilityInterval",
+    "NoEquilibrium",
+    "chain_linearization",
     "closed_loop_linearization",
     "design_report",
     "main_analyze",
@@ -66,6 +68,12 @@ OPERATING_POINT_TOL = 1e-5
 
 
 # ---- the few assumptions about models, each in one place -----------------------------------------
+
+class NoEquilibrium(ValueError):
+    """The loop has no equilibrium to linearize about: its reference is a trajectory, none was
+    found, or the law is singular at the one there is (:func:`design_report` then analyses the
+    design's linear part, :func:`chain_linearization`)."""
+
 
 def _measure(plant, x) -> np.ndarray:
     """The measurement vector y of plant state `x` (what the controller's law and observers read).
@@ -117,7 +125,7 @@ def _constant_reference(controller) -> np.ndarray:
     """The constant reference the loop settles to, or ValueError for a time-varying one."""
     refs = controller.reference_signals()
     if refs is not None and controller.reference_shaper is None and not all(isinstance(r, Constant) for r in refs):
-        raise ValueError(
+        raise NoEquilibrium(
             "controller: the analysis linearizes about an equilibrium, which needs a constant reference; "
             f"this controller tracks {refs!r} (use controller.with_reference(constants))"
         )
@@ -400,7 +408,7 @@ def _equilibrium(loop, guess) -> np.ndarray:
         v = v - step
         if np.all(np.abs(step) <= EQUILIBRIUM_TOL * np.maximum(1.0, np.abs(v))):
             return v
-    raise ValueError(
+    raise NoEquilibrium(
         f"no equilibrium of the closed loop near {np.round(guess[:loop.n], 6).tolist()} (plant state) for "
         f"reference {loop.controller.reference.tolist()} and disturbance {loop.d.tolist()}: root finding did not "
         "converge"
@@ -530,16 +538,25 @@ def _eigen(a, what):
 
 
 def _linearize(loop, v, sample_time, delay, names):
-    plant, n, nz, nu = loop.plant, loop.n, loop.nz, loop.nu
+    plant = loop.plant
     p = loop.pieces(v, sample_time)
     if p["status"] != 0:
-        raise ValueError(
+        raise NoEquilibrium(
             f"the law is not smooth at the operating point (controller status {p['status']}: singular "
             "decoupling matrix, saturation or a non-finite input), so it cannot be linearized there"
         )
+    loop.check_observer(p, sample_time)
+    return _compose(loop, p, v, sample_time, delay, names, plant.input_names)
+
+
+def _compose(loop, p, v, sample_time, delay, names, input_names):
+    """The loop's linearization from its pieces (`p`, as _Loop.pieces gives them: the plant's
+    Jacobians a_p, b_p, m_x, the law's u_y, u_z, w_y, w_z, the current form's correction) at
+    loop state `v`: continuous, or sampled with the observers' exact discretization and the
+    plant under a zero-order hold, delayed by `delay`."""
+    nz, nu = loop.nz, p["b_p"].shape[1]
     u, a_p, b_p, m_x = p["u"], p["a_p"], p["b_p"], p["m_x"]
     ux, uz = p["u_y"] @ m_x, p["u_z"]
-    loop.check_observer(p, sample_time)
     if sample_time is None:
         a = loop.jacobian(v, p)
         eig = _eigen(a, "closed-loop")
@@ -575,7 +592,7 @@ def _linearize(loop, v, sample_time, delay, names):
         a = np.block([[phi + gamma0 @ ux, gamma0 @ uz, gamma1],
                       [zx, zz_, np.zeros((nz, nu))],
                       [ux, uz, np.zeros((nu, nu))]])
-        names = names + tuple(f"{s}[k-1]" for s in plant.input_names)
+        names = names + tuple(f"{s}[k-1]" for s in input_names)
     eig = _eigen(a, "sampled closed-loop")
     radius = float(np.max(np.abs(eig)))
     return ClosedLoopLinearization(
@@ -660,16 +677,105 @@ def closed_loop_linearization(plant, controller, *, sample_time=None, operating_
     return _linearize(loop, v, sample_time, delay, names)
 
 
+def chain_linearization(controller, *, sample_time=None, input_delay=0.0) -> ClosedLoopLinearization:
+    """The design's linear part, which needs no equilibrium: each output chain exactly linearized,
+    y_i^(r_i) = v_i (+ d_i), its observer (eq. 12, 30, in the controller's sampled form), and the
+    law v_i = -K_i e_i - d^_i (eq. 15: e_i the measured y_i and the estimated derivatives), in
+    error coordinates (the reference and its feedforward drop out of a linear loop).
+
+    Continuous, this is the loop of every trajectory of the nominal plant: the exact linearization
+    makes it so. Sampled, v is held over the sample here, where the controller holds u = Gamma^-1
+    (v - alpha): alpha and Gamma drift within the sample as the state moves, a term of the order
+    of Ts times their rate along the trajectory that enters the chains where the lumped unknown
+    input does, and that this analysis leaves out. It is what :func:`design_report` analyses for a
+    loop with no equilibrium (a trajectory to track, a unicycle that only has one at rest, where
+    its dynamic extension is singular). The law's structure is checked against the C++ code
+    (RuntimeError if they differ) at the model's operating point.
+
+    Parameters
+    ----------
+    controller : IoLinearizingController
+    sample_time : float, optional
+        Sample time Ts [s] of the sampled loop; default the continuous loop.
+    input_delay : float, default 0
+        Computation delay [s], 0 <= input_delay <= sample_time (as :func:`closed_loop_linearization`).
+
+    Returns
+    -------
+    ClosedLoopLinearization
+        States: the chains' (``y``, ``y'``, ...), the observers', then with a delay the previous
+        v; `operating_point` and `input` zeros (error coordinates); `plant_matrices` the chains'.
+
+    Raises
+    ------
+    TypeError
+        `controller` is not an IoLinearizingController.
+    ValueError
+        A sample time that is not > 0, a delay outside [0, sample_time], a sampled current form
+        with Luenberger observers (as :func:`closed_loop_linearization`).
+    """
+    if not isinstance(controller, IoLinearizingController):
+        raise TypeError(f"controller must be a pi_robust.IoLinearizingController, got {type(controller).__name__}")
+    if sample_time is not None:
+        sample_time = real(sample_time, "sample_time", positive=True)
+    delay = _delay(input_delay, sample_time)
+    plant = controller.plant
+    loop = _Loop(plant, controller, np.zeros(plant.n_disturbances), np.ones(plant.n_inputs))
+    m, nq, nz = len(controller.observer_orders), loop.nq, loop.nz
+    if plant.extra_coordinates or m != plant.n_outputs:
+        raise ValueError("controller: the chain analysis covers observers on the output chains only; this plant has "
+                         f"extra velocity observers on {list(plant.extra_coordinates)}")
+    orders = list(controller.observer_orders)
+    n = sum(orders)
+    a_p, b_p, m_x = np.zeros((n, n)), np.zeros((n, m)), np.zeros((nq, n))
+    u_z, u_y = np.zeros((m, nz)), np.zeros((m, nq))
+    names, first = [], 0
+    for k, ((off, _dim, r, c), gains) in enumerate(zip(loop.blocks, controller.feedback_gains)):
+        a_p[first:first + r, first:first + r] = np.eye(r, k=1)
+        b_p[first + r - 1, k] = 1.0
+        m_x[c, first] = 1.0
+        names += [plant.measurement_names[c] + "'" * j for j in range(r)]
+        u_y[k, c] = -gains[0]  # the law's e_i: the measured y_i, then the estimated derivatives
+        u_z[k, off + 1:off + r] = -np.asarray(gains[1:r])
+        if controller.integral:
+            u_z[k, off + r] = -1.0
+        first += r
+    _check_chain_law(loop, u_y, u_z)
+    corr = None if sample_time is None else loop.correction(sample_time)
+    p = dict(u=np.zeros(m), a_p=a_p, b_p=b_p, m_x=m_x, u_y=u_y, u_z=u_z, w_y=u_y, w_z=u_z, correction=corr)
+    state_names = tuple(names) + _observer_state_names(plant, controller)
+    v_names = tuple(f"v{i + 1}" for i in range(m))
+    return _compose(loop, p, np.zeros(n + nz), sample_time, delay, state_names, v_names)
+
+
+def _check_chain_law(loop, u_y, u_z):
+    """The chain law's derivatives against the C++ law's chain inputs w (= v where nothing
+    saturates) at the model's operating point, the observers at rest there."""
+    plant = loop.plant
+    x = np.asarray(plant.operating_point, dtype=float)
+    y = _measure(plant, x)
+    z = loop.core.initial_observer_state(y)
+    if loop.core.law(y, z)["status"] != 0:
+        return  # the law is not smooth there (a singular Gamma, saturation): nothing to compare
+    jac = _jacobian(lambda q: np.asarray(loop.core.law(q[: loop.nq], q[loop.nq:])["w"], dtype=float),
+                    np.concatenate([y, z]), step=LAW_FD_STEP)
+    ours = np.hstack([u_y, u_z])
+    if np.any(np.abs(jac - ours) > 1e-5 * (1.0 + np.abs(ours))):
+        raise RuntimeError("the controller's law does not follow the structure pi_robust.analysis assumes "
+                           f"(v = -K e - d^): {jac.tolist()} != {ours.tolist()}")
+
+
 def _fastest_rate(controller) -> float:
     return max([abs(complex(p)) for ps in controller.feedback_poles for p in ps]
                + [float(np.max(np.abs(p))) for p in controller.observer_poles()])
 
 
 def max_stable_sample_time(plant, controller, *, upper=None, rtol=1e-3, input_delay=0.0, disturbance=None,
-                           operating_point=None, input_gain=None) -> float:
+                           operating_point=None, input_gain=None, linear_part=False) -> float:
     """The largest sample time at which the linearized sampled-data loop is stable [s].
 
-    The sampled loop of :func:`closed_loop_linearization` is evaluated on a geometric grid of
+    The sampled loop of :func:`closed_loop_linearization` (with `linear_part`, of
+    :func:`chain_linearization`: the design's linear part, no equilibrium needed) is evaluated on a geometric grid of
     sample times (ratio 1.15) from 0.02 / w to `upper`, w the fastest observer or feedback pole
     magnitude; between the last stable and the first unstable grid point the boundary is bisected
     until the bracket is narrower than `rtol` times its lower end, which is returned (stable; the
@@ -688,6 +794,9 @@ def max_stable_sample_time(plant, controller, *, upper=None, rtol=1e-3, input_de
         Relative tolerance of the boundary, in (0, 0.5].
     input_delay : float, default 0
         Computation delay [s]; only sample times >= it are considered.
+    linear_part : bool, default False
+        Analyse :func:`chain_linearization` instead (`plant`, `disturbance`, `operating_point`
+        and `input_gain` must then be None: the linear part is the design's alone).
 
     Returns
     -------
@@ -710,21 +819,37 @@ def max_stable_sample_time(plant, controller, *, upper=None, rtol=1e-3, input_de
     rtol = real(rtol, "rtol", positive=True)
     if rtol > 0.5:
         raise ValueError(f"rtol must be in (0, 0.5], got {rtol!r}")
-    plant, reference, loop, names = _setup(plant, controller, disturbance, input_gain)
+    if not isinstance(linear_part, bool):
+        raise TypeError(f"linear_part must be a bool, got {linear_part!r}")
+    tau = real(input_delay, "input_delay", nonnegative=True)
+    if linear_part:
+        given = [name for name, value in (("plant", plant), ("disturbance", disturbance),
+                                          ("operating_point", operating_point), ("input_gain", input_gain))
+                 if value is not None]
+        if given:
+            raise ValueError(f"linear_part=True analyses the design's linear part alone: {', '.join(given)} must be "
+                             "None")
+
+        def linearization(ts, delay):
+            return chain_linearization(controller, sample_time=ts, input_delay=delay)
+    else:
+        plant, reference, loop, names = _setup(plant, controller, disturbance, input_gain)
+        v = _resolve_point(loop, operating_point, controller, plant, reference)
+
+        def linearization(ts, delay):
+            return _linearize(loop, v, ts, delay, names)
     w = _fastest_rate(controller)
     default_upper = (4.0 if getattr(controller, "observer_form", "zoh") == "zoh" else 40.0) / w
     upper = default_upper if upper is None else real(upper, "upper", positive=True)
-    tau = real(input_delay, "input_delay", nonnegative=True)
-    v = _resolve_point(loop, operating_point, controller, plant, reference)
     lowest = max(0.02 / w, tau)
     if upper <= lowest:
         raise ValueError(f"upper must exceed the smallest sample time tried ({lowest:g} s), got {upper!r}")
 
     def stable(ts):
-        return _linearize(loop, v, ts, min(tau, ts), names).stable
+        return linearization(ts, min(tau, ts)).stable
 
     if not stable(lowest):
-        cont = _linearize(loop, v, None, 0.0, names)
+        cont = linearization(None, 0.0)
         raise ValueError(
             f"the sampled loop is unstable already at sample_time = {lowest:g} s (the continuous loop is "
             f"{'stable' if cont.stable else 'unstable'}, spectral abscissa {cont.spectral_abscissa:.4g})"
@@ -991,14 +1116,15 @@ class DesignReport:
         Per observer: chains in output order, then extra velocity observers (eq. 13).
     observer_names : tuple of str
     linearization : ClosedLoopLinearization
-        At the equilibrium; sampled when a sample time was given.
+        At the equilibrium; sampled when a sample time was given. For a loop with no equilibrium
+        (see `no_equilibrium`) the design's linear part (:func:`chain_linearization`).
     continuous_abscissa : float
         Spectral abscissa of the continuous loop.
     max_sample_time : float or None
         :func:`max_stable_sample_time` (None if it could not be bracketed; see `notes`).
     intervals : tuple of StabilityInterval
         Each model parameter, then the input gain of each input: the local intervals (the loop
-        linearized at its equilibrium).
+        linearized at its equilibrium); empty for a loop with no equilibrium.
     scenario_intervals : tuple of StabilityInterval
         The same, for the simulated scenario (:func:`scenario_interval`); empty without one.
     scenario : str
@@ -1012,6 +1138,9 @@ class DesignReport:
     region : str
         What the operating region is.
     notes : tuple of str
+    no_equilibrium : str
+        Why the loop has no equilibrium to linearize about (its reference is a trajectory, none
+        was found, the law is singular at it), when it has none; empty otherwise.
     """
 
     design: str
@@ -1032,6 +1161,7 @@ class DesignReport:
     scenario_intervals: Tuple[StabilityInterval, ...] = ()
     scenario: str = ""
     disturbance: Tuple[float, ...] = ()
+    no_equilibrium: str = ""
 
     def __str__(self) -> str:
         def poles(ps):
@@ -1052,9 +1182,16 @@ class DesignReport:
             lines.append(f"  {name}: {poles(ps)}  (|p| = {np.max(np.abs(ps)):.4g} rad/s)")
         lines.append("")
         d = ", ".join(f"{v:g}" for v in self.disturbance)
-        lines.append(f"operating point (the equilibrium under the constant disturbance d = ({d})): " + ", ".join(
-            f"{n} = {v:.6g}" for n, v in zip(lin.state_names, lin.operating_point) if "^" not in n)
-            + "; u = " + ", ".join(f"{v:.6g}" for v in lin.input))
+        if self.no_equilibrium:
+            lines.append(f"no equilibrium: {self.no_equilibrium}")
+            lines.append("analysed: the design's linear part (each output chain y^(r) = v + d, its observer, "
+                         "v = -K e - d^; chain_linearization), the loop of every trajectory of the nominal plant in "
+                         "continuous time; sampled, v is held where the controller holds u, and the drift of alpha "
+                         "and Gamma within a sample is left out")
+        else:
+            lines.append(f"operating point (the equilibrium under the constant disturbance d = ({d})): " + ", ".join(
+                f"{n} = {v:.6g}" for n, v in zip(lin.state_names, lin.operating_point) if "^" not in n)
+                + "; u = " + ", ".join(f"{v:.6g}" for v in lin.input))
         lines.append(f"continuous closed loop: spectral abscissa {self.continuous_abscissa:.6g} 1/s "
                      f"({'stable' if self.continuous_abscissa < 0 else 'UNSTABLE'})")
         if self.sample_time is not None:
@@ -1067,9 +1204,12 @@ class DesignReport:
         lines.append("")
         where = "continuous loop" if self.sample_time is None else f"sampled loop, Ts = {self.sample_time:g} s"
         lines.append(f"stability intervals of the true plant, each parameter alone (the others nominal; {where}):")
-        lines.append("  local: the loop linearized at the equilibrium above; it covers small deviations from it,")
-        lines.append("  not the transient from the initial state or large reference steps")
-        lines += ["  " + row for row in _interval_table(self.intervals)]
+        if self.no_equilibrium:
+            lines.append("  local: not given -- they linearize the loop at an equilibrium, which it has not")
+        else:
+            lines.append("  local: the loop linearized at the equilibrium above; it covers small deviations from it,")
+            lines.append("  not the transient from the initial state or large reference steps")
+            lines += ["  " + row for row in _interval_table(self.intervals)]
         if self.scenario_intervals:
             lines.append(f"  scenario: {self.scenario}")
             lines += ["  " + row for row in _interval_table(self.scenario_intervals)]
@@ -1279,18 +1419,29 @@ def design_report(controller, plant=None, sample_time=None, *, input_delay=0.0, 
         sample_time = real(sample_time, "sample_time", positive=True)
     delay = _delay(input_delay, sample_time)
     notes = []
-    lin = closed_loop_linearization(plant, controller, sample_time=sample_time, input_delay=delay,
-                                    disturbance=disturbance)
-    cont = lin if sample_time is None else closed_loop_linearization(plant, controller, disturbance=disturbance)
+    d = _disturbance(plant, disturbance)
     try:
-        ts_max = max_stable_sample_time(plant, controller, input_delay=delay if sample_time is not None else 0.0,
+        lin = closed_loop_linearization(plant, controller, sample_time=sample_time, input_delay=delay,
                                         disturbance=disturbance)
+        why = ""
+    except NoEquilibrium as exc:  # a trajectory, or no (regular) equilibrium: the design's linear part
+        why = str(exc)
+        lin = chain_linearization(controller, sample_time=sample_time, input_delay=delay)
+    linear_part = bool(why)
+    if linear_part:
+        cont = lin if sample_time is None else chain_linearization(controller)
+    else:
+        cont = lin if sample_time is None else closed_loop_linearization(plant, controller, disturbance=disturbance)
+    try:
+        ts_max = max_stable_sample_time(None if linear_part else plant, controller,
+                                        input_delay=delay if sample_time is not None else 0.0,
+                                        disturbance=None if linear_part else disturbance, linear_part=linear_part)
     except ValueError as exc:
         ts_max = None
         notes.append(f"largest stable sample time: {exc}")
     intervals = []
     targets = list(_parameters(plant)) + [("input_gain", j) for j in range(plant.n_inputs)]
-    for target in targets:
+    for target in [] if linear_part else targets:
         try:
             intervals.append(stability_interval(controller, target, plant=plant, sample_time=sample_time,
                                                 input_delay=delay, disturbance=disturbance))
@@ -1315,16 +1466,17 @@ def design_report(controller, plant=None, sample_time=None, *, input_delay=0.0, 
     dt = min(1e-4, 0.25 / w)
     t_final = 15.0 / slowest if t_final is None else real(t_final, "t_final", positive=True)
     steps = max(1, int(math.ceil(t_final / dt)))
-    d = _disturbance(plant, disturbance)
-    states = [lin.operating_point[: plant.n_states]]
-    region = "the equilibrium"
+    start = "the model's operating point" if linear_part else "the equilibrium"
+    states = [np.asarray(plant.operating_point, dtype=float) if linear_part else lin.operating_point[: plant.n_states]]
+    region = start
     try:
         res = simulate(plant, controller, t_final=steps * dt, dt=dt, disturbance=[Constant(v) for v in d],
                        record_every=max(1, steps // 2000))
         states += list(res.x.T)
-        region = f"the continuous run from rest to the reference ({steps * dt:.3g} s) and the equilibrium"
+        region = (f"the continuous run from the operating point along the reference ({steps * dt:.3g} s)" if linear_part
+                  else f"the continuous run from rest to the reference ({steps * dt:.3g} s) and the equilibrium")
     except SimulationDiverged as exc:
-        notes.append(f"the continuous run from rest diverged ({exc}); Gamma evaluated at the equilibrium only")
+        notes.append(f"the continuous run from rest diverged ({exc}); Gamma evaluated at {start} only")
     conds = [np.linalg.cond(controller.plant.decoupling_matrix(x)) for x in states]
     k = int(np.argmax(conds))
 
@@ -1337,7 +1489,7 @@ def design_report(controller, plant=None, sample_time=None, *, input_delay=0.0, 
         continuous_abscissa=float(cont.spectral_abscissa), max_sample_time=ts_max, intervals=tuple(intervals),
         max_condition=float(conds[k]), max_condition_state=_frozen(states[k]), region=region,
         sample_time=sample_time, input_delay=delay, notes=tuple(notes), scenario_intervals=tuple(scenario_intervals),
-        scenario=described, disturbance=tuple(float(v) for v in d))
+        scenario=described, disturbance=tuple(float(v) for v in d), no_equilibrium=why)
 
 
 def main_analyze(argv: Optional[Sequence[str]] = None) -> int:

@@ -232,7 +232,7 @@ def _run_chunk(scenarios: Sequence[Scenario], settings: dict, threads: int, indi
         column("z0"), column("sample_every"), settings["t_final"], settings["dt"], settings["settling_time"],
         0 if record_every is None else record_every, settings["max_abs_state"], threads, column("delay_steps"),
         column("fault_specs"), column("plant_changes"), column("noise"), column("noise_seed"), column("dropouts"),
-        settings.get("lanes", 0),
+        settings.get("lanes", 0), column("integrators"),
     )
     for j, error in enumerate(out.pop("error")):
         if error:

@@ -600,19 +600,17 @@ class SampledStep:
         self._positions = np.array(positions, dtype=int)
         self._plant_rows = np.array([i for i in range(len(names)) if i not in positions], dtype=int)
         self.measurement_names = tuple(names[i] for i in self._plant_rows)
-        n_in = len(plant.input_names)
         inputs = list(plant.input_names)
         for k, j, order in chains:
             if order == 0:
                 inputs[j] = states[k]  # a delayed input's own name (its chain's first state)
         self.input_names = tuple(inputs)
-        self.A, self.B, self.C, self.D = design.input_integrators([(j, order) for _, j, order in chains], n_in, ts) \
-            if chains else (np.zeros((0, 0)), np.zeros((0, n_in)), np.zeros((n_in, 0)), np.eye(n_in))
         # from the operating point (the hover thrust; a unicycle's speed as given to the extension)
         self._default = np.array([plant.operating_point[k] for k, _, _ in chains], dtype=float)
         # the arithmetic per sample is the C++ one (input_integrators.hpp), as load_step runs it
-        self._integrators = _core.InputIntegrators(self.A, self.B, self.C, self.D, list(positions), self._default) \
-            if chains else _core.InputIntegrators(n_in)
+        self._integrators = sampled_integrators(plant, ts, self._default)
+        self.A, self.B, self.C, self.D = (self._integrators.a, self._integrators.b, self._integrators.c,
+                                          self._integrators.d)
         self._controller = controller
         self._outputs = np.array(plant.output_coordinates, dtype=int)
         self._orders = tuple(int(r) for r in plant.relative_degree)
@@ -700,6 +698,19 @@ def _extension_measurements(plant, where: str = "to_step"):
             f"exactly, so the plant must measure them: compile the extended system with "
             f"measured_states={wanted} (this one measures {list(names)})")
     return chains, [names.index(states[k]) for k, _, _ in chains]
+
+
+def sampled_integrators(plant, sample_time: float, initial, where: str = "to_step"):
+    """A plant's dynamic-extension integrators sampled at `sample_time` as the C++ arithmetic
+    runs them (``_core.InputIntegrators``: A, B, C, D of :func:`pi_robust.design.input_integrators`,
+    their measurement positions, starting at `initial`); for a plant with none, the identity of
+    its inputs. ValueError (from `where`) naming measured_states where one is not measured."""
+    chains, positions = _extension_measurements(plant, where)
+    n_in = len(plant.input_names)
+    if not chains:
+        return _core.InputIntegrators(n_in)
+    A, B, C, D = design.input_integrators([(j, order) for _, j, order in chains], n_in, sample_time)
+    return _core.InputIntegrators(A, B, C, D, list(positions), np.asarray(initial, dtype=float))
 
 
 def design_line(key: str, values) -> str:

@@ -19,7 +19,7 @@ import numpy as np
 from . import faults as _faults
 from . import monitoring
 from ._validation import integer, multiple_of, real, vector
-from .controller import IoLinearizingController
+from .controller import IoLinearizingController, sampled_integrators
 from .result import SimulationResult
 from .signals import as_signals
 
@@ -201,6 +201,9 @@ class CoreRun(NamedTuple):
     noise: list
     noise_seed: int
     dropouts: list
+    # sampled mode, a dynamic extension: (its integrators, their states in x, the plant input each
+    # holds or -1), run in the controller (SimulationOptions::integrators); else None
+    integrators: Optional[tuple]
 
 
 def lower(loop: Loop, t_final: float, dt: float, where: str = "") -> CoreRun:
@@ -219,7 +222,19 @@ def lower(loop: Loop, t_final: float, dt: float, where: str = "") -> CoreRun:
     return CoreRun(loop.plant._core, core, signal_specs(loop.disturbance), references,
                    signal_specs(references or []), x0, core.initial_observer_state(loop.plant.measure(x0)),
                    sample_every, delay, fault_specs, plant_changes, list(loop.measurement_noise), loop.noise_seed,
-                   list(loop.dropouts))
+                   list(loop.dropouts), _integrators(loop, x0, where))
+
+
+def _integrators(loop: Loop, x0: np.ndarray, where: str) -> Optional[tuple]:
+    """A sampled loop's dynamic-extension integrators, run in the controller as SampledStep
+    runs them, from x0's values of their states (CoreRun.integrators); None in continuous time,
+    where they are states of the simulated plant (the same closed loop), and for other plants."""
+    chains = getattr(getattr(loop.plant, "system", None), "extension_integrators", ())
+    if loop.sample_time is None or not chains:
+        return None
+    states = [k for k, _, _ in chains]
+    xi = sampled_integrators(loop.plant, loop.sample_time, x0[states], f"{where}simulate (sampled)")
+    return xi, states, [j if order == 0 else -1 for _, j, order in chains]
 
 
 def check_start(loop: Loop, core) -> None:

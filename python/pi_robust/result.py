@@ -446,10 +446,13 @@ class SimulationResult:
     @property
     def plant_inputs(self) -> np.ndarray:
         """numpy.ndarray, shape (nu, N): what the plant as written receives. For a plant compiled
-        from a dynamic extension (a quadrotor, a unicycle) the simulated plant is the extended
-        one, whose ``u`` is the extended input (the quadrotor's T''); a delayed input is then its
-        integrator's state (T, a state of ``x``), an undelayed one ``u`` itself. For any other
-        plant, ``u``. Names: :attr:`plant_input_names`."""
+        from a dynamic extension (a quadrotor, a unicycle) ``u`` is the extended input (the
+        quadrotor's T'') and a delayed input is its chain's first state (T, a state of ``x``),
+        an undelayed one ``u`` itself. In the sampled mode the integrators run in the controller
+        and that state is the input the plant holds over the sample (the integrator's mean over
+        it, as :class:`~pi_robust.SampledStep` returns it); in continuous time the integrators are
+        states of the simulated plant (the same loop). For any other plant, ``u``. Names:
+        :attr:`plant_input_names`."""
         out = np.array(self.u, dtype=float, copy=True)
         for state, j, order in self._extension():
             if order == 0:

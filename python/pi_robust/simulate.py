@@ -145,7 +145,7 @@ def simulate(
     log = loop.plant._core_module.simulate(
         run.plant, run.core, run.disturbance, run.x0, run.z0, t_final, dt, run.sample_every, record_every,
         max_abs_state, run.reference_specs, run.noise, run.noise_seed, run.dropouts, run.delay_steps, run.fault_specs,
-        run.plant_changes,
+        run.plant_changes, run.integrators,
     )
     # the metadata is built when first read: everything it needs is immutable or a fresh copy
     info = functools.partial(_loop.run_info, loop, run, log, dt=dt, t_final=t_final, record_every=record_every)

@@ -294,7 +294,9 @@ std::vector<std::vector<std::size_t>> lane_plan(const std::vector<BatchRun<Model
   in_lanes.clear();
   for (std::size_t i = 0; i < runs.size(); ++i) {
     const BatchRun<Model, Observers>& r = runs[i];
-    const bool eligible = width > 1 && !batch.keep_logs && r.options.faults.empty() && r.plant_changes.empty();
+    // (a dynamic extension's integrators in the controller: the scalar loop, sampled_loop, runs them)
+    const bool eligible = width > 1 && !batch.keep_logs && r.options.faults.empty() && r.plant_changes.empty() &&
+                          r.options.integrators.states() == 0;
     if (!eligible) {
       work.push_back({i});
       in_lanes.push_back(false);

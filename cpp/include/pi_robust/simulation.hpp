@@ -17,6 +17,7 @@
 #include <vector>
 
 #include "faults.hpp"
+#include "input_integrators.hpp"
 #include "io_linearizing_controller.hpp"
 #include "rk4.hpp"
 #include "signals.hpp"
@@ -42,6 +43,16 @@ struct SimulationOptions {
   std::vector<MeasurementDropout> dropouts;   ///< missing samples
   long delay_steps = 0;  ///< computation delay in RK4 steps (0 .. sample_every): u_k acts from t_k + delay
   std::vector<SignalFault> faults;  ///< actuator and sensor faults of the true loop (faults.hpp)
+  /// A dynamic extension's integrators (pi_robust.ControlAffineSystem.dynamic_extension) in the
+  /// controller, as SampledStep runs them; none (states() == 0) for any other plant. The model's
+  /// integrator states then belong to the controller: at each sample their measurements are the
+  /// integrators' values (no noise, dropout or sensor fault reaches them), v_k gives
+  /// u_k = C xi_k + D v_k and xi_k+1 = A xi_k + B v_k, and over the sample the plant holds u_k
+  /// (a delayed input's state is set to its held value, the integrator states do not move), as
+  /// a real loop holds the plant's inputs. Sampled mode only.
+  InputIntegrators integrators;
+  std::vector<int> integrator_states;  ///< where integrator i is in the plant state x
+  std::vector<int> integrator_inputs;  ///< the plant input integrator i holds (its chain's first state), else -1
 };
 
 /// The log: one column per recorded instant (signals x times). If the run diverged the columns
@@ -212,6 +223,47 @@ void check_sample_time(const Ctrl& controller, const SimulationOptions& opt) {
   }
 }
 
+/// Throws unless opt's integrators fit the model (SimulationOptions::integrators), naming what
+/// does not.
+template <class Model>
+void check_integrators(const SimulationOptions& opt) {
+  const InputIntegrators& xi = opt.integrators;
+  const auto n = static_cast<std::size_t>(xi.states());
+  const auto fail = [](const std::string& why) { throw std::invalid_argument("integrators: " + why); };
+  if (n == 0) {
+    if (!opt.integrator_states.empty() || !opt.integrator_inputs.empty())
+      fail("integrator_states and integrator_inputs must be empty without integrators");
+    return;
+  }
+  if (opt.sample_every == 0)
+    fail("the controller's integrators need the sampled mode (in continuous time they are states of the plant)");
+  if (xi.inputs() != Model::NU)
+    fail("they act on " + std::to_string(xi.inputs()) + " inputs, the model has " + std::to_string(Model::NU));
+  if (opt.integrator_states.size() != n || opt.integrator_inputs.size() != n)
+    fail("integrator_states and integrator_inputs must have one entry per integrator (" + std::to_string(n) +
+         "), got " + std::to_string(opt.integrator_states.size()) + " and " +
+         std::to_string(opt.integrator_inputs.size()));
+  for (std::size_t i = 0; i < n; ++i) {
+    const int s = opt.integrator_states[i], u = opt.integrator_inputs[i], p = xi.position(static_cast<int>(i));
+    if (s < 0 || s >= Model::NX) fail("integrator_states must be in [0, " + std::to_string(Model::NX) + ")");
+    for (std::size_t j = 0; j < i; ++j)
+      if (opt.integrator_states[j] == s) fail("state " + std::to_string(s) + " is given twice");
+    if (u < -1 || u >= Model::NU) fail("integrator_inputs must be -1 or in [0, " + std::to_string(Model::NU) + ")");
+    if (p >= Model::NM)
+      fail("integrator " + std::to_string(i) + " at measurement position " + std::to_string(p) +
+           ", the model measures " + std::to_string(Model::NM) + " signals");
+    for (std::size_t k = 0; k < opt.faults.size(); ++k) {
+      const SignalFault& f = opt.faults[k];
+      const bool actuator = f.kind == FaultKind::kActuatorBias || f.kind == FaultKind::kActuatorGain;
+      if ((actuator && u >= 0 && f.index == u) || (!actuator && f.index == p))
+        throw std::invalid_argument("faults[" + std::to_string(k) + "]: " +
+                                    (actuator ? "input " : "measured signal ") + std::to_string(f.index) +
+                                    " is a dynamic extension's integrator, the controller's own (known exactly, no "
+                                    "sensor, no actuator of its own): a fault cannot act on it");
+    }
+  }
+}
+
 /// Every argument check of a closed-loop run: run_closed_loop makes them, and simulate_batch
 /// makes them for each run before any thread starts. Returns the number of RK4 steps.
 template <class Model, class Observers>
@@ -234,6 +286,7 @@ long check_run(const IoLinearizingController<Model, Observers>& controller, cons
       throw std::invalid_argument("dropout channel must be in [0, " + std::to_string(NM) + ")");
   check_sample_time(controller, opt);
   check_faults<Model>(opt.faults, changes, static_cast<double>(steps) * opt.dt);
+  check_integrators<Model>(opt);
   return steps;
 }
 
@@ -438,6 +491,36 @@ PI_ROBUST_FLATTEN LoopOutcome continuous_loop(
   return completed(steps);
 }
 
+// A dynamic extension's integrators in the sampled loop (SimulationOptions::integrators).
+/// The integrators at x0's values of their states.
+template <class State>
+PI_ROBUST_COLD void start_integrators(InputIntegrators& xi, const SimulationOptions& opt, const State& x0) {
+  Eigen::VectorXd start(xi.states());
+  for (int k = 0; k < xi.states(); ++k) start(k) = x0(opt.integrator_states[static_cast<std::size_t>(k)]);
+  xi.reset(start);
+}
+/// The integrators' measurements: their values, known exactly.
+template <class Measurement>
+void measure_integrators(const InputIntegrators& xi, Measurement& y) noexcept {
+  for (int k = 0; k < xi.states(); ++k) y(xi.position(k)) = xi.state()(k);
+}
+/// The integrators' states in x at this sample (a delayed input's own state is set when its held
+/// value applies, hold_inputs), then u_k = C xi_k + D v_k and xi_k+1.
+template <class Input, class State>
+void advance_integrators(InputIntegrators& xi, const SimulationOptions& opt, const Input& v, Input& u,
+                         State& x) noexcept {
+  for (int k = 0; k < xi.states(); ++k)
+    if (opt.integrator_inputs[static_cast<std::size_t>(k)] < 0)
+      x(opt.integrator_states[static_cast<std::size_t>(k)]) = xi.state()(k);
+  xi.advance(v, u);
+}
+/// The plant's delayed inputs held at u: each is its chain's first state.
+template <class Input, class State>
+void hold_inputs(const SimulationOptions& opt, const Input& u, State& x) noexcept {
+  for (std::size_t k = 0; k < opt.integrator_inputs.size(); ++k)
+    if (opt.integrator_inputs[k] >= 0) x(opt.integrator_states[k]) = u(opt.integrator_inputs[k]);
+}
+
 // Sampled data: y_k read (noise, dropouts), u_k computed and held over sample_every RK4 steps.
 template <class Model, class Observers, class Sink>
 LoopOutcome sampled_loop(const Model& plant, const IoLinearizingController<Model, Observers>& controller,
@@ -466,6 +549,11 @@ LoopOutcome sampled_loop(const Model& plant, const IoLinearizingController<Model
   long next_sample = 0;
   typename Model::Input u_pending = Model::Input::Zero();  // computed, not yet applied (input_delay)
   long apply_at = -1;
+  // a dynamic extension's integrators in the controller (SimulationOptions::integrators), from x0's
+  InputIntegrators xi = opt.integrators;
+  const bool held = xi.states() > 0;
+  typename Model::Input held_u = Model::Input::Zero(), held_pending = Model::Input::Zero();
+  if (held) start_integrators(xi, opt, x0);
   // a reference step restarts the monitor's settling window at the first sample that sees it
   const std::vector<long> changes = refs.change_samples(opt.sample_every, h, steps / opt.sample_every);
   std::size_t next_change = 0;
@@ -484,7 +572,10 @@ LoopOutcome sampled_loop(const Model& plant, const IoLinearizingController<Model
   };
   for (long i = 0;; ++i) {
     const double t = static_cast<double>(i) * h;
-    if (i == apply_at) u = u_pending;  // before a new sample: a delay of one sample applies u_k-1 at t_k
+    if (i == apply_at) {  // before a new sample: a delay of one sample applies u_k-1 at t_k
+      u = u_pending;
+      if (held) hold_inputs(opt, held_pending, x);
+    }
     if (i == next_sample) {
       next_sample += opt.sample_every;
       if (faulty) {
@@ -497,6 +588,7 @@ LoopOutcome sampled_loop(const Model& plant, const IoLinearizingController<Model
         y_k(static_cast<Eigen::Index>(j)) += opt.noise_std[j] * gauss(rng);
       for (const MeasurementDropout& drop : opt.dropouts)
         if (t >= drop.start && t < drop.end) y_k(drop.channel) = std::numeric_limits<double>::quiet_NaN();
+      if (held) measure_integrators(xi, y_k);
       z_k = ctrl.observer_state();
       if (refs.varying()) ctrl.set_reference_state(refs.at(2 * i));
       if (next_change < changes.size() && changes[next_change] * opt.sample_every == i) {
@@ -505,8 +597,13 @@ LoopOutcome sampled_loop(const Model& plant, const IoLinearizingController<Model
       }
       if (opt.delay_steps == 0) {
         u = ctrl.step(y_k);
+        if (held) {
+          advance_integrators(xi, opt, u, held_u, x);
+          hold_inputs(opt, held_u, x);
+        }
       } else {
         u_pending = ctrl.step(y_k);
+        if (held) advance_integrators(xi, opt, u_pending, held_pending, x);
         apply_at = i + opt.delay_steps;
       }
       if (ctrl.current_form()) z_k = ctrl.corrected_state();  // the state u_k was computed from
@@ -518,13 +615,18 @@ LoopOutcome sampled_loop(const Model& plant, const IoLinearizingController<Model
     if (sink.wants(i)) sink.add(t, x, z_k, ev, y_k, refs.at(2 * i), dist.at(2 * i));
     if (i == steps) break;
     // the plant over one step with u held, its disturbances on the signal grid
-    if (faulty) {
+    if (faulty || held) {
       rk4.step_on_grid(
           [&](int k, const State& s, State& ds) {
             const double ts = k == 2 ? static_cast<double>(i + 1) * h : t + 0.5 * k * h;
-            typename Model::Input acting;
-            faults.input(ts, u, acting);
-            faults.at(ts).dynamics(s, acting, dist.at(2 * i + k), ds);
+            if (faulty) {
+              typename Model::Input acting;
+              faults.input(ts, u, acting);
+              faults.at(ts).dynamics(s, acting, dist.at(2 * i + k), ds);
+            } else {
+              plant.dynamics(s, u, dist.at(2 * i + k), ds);
+            }
+            for (const int state : opt.integrator_states) ds(state) = 0.0;  // the controller's: held
           },
           h, x);
     } else {
