@@ -169,3 +169,50 @@ def test_methods_on_models_and_controller(setup, compiled):
     x0 = motor.operating_point
     np.testing.assert_allclose(ps.dynamics(0.0, x0, [motor.operating_point[0] * 20.0]),
                                motor.dynamics(x0, [motor.operating_point[0] * 20.0]), rtol=1e-12)
+
+
+def test_a_dynamic_extension_s_controller_carries_its_integrators_and_drives_the_plant_as_written(compiled):
+    """Issue 21: the extended unicycle's design as a python-control system takes the plant's own
+    measurements (x, y) and gives the plant's own inputs (v, w), the speed integrator among its
+    states. Interconnected with the unicycle as written (numpy, 3 states, the heading slip inside)
+    it is the closed loop of the extended plant: solve_ivp of the extended model under the C++ law
+    (the integrator a plant state) gives the same trajectories (measured 2.6e-15 m, the observers
+    1.7e-13; held to 1e-10), and pr.simulate's RK4 loop agrees to its own accuracy at dt = 1e-4
+    (3.9e-5 m)."""
+    from scipy.integrate import solve_ivp
+
+    plant = compiled["unicycle"]
+    ctrl = pr.IoLinearizingController(plant, [(-2.0, -2.0)] * 2, observer_bandwidth=30.0, reference=(1.0, 0.3))
+    slip, tol = 0.1, {"rtol": 1e-10, "atol": 1e-12}
+    res = pr.simulate(plant, ctrl, t_final=1.0, dt=1e-4, disturbance=[pr.Constant(slip)], record_every=100)
+    cs = interop.controller_nlsys(ctrl)
+    core = ctrl.to_core()
+    nz = core.NZ
+    assert cs.input_labels == ["x", "y"] and cs.output_labels == ["v", "w"]
+    assert cs.state_labels[-1] == "v" and cs.nstates == nz + 1
+
+    def written(t, x, u, params):  # the unicycle as written: (x, y, th), inputs (v, w)
+        return [u[0] * np.cos(x[2]), u[0] * np.sin(x[2]), u[1] + slip]
+
+    ps = control.nlsys(written, lambda t, x, u, params: x[:2], inputs=["v", "w"], outputs=["x", "y"],
+                       states=["x", "y", "th"], name="unicycle")
+    loop = control.interconnect([ps, cs], inplist=[], outlist=["x", "y"])
+    x0 = interop.initial_state(plant, ctrl, plant.operating_point)
+    np.testing.assert_array_equal(x0[3:3 + nz], res.z[:, 0])
+    assert x0[-1] == 0.5  # the integrator: the extension's operating speed
+    resp = control.input_output_response(loop, res.t, initial_state=x0, return_states=True,
+                                         solve_ivp_method="RK45", solve_ivp_kwargs=tol)
+
+    def extended(t, q):  # the extended plant (the speed a plant state) under the C++ law
+        x, z = q[:4], q[4:]
+        y = plant.measure(x)
+        return np.concatenate([plant.dynamics(x, np.asarray(core.law(y, z)["u"]), np.array([slip])),
+                               core.observer_derivative(y, z)])
+
+    ref = solve_ivp(extended, (0.0, 1.0), np.concatenate([res.x[:, 0], res.z[:, 0]]), t_eval=res.t, method="RK45",
+                    **tol).y
+    np.testing.assert_allclose(resp.states[:3], ref[:3], rtol=0, atol=1e-10)
+    np.testing.assert_allclose(resp.states[-1], ref[3], rtol=0, atol=1e-10)
+    np.testing.assert_allclose(resp.states[3:3 + nz], ref[4:], rtol=1e-10, atol=1e-8)
+    np.testing.assert_allclose(resp.states[:3], res.x[:3], rtol=0, atol=1e-4)
+    assert np.ptp(res.x[3]) > 0.05 and np.ptp(res.x[0]) > 0.1  # the speed and the position moved

@@ -165,6 +165,15 @@ def controller_nlsys(controller: Any, *, name: Optional[str] = "controller"):
         Update ``z' = core.observer_derivative(y, z)``, output ``u = core.law(y, z)["u"]`` of
         the continuous-time C++ controller (``controller.to_core()``).
 
+        For a design of a dynamic extension (``ControlAffineSystem.dynamic_extension``, compiled
+        with its integrators measured) the integrators are the controller's: it connects to the
+        plant as written. Inputs the plant's measurements without the integrators (the
+        quadrotor's X, Y, Z, psi), outputs the plant's inputs (the thrust ``T`` and the torques,
+        as :class:`~pi_robust.SampledStep` names them), states ``z1 ... zNZ`` and then the
+        integrators (``T``, ``T_d1``): the law sees the measurements with the integrators
+        inserted, each integrator's derivative is the next one (the last: the law's extended
+        input), a delayed input is its chain's first integrator, the others the law's output.
+
     Raises
     ------
     ImportError
@@ -180,6 +189,9 @@ def controller_nlsys(controller: Any, *, name: Optional[str] = "controller"):
     core = controller.to_core()
     plant = controller.plant
     nz = int(core.NZ)
+    extension = _extension(plant)
+    if extension is not None:
+        return _extended_controller(control, core, plant, extension, name)
 
     def updfcn(t, z, y, params):
         return np.asarray(core.observer_derivative(np.asarray(y, dtype=float), np.asarray(z, dtype=float)),
@@ -191,6 +203,58 @@ def controller_nlsys(controller: Any, *, name: Optional[str] = "controller"):
     return control.nlsys(updfcn, outfcn, inputs=_measurement_names(plant),
                          outputs=[str(n) for n in plant.input_names],
                          states=[f"z{i + 1}" for i in range(nz)], name=name)
+
+
+def _extension(plant: Any):
+    """A dynamic extension's integrators of a compiled model and their measurement positions
+    (pi_robust.controller's check: a ValueError naming measured_states where one is not
+    measured), or None for any other plant."""
+    chains = getattr(getattr(plant, "system", None), "extension_integrators", ())
+    if not chains:
+        return None
+    from .controller import _extension_measurements
+
+    return _extension_measurements(plant, "controller_nlsys")
+
+
+def _extended_controller(control, core, plant, extension, name):
+    """controller_nlsys of a dynamic extension's design: the integrators inside (see there)."""
+    chains, positions = extension
+    nz, names, states = int(core.NZ), list(plant.measurement_names), list(plant.state_names)
+    plant_rows = [i for i in range(len(names)) if i not in positions]
+    following = []  # the integrator each one's derivative is (its chain's next order), or None
+    for _k, j, order in chains:
+        nxt = [i for i, (_, jj, o) in enumerate(chains) if jj == j and o == order + 1]
+        following.append(nxt[0] if nxt else None)
+    first = {j: i for i, (_, j, order) in enumerate(chains) if order == 0}
+    outputs = list(plant.input_names)
+    for j, i in first.items():
+        outputs[j] = states[chains[i][0]]
+
+    def extended(q, y):
+        y_ext = np.empty(len(names))
+        y_ext[plant_rows] = y
+        y_ext[positions] = q[nz:]
+        return y_ext
+
+    def updfcn(t, q, y, params):
+        q = np.asarray(q, dtype=float)
+        y_ext = extended(q, np.asarray(y, dtype=float))
+        z = q[:nz]
+        v = np.asarray(core.law(y_ext, z)["u"], dtype=float)
+        xi = q[nz:]
+        dxi = np.array([xi[nxt] if nxt is not None else v[j] for (_, j, _o), nxt in zip(chains, following)])
+        return np.concatenate([np.asarray(core.observer_derivative(y_ext, z), dtype=float), dxi])
+
+    def outfcn(t, q, y, params):
+        q = np.asarray(q, dtype=float)
+        v = np.asarray(core.law(extended(q, np.asarray(y, dtype=float)), q[:nz])["u"], dtype=float)
+        for j, i in first.items():
+            v[j] = q[nz + i]
+        return v
+
+    return control.nlsys(updfcn, outfcn, inputs=[str(names[i]) for i in plant_rows], outputs=[str(n) for n in outputs],
+                         states=[f"z{i + 1}" for i in range(nz)] + [str(states[k]) for k, _, _ in chains], name=name)
 
 
 def initial_state(plant: Any, controller: Any, x0: Any = None) -> np.ndarray:
@@ -209,7 +273,10 @@ def initial_state(plant: Any, controller: Any, x0: Any = None) -> np.ndarray:
     -------
     numpy.ndarray
         ``x0`` followed by the observers' initial state ``z0 = initial_observer_state(y(x0))``
-        (at rest at the measured displacements), as :func:`pi_robust.simulate` starts.
+        (at rest at the measured displacements), as :func:`pi_robust.simulate` starts. For a
+        dynamic extension's design (`plant` the extended model, `x0` its state) the plant as
+        written is connected: ``x0`` without the integrators, ``z0``, then the integrators' values
+        in `x0` (the controller's states, :func:`controller_nlsys`).
 
     Raises
     ------
@@ -224,7 +291,11 @@ def initial_state(plant: Any, controller: Any, x0: Any = None) -> np.ndarray:
         raise TypeError(f"controller must be a pi_robust.IoLinearizingController, got {type(controller).__name__}")
     x0 = np.zeros(plant.n_states) if x0 is None else vector(x0, "x0", plant.n_states)
     z0 = np.asarray(controller.to_core().initial_observer_state(_measure(plant, x0)), dtype=float)
-    return np.concatenate([x0, z0])
+    extension = _extension(controller.plant)
+    if extension is None:
+        return np.concatenate([x0, z0])
+    integrators = [k for k, _, _ in extension[0]]
+    return np.concatenate([np.delete(x0, integrators), z0, x0[integrators]])
 
 
 def _matrix(value: Any, name: str) -> np.ndarray:
