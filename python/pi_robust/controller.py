@@ -525,6 +525,14 @@ class IoLinearizingController:
 
         return controller_nlsys(self, name=name)
 
+    def _extension_layout(self, where: str):
+        """The model's dynamic-extension integrators, ``((state, plant input, order), ...)``
+        (``ControlAffineSystem.extension_integrators``; empty for a model that is no extension),
+        and where each is in the measurement vector. Raises ValueError (prefixed by `where`)
+        naming ``measured_states`` when one is not measured: the integrators are the
+        controller's own states, known exactly."""
+        return _extension_measurements(self._plant, where)
+
     def report(self, plant=None, sample_time=None, **kw):
         """The design report (:func:`pi_robust.analysis.design_report`): observer and feedback
         poles, the largest stable sample time, the stability interval of every model parameter

@@ -189,7 +189,7 @@ def controller_nlsys(controller: Any, *, name: Optional[str] = "controller"):
     core = controller.to_core()
     plant = controller.plant
     nz = int(core.NZ)
-    extension = _extension(plant)
+    extension = _extension(controller)
     if extension is not None:
         return _extended_controller(control, core, plant, extension, name)
 
@@ -205,16 +205,14 @@ def controller_nlsys(controller: Any, *, name: Optional[str] = "controller"):
                          states=[f"z{i + 1}" for i in range(nz)], name=name)
 
 
-def _extension(plant: Any):
-    """A dynamic extension's integrators of a compiled model and their measurement positions
-    (pi_robust.controller's check: a ValueError naming measured_states where one is not
+def _extension(controller: Any):
+    """A dynamic extension's integrators of the controller's model and their measurement
+    positions (the controller's own check: a ValueError naming measured_states where one is not
     measured), or None for any other plant."""
-    chains = getattr(getattr(plant, "system", None), "extension_integrators", ())
+    chains = getattr(getattr(controller.plant, "system", None), "extension_integrators", ())
     if not chains:
         return None
-    from .controller import _extension_measurements
-
-    return _extension_measurements(plant, "controller_nlsys")
+    return controller._extension_layout("controller_nlsys")
 
 
 def _extended_controller(control, core, plant, extension, name):
@@ -291,7 +289,7 @@ def initial_state(plant: Any, controller: Any, x0: Any = None) -> np.ndarray:
         raise TypeError(f"controller must be a pi_robust.IoLinearizingController, got {type(controller).__name__}")
     x0 = np.zeros(plant.n_states) if x0 is None else vector(x0, "x0", plant.n_states)
     z0 = np.asarray(controller.to_core().initial_observer_state(_measure(plant, x0)), dtype=float)
-    extension = _extension(controller.plant)
+    extension = _extension(controller)
     if extension is None:
         return np.concatenate([x0, z0])
     integrators = [k for k, _, _ in extension[0]]

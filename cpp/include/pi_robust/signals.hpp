@@ -192,32 +192,20 @@ class Signal {
   bool operator!=(const Signal& o) const noexcept { return !(*this == o); }
 
  private:
-  /// One step in closed form. The shaped step is h [1 - e^-tau sum_{j<n} tau^j / j!],
-  /// tau = omega (t - t0); its first derivative is h omega e^-tau tau^(n-1) / (n-1)!, and each
-  /// further one maps P e^-tau to (P' - P) e^-tau with P of degree n - 1. So derivative k is
-  /// e^-tau times a polynomial in tau whose coefficients (h omega^k folded in) are computed here
-  /// once: evaluating the signal and all its derivatives costs one exponential (none on a
-  /// SignalGrid, which carries it), the powers of tau and one dot product per derivative.
+  /// One step in closed form. The shaped step is h [1 - sum_{j<n} w_j] with the Erlang terms
+  /// w_j = e^-tau tau^j / j!, tau = omega (t - t0). As dw_j/dtau = w_j-1 - w_j (w_-1 = 0), its
+  /// first derivative is h omega w_n-1 and derivative k is h omega^k ((S - I)^(k-1) w)_n-1, S
+  /// the shift w_j -> w_j-1: the (k-1)-th forward difference of w_n-1, w_n-2, ... So evaluating
+  /// the signal and all its derivatives costs one exponential (none on a SignalGrid, which
+  /// carries it), n - 1 products for the terms, a difference table of order (order - 1) / 2
+  /// subtractions and two products per derivative.
   class StepShape {
    public:
     explicit StepShape(const Step& s) : time_(s.time), height_(s.height), omega_(s.omega), n_(s.order) {
-      if (n_ == 0) return;
-      double inv_fact = 1.0;  // k = 0: -h / j!, j < n (the constant h added apart)
-      for (int j = 0; j < n_; ++j) {
-        if (j > 0) inv_fact /= j;
-        coef_[0][static_cast<std::size_t>(j)] = -height_ * inv_fact;
-      }
-      double p[kMaxDerivative] = {0.0};  // P for k = 1: tau^(n-1) / (n-1)!
-      double fact = 1.0;
-      for (int j = 2; j < n_; ++j) fact *= j;
-      p[n_ - 1] = 1.0 / fact;
       double scale = height_;
       for (int k = 1; k <= kMaxDerivative; ++k) {
         scale *= omega_;
-        if (k > 1) {  // P <- P' - P
-          for (int j = 0; j < n_; ++j) p[j] = (j + 1 < n_ ? (j + 1) * p[j + 1] : 0.0) - p[j];
-        }
-        for (int j = 0; j < n_; ++j) coef_[static_cast<std::size_t>(k)][static_cast<std::size_t>(j)] = scale * p[j];
+        scale_[static_cast<std::size_t>(k)] = scale;
       }
     }
 
@@ -230,19 +218,19 @@ class Signal {
       }
       const double tau = omega_ * (t - time_);
       const double decay = decay_given ? *decay_given : std::exp(-tau);
-      switch (n_) {  // the polynomials' degree a compile-time constant: unrolled, no loop exits
-        case 1: return add_polynomials<1>(tau, decay, order, out);
-        case 2: return add_polynomials<2>(tau, decay, order, out);
-        case 3: return add_polynomials<3>(tau, decay, order, out);
-        case 4: return add_polynomials<4>(tau, decay, order, out);
-        case 5: return add_polynomials<5>(tau, decay, order, out);
-        case 6: return add_polynomials<6>(tau, decay, order, out);
-        case 7: return add_polynomials<7>(tau, decay, order, out);
-        case 8: return add_polynomials<8>(tau, decay, order, out);
-        case 9: return add_polynomials<9>(tau, decay, order, out);
-        case 10: return add_polynomials<10>(tau, decay, order, out);
-        case 11: return add_polynomials<11>(tau, decay, order, out);
-        default: return add_polynomials<kMaxDerivative>(tau, decay, order, out);  // n_ = 12 (checked)
+      switch (n_) {  // the number of terms a compile-time constant: unrolled
+        case 1: return add_terms<1>(tau, decay, order, out);
+        case 2: return add_terms<2>(tau, decay, order, out);
+        case 3: return add_terms<3>(tau, decay, order, out);
+        case 4: return add_terms<4>(tau, decay, order, out);
+        case 5: return add_terms<5>(tau, decay, order, out);
+        case 6: return add_terms<6>(tau, decay, order, out);
+        case 7: return add_terms<7>(tau, decay, order, out);
+        case 8: return add_terms<8>(tau, decay, order, out);
+        case 9: return add_terms<9>(tau, decay, order, out);
+        case 10: return add_terms<10>(tau, decay, order, out);
+        case 11: return add_terms<11>(tau, decay, order, out);
+        default: return add_terms<kMaxDerivative>(tau, decay, order, out);  // n_ = 12 (checked)
       }
     }
 
@@ -250,35 +238,37 @@ class Signal {
     template <int N>
     void add_known(double t, int order, double decay, double* out) const noexcept {
       if (t < time_) return;
-      add_polynomials<N>(omega_ * (t - time_), decay, order, out);
+      add_terms<N>(omega_ * (t - time_), decay, order, out);
     }
 
    private:
-    // N = n_: the powers of tau once, then each derivative a sum of independent products (not
-    // one Horner chain per derivative: those are latency-bound)
+    // The table is built on tau^j / j! and each entry taken out multiplied by e^-tau last, so
+    // two evaluations whose decays differ (a SignalGrid's carried one, std::exp's) differ in
+    // proportion to the values, as the decay's own rounding does.
     template <int N>
-    void add_polynomials(double tau, double decay, int order, double* out) const noexcept {
-      std::array<double, static_cast<std::size_t>(N)> power;
-      power[0] = 1.0;
-      for (std::size_t j = 1; j < power.size(); ++j) power[j] = power[j - 1] * tau;
-      out[0] += height_ + decay * polynomial(0, power);
-      for (int k = 1; k <= order; ++k) out[k] += decay * polynomial(k, power);
+    void add_terms(double tau, double decay, int order, double* out) const noexcept {
+      // d[i] = tau^(N-1-i) / (N-1-i)! (zero past i = N - 1): the difference table's first column
+      std::array<double, static_cast<std::size_t>(kMaxDerivative)> d{};
+      double term = 1.0, sum = 1.0;
+      d[N - 1] = term;
+      for (int j = 1; j < N; ++j) {
+        term *= tau * kInverse[static_cast<std::size_t>(j)];
+        sum += term;
+        d[static_cast<std::size_t>(N - 1 - j)] = term;
+      }
+      out[0] += height_ - height_ * (decay * sum);
+      for (int k = 1; k <= order; ++k) {
+        out[k] += scale_[static_cast<std::size_t>(k)] * (decay * d[0]);
+        // the next column: the differences derivatives k + 1 .. order need
+        for (int i = 0; i + k < order; ++i)
+          d[static_cast<std::size_t>(i)] = d[static_cast<std::size_t>(i + 1)] - d[static_cast<std::size_t>(i)];
+      }
     }
-    // derivative k >= 1 has the terms tau^(n-k) .. tau^(n-1) only (P_1 = tau^(n-1) / (n-1)!, and
-    // P' - P adds one lower power): for k < n the lower coefficients are exact zeros, and adding
-    // their products to the +0 the sum starts from changes nothing, so they are skipped (the
-    // same result to the bit; 21 products instead of 34 for the paper's orders 3 and 5)
-    template <std::size_t N>
-    double polynomial(int k, const std::array<double, N>& power) const noexcept {
-      const auto& c = coef_[static_cast<std::size_t>(k)];
-      const std::size_t first = (k >= 1 && static_cast<std::size_t>(k) < N) ? N - static_cast<std::size_t>(k) : 0;
-      double v = 0.0;
-      for (std::size_t j = first; j < N; ++j) v += c[j] * power[j];
-      return v;
-    }
+    static constexpr std::array<double, kMaxDerivative + 1> kInverse{
+        {0.0, 1.0, 1.0 / 2, 1.0 / 3, 1.0 / 4, 1.0 / 5, 1.0 / 6, 1.0 / 7, 1.0 / 8, 1.0 / 9, 1.0 / 10, 1.0 / 11, 1.0 / 12}};
     double time_, height_, omega_;
     int n_;
-    std::array<std::array<double, kMaxDerivative>, kMaxDerivative + 1> coef_{};
+    std::array<double, kMaxDerivative + 1> scale_{};  // h omega^k
   };
 
   double constant_ = 0.0;

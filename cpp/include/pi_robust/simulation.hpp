@@ -125,8 +125,10 @@ class GridReference {
  public:
   GridReference(const std::vector<Signal>& signals, const Ctrl& controller, double dt)
       : grid_(signals, dt), value_(controller.reference_state()) {
-    for (std::size_t i = 0; i < grid_.size() && i < shaped_.size(); ++i)
+    for (std::size_t i = 0; i < grid_.size() && i < shaped_.size(); ++i) {
       shaped_[i] = grid_.signal(i).shaped_steps_only(detail::at(Model::relative_degree, static_cast<int>(i)) + 1);
+      steps_[i] = grid_.signal(i).steps().size();
+    }
   }
   bool varying() const noexcept { return grid_.size() > 0; }
   const typename Ctrl::ReferenceState& at(long j) noexcept {
@@ -160,9 +162,9 @@ class GridReference {
   // out of the loop's line (its caller is flattened), itself flattened with each output's order
   // a constant: the signal terms' loops unrolled. An output whose signal is a constant and shaped
   // steps of order r_i + 1 (what reference_shaper makes) skips the general evaluation's dispatch:
-  // the same terms, summed in the same order, with the polynomials' degree and the derivative
-  // order compile-time constants (issue 26; the paper's loop: 2629 -> 2503 instructions per RK4
-  // step, bench/README.md).
+  // the same terms, summed in the same order, with the number of terms and the derivative order
+  // compile-time constants, into a local (issue 26; the paper's loop: 2629 -> 2503 instructions
+  // per RK4 step, then 2468 with the difference-table evaluation of StepShape, bench/README.md).
   PI_ROBUST_NOINLINE PI_ROBUST_FLATTEN void refresh(long j) noexcept {
     grid_.seek(j);
     static_for<Model::NY>([&](auto index) {
@@ -174,10 +176,12 @@ class GridReference {
       } else if (shaped_[static_cast<std::size_t>(i)]) {
         const Signal& sig = grid_.signal(static_cast<std::size_t>(i));
         const double* decay = grid_.decays(static_cast<std::size_t>(i));
-        out[0] = sig.constant();
-        for (int k = 1; k <= r; ++k) out[k] = 0.0;
-        for (std::size_t s = 0; s < sig.steps().size(); ++s)
-          sig.template add_shaped_step_derivatives<r + 1>(s, grid_.time(), r, decay[s], out);
+        const double t = grid_.time();
+        std::array<double, static_cast<std::size_t>(r + 1)> acc{};  // a local: no stores through out per term
+        acc[0] = sig.constant();
+        for (std::size_t s = 0; s < steps_[static_cast<std::size_t>(i)]; ++s)
+          sig.template add_shaped_step_derivatives<r + 1>(s, t, r, decay[s], acc.data());
+        for (int k = 0; k <= r; ++k) out[k] = acc[static_cast<std::size_t>(k)];
       } else {
         grid_.derivatives(static_cast<std::size_t>(i), r, out);
       }
@@ -187,6 +191,7 @@ class GridReference {
   SignalGrid grid_;
   typename Ctrl::ReferenceState value_;
   std::array<bool, static_cast<std::size_t>(Model::NY)> shaped_{};
+  std::array<std::size_t, static_cast<std::size_t>(Model::NY)> steps_{};  // each signal's steps
   long j_ = -1;
 };
 
