@@ -292,11 +292,17 @@ def test_the_generated_disturbance_solve_is_numpy_s_minimum_norm_least_squares(c
     model, at random states near the operating point and random eta: the quadrotor's 4 x 5 M E
     with three zero columns (its reduced 4 x 2 least squares), the magnetic levitation's zero M E
     (d^ = 0), and three full ones."""
+    import sympy as sp
+
     plant = compiled[name]
     system = plant.system
     rng = np.random.default_rng(7)
     E = np.array(system.E.subs(system.params).evalf(), dtype=float)
-    m_of_x = system.lambdify(system.disturbance_map)
+    # M(x): row i is d(L_f^(r_i - 1) h_i)/dx (section 4.2), differentiated by sympy here, not
+    # simplified (ControlAffineSystem.disturbance_map simplifies it too: 23 s for the quadrotor)
+    states = sp.Matrix(system.states)
+    m_of_x = system.lambdify(sp.Matrix([list(sp.Matrix([system.output_chain(i)[r - 1]]).jacobian(states))
+                                        for i, r in enumerate(system.relative_degree)]))
     op = np.array(plant.operating_point, dtype=float)
     for _ in range(5):
         x = op + rng.normal(scale=0.05, size=op.size) * np.maximum(1.0, np.abs(op))

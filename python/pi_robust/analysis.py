@@ -752,7 +752,7 @@ def _check_chain_law(loop, u_y, u_z):
     """The chain law's derivatives against the C++ law's chain inputs w (= v where nothing
     saturates) at the model's operating point, the observers at rest there."""
     plant = loop.plant
-    x = np.asarray(plant.operating_point, dtype=float)
+    x = np.asarray(getattr(plant, "operating_point", np.zeros(plant.n_states)), dtype=float)
     y = _measure(plant, x)
     z = loop.core.initial_observer_state(y)
     if loop.core.law(y, z)["status"] != 0:
@@ -775,8 +775,8 @@ def max_stable_sample_time(plant, controller, *, upper=None, rtol=1e-3, input_de
     """The largest sample time at which the linearized sampled-data loop is stable [s].
 
     The sampled loop of :func:`closed_loop_linearization` (with `linear_part`, of
-    :func:`chain_linearization`: the design's linear part, no equilibrium needed) is evaluated on a geometric grid of
-    sample times (ratio 1.15) from 0.02 / w to `upper`, w the fastest observer or feedback pole
+    :func:`chain_linearization`: the design's linear part, no equilibrium needed) is evaluated on
+    a geometric grid of sample times (ratio 1.15) from 0.02 / w to `upper`, w the fastest observer or feedback pole
     magnitude; between the last stable and the first unstable grid point the boundary is bisected
     until the bracket is narrower than `rtol` times its lower end, which is returned (stable; the
     boundary lies within ``[Ts, Ts (1 + rtol)]``). Only the first crossing is sought: a loop that
@@ -1467,7 +1467,8 @@ def design_report(controller, plant=None, sample_time=None, *, input_delay=0.0, 
     t_final = 15.0 / slowest if t_final is None else real(t_final, "t_final", positive=True)
     steps = max(1, int(math.ceil(t_final / dt)))
     start = "the model's operating point" if linear_part else "the equilibrium"
-    states = [np.asarray(plant.operating_point, dtype=float) if linear_part else lin.operating_point[: plant.n_states]]
+    states = [np.asarray(getattr(plant, "operating_point", np.zeros(plant.n_states)), dtype=float) if linear_part
+              else lin.operating_point[: plant.n_states]]
     region = start
     try:
         res = simulate(plant, controller, t_final=steps * dt, dt=dt, disturbance=[Constant(v) for v in d],

@@ -265,7 +265,8 @@ class Signal {
       }
     }
     static constexpr std::array<double, kMaxDerivative + 1> kInverse{
-        {0.0, 1.0, 1.0 / 2, 1.0 / 3, 1.0 / 4, 1.0 / 5, 1.0 / 6, 1.0 / 7, 1.0 / 8, 1.0 / 9, 1.0 / 10, 1.0 / 11, 1.0 / 12}};
+        {0.0, 1.0, 1.0 / 2, 1.0 / 3, 1.0 / 4, 1.0 / 5, 1.0 / 6, 1.0 / 7, 1.0 / 8, 1.0 / 9, 1.0 / 10, 1.0 / 11,
+         1.0 / 12}};
     double time_, height_, omega_;
     int n_;
     std::array<double, kMaxDerivative + 1> scale_{};  // h omega^k
