@@ -31,6 +31,13 @@ def test_input_integrators_are_the_exact_zoh_of_the_chains_and_their_sample_mean
     np.testing.assert_allclose(B, [[0, ts ** 2 / 2], [ts, 0], [0, ts]], rtol=1e-13, atol=1e-18)
     np.testing.assert_allclose(C, [[0, 1, 0], [1, 0, ts / 2]], rtol=1e-13, atol=1e-18)
     np.testing.assert_allclose(D, [[ts / 2, 0], [0, ts ** 2 / 6]], rtol=1e-13, atol=1e-18)
+    # their continuous form (controller_nlsys): xi' = A xi + B v, u = C xi + D v, exactly
+    A, B, C, D = design.integrator_chains([(1, 0), (0, 0), (1, 1)], 2)
+    np.testing.assert_array_equal(A, [[0, 0, 1], [0, 0, 0], [0, 0, 0]])
+    np.testing.assert_array_equal(B, [[0, 0], [1, 0], [0, 1]])
+    np.testing.assert_array_equal(C, [[0, 1, 0], [1, 0, 0]])
+    np.testing.assert_array_equal(D, np.zeros((2, 2)))
+    np.testing.assert_array_equal(design.integrator_chains([(0, 0)], 2)[3], [[0, 0], [0, 1]])
 
 
 @pytest.mark.parametrize("integrators, n_inputs, ts, match", [
@@ -165,8 +172,10 @@ def test_the_sampled_loop_s_integrators_are_checked_by_name(compiled):
         pr.simulate(plant, ctrl, t_final=0.1, dt=5e-4, sample_time=TS, faults=[F.ActuatorBias(0, 0.1, 0.05)])
     with pytest.raises(ValueError, match=r"faults\[0\]: measured signal 2 is a dynamic extension's integrator"):
         pr.simulate(plant, ctrl, t_final=0.1, dt=5e-4, sample_time=TS, faults=[F.SensorBias(2, 0.1, 0.05)])
-    # the turn rate's actuator is the plant's own: a fault on it runs
-    pr.simulate(plant, ctrl, t_final=0.1, dt=5e-4, sample_time=TS, faults=[F.ActuatorBias(1, 0.1, 0.05)])
+    # the turn rate's actuator is the plant's own: a fault on it runs, and acts
+    faulty = pr.simulate(plant, ctrl, t_final=0.1, dt=5e-4, sample_time=TS, faults=[F.ActuatorBias(1, 0.1, 0.05)])
+    clean = pr.simulate(plant, ctrl, t_final=0.1, dt=5e-4, sample_time=TS)
+    assert abs(faulty.x[2, -1] - clean.x[2, -1]) > 1e-3  # the heading: 0.1 rad/s more for 0.05 s
 
     loop = _loop.Loop(plant, ctrl, sample_time=TS)
     run = _loop.lower(loop, 0.1, 5e-4)

@@ -718,7 +718,12 @@ def chain_linearization(controller, *, sample_time=None, input_delay=0.0) -> Clo
         raise TypeError(f"controller must be a pi_robust.IoLinearizingController, got {type(controller).__name__}")
     if sample_time is not None:
         sample_time = real(sample_time, "sample_time", positive=True)
-    delay = _delay(input_delay, sample_time)
+    return _chain_part(controller)(sample_time, _delay(input_delay, sample_time))
+
+
+def _chain_part(controller):
+    """chain_linearization's pieces, built and checked once: a function of (sample_time, delay)
+    (both checked by the caller) giving the linearization."""
     plant = controller.plant
     loop = _Loop(plant, controller, np.zeros(plant.n_disturbances), np.ones(plant.n_inputs))
     m, nq, nz = len(controller.observer_orders), loop.nq, loop.nz
@@ -741,11 +746,15 @@ def chain_linearization(controller, *, sample_time=None, input_delay=0.0) -> Clo
             u_z[k, off + r] = -1.0
         first += r
     _check_chain_law(loop, u_y, u_z)
-    corr = None if sample_time is None else loop.correction(sample_time)
-    p = dict(u=np.zeros(m), a_p=a_p, b_p=b_p, m_x=m_x, u_y=u_y, u_z=u_z, w_y=u_y, w_z=u_z, correction=corr)
     state_names = tuple(names) + _observer_state_names(plant, controller)
     v_names = tuple(f"v{i + 1}" for i in range(m))
-    return _compose(loop, p, np.zeros(n + nz), sample_time, delay, state_names, v_names)
+
+    def at(sample_time, delay):
+        corr = None if sample_time is None else loop.correction(sample_time)
+        p = dict(u=np.zeros(m), a_p=a_p, b_p=b_p, m_x=m_x, u_y=u_y, u_z=u_z, w_y=u_y, w_z=u_z, correction=corr)
+        return _compose(loop, p, np.zeros(n + nz), sample_time, delay, state_names, v_names)
+
+    return at
 
 
 def _check_chain_law(loop, u_y, u_z):
@@ -830,8 +839,10 @@ def max_stable_sample_time(plant, controller, *, upper=None, rtol=1e-3, input_de
             raise ValueError(f"linear_part=True analyses the design's linear part alone: {', '.join(given)} must be "
                              "None")
 
-        def linearization(ts, delay):
-            return chain_linearization(controller, sample_time=ts, input_delay=delay)
+        if not isinstance(controller, IoLinearizingController):
+            raise TypeError(f"controller must be a pi_robust.IoLinearizingController, got "
+                            f"{type(controller).__name__}")
+        linearization = _chain_part(controller)  # built and checked once for every sample time tried
     else:
         plant, reference, loop, names = _setup(plant, controller, disturbance, input_gain)
         v = _resolve_point(loop, operating_point, controller, plant, reference)

@@ -45,6 +45,7 @@ __all__ = [
     "discretize_observer",
     "current_observer",
     "input_integrators",
+    "integrator_chains",
     "chain_closed_loop_matrix",
 ]
 
@@ -410,6 +411,64 @@ def _observer_arguments(gains, integral, sample_time):
     return L, integral, _check_positive_scalar(sample_time, "sample_time")
 
 
+def _chains(integrators, n_inputs):
+    """The checked integrators (see input_integrators) as (M, rows, nx): M acting on (xi, v),
+    d/dt (xi, v) = M (xi, v) with v constant; rows[j] the entry of (xi, v) that is plant input j
+    (its chain's first state for a delayed input, v_j for an undelayed one)."""
+    n_in = integer(n_inputs, "n_inputs", minimum=1)
+    pairs = []
+    for i, item in enumerate(integrators):
+        try:
+            j, k = item
+        except (TypeError, ValueError):
+            raise ValueError(f"integrators[{i}] must be a pair (input index, derivative order), got {item!r}") from None
+        j, k = integer(j, f"integrators[{i}][0]", minimum=0), integer(k, f"integrators[{i}][1]", minimum=0)
+        if j >= n_in:
+            raise ValueError(f"integrators[{i}]: input index {j} is out of range for {n_in} inputs")
+        pairs.append((j, k))
+    position = {}
+    for i, (j, k) in enumerate(pairs):
+        if (j, k) in position:
+            raise ValueError(f"integrators: input {j} has derivative order {k} twice")
+        position[(j, k)] = i
+    orders = {}
+    for j, k in pairs:
+        orders[j] = max(orders.get(j, -1), k)
+    for j, top in orders.items():
+        missing = [k for k in range(top + 1) if (j, k) not in position]
+        if missing:
+            raise ValueError(f"integrators: input {j} has orders up to {top} but not {missing} (each of 0 .. k - 1 once)")
+    nx = len(pairs)
+    n = nx + n_in
+    M = np.zeros((n, n))
+    for (j, k), i in position.items():
+        # d/dt u_j^(k) = u_j^(k+1): the next state of the chain, or the extended input at its top
+        M[i, position[(j, k + 1)] if (j, k + 1) in position else nx + j] = 1.0
+    rows = [position[(j, 0)] if j in orders else nx + j for j in range(n_in)]
+    return M, rows, nx
+
+
+def integrator_chains(integrators, n_inputs):
+    """The continuous form of a dynamic extension's integrators, for a continuous-time controller
+    that runs them itself (:func:`pi_robust.interop.controller_nlsys`):
+
+        xi' = A xi + B v
+        u   = C xi + D v
+
+    with ``u`` the plant's inputs: a delayed input is its chain's first state, an undelayed one
+    ``v_j``. Arguments and errors as :func:`input_integrators` (without the sample time).
+
+    Examples
+    --------
+    >>> A, B, C, D = integrator_chains([(0, 0)], 2)   # one integrator in front of input 0
+    >>> [m.tolist() for m in (A, B, C, D)]
+    [[[0.0]], [[1.0, 0.0]], [[1.0], [0.0]], [[0.0, 0.0], [0.0, 1.0]]]
+    """
+    M, rows, nx = _chains(integrators, n_inputs)
+    out = np.eye(M.shape[0])[rows]
+    return M[:nx, :nx].copy(), M[:nx, nx:].copy(), out[:, :nx].copy(), out[:, nx:].copy()
+
+
 def input_integrators(integrators, n_inputs, sample_time):
     """The exact sampled form of a dynamic extension's integrators, for a controller that runs
     them itself (:meth:`pi_robust.IoLinearizingController.to_step`).
@@ -462,41 +521,13 @@ def input_integrators(integrators, n_inputs, sample_time):
     [[[1.0]], [[0.1, 0.0]], [[1.0], [0.0]], [[0.05, 0.0], [0.0, 1.0]]]
     """
     ts = real(sample_time, "sample_time", positive=True)
-    n_in = integer(n_inputs, "n_inputs", minimum=1)
-    pairs = []
-    for i, item in enumerate(integrators):
-        try:
-            j, k = item
-        except (TypeError, ValueError):
-            raise ValueError(f"integrators[{i}] must be a pair (input index, derivative order), got {item!r}") from None
-        j, k = integer(j, f"integrators[{i}][0]", minimum=0), integer(k, f"integrators[{i}][1]", minimum=0)
-        if j >= n_in:
-            raise ValueError(f"integrators[{i}]: input index {j} is out of range for {n_in} inputs")
-        pairs.append((j, k))
-    position = {}
-    for i, (j, k) in enumerate(pairs):
-        if (j, k) in position:
-            raise ValueError(f"integrators: input {j} has derivative order {k} twice")
-        position[(j, k)] = i
-    orders = {}
-    for j, k in pairs:
-        orders[j] = max(orders.get(j, -1), k)
-    for j, top in orders.items():
-        missing = [k for k in range(top + 1) if (j, k) not in position]
-        if missing:
-            raise ValueError(f"integrators: input {j} has orders up to {top} but not {missing} (each of 0 .. k - 1 once)")
-    nx = len(pairs)
-    n = nx + n_in
-    M = np.zeros((n, n))
-    for (j, k), i in position.items():
-        # d/dt u_j^(k) = u_j^(k+1): the next state of the chain, or the extended input at its top
-        M[i, position[(j, k + 1)] if (j, k + 1) in position else nx + j] = 1.0
+    M, rows, nx = _chains(integrators, n_inputs)
+    n = M.shape[0]
     W = np.zeros((2 * n, 2 * n))
     W[:n, :n] = M
     W[:n, n:] = np.eye(n)
     E = scipy.linalg.expm(W * ts)
     step, mean = E[:n, :n], E[:n, n:] / ts
-    rows = [position[(j, 0)] if j in orders else nx + j for j in range(n_in)]
     A, B = step[:nx, :nx].copy(), step[:nx, nx:].copy()
     C, D = mean[rows, :nx].copy(), mean[rows, nx:].copy()
     return A, B, C, D

@@ -820,9 +820,8 @@ class Detector:
 
         def run(mean, scale, notch=True):
             """The scenarios with a provisional monitor (no threshold): its final state per run."""
-            probe = self._provisional({"mean": mean, "scale": scale, "threshold": np.full(n, np.inf)}, period)
-            if not notch:
-                probe._notch = self._declared_frequencies(None)
+            probe = self._provisional({"mean": mean, "scale": scale, "threshold": np.full(n, np.inf)}, period,
+                                      notch=notch)
             out = simulate_batch([_with_monitor(s, probe) for s in scenarios], t_final=t_final, dt=dt,
                                  threads=threads, settling_time=0.0, progress=False)  # (metrics unused)
             if np.any(out.table["diverged"]):
@@ -848,8 +847,12 @@ class Detector:
         peaks = run(mean, np.where(scale > 0, scale, 1.0))["peak_statistic"]
         return peaks, period, mean, scale, raw_mean, raw
 
-    def _provisional(self, settings: dict, period: float) -> "Detector":
+    def _provisional(self, settings: dict, period: float, notch: bool = True) -> "Detector":
+        """A copy with the monitor `settings` during calibration (without the notch stage: the
+        raw residuals)."""
         d = copy.copy(self)
+        if not notch:
+            d._notch = self._declared_frequencies(None)
         d._mean, d._scale, d._threshold = settings["mean"], settings["scale"], settings["threshold"]
         d._period, d._sampled, d._calibration = period, True, {"provisional": True}
         return d

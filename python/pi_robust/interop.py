@@ -216,40 +216,34 @@ def _extension(controller: Any):
 
 
 def _extended_controller(control, core, plant, extension, name):
-    """controller_nlsys of a dynamic extension's design: the integrators inside (see there)."""
+    """controller_nlsys of a dynamic extension's design: the integrators inside (see there), in
+    their continuous form (:func:`pi_robust.design.integrator_chains`)."""
+    from .design import integrator_chains
+
     chains, positions = extension
     nz, names, states = int(core.NZ), list(plant.measurement_names), list(plant.state_names)
     plant_rows = [i for i in range(len(names)) if i not in positions]
-    following = []  # the integrator each one's derivative is (its chain's next order), or None
-    for _k, j, order in chains:
-        nxt = [i for i, (_, jj, o) in enumerate(chains) if jj == j and o == order + 1]
-        following.append(nxt[0] if nxt else None)
-    first = {j: i for i, (_, j, order) in enumerate(chains) if order == 0}
+    a, b, c, d = integrator_chains([(j, order) for _, j, order in chains], len(plant.input_names))
     outputs = list(plant.input_names)
-    for j, i in first.items():
-        outputs[j] = states[chains[i][0]]
+    for k, j, order in chains:
+        if order == 0:
+            outputs[j] = states[k]  # a delayed input's own name, as SampledStep names it
 
-    def extended(q, y):
+    def law(q, y):
+        """(v, y_ext): the law's extended input at the measurements with the integrators inserted."""
         y_ext = np.empty(len(names))
         y_ext[plant_rows] = y
         y_ext[positions] = q[nz:]
-        return y_ext
+        return np.asarray(core.law(y_ext, q[:nz])["u"], dtype=float), y_ext
 
     def updfcn(t, q, y, params):
         q = np.asarray(q, dtype=float)
-        y_ext = extended(q, np.asarray(y, dtype=float))
-        z = q[:nz]
-        v = np.asarray(core.law(y_ext, z)["u"], dtype=float)
-        xi = q[nz:]
-        dxi = np.array([xi[nxt] if nxt is not None else v[j] for (_, j, _o), nxt in zip(chains, following)])
-        return np.concatenate([np.asarray(core.observer_derivative(y_ext, z), dtype=float), dxi])
+        v, y_ext = law(q, np.asarray(y, dtype=float))
+        return np.concatenate([np.asarray(core.observer_derivative(y_ext, q[:nz]), dtype=float), a @ q[nz:] + b @ v])
 
     def outfcn(t, q, y, params):
         q = np.asarray(q, dtype=float)
-        v = np.asarray(core.law(extended(q, np.asarray(y, dtype=float)), q[:nz])["u"], dtype=float)
-        for j, i in first.items():
-            v[j] = q[nz + i]
-        return v
+        return c @ q[nz:] + d @ law(q, np.asarray(y, dtype=float))[0]
 
     return control.nlsys(updfcn, outfcn, inputs=[str(names[i]) for i in plant_rows], outputs=[str(n) for n in outputs],
                          states=[f"z{i + 1}" for i in range(nz)] + [str(states[k]) for k, _, _ in chains], name=name)

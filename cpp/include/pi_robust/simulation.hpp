@@ -556,9 +556,9 @@ LoopOutcome sampled_loop(const Model& plant, const IoLinearizingController<Model
   long apply_at = -1;
   // a dynamic extension's integrators in the controller (SimulationOptions::integrators), from x0's
   InputIntegrators xi = opt.integrators;
-  const bool held = xi.states() > 0;
-  typename Model::Input held_u = Model::Input::Zero(), held_pending = Model::Input::Zero();
-  if (held) start_integrators(xi, opt, x0);
+  const bool integrators = xi.states() > 0;
+  typename Model::Input held = Model::Input::Zero();  // u_k = C xi_k + D v_k, the plant's inputs
+  if (integrators) start_integrators(xi, opt, x0);
   // a reference step restarts the monitor's settling window at the first sample that sees it
   const std::vector<long> changes = refs.change_samples(opt.sample_every, h, steps / opt.sample_every);
   std::size_t next_change = 0;
@@ -579,7 +579,7 @@ LoopOutcome sampled_loop(const Model& plant, const IoLinearizingController<Model
     const double t = static_cast<double>(i) * h;
     if (i == apply_at) {  // before a new sample: a delay of one sample applies u_k-1 at t_k
       u = u_pending;
-      if (held) hold_inputs(opt, held_pending, x);
+      if (integrators) hold_inputs(opt, held, x);
     }
     if (i == next_sample) {
       next_sample += opt.sample_every;
@@ -593,7 +593,7 @@ LoopOutcome sampled_loop(const Model& plant, const IoLinearizingController<Model
         y_k(static_cast<Eigen::Index>(j)) += opt.noise_std[j] * gauss(rng);
       for (const MeasurementDropout& drop : opt.dropouts)
         if (t >= drop.start && t < drop.end) y_k(drop.channel) = std::numeric_limits<double>::quiet_NaN();
-      if (held) measure_integrators(xi, y_k);
+      if (integrators) measure_integrators(xi, y_k);
       z_k = ctrl.observer_state();
       if (refs.varying()) ctrl.set_reference_state(refs.at(2 * i));
       if (next_change < changes.size() && changes[next_change] * opt.sample_every == i) {
@@ -602,13 +602,13 @@ LoopOutcome sampled_loop(const Model& plant, const IoLinearizingController<Model
       }
       if (opt.delay_steps == 0) {
         u = ctrl.step(y_k);
-        if (held) {
-          advance_integrators(xi, opt, u, held_u, x);
-          hold_inputs(opt, held_u, x);
+        if (integrators) {
+          advance_integrators(xi, opt, u, held, x);
+          hold_inputs(opt, held, x);
         }
       } else {
         u_pending = ctrl.step(y_k);
-        if (held) advance_integrators(xi, opt, u_pending, held_pending, x);
+        if (integrators) advance_integrators(xi, opt, u_pending, held, x);  // held from apply_at on
         apply_at = i + opt.delay_steps;
       }
       if (ctrl.current_form()) z_k = ctrl.corrected_state();  // the state u_k was computed from
@@ -620,7 +620,7 @@ LoopOutcome sampled_loop(const Model& plant, const IoLinearizingController<Model
     if (sink.wants(i)) sink.add(t, x, z_k, ev, y_k, refs.at(2 * i), dist.at(2 * i));
     if (i == steps) break;
     // the plant over one step with u held, its disturbances on the signal grid
-    if (faulty || held) {
+    if (faulty || integrators) {
       rk4.step_on_grid(
           [&](int k, const State& s, State& ds) {
             const double ts = k == 2 ? static_cast<double>(i + 1) * h : t + 0.5 * k * h;
