@@ -297,10 +297,12 @@ void sample_time_checked() {
 }
 
 /// The loop's reference (detail::GridReference): for an output whose signal is a constant and
-/// shaped steps of order r_i + 1 (what reference_shaper makes) it skips the general dispatch;
-/// the values must be those of SignalGrid::derivatives bit for bit, at every grid point, before,
-/// during and after the steps; an output with another signal (a sine added, a step of another
-/// order) takes the general path and agrees too.
+/// shaped steps of order r_i + 1 (what reference_shaper makes) it skips the general dispatch,
+/// and when every output's is, it evaluates blocks of grid points in vector lanes; the values
+/// must be those of SignalGrid::derivatives bit for bit, at every grid point, before, during and
+/// after the steps, also for steps that begin between two points of one lane group (the third
+/// case: grid points 42.6 and 213.4); an output with another signal (a sine added, a step of
+/// another order) takes the general path and agrees too.
 void shaped_reference_equals_the_general_evaluation() {
   using pi_robust::Signal;
   using pi_robust::Step;
@@ -312,6 +314,8 @@ void shaped_reference_equals_the_general_evaluation() {
        Signal(-0.2, {}, {}, {Step{0.002, 0.3, 20.0, 5}})},
       {Signal(0.1, {pi_robust::Sine{0.01, 5.0, 0.0}}, {}, {Step{0.0, 0.25, 20.0, 3}}),
        Signal(0.0, {}, {}, {Step{0.0, 0.3, 20.0, 4}})},
+      {Signal(0.0, {}, {}, {Step{0.00213, 0.25, 300.0, 3}}),
+       Signal(0.05, {}, {}, {Step{0.01067, 0.3, 400.0, 5}, Step{0.0, -0.1, 20.0, 5}})},
   };
   for (const std::vector<Signal>& signals : cases) {
     pi_robust::detail::GridReference<Ctrl, ThreeMassChain> refs(signals, ctrl, dt);

@@ -50,6 +50,18 @@
 #define PI_ROBUST_LANE_TARGET_8
 #endif
 
+// A function of Lanes<4> arithmetic compiled twice, for AVX2 and for the portable target, the
+// one the CPU has chosen when the program loads (GCC / Clang function multiversioning), with
+// what it calls inlined into each: the signal grid's block evaluation (simulation.hpp). As for
+// the lane loops, no FMA: every lane computes what the scalar code computes.
+#if defined(PI_ROBUST_LANE_ISA_DISPATCH)
+#define PI_ROBUST_LANE_CLONES_4 __attribute__((target_clones("avx2", "default"), flatten))
+#elif defined(__GNUC__) || defined(__clang__)
+#define PI_ROBUST_LANE_CLONES_4 __attribute__((flatten))
+#else
+#define PI_ROBUST_LANE_CLONES_4
+#endif
+
 namespace pi_robust {
 
 #if defined(__GNUC__) || defined(__clang__)

@@ -77,6 +77,94 @@ class Table {
 /// constant + sum of sines + sum of tables + sum of (shaped) steps.
 class Signal {
  public:
+  /// One step in closed form. The shaped step is h [1 - sum_{j<n} w_j] with the Erlang terms
+  /// w_j = e^-tau tau^j / j!, tau = omega (t - t0). As dw_j/dtau = w_j-1 - w_j (w_-1 = 0), its
+  /// first derivative is h omega w_n-1 and derivative k is h omega^k ((S - I)^(k-1) w)_n-1, S
+  /// the shift w_j -> w_j-1: the (k-1)-th forward difference of w_n-1, w_n-2, ... So evaluating
+  /// the signal and all its derivatives costs one exponential (none on a SignalGrid, which
+  /// carries it), n - 1 products for the terms, a difference table of order (order - 1) / 2
+  /// subtractions and two products per derivative.
+  class StepShape {
+   public:
+    explicit StepShape(const Step& s) : time_(s.time), height_(s.height), omega_(s.omega), n_(s.order) {
+      double scale = height_;
+      for (int k = 1; k <= kMaxDerivative; ++k) {
+        scale *= omega_;
+        scale_[static_cast<std::size_t>(k)] = scale;
+      }
+    }
+
+    /// out[k] += k-th derivative at t, k = 0..order; `decay_given`: e^-tau, if known.
+    void add_derivatives(double t, int order, double* out, const double* decay_given = nullptr) const noexcept {
+      if (t < time_) return;
+      if (n_ == 0) {
+        out[0] += height_;  // (its impulses are dropped)
+        return;
+      }
+      const double tau = omega_ * (t - time_);
+      const double decay = decay_given ? *decay_given : std::exp(-tau);
+      switch (n_) {  // the number of terms a compile-time constant: unrolled
+        case 1: return add_terms<1>(tau, decay, order, out);
+        case 2: return add_terms<2>(tau, decay, order, out);
+        case 3: return add_terms<3>(tau, decay, order, out);
+        case 4: return add_terms<4>(tau, decay, order, out);
+        case 5: return add_terms<5>(tau, decay, order, out);
+        case 6: return add_terms<6>(tau, decay, order, out);
+        case 7: return add_terms<7>(tau, decay, order, out);
+        case 8: return add_terms<8>(tau, decay, order, out);
+        case 9: return add_terms<9>(tau, decay, order, out);
+        case 10: return add_terms<10>(tau, decay, order, out);
+        case 11: return add_terms<11>(tau, decay, order, out);
+        default: return add_terms<kMaxDerivative>(tau, decay, order, out);  // n_ = 12 (checked)
+      }
+    }
+
+    double time() const noexcept { return time_; }
+
+    /// add_derivatives with N = n_ known at compile time and the decay given.
+    template <int N>
+    void add_known(double t, int order, double decay, double* out) const noexcept {
+      if (t < time_) return;
+      add_terms<N>(omega_ * (t - time_), decay, order, out);
+    }
+    /// add_known at instants t >= time, of the scalar type S (double, or Lanes<W>: W instants
+    /// at once, each lane the arithmetic of double).
+    template <int N, class S>
+    void add_begun(const S& t, int order, const S& decay, S* out) const noexcept {
+      add_terms<N>(omega_ * (t - time_), decay, order, out);
+    }
+
+   private:
+    // The table is built on tau^j / j! and each entry taken out multiplied by e^-tau last, so
+    // two evaluations whose decays differ (a SignalGrid's carried one, std::exp's) differ in
+    // proportion to the values, as the decay's own rounding does.
+    template <int N, class S = double>
+    void add_terms(const S& tau, const S& decay, int order, S* out) const noexcept {
+      // d[i] = tau^(N-1-i) / (N-1-i)! (zero past i = N - 1): the difference table's first column
+      std::array<S, static_cast<std::size_t>(kMaxDerivative)> d{};
+      S term = 1.0, sum = 1.0;
+      d[N - 1] = term;
+      for (int j = 1; j < N; ++j) {
+        term *= tau * kInverse[static_cast<std::size_t>(j)];
+        sum += term;
+        d[static_cast<std::size_t>(N - 1 - j)] = term;
+      }
+      out[0] += height_ - height_ * (decay * sum);
+      for (int k = 1; k <= order; ++k) {
+        out[k] += scale_[static_cast<std::size_t>(k)] * (decay * d[0]);
+        // the next column: the differences derivatives k + 1 .. order need
+        for (int i = 0; i + k < order; ++i)
+          d[static_cast<std::size_t>(i)] = d[static_cast<std::size_t>(i + 1)] - d[static_cast<std::size_t>(i)];
+      }
+    }
+    static constexpr std::array<double, kMaxDerivative + 1> kInverse{
+        {0.0, 1.0, 1.0 / 2, 1.0 / 3, 1.0 / 4, 1.0 / 5, 1.0 / 6, 1.0 / 7, 1.0 / 8, 1.0 / 9, 1.0 / 10, 1.0 / 11,
+         1.0 / 12}};
+    double time_, height_, omega_;
+    int n_;
+    std::array<double, kMaxDerivative + 1> scale_{};  // h omega^k
+  };
+
   Signal() = default;
   explicit Signal(double constant, std::vector<Sine> sines = {}, std::vector<Table> tables = {},
                   std::vector<Step> steps = {})
@@ -119,13 +207,9 @@ class Signal {
            std::all_of(steps_.begin(), steps_.end(), [n](const Step& s) { return s.order == n; });
   }
 
-  /// out[k] += k-th derivative of step `s` alone at t, k = 0..order, its order N known at compile
-  /// time (N = steps()[s].order >= 1, not checked) and its decay e^-omega (t - time) given: the
-  /// evaluation of add_tables_and_steps_derivatives without its dispatch.
-  template <int N>
-  void add_shaped_step_derivatives(std::size_t s, double t, int order, double decay, double* out) const noexcept {
-    shapes_[s].template add_known<N>(t, order, decay, out);
-  }
+  /// Step s in closed form (steps() order): its add_known / add_begun are the evaluation of
+  /// add_tables_and_steps_derivatives without its dispatch.
+  const StepShape& shape(std::size_t s) const noexcept { return shapes_[s]; }
 
   /// Whether the signal is constant between its raw steps: no sine, table or shaped step.
   bool piecewise_constant() const noexcept {
@@ -192,86 +276,6 @@ class Signal {
   bool operator!=(const Signal& o) const noexcept { return !(*this == o); }
 
  private:
-  /// One step in closed form. The shaped step is h [1 - sum_{j<n} w_j] with the Erlang terms
-  /// w_j = e^-tau tau^j / j!, tau = omega (t - t0). As dw_j/dtau = w_j-1 - w_j (w_-1 = 0), its
-  /// first derivative is h omega w_n-1 and derivative k is h omega^k ((S - I)^(k-1) w)_n-1, S
-  /// the shift w_j -> w_j-1: the (k-1)-th forward difference of w_n-1, w_n-2, ... So evaluating
-  /// the signal and all its derivatives costs one exponential (none on a SignalGrid, which
-  /// carries it), n - 1 products for the terms, a difference table of order (order - 1) / 2
-  /// subtractions and two products per derivative.
-  class StepShape {
-   public:
-    explicit StepShape(const Step& s) : time_(s.time), height_(s.height), omega_(s.omega), n_(s.order) {
-      double scale = height_;
-      for (int k = 1; k <= kMaxDerivative; ++k) {
-        scale *= omega_;
-        scale_[static_cast<std::size_t>(k)] = scale;
-      }
-    }
-
-    /// out[k] += k-th derivative at t, k = 0..order; `decay_given`: e^-tau, if known.
-    void add_derivatives(double t, int order, double* out, const double* decay_given = nullptr) const noexcept {
-      if (t < time_) return;
-      if (n_ == 0) {
-        out[0] += height_;  // (its impulses are dropped)
-        return;
-      }
-      const double tau = omega_ * (t - time_);
-      const double decay = decay_given ? *decay_given : std::exp(-tau);
-      switch (n_) {  // the number of terms a compile-time constant: unrolled
-        case 1: return add_terms<1>(tau, decay, order, out);
-        case 2: return add_terms<2>(tau, decay, order, out);
-        case 3: return add_terms<3>(tau, decay, order, out);
-        case 4: return add_terms<4>(tau, decay, order, out);
-        case 5: return add_terms<5>(tau, decay, order, out);
-        case 6: return add_terms<6>(tau, decay, order, out);
-        case 7: return add_terms<7>(tau, decay, order, out);
-        case 8: return add_terms<8>(tau, decay, order, out);
-        case 9: return add_terms<9>(tau, decay, order, out);
-        case 10: return add_terms<10>(tau, decay, order, out);
-        case 11: return add_terms<11>(tau, decay, order, out);
-        default: return add_terms<kMaxDerivative>(tau, decay, order, out);  // n_ = 12 (checked)
-      }
-    }
-
-    /// add_derivatives with N = n_ known at compile time and the decay given.
-    template <int N>
-    void add_known(double t, int order, double decay, double* out) const noexcept {
-      if (t < time_) return;
-      add_terms<N>(omega_ * (t - time_), decay, order, out);
-    }
-
-   private:
-    // The table is built on tau^j / j! and each entry taken out multiplied by e^-tau last, so
-    // two evaluations whose decays differ (a SignalGrid's carried one, std::exp's) differ in
-    // proportion to the values, as the decay's own rounding does.
-    template <int N>
-    void add_terms(double tau, double decay, int order, double* out) const noexcept {
-      // d[i] = tau^(N-1-i) / (N-1-i)! (zero past i = N - 1): the difference table's first column
-      std::array<double, static_cast<std::size_t>(kMaxDerivative)> d{};
-      double term = 1.0, sum = 1.0;
-      d[N - 1] = term;
-      for (int j = 1; j < N; ++j) {
-        term *= tau * kInverse[static_cast<std::size_t>(j)];
-        sum += term;
-        d[static_cast<std::size_t>(N - 1 - j)] = term;
-      }
-      out[0] += height_ - height_ * (decay * sum);
-      for (int k = 1; k <= order; ++k) {
-        out[k] += scale_[static_cast<std::size_t>(k)] * (decay * d[0]);
-        // the next column: the differences derivatives k + 1 .. order need
-        for (int i = 0; i + k < order; ++i)
-          d[static_cast<std::size_t>(i)] = d[static_cast<std::size_t>(i + 1)] - d[static_cast<std::size_t>(i)];
-      }
-    }
-    static constexpr std::array<double, kMaxDerivative + 1> kInverse{
-        {0.0, 1.0, 1.0 / 2, 1.0 / 3, 1.0 / 4, 1.0 / 5, 1.0 / 6, 1.0 / 7, 1.0 / 8, 1.0 / 9, 1.0 / 10, 1.0 / 11,
-         1.0 / 12}};
-    double time_, height_, omega_;
-    int n_;
-    std::array<double, kMaxDerivative + 1> scale_{};  // h omega^k
-  };
-
   double constant_ = 0.0;
   std::vector<Sine> sines_;
   std::vector<Table> tables_;
@@ -326,7 +330,8 @@ class SignalGrid {
     }
     std::sort(switches_.begin(), switches_.end());
     decay_values_.resize(decays_.size());
-    anchor(0);
+    j_ = -1;
+    seek(0);  // anchored: point 0 does not follow -1 by a rotation
   }
 
   /// Whether some value or derivative may differ between grid points `from` and `to`: always,
@@ -339,35 +344,28 @@ class SignalGrid {
   }
 
   std::size_t size() const noexcept { return channels_.size(); }
+  /// Whether every signal is constant between its raw steps (changes_between can say no).
+  bool piecewise_constant() const noexcept { return piecewise_constant_; }
   double time() const noexcept { return t_; }
   /// The carried decays e^-omega (t - time) of channel c's steps at the current point (steps()
   /// order; entries of steps not yet begun unused).
   const double* decays(std::size_t c) const noexcept { return decay_values_.data() + channels_[c].first_decay; }
+  /// The index q of channel c's first step among every channel's (seek_block's decays).
+  std::size_t first_decay(std::size_t c) const noexcept { return channels_[c].first_decay; }
   const Signal& signal(std::size_t c) const noexcept { return signals_[c]; }
 
   /// Moves to grid point j: one rotation from the previous point, else an exact anchoring.
   void seek(long j) noexcept {
-    if (j == j_) return;
-    if (j == j_ + 1 && j % anchor_every != 0) {
-      j_ = j;
-      t_ = time_of(j);
-      for (Oscillator& o : osc_) {
-        const double s = o.sin * o.rot_cos + o.cos * o.rot_sin;
-        const double c = o.cos * o.rot_cos - o.sin * o.rot_sin;
-        o.sin = s;
-        o.cos = c;
-      }
-      for (std::size_t i = 0; i < decays_.size(); ++i) {
-        Decay& d = decays_[i];
-        if (d.on)
-          decay_values_[i] *= d.rot;
-        else if (t_ >= d.time)
-          start_decay(i);
-      }
-    } else {
-      anchor(j);
-    }
+    double t;
+    if (j != j_) advance(j, 1, &t, nullptr);
   }
+
+  /// Moves through grid points j, j + 1, ..., j + n - 1 as n calls of seek do, writing each
+  /// point's time to times[p] and the decays of every step (first_decay's order) to
+  /// decays[q * n + p].
+  void seek_block(long j, long n, double* times, double* decays) noexcept { advance(j, n, times, decays); }
+  /// The number of steps of every channel (the entries decays and seek_block give).
+  std::size_t decay_count() const noexcept { return decays_.size(); }
 
   /// Value of channel c at the current grid point (its terms summed here, not in `seek`, so a
   /// grid read only through `derivatives` never evaluates them twice; the steps' decays are the
@@ -412,27 +410,57 @@ class SignalGrid {
     double rot = 1.0;  // e^-omega dt / 2
     bool on = false;   // t >= time at the current point
   };
-  void start_decay(std::size_t i) noexcept {
-    decays_[i].on = true;
-    decay_values_[i] = std::exp(-decays_[i].omega * (t_ - decays_[i].time));
+  double time_of(long j) const noexcept {  // j >= 0
+    const auto u = static_cast<unsigned long>(j);
+    const double t = static_cast<double>(u / 2) * dt_;
+    return (u % 2 == 0) ? t : t + half_;
   }
-
-  double time_of(long j) const noexcept {
-    const double t = static_cast<double>(j / 2) * dt_;
-    return (j % 2 == 0) ? t : t + half_;
-  }
-  void anchor(long j) noexcept {
-    j_ = j;
-    t_ = time_of(j);
-    for (Oscillator& o : osc_) {
-      const double theta = o.omega * t_ + o.phase;
-      o.sin = std::sin(theta);
-      o.cos = std::cos(theta);
-    }
+  /// Through points j .. j + n - 1 (n >= 1; point j may be the current one, which then stays as
+  /// it is), as n calls of seek: a point one past the previous one is carried by one rotation
+  /// unless it is a multiple of anchor_every, any other anchored on the exact value; each term
+  /// carried by its own loop. The points' times are written to `times`, with `decays` the
+  /// decays of every step at every point too (seek_block).
+  void advance(long j, long n, double* times, double* decays) noexcept {
+    const long from = j_;
+    const auto carried = [&](long p) {
+      return (p > 0 || j == from + 1) && static_cast<unsigned long>(j + p) % anchor_every != 0;
+    };
+    const bool stays = j == from;  // point j is the current one
+    for (long p = 0; p < n; ++p) times[p] = p == 0 && stays ? t_ : time_of(j + p);
+    for (Oscillator& o : osc_)
+      for (long p = stays ? 1 : 0; p < n; ++p) {
+        if (carried(p)) {
+          const double s = o.sin * o.rot_cos + o.cos * o.rot_sin;
+          const double c = o.cos * o.rot_cos - o.sin * o.rot_sin;
+          o.sin = s;
+          o.cos = c;
+        } else {
+          const double theta = o.omega * times[p] + o.phase;
+          o.sin = std::sin(theta);
+          o.cos = std::cos(theta);
+        }
+      }
     for (std::size_t i = 0; i < decays_.size(); ++i) {
-      decays_[i].on = false;
-      if (t_ >= decays_[i].time) start_decay(i);
+      Decay& d = decays_[i];
+      const double rot = d.rot, begin = d.time, omega = d.omega;
+      double v = decay_values_[i];
+      bool on = d.on;
+      double* out = decays ? decays + static_cast<long>(i) * n : nullptr;
+      if (stays && out) out[0] = v;
+      for (long p = stays ? 1 : 0; p < n; ++p) {
+        if (on && carried(p)) {
+          v *= rot;
+        } else {
+          on = times[p] >= begin;
+          if (on) v = std::exp(-omega * (times[p] - begin));
+        }
+        if (out) out[p] = v;
+      }
+      d.on = on;
+      decay_values_[i] = v;
     }
+    t_ = times[n - 1];
+    j_ = j + n - 1;
   }
   const std::vector<Signal>& signals_;
   double dt_, half_;

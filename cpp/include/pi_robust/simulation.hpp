@@ -123,18 +123,38 @@ class GridSignals {
 template <class Ctrl, class Model>
 class GridReference {
  public:
+  using ReferenceState = typename Ctrl::ReferenceState;
+  /// Grid points evaluated together when the loop reads the grid in order (32 steps of RK4:
+  /// the paper's loop with reference_shaper=20 took 1.15x the constant set-point's time per step
+  /// with blocks of 16 points, 1.09-1.11x with 64, 1.10-1.12x with 128 and 256; bench/README.md).
+  static constexpr long kBlock = 64;
+
   GridReference(const std::vector<Signal>& signals, const Ctrl& controller, double dt)
       : grid_(signals, dt), value_(controller.reference_state()) {
     for (std::size_t i = 0; i < grid_.size() && i < shaped_.size(); ++i) {
       shaped_[i] = grid_.signal(i).shaped_steps_only(detail::at(Model::relative_degree, static_cast<int>(i)) + 1);
       steps_[i] = grid_.signal(i).steps().size();
+      all_shaped_ = all_shaped_ && shaped_[i];
+    }
+    varying_ = grid_.size() > 0;
+    all_shaped_ = all_shaped_ && varying_;
+    block_.fill(value_);
+    if (all_shaped_) {
+      times_.resize(static_cast<std::size_t>(kBlock));
+      decays_.resize(grid_.decay_count() * static_cast<std::size_t>(kBlock));
     }
   }
-  bool varying() const noexcept { return grid_.size() > 0; }
-  const typename Ctrl::ReferenceState& at(long j) noexcept {
-    if (varying() && j != j_ && !grid_.changes_between(j_, j)) j_ = j;  // constants and raw steps: as they were
-    if (varying() && j != j_) refresh(j);
-    return value_;
+  bool varying() const noexcept { return varying_; }
+  const ReferenceState& at(long j) noexcept {
+    if (!varying_) return value_;
+    const long p = j - first_;
+    if (p >= 0 && p < filled_) return block_[static_cast<std::size_t>(p)];
+    // constants and raw steps (a grid that can say so is refreshed a point at a time): as they were
+    if (filled_ == 1 && !grid_.changes_between(j_, j))
+      first_ = j_ = j;
+    else
+      refresh(j);
+    return block_[0];
   }
   /// The samples at which the reference changes -- where a fault monitor's settling window
   /// starts over (FaultMonitor::restart): for every step, raw or shaped, of the signals at a time
@@ -159,18 +179,105 @@ class GridReference {
   }
 
  private:
-  // out of the loop's line (its caller is flattened), itself flattened with each output's order
-  // a constant: the signal terms' loops unrolled. An output whose signal is a constant and shaped
-  // steps of order r_i + 1 (what reference_shaper makes) skips the general evaluation's dispatch:
-  // the same terms, summed in the same order, with the number of terms and the derivative order
-  // compile-time constants, into a local (issue 26; the paper's loop: 2629 -> 2503 instructions
-  // per RK4 step, then 2468 with the difference-table evaluation of StepShape, bench/README.md).
+  // Out of the loop's line (its caller is flattened), itself flattened with each output's order
+  // a constant: the signal terms' loops unrolled. Read in order (the continuous loop's stages),
+  // the grid is evaluated kBlock points ahead, its seek carried term by term over the block
+  // (SignalGrid::seek_block); read otherwise (a sampled loop), a point at a time. An output whose
+  // signal is a constant and shaped steps of order r_i + 1 (what reference_shaper makes) skips
+  // the general evaluation's dispatch: the same terms, summed in the same order, with the number
+  // of terms and the derivative order compile-time constants, into a local; when every output's
+  // is, the block goes through evaluate_shaped_block (issue 26; the paper's loop: 2468 -> 2171
+  // instructions per RK4 step, 1.235x -> 1.094x the constant set-point, bench/README.md).
   PI_ROBUST_NOINLINE PI_ROBUST_FLATTEN void refresh(long j) noexcept {
-    grid_.seek(j);
+    const long n = (j == j_ + 1 && !grid_.piecewise_constant()) ? kBlock : 1;
+    if (n == kBlock && all_shaped_) {
+      grid_.seek_block(j, kBlock, times_.data(), decays_.data());
+      evaluate_shaped_block();
+    } else {
+      for (long p = 0; p < n; ++p) {
+        grid_.seek(j + p);
+        evaluate(block_[static_cast<std::size_t>(p)]);
+      }
+    }
+    first_ = j;
+    filled_ = n;
+    j_ = j + n - 1;
+  }
+  // Every output a constant and shaped steps of order r_i + 1 (what reference_shaper makes):
+  // the block's points W at a time in the lanes of a Lanes<4> (one AVX2 vector where the CPU
+  // has it), each lane the arithmetic of `evaluate` (the same terms in the same order, so the
+  // same values to the bit), each step's constants loaded once a block.
+  PI_ROBUST_LANE_CLONES_4 void evaluate_shaped_block() noexcept {
+#if defined(PI_ROBUST_HAS_LANES)
+    using S = Lanes<4>;
+#else
+    using S = double;
+#endif
+    constexpr int W = lane_width_v<S>;
+    const auto load = [](const double* v) {
+      S x;
+      if constexpr (W == 1) {
+        x = v[0];
+      } else {
+        for (int l = 0; l < W; ++l) x.set(l, v[l]);
+      }
+      return x;
+    };
     static_for<Model::NY>([&](auto index) {
       constexpr int i = decltype(index)::value;
       constexpr int r = detail::at(Model::relative_degree, i);
-      double* out = value_.data() + detail::at(Ctrl::reference_offset, i);
+      constexpr int off = detail::at(Ctrl::reference_offset, i);
+      constexpr long groups = kBlock / W;  // of W points
+      if constexpr (r + 1 <= kMaxDerivative) {
+        const Signal& sig = grid_.signal(static_cast<std::size_t>(i));
+        const double* decay = decays_.data() + grid_.first_decay(static_cast<std::size_t>(i)) * kBlock;
+        // acc[q (r + 1) + k]: derivative k at the points of group q (a local, so the stores into
+        // it do not make the compiler reload the step's constants)
+        std::array<S, static_cast<std::size_t>(groups * (r + 1))> acc;
+        for (long q = 0; q < groups; ++q)
+          for (int k = 0; k <= r; ++k) acc[static_cast<std::size_t>(q * (r + 1) + k)] = k == 0 ? sig.constant() : 0.0;
+        for (std::size_t s = 0; s < steps_[static_cast<std::size_t>(i)]; ++s) {
+          const Signal::StepShape shape = sig.shape(s);
+          const double* ds = decay + static_cast<long>(s) * kBlock;
+          for (long q = 0; q < groups; ++q) {
+            const long p = q * W;
+            S* out = acc.data() + q * (r + 1);
+            if (times_[static_cast<std::size_t>(p)] >= shape.time()) {
+              shape.template add_begun<r + 1>(load(times_.data() + p), r, load(ds + p), out);
+            } else if (times_[static_cast<std::size_t>(p + W - 1)] >= shape.time()) {  // begins within the group
+              for (int l = 0; l < W; ++l) {
+                std::array<double, static_cast<std::size_t>(r + 1)> one{};
+                shape.template add_known<r + 1>(times_[static_cast<std::size_t>(p + l)], r, ds[p + l], one.data());
+                for (int k = 0; k <= r; ++k) {
+                  if constexpr (W == 1) {
+                    out[k] += one[static_cast<std::size_t>(k)];
+                  } else {
+                    out[k].set(l, out[k][l] + one[static_cast<std::size_t>(k)]);
+                  }
+                }
+              }
+            }
+          }
+        }
+        for (long q = 0; q < groups; ++q)
+          for (int l = 0; l < W; ++l) {
+            double* value = block_[static_cast<std::size_t>(q * W + l)].data() + off;
+            for (int k = 0; k <= r; ++k) {
+              if constexpr (W == 1) {
+                value[k] = acc[static_cast<std::size_t>(q * (r + 1) + k)];
+              } else {
+                value[k] = acc[static_cast<std::size_t>(q * (r + 1) + k)][l];
+              }
+            }
+          }
+      }
+    });
+  }
+  void evaluate(ReferenceState& value) noexcept {
+    static_for<Model::NY>([&](auto index) {
+      constexpr int i = decltype(index)::value;
+      constexpr int r = detail::at(Model::relative_degree, i);
+      double* out = value.data() + detail::at(Ctrl::reference_offset, i);
       if constexpr (r + 1 > kMaxDerivative) {  // no shaped step has that order
         grid_.derivatives(static_cast<std::size_t>(i), r, out);
       } else if (shaped_[static_cast<std::size_t>(i)]) {
@@ -180,19 +287,23 @@ class GridReference {
         std::array<double, static_cast<std::size_t>(r + 1)> acc{};  // a local: no stores through out per term
         acc[0] = sig.constant();
         for (std::size_t s = 0; s < steps_[static_cast<std::size_t>(i)]; ++s)
-          sig.template add_shaped_step_derivatives<r + 1>(s, t, r, decay[s], acc.data());
+          sig.shape(s).template add_known<r + 1>(t, r, decay[s], acc.data());
         for (int k = 0; k <= r; ++k) out[k] = acc[static_cast<std::size_t>(k)];
       } else {
         grid_.derivatives(static_cast<std::size_t>(i), r, out);
       }
     });
-    j_ = j;
   }
   SignalGrid grid_;
-  typename Ctrl::ReferenceState value_;
+  ReferenceState value_;  // the controller's constant reference (no signals)
+  std::array<ReferenceState, static_cast<std::size_t>(kBlock)> block_;  // grid points first_ .. first_ + filled_ - 1
   std::array<bool, static_cast<std::size_t>(Model::NY)> shaped_{};
   std::array<std::size_t, static_cast<std::size_t>(Model::NY)> steps_{};  // each signal's steps
-  long j_ = -1;
+  bool varying_ = false;          // there are signals
+  bool all_shaped_ = true;        // every output's signal a constant and shaped steps of order r_i + 1
+  std::vector<double> times_, decays_;  // seek_block's, when all_shaped_
+  long first_ = 0, filled_ = 0;
+  long j_ = -1;  // the grid's point
 };
 
 inline std::string describe_failure(double t, long step, long steps, const std::string& why) {
