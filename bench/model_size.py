@@ -8,9 +8,13 @@ loops part (the batch part is not built).
 
 The system: a SISO chain of the general class (eq. 1) with a nonlinear drift and a
 state-dependent input gain, relative degree n (r = n: no zero dynamics),
-    x_i' = x_{i+1} (i < n),  x_n' = -sin(x_1) - x_n + (2 + cos(x_2)) u + d.
+    x_i' = x_{i+1} (i < n),  x_n' = -sin(x_1) - x_n + (2 + cos(x_2)) u + d,
+or with `--nonlinearity poly` the same chain with x_n' = -x_1^3 - x_n + (2 + x_2^2) u + d: the
+generated loop's machinery without the C library's sin and cos, which the paper's polynomial
+model does not call (the trigonometric chain calls each twice per RK4 stage, in the plant and
+in the law).
 
-Run: python bench/model_size.py [--sizes 3 4 ...] [--repeat N]
+Run: python bench/model_size.py [--sizes 3 4 ...] [--repeat N] [--nonlinearity trig|poly]
 """
 
 import argparse
@@ -27,14 +31,21 @@ from pi_robust.symbolic import ControlAffineSystem
 DISTURBANCE = [pr.Sine(0.5, 3.0)]
 
 
-def chain_system(n: int) -> ControlAffineSystem:
+NONLINEARITIES = ("trig", "poly")
+
+
+def chain_system(n: int, nonlinearity: str = "trig") -> ControlAffineSystem:
+    if nonlinearity not in NONLINEARITIES:
+        raise ValueError(f"nonlinearity must be one of {NONLINEARITIES}, got {nonlinearity!r}")
     x = sp.symbols(f"x1:{n + 1}")
     u = sp.Symbol("u")
-    f = [x[i + 1] for i in range(n - 1)] + [-sp.sin(x[0]) - x[n - 1]]
-    g = [[0]] * (n - 1) + [[2 + sp.cos(x[1])]]
+    trig = nonlinearity == "trig"
+    f = [x[i + 1] for i in range(n - 1)] + [(-sp.sin(x[0]) if trig else -x[0] ** 3) - x[n - 1]]
+    g = [[0]] * (n - 1) + [[2 + (sp.cos(x[1]) if trig else x[1] ** 2)]]
     e = [[0]] * (n - 1) + [[1]]
-    return ControlAffineSystem(list(x), [u], f, g, [x[0]], E=e, disturbance_names=["d"],
-                               name=f"BenchChain{n}", operating_point=[0.0] * n)
+    name = f"BenchChain{n}" if trig else f"BenchPolyChain{n}"
+    return ControlAffineSystem(list(x), [u], f, g, [x[0]], E=e, disturbance_names=["d"], name=name,
+                               operating_point=[0.0] * n)
 
 
 def loop_ns(plant, ctrl, repeat: int, t_final: float = 1.0, dt: float = 1e-4, **kw) -> float:
@@ -47,10 +58,10 @@ def loop_ns(plant, ctrl, repeat: int, t_final: float = 1.0, dt: float = 1e-4, **
     return 1e9 * best / steps
 
 
-def measure(n: int, repeat: int) -> dict:
+def measure(n: int, repeat: int, nonlinearity: str = "trig") -> dict:
     with tempfile.TemporaryDirectory() as cache:
         t0 = time.perf_counter()
-        system = chain_system(n)
+        system = chain_system(n, nonlinearity)
         t1 = time.perf_counter()
         plant = system.compile(cache_dir=cache, quiet=True)
         t2 = time.perf_counter()
@@ -75,6 +86,8 @@ if __name__ == "__main__":
     parser = argparse.ArgumentParser(description=" ".join(__doc__.split("\n\n")[0].split()))
     parser.add_argument("--sizes", type=int, nargs="+", default=list(range(3, 11)), help="state counts (>= 2)")
     parser.add_argument("--repeat", type=int, default=5, help="runs per timing (best is kept)")
+    parser.add_argument("--nonlinearity", choices=NONLINEARITIES, default="trig",
+                        help="the chain's drift and input gain: sin/cos (default) or polynomial")
     args = parser.parse_args()
     if any(n < 2 for n in args.sizes) or args.repeat < 1:
         parser.error("--sizes must be >= 2 and --repeat >= 1")
@@ -82,7 +95,7 @@ if __name__ == "__main__":
     print("| states | system s | codegen + compile s | first simulate s | first result s | loop ns/step | paper ns/step | ratio |")
     print("| --- | --- | --- | --- | --- | --- | --- | --- |")
     for n in args.sizes:
-        r = measure(n, args.repeat)
+        r = measure(n, args.repeat, args.nonlinearity)
         rows.append(r)
         print(f"| {n} | {r['system_s']:.2f} | {r['compile_s']:.1f} | {r['first_simulate_s']:.2f} | "
               f"{r['first_result_s']:.1f} | {r['loop_ns']:.0f} | {r['paper_loop_ns']:.0f} | {r['ratio']:.2f} |",
