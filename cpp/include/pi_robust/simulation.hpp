@@ -186,8 +186,8 @@ class GridReference {
   // signal is a constant and shaped steps of order r_i + 1 (what reference_shaper makes) skips
   // the general evaluation's dispatch: the same terms, summed in the same order, with the number
   // of terms and the derivative order compile-time constants, into a local; when every output's
-  // is, the block goes through evaluate_shaped_block (issue 26; the paper's loop: 2468 -> 2171
-  // instructions per RK4 step, 1.235x -> 1.094x the constant set-point, bench/README.md).
+  // is, the block goes through evaluate_shaped_block (issue 26; the paper's loop: 2468 -> 2186
+  // instructions per RK4 step, 1.235x -> 1.093x the constant set-point, bench/README.md).
   PI_ROBUST_NOINLINE PI_ROBUST_FLATTEN void refresh(long j) noexcept {
     const long n = (j == j_ + 1 && !grid_.piecewise_constant()) ? kBlock : 1;
     if (n == kBlock && all_shaped_) {
