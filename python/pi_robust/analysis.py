@@ -714,8 +714,7 @@ def chain_linearization(controller, *, sample_time=None, input_delay=0.0) -> Clo
         A sample time that is not > 0, a delay outside [0, sample_time], a sampled current form
         with Luenberger observers (as :func:`closed_loop_linearization`).
     """
-    if not isinstance(controller, IoLinearizingController):
-        raise TypeError(f"controller must be a pi_robust.IoLinearizingController, got {type(controller).__name__}")
+    _check_plant(None, controller)
     if sample_time is not None:
         sample_time = real(sample_time, "sample_time", positive=True)
     return _chain_part(controller)(sample_time, _delay(input_delay, sample_time))
@@ -757,11 +756,16 @@ def _chain_part(controller):
     return at
 
 
+def _model_operating_point(plant) -> np.ndarray:
+    """The model's operating point where it has one (a compiled model), else the origin."""
+    return np.asarray(getattr(plant, "operating_point", np.zeros(plant.n_states)), dtype=float)
+
+
 def _check_chain_law(loop, u_y, u_z):
     """The chain law's derivatives against the C++ law's chain inputs w (= v where nothing
     saturates) at the model's operating point, the observers at rest there."""
     plant = loop.plant
-    x = np.asarray(getattr(plant, "operating_point", np.zeros(plant.n_states)), dtype=float)
+    x = _model_operating_point(plant)
     y = _measure(plant, x)
     z = loop.core.initial_observer_state(y)
     if loop.core.law(y, z)["status"] != 0:
@@ -839,9 +843,7 @@ def max_stable_sample_time(plant, controller, *, upper=None, rtol=1e-3, input_de
             raise ValueError(f"linear_part=True analyses the design's linear part alone: {', '.join(given)} must be "
                              "None")
 
-        if not isinstance(controller, IoLinearizingController):
-            raise TypeError(f"controller must be a pi_robust.IoLinearizingController, got "
-                            f"{type(controller).__name__}")
+        _check_plant(None, controller)
         linearization = _chain_part(controller)  # built and checked once for every sample time tried
     else:
         plant, reference, loop, names = _setup(plant, controller, disturbance, input_gain)
@@ -1478,8 +1480,7 @@ def design_report(controller, plant=None, sample_time=None, *, input_delay=0.0, 
     t_final = 15.0 / slowest if t_final is None else real(t_final, "t_final", positive=True)
     steps = max(1, int(math.ceil(t_final / dt)))
     start = "the model's operating point" if linear_part else "the equilibrium"
-    states = [np.asarray(getattr(plant, "operating_point", np.zeros(plant.n_states)), dtype=float) if linear_part
-              else lin.operating_point[: plant.n_states]]
+    states = [_model_operating_point(plant) if linear_part else lin.operating_point[: plant.n_states]]
     region = start
     try:
         res = simulate(plant, controller, t_final=steps * dt, dt=dt, disturbance=[Constant(v) for v in d],

@@ -209,10 +209,8 @@ def _extension(controller: Any):
     """A dynamic extension's integrators of the controller's model and their measurement
     positions (the controller's own check: a ValueError naming measured_states where one is not
     measured), or None for any other plant."""
-    chains = getattr(getattr(controller.plant, "system", None), "extension_integrators", ())
-    if not chains:
-        return None
-    return controller._extension_layout("controller_nlsys")
+    chains, positions = controller._extension_layout("controller_nlsys")
+    return (chains, positions) if chains else None
 
 
 def _extended_controller(control, core, plant, extension, name):

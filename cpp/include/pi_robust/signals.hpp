@@ -124,8 +124,7 @@ class Signal {
     /// add_derivatives with N = n_ known at compile time and the decay given.
     template <int N>
     void add_known(double t, int order, double decay, double* out) const noexcept {
-      if (t < time_) return;
-      add_terms<N>(omega_ * (t - time_), decay, order, out);
+      if (t >= time_) add_begun<N>(t, order, decay, out);
     }
     /// add_known at instants t >= time, of the scalar type S (double, or Lanes<W>: W instants
     /// at once, each lane the arithmetic of double).

@@ -19,6 +19,7 @@
 #include "faults.hpp"
 #include "input_integrators.hpp"
 #include "io_linearizing_controller.hpp"
+#include "lanes.hpp"
 #include "rk4.hpp"
 #include "signals.hpp"
 
