@@ -128,6 +128,21 @@ def test_trajectories_equal_simulate(mixed):
     assert_tables_equal(out, plain)
 
 
+def test_trajectories_equal_simulate_when_samples_and_records_do_not_coincide():
+    """A sampled run's reference is read at its samples (every 3 steps here) and at its records
+    (every 5): simulate reads it there, the batch at every step for its metrics too. The values at
+    a sample must not depend on which other points were read (a shaped set-point, whose grid
+    carries values from point to point), so the trajectories are the same to the bit."""
+    ctrl = pr.IoLinearizingController(pr.ThreeMassChain(), [(-10, -10), (-50,) * 4], observer="pi",
+                                      reference=(0.25, 0.3), reference_shaper=40.0)
+    s = Scenario(pr.ThreeMassChain(), ctrl, sample_time=3 * DT, disturbance=[1.0, pr.Sine(2.0, 5.0), 0.0])
+    run = dict(t_final=0.2, dt=DT, record_every=5)
+    res = simulate_batch([s], settling_time=0.1, progress=False, **run).results[0]
+    ref = pr.simulate(s.plant, s.controller, sample_time=s.sample_time, disturbance=s.disturbance, **run)
+    for name in ("x", "u", "x_hat", "d_hat", "z", "reference"):
+        np.testing.assert_array_equal(getattr(res, name), getattr(ref, name), err_msg=name)
+
+
 def test_result_container(reference_batch):
     assert isinstance(reference_batch, BatchResult) and len(reference_batch) == 9
     assert all(not col.flags.writeable for col in reference_batch.table.values())

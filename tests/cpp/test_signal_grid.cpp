@@ -42,9 +42,9 @@ void check_signal_grid() {
     const double t = (j % 2 == 0) ? static_cast<double>(j / 2) * dt : static_cast<double>(j / 2) * dt + 0.5 * dt;
     PR_CHECK(grid.time() == t);
     for (std::size_t c = 0; c < signals.size(); ++c) {
-      // A shaped step's decay is carried by at most 32 multiplications by the rounded
-      // e^-omega dt/2 from an exact std::exp: about 33 ulps of it (2x margin: 64), times the
-      // step's own k-th derivative (computed alone, as direct evaluation does).
+      // A shaped step's decay is an exact std::exp at its anchor times a rounded power of
+      // e^-omega dt/2: a few ulps of it (the bound allows 64, what a chain of 32 products would
+      // need), times the step's own k-th derivative (computed alone, as direct evaluation does).
       double a[order + 1], b[order + 1], steps[order + 1] = {0.0};
       Signal(0.0, {}, {}, signals[c].steps()).derivatives(t, order, steps);
       const double tol = bound[c] + 4 * eps * std::abs(signals[c](t));
@@ -60,7 +60,8 @@ void check_signal_grid() {
   PR_CHECK(worst <= 1.0);
   PR_CHECK(worst_derivative <= 1.0);
   PR_CHECK(bound[2] < 1e-11);  // the bound is tight enough to mean something
-  // the decay is carried, not recomputed: within the bound but not exactly std::exp's value
+  // the decay is the anchor's times a power, not recomputed: within the bound but not exactly
+  // std::exp's value at every point
   {
     pi_robust::SignalGrid g(signals, dt);
     bool differs = false;
@@ -73,10 +74,60 @@ void check_signal_grid() {
     }
     PR_CHECK(differs);
   }
-  // a jump (not the next point) re-anchors exactly
-  grid.seek(12345);
-  const double t = 6172.0 * dt + 0.5 * dt;
-  PR_CHECK(grid.value(1) == signals[1](t));
+  // a point's values do not depend on the reads before it: jumps forward and backward, strides,
+  // and blocks (seek_block) give what reading every point in order gives, to the bit
+  {
+    const long points = 600;
+    std::vector<std::vector<double>> in_order(static_cast<std::size_t>(points));
+    pi_robust::SignalGrid walk(signals, dt);
+    const auto values = [&](const pi_robust::SignalGrid& g) {
+      std::vector<double> out;
+      for (std::size_t c = 0; c < signals.size(); ++c) {
+        double d[order + 1];
+        g.derivatives(c, order, d);
+        out.insert(out.end(), d, d + order + 1);
+        out.push_back(g.value(c));
+      }
+      return out;
+    };
+    for (long j = 0; j < points; ++j) {
+      walk.seek(j);
+      in_order[static_cast<std::size_t>(j)] = values(walk);
+    }
+    pi_robust::SignalGrid jumps(signals, dt);
+    int same = 0, reads = 0;
+    for (long j : {45L, 7L, 99L, 100L, 101L, 131L, 128L, 300L, 163L, 599L, 0L, 64L, 95L, 96L, 97L}) {
+      jumps.seek(j);
+      same += values(jumps) == in_order[static_cast<std::size_t>(j)];
+      ++reads;
+    }
+    for (long stride : {2L, 3L, 7L, 20L, 33L, 64L}) {
+      pi_robust::SignalGrid strided(signals, dt);
+      for (long j = 1; j < points; j += stride) {
+        strided.seek(j);
+        same += values(strided) == in_order[static_cast<std::size_t>(j)];
+        ++reads;
+      }
+    }
+    PR_CHECK(same == reads);
+    // a block's decays are those seek leaves (channel 3's step begins at point 100, mid-block)
+    const std::size_t q = grid.first_decay(3);
+    for (long stride : {1L, 2L, 5L}) {
+      pi_robust::SignalGrid block(signals, dt), one(signals, dt);
+      const long n = 40;
+      std::vector<double> times(static_cast<std::size_t>(n)), decays(static_cast<std::size_t>(n) * grid.decay_count());
+      block.seek_block(70, n, stride, times.data(), decays.data());
+      bool equal = true;
+      for (long p = 0; p < n; ++p) {
+        one.seek(70 + p * stride);
+        equal = equal && times[static_cast<std::size_t>(p)] == one.time() &&
+                (one.time() < signals[3].steps()[0].time ||
+                 decays[q * static_cast<std::size_t>(n) + static_cast<std::size_t>(p)] == one.decays(3)[0]);
+      }
+      PR_CHECK(equal);
+      PR_CHECK(block.time() == one.time() && values(block) == values(one));
+    }
+  }
 }
 
 /// A grid of constants and raw steps says exactly where it changes: between grid points a < b

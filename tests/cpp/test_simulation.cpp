@@ -10,9 +10,11 @@
 #include <pi_robust/signals.hpp>
 #include <pi_robust/simulation.hpp>
 
+#include <array>
 #include <chrono>
 #include <limits>
 #include <stdexcept>
+#include <vector>
 
 #include "paper_loop.hpp"
 #include "test_support.hpp"
@@ -302,7 +304,8 @@ void sample_time_checked() {
 /// must be those of SignalGrid::derivatives bit for bit, at every grid point, before, during and
 /// after the steps, also for steps that begin between two points of one lane group (the third
 /// case: grid points 42.6 and 213.4); an output with another signal (a sine added, a step of
-/// another order) takes the general path and agrees too.
+/// another order) takes the general path and agrees too. Whatever points are read, in whatever
+/// order (blocks at a stride, single points), the values are the same.
 void shaped_reference_equals_the_general_evaluation() {
   using pi_robust::Signal;
   using pi_robust::Step;
@@ -317,24 +320,38 @@ void shaped_reference_equals_the_general_evaluation() {
       {Signal(0.0, {}, {}, {Step{0.00213, 0.25, 300.0, 3}}),
        Signal(0.05, {}, {}, {Step{0.01067, 0.3, 400.0, 5}, Step{0.0, -0.1, 20.0, 5}})},
   };
+  // the read patterns of the loops: the continuous loop's stages (every point, each end of a
+  // step twice), a sampled loop's samples (every 2 and 6 points), samples and records that do not
+  // coincide (sample_every 3 with record_every 5: multiples of 6 and of 10), and reads backwards
+  const long points = 1600;
+  std::vector<std::vector<long>> patterns(5);
+  for (long i = 0; 2 * i + 2 < points; ++i) patterns[0].insert(patterns[0].end(), {2 * i, 2 * i + 1, 2 * i + 2});
+  for (long j = 0; j < points; j += 2) patterns[1].push_back(j);
+  for (long j = 0; j < points; j += 6) patterns[2].push_back(j);
+  for (long j = 0; j < points; j += 2)
+    if (j % 6 == 0 || j % 10 == 0) patterns[3].push_back(j);
+  for (long j : {900L, 40L, 41L, 300L, 299L, 1500L, 7L, 8L, 10L, 12L}) patterns[4].push_back(j);
   for (const std::vector<Signal>& signals : cases) {
-    pi_robust::detail::GridReference<Ctrl, ThreeMassChain> refs(signals, ctrl, dt);
     pi_robust::SignalGrid grid(signals, dt);
-    bool same = true;
+    std::vector<std::array<double, 8>> expected(static_cast<std::size_t>(points));
     double largest = 0.0;
-    for (long j = 0; j < 800; ++j) {
-      const Ctrl::ReferenceState& r = refs.at(j);
+    for (long j = 0; j < points; ++j) {
       grid.seek(j);
-      double out[8];
+      double* out = expected[static_cast<std::size_t>(j)].data();
       grid.derivatives(0, 2, out);
       grid.derivatives(1, 4, out + 3);
-      for (int k = 0; k < 8; ++k) {
-        same = same && r(k) == out[k];
-        largest = std::max(largest, std::abs(out[k]));
-      }
+      for (int k = 0; k < 8; ++k) largest = std::max(largest, std::abs(out[k]));
     }
-    PR_CHECK(same);
     PR_CHECK(largest > 1.0);  // the derivatives of the transitions were exercised
+    for (const std::vector<long>& reads : patterns) {
+      pi_robust::detail::GridReference<Ctrl, ThreeMassChain> refs(signals, ctrl, dt);
+      bool same = true;
+      for (long j : reads) {
+        const Ctrl::ReferenceState& r = refs.at(j);
+        for (int k = 0; k < 8; ++k) same = same && r(k) == expected[static_cast<std::size_t>(j)][static_cast<std::size_t>(k)];
+      }
+      PR_CHECK(same);
+    }
   }
 }
 

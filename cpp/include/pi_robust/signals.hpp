@@ -11,6 +11,8 @@
 #include <utility>
 #include <vector>
 
+#include "attributes.hpp"
+
 namespace pi_robust {
 
 /// amplitude * sin(omega t + phase)
@@ -284,20 +286,27 @@ class Signal {
 
 /// Signals sampled on the half-step grid of a fixed-step RK4 loop, t_j = (j / 2) dt for even j
 /// and (j / 2) dt + dt / 2 for odd j (the stage times t_i, t_i + dt/2, t_{i+1} of step i, computed
-/// as the loops compute them), visited in order. A sine's phase is carried from one grid point
-/// to the next by a rotation (four multiplications instead of a call of sin) and re-anchored on
-/// std::sin / std::cos every `anchor_every` points, so the values agree with direct evaluation
-/// to rounding: that of at most `anchor_every` rotations and that of the argument omega t + phase
-/// (which direct evaluation makes too), a few ulps of amplitude * max(1, |omega| t) -- the bound
+/// as the loops compute them). A point's values depend on the point alone, never on the reads
+/// before it (`advance`): a loop may read at its stages, its samples or its records and gets the
+/// same values. A sine's phase is carried from one grid point to the next by a rotation (four
+/// multiplications instead of a call of sin) and anchored on std::sin / std::cos at every multiple
+/// of `anchor_every`, so the values agree with direct evaluation to rounding: that of at most
+/// `anchor_every` rotations and that of the argument omega t + phase (which direct evaluation
+/// makes too), a few ulps of amplitude * max(1, |omega| t) -- the bound
 /// tests/cpp/test_signal_grid.cpp and tests/test_fast_path.py check. A shaped step's decay
-/// e^-omega (t - time) is carried the same way (one multiplication a point, re-anchored on
-/// std::exp), and so agrees with direct evaluation to a few ulps of its height times omega^k.
+/// e^-omega (t - time) is the exact value (std::exp) at its anchor -- the last multiple of
+/// `decay_anchor_every` at or before the point, or the step's first point if later -- times the
+/// power e^-omega k dt / 2 for the k points since, computed once (and shared by the steps of one
+/// omega): one multiplication a point, with no chain of them, and so within a few ulps of direct
+/// evaluation (and of the rounding of t - time, which direct evaluation makes too) times omega^k
+/// for its k-th derivative.
 /// Tables are evaluated directly at t_j. A grid of piecewise-constant signals (constants and
 /// raw steps only) tells where nothing changes (`changes_between`), so a reader can skip it.
 /// Construction may allocate; `seek` and the getters do not.
 class SignalGrid {
  public:
-  static constexpr long anchor_every = 32;
+  static constexpr long anchor_every = 32;         // a sine's exact values: every 32 points
+  static constexpr long decay_anchor_every = 256;  // a decay's (each point one product: no chain)
 
   SignalGrid(const std::vector<Signal>& signals, double dt) : signals_(signals), dt_(dt), half_(0.5 * dt) {
     for (std::size_t c = 0; c < signals.size(); ++c) {
@@ -320,7 +329,13 @@ class SignalGrid {
         Decay d;
         d.time = st.time;
         d.omega = st.order > 0 ? st.omega : 0.0;
-        d.rot = std::exp(-d.omega * half_);
+        d.first = first_point_at(st.time);
+        d.powers = powers_.size();
+        for (const Decay& e : decays_)  // steps of one shaper share their powers
+          if (e.omega == d.omega) d.powers = e.powers;
+        if (d.powers == powers_.size())
+          for (long k = 0; k < decay_anchor_every; ++k)
+            powers_.push_back(std::exp(-d.omega * (static_cast<double>(k) * half_)));
         decays_.push_back(d);
       }
       channels_.push_back(ch);
@@ -337,10 +352,17 @@ class SignalGrid {
   /// except for a grid of piecewise-constant signals moving forward past no step time
   /// (a step at s is on for t >= s, so nothing changes unless t_from < s <= t_to).
   bool changes_between(long from, long to) const noexcept {
-    if (!piecewise_constant_ || from < 0 || to < from) return true;
-    const auto next = std::upper_bound(switches_.begin(), switches_.end(), time_of(from));
-    return next != switches_.end() && *next <= time_of(to);
+    return !piecewise_constant_ || from < 0 || to < from || to > unchanged_until(from);
   }
+  /// The last grid point k >= j (j >= 0) with nothing changed from j to k: for a grid of
+  /// piecewise-constant signals, the point before the first one at or after the next step time
+  /// (a very large point if no step comes), else j itself.
+  long unchanged_until(long j) const noexcept {
+    if (!piecewise_constant_) return j;
+    const auto next = std::upper_bound(switches_.begin(), switches_.end(), time_of(j));
+    return next == switches_.end() ? kNever : first_point_at(*next) - 1;
+  }
+  static constexpr long kNever = static_cast<long>(1e15);  // a grid point no loop reaches
 
   std::size_t size() const noexcept { return channels_.size(); }
   /// Whether every signal is constant between its raw steps (changes_between can say no).
@@ -353,16 +375,27 @@ class SignalGrid {
   std::size_t first_decay(std::size_t c) const noexcept { return channels_[c].first_decay; }
   const Signal& signal(std::size_t c) const noexcept { return signals_[c]; }
 
-  /// Moves to grid point j: one rotation from the previous point, else an exact anchoring.
+  /// Moves to grid point j (see `advance`: the values at j are the same whatever was read before).
   void seek(long j) noexcept {
+    if (j == j_) return;
+    if (j == j_ + 1) {  // the next point (a loop's stages in order): each term one point on
+      const double t = time_of(j);
+      for (Oscillator& o : osc_) walk(o, j);
+      for (std::size_t i = 0; i < decays_.size(); ++i) decay_values_[i] = decay_at(decays_[i], j);
+      t_ = t;
+      j_ = j;
+      return;
+    }
     double t;
-    if (j != j_) advance(j, 1, &t, nullptr);
+    advance(j, 1, 1, &t, nullptr);
   }
 
-  /// Moves through grid points j, j + 1, ..., j + n - 1 as n calls of seek do, writing each
-  /// point's time to times[p] and the decays of every step (first_decay's order) to
+  /// Moves through grid points j, j + stride, ..., j + (n - 1) stride as n calls of seek do,
+  /// writing each one's time to times[p] and the decays of every step (first_decay's order) to
   /// decays[q * n + p].
-  void seek_block(long j, long n, double* times, double* decays) noexcept { advance(j, n, times, decays); }
+  void seek_block(long j, long n, long stride, double* times, double* decays) noexcept {
+    advance(j, n, stride, times, decays);
+  }
   /// The number of steps of every channel (the entries decays and seek_block give).
   std::size_t decay_count() const noexcept { return decays_.size(); }
 
@@ -406,60 +439,104 @@ class SignalGrid {
   };
   struct Decay {  // of one step: e^-omega (t - time) from t = time on (omega = 0 for a raw step)
     double time = 0.0, omega = 0.0;
-    double rot = 1.0;  // e^-omega dt / 2
-    bool on = false;   // t >= time at the current point
+    long first = 0;           // the first grid point at or after `time`
+    std::size_t powers = 0;   // its e^-omega k dt / 2, k = 0 .. decay_anchor_every - 1, in powers_
+    long anchor = -1;         // the point of the last exact value (-1: none yet)
+    double anchor_value = 1.0;
   };
   double time_of(long j) const noexcept {  // j >= 0
     const auto u = static_cast<unsigned long>(j);
     const double t = static_cast<double>(u / 2) * dt_;
     return (u % 2 == 0) ? t : t + half_;
   }
-  /// Through points j .. j + n - 1 (n >= 1; point j may be the current one, which then stays as
-  /// it is), as n calls of seek: a point one past the previous one is carried by one rotation
-  /// unless it is a multiple of anchor_every, any other anchored on the exact value; each term
-  /// carried by its own loop. The points' times are written to `times`, with `decays` the
-  /// decays of every step at every point too (seek_block).
-  void advance(long j, long n, double* times, double* decays) noexcept {
+  /// The last multiple of `every` (anchor_every unless said) at or before point (>= 0).
+  template <long every = anchor_every>
+  static long anchor_of(long point) noexcept {
+    return point - static_cast<long>(static_cast<unsigned long>(point) % every);
+  }
+  static bool anchored(long point) noexcept { return anchor_of(point) == point; }
+  /// Sine o from point - 1 to `point`: one rotation, or anchored on its exact value.
+  void walk(Oscillator& o, long point) const noexcept {
+    if (!anchored(point)) {
+      const double s = o.sin * o.rot_cos + o.cos * o.rot_sin;
+      const double c = o.cos * o.rot_cos - o.sin * o.rot_sin;
+      o.sin = s;
+      o.cos = c;
+    } else {
+      const double theta = o.omega * time_of(point) + o.phase;
+      o.sin = std::sin(theta);
+      o.cos = std::cos(theta);
+    }
+  }
+  /// The first grid point j >= 0 with time_of(j) >= t.
+  long first_point_at(double t) const noexcept {
+    if (!(t > 0.0)) return 0;
+    const double guess = std::ceil(t / half_);
+    if (!(guess < static_cast<double>(kNever))) return kNever;
+    long j = static_cast<long>(guess);
+    while (j > 0 && time_of(j - 1) >= t) --j;
+    while (time_of(j) < t) ++j;
+    return j;
+  }
+  /// Decay d at `point`: from its first point on, the exact value at the anchor a (the last
+  /// multiple of decay_anchor_every at or before the point, or the first point if later) times the
+  /// power e^-omega (point - a) dt / 2; before it, 1 (not read: the step has not begun).
+  double decay_at(Decay& d, long point) const noexcept {
+    if (point < d.first) return 1.0;
+    const long a = std::max(d.first, anchor_of<decay_anchor_every>(point));
+    if (a != d.anchor) {
+      d.anchor = a;
+      d.anchor_value = std::exp(-d.omega * (time_of(a) - d.time));
+    }
+    return d.anchor_value * powers_[d.powers + static_cast<std::size_t>(point - a)];
+  }
+  /// To points j, j + stride, ..., j + (n - 1) stride (n, stride >= 1; point j may be the
+  /// current one). The sines walk every grid point on the way: one rotation from the point before,
+  /// anchored on the exact value at a multiple of anchor_every; the walk starts at the current
+  /// point if it lies between the last multiple of anchor_every at or before j and j, else at that
+  /// multiple. The decays are decay_at's (a function of the point; a block's points of one segment
+  /// between anchors share the anchor's value). So a point's values are a function of the point
+  /// alone, never of the reads before it: a jump, a stride or a read backwards gives what reading
+  /// every point in order gives, to the bit, and a read costs at most anchor_every - 1 rotations
+  /// and one anchoring per term. The times of the points asked for are written to `times`, with
+  /// `decays` their decays of every step too (q * n + p). Out of line: a loop reads the next
+  /// point (seek's own path) or a block.
+  PI_ROBUST_NOINLINE void advance(long j, long n, long stride, double* times, double* decays) noexcept {
     const long from = j_;
-    const auto carried = [&](long p) {
-      return (p > 0 || j == from + 1) && static_cast<unsigned long>(j + p) % anchor_every != 0;
-    };
-    const bool stays = j == from;  // point j is the current one
-    for (long p = 0; p < n; ++p) times[p] = p == 0 && stays ? t_ : time_of(j + p);
+    const long base = anchor_of(j);
+    const long start = (from >= base && from <= j) ? from + 1 : base;  // the first point evaluated
+    const long last = j + (n - 1) * stride;
+    for (long p = 0; p < n; ++p) times[p] = time_of(j + p * stride);
     for (Oscillator& o : osc_)
-      for (long p = stays ? 1 : 0; p < n; ++p) {
-        if (carried(p)) {
-          const double s = o.sin * o.rot_cos + o.cos * o.rot_sin;
-          const double c = o.cos * o.rot_cos - o.sin * o.rot_sin;
-          o.sin = s;
-          o.cos = c;
-        } else {
-          const double theta = o.omega * times[p] + o.phase;
-          o.sin = std::sin(theta);
-          o.cos = std::cos(theta);
-        }
-      }
+      for (long point = start; point <= last; ++point) walk(o, point);
     for (std::size_t i = 0; i < decays_.size(); ++i) {
-      Decay& d = decays_[i];
-      const double rot = d.rot, begin = d.time, omega = d.omega;
-      double v = decay_values_[i];
-      bool on = d.on;
-      double* out = decays ? decays + static_cast<long>(i) * n : nullptr;
-      if (stays && out) out[0] = v;
-      for (long p = stays ? 1 : 0; p < n; ++p) {
-        if (on && carried(p)) {
-          v *= rot;
-        } else {
-          on = times[p] >= begin;
-          if (on) v = std::exp(-omega * (times[p] - begin));
+      Decay d = decays_[i];  // a local: the stores into `decays` do not make it reload
+      double v;
+      if (!decays) {
+        v = decay_at(d, last);
+      } else {  // a segment (the points up to the next anchor) at a time
+        double* out = decays + static_cast<long>(i) * n;
+        for (long p = 0; p < n;) {
+          const long point = j + p * stride;
+          out[p] = decay_at(d, point);
+          if (point < d.first) {  // not begun
+            ++p;
+            continue;
+          }
+          const long left = anchor_of<decay_anchor_every>(point) + decay_anchor_every - point;  // to the next anchor
+          const long count = std::min(n - p, stride == 1 ? left : (left + stride - 1) / stride);
+          const double e = d.anchor_value;
+          const double* power = powers_.data() + d.powers + (point - d.anchor);
+          for (long q = 1; q < count; ++q) out[p + q] = e * power[q * stride];
+          p += count;
         }
-        if (out) out[p] = v;
+        v = out[n - 1];
       }
-      d.on = on;
+      decays_[i] = d;
       decay_values_[i] = v;
     }
     t_ = times[n - 1];
-    j_ = j + n - 1;
+    j_ = last;
   }
   const std::vector<Signal>& signals_;
   double dt_, half_;
@@ -467,6 +544,7 @@ class SignalGrid {
   std::vector<Channel> channels_;
   std::vector<Decay> decays_;   // of every step of every channel, in channel then step order
   std::vector<double> decay_values_;  // their e^-omega (t - time) at the current point
+  std::vector<double> powers_;        // each one's e^-omega k dt / 2 (Decay::powers)
   std::vector<double> switches_;      // every step time, sorted
   bool piecewise_constant_ = true;
   long j_ = 0;

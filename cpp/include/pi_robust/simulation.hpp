@@ -103,11 +103,11 @@ class GridSignals {
  public:
   GridSignals(const std::vector<Signal>& signals, double dt) : grid_(signals, dt) {}
   const Eigen::Matrix<double, N, 1>& at(long j) noexcept {
-    if (j != j_ && !grid_.changes_between(j_, j)) j_ = j;  // constants and raw steps: as they were
-    if (j != j_) {
+    if (j < j_ || j > hold_) {  // constants and raw steps: as they were up to hold_
       grid_.seek(j);
       for (int i = 0; i < N; ++i) value_(i) = grid_.value(static_cast<std::size_t>(i));
       j_ = j;
+      hold_ = grid_.piecewise_constant() ? grid_.unchanged_until(j) : j;
     }
     return value_;
   }
@@ -115,7 +115,7 @@ class GridSignals {
  private:
   SignalGrid grid_;
   Eigen::Matrix<double, N, 1> value_ = Eigen::Matrix<double, N, 1>::Zero();
-  long j_ = -1;
+  long j_ = 0, hold_ = -1;  // value_ is that of points j_ .. hold_
 };
 
 /// The references of a controller (values and derivatives up to r_i) on the half-step grid of
@@ -145,17 +145,35 @@ class GridReference {
       decays_.resize(grid_.decay_count() * static_cast<std::size_t>(kBlock));
     }
   }
+  /// The largest gap between reads [grid points] that is evaluated in blocks at that stride
+  /// (a wider one reads a point at a time: anchor_every - 1 carried points at most).
+  static constexpr long kMaxStride = SignalGrid::anchor_every;
   bool varying() const noexcept { return varying_; }
   const ReferenceState& at(long j) noexcept {
     if (!varying_) return value_;
     const long p = j - first_;
-    if (p >= 0 && p < filled_) return block_[static_cast<std::size_t>(p)];
-    // constants and raw steps (a grid that can say so is refreshed a point at a time): as they were
-    if (filled_ == 1 && !grid_.changes_between(j_, j))
-      first_ = j_ = j;
-    else
-      refresh(j);
-    return block_[0];
+    if (stride_ == 1 && p >= 0 && p < filled_) {  // the continuous loop's stages
+      last_ = j;
+      return block_[static_cast<std::size_t>(p)];
+    }
+    if (j >= first_ && j <= hold_) {  // constants and raw steps: as they were up to hold_
+      last_ = j;
+      return block_[0];
+    }
+    return read(j);
+  }
+  /// at(j), for a loop that reads at a stride (a sampled loop's samples and records): the same
+  /// values, the block's point read last or the next one at its stride found in line (in at,
+  /// that code made the continuous loop's step 50 instructions longer, 2006 -> 2059).
+  const ReferenceState& strided_at(long j) noexcept {
+    if (varying_ && stride_ > 1) {
+      if (j == next_ + stride_ && j <= j_) next_ = j, ++index_;
+      if (j == next_) {
+        last_ = j;
+        return block_[static_cast<std::size_t>(index_)];
+      }
+    }
+    return at(j);
   }
   /// The samples at which the reference changes -- where a fault monitor's settling window
   /// starts over (FaultMonitor::restart): for every step, raw or shaped, of the signals at a time
@@ -180,29 +198,53 @@ class GridReference {
   }
 
  private:
+  // Any read but a block's next point at stride 1 (the continuous loop's) or a held value: a point
+  // of the block at its stride, else the grid refreshed at j.
+  PI_ROBUST_NOINLINE const ReferenceState& read(long j) noexcept {
+    if (j >= first_ && j <= j_ && stride_ > 1) {
+      if (j < next_) next_ = first_, index_ = 0;  // read backwards: the block from its start
+      while (next_ < j) next_ += stride_, ++index_;
+      if (next_ == j) {
+        last_ = j;
+        return block_[static_cast<std::size_t>(index_)];
+      }
+    }
+    refresh(j);
+    last_ = j;
+    return block_[0];
+  }
   // Out of the loop's line (its caller is flattened), itself flattened with each output's order
-  // a constant: the signal terms' loops unrolled. Read in order (the continuous loop's stages),
-  // the grid is evaluated kBlock points ahead, its seek carried term by term over the block
-  // (SignalGrid::seek_block); read otherwise (a sampled loop), a point at a time. An output whose
+  // a constant: the signal terms' loops unrolled. A read one to kMaxStride points past the one
+  // before it (the continuous loop's stages: 1; a sampled loop's samples and records: 2 sample_every
+  // or the like) evaluates kBlock points ahead at that stride, the grid's terms brought to them
+  // term by term (SignalGrid::seek_block); any other read, one point. Since the grid's values at a point do
+  // not depend on the reads before it, neither block size nor stride changes a value: a loop whose
+  // records read the reference gets the same values as one whose records do not. An output whose
   // signal is a constant and shaped steps of order r_i + 1 (what reference_shaper makes) skips
   // the general evaluation's dispatch: the same terms, summed in the same order, with the number
   // of terms and the derivative order compile-time constants, into a local; when every output's
-  // is, the block goes through evaluate_shaped_block (issue 26; the paper's loop: 2468 -> 2186
-  // instructions per RK4 step, 1.235x -> 1.093x the constant set-point, bench/README.md).
+  // is, the block goes through evaluate_shaped_block (issue 26; the paper's loop, continuous:
+  // 2468 -> 2175 instructions per RK4 step, 1.235x -> 1.084x the constant set-point; sampled every
+  // step: 1.100x, bench/README.md).
   PI_ROBUST_NOINLINE PI_ROBUST_FLATTEN void refresh(long j) noexcept {
-    const long n = (j == j_ + 1 && !grid_.piecewise_constant()) ? kBlock : 1;
-    if (n == kBlock && all_shaped_) {
-      grid_.seek_block(j, kBlock, times_.data(), decays_.data());
+    const long gap = j - last_;
+    const bool ahead = gap >= 1 && gap <= kMaxStride && !grid_.piecewise_constant();
+    const long n = ahead ? kBlock : 1, stride = ahead ? gap : 1;
+    if (ahead && all_shaped_) {
+      grid_.seek_block(j, kBlock, stride, times_.data(), decays_.data());
       evaluate_shaped_block();
     } else {
       for (long p = 0; p < n; ++p) {
-        grid_.seek(j + p);
+        grid_.seek(j + p * stride);
         evaluate(block_[static_cast<std::size_t>(p)]);
       }
     }
-    first_ = j;
+    first_ = next_ = j;
+    index_ = 0;
     filled_ = n;
-    j_ = j + n - 1;
+    stride_ = stride;
+    j_ = j + (n - 1) * stride;
+    hold_ = grid_.piecewise_constant() ? grid_.unchanged_until(j) : -1;
   }
   // Every output a constant and shaped steps of order r_i + 1 (what reference_shaper makes):
   // the block's points W at a time in the lanes of a Lanes<4> (one AVX2 vector where the CPU
@@ -303,8 +345,11 @@ class GridReference {
   bool varying_ = false;          // there are signals
   bool all_shaped_ = true;        // every output's signal a constant and shaped steps of order r_i + 1
   std::vector<double> times_, decays_;  // seek_block's, when all_shaped_
-  long first_ = 0, filled_ = 0;
-  long j_ = -1;  // the grid's point
+  long first_ = 0, filled_ = 0, stride_ = 1;  // block_[p]: grid point first_ + p stride_
+  long next_ = 0, index_ = 0;                 // a point of the block (stride_ > 1) and its entry
+  long last_ = -1;                            // the point read last
+  long hold_ = -1;                            // a piecewise-constant grid: block_[0] up to here
+  long j_ = -1;                               // the grid's point, the block's last
 };
 
 inline std::string describe_failure(double t, long step, long steps, const std::string& why) {
@@ -707,7 +752,7 @@ LoopOutcome sampled_loop(const Model& plant, const IoLinearizingController<Model
         if (t >= drop.start && t < drop.end) y_k(drop.channel) = std::numeric_limits<double>::quiet_NaN();
       if (integrators) measure_integrators(xi, y_k);
       z_k = ctrl.observer_state();
-      if (refs.varying()) ctrl.set_reference_state(refs.at(2 * i));
+      if (refs.varying()) ctrl.set_reference_state(refs.strided_at(2 * i));
       if (next_change < changes.size() && changes[next_change] * opt.sample_every == i) {
         ctrl.restart_monitor();
         ++next_change;
@@ -729,7 +774,7 @@ LoopOutcome sampled_loop(const Model& plant, const IoLinearizingController<Model
         return with_monitor(failed(steps, t, i, "the controller produced a non-finite observer state"));
       if (ev.status & kStopFlags) return with_monitor(failed(steps, t, i, stop_message(ev.status)));
     }
-    if (sink.wants(i)) sink.add(t, x, z_k, ev, y_k, refs.at(2 * i), dist.at(2 * i));
+    if (sink.wants(i)) sink.add(t, x, z_k, ev, y_k, refs.strided_at(2 * i), dist.at(2 * i));
     if (i == steps) break;
     // the plant over one step with u held, its disturbances on the signal grid
     if (faulty || integrators) {
