@@ -34,7 +34,7 @@ import scipy.linalg
 
 from ._validation import integer, real, vector
 from .batch import Scenario, simulate_batch
-from .controller import IoLinearizingController
+from .controller import require_controller
 from .examples import PAPER, paper_controller, paper_disturbance
 from .faults import ActuatorGain
 from .loop import loop_plant
@@ -114,8 +114,7 @@ def _with_parameter(plant, name, value):
 
 
 def _check_plant(plant, controller):
-    if not isinstance(controller, IoLinearizingController):
-        raise TypeError(f"controller must be a pi_robust.IoLinearizingController, got {type(controller).__name__}")
+    require_controller(controller)
     if plant is None:
         return controller.plant
     return loop_plant(plant, controller, "plant")

@@ -567,6 +567,14 @@ class IoLinearizingController:
         )
 
 
+def require_controller(controller, name: str = "controller") -> "IoLinearizingController":
+    """`controller` if it is an IoLinearizingController; else TypeError naming `name` (the one
+    wording of this check for every function that takes a controller)."""
+    if not isinstance(controller, IoLinearizingController):
+        raise TypeError(f"{name} must be a pi_robust.IoLinearizingController, got {type(controller).__name__}")
+    return controller
+
+
 class SampledStep:
     """The sampled controller of a design, from the plant's measurements to the plant's inputs
     (:meth:`IoLinearizingController.to_step`).
@@ -597,8 +605,7 @@ class SampledStep:
     """
 
     def __init__(self, controller: "IoLinearizingController", sample_time: float) -> None:
-        if not isinstance(controller, IoLinearizingController):
-            raise TypeError(f"controller must be a pi_robust.IoLinearizingController, got {type(controller).__name__}")
+        require_controller(controller)
         ts = real(sample_time, "sample_time", positive=True)
         plant = controller._plant
         chains, positions = _extension_measurements(plant)

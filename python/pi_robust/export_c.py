@@ -410,10 +410,9 @@ def float32_observer_error(controller, sample_time: float, *, samples_per_period
     (index), ``name``, ``form``, ``error``, and the largest magnitudes ``max_phi``, ``max_gy``
     and ``max_correction`` (None in the ZOH form) of its update.
     """
-    from .controller import IoLinearizingController
+    from .controller import require_controller
 
-    if not isinstance(controller, IoLinearizingController):
-        raise TypeError(f"controller must be a pi_robust.IoLinearizingController, got {type(controller).__name__}")
+    require_controller(controller)
     ts = real(sample_time, "sample_time", positive=True)
     samples_per_period = integer(samples_per_period, "samples_per_period", minimum=4)
     periods = integer(periods, "periods", minimum=1)
@@ -472,10 +471,9 @@ def export_c(controller, directory, sample_time, *, precision: str = "double", p
         whose reference is a signal (a reference_shaper, a Step or Sine command), which the
         exported step, like the C++ step, does not generate: the firmware writes ``s->reference``.
     """
-    from .controller import IoLinearizingController
+    from .controller import require_controller
 
-    if not isinstance(controller, IoLinearizingController):
-        raise TypeError(f"controller must be a pi_robust.IoLinearizingController, got {type(controller).__name__}")
+    require_controller(controller)
     ts = real(sample_time, "sample_time", positive=True)
     if not isinstance(precision, str) or precision not in PRECISIONS:
         raise ValueError(f"precision must be one of {PRECISIONS}, got {precision!r}")

@@ -61,7 +61,7 @@ import numpy as np
 from . import _core
 from ._validation import boolean, integer, is_real_scalar, real
 from .batch import BatchResult, Scenario, simulate_batch
-from .controller import IoLinearizingController, monitor_lines
+from .controller import IoLinearizingController, monitor_lines, require_controller
 from .faults import _with_parameters
 from .monitoring import DETECTORS, MonitorSettings
 from .result import SimulationResult
@@ -89,8 +89,7 @@ def design_settling_time(controller, fraction: float = SETTLING_FRACTION) -> flo
     Raises TypeError for a controller that is not an IoLinearizingController, ValueError for a
     fraction outside (0, 1).
     """
-    if not isinstance(controller, IoLinearizingController):
-        raise TypeError(f"controller must be a pi_robust.IoLinearizingController, got {type(controller).__name__}")
+    require_controller(controller)
     fraction = real(fraction, "fraction", positive=True)
     if not fraction < 1.0:
         raise ValueError(f"fraction must be in (0, 1), got {fraction!r}")
@@ -345,8 +344,7 @@ class Detector:
                  settling_time: Optional[float] = None, channels=None, disturbance_frequencies=None,
                  notch_quality: float = NOTCH_QUALITY, baseline: str = "population",
                  learning_time: Optional[float] = None, memory: Optional[float] = MEMORY) -> None:
-        if not isinstance(controller, IoLinearizingController):
-            raise TypeError(f"controller must be a pi_robust.IoLinearizingController, got {type(controller).__name__}")
+        require_controller(controller)
         if kind not in DETECTORS:
             raise ValueError(f"kind must be one of {sorted(DETECTORS)}, got {kind!r}")
         self._controller = controller

@@ -19,7 +19,7 @@ import numpy as np
 from . import faults as _faults
 from . import monitoring
 from ._validation import integer, multiple_of, real, vector
-from .controller import IoLinearizingController, sampled_integrators
+from .controller import IoLinearizingController, require_controller, sampled_integrators
 from .result import SimulationResult
 from .signals import as_signals
 
@@ -151,9 +151,7 @@ class Loop:
 
     def _check(self, plant, controller, *, disturbance, x0, sample_time, input_delay, measurement_noise, noise_seed,
                dropouts, faults, monitor, where) -> None:
-        if not isinstance(controller, IoLinearizingController):
-            raise TypeError(
-                f"{where}controller must be a pi_robust.IoLinearizingController, got {type(controller).__name__}")
+        require_controller(controller, f"{where}controller")
         plant = loop_plant(plant, controller, f"{where}plant")
         signals = tuple(as_signals(disturbance, plant.n_disturbances, f"{where}disturbance"))
         x0 = default_state(plant) if x0 is None else vector(x0, f"{where}x0", plant.n_states)
