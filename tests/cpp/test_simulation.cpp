@@ -343,15 +343,17 @@ void shaped_reference_equals_the_general_evaluation() {
       for (int k = 0; k < 8; ++k) largest = std::max(largest, std::abs(out[k]));
     }
     PR_CHECK(largest > 1.0);  // the derivatives of the transitions were exercised
-    for (const std::vector<long>& reads : patterns) {
-      pi_robust::detail::GridReference<Ctrl, ThreeMassChain> refs(signals, ctrl, dt);
-      bool same = true;
-      for (long j : reads) {
-        const Ctrl::ReferenceState& r = refs.at(j);
-        for (int k = 0; k < 8; ++k) same = same && r(k) == expected[static_cast<std::size_t>(j)][static_cast<std::size_t>(k)];
+    for (const std::vector<long>& reads : patterns)
+      for (const bool strided : {false, true}) {  // at (the continuous loop's), strided_at (the sampled loop's)
+        pi_robust::detail::GridReference<Ctrl, ThreeMassChain> refs(signals, ctrl, dt);
+        bool same = true;
+        for (long j : reads) {
+          const Ctrl::ReferenceState& r = strided ? refs.strided_at(j) : refs.at(j);
+          for (int k = 0; k < 8; ++k)
+            same = same && r(k) == expected[static_cast<std::size_t>(j)][static_cast<std::size_t>(k)];
+        }
+        PR_CHECK(same);
       }
-      PR_CHECK(same);
-    }
   }
 }
 
