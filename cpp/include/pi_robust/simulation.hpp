@@ -225,7 +225,7 @@ class GridReference {
   // of terms and the derivative order compile-time constants, into a local; when every output's
   // is, the block goes through evaluate_shaped_block (issue 26; the paper's loop, continuous:
   // 2468 -> 2175 instructions per RK4 step, 1.235x -> 1.084x the constant set-point; sampled every
-  // step: 1.100x, bench/README.md).
+  // step: 1.077x, bench/README.md).
   PI_ROBUST_NOINLINE PI_ROBUST_FLATTEN void refresh(long j) noexcept {
     const long gap = j - last_;
     const bool ahead = gap >= 1 && gap <= kMaxStride && !grid_.piecewise_constant();
