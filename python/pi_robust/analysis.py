@@ -713,7 +713,7 @@ def chain_linearization(controller, *, sample_time=None, input_delay=0.0) -> Clo
         A sample time that is not > 0, a delay outside [0, sample_time], a sampled current form
         with Luenberger observers (as :func:`closed_loop_linearization`).
     """
-    _check_plant(None, controller)
+    require_controller(controller)
     if sample_time is not None:
         sample_time = real(sample_time, "sample_time", positive=True)
     return _chain_part(controller)(sample_time, _delay(input_delay, sample_time))
@@ -842,7 +842,7 @@ def max_stable_sample_time(plant, controller, *, upper=None, rtol=1e-3, input_de
             raise ValueError(f"linear_part=True analyses the design's linear part alone: {', '.join(given)} must be "
                              "None")
 
-        _check_plant(None, controller)
+        require_controller(controller)
         linearization = _chain_part(controller)  # built and checked once for every sample time tried
     else:
         plant, reference, loop, names = _setup(plant, controller, disturbance, input_gain)

@@ -301,7 +301,8 @@ class Signal {
 /// evaluation (and of the rounding of t - time, which direct evaluation makes too) times omega^k
 /// for its k-th derivative.
 /// Tables are evaluated directly at t_j. A grid of piecewise-constant signals (constants and
-/// raw steps only) tells where nothing changes (`changes_between`), so a reader can skip it.
+/// raw steps only) tells where nothing changes (`unchanged_until`, `changes_between`), so a reader
+/// can skip it.
 /// Construction may allocate; `seek` and the getters do not.
 class SignalGrid {
  public:

@@ -107,7 +107,7 @@ class GridSignals {
       grid_.seek(j);
       for (int i = 0; i < N; ++i) value_(i) = grid_.value(static_cast<std::size_t>(i));
       j_ = j;
-      hold_ = grid_.piecewise_constant() ? grid_.unchanged_until(j) : j;
+      hold_ = grid_.unchanged_until(j);
     }
     return value_;
   }
@@ -244,7 +244,7 @@ class GridReference {
     filled_ = n;
     stride_ = stride;
     j_ = j + (n - 1) * stride;
-    hold_ = grid_.piecewise_constant() ? grid_.unchanged_until(j) : -1;
+    hold_ = grid_.unchanged_until(j);  // j itself unless piecewise constant
   }
   // Every output a constant and shaped steps of order r_i + 1 (what reference_shaper makes):
   // the block's points W at a time in the lanes of a Lanes<4> (one AVX2 vector where the CPU
@@ -348,7 +348,7 @@ class GridReference {
   long first_ = 0, filled_ = 0, stride_ = 1;  // block_[p]: grid point first_ + p stride_
   long next_ = 0, index_ = 0;                 // a point of the block (stride_ > 1) and its entry
   long last_ = -1;                            // the point read last
-  long hold_ = -1;                            // a piecewise-constant grid: block_[0] up to here
+  long hold_ = -1;                            // block_[0] holds up to here (SignalGrid::unchanged_until)
   long j_ = -1;                               // the grid's point, the block's last
 };
 
