@@ -5,7 +5,8 @@ downloaded at build time (no intersphinx), nor when the site is read: MathJax 3 
 ``sphinx-mathjax-offline`` package, copied into ``_static/mathjax`` with its fonts, so the
 formulas render in a browser without a network.  No example is executed: the gallery shows the
 scripts of ``examples/`` with their code, and each compiles generated models (about 40 s each),
-which belongs in the test suite (``tests/test_example_scripts.py``), not in a docs build.
+which belongs in the test suite (``tests/test_example_scripts.py`` and
+``tests/test_example_scripts_extended.py``), not in a docs build.
 """
 
 from __future__ import annotations
@@ -81,7 +82,8 @@ def _stage_examples() -> None:
         "Examples\n========\n\n"
         "The scripts of the repository's ``examples/`` folder, shown with their code (not run by the "
         "documentation build: each compiles generated C++ models, about 40 s the first time). "
-        "Run one with ``python examples/<name>.py``; ``tests/test_example_scripts.py`` runs them all.\n",
+        "Run one with ``python examples/<name>.py``; ``tests/test_example_scripts.py`` and "
+        "``tests/test_example_scripts_extended.py`` run them all.\n",
         encoding="utf-8")
     for src in sorted((ROOT / "examples").glob("*.py")):
         if src.name.startswith("_"):

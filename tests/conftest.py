@@ -17,10 +17,13 @@ os.environ.setdefault("PI_ROBUST_BUILD_JOBS", "1")
 os.environ.setdefault("PI_ROBUST_OPTIMIZATION", "-O1")
 
 
-#: The compiled models whose tests batch them (test_lanes):
-#: their batch parts are built with the rest at the start, on both cores, instead of one at a time
-#: when a test first batches.
-BATCHED = ("dc_motor", "magnetic_levitation_newton", "piecewise_spring")
+#: The compiled models whose tests batch them, and the observer kinds they batch (test_lanes; the
+#: extended systems' case of test_example_scripts_extended): their batch parts are built with the
+#: rest, on both cores, instead of one at a time when a test first batches (the quadrotor's two
+#: took 47 s at the end of a cold run, on one core, while the other had nothing left to do).
+#: The longest first.
+BATCHED = {"quadrotor": ("pi", "luenberger"), "unicycle": ("pi", "luenberger"), "dc_motor": ("pi",),
+           "magnetic_levitation_newton": ("pi",), "piecewise_spring": ("pi",)}
 
 
 def piecewise_spring():
@@ -77,7 +80,8 @@ def _build_all(quiet: bool, announce=None) -> dict:
         if announce is not None:
             for name, fut in futures.items():
                 fut.add_done_callback(lambda _, name=name: announce(name))
-        batches = [pool.submit(lambda fut=futures[name]: fut.result().prepare_batch()) for name in BATCHED]
+        batches = [pool.submit(lambda fut=futures[name], kinds=kinds: fut.result().prepare_batch(kinds))
+                   for name, kinds in BATCHED.items()]
         # then the Luenberger controllers' parts (built when a classical design first needs one
         # otherwise: a worker that needs one first builds it, and the pool then finds it built)
         classical = [pool.submit(lambda fut=fut: fut.result().prepare_controllers("luenberger"))

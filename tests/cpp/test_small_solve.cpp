@@ -7,7 +7,6 @@
 
 #include <Eigen/LU>
 
-#include <algorithm>
 #include <cmath>
 #include <random>
 #include <utility>
@@ -17,6 +16,20 @@
 namespace {
 
 using namespace pi_robust_test;
+
+// The references: Eigen's PartialPivLU at dynamic size, so one instantiation of it serves every
+// size below (fixed-size PartialPivLU and inverse() compile anew for each size: 2.5 s of g++ -O1
+// apiece; this file took 24.5 s at -O1 and 41.5 s under the sanitizers with them).
+Eigen::VectorXd lu_solve(const Eigen::MatrixXd& a, const Eigen::VectorXd& b) { return a.partialPivLu().solve(b); }
+
+/// The condition number ||A|| ||A^-1|| (Frobenius norms).
+double condition(const Eigen::MatrixXd& a) { return a.norm() * a.partialPivLu().inverse().norm(); }
+
+/// The pivots' smallest over largest magnitude of Eigen's partial pivoting.
+double pivot_ratio(const Eigen::MatrixXd& a) {
+  const Eigen::VectorXd pivots = a.partialPivLu().matrixLU().diagonal().cwiseAbs();
+  return pivots.minCoeff() / pivots.maxCoeff();
+}
 
 /// A random R x C system: A and b with standard normal entries.
 template <int R, int C>
@@ -38,19 +51,14 @@ void check_solve(std::mt19937_64& rng) {
   for (int trial = 0; trial < 200; ++trial) {
     auto [a, b] = random_system<N, N>(rng);
     if (trial % 4 == 0) a.diagonal() *= 1e-3;  // forces row exchanges
-    const Eigen::PartialPivLU<M> lu(a);
-    const V expected = lu.solve(b);
-    double lo = std::abs(lu.matrixLU()(0, 0)), hi = lo;
-    for (int i = 1; i < N; ++i) {
-      lo = std::min(lo, std::abs(lu.matrixLU()(i, i)));
-      hi = std::max(hi, std::abs(lu.matrixLU()(i, i)));
-    }
+    const Eigen::VectorXd expected = lu_solve(a, b);
+    const double expected_ratio = pivot_ratio(a);
     V u = b;
     const double ratio = pi_robust::detail::solve_partial_pivot<N>(a, u);
-    const double cond = a.norm() * a.inverse().norm();
+    const double cond = condition(a);
     PR_CHECK_NEAR((u - expected).norm() / expected.norm(), 0.0, 1e-14 * cond);
     PR_CHECK_NEAR((a * u - b).norm() / (a.norm() * u.norm() + b.norm()), 0.0, 1e-14);
-    PR_CHECK_NEAR(ratio, lo / hi, 1e-12 * (lo / hi));
+    PR_CHECK_NEAR(ratio, expected_ratio, 1e-12 * expected_ratio);
   }
   // a zero column: no pivot, ratio 0
   M singular = M::Identity();
@@ -79,9 +87,9 @@ void check_least_squares(std::mt19937_64& rng) {
   for (int trial = 0; trial < 100; ++trial) {
     auto [a, b] = random_system<R, C>(rng);
     const X x = pi_robust::least_squares<R, C>(a, b);
-    const Eigen::Matrix<double, C, C> normal = a.transpose() * a;
-    const X expected = normal.partialPivLu().solve(a.transpose() * b);
-    const double cond = normal.norm() * normal.inverse().norm();
+    const Eigen::MatrixXd normal = a.transpose() * a;
+    const Eigen::VectorXd expected = lu_solve(normal, a.transpose() * b);
+    const double cond = condition(normal);
     PR_CHECK_NEAR((x - expected).norm() / expected.norm(), 0.0, 1e-14 * cond);
     PR_CHECK_NEAR((a.transpose() * (a * x - b)).norm() / (a.norm() * b.norm()), 0.0, 1e-13);
   }
@@ -93,8 +101,8 @@ void check_least_squares(std::mt19937_64& rng) {
     Eigen::Matrix<double, R, C - 1> kept;
     kept.col(0) = a.col(0);
     for (int j = 2; j < C; ++j) kept.col(j - 1) = a.col(j);
-    const Eigen::Matrix<double, C - 1, C - 1> normal = kept.transpose() * kept;
-    const Eigen::Matrix<double, C - 1, 1> reduced = normal.partialPivLu().solve(kept.transpose() * b);
+    const Eigen::MatrixXd normal = kept.transpose() * kept;
+    const Eigen::VectorXd reduced = lu_solve(normal, kept.transpose() * b);
     PR_CHECK_NEAR(x(0), reduced(0), 1e-10);
     for (int j = 2; j < C; ++j) PR_CHECK_NEAR(x(j), reduced(j - 1), 1e-10);
   }
@@ -113,9 +121,9 @@ void check_min_norm(std::mt19937_64& rng) {
   for (int trial = 0; trial < 100; ++trial) {
     auto [a, b] = random_system<R, C>(rng);
     const X x = pi_robust::min_norm_solve<R, C>(a, b);
-    const Eigen::Matrix<double, R, R> gram = a * a.transpose();
-    const X expected = a.transpose() * gram.partialPivLu().solve(b);
-    const double cond = gram.norm() * gram.inverse().norm();
+    const Eigen::MatrixXd gram = a * a.transpose();
+    const Eigen::VectorXd expected = a.transpose() * lu_solve(gram, b);
+    const double cond = condition(gram);
     PR_CHECK_NEAR((x - expected).norm() / expected.norm(), 0.0, 1e-14 * cond);
     PR_CHECK_NEAR((a * x - b).norm() / (a.norm() * x.norm() + b.norm()), 0.0, 1e-14 * cond);
   }
