@@ -22,7 +22,14 @@ if(CMAKE_CXX_COMPILER_ID MATCHES "GNU|Clang")
   endif()
 endif()
 
+# The three tests the sanitized build leaves out (see below).
+set(_pi_robust_unsanitizable test_chain_observer test_lanes test_no_malloc)
+
 function(pi_robust_add_test name)
+  list(FIND _pi_robust_unsanitizable ${name} _index)
+  if((PI_ROBUST_TEST_SANITIZED AND _index GREATER -1) OR (PI_ROBUST_TEST_UNSANITIZABLE_ONLY AND _index EQUAL -1))
+    return()
+  endif()
   add_executable(${name} ${name}.cpp)
   target_link_libraries(${name} PRIVATE pi_robust::pi_robust)
   target_compile_options(${name} PRIVATE ${_pi_robust_test_options})
@@ -40,24 +47,31 @@ endfunction()
 # the critical path; the lane loops are not run under the sanitizers (pytest's test_lanes and the
 # plain C++ run check them).
 option(PI_ROBUST_TEST_SANITIZED "The C++ tests are built with sanitizers (leaves out three: see above)" OFF)
+# The README's test command builds the sanitized tests and, beside them, only these three without
+# sanitizers (tests/cpp/run.sh --unsanitizable): the nine others' plain -O1 build (102 s of g++,
+# 2026-12-24) would run the same checks a second time. What the nine give up there: the warnings
+# only g++'s optimizer raises (-Wmaybe-uninitialized and the like) in their own code; the headers
+# are still compiled at -O1 with the strict warnings by the three. The -O1 build of all twelve is
+# run.sh alone.
+option(PI_ROBUST_TEST_UNSANITIZABLE_ONLY "Only the three tests the sanitized build leaves out" OFF)
+if(PI_ROBUST_TEST_SANITIZED AND PI_ROBUST_TEST_UNSANITIZABLE_ONLY)
+  message(FATAL_ERROR "PI_ROBUST_TEST_SANITIZED and PI_ROBUST_TEST_UNSANITIZABLE_ONLY exclude each other: "
+                      "the sanitized build leaves out exactly the tests the other builds")
+endif()
 
 pi_robust_add_test(test_rk4)
-if(NOT PI_ROBUST_TEST_SANITIZED)
-  pi_robust_add_test(test_chain_observer)
-endif()
+pi_robust_add_test(test_chain_observer)
 pi_robust_add_test(test_three_mass_chain)
 pi_robust_add_test(test_controller)
 pi_robust_add_test(test_simulation)
 pi_robust_add_test(test_small_solve)
 pi_robust_add_test(test_signal_grid)
-if(NOT PI_ROBUST_TEST_SANITIZED)
-  pi_robust_add_test(test_lanes)
-endif()
+pi_robust_add_test(test_lanes)
 
 # "No heap allocation in step": Eigen's runtime guard, which reports through eigen_assert, so
 # this target must keep assertions on whatever the build type (-UNDEBUG after -DNDEBUG).
-if(NOT PI_ROBUST_TEST_SANITIZED)
-  pi_robust_add_test(test_no_malloc)
+pi_robust_add_test(test_no_malloc)
+if(TARGET test_no_malloc)
   target_compile_definitions(test_no_malloc PRIVATE EIGEN_RUNTIME_NO_MALLOC)
   target_compile_options(test_no_malloc PRIVATE -UNDEBUG)
 endif()
@@ -65,24 +79,34 @@ endif()
 # The general class (model.hpp) on a hand-written model with an integrated zero dynamics; it
 # also proves step() allocation-free there, so it needs the same guard.
 pi_robust_add_test(test_general_model)
-target_compile_definitions(test_general_model PRIVATE EIGEN_RUNTIME_NO_MALLOC)
-target_compile_options(test_general_model PRIVATE -UNDEBUG)
+if(TARGET test_general_model)
+  target_compile_definitions(test_general_model PRIVATE EIGEN_RUNTIME_NO_MALLOC)
+  target_compile_options(test_general_model PRIVATE -UNDEBUG)
+endif()
 
 # The fault monitor and the injected faults; also proves the monitored step() allocation-free.
 pi_robust_add_test(test_fault_monitor)
-target_compile_definitions(test_fault_monitor PRIVATE EIGEN_RUNTIME_NO_MALLOC)
-target_compile_options(test_fault_monitor PRIVATE -UNDEBUG)
+if(TARGET test_fault_monitor)
+  target_compile_definitions(test_fault_monitor PRIVATE EIGEN_RUNTIME_NO_MALLOC)
+  target_compile_options(test_fault_monitor PRIVATE -UNDEBUG)
+endif()
 
 # A dynamic extension's integrators and load_step; also proves SampledStep::step allocation-free.
 pi_robust_add_test(test_input_integrators)
-target_compile_definitions(test_input_integrators PRIVATE EIGEN_RUNTIME_NO_MALLOC)
-target_compile_options(test_input_integrators PRIVATE -UNDEBUG)
+if(TARGET test_input_integrators)
+  target_compile_definitions(test_input_integrators PRIVATE EIGEN_RUNTIME_NO_MALLOC)
+  target_compile_options(test_input_integrators PRIVATE -UNDEBUG)
+endif()
 
 # ctest --parallel starts the tests with the highest COST first: the longest under the
 # sanitizers (-O0), test_simulation (26 s on 2026-12-22), test_fault_monitor (22 s), and
 # test_lanes (16 s; not built there).
-set_tests_properties(test_simulation PROPERTIES COST 30)
-set_tests_properties(test_fault_monitor PROPERTIES COST 25)
-if(NOT PI_ROBUST_TEST_SANITIZED)
+if(TARGET test_simulation)
+  set_tests_properties(test_simulation PROPERTIES COST 30)
+endif()
+if(TARGET test_fault_monitor)
+  set_tests_properties(test_fault_monitor PROPERTIES COST 25)
+endif()
+if(TARGET test_lanes)
   set_tests_properties(test_lanes PROPERTIES COST 20)
 endif()

@@ -4,6 +4,8 @@
 #   tests/cpp/run.sh               -O1 build (PI_ROBUST_TEST_OPTIMIZATION), all tests
 #   tests/cpp/run.sh --sanitize    the same under ASan + UBSan, in build/cpp-tests-sanitize (without the
 #                                  three tests: tests/cpp/CMakeLists.txt says which and why)
+#   tests/cpp/run.sh --unsanitizable   only those three, at -O1 (the README's test command: with
+#                                  --sanitize, every test once)
 #   tests/cpp/run.sh --example     then also install the CMake package to a temporary prefix and
 #                                  build/run examples/cpp against it (examples/cpp/build_and_run.sh)
 #   tests/cpp/run.sh --install-eigen   if there is no Eigen at all, pip-install cmeel-eigen into
@@ -16,24 +18,31 @@ set -euo pipefail
 
 root=$(cd "$(dirname "${BASH_SOURCE[0]}")/../.." && pwd)
 sanitize=0
+unsanitizable=0
 example=0
 install_eigen=()
 for arg in "$@"; do
   case "$arg" in
     --sanitize) sanitize=1 ;;
+    --unsanitizable) unsanitizable=1 ;;
     --example) example=1 ;;
     --install-eigen) install_eigen=(--install-eigen) ;;
     -h | --help) awk 'NR > 1 && /^#/ { sub(/^# ?/, ""); print; next } NR > 1 { exit }' "${BASH_SOURCE[0]}"; exit 0 ;;
-    *) echo "run.sh: unknown argument '$arg' (valid: --sanitize, --example, --install-eigen, --help)" >&2; exit 2 ;;
+    *) echo "run.sh: unknown argument '$arg' (valid: --sanitize, --unsanitizable, --example, --install-eigen, --help)" >&2; exit 2 ;;
   esac
 done
+
+if [ "$sanitize" = 1 ] && [ "$unsanitizable" = 1 ]; then
+  echo "run.sh: --sanitize and --unsanitizable exclude each other (the first builds every test but the three the second builds)" >&2
+  exit 2
+fi
 
 # shellcheck source=../../cmake/eigen_prefix.sh
 . "$root/cmake/eigen_prefix.sh"
 prefix_path=$(pi_robust_eigen_prefix_path ${install_eigen[@]+"${install_eigen[@]}"})
 
 build="$root/build/cpp-tests"
-flags=()
+flags=("-DPI_ROBUST_TEST_UNSANITIZABLE_ONLY=$([ "$unsanitizable" = 1 ] && echo ON || echo OFF)")
 if [ "$sanitize" = 1 ]; then
   build="$root/build/cpp-tests-sanitize"
   # -g1 (line tables) is enough for the sanitizers' stack traces. -O0: with -O1, g++ 12 spent
