@@ -223,6 +223,11 @@ void configuration_checked() {
   bad_l(Ctrl::NZ - 1) = nan;
   PR_CHECK(throws_invalid([&] { c.set_observer_state(bad_l); }, "z must be finite"));
   PR_CHECK(c.observer_state().allFinite());
+  // The per-sample reference: every coefficient (values and derivatives up to r_i) kept as given.
+  typename Ctrl::ReferenceState given;
+  for (Eigen::Index k = 0; k < given.size(); ++k) given(k) = 0.1 * static_cast<double>(k + 1) - 0.35;
+  c.set_reference_state(given);
+  PR_CHECK(c.reference_state() == given);
   // The per-sample reference is not checked, but a non-finite one never reaches the plant.
   c.set_min_rcond(1e-12);
   c.reset(Eigen::Vector3d(0.1, 0.2, 0.3));

@@ -382,7 +382,11 @@ class IoLinearizingController {
   /// v_i = y_ref^(r_i) - K_i e_i - d^_i. Call before each `step` in a tracking loop. Not
   /// checked (a per-sample call, like `set_reference`): a non-finite entry makes u non-finite,
   /// which `step` catches as kNonFiniteInput (the previous input held).
-  void set_reference_state(const ReferenceState& reference) noexcept { reference_ = reference; }
+  void set_reference_state(const ReferenceState& reference) noexcept {
+    // coefficient by coefficient: Eigen's assignment of the vector stayed a call in the sampled
+    // loop (not flattened), 25 instructions a sample for the paper's 8 coefficients (callgrind)
+    for (Eigen::Index k = 0; k < NR; ++k) reference_.coeffRef(k) = reference.coeff(k);
+  }
   const ReferenceState& reference_state() const noexcept { return reference_; }
 
   /// Actuator limits: u is clipped to [u_min, u_max]; the observers are then driven by the
