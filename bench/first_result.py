@@ -1,0 +1,54 @@
+"""From `import pi_robust` to the first result of a system the package never saw (issue 26), as a
+user's script meets it: the import, `ControlAffineSystem(...)`, `compile()` into an empty model
+cache of its own, a PI-observer design and a `simulate` of 0.5 s, in this fresh process. The
+system is bench/model_size.py's chain (3 states unless said). Prints each stage's seconds and
+the total from before the import.
+
+Run: python bench/first_result.py [--states N] [--nonlinearity trig|poly]
+"""
+
+import time
+
+START = time.perf_counter()
+
+import argparse  # noqa: E402
+import json  # noqa: E402
+import sys  # noqa: E402
+import tempfile  # noqa: E402
+from pathlib import Path  # noqa: E402
+
+import pi_robust as pr  # noqa: E402
+
+IMPORTED = time.perf_counter()
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+from model_size import DISTURBANCE, NONLINEARITIES, chain_system  # noqa: E402
+
+
+def main(states: int = 3, nonlinearity: str = "trig") -> dict:
+    with tempfile.TemporaryDirectory() as cache:
+        t0 = time.perf_counter()
+        system = chain_system(states, nonlinearity)
+        t1 = time.perf_counter()
+        plant = system.compile(cache_dir=cache, quiet=True)
+        t2 = time.perf_counter()
+        ctrl = pr.IoLinearizingController(plant, [(-20.0,) * states], observer_bandwidth=200.0, reference=(0.0,))
+        pr.simulate(plant, ctrl, t_final=0.5, dt=1e-4, disturbance=DISTURBANCE)
+        t3 = time.perf_counter()
+    return {"states": states, "nonlinearity": nonlinearity, "import_s": IMPORTED - START, "system_s": t1 - t0,
+            "compile_s": t2 - t1, "design_and_simulate_s": t3 - t2, "first_result_s": t3 - START}
+
+
+if __name__ == "__main__":
+    parser = argparse.ArgumentParser(description=" ".join(__doc__.split("\n\n")[0].split()))
+    parser.add_argument("--states", type=int, default=3, help="the chain's state count (>= 2)")
+    parser.add_argument("--nonlinearity", choices=NONLINEARITIES, default="trig",
+                        help="the chain's drift and input gain: sin/cos (default) or polynomial")
+    args = parser.parse_args()
+    if args.states < 2:
+        parser.error(f"--states must be >= 2, got {args.states}")
+    result = main(args.states, args.nonlinearity)
+    print(f"first result {result['first_result_s']:.2f} s: import {result['import_s']:.2f}, system "
+          f"{result['system_s']:.2f}, compile {result['compile_s']:.2f}, design and simulate "
+          f"{result['design_and_simulate_s']:.2f}")
+    print(json.dumps(result, indent=1))
