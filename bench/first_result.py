@@ -1,8 +1,8 @@
 """From `import pi_robust` to the first result of a system the package never saw (issue 26), as a
-user's script meets it: the import, `ControlAffineSystem(...)`, `compile()` into an empty model
-cache of its own, a PI-observer design and a `simulate` of 0.5 s, in this fresh process. The
-system is bench/model_size.py's chain (3 states unless said). Prints each stage's seconds and
-the total from before the import.
+user's script meets it: the imports (pi_robust, sympy), `ControlAffineSystem(...)`, `compile()`
+into an empty model cache of its own, a PI-observer design and a `simulate` of 0.5 s, in this
+fresh process. The system is bench/model_size.py's chain (3 states unless said). Prints each
+stage's seconds and the total from before the imports.
 
 Run: python bench/first_result.py [--states N] [--nonlinearity trig|poly]
 """
@@ -17,26 +17,20 @@ import sys  # noqa: E402
 import tempfile  # noqa: E402
 from pathlib import Path  # noqa: E402
 
-import pi_robust as pr  # noqa: E402
-
-IMPORTED = time.perf_counter()
+import pi_robust  # noqa: E402,F401  (timed: the imports a user's script starts with)
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-from model_size import DISTURBANCE, NONLINEARITIES, chain_system  # noqa: E402
+from model_size import NONLINEARITIES, first_result  # noqa: E402  (sympy, for the equations)
+
+IMPORTED = time.perf_counter()
 
 
 def main(states: int = 3, nonlinearity: str = "trig") -> dict:
     with tempfile.TemporaryDirectory() as cache:
-        t0 = time.perf_counter()
-        system = chain_system(states, nonlinearity)
-        t1 = time.perf_counter()
-        plant = system.compile(cache_dir=cache, quiet=True)
-        t2 = time.perf_counter()
-        ctrl = pr.IoLinearizingController(plant, [(-20.0,) * states], observer_bandwidth=200.0, reference=(0.0,))
-        pr.simulate(plant, ctrl, t_final=0.5, dt=1e-4, disturbance=DISTURBANCE)
-        t3 = time.perf_counter()
-    return {"states": states, "nonlinearity": nonlinearity, "import_s": IMPORTED - START, "system_s": t1 - t0,
-            "compile_s": t2 - t1, "design_and_simulate_s": t3 - t2, "first_result_s": t3 - START}
+        _, _, system_s, compile_s, simulate_s = first_result(states, nonlinearity, cache)
+        done = time.perf_counter()
+    return {"states": states, "nonlinearity": nonlinearity, "import_s": IMPORTED - START, "system_s": system_s,
+            "compile_s": compile_s, "design_and_simulate_s": simulate_s, "first_result_s": done - START}
 
 
 if __name__ == "__main__":

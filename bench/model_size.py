@@ -58,18 +58,26 @@ def loop_ns(plant, ctrl, repeat: int, t_final: float = 1.0, dt: float = 1e-4, **
     return 1e9 * best / steps
 
 
+def first_result(n: int, nonlinearity: str, cache) -> tuple:
+    """The chain of n states from its equations to a first `simulate` (0.5 s), built into the
+    model cache `cache`: (plant, controller, seconds of the system, of compile(), of the design
+    and the simulate)."""
+    t0 = time.perf_counter()
+    system = chain_system(n, nonlinearity)
+    t1 = time.perf_counter()
+    plant = system.compile(cache_dir=cache, quiet=True)
+    t2 = time.perf_counter()
+    # held at the operating point against a sinusoidal disturbance: every size runs the
+    # same way (a set-point step kicks the high orders' gains, 20^n, out of the state bound)
+    ctrl = pr.IoLinearizingController(plant, [(-20.0,) * n], observer_bandwidth=200.0, reference=(0.0,))
+    pr.simulate(plant, ctrl, t_final=0.5, dt=1e-4, disturbance=DISTURBANCE)
+    t3 = time.perf_counter()
+    return plant, ctrl, t1 - t0, t2 - t1, t3 - t2
+
+
 def measure(n: int, repeat: int, nonlinearity: str = "trig") -> dict:
     with tempfile.TemporaryDirectory() as cache:
-        t0 = time.perf_counter()
-        system = chain_system(n, nonlinearity)
-        t1 = time.perf_counter()
-        plant = system.compile(cache_dir=cache, quiet=True)
-        t2 = time.perf_counter()
-        # held at the operating point against a sinusoidal disturbance: every size runs the
-        # same way (a set-point step kicks the high orders' gains, 20^n, out of the state bound)
-        ctrl = pr.IoLinearizingController(plant, [(-20.0,) * n], observer_bandwidth=200.0, reference=(0.0,))
-        pr.simulate(plant, ctrl, t_final=0.5, dt=1e-4, disturbance=DISTURBANCE)
-        t3 = time.perf_counter()
+        plant, ctrl, system_s, compile_s, simulate_s = first_result(n, nonlinearity, cache)
         paper = pr.ThreeMassChain()
         paper_ctrl = pr.IoLinearizingController(paper, [(-10, -10), (-50,) * 4], observer_bandwidth=500.0,
                                                 reference=(0.25, 0.3))
@@ -77,8 +85,8 @@ def measure(n: int, repeat: int, nonlinearity: str = "trig") -> dict:
         for _ in range(3):  # interleaved: the generated loop and the paper loop in turn
             gen.append(loop_ns(plant, ctrl, repeat, disturbance=DISTURBANCE))
             ref.append(loop_ns(paper, paper_ctrl, repeat))
-    return {"states": n, "system_s": t1 - t0, "compile_s": t2 - t1, "first_simulate_s": t3 - t2,
-            "first_result_s": t3 - t0, "loop_ns": min(gen), "paper_loop_ns": min(ref),
+    return {"states": n, "system_s": system_s, "compile_s": compile_s, "first_simulate_s": simulate_s,
+            "first_result_s": system_s + compile_s + simulate_s, "loop_ns": min(gen), "paper_loop_ns": min(ref),
             "ratio": min(gen) / min(ref)}
 
 
