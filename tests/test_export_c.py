@@ -64,8 +64,11 @@ class HostBuild:
     def __init__(self, directory, prefix, precision):
         self.prefix, self.ctype = prefix, (ctypes.c_float if precision == "float" else ctypes.c_double)
         wrapper = directory / f"{prefix}_size.c"
+        nr = f"{prefix.upper()}_NR"
         wrapper.write_text(f'#include <stddef.h>\n#include "{prefix}.h"\n'
-                           f"size_t {prefix}_state_size(void) {{ return sizeof({prefix}_state); }}\n")
+                           f"size_t {prefix}_state_size(void) {{ return sizeof({prefix}_state); }}\n"
+                           f"void {prefix}_write_reference({prefix}_state* s, const {prefix}_real* r) {{\n"
+                           f"  for (int i = 0; i < {nr}; ++i) s->reference[i] = r[i];\n}}\n")
         lib = directory / f"lib{prefix}.so"
         subprocess.run([HOST_CC, *C_FLAGS, "-O2", "-ffp-contract=off", "-shared", "-fPIC", "-o", str(lib),
                         str(directory / f"{prefix}.c"), str(wrapper), "-lm"], check=True, capture_output=True)
@@ -74,13 +77,17 @@ class HostBuild:
         self.size = getattr(self.lib, f"{prefix}_state_size")()
         getattr(self.lib, f"{prefix}_step").restype = ctypes.c_uint
 
-    def run(self, ys, nu):
+    def run(self, ys, nu, references=None):
+        """The step over the measurements `ys`; with `references` (one reference state per sample,
+        values and derivatives), each written into s->reference before its step, as firmware does."""
         state = ctypes.create_string_buffer(self.size)
         arr = self.ctype * ys.shape[1]
         getattr(self.lib, f"{self.prefix}_init")(state)
         getattr(self.lib, f"{self.prefix}_reset")(state, arr(*np.nan_to_num(ys[0])))
         us, status = [], []
-        for y in ys:
+        for k, y in enumerate(ys):
+            if references is not None:
+                getattr(self.lib, f"{self.prefix}_write_reference")(state, (self.ctype * len(references[k]))(*references[k]))
             u = (self.ctype * nu)()
             status.append(getattr(self.lib, f"{self.prefix}_step")(state, arr(*y), u))
             us.append(np.array(u[:], dtype=float))
@@ -195,6 +202,30 @@ def test_a_reference_signal_the_step_does_not_generate_is_said(tmp_path, kw, wha
         h, _ = ctrl.export_c(tmp_path, 1e-4)
     assert "reference[" in h.read_text()
 
+
+
+def test_the_sampled_loop_hands_its_controller_the_whole_reference_state(tmp_path):
+    """The sampled `simulate` with a shaped set-point gives the controller, at each sample, the
+    reference's values and every derivative up to r_i (x3's up to the fourth): the exported C
+    step -- a second implementation of the law -- given the loop's measurements and those
+    reference states, as firmware writes them, gives the loop's inputs. (A loop that dropped the
+    fourth derivative gave inputs 0.9 % off, relative to their range, and a tracking error 1 %
+    off, which no tracking test noticed.)"""
+    ctrl = pr.IoLinearizingController(pr.ThreeMassChain(), POLES, observer_bandwidth=500.0, reference=(0.25, 0.3),
+                                      reference_shaper=15.0)
+    n = 300
+    res = pr.simulate(ctrl.plant, ctrl, t_final=n * TS, dt=TS, sample_time=TS, record_every=1,
+                      disturbance=[5.0, 0.0, 2.0])
+    ys, want_u = np.asarray(res.y).T[:n], np.asarray(res.u).T[:n]
+    signals = [sig._to_core() for sig in ctrl.reference_signals(initial_output=np.asarray(res.output)[:, 0])]
+    orders = [int(r) for r in ctrl.plant.relative_degree]
+    references = [np.concatenate([sig.derivatives(k * TS, r) for sig, r in zip(signals, orders)]) for k in range(n)]
+    assert all(ref.size == sum(r + 1 for r in orders) for ref in references)
+    assert max(abs(ref[-1]) for ref in references) > 100.0  # x3's fourth derivative: in play in this run
+    with pytest.warns(RuntimeWarning, match="write the reference state"):
+        ctrl.export_c(tmp_path, TS, prefix="shp")
+    got_u, _ = HostBuild(tmp_path, "shp", "double").run(ys, 2, references)
+    assert relative_error(got_u, want_u) <= 1e-12
 
 # ---- on the Cortex-M4F, emulated ----------------------------------------------------------------
 
