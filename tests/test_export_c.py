@@ -87,7 +87,8 @@ class HostBuild:
         us, status = [], []
         for k, y in enumerate(ys):
             if references is not None:
-                getattr(self.lib, f"{self.prefix}_write_reference")(state, (self.ctype * len(references[k]))(*references[k]))
+                ref = (self.ctype * len(references[k]))(*references[k])
+                getattr(self.lib, f"{self.prefix}_write_reference")(state, ref)
             u = (self.ctype * nu)()
             status.append(getattr(self.lib, f"{self.prefix}_step")(state, arr(*y), u))
             us.append(np.array(u[:], dtype=float))
@@ -203,7 +204,6 @@ def test_a_reference_signal_the_step_does_not_generate_is_said(tmp_path, kw, wha
     assert "reference[" in h.read_text()
 
 
-
 def test_the_sampled_loop_hands_its_controller_the_whole_reference_state(tmp_path):
     """The sampled `simulate` with a shaped set-point gives the controller, at each sample, the
     reference's values and every derivative up to r_i (x3's up to the fourth): the exported C
@@ -226,6 +226,7 @@ def test_the_sampled_loop_hands_its_controller_the_whole_reference_state(tmp_pat
         ctrl.export_c(tmp_path, TS, prefix="shp")
     got_u, _ = HostBuild(tmp_path, "shp", "double").run(ys, 2, references)
     assert relative_error(got_u, want_u) <= 1e-12
+
 
 # ---- on the Cortex-M4F, emulated ----------------------------------------------------------------
 
