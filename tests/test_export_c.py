@@ -209,8 +209,8 @@ def test_the_sampled_loop_hands_its_controller_the_whole_reference_state(tmp_pat
     reference's values and every derivative up to r_i (x3's up to the fourth): the exported C
     step -- a second implementation of the law -- given the loop's measurements and those
     reference states, as firmware writes them, gives the loop's inputs. (A loop that dropped the
-    fourth derivative gave inputs 0.9 % off, relative to their range, and a tracking error 1 %
-    off, which no tracking test noticed.)"""
+    fourth derivative gave inputs 0.9 % off here, relative to their range, and with
+    reference_shaper=20 a tracking error 1 % off, which no tracking test noticed.)"""
     ctrl = pr.IoLinearizingController(pr.ThreeMassChain(), POLES, observer_bandwidth=500.0, reference=(0.25, 0.3),
                                       reference_shaper=15.0)
     n = 300
