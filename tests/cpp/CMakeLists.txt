@@ -25,7 +25,13 @@ endif()
 # The three tests the sanitized build leaves out (see below).
 set(_pi_robust_unsanitizable test_chain_observer test_lanes test_no_malloc)
 
+# pi_robust_add_test(name [NO_MALLOC] [COST n]): NO_MALLOC for a test that proves step()
+# allocation-free with Eigen's runtime guard, which reports through eigen_assert, so the target
+# keeps assertions on whatever the build type (-UNDEBUG after -DNDEBUG); COST orders ctest
+# --parallel (highest first). A test this build leaves out (the sanitized build's three, or all
+# but those three) is not added.
 function(pi_robust_add_test name)
+  cmake_parse_arguments(PARSE_ARGV 1 _arg "NO_MALLOC" "COST" "")
   list(FIND _pi_robust_unsanitizable ${name} _index)
   if((PI_ROBUST_TEST_SANITIZED AND _index GREATER -1) OR (PI_ROBUST_TEST_UNSANITIZABLE_ONLY AND _index EQUAL -1))
     return()
@@ -33,8 +39,15 @@ function(pi_robust_add_test name)
   add_executable(${name} ${name}.cpp)
   target_link_libraries(${name} PRIVATE pi_robust::pi_robust)
   target_compile_options(${name} PRIVATE ${_pi_robust_test_options})
+  if(_arg_NO_MALLOC)
+    target_compile_definitions(${name} PRIVATE EIGEN_RUNTIME_NO_MALLOC)
+    target_compile_options(${name} PRIVATE -UNDEBUG)
+  endif()
   add_test(NAME ${name} COMMAND ${name})
   set_tests_properties(${name} PROPERTIES TIMEOUT 300)  # a guard against hangs (sanitized -O0 runs take minutes)
+  if(DEFINED _arg_COST)
+    set_tests_properties(${name} PROPERTIES COST ${_arg_COST})
+  endif()
 endfunction()
 
 # Under the sanitizers (tests/cpp/run.sh --sanitize sets PI_ROBUST_TEST_SANITIZED) three tests are
@@ -59,54 +72,22 @@ if(PI_ROBUST_TEST_SANITIZED AND PI_ROBUST_TEST_UNSANITIZABLE_ONLY)
                       "the sanitized build leaves out exactly the tests the other builds")
 endif()
 
+# COST: the longest under the sanitizers (-O0) first, test_simulation (26 s on 2026-12-22),
+# test_fault_monitor (22 s), and test_lanes (16 s; not built there).
 pi_robust_add_test(test_rk4)
 pi_robust_add_test(test_chain_observer)
 pi_robust_add_test(test_three_mass_chain)
 pi_robust_add_test(test_controller)
-pi_robust_add_test(test_simulation)
+pi_robust_add_test(test_simulation COST 30)
 pi_robust_add_test(test_small_solve)
 pi_robust_add_test(test_signal_grid)
-pi_robust_add_test(test_lanes)
-
-# "No heap allocation in step": Eigen's runtime guard, which reports through eigen_assert, so
-# this target must keep assertions on whatever the build type (-UNDEBUG after -DNDEBUG).
-pi_robust_add_test(test_no_malloc)
-if(TARGET test_no_malloc)
-  target_compile_definitions(test_no_malloc PRIVATE EIGEN_RUNTIME_NO_MALLOC)
-  target_compile_options(test_no_malloc PRIVATE -UNDEBUG)
-endif()
-
+pi_robust_add_test(test_lanes COST 20)
+# "No heap allocation in step" on the paper's model.
+pi_robust_add_test(test_no_malloc NO_MALLOC)
 # The general class (model.hpp) on a hand-written model with an integrated zero dynamics; it
-# also proves step() allocation-free there, so it needs the same guard.
-pi_robust_add_test(test_general_model)
-if(TARGET test_general_model)
-  target_compile_definitions(test_general_model PRIVATE EIGEN_RUNTIME_NO_MALLOC)
-  target_compile_options(test_general_model PRIVATE -UNDEBUG)
-endif()
-
+# also proves step() allocation-free there.
+pi_robust_add_test(test_general_model NO_MALLOC)
 # The fault monitor and the injected faults; also proves the monitored step() allocation-free.
-pi_robust_add_test(test_fault_monitor)
-if(TARGET test_fault_monitor)
-  target_compile_definitions(test_fault_monitor PRIVATE EIGEN_RUNTIME_NO_MALLOC)
-  target_compile_options(test_fault_monitor PRIVATE -UNDEBUG)
-endif()
-
+pi_robust_add_test(test_fault_monitor NO_MALLOC COST 25)
 # A dynamic extension's integrators and load_step; also proves SampledStep::step allocation-free.
-pi_robust_add_test(test_input_integrators)
-if(TARGET test_input_integrators)
-  target_compile_definitions(test_input_integrators PRIVATE EIGEN_RUNTIME_NO_MALLOC)
-  target_compile_options(test_input_integrators PRIVATE -UNDEBUG)
-endif()
-
-# ctest --parallel starts the tests with the highest COST first: the longest under the
-# sanitizers (-O0), test_simulation (26 s on 2026-12-22), test_fault_monitor (22 s), and
-# test_lanes (16 s; not built there).
-if(TARGET test_simulation)
-  set_tests_properties(test_simulation PROPERTIES COST 30)
-endif()
-if(TARGET test_fault_monitor)
-  set_tests_properties(test_fault_monitor PROPERTIES COST 25)
-endif()
-if(TARGET test_lanes)
-  set_tests_properties(test_lanes PROPERTIES COST 20)
-endif()
+pi_robust_add_test(test_input_integrators NO_MALLOC)

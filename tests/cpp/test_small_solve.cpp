@@ -19,16 +19,17 @@ using namespace pi_robust_test;
 
 // The references: Eigen's PartialPivLU at dynamic size, so one instantiation of it serves every
 // size below (fixed-size PartialPivLU and inverse() compile anew for each size: 2.5 s of g++ -O1
-// apiece; this file took 24.5 s at -O1 and 41.5 s under the sanitizers with them).
-Eigen::VectorXd lu_solve(const Eigen::MatrixXd& a, const Eigen::VectorXd& b) { return a.partialPivLu().solve(b); }
-
-/// The condition number ||A|| ||A^-1|| (Frobenius norms).
-double condition(const Eigen::MatrixXd& a) { return a.norm() * a.partialPivLu().inverse().norm(); }
-
-/// The pivots' smallest over largest magnitude of Eigen's partial pivoting.
-double pivot_ratio(const Eigen::MatrixXd& a) {
-  const Eigen::VectorXd pivots = a.partialPivLu().matrixLU().diagonal().cwiseAbs();
-  return pivots.minCoeff() / pivots.maxCoeff();
+// apiece; this file took 24.5 s at -O1 and 41.5 s under the sanitizers with them); one factorization
+// gives the solution, the condition number and the pivots.
+struct Reference {
+  Eigen::VectorXd x;   ///< the solution of A x = b
+  double condition;    ///< ||A|| ||A^-1|| (Frobenius norms)
+  double pivot_ratio;  ///< the pivots' smallest over largest magnitude
+};
+Reference lu_reference(const Eigen::MatrixXd& a, const Eigen::VectorXd& b) {
+  const Eigen::PartialPivLU<Eigen::MatrixXd> lu(a);
+  const Eigen::VectorXd pivots = lu.matrixLU().diagonal().cwiseAbs();
+  return {lu.solve(b), a.norm() * lu.inverse().norm(), pivots.minCoeff() / pivots.maxCoeff()};
 }
 
 /// A random R x C system: A and b with standard normal entries.
@@ -51,14 +52,12 @@ void check_solve(std::mt19937_64& rng) {
   for (int trial = 0; trial < 200; ++trial) {
     auto [a, b] = random_system<N, N>(rng);
     if (trial % 4 == 0) a.diagonal() *= 1e-3;  // forces row exchanges
-    const Eigen::VectorXd expected = lu_solve(a, b);
-    const double expected_ratio = pivot_ratio(a);
+    const Reference ref = lu_reference(a, b);
     V u = b;
     const double ratio = pi_robust::detail::solve_partial_pivot<N>(a, u);
-    const double cond = condition(a);
-    PR_CHECK_NEAR((u - expected).norm() / expected.norm(), 0.0, 1e-14 * cond);
+    PR_CHECK_NEAR((u - ref.x).norm() / ref.x.norm(), 0.0, 1e-14 * ref.condition);
     PR_CHECK_NEAR((a * u - b).norm() / (a.norm() * u.norm() + b.norm()), 0.0, 1e-14);
-    PR_CHECK_NEAR(ratio, expected_ratio, 1e-12 * expected_ratio);
+    PR_CHECK_NEAR(ratio, ref.pivot_ratio, 1e-12 * ref.pivot_ratio);
   }
   // a zero column: no pivot, ratio 0
   M singular = M::Identity();
@@ -88,9 +87,8 @@ void check_least_squares(std::mt19937_64& rng) {
     auto [a, b] = random_system<R, C>(rng);
     const X x = pi_robust::least_squares<R, C>(a, b);
     const Eigen::MatrixXd normal = a.transpose() * a;
-    const Eigen::VectorXd expected = lu_solve(normal, a.transpose() * b);
-    const double cond = condition(normal);
-    PR_CHECK_NEAR((x - expected).norm() / expected.norm(), 0.0, 1e-14 * cond);
+    const Reference ref = lu_reference(normal, a.transpose() * b);
+    PR_CHECK_NEAR((x - ref.x).norm() / ref.x.norm(), 0.0, 1e-14 * ref.condition);
     PR_CHECK_NEAR((a.transpose() * (a * x - b)).norm() / (a.norm() * b.norm()), 0.0, 1e-13);
   }
   if constexpr (C >= 2) {
@@ -102,7 +100,7 @@ void check_least_squares(std::mt19937_64& rng) {
     kept.col(0) = a.col(0);
     for (int j = 2; j < C; ++j) kept.col(j - 1) = a.col(j);
     const Eigen::MatrixXd normal = kept.transpose() * kept;
-    const Eigen::VectorXd reduced = lu_solve(normal, kept.transpose() * b);
+    const Eigen::VectorXd reduced = lu_reference(normal, kept.transpose() * b).x;
     PR_CHECK_NEAR(x(0), reduced(0), 1e-10);
     for (int j = 2; j < C; ++j) PR_CHECK_NEAR(x(j), reduced(j - 1), 1e-10);
   }
@@ -122,10 +120,10 @@ void check_min_norm(std::mt19937_64& rng) {
     auto [a, b] = random_system<R, C>(rng);
     const X x = pi_robust::min_norm_solve<R, C>(a, b);
     const Eigen::MatrixXd gram = a * a.transpose();
-    const Eigen::VectorXd expected = a.transpose() * lu_solve(gram, b);
-    const double cond = condition(gram);
-    PR_CHECK_NEAR((x - expected).norm() / expected.norm(), 0.0, 1e-14 * cond);
-    PR_CHECK_NEAR((a * x - b).norm() / (a.norm() * x.norm() + b.norm()), 0.0, 1e-14 * cond);
+    const Reference ref = lu_reference(gram, b);
+    const Eigen::VectorXd expected = a.transpose() * ref.x;
+    PR_CHECK_NEAR((x - expected).norm() / expected.norm(), 0.0, 1e-14 * ref.condition);
+    PR_CHECK_NEAR((a * x - b).norm() / (a.norm() * x.norm() + b.norm()), 0.0, 1e-14 * ref.condition);
   }
   if constexpr (R >= 2) {
     auto [a, b] = random_system<R, C>(rng);
