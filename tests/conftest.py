@@ -72,8 +72,8 @@ def _factories():
 
 
 def _build_all(quiet: bool, announce=None) -> dict:
-    """Every model of _factories (and the batch parts of BATCHED, then the Luenberger parts of
-    all), two builds at a time;
+    """Every model of _factories (and the batch parts of BATCHED, then the PI-observer libraries'
+    second parts and the Luenberger parts of all), two builds at a time;
     `announce(name)` is called as each model's build ends (done or failed)."""
     with ThreadPoolExecutor(max_workers=max(1, os.cpu_count() or 1)) as pool:
         futures = {name: pool.submit(f, quiet=quiet) for name, f in _factories().items()}
@@ -82,9 +82,10 @@ def _build_all(quiet: bool, announce=None) -> dict:
                 fut.add_done_callback(lambda _, name=name: announce(name))
         batches = [pool.submit(lambda fut=futures[name], kinds=kinds: fut.result().prepare_batch(kinds))
                    for name, kinds in BATCHED.items()]
-        # then the Luenberger controllers' parts (built when a classical design first needs one
-        # otherwise: a worker that needs one first builds it, and the pool then finds it built)
-        classical = [pool.submit(lambda fut=fut: fut.result().prepare_controllers("luenberger"))
+        # then the PI-observer libraries' second parts and the Luenberger controllers' parts (built
+        # when a test first needs one otherwise: a worker that needs one first builds it, and the
+        # pool then finds it built)
+        classical = [pool.submit(lambda fut=fut: fut.result().prepare_controllers(("pi", "luenberger")))
                      for fut in futures.values()]
         models = {name: fut.result() for name, fut in futures.items()}
         for fut in batches + classical:

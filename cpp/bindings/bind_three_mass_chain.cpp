@@ -15,6 +15,11 @@ PI_ROBUST_THREE_MASS_BATCH(pi_robust::PiObservers)
 PI_ROBUST_THREE_MASS_BATCH(pi_robust::LuenbergerObservers)
 #undef PI_ROBUST_THREE_MASS_BATCH
 
+// the built-in library holds everything (no staged build): its deferred operations are its own
+PI_ROBUST_ERASED_DEFERRED_HERE(pi_robust::ThreeMassChain, pi_robust::PiObservers)
+PI_ROBUST_ERASED_DEFERRED_HERE(pi_robust::ThreeMassChain, pi_robust::LuenbergerObservers)
+PI_ROBUST_ERASED_DEFERRED_MODEL_HERE(pi_robust::ThreeMassChain)
+
 namespace pi_robust::bindings {
 
 void bind_erased(py::module_& m, const erased::Library& builtin, const erased::BatchLibrary& builtin_batch);

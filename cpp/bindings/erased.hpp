@@ -24,6 +24,7 @@
 #include <pi_robust/io_linearizing_controller.hpp>
 #include <pi_robust/simulation.hpp>
 
+#include <atomic>
 #include <cstring>
 #include <limits>
 #include <memory>
@@ -40,7 +41,7 @@
 namespace pi_robust::erased {
 
 /// The version of this interface: a library built against another is refused by _core.
-inline constexpr int kAbiVersion = 5;
+inline constexpr int kAbiVersion = 6;
 
 using Vector = Eigen::VectorXd;
 using Matrix = Eigen::MatrixXd;
@@ -194,6 +195,8 @@ class AnyController {
                               const SimulationOptions& options, const std::vector<PlantChangeSpec>& changes) const = 0;
 };
 
+struct DeferredLibrary;
+
 /// What a model library offers: its models and, per observer kind ("pi", "luenberger"), its
 /// controllers. Its functions throw std::invalid_argument for bad arguments.
 struct Library {
@@ -208,6 +211,19 @@ struct Library {
                                                     const Vector& reference) = nullptr;
   std::unique_ptr<AnyController> (*load_design)(const std::string& kind, const std::string& path,
                                                 const AnyModel& model) = nullptr;
+  /// A staged library's (PI_ROBUST_ERASED_DEFERRED_LOADED): how it gets its deferred part, when
+  /// first needed; nullptr for a library that holds everything.
+  void (*set_deferred_provider)(const DeferredLibrary* (*provider)(void* context), void* context) = nullptr;
+};
+
+/// The deferred part of a staged library (its second library): the operations of one model type
+/// and observer kind that the first `simulate` does not need (Deferred below), as tables of
+/// typed functions. `key` is the controller type's key_of, which the first library checks.
+struct DeferredLibrary {
+  int abi_version = kAbiVersion;
+  const char* key = "";
+  const void* controller = nullptr;  ///< a DeferredTable<M, Obs>
+  const void* model = nullptr;       ///< a ModelDeferredTable<M>
 };
 
 template <class M>
@@ -268,6 +284,149 @@ Matrix outputs_of(const M& plant, const Matrix& x) {
     out.col(j) = y;
   }
   return out;
+}
+
+/// What a model library may leave to a second library, built when first needed (a staged build:
+/// cpp/bindings/erased.hpp's PI_ROBUST_ERASED_DEFERRED_LOADED, pi_robust.codegen's "loops_deferred"
+/// part): the sampled loop, step(), the fault monitor's setting, view and residuals, the open loop
+/// and the design files -- about a third of a controller library's compile time, none of which
+/// the first continuous `simulate` needs. One implementation: a library that holds everything
+/// calls the same functions through a table of its own (PI_ROBUST_ERASED_DEFERRED_HERE).
+template <class M, class Obs>
+struct Deferred {
+  using C = IoLinearizingController<M, Obs>;
+  static Vector step(C& c, const Vector& y_in) {
+    const auto y = sized<typename C::Measurement>(y_in, "y");
+    if (!c.discretized())
+      throw std::invalid_argument(
+          "step() needs the observers' discretization: build the controller with "
+          "IoLinearizingController.to_core(sample_time=...) or call set_discretization first");
+    return c.step(y);
+  }
+  static void set_monitor(C& c, int kind, const Vector& mean, const Vector& scale, const Vector& threshold, double drift,
+                          int window, long start_sample, const Matrix& notch, double notch_quality,
+                          long baseline_samples, double baseline_memory) {
+    if (kind < 0 || kind > 2) throw std::invalid_argument("kind must be 0 (threshold), 1 (cusum) or 2 (glr)");
+    typename C::Monitor::Settings st;
+    st.kind = static_cast<DetectorKind>(kind);
+    st.mean = sized<typename C::Residual>(mean, "mean");
+    st.scale = sized<typename C::Residual>(scale, "scale");
+    st.threshold = sized<typename C::Residual>(threshold, "threshold");
+    st.drift = drift;
+    st.window = window;
+    st.start_sample = start_sample;
+    if (notch.size() != 0) {
+      if (notch.rows() != C::NRES || notch.cols() > kMaxNotches)
+        throw std::invalid_argument("notch must have " + std::to_string(C::NRES) +
+                                    " rows (residual channels) and at most " + std::to_string(kMaxNotches) +
+                                    " columns, got " + std::to_string(notch.rows()) + " x " +
+                                    std::to_string(notch.cols()));
+      st.notch.leftCols(notch.cols()) = notch;
+    }
+    st.notch_quality = notch_quality;
+    st.baseline_samples = baseline_samples;
+    st.baseline_memory = baseline_memory;
+    c.set_monitor(st);
+  }
+  static MonitorView monitor(const C& c) {
+    const auto& mon = c.monitor();
+    MonitorView v;
+    v.enabled = mon.enabled();
+    v.kind = static_cast<int>(mon.settings().kind);
+    v.statistic = mon.statistic();
+    v.peak_statistic = mon.peak_statistic();
+    v.threshold = mon.settings().threshold;
+    v.notch = mon.settings().notch;
+    v.notch_quality = mon.settings().notch_quality;
+    v.baseline_samples = mon.settings().baseline_samples;
+    v.baseline_memory = mon.settings().baseline_memory;
+    v.samples = mon.samples();
+    v.alarm_sample = mon.alarm_sample();
+    v.alarm_channel = mon.alarm_channel();
+    v.alarm_samples = mon.alarm_samples();
+    v.watch_from = mon.watch_from();
+    return v;
+  }
+  static Vector residual(const C& c, const Vector& y, const Vector& z, const Vector& x_hat) {
+    typename C::Residual r;
+    c.residual(sized<typename C::Measurement>(y, "y"), sized<typename C::ObserverState>(z, "z"),
+               sized<typename M::State>(x_hat, "x_hat"), r);
+    return r;
+  }
+  static SimulationLog simulate_sampled(const M& plant, const C& c, const std::vector<Signal>& disturbance,
+                                        const std::vector<Signal>& reference, const typename M::State& x0,
+                                        const typename C::ObserverState& z0, const SimulationOptions& options,
+                                        const std::vector<PlantChange<M>>& changes) {
+    SimulationLog log;
+    pi_robust::detail::simulate_into_in<true>(log, plant, c, disturbance, reference, x0, z0, options, changes);
+    return log;
+  }
+  static C load_design(const std::string& path, const M& model) { return load_controller<M, Obs>(path, model); }
+};
+
+/// Deferred<M, Obs>'s functions, where the library that calls them finds them.
+template <class M, class Obs>
+struct DeferredTable {
+  decltype(&Deferred<M, Obs>::step) step = nullptr;
+  decltype(&Deferred<M, Obs>::set_monitor) set_monitor = nullptr;
+  decltype(&Deferred<M, Obs>::monitor) monitor = nullptr;
+  decltype(&Deferred<M, Obs>::residual) residual = nullptr;
+  decltype(&Deferred<M, Obs>::simulate_sampled) simulate_sampled = nullptr;
+  decltype(&Deferred<M, Obs>::load_design) load_design = nullptr;
+  static DeferredTable here() {
+    using D = Deferred<M, Obs>;
+    return DeferredTable{&D::step, &D::set_monitor, &D::monitor, &D::residual, &D::simulate_sampled, &D::load_design};
+  }
+};
+
+/// The model's deferred operation: the open loop.
+template <class M>
+struct ModelDeferredTable {
+  LoopResult (*open_loop)(const M&, const std::vector<Signal>&, const std::vector<Signal>&, const Vector&,
+                          const SimulationOptions&) = nullptr;
+  static LoopResult open_loop_here(const M& m, const std::vector<Signal>& input, const std::vector<Signal>& disturbance,
+                                   const Vector& x0, const SimulationOptions& options);
+  static ModelDeferredTable here() { return ModelDeferredTable{&open_loop_here}; }
+};
+
+/// The tables a library calls (its own, or its second library's): defined per library by
+/// PI_ROBUST_ERASED_DEFERRED_HERE or PI_ROBUST_ERASED_DEFERRED_LOADED before LibraryOf is used.
+template <class M, class Obs>
+const DeferredTable<M, Obs>& deferred();
+template <class M>
+const ModelDeferredTable<M>& model_deferred();
+
+/// A staged library's way to its second library (per shared library: hidden, as everything here).
+struct DeferredProvider {
+  const DeferredLibrary* (*get)(void* context) = nullptr;
+  void* context = nullptr;
+};
+inline DeferredProvider& deferred_provider() noexcept {
+  static DeferredProvider p;
+  return p;
+}
+inline void set_deferred_provider(const DeferredLibrary* (*get)(void*), void* context) {
+  deferred_provider() = DeferredProvider{get, context};
+}
+/// The second library's table (`member`) for the controller type of key `key`, fetched from the
+/// provider the first time (a failure is thrown, and the next call tries again).
+template <class T>
+const T& loaded_table(const char* key, const void* DeferredLibrary::*member) {
+  static std::atomic<const T*> table{nullptr};  // no guard: the provider may take the GIL
+  const T* t = table.load(std::memory_order_acquire);
+  if (t == nullptr) {
+    const DeferredProvider p = deferred_provider();
+    if (p.get == nullptr)
+      throw std::logic_error(
+          "this model library leaves the sampled loop, step(), the fault monitor, the open loop and design "
+          "files to its second library, and nothing loads it (pi_robust.codegen does)");
+    const DeferredLibrary* lib = p.get(p.context);
+    if (lib == nullptr || lib->abi_version != kAbiVersion || std::strcmp(lib->key, key) != 0)
+      throw std::runtime_error("the model's second library does not belong to its first: clear the model cache");
+    t = static_cast<const T*>(lib->*member);
+    table.store(t, std::memory_order_release);
+  }
+  return *t;
 }
 
 template <class M>
@@ -337,15 +496,22 @@ class ModelImpl : public AnyModel {
   }
   LoopResult simulate_open_loop(const std::vector<Signal>& input, const std::vector<Signal>& disturbance,
                                 const Vector& x0, const SimulationOptions& options) const override {
-    LoopResult r;
-    r.log = pi_robust::simulate_open_loop(m_, input, disturbance, sized<typename M::State>(x0, "x0"), options);
-    r.output = outputs_of(m_, r.log.x);
-    return r;
+    return model_deferred<M>().open_loop(m_, input, disturbance, x0, options);
   }
 
  private:
   M m_;
 };
+
+template <class M>
+LoopResult ModelDeferredTable<M>::open_loop_here(const M& m, const std::vector<Signal>& input,
+                                                 const std::vector<Signal>& disturbance, const Vector& x0,
+                                                 const SimulationOptions& options) {
+  LoopResult r;
+  r.log = pi_robust::simulate_open_loop(m, input, disturbance, sized<typename M::State>(x0, "x0"), options);
+  r.output = outputs_of(m, r.log.x);
+  return r;
+}
 
 template <class M, class Observers>
 ControllerShape controller_shape() {
@@ -433,12 +599,7 @@ class ControllerImpl : public AnyController {
   Vector observer_state() const override { return c_.observer_state(); }
   void set_observer_state(const Vector& z) override { c_.set_observer_state(sized<typename C::ObserverState>(z, "z")); }
   Vector step(const Vector& y_in) override {
-    const auto y = sized<typename C::Measurement>(y_in, "y");
-    if (!c_.discretized())
-      throw std::invalid_argument(
-          "step() needs the observers' discretization: build the controller with "
-          "IoLinearizingController.to_core(sample_time=...) or call set_discretization first");
-    return c_.step(y);
+    return deferred<M, Observers>().step(c_, y_in);
   }
   Evaluation last_evaluation() const override { return evaluation(c_.last_evaluation()); }
   void set_correction(const Vector& m) override { c_.set_correction(sized<typename C::ObserverGains>(m, "correction")); }
@@ -449,54 +610,16 @@ class ControllerImpl : public AnyController {
   void set_monitor(int kind, const Vector& mean, const Vector& scale, const Vector& threshold, double drift, int window,
                    long start_sample, const Matrix& notch, double notch_quality, long baseline_samples,
                    double baseline_memory) override {
-    if (kind < 0 || kind > 2) throw std::invalid_argument("kind must be 0 (threshold), 1 (cusum) or 2 (glr)");
-    typename C::Monitor::Settings st;
-    st.kind = static_cast<DetectorKind>(kind);
-    st.mean = sized<typename C::Residual>(mean, "mean");
-    st.scale = sized<typename C::Residual>(scale, "scale");
-    st.threshold = sized<typename C::Residual>(threshold, "threshold");
-    st.drift = drift;
-    st.window = window;
-    st.start_sample = start_sample;
-    if (notch.size() != 0) {
-      if (notch.rows() != C::NRES || notch.cols() > kMaxNotches)
-        throw std::invalid_argument("notch must have " + std::to_string(C::NRES) +
-                                    " rows (residual channels) and at most " + std::to_string(kMaxNotches) +
-                                    " columns, got " + std::to_string(notch.rows()) + " x " +
-                                    std::to_string(notch.cols()));
-      st.notch.leftCols(notch.cols()) = notch;
-    }
-    st.notch_quality = notch_quality;
-    st.baseline_samples = baseline_samples;
-    st.baseline_memory = baseline_memory;
-    c_.set_monitor(st);
+    deferred<M, Observers>().set_monitor(c_, kind, mean, scale, threshold, drift, window, start_sample, notch,
+                                         notch_quality, baseline_samples, baseline_memory);
   }
   void clear_monitor() override { c_.clear_monitor(); }
   void restart_monitor() override { c_.restart_monitor(); }
   MonitorView monitor() const override {
-    const auto& mon = c_.monitor();
-    MonitorView v;
-    v.enabled = mon.enabled();
-    v.kind = static_cast<int>(mon.settings().kind);
-    v.statistic = mon.statistic();
-    v.peak_statistic = mon.peak_statistic();
-    v.threshold = mon.settings().threshold;
-    v.notch = mon.settings().notch;
-    v.notch_quality = mon.settings().notch_quality;
-    v.baseline_samples = mon.settings().baseline_samples;
-    v.baseline_memory = mon.settings().baseline_memory;
-    v.samples = mon.samples();
-    v.alarm_sample = mon.alarm_sample();
-    v.alarm_channel = mon.alarm_channel();
-    v.alarm_samples = mon.alarm_samples();
-    v.watch_from = mon.watch_from();
-    return v;
+    return deferred<M, Observers>().monitor(c_);
   }
   Vector residual(const Vector& y, const Vector& z, const Vector& x_hat) const override {
-    typename C::Residual r;
-    c_.residual(sized<typename C::Measurement>(y, "y"), sized<typename C::ObserverState>(z, "z"),
-                sized<typename M::State>(x_hat, "x_hat"), r);
-    return r;
+    return deferred<M, Observers>().residual(c_, y, z, x_hat);
   }
   std::tuple<Matrix, Vector, Vector> discretization() const override {
     return {Matrix(c_.discretization_matrix()), Vector(c_.discretization_gv()), Vector(c_.discretization_gy())};
@@ -514,7 +637,10 @@ class ControllerImpl : public AnyController {
     typed_changes.reserve(changes.size());
     for (const auto& ch : changes) typed_changes.push_back(PlantChange<M>{ch.time, typed_model<M>(*ch.plant, "plant_changes")});
     LoopResult r;
-    r.log = pi_robust::simulate(plant, c_, disturbance, reference, x0, z0, options, typed_changes);
+    if (options.sample_every > 0)
+      r.log = deferred<M, Observers>().simulate_sampled(plant, c_, disturbance, reference, x0, z0, options, typed_changes);
+    else
+      pi_robust::detail::simulate_into_in<false>(r.log, plant, c_, disturbance, reference, x0, z0, options, typed_changes);
     r.output = outputs_of(plant, r.log.x);
     return r;
   }
@@ -539,8 +665,7 @@ std::unique_ptr<AnyController> make_controller(const AnyModel& model, const Vect
 }
 template <class M, class Observers>
 std::unique_ptr<AnyController> load_design(const std::string& path, const AnyModel& model) {
-  return std::make_unique<ControllerImpl<M, Observers>>(
-      load_controller<M, Observers>(path, typed_model<M>(model, "model")));
+  return std::make_unique<ControllerImpl<M, Observers>>(deferred<M, Observers>().load_design(path, typed_model<M>(model, "model")));
 }
 template <class M, class Observers>
 const ControllerShape& controller_shape_of() {
@@ -585,7 +710,8 @@ struct LibraryOf {
     if (!c) unknown_kind(kind, kinds());
     return c;
   }
-  static Library make(const char* name, int n_parameters, std::unique_ptr<AnyModel> (*make_model)(const std::vector<double>&)) {
+  static Library make(const char* name, int n_parameters, std::unique_ptr<AnyModel> (*make_model)(const std::vector<double>&),
+                       decltype(Library::set_deferred_provider) set_provider = nullptr) {
     Library lib;
     lib.name = name;
     lib.kinds = kinds();
@@ -594,6 +720,7 @@ struct LibraryOf {
     lib.controller_shape = &shape;
     lib.make_controller = &controller;
     lib.load_design = &design;
+    lib.set_deferred_provider = set_provider;
     return lib;
   }
 };
@@ -622,3 +749,38 @@ struct LibraryOf {
 #define PI_ROBUST_ERASED_LOOPS_UNIT(M, Obs)                   \
   template PI_ROBUST_ERASED_CONTINUOUS_SIGNATURE(M, Obs);     \
   template PI_ROBUST_ERASED_SAMPLED_SIGNATURE(M, Obs);
+/// One of the loops, for a staged build: the continuous one with the first library, the sampled
+/// one with the second.
+#define PI_ROBUST_ERASED_CONTINUOUS_UNIT(M, Obs) template PI_ROBUST_ERASED_CONTINUOUS_SIGNATURE(M, Obs);
+#define PI_ROBUST_ERASED_SAMPLED_UNIT(M, Obs) template PI_ROBUST_ERASED_SAMPLED_SIGNATURE(M, Obs);
+
+/// Where a library finds the deferred operations (Deferred) of model M and observer kind Obs,
+/// before LibraryOf<M, ...> is used: in itself (HERE; MODEL_HERE for the model's, once per
+/// model type), or in its second library, fetched when first needed (LOADED: the model's too).
+#define PI_ROBUST_ERASED_DEFERRED_HERE(M, Obs)                                          \
+  namespace pi_robust::erased {                                                         \
+  template <>                                                                           \
+  const DeferredTable<M, Obs>& deferred<M, Obs>() {                                     \
+    static const DeferredTable<M, Obs> table = DeferredTable<M, Obs>::here();           \
+    return table;                                                                       \
+  }                                                                                     \
+  }
+#define PI_ROBUST_ERASED_DEFERRED_MODEL_HERE(M)                                         \
+  namespace pi_robust::erased {                                                         \
+  template <>                                                                           \
+  const ModelDeferredTable<M>& model_deferred<M>() {                                    \
+    static const ModelDeferredTable<M> table = ModelDeferredTable<M>::here();           \
+    return table;                                                                       \
+  }                                                                                     \
+  }
+#define PI_ROBUST_ERASED_DEFERRED_LOADED(M, Obs)                                                              \
+  namespace pi_robust::erased {                                                                               \
+  template <>                                                                                                 \
+  const DeferredTable<M, Obs>& deferred<M, Obs>() {                                                           \
+    return loaded_table<DeferredTable<M, Obs>>(key_of<IoLinearizingController<M, Obs>>(), &DeferredLibrary::controller); \
+  }                                                                                                           \
+  template <>                                                                                                 \
+  const ModelDeferredTable<M>& model_deferred<M>() {                                                          \
+    return loaded_table<ModelDeferredTable<M>>(key_of<IoLinearizingController<M, Obs>>(), &DeferredLibrary::model);     \
+  }                                                                                                           \
+  }

@@ -149,6 +149,23 @@ const Library& checked(const Library* lib) {
   return *lib;
 }
 
+/// A staged library's provider (Library::set_deferred_provider): calls the Python callable it was
+/// given (a py::object*), which returns the address of the second library's entry. Its failure
+/// (a compiler error, say) comes back as std::runtime_error with the Python error's text.
+const DeferredLibrary* deferred_library(void* context) {
+  py::gil_scoped_acquire gil;
+  try {
+    const auto address = (*static_cast<py::object*>(context))().cast<std::uintptr_t>();
+    if (address == 0) throw std::runtime_error("the second model library's entry has address 0");
+    return reinterpret_cast<const DeferredLibrary* (*)()>(address)();
+  } catch (py::error_already_set& e) {
+    throw std::runtime_error(std::string("the model's second library (its sampled loop, step(), fault monitor, open "
+                                         "loop and design files) is not available: ") + e.what());
+  } catch (const py::cast_error&) {
+    throw std::runtime_error("the model's second library: its loader did not return an address (int)");
+  }
+}
+
 /// The layout attributes a controller and its type share.
 template <class T, class Get>
 void bind_shape(py::class_<T>& cls, Get get) {
@@ -478,15 +495,27 @@ void bind_erased(py::module_& m, const Library& builtin, const BatchLibrary& bui
 
   py::class_<LibraryRef, std::shared_ptr<LibraryRef>>(m, "ModelLibrary",
                                                       "A generated model's library (pi_robust.codegen loads it).")
-      .def(py::init([](std::uintptr_t address, py::object keep) {
+      .def(py::init([](std::uintptr_t address, py::object keep, py::object deferred) {
              if (address == 0) throw py::value_error("address must be the address of pi_robust_model_library, got 0");
              auto entry = reinterpret_cast<const Library* (*)()>(address);
              auto ref = std::make_shared<LibraryRef>();
              ref->lib = &checked(entry());
              ref->keep = std::move(keep);
+             if (!deferred.is_none()) {
+               if (!PyCallable_Check(deferred.ptr()))
+                 throw py::type_error("deferred must be a callable (it returns the address of the second library's "
+                                      "pi_robust_deferred_library) or None");
+               if (ref->lib->set_deferred_provider == nullptr)
+                 throw py::value_error("deferred: this model library holds everything (it has no second library)");
+               // the library keeps the callable for as long as the process runs (libraries are never unloaded)
+               ref->lib->set_deferred_provider(&deferred_library, new py::object(std::move(deferred)));
+             }
              return ref;
            }),
-           py::arg("address"), py::arg("keep") = py::none())
+           py::arg("address"), py::arg("keep") = py::none(), py::arg("deferred") = py::none(),
+           "`deferred`: for a staged library, a callable that builds (when needed) and loads its second "
+           "library and returns the address of its pi_robust_deferred_library; called, with the GIL, the first "
+           "time the library needs it.")
       .def_property_readonly("name", [](const LibraryRef& r) { return std::string(r.lib->name); })
       .def_property_readonly("n_parameters", [](const LibraryRef& r) { return r.lib->n_parameters; })
       .def_property_readonly("kinds", [](const LibraryRef& r) { return std::string(r.lib->kinds); },

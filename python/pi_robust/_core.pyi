@@ -274,8 +274,10 @@ class ModelLibrary:
     """
     A generated model's library (pi_robust.codegen loads it).
     """
-    def __init__(self, address: typing.SupportsInt | typing.SupportsIndex, keep: typing.Any = None) -> None:
-        ...
+    def __init__(self, address: typing.SupportsInt | typing.SupportsIndex, keep: typing.Any = None, deferred: typing.Any = None) -> None:
+        """
+        `deferred`: for a staged library, a callable that builds (when needed) and loads its second library and returns the address of its pi_robust_deferred_library; called, with the GIL, the first time the library needs it.
+        """
     def controller_type(self, kind: str) -> ControllerType:
         ...
     def model(self, parameters: collections.abc.Sequence[typing.SupportsFloat | typing.SupportsIndex]) -> Model:

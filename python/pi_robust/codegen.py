@@ -7,9 +7,10 @@ The generated header (``<name>.hpp``) has the same interface as the built-in
 drop it into their own controller (``IoLinearizingController<pi_robust::generated::Name>``).
 Builds are cached by a hash of everything that goes into them (code, compiler, flags, Python ABI)
 under ``$PI_ROBUST_CACHE_DIR`` or ``~/.cache/pi_robust``; the second build of the same model
-costs nothing. A model's library comes in parts (:data:`PARTS`): what `simulate` needs,
-built by :func:`compile_system`, and per observer kind the batch, built when `simulate_batch`
-first runs that kind. The parts are plain C++ (the model, the controllers and the loops behind
+costs nothing. A model's library comes in parts (:data:`PARTS`): what a first `simulate` needs,
+built by :func:`compile_system`, the rest of its controller's (the sampled loop, ``step()``, the
+fault monitor), built the first time it is needed, and per observer kind the batch, built when
+`simulate_batch` first runs that kind. The parts are plain C++ (the model, the controllers and the loops behind
 the interface of ``pi_robust_bindings/erased.hpp``), without pybind11: the Python glue of every
 model is compiled once, in ``_core``. The first part is two translation units compiled at once
 where there are two cores (:func:`build_jobs`).
@@ -826,15 +827,19 @@ using {name} = {name}Tpl<double>;
 
 
 #: The parts of a generated model's libraries, each its own shared library built when first
-#: needed: "loops" (the model, its PI-observer controller, the closed and the open loop: all a
-#: first `simulate` of the paper's controller needs), "loops_luenberger" (the Luenberger
-#: controller, when a classical design of the model is first made), and per observer kind
-#: "batch_pi" and "batch_luenberger" (`simulate_batch` of that kind with its lane loops).
-PARTS = ("loops", "loops_luenberger", "batch_pi", "batch_luenberger")
+#: needed: "loops" (the model, its PI-observer controller and the continuous closed loop: all a
+#: first `simulate` needs), "loops_deferred" (the rest of the PI-observer controller's, which
+#: "loops" loads the first time it needs it: the sampled loop, ``step()``, the fault monitor, the
+#: open loop and design files; cpp/bindings/erased.hpp's Deferred), "loops_luenberger" (the
+#: Luenberger controller, whole, when a classical design of the model is first made), and per
+#: observer kind "batch_pi" and "batch_luenberger" (`simulate_batch` of that kind with its lane
+#: loops).
+PARTS = ("loops", "loops_deferred", "loops_luenberger", "batch_pi", "batch_luenberger")
 
 #: The C++ observer kind of each loops part: the model with the PI-observer controller (what
-#: `compile` builds), and the Luenberger controller (built when first asked for).
-_LOOPS_OBSERVERS = {"loops": "PiObservers", "loops_luenberger": "LuenbergerObservers"}
+#: `compile` builds) and its deferred operations, and the Luenberger controller (built when first
+#: asked for).
+_LOOPS_OBSERVERS = {"loops": "PiObservers", "loops_deferred": "PiObservers", "loops_luenberger": "LuenbergerObservers"}
 
 #: The loops part of each observer kind.
 _KIND_PARTS = {"pi": "loops", "luenberger": "loops_luenberger"}
@@ -860,13 +865,15 @@ def _module_source(system, header: str, module_name: str, part: str = "loops", t
                    unit: str = "whole") -> str:
     """The C++ source of one part of a model's libraries: plain C++ (no pybind11, no Python
     headers) behind the interface of pi_robust_bindings/erased.hpp, whose Python glue is compiled
-    once in ``_core``. A loops part ("loops": the model and the PI-observer controller;
-    "loops_luenberger": the Luenberger controller) exports ``pi_robust_model_library`` and comes
-    as two translation units of one library (`unit` "first": the model, the controller's
-    methods and the open loop; "second": the controller's closed loops, continuous and sampled,
-    the larger half), which two compilers build at once (_Build.jobs >= 2); a batch part exports
-    ``pi_robust_batch_library`` for its observer kind. `module_name` is kept for the cache key's
-    probe (the source names no module)."""
+    once in ``_core``. A loops part ("loops": the model and the PI-observer controller, its
+    continuous loop, the rest left to "loops_deferred"; "loops_luenberger": the Luenberger
+    controller, whole) exports ``pi_robust_model_library``, "loops_deferred" exports
+    ``pi_robust_deferred_library``; each comes as two translation units of one library (`unit`
+    "first": the model and the controller's methods, or the deferred operations; "second": the
+    closed loop(s): continuous in "loops", sampled in "loops_deferred", both in
+    "loops_luenberger"), which two compilers build at once (_Build.jobs >= 2), or one ("whole").
+    A batch part exports ``pi_robust_batch_library`` for its observer kind. `module_name` is kept
+    for the cache key's probe (the source names no module)."""
     name = system.name
     if part not in PARTS:
         raise ValueError(f"part must be one of {PARTS}, got {part!r}")
@@ -900,24 +907,64 @@ std::vector<pi_robust::erased::BatchSummary> run(const std::string& kind,
 }}
 """
     observers = _LOOPS_OBSERVERS[part]
-    if unit == "second":
-        return f"""// Generated by pi_robust.codegen: the {observers} library of model "{name}", its second translation
-// unit: the closed loops (continuous and sampled).
+    model = f"pi_robust::generated::{name}"
+    if part == "loops_deferred":
+        if unit == "second":
+            return f"""// Generated by pi_robust.codegen: the deferred operations of model "{name}"'s {observers} controller,
+// their second translation unit: the sampled loop.
 #include "erased.hpp"
 
 {body}
 
-PI_ROBUST_ERASED_LOOPS_UNIT(pi_robust::generated::{name}, pi_robust::{observers})
+PI_ROBUST_ERASED_SAMPLED_UNIT({model}, pi_robust::{observers})
 """
-    extern = (f"\nPI_ROBUST_ERASED_EXTERN_LOOPS(pi_robust::generated::{name}, pi_robust::{observers})\n"
-              if unit == "first" else "")
-    return f"""// Generated by pi_robust.codegen: the {observers} library of model "{name}".
+        extern = (f"\nPI_ROBUST_ERASED_EXTERN_LOOPS({model}, pi_robust::{observers})\n" if unit == "first" else "")
+        return f"""// Generated by pi_robust.codegen: the deferred operations of model "{name}"'s {observers} controller
+// (cpp/bindings/erased.hpp's Deferred), which its loops library loads when it first needs them.
 #include "erased.hpp"
 
 {body}
 {extern}
+{export} const pi_robust::erased::DeferredLibrary* pi_robust_deferred_library() {{
+  using C = pi_robust::IoLinearizingController<{model}, pi_robust::{observers}>;
+  static const auto controller = pi_robust::erased::DeferredTable<{model}, pi_robust::{observers}>::here();
+  static const auto model = pi_robust::erased::ModelDeferredTable<{model}>::here();
+  static const pi_robust::erased::DeferredLibrary library{{pi_robust::erased::kAbiVersion,
+                                                          pi_robust::erased::key_of<C>(), &controller, &model}};
+  return &library;
+}}
+"""
+    staged = part == "loops"  # the PI-observer controller's first library; the Luenberger one holds everything
+    if unit == "second":
+        loops = "CONTINUOUS_UNIT" if staged else "LOOPS_UNIT"
+        return f"""// Generated by pi_robust.codegen: the {observers} library of model "{name}", its second translation
+// unit: the closed loop{"" if staged else "s (continuous and sampled)"}.
+#include "erased.hpp"
+
+{body}
+
+PI_ROBUST_ERASED_{loops}({model}, pi_robust::{observers})
+"""
+    extern = (f"\nPI_ROBUST_ERASED_EXTERN_LOOPS({model}, pi_robust::{observers})\n"
+              if unit == "first" else "")
+    if staged:
+        where = f"PI_ROBUST_ERASED_DEFERRED_LOADED({model}, pi_robust::{observers})"
+        provider = ", &pi_robust::erased::set_deferred_provider"
+    else:
+        where = (f"PI_ROBUST_ERASED_DEFERRED_HERE({model}, pi_robust::{observers})\n"
+                 f"PI_ROBUST_ERASED_DEFERRED_MODEL_HERE({model})")
+        provider = ""
+    return f"""// Generated by pi_robust.codegen: the {observers} library of model "{name}"{
+        " (the sampled loop, step(), the fault monitor, the open loop and design files: its second library)"
+        if staged else ""}.
+#include "erased.hpp"
+
+{body}
+{extern}
+{where}
+
 namespace {{
-using Model = pi_robust::generated::{name};
+using Model = {model};
 std::unique_ptr<pi_robust::erased::AnyModel> make_model(const std::vector<double>& p) {{
   if (p.size() != static_cast<std::size_t>(Model::NP))
     throw std::invalid_argument("parameters must have " + std::to_string(Model::NP) + " entries, got " +
@@ -930,7 +977,7 @@ std::unique_ptr<pi_robust::erased::AnyModel> make_model(const std::vector<double
 
 {export} const pi_robust::erased::Library* pi_robust_model_library() {{
   static const pi_robust::erased::Library library =
-      pi_robust::erased::LibraryOf<Model, pi_robust::{observers}>::make("{name}", Model::NP, &make_model);
+      pi_robust::erased::LibraryOf<Model, pi_robust::{observers}>::make("{name}", Model::NP, &make_model{provider});
   return &library;
 }}
 """
@@ -1200,13 +1247,15 @@ class _Build:
                     self._compile(part, module_name, flags, target)
         if not self.header_path.exists():
             _write_atomically(self.header_path, self.header)
-        return _load(target, part)
+        # the PI-observer library builds and loads its second part the first time it needs it
+        return _load(target, part, deferred=(lambda: self.module("loops_deferred")) if part == "loops" else None)
 
     def _compile(self, part: str, module_name: str, flags: List[str], target: Path) -> None:
         units = ["first", "second"] if part in _LOOPS_OBSERVERS and self.jobs >= 2 else ["whole"]
         sources = [_module_source(self.system, self.header, module_name, part, tag=f"b{self.key}", unit=u)
                    for u in units]
-        what = {"loops": "the model, its PI-observer controller and loops",
+        what = {"loops": "the model, its PI-observer controller and continuous loop",
+                "loops_deferred": "its sampled loop, step(), fault monitor, open loop and design files",
                 "loops_luenberger": "its Luenberger controller and loops"}.get(part) or \
             f"the batch of its {'PI-observer' if part == 'batch_pi' else 'Luenberger'} controllers and its lane loops"
         if len(units) > 1:
@@ -1328,6 +1377,12 @@ class _ModelModule:
                 self._controllers[observer] = self._build.module(_KIND_PARTS[observer]).controller_type(observer)
             return self._controllers[observer]
 
+    def prepare_deferred(self) -> None:
+        """The PI-observer library's second part (the sampled loop, ``step()``, the fault monitor,
+        the open loop, design files), compiled now if the cache does not hold it; the library
+        loads it when it first needs it."""
+        self._build.module("loops_deferred")
+
     PIController = property(lambda self: self.controller_type("pi"))
     LuenbergerController = property(lambda self: self.controller_type("luenberger"))
 
@@ -1435,10 +1490,11 @@ def _write_atomically(path: Path, text: str) -> None:
     os.replace(tmp, path)
 
 
-def _load(path: Path, part: str):
+def _load(path: Path, part: str, deferred=None):
     """The library `path` of a part, loaded once per process (ctypes; never unloaded, as its
-    models and controllers may live on): a loops part as a ``_core.ModelLibrary``, a batch
-    part as a ``_core.BatchLibrary``."""
+    models and controllers may live on): a loops part as a ``_core.ModelLibrary`` (with
+    `deferred`, the callable that gives the address of its second part's entry), the deferred
+    part as that address (an int), a batch part as a ``_core.BatchLibrary``."""
     key = str(path)
     if key not in _LOADED:
         import ctypes
@@ -1447,17 +1503,22 @@ def _load(path: Path, part: str):
             handle = ctypes.CDLL(key)
         except OSError as exc:
             raise CompilationError(f"the model library {path} does not load ({exc}): delete it to rebuild") from None
-        loops = part in _LOOPS_OBSERVERS
-        entry = "pi_robust_model_library" if loops else "pi_robust_batch_library"
+        entry = {"loops_deferred": "pi_robust_deferred_library"}.get(part) or (
+            "pi_robust_model_library" if part in _LOOPS_OBSERVERS else "pi_robust_batch_library")
         try:
             address = ctypes.cast(getattr(handle, entry), ctypes.c_void_p).value
         except AttributeError:
             raise CompilationError(f"the model library {path} has no {entry}: delete it to rebuild") from None
         try:
-            _LOADED[key] = (_core.ModelLibrary(address, handle) if loops else _core.BatchLibrary(address),
-                            handle)
+            if part == "loops_deferred":
+                loaded = address
+            elif part in _LOOPS_OBSERVERS:
+                loaded = _core.ModelLibrary(address, handle, deferred)
+            else:
+                loaded = _core.BatchLibrary(address)
         except ValueError as exc:
             raise CompilationError(f"the model library {path}: {exc}") from None
+        _LOADED[key] = (loaded, handle)
     return _LOADED[key][0]
 
 
@@ -1553,11 +1614,15 @@ class CompiledModel:
 
     def prepare_controllers(self, observers=("pi", "luenberger")) -> "CompiledModel":
         """Build the loops parts of the controllers of the observer kinds `observers` ("pi",
-        "luenberger" or a sequence of them) now: the PI-observer part comes with `compile`, the
-        Luenberger part is built when a classical design of this model first makes its C++
-        controller otherwise. Returns self."""
+        "luenberger" or a sequence of them) now, whole: the PI-observer part comes with `compile`
+        without its deferred operations (the sampled loop, ``step()``, the fault monitor, the open
+        loop, design files), built the first time one of them runs otherwise; the Luenberger part
+        is built when a classical design of this model first makes its C++ controller otherwise.
+        Returns self."""
         for kind in _observer_kinds(observers):
             self._core_module.controller_type(kind)
+            if kind == "pi":
+                self._core_module.prepare_deferred()
         return self
 
     @property
