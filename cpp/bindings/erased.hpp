@@ -6,6 +6,9 @@
 // instantiated from the same templates as everywhere else; one library per observer kind, the
 // PI-observers' built first and the Luenberger one when first needed -- each exporting one C
 // function, `pi_robust_model_library`, that _core's bindings call through (erased_binding.cpp).
+// The PI-observers' is staged: its first library holds what a first continuous simulate needs,
+// and gets the rest (Deferred: the sampled loop, step(), the fault monitor, the open loop, design
+// files) from a second one, `pi_robust_deferred_library`, the first time it needs it.
 //
 // Why: a generated model's build was nearly all pybind11's bindings (measured on a 3-state
 // model: the model with its Python methods alone 15-18 s of a 38 s translation unit); here a
