@@ -292,9 +292,10 @@ Matrix outputs_of(const M& plant, const Matrix& x) {
 /// What a model library may leave to a second library, built when first needed (a staged build:
 /// cpp/bindings/erased.hpp's PI_ROBUST_ERASED_DEFERRED_LOADED, pi_robust.codegen's "loops_deferred"
 /// part): the sampled loop, step(), the fault monitor's setting, view and residuals, the open loop
-/// and the design files -- about a third of a controller library's compile time, none of which
-/// the first continuous `simulate` needs. One implementation: a library that holds everything
-/// calls the same functions through a table of its own (PI_ROBUST_ERASED_DEFERRED_HERE).
+/// and the design files, none of which the first continuous `simulate` needs (without them and
+/// the sampled loop, the 3-state chain's two units took 3.1-3.5 s and 2.5-2.9 s to compile
+/// against 4.1-4.5 s and 3.5-3.8 s: bench/README.md). One implementation: a library that holds
+/// everything calls the same functions through a table of its own (PI_ROBUST_ERASED_DEFERRED_HERE).
 template <class M, class Obs>
 struct Deferred {
   using C = IoLinearizingController<M, Obs>;

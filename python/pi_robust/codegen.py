@@ -1352,8 +1352,9 @@ class _ModelModule:
     ``LuenbergerController`` (also as the mapping ``controller_types``), ``simulate`` and
     ``simulate_open_loop`` (``_core``'s, which take any model), and ``simulate_batch`` through
     the batch part of the controllers' observer kind. The PI-observer controller comes with the
-    model (the loops part, what `compile` builds); the Luenberger controller's part and each
-    kind's batch are built and loaded the first time they are asked for."""
+    model (the loops part, what `compile` builds), its second part ("loops_deferred") when the
+    loops part first needs it; the Luenberger controller's part and each kind's batch are built
+    and loaded the first time they are asked for."""
 
     def __init__(self, build: _Build, library) -> None:
         self._build = build
@@ -1614,11 +1615,11 @@ class CompiledModel:
 
     def prepare_controllers(self, observers=("pi", "luenberger")) -> "CompiledModel":
         """Build the loops parts of the controllers of the observer kinds `observers` ("pi",
-        "luenberger" or a sequence of them) now, whole: the PI-observer part comes with `compile`
-        without its deferred operations (the sampled loop, ``step()``, the fault monitor, the open
-        loop, design files), built the first time one of them runs otherwise; the Luenberger part
-        is built when a classical design of this model first makes its C++ controller otherwise.
-        Returns self."""
+        "luenberger" or a sequence of them) now: for "pi", the PI-observer library's second part
+        (the sampled loop, ``step()``, the fault monitor, the open loop, design files; its first
+        part comes with `compile`), built the first time one of them runs otherwise; for
+        "luenberger", the Luenberger controller's library, built when a classical design of this
+        model first makes its C++ controller otherwise. Returns self."""
         for kind in _observer_kinds(observers):
             self._core_module.controller_type(kind)
             if kind == "pi":
