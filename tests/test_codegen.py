@@ -118,7 +118,8 @@ def test_the_loops_parts_as_two_translation_units():
 def test_the_first_build_leaves_the_rest_to_a_second_library_built_when_needed(tmp_path, monkeypatch):
     """compile() builds what a first continuous simulate needs (issue 26: the first result sooner);
     the sampled loop, step(), the fault monitor and the open loop come from the controller's second
-    library, built the first time one of them runs. A second library that does not build is an
+    library, built when a controller is first discretized (to_core(sample_time=...), which a
+    sampled simulate makes) or one of them first runs. A second library that does not build is an
     error that says so, leaves no library behind, and the next call builds it."""
     import sympy as sp
 
@@ -147,12 +148,12 @@ def test_the_first_build_leaves_the_rest_to_a_second_library_built_when_needed(t
         pr.simulate(plant, ctrl, t_final=0.6, dt=1e-4, sample_time=1e-4)
     assert second() == [] and [p.name for p in tmp_path.iterdir() if p.is_dir()] == []
     monkeypatch.setattr(codegen, "_module_source", real)
-    sampled = pr.simulate(plant, ctrl, t_final=0.6, dt=1e-4, sample_time=1e-4)
+    core = ctrl.to_core(sample_time=1e-4)  # a controller to step: its second library now, not at the first step
     assert len(second()) == 1
+    sampled = pr.simulate(plant, ctrl, t_final=0.6, dt=1e-4, sample_time=1e-4)
     # sampled every RK4 step: the continuous run's trajectory to within 1 % of its size
     assert abs(sampled.x[0, -1] - 0.1) < 1e-3
     assert np.max(np.abs(sampled.x - continuous.x)) < 0.01 * np.max(np.abs(continuous.x))
-    core = ctrl.to_core(sample_time=1e-4)
     assert np.all(np.isfinite(core.step(plant.measure(plant.operating_point))))
     assert core.monitor["enabled"] is False
     t, x = pr.simulate_open_loop(plant, t_final=0.01, dt=1e-4)

@@ -567,6 +567,7 @@ class ControllerImpl : public AnyController {
     c_.set_reference_state(sized<typename C::ReferenceState>(r, "reference_state"));
   }
   void set_discretization(const Matrix& phi, const Vector& gv, const Vector& gy, double sample_time) override {
+    deferred<M, Observers>();  // a discretized controller is one to step: a staged library's second part now, not at step 1
     c_.set_discretization(sized_matrix<typename C::ObserverMatrix>(phi, "phi"),
                           sized<typename C::ObserverGains>(gv, "gv"), sized<typename C::ObserverGains>(gy, "gy"),
                           sample_time);

@@ -829,7 +829,8 @@ using {name} = {name}Tpl<double>;
 #: The parts of a generated model's libraries, each its own shared library built when first
 #: needed: "loops" (the model, its PI-observer controller and the continuous closed loop: all a
 #: first `simulate` needs), "loops_deferred" (the rest of the PI-observer controller's, which
-#: "loops" loads the first time it needs it: the sampled loop, ``step()``, the fault monitor, the
+#: "loops" loads the first time it needs it -- a controller discretized for ``step()``, the fault
+#: monitor, the open loop, a design file: the sampled loop, ``step()``, the fault monitor, the
 #: open loop and design files; cpp/bindings/erased.hpp's Deferred), "loops_luenberger" (the
 #: Luenberger controller, whole, when a classical design of the model is first made), and per
 #: observer kind "batch_pi" and "batch_luenberger" (`simulate_batch` of that kind with its lane
