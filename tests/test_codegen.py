@@ -67,60 +67,56 @@ def test_a_build_in_another_namespace_per_model_build():
 
 def test_the_loops_parts_as_two_translation_units():
     """A loops part is a library of one observer kind: "loops" (the PI-observers, with the model
-    and the continuous loop; the rest from its second library, "loops_deferred": the sampled
-    loop and the operations the first simulate does not need) and "loops_luenberger" (the
-    classical kind, whole). With two compilers, two sources of each: the first holds the model
-    and the controller's methods (or the deferred operations) and the export, declaring the closed
-    loops extern; the second instantiates its loops: continuous, sampled, or both."""
+    and both closed loops; what a run with a fault monitor, step(), the open loop and design files
+    need from its second library, "loops_deferred", one unit) and "loops_luenberger" (the classical
+    kind, whole). With two compilers, two sources of each of the first two: the first holds the
+    model, the controller's methods and the export, declaring the closed loops (continuous and
+    sampled) extern; the second instantiates exactly those."""
     system = systems.magnetic_levitation()
     header = codegen.generate_header(system)
     model = "pi_robust::generated::MagneticLevitation"
-    cases = {"loops": ("PiObservers", "CONTINUOUS_UNIT"), "loops_deferred": ("PiObservers", "SAMPLED_UNIT"),
-             "loops_luenberger": ("LuenbergerObservers", "LOOPS_UNIT")}
-    for part, (kind, loops) in cases.items():
+    for part, kind in (("loops", "PiObservers"), ("loops_luenberger", "LuenbergerObservers")):
         whole, first, second = (codegen._module_source(system, header, "m", part, unit=u)
                                 for u in ("whole", "first", "second"))
         for source in (whole, first, second):
             assert "pybind11" not in source and "Python.h" not in source
-        entry = "pi_robust_deferred_library()" if part == "loops_deferred" else "pi_robust_model_library()"
-        assert entry in whole and entry in first and entry not in second
-        assert "PI_ROBUST_ERASED_EXTERN_LOOPS" not in whole and "_UNIT(" not in whole
+        assert "pi_robust_model_library()" in whole and "pi_robust_model_library()" in first
+        assert f"LibraryOf<Model, pi_robust::{kind}>::make" in whole
+        assert "PI_ROBUST_ERASED_EXTERN_LOOPS" not in whole and "LOOPS_UNIT" not in whole
         assert f"PI_ROBUST_ERASED_EXTERN_LOOPS({model}, pi_robust::{kind})" in first
-        assert f"PI_ROBUST_ERASED_{loops}({model}, pi_robust::{kind})" in second and second.count("_UNIT(") == 1
-    loops, luenberger = (codegen._module_source(system, header, "m", p) for p in ("loops", "loops_luenberger"))
+        assert "pi_robust_model_library" not in second
+        assert f"PI_ROBUST_ERASED_LOOPS_UNIT({model}, pi_robust::{kind})" in second
+    loops, luenberger, deferred = (codegen._module_source(system, header, "m", p)
+                                   for p in ("loops", "loops_luenberger", "loops_deferred"))
     # where each library finds its deferred operations: the PI library in its second library, which
     # it is given a way to load; the Luenberger library in itself
     assert f"PI_ROBUST_ERASED_DEFERRED_LOADED({model}, pi_robust::PiObservers)" in loops
     assert "make(\"MagneticLevitation\", Model::NP, &make_model, &pi_robust::erased::set_deferred_provider)" in loops
     assert f"PI_ROBUST_ERASED_DEFERRED_HERE({model}, pi_robust::LuenbergerObservers)" in luenberger
     assert f"PI_ROBUST_ERASED_DEFERRED_MODEL_HERE({model})" in luenberger and "set_deferred_provider" not in luenberger
-    assert "LibraryOf" not in codegen._module_source(system, header, "m", "loops_deferred")
-    with pytest.raises(ValueError, match="unit must be 'whole', or 'first'/'second' for a loops part"):
-        codegen._module_source(system, header, "m", "batch_pi", unit="first")
-    # what a first unit declares extern is what the second units instantiate: one signature each
+    assert "pi_robust_deferred_library()" in deferred and "LibraryOf" not in deferred and "LOOPS" not in deferred
+    for part in ("batch_pi", "loops_deferred"):
+        with pytest.raises(ValueError, match="unit must be 'whole', or 'first'/'second' for loops or loops_luenberger"):
+            codegen._module_source(system, header, "m", part, unit="first")
+    # what the first unit declares extern is what the second instantiates: one signature
     own, bindings = codegen._own_headers()
     text = (bindings / "erased.hpp").read_text()
+    extern = text[text.index("#define PI_ROBUST_ERASED_EXTERN_LOOPS(M, Obs)"):]
+    extern = extern[:extern.index("#define", 10)]
+    unit = text[text.index("#define PI_ROBUST_ERASED_LOOPS_UNIT(M, Obs)"):].split("\n\n")[0]
 
-    def macro(name):  # up to the next #define (or the first line, for a one-line macro)
-        body = text[text.index(f"#define PI_ROBUST_ERASED_{name}(M, Obs)"):]
-        return body[:body.index("#define", 10)] if body.split("\n")[0].endswith("\\") else body.split("\n")[0]
+    def signatures(macro):
+        return " ".join(macro.replace("\\", " ").replace("extern template", "template").split()[3:])
 
-    def signatures(m):
-        flat = m.replace("\\", " ").replace("extern template", "template").split()
-        return [" ".join(flat[i + 1:i + 2]) for i, w in enumerate(flat) if w == "template"]
-
-    extern = macro("EXTERN_LOOPS")
-    assert extern.count("extern template") == 2
-    assert signatures(extern) == signatures(macro("LOOPS_UNIT").split("///")[0])
-    assert signatures(extern) == signatures(macro("CONTINUOUS_UNIT")) + signatures(macro("SAMPLED_UNIT"))
+    assert extern.count("extern template") == 2 and signatures(extern) == signatures(unit)
 
 
 def test_the_first_build_leaves_the_rest_to_a_second_library_built_when_needed(tmp_path, monkeypatch):
-    """compile() builds what a first continuous simulate needs (issue 26: the first result sooner);
-    the sampled loop, step(), the fault monitor and the open loop come from the controller's second
-    library, built when a controller is first discretized (to_core(sample_time=...), which a
-    sampled simulate makes) or one of them first runs. A second library that does not build is an
-    error that says so, leaves no library behind, and the next call builds it."""
+    """compile() builds what simulate needs, continuous or sampled (issue 26: the first result
+    sooner); step(), the fault monitor and the open loop come from the controller's second
+    library, built when a controller to step is made (to_core(sample_time=...)) or one of them
+    first runs. A second library that does not build is an error that says so, leaves no library
+    behind, and the next call builds it."""
     import sympy as sp
 
     from pi_robust.symbolic import ControlAffineSystem
@@ -135,7 +131,10 @@ def test_the_first_build_leaves_the_rest_to_a_second_library_built_when_needed(t
 
     ctrl = pr.IoLinearizingController(plant, [(-20.0, -20.0)], observer_bandwidth=200.0, reference=(0.1,))
     continuous = pr.simulate(plant, ctrl, t_final=0.6, dt=1e-4)
-    assert abs(continuous.x[0, -1] - 0.1) < 1e-3  # it tracks
+    sampled = pr.simulate(plant, ctrl, t_final=0.6, dt=1e-4, sample_time=1e-4)
+    assert abs(continuous.x[0, -1] - 0.1) < 1e-3 and abs(sampled.x[0, -1] - 0.1) < 1e-3  # both track
+    # sampled every RK4 step: the continuous run's trajectory to within 1 % of its size
+    assert np.max(np.abs(sampled.x - continuous.x)) < 0.01 * np.max(np.abs(continuous.x))
     assert second() == [] and len(list(tmp_path.glob("*.so"))) == 1
     real = codegen._module_source
 
@@ -145,15 +144,11 @@ def test_the_first_build_leaves_the_rest_to_a_second_library_built_when_needed(t
 
     monkeypatch.setattr(codegen, "_module_source", broken)
     with pytest.raises(RuntimeError, match=r"second library .* is not available: .*did not compile"):
-        pr.simulate(plant, ctrl, t_final=0.6, dt=1e-4, sample_time=1e-4)
+        ctrl.to_core(sample_time=1e-4)
     assert second() == [] and [p.name for p in tmp_path.iterdir() if p.is_dir()] == []
     monkeypatch.setattr(codegen, "_module_source", real)
     core = ctrl.to_core(sample_time=1e-4)  # a controller to step: its second library now, not at the first step
     assert len(second()) == 1
-    sampled = pr.simulate(plant, ctrl, t_final=0.6, dt=1e-4, sample_time=1e-4)
-    # sampled every RK4 step: the continuous run's trajectory to within 1 % of its size
-    assert abs(sampled.x[0, -1] - 0.1) < 1e-3
-    assert np.max(np.abs(sampled.x - continuous.x)) < 0.01 * np.max(np.abs(continuous.x))
     assert np.all(np.isfinite(core.step(plant.measure(plant.operating_point))))
     assert core.monitor["enabled"] is False
     t, x = pr.simulate_open_loop(plant, t_final=0.01, dt=1e-4)

@@ -6,9 +6,9 @@
 // instantiated from the same templates as everywhere else; one library per observer kind, the
 // PI-observers' built first and the Luenberger one when first needed -- each exporting one C
 // function, `pi_robust_model_library`, that _core's bindings call through (erased_binding.cpp).
-// The PI-observers' is staged: its first library holds what a first continuous simulate needs,
-// and gets the rest (Deferred: the sampled loop, step(), the fault monitor, the open loop, design
-// files) from a second one, `pi_robust_deferred_library`, the first time it needs it.
+// The PI-observers' is staged: its first library holds what a simulate needs (the model, the
+// controller, both closed loops), and gets the rest (Deferred: step(), the fault monitor, the open
+// loop, design files) from a second one, `pi_robust_deferred_library`, the first time it needs it.
 //
 // Why: a generated model's build was nearly all pybind11's bindings (measured on a 3-state
 // model: the model with its Python methods alone 15-18 s of a 38 s translation unit); here a
@@ -192,6 +192,10 @@ class AnyController {
   virtual MonitorView monitor() const = 0;
   virtual Vector residual(const Vector& y, const Vector& z, const Vector& x_hat) const = 0;
   virtual std::tuple<Matrix, Vector, Vector> discretization() const = 0;
+  /// Loads the operations a staged library leaves to its second library (Deferred: step(), the
+  /// fault monitor, ...), building it when needed: so that a loop's first step() does not wait
+  /// for a compiler. Nothing for a library that holds everything.
+  virtual void load_deferred() const = 0;
   /// The closed loop of `plant` (a model of this controller's type) under this controller.
   virtual LoopResult simulate(const AnyModel& plant, const std::vector<Signal>& disturbance,
                               const std::vector<Signal>& reference, const Vector& x0, const std::optional<Vector>& z0,
@@ -291,11 +295,11 @@ Matrix outputs_of(const M& plant, const Matrix& x) {
 
 /// What a model library may leave to a second library, built when first needed (a staged build:
 /// cpp/bindings/erased.hpp's PI_ROBUST_ERASED_DEFERRED_LOADED, pi_robust.codegen's "loops_deferred"
-/// part): the sampled loop, step(), the fault monitor's setting, view and residuals, the open loop
-/// and the design files, none of which the first continuous `simulate` needs (without them and
-/// the sampled loop, the 3-state chain's two units took 3.1-3.5 s and 2.5-2.9 s to compile
-/// against 4.1-4.5 s and 3.5-3.8 s: bench/README.md). One implementation: a library that holds
-/// everything calls the same functions through a table of its own (PI_ROBUST_ERASED_DEFERRED_HERE).
+/// part): step(), the fault monitor's setting, view and residuals, the open loop and the design
+/// files, none of which a `simulate` without a fault monitor needs (without them, the 3-state
+/// chain's first unit took 3.1-3.5 s to compile against 4.1-4.5 s, and its loops' unit 3.5-3.8 s:
+/// bench/README.md). One implementation: a library that holds everything calls the same
+/// functions through a table of its own (PI_ROBUST_ERASED_DEFERRED_HERE).
 template <class M, class Obs>
 struct Deferred {
   using C = IoLinearizingController<M, Obs>;
@@ -357,14 +361,6 @@ struct Deferred {
                sized<typename M::State>(x_hat, "x_hat"), r);
     return r;
   }
-  static SimulationLog simulate_sampled(const M& plant, const C& c, const std::vector<Signal>& disturbance,
-                                        const std::vector<Signal>& reference, const typename M::State& x0,
-                                        const typename C::ObserverState& z0, const SimulationOptions& options,
-                                        const std::vector<PlantChange<M>>& changes) {
-    SimulationLog log;
-    pi_robust::detail::simulate_into_in<true>(log, plant, c, disturbance, reference, x0, z0, options, changes);
-    return log;
-  }
   static C load_design(const std::string& path, const M& model) { return load_controller<M, Obs>(path, model); }
 };
 
@@ -375,11 +371,10 @@ struct DeferredTable {
   decltype(&Deferred<M, Obs>::set_monitor) set_monitor = nullptr;
   decltype(&Deferred<M, Obs>::monitor) monitor = nullptr;
   decltype(&Deferred<M, Obs>::residual) residual = nullptr;
-  decltype(&Deferred<M, Obs>::simulate_sampled) simulate_sampled = nullptr;
   decltype(&Deferred<M, Obs>::load_design) load_design = nullptr;
   static DeferredTable here() {
     using D = Deferred<M, Obs>;
-    return DeferredTable{&D::step, &D::set_monitor, &D::monitor, &D::residual, &D::simulate_sampled, &D::load_design};
+    return DeferredTable{&D::step, &D::set_monitor, &D::monitor, &D::residual, &D::load_design};
   }
 };
 
@@ -422,8 +417,8 @@ const T& loaded_table(const char* key, const void* DeferredLibrary::*member) {
     const DeferredProvider p = deferred_provider();
     if (p.get == nullptr)
       throw std::logic_error(
-          "this model library leaves the sampled loop, step(), the fault monitor, the open loop and design "
-          "files to its second library, and nothing loads it (pi_robust.codegen does)");
+          "this model library leaves step(), the fault monitor, the open loop and design files to its "
+          "second library, and nothing loads it (pi_robust.codegen does)");
     const DeferredLibrary* lib = p.get(p.context);
     if (lib == nullptr || lib->abi_version != kAbiVersion || std::strcmp(lib->key, key) != 0)
       throw std::runtime_error("the model's second library does not belong to its first: clear the model cache");
@@ -567,7 +562,6 @@ class ControllerImpl : public AnyController {
     c_.set_reference_state(sized<typename C::ReferenceState>(r, "reference_state"));
   }
   void set_discretization(const Matrix& phi, const Vector& gv, const Vector& gy, double sample_time) override {
-    deferred<M, Observers>();  // a discretized controller is one to step: a staged library's second part now, not at step 1
     c_.set_discretization(sized_matrix<typename C::ObserverMatrix>(phi, "phi"),
                           sized<typename C::ObserverGains>(gv, "gv"), sized<typename C::ObserverGains>(gy, "gy"),
                           sample_time);
@@ -626,6 +620,7 @@ class ControllerImpl : public AnyController {
   Vector residual(const Vector& y, const Vector& z, const Vector& x_hat) const override {
     return deferred<M, Observers>().residual(c_, y, z, x_hat);
   }
+  void load_deferred() const override { deferred<M, Observers>(); }
   std::tuple<Matrix, Vector, Vector> discretization() const override {
     return {Matrix(c_.discretization_matrix()), Vector(c_.discretization_gv()), Vector(c_.discretization_gy())};
   }
@@ -642,10 +637,7 @@ class ControllerImpl : public AnyController {
     typed_changes.reserve(changes.size());
     for (const auto& ch : changes) typed_changes.push_back(PlantChange<M>{ch.time, typed_model<M>(*ch.plant, "plant_changes")});
     LoopResult r;
-    if (options.sample_every > 0)
-      r.log = deferred<M, Observers>().simulate_sampled(plant, c_, disturbance, reference, x0, z0, options, typed_changes);
-    else
-      pi_robust::detail::simulate_into_in<false>(r.log, plant, c_, disturbance, reference, x0, z0, options, typed_changes);
+    r.log = pi_robust::simulate(plant, c_, disturbance, reference, x0, z0, options, typed_changes);
     r.output = outputs_of(plant, r.log.x);
     return r;
   }
@@ -754,10 +746,6 @@ struct LibraryOf {
 #define PI_ROBUST_ERASED_LOOPS_UNIT(M, Obs)                   \
   template PI_ROBUST_ERASED_CONTINUOUS_SIGNATURE(M, Obs);     \
   template PI_ROBUST_ERASED_SAMPLED_SIGNATURE(M, Obs);
-/// One of the loops, for a staged build: the continuous one with the first library, the sampled
-/// one with the second.
-#define PI_ROBUST_ERASED_CONTINUOUS_UNIT(M, Obs) template PI_ROBUST_ERASED_CONTINUOUS_SIGNATURE(M, Obs);
-#define PI_ROBUST_ERASED_SAMPLED_UNIT(M, Obs) template PI_ROBUST_ERASED_SAMPLED_SIGNATURE(M, Obs);
 
 /// Where a library finds the deferred operations (Deferred) of model M and observer kind Obs,
 /// before LibraryOf<M, ...> is used: in itself (HERE; MODEL_HERE for the model's, once per

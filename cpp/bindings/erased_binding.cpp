@@ -159,8 +159,8 @@ const DeferredLibrary* deferred_library(void* context) {
     if (address == 0) throw std::runtime_error("the second model library's entry has address 0");
     return reinterpret_cast<const DeferredLibrary* (*)()>(address)();
   } catch (py::error_already_set& e) {
-    throw std::runtime_error(std::string("the model's second library (its sampled loop, step(), fault monitor, open "
-                                         "loop and design files) is not available: ") + e.what());
+    throw std::runtime_error(std::string("the model's second library (its step(), fault monitor, open loop and "
+                                         "design files) is not available: ") + e.what());
   } catch (const py::cast_error&) {
     throw std::runtime_error("the model's second library: its loader did not return an address (int)");
   }
@@ -414,6 +414,10 @@ void bind_erased(py::module_& m, const Library& builtin, const BatchLibrary& bui
       .def_property("observer_state", &AnyController::observer_state,
                     [](AnyController& c, const Vec& z) { c.set_observer_state(z); })
       .def("step", [](AnyController& c, const Vec& y) { return c.step(y); }, py::arg("y"))
+      .def("load_deferred", &AnyController::load_deferred,
+           "Loads what a generated model's library leaves to its second library (step(), the fault monitor, the "
+           "open loop, design files), building it when the cache does not hold it: so that the first step() does "
+           "not wait for a compiler. Nothing for a library that holds everything.")
       .def("last_evaluation", [](const AnyController& c) { return evaluation_dict(c.last_evaluation()); })
       .def("set_correction", [](AnyController& c, const Vec& mc) { c.set_correction(mc); }, py::arg("correction"),
            "The discrete-time current form: step() corrects the prediction with y_k by this gain M (stacked like "

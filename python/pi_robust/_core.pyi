@@ -147,6 +147,10 @@ class Controller:
         """
     def step(self, y: typing.Annotated[numpy.typing.NDArray[numpy.float64], "[m, 1]"]) -> typing.Annotated[numpy.typing.NDArray[numpy.float64], "[m, 1]"]:
         ...
+    def load_deferred(self) -> None:
+        """
+        Loads what a generated model's library leaves to its second library (step(), the fault monitor, the open loop, design files), building it when the cache does not hold it: so that the first step() does not wait for a compiler. Nothing for a library that holds everything.
+        """
     @property
     def NB(self) -> int:
         ...

@@ -7,9 +7,9 @@ The generated header (``<name>.hpp``) has the same interface as the built-in
 drop it into their own controller (``IoLinearizingController<pi_robust::generated::Name>``).
 Builds are cached by a hash of everything that goes into them (code, compiler, flags, Python ABI)
 under ``$PI_ROBUST_CACHE_DIR`` or ``~/.cache/pi_robust``; the second build of the same model
-costs nothing. A model's library comes in parts (:data:`PARTS`): what a first `simulate` needs,
-built by :func:`compile_system`, the rest of its controller's (the sampled loop, ``step()``, the
-fault monitor), built the first time it is needed, and per observer kind the batch, built when
+costs nothing. A model's library comes in parts (:data:`PARTS`): what `simulate` needs, built
+by :func:`compile_system`, the rest of its controller's (``step()``, the fault monitor, the open
+loop), built the first time it is needed, and per observer kind the batch, built when
 `simulate_batch` first runs that kind. The parts are plain C++ (the model, the controllers and the loops behind
 the interface of ``pi_robust_bindings/erased.hpp``), without pybind11: the Python glue of every
 model is compiled once, in ``_core``. The first part is two translation units compiled at once
@@ -827,11 +827,11 @@ using {name} = {name}Tpl<double>;
 
 
 #: The parts of a generated model's libraries, each its own shared library built when first
-#: needed: "loops" (the model, its PI-observer controller and the continuous closed loop: all a
-#: first `simulate` needs), "loops_deferred" (the rest of the PI-observer controller's, which
-#: "loops" loads the first time it needs it -- a controller discretized for ``step()``, the fault
-#: monitor, the open loop, a design file: the sampled loop, ``step()``, the fault monitor, the
-#: open loop and design files; cpp/bindings/erased.hpp's Deferred), "loops_luenberger" (the
+#: needed: "loops" (the model, its PI-observer controller and both closed loops: all a
+#: `simulate` without a fault monitor needs), "loops_deferred" (the rest of the PI-observer
+#: controller's, which "loops" loads the first time it needs it, or when a controller to step is
+#: made, ``to_core(sample_time=...)``: ``step()``, the fault monitor, the open loop and design
+#: files; cpp/bindings/erased.hpp's Deferred), "loops_luenberger" (the
 #: Luenberger controller, whole, when a classical design of the model is first made), and per
 #: observer kind "batch_pi" and "batch_luenberger" (`simulate_batch` of that kind with its lane
 #: loops).
@@ -841,6 +841,9 @@ PARTS = ("loops", "loops_deferred", "loops_luenberger", "batch_pi", "batch_luenb
 #: `compile` builds) and its deferred operations, and the Luenberger controller (built when first
 #: asked for).
 _LOOPS_OBSERVERS = {"loops": "PiObservers", "loops_deferred": "PiObservers", "loops_luenberger": "LuenbergerObservers"}
+
+#: The parts that come as two translation units when two compilers run (_Build.jobs >= 2).
+_TWO_UNIT_PARTS = ("loops", "loops_luenberger")
 
 #: The loops part of each observer kind.
 _KIND_PARTS = {"pi": "loops", "luenberger": "loops_luenberger"}
@@ -866,20 +869,20 @@ def _module_source(system, header: str, module_name: str, part: str = "loops", t
                    unit: str = "whole") -> str:
     """The C++ source of one part of a model's libraries: plain C++ (no pybind11, no Python
     headers) behind the interface of pi_robust_bindings/erased.hpp, whose Python glue is compiled
-    once in ``_core``. A loops part ("loops": the model and the PI-observer controller, its
-    continuous loop, the rest left to "loops_deferred"; "loops_luenberger": the Luenberger
-    controller, whole) exports ``pi_robust_model_library``, "loops_deferred" exports
-    ``pi_robust_deferred_library``; each comes as two translation units of one library (`unit`
-    "first": the model and the controller's methods, or the deferred operations; "second": the
-    closed loop(s): continuous in "loops", sampled in "loops_deferred", both in
-    "loops_luenberger"), which two compilers build at once (_Build.jobs >= 2), or one ("whole").
-    A batch part exports ``pi_robust_batch_library`` for its observer kind. `module_name` is kept
-    for the cache key's probe (the source names no module)."""
+    once in ``_core``. A loops part ("loops": the model and the PI-observer controller, the rest
+    left to "loops_deferred"; "loops_luenberger": the Luenberger controller, whole) exports
+    ``pi_robust_model_library`` and comes as two translation units of one library (`unit`
+    "first": the model and the controller's methods; "second": the controller's closed loops,
+    continuous and sampled), which two compilers build at once (_Build.jobs >= 2), or one
+    ("whole"); "loops_deferred" (one unit) exports ``pi_robust_deferred_library``. A batch part
+    exports ``pi_robust_batch_library`` for its observer kind. `module_name` is kept for the
+    cache key's probe (the source names no module)."""
     name = system.name
     if part not in PARTS:
         raise ValueError(f"part must be one of {PARTS}, got {part!r}")
-    if unit not in ("whole", "first", "second") or (unit != "whole" and part not in _LOOPS_OBSERVERS):
-        raise ValueError(f"unit must be 'whole', or 'first'/'second' for a loops part, got {unit!r}")
+    if unit not in ("whole", "first", "second") or (unit != "whole" and part not in _TWO_UNIT_PARTS):
+        raise ValueError(f"unit must be 'whole', or 'first'/'second' for {' or '.join(_TWO_UNIT_PARTS)}, "
+                         f"got {unit!r}")
     body = _unique_types(header, tag)
     export = 'extern "C" __attribute__((visibility("default")))'
     if part in _BATCH_OBSERVERS:
@@ -910,22 +913,12 @@ std::vector<pi_robust::erased::BatchSummary> run(const std::string& kind,
     observers = _LOOPS_OBSERVERS[part]
     model = f"pi_robust::generated::{name}"
     if part == "loops_deferred":
-        if unit == "second":
-            return f"""// Generated by pi_robust.codegen: the deferred operations of model "{name}"'s {observers} controller,
-// their second translation unit: the sampled loop.
-#include "erased.hpp"
-
-{body}
-
-PI_ROBUST_ERASED_SAMPLED_UNIT({model}, pi_robust::{observers})
-"""
-        extern = (f"\nPI_ROBUST_ERASED_EXTERN_LOOPS({model}, pi_robust::{observers})\n" if unit == "first" else "")
         return f"""// Generated by pi_robust.codegen: the deferred operations of model "{name}"'s {observers} controller
 // (cpp/bindings/erased.hpp's Deferred), which its loops library loads when it first needs them.
 #include "erased.hpp"
 
 {body}
-{extern}
+
 {export} const pi_robust::erased::DeferredLibrary* pi_robust_deferred_library() {{
   using C = pi_robust::IoLinearizingController<{model}, pi_robust::{observers}>;
   static const auto controller = pi_robust::erased::DeferredTable<{model}, pi_robust::{observers}>::here();
@@ -937,14 +930,13 @@ PI_ROBUST_ERASED_SAMPLED_UNIT({model}, pi_robust::{observers})
 """
     staged = part == "loops"  # the PI-observer controller's first library; the Luenberger one holds everything
     if unit == "second":
-        loops = "CONTINUOUS_UNIT" if staged else "LOOPS_UNIT"
         return f"""// Generated by pi_robust.codegen: the {observers} library of model "{name}", its second translation
-// unit: the closed loop{"" if staged else "s (continuous and sampled)"}.
+// unit: the closed loops (continuous and sampled).
 #include "erased.hpp"
 
 {body}
 
-PI_ROBUST_ERASED_{loops}({model}, pi_robust::{observers})
+PI_ROBUST_ERASED_LOOPS_UNIT({model}, pi_robust::{observers})
 """
     extern = (f"\nPI_ROBUST_ERASED_EXTERN_LOOPS({model}, pi_robust::{observers})\n"
               if unit == "first" else "")
@@ -956,7 +948,7 @@ PI_ROBUST_ERASED_{loops}({model}, pi_robust::{observers})
                  f"PI_ROBUST_ERASED_DEFERRED_MODEL_HERE({model})")
         provider = ""
     return f"""// Generated by pi_robust.codegen: the {observers} library of model "{name}"{
-        " (the sampled loop, step(), the fault monitor, the open loop and design files: its second library)"
+        " (step(), the fault monitor, the open loop and design files: its second library)"
         if staged else ""}.
 #include "erased.hpp"
 
@@ -1252,11 +1244,11 @@ class _Build:
         return _load(target, part, deferred=(lambda: self.module("loops_deferred")) if part == "loops" else None)
 
     def _compile(self, part: str, module_name: str, flags: List[str], target: Path) -> None:
-        units = ["first", "second"] if part in _LOOPS_OBSERVERS and self.jobs >= 2 else ["whole"]
+        units = ["first", "second"] if part in _TWO_UNIT_PARTS and self.jobs >= 2 else ["whole"]
         sources = [_module_source(self.system, self.header, module_name, part, tag=f"b{self.key}", unit=u)
                    for u in units]
-        what = {"loops": "the model, its PI-observer controller and continuous loop",
-                "loops_deferred": "its sampled loop, step(), fault monitor, open loop and design files",
+        what = {"loops": "the model, its PI-observer controller and loops",
+                "loops_deferred": "its step(), fault monitor, open loop and design files",
                 "loops_luenberger": "its Luenberger controller and loops"}.get(part) or \
             f"the batch of its {'PI-observer' if part == 'batch_pi' else 'Luenberger'} controllers and its lane loops"
         if len(units) > 1:
@@ -1380,9 +1372,9 @@ class _ModelModule:
             return self._controllers[observer]
 
     def prepare_deferred(self) -> None:
-        """The PI-observer library's second part (the sampled loop, ``step()``, the fault monitor,
-        the open loop, design files), compiled now if the cache does not hold it; the library
-        loads it when it first needs it."""
+        """The PI-observer library's second part (``step()``, the fault monitor, the open loop,
+        design files), compiled now if the cache does not hold it; the library loads it when it
+        first needs it."""
         self._build.module("loops_deferred")
 
     PIController = property(lambda self: self.controller_type("pi"))
@@ -1617,8 +1609,8 @@ class CompiledModel:
     def prepare_controllers(self, observers=("pi", "luenberger")) -> "CompiledModel":
         """Build the loops parts of the controllers of the observer kinds `observers` ("pi",
         "luenberger" or a sequence of them) now: for "pi", the PI-observer library's second part
-        (the sampled loop, ``step()``, the fault monitor, the open loop, design files; its first
-        part comes with `compile`), built the first time one of them runs otherwise; for
+        (``step()``, the fault monitor, the open loop, design files; its first part comes with
+        `compile`), built the first time one of them runs otherwise; for
         "luenberger", the Luenberger controller's library, built when a classical design of this
         model first makes its C++ controller otherwise. Returns self."""
         for kind in _observer_kinds(observers):

@@ -386,7 +386,17 @@ class IoLinearizingController:
         With `sample_time`, its observers carry their exact discretization so ``step(y)`` can be
         called once per sample: it returns u_k from y_k and advances the observers. This is the
         object to drive a real loop from Python; a C++ user builds the same template directly.
+        For a generated model, what ``step()`` needs of the model's second library is loaded
+        here (built first if the cache does not hold it), not at the first step.
         """
+        core = self._new_core(sample_time)
+        if sample_time is not None:
+            core.load_deferred()
+        return core
+
+    def _new_core(self, sample_time: Optional[float]):
+        """to_core's controller, without loading a generated model's second library (a run of
+        `simulate` steps in the loop's C++, which the first library holds)."""
         core = self._core_type(
             self._plant._core,
             np.concatenate(self._observer_gains),
@@ -428,7 +438,7 @@ class IoLinearizingController:
         cache = self.__dict__.setdefault("_cores", {})
         core = cache.get(sample_time)
         if core is None:
-            core = cache[sample_time] = self.to_core(sample_time)
+            core = cache[sample_time] = self._new_core(sample_time)
         return core
 
     def export_design(self, path, sample_time: float, *, monitor=None):

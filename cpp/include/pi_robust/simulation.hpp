@@ -801,32 +801,6 @@ LoopOutcome sampled_loop(const Model& plant, const IoLinearizingController<Model
   return with_monitor(completed(steps));
 }
 
-/// run_closed_loop in the mode `Sampled` says (opt.sample_every > 0 or not): the entry of a
-/// library that compiles only one of the two loops (cpp/bindings/erased.hpp's staged build).
-template <bool Sampled, class Model, class Observers, class Sink>
-LoopOutcome run_closed_loop_in(const Model& plant, const IoLinearizingController<Model, Observers>& controller,
-                               const std::vector<Signal>& disturbance, const std::vector<Signal>& reference,
-                               const typename Model::State& x0,
-                               const typename IoLinearizingController<Model, Observers>::ObserverState& z0,
-                               const SimulationOptions& opt, Sink& sink,
-                               const std::vector<PlantChange<Model>>& plant_changes,
-                               typename IoLinearizingController<Model, Observers>::Monitor* monitor_out) {
-  using Ctrl = IoLinearizingController<Model, Observers>;
-  if ((opt.sample_every > 0) != Sampled)
-    throw std::logic_error(Sampled ? "the sampled loop's entry called without sample_every"
-                                   : "the continuous loop's entry called with sample_every");
-  const long steps = detail::check_run(controller, disturbance, reference, x0, z0, opt, plant_changes);
-  detail::GridSignals<Model::ND> dist(disturbance, opt.dt);
-  detail::GridReference<Ctrl, Model> refs(reference, controller, opt.dt);
-  const detail::FaultedPlant<Model> faults(plant, plant_changes, opt.faults, opt.dt);
-  if constexpr (Sampled) {
-    return detail::sampled_loop(plant, controller, dist, refs, x0, z0, opt, steps, sink, faults, monitor_out);
-  } else {
-    LoopOutcome out = detail::continuous_loop(plant, controller, dist, refs, x0, z0, opt, steps, sink, faults);
-    out.reference_changes = detail::change_times(refs.change_samples(1, opt.dt, steps), 1, opt.dt, out.steps);
-    return out;
-  }
-}
 }  // namespace detail
 
 /// The closed loop, once for every consumer of it (the log of `simulate`, the online metrics of
@@ -853,11 +827,16 @@ LoopOutcome run_closed_loop(const Model& plant, const IoLinearizingController<Mo
                             const SimulationOptions& opt, Sink& sink,
                             const std::vector<PlantChange<Model>>& plant_changes = {},
                             typename IoLinearizingController<Model, Observers>::Monitor* monitor_out = nullptr) {
+  using Ctrl = IoLinearizingController<Model, Observers>;
+  const long steps = detail::check_run(controller, disturbance, reference, x0, z0, opt, plant_changes);
+  detail::GridSignals<Model::ND> dist(disturbance, opt.dt);
+  detail::GridReference<Ctrl, Model> refs(reference, controller, opt.dt);
+  const detail::FaultedPlant<Model> faults(plant, plant_changes, opt.faults, opt.dt);
   if (opt.sample_every > 0)
-    return detail::run_closed_loop_in<true>(plant, controller, disturbance, reference, x0, z0, opt, sink,
-                                            plant_changes, monitor_out);
-  return detail::run_closed_loop_in<false>(plant, controller, disturbance, reference, x0, z0, opt, sink,
-                                           plant_changes, monitor_out);
+    return detail::sampled_loop(plant, controller, dist, refs, x0, z0, opt, steps, sink, faults, monitor_out);
+  LoopOutcome out = detail::continuous_loop(plant, controller, dist, refs, x0, z0, opt, steps, sink, faults);
+  out.reference_changes = detail::change_times(refs.change_samples(1, opt.dt, steps), 1, opt.dt, out.steps);
+  return out;
 }
 
 namespace detail {
@@ -926,18 +905,6 @@ class LogSink {
   Eigen::Index col_ = 0;
 };
 
-/// simulate_into in the mode `Sampled` says (run_closed_loop_in).
-template <bool Sampled, class Model, class Observers>
-void simulate_into_in(SimulationLog& log, const Model& plant, const IoLinearizingController<Model, Observers>& controller,
-                      const std::vector<Signal>& disturbance, const std::vector<Signal>& reference,
-                      const typename Model::State& x0,
-                      const typename IoLinearizingController<Model, Observers>::ObserverState& z0,
-                      const SimulationOptions& opt, const std::vector<PlantChange<Model>>& plant_changes) {
-  LogSink<Model, Observers> sink(controller, checked_steps(opt), opt.record_every, log);
-  sink.finish(run_closed_loop_in<Sampled>(plant, controller, disturbance, reference, x0, z0, opt, sink, plant_changes,
-                                          nullptr));
-}
-
 }  // namespace detail
 
 /// Closed-loop simulation (see run_closed_loop) logged every `opt.record_every` RK4 steps into
@@ -951,10 +918,8 @@ void simulate_into(SimulationLog& log, const Model& plant, const IoLinearizingCo
                    const typename Model::State& x0,
                    const typename IoLinearizingController<Model, Observers>::ObserverState& z0,
                    const SimulationOptions& opt, const std::vector<PlantChange<Model>>& plant_changes = {}) {
-  if (opt.sample_every > 0)
-    detail::simulate_into_in<true>(log, plant, controller, disturbance, reference, x0, z0, opt, plant_changes);
-  else
-    detail::simulate_into_in<false>(log, plant, controller, disturbance, reference, x0, z0, opt, plant_changes);
+  detail::LogSink<Model, Observers> sink(controller, detail::checked_steps(opt), opt.record_every, log);
+  sink.finish(run_closed_loop(plant, controller, disturbance, reference, x0, z0, opt, sink, plant_changes));
 }
 
 /// Closed-loop simulation (see run_closed_loop) logged every `opt.record_every` RK4 steps.
