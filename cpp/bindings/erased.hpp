@@ -224,8 +224,8 @@ struct Library {
 };
 
 /// The deferred part of a staged library (its second library): the operations of one model type
-/// and observer kind that the first `simulate` does not need (Deferred below), as tables of
-/// typed functions. `key` is the controller type's key_of, which the first library checks.
+/// and observer kind that a `simulate` without a fault monitor does not need (Deferred below), as
+/// tables of typed functions. `key` is the controller type's key_of, which the first library checks.
 struct DeferredLibrary {
   int abi_version = kAbiVersion;
   const char* key = "";
