@@ -384,7 +384,12 @@ struct ModelDeferredTable {
   LoopResult (*open_loop)(const M&, const std::vector<Signal>&, const std::vector<Signal>&, const Vector&,
                           const SimulationOptions&) = nullptr;
   static LoopResult open_loop_here(const M& m, const std::vector<Signal>& input, const std::vector<Signal>& disturbance,
-                                   const Vector& x0, const SimulationOptions& options);
+                                   const Vector& x0, const SimulationOptions& options) {
+    LoopResult r;
+    r.log = pi_robust::simulate_open_loop(m, input, disturbance, sized<typename M::State>(x0, "x0"), options);
+    r.output = outputs_of(m, r.log.x);
+    return r;
+  }
   static ModelDeferredTable here() { return ModelDeferredTable{&open_loop_here}; }
 };
 
@@ -501,16 +506,6 @@ class ModelImpl : public AnyModel {
  private:
   M m_;
 };
-
-template <class M>
-LoopResult ModelDeferredTable<M>::open_loop_here(const M& m, const std::vector<Signal>& input,
-                                                 const std::vector<Signal>& disturbance, const Vector& x0,
-                                                 const SimulationOptions& options) {
-  LoopResult r;
-  r.log = pi_robust::simulate_open_loop(m, input, disturbance, sized<typename M::State>(x0, "x0"), options);
-  r.output = outputs_of(m, r.log.x);
-  return r;
-}
 
 template <class M, class Observers>
 ControllerShape controller_shape() {
