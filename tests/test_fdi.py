@@ -323,6 +323,39 @@ def test_a_reference_step_restarts_the_settling_window(ctrl, fault_free):
     assert core.monitor["watch_from"] == 25 + settings.start_sample and core.monitor["samples"] == 25
 
 
+def test_the_watched_samples_are_the_monitors_own_rule(ctrl, fault_free):
+    """_core.monitor_watched (what calibrate and the step test treat as watched): from
+    start_sample on, and after a restart before sample k from k + start_sample on; the samples
+    the online monitor watches (its watch_from) over a run of steps with the same restarts."""
+    w = pr._core.monitor_watched(12, 3, [5, 7])
+    assert w.dtype == bool
+    np.testing.assert_array_equal(w, [k >= 3 and not 5 <= k < 10 for k in range(12)])
+    # a restart inside the first window moves it on; start 0 watches everything
+    np.testing.assert_array_equal(pr._core.monitor_watched(6, 3, [1]), [False] * 4 + [True] * 2)
+    np.testing.assert_array_equal(pr._core.monitor_watched(4, 0), [True] * 4)
+    assert pr._core.monitor_watched(0, 2).shape == (0,)
+    # the online monitor counts exactly these samples
+    det = fdi.Detector(ctrl, "glr").calibrate(fault_free, false_alarm_rate=0.1)
+    settings = det.monitor_settings(TS)
+    core = ctrl.to_core(TS)
+    y0 = np.array([0.0, 0.0, 0.0])
+    core.reset(y0)
+    settings.install(core)
+    n, restarts, online = settings.start_sample + 40, [7, settings.start_sample + 30], []
+    for k in range(n):
+        if k in restarts:
+            core.restart_monitor()
+        core.step(y0)
+        online.append(k >= core.monitor["watch_from"])
+    watched = det._watched_samples(n, TS, restarts)
+    assert watched.sum() == 23  # start + 7 .. start + 29
+    np.testing.assert_array_equal(watched, online)
+    for bad, match in [((-1, 0), "samples must be >= 0"), ((5, -1), "start_sample must be >= 0"),
+                       ((5, 0, [3, 2]), "restarts must be increasing")]:
+        with pytest.raises(ValueError, match=match):
+            pr._core.monitor_watched(*bad)
+
+
 def test_calibration_from_scenarios_equals_calibration_from_results(ctrl, fault_free):
     plants = spread(np.random.default_rng(7), 40)
     scen = [Scenario(p, ctrl, disturbance=D, sample_time=TS) for p in plants]

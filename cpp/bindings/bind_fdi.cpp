@@ -40,6 +40,14 @@ void bind_fdi(py::module_& m) {
       "sample, 0: none) from start_sample on, the monitor restarted before the samples in restarts, as the online "
       "monitor filters them (the columns it does not watch as they are).");
   m.def(
+      "monitor_watched",
+      [](long samples, long start_sample, const std::vector<long>& restarts) {
+        return monitor_watched(samples, start_sample, restarts);
+      },
+      py::arg("samples"), py::arg("start_sample"), py::arg("restarts") = std::vector<long>(),
+      "Which of `samples` samples the monitor watches (a bool per sample), by its own rule: from start_sample on, "
+      "and after a restart before sample k (restarts, increasing) from k + start_sample on.");
+  m.def(
       "notch_section",
       [](double theta, double quality) {
         MonitorSettings<1> probe;  // the monitor's own checks of a notch frequency and its Q

@@ -7,7 +7,7 @@ import functools
 import numpy
 import numpy.typing
 import typing
-__all__: list[str] = ['BatchLibrary', 'Controller', 'ControllerType', 'InputIntegrators', 'MAX_GLR_WINDOW', 'MAX_NOTCHES', 'Model', 'ModelLibrary', 'Signal', 'Table', 'ThreeMassChain', 'ThreeMassChainLuenbergerController', 'ThreeMassChainPIController', 'chain_observer_derivative', 'chain_observer_update', 'default_lane_width', 'lane_isa', 'max_lane_width', 'monitor_filter', 'monitor_statistics', 'notch_section', 'simulate', 'simulate_batch', 'simulate_batch_with', 'simulate_open_loop', 'three_mass_chain_batch']
+__all__: list[str] = ['BatchLibrary', 'Controller', 'ControllerType', 'InputIntegrators', 'MAX_GLR_WINDOW', 'MAX_NOTCHES', 'Model', 'ModelLibrary', 'Signal', 'Table', 'ThreeMassChain', 'ThreeMassChainLuenbergerController', 'ThreeMassChainPIController', 'chain_observer_derivative', 'chain_observer_update', 'default_lane_width', 'lane_isa', 'max_lane_width', 'monitor_filter', 'monitor_statistics', 'monitor_watched', 'notch_section', 'simulate', 'simulate_batch', 'simulate_batch_with', 'simulate_open_loop', 'three_mass_chain_batch']
 class Table:
     def __call__(self, t: typing.SupportsFloat | typing.SupportsIndex) -> float:
         ...
@@ -399,6 +399,10 @@ def monitor_filter(residuals: typing.Annotated[numpy.typing.ArrayLike, numpy.flo
 def monitor_statistics(residuals: typing.Annotated[numpy.typing.ArrayLike, numpy.float64, "[m, n]"], mean: typing.Annotated[numpy.typing.ArrayLike, numpy.float64, "[m, 1]"], scale: typing.Annotated[numpy.typing.ArrayLike, numpy.float64, "[m, 1]"], kind: typing.SupportsInt | typing.SupportsIndex, drift: typing.SupportsFloat | typing.SupportsIndex, window: typing.SupportsInt | typing.SupportsIndex, start_sample: typing.SupportsInt | typing.SupportsIndex, notch: typing.Annotated[numpy.typing.ArrayLike, numpy.float64, "[m, n]"] = ..., notch_quality: typing.SupportsFloat | typing.SupportsIndex = 1.0, baseline_samples: typing.SupportsInt | typing.SupportsIndex = 0, baseline_memory: typing.SupportsFloat | typing.SupportsIndex = 0.0, restarts: collections.abc.Sequence[typing.SupportsInt | typing.SupportsIndex] = []) -> typing.Annotated[numpy.typing.NDArray[numpy.float64], "[m, n]"]:
     """
     Detector statistics of a residual sequence (rows: channels, columns: samples), as the online monitor computes them: the notch stage (per channel the frequencies in radians per sample, 0: none) and the detector from start_sample; with baseline_samples > 0 the baseline learned in the run over that many samples, those frequencies its sinusoids, instead of the notch stage and mean/scale (baseline_memory > 0: an adapting baseline of that memory in samples, baseline_samples its warm-up); the monitor restarted before the samples in restarts (increasing: the reference changes).
+    """
+def monitor_watched(samples: typing.SupportsInt | typing.SupportsIndex, start_sample: typing.SupportsInt | typing.SupportsIndex, restarts: collections.abc.Sequence[typing.SupportsInt | typing.SupportsIndex] = []) -> typing.Annotated[numpy.typing.NDArray[numpy.bool_], "[m, 1]"]:
+    """
+    Which of `samples` samples the monitor watches (a bool per sample), by its own rule: from start_sample on, and after a restart before sample k (restarts, increasing) from k + start_sample on.
     """
 def notch_section(theta: typing.SupportsFloat | typing.SupportsIndex, quality: typing.SupportsFloat | typing.SupportsIndex) -> tuple[list[float], list[float]]:
     """

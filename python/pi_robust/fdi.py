@@ -629,12 +629,9 @@ class Detector:
 
     def _watched_samples(self, samples: int, period: float, restarts: Sequence[int]) -> np.ndarray:
         """Which of `samples` samples the monitor watches: from the settling time on, and after
-        each restart (a reference change) again only from the settling time after it."""
-        start = self._start_sample(period)
-        watch_from = np.full(samples, start)
-        for k in restarts:
-            watch_from[k:] = k + start
-        return np.arange(samples) >= watch_from
+        each restart (a reference change) again only from the settling time after it (the C++
+        monitor's own rule, _core.monitor_watched)."""
+        return _core.monitor_watched(samples, self._start_sample(period), list(restarts))
 
     def _step_test(self, row: np.ndarray, k: int, restarts: Sequence[int], period: float) -> float:
         """The step test (SENSOR_STEP_FRACTION) of one residual row, sampled every `period`, at

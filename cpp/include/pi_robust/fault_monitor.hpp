@@ -593,6 +593,24 @@ void replay_channel(const Eigen::MatrixXd& residuals, Eigen::Index i, const Moni
 }
 }  // namespace detail
 
+/// Which of `samples` samples the monitor watches, by its own rule (FaultMonitor::update and
+/// restart, replayed): from `start_sample` on, and after a restart before sample k (`restarts`,
+/// increasing) again only from k + start_sample on. What the offline statistics and the
+/// calibration treat as watched. Allocates; throws std::invalid_argument for a negative
+/// `samples` or `start_sample` or restarts that are not increasing indices >= 0.
+inline Eigen::Array<bool, Eigen::Dynamic, 1> monitor_watched(long samples, long start_sample,
+                                                              const std::vector<long>& restarts = {}) {
+  if (samples < 0) throw std::invalid_argument("samples must be >= 0, got " + std::to_string(samples));
+  detail::check_restarts(restarts);
+  MonitorSettings<1> s;
+  s.start_sample = start_sample;  // checked by configure
+  Eigen::Array<bool, Eigen::Dynamic, 1> out(samples);
+  const Eigen::MatrixXd missing = Eigen::MatrixXd::Constant(1, samples, std::numeric_limits<double>::quiet_NaN());
+  detail::replay_channel(missing, 0, s, restarts,
+                         [&](Eigen::Index k, const FaultMonitor<1>&, bool watched) { out(k) = watched; });
+  return out;
+}
+
 /// The residuals after the notch stage (rows: channels, columns: samples), offline, by
 /// FaultMonitor::update itself: each row through the cascade of its row of `notch` (radians per
 /// sample, 0: no section) from column `start_sample` on, the monitor restarted before the
