@@ -68,10 +68,10 @@ def test_a_build_in_another_namespace_per_model_build():
 def test_the_loops_parts_as_two_translation_units():
     """A loops part is a library of one observer kind: "loops" (the PI-observers, with the model
     and both closed loops; what a run with a fault monitor, step(), the open loop and design files
-    need from its second library, "loops_deferred", one unit) and "loops_luenberger" (the classical
-    kind, whole). With two compilers, two sources of each of the first two: the first holds the
-    model, the controller's methods and the export, declaring the closed loops (continuous and
-    sampled) extern; the second instantiates exactly those."""
+    need from its second library, "loops_deferred") and "loops_luenberger" (the classical kind,
+    whole). With two compilers, two sources of each: the first holds the model, the controller's
+    methods and the export, declaring the closed loops (continuous and sampled) extern; the second
+    instantiates exactly those (the second library's: the monitor's and the design files')."""
     system = systems.magnetic_levitation()
     header = codegen.generate_header(system)
     model = "pi_robust::generated::MagneticLevitation"
@@ -95,20 +95,31 @@ def test_the_loops_parts_as_two_translation_units():
     assert f"PI_ROBUST_ERASED_DEFERRED_HERE({model}, pi_robust::LuenbergerObservers)" in luenberger
     assert f"PI_ROBUST_ERASED_DEFERRED_MODEL_HERE({model})" in luenberger and "set_deferred_provider" not in luenberger
     assert "pi_robust_deferred_library()" in deferred and "LibraryOf" not in deferred and "LOOPS" not in deferred
-    for part in ("batch_pi", "loops_deferred"):
-        with pytest.raises(ValueError, match="unit must be 'whole', or 'first'/'second' for loops or loops_luenberger"):
-            codegen._module_source(system, header, "m", part, unit="first")
+    # the second library in two units too: the export, step() and the open loop; then the monitor's
+    # setting, view and residuals and the design files, declared extern in the first
+    d_first, d_second = (codegen._module_source(system, header, "m", "loops_deferred", unit=u)
+                         for u in ("first", "second"))
+    assert "pi_robust_deferred_library()" in d_first and "pi_robust_deferred_library" not in d_second
+    assert f"PI_ROBUST_ERASED_EXTERN_DEFERRED({model}, pi_robust::PiObservers)" in d_first
+    assert f"PI_ROBUST_ERASED_DEFERRED_UNIT({model}, pi_robust::PiObservers)" in d_second
+    assert "EXTERN_DEFERRED" not in deferred and "DEFERRED_UNIT" not in deferred
+    with pytest.raises(ValueError, match="unit must be 'whole', or 'first'/'second' for loops or loops_deferred or "
+                                         "loops_luenberger"):
+        codegen._module_source(system, header, "m", "batch_pi", unit="first")
     # what the first unit declares extern is what the second instantiates: one signature
     own, bindings = codegen._own_headers()
     text = (bindings / "erased.hpp").read_text()
-    extern = text[text.index("#define PI_ROBUST_ERASED_EXTERN_LOOPS(M, Obs)"):]
-    extern = extern[:extern.index("#define", 10)]
-    unit = text[text.index("#define PI_ROBUST_ERASED_LOOPS_UNIT(M, Obs)"):].split("\n\n")[0]
 
     def signatures(macro):
         return " ".join(macro.replace("\\", " ").replace("extern template", "template").split()[3:])
 
+    extern = text[text.index("#define PI_ROBUST_ERASED_EXTERN_LOOPS(M, Obs)"):]
+    extern = extern[:extern.index("#define", 10)]
+    unit = text[text.index("#define PI_ROBUST_ERASED_LOOPS_UNIT(M, Obs)"):].split("\n\n")[0]
     assert extern.count("extern template") == 2 and signatures(extern) == signatures(unit)
+    extern, unit = (text[text.index(f"#define PI_ROBUST_ERASED_{m}(M, Obs)"):].split("\n")[0]
+                    for m in ("EXTERN_DEFERRED", "DEFERRED_UNIT"))
+    assert extern.count("extern template") == 1 and signatures(extern) == signatures(unit)
 
 
 def test_the_first_build_leaves_the_rest_to_a_second_library_built_when_needed(tmp_path, monkeypatch):

@@ -364,6 +364,16 @@ struct Deferred {
   static C load_design(const std::string& path, const M& model) { return load_controller<M, Obs>(path, model); }
 };
 
+template <class M, class Obs>
+struct DeferredTable;
+/// The fault monitor's setting, view and residuals and the design files of `table`: what the
+/// second translation unit of a two-unit second library instantiates
+/// (PI_ROBUST_ERASED_DEFERRED_UNIT; its first unit, the library's entry with step() and the open
+/// loop, declares this extern: PI_ROBUST_ERASED_EXTERN_DEFERRED). Split so because the 3-state
+/// chain's second library took 4.7-5.5 s as one unit, its halves 3.4-4.2 s, each alone (bench/README.md).
+template <class M, class Obs>
+void fill_deferred_monitor_and_design(DeferredTable<M, Obs>& table);
+
 /// Deferred<M, Obs>'s functions, where the library that calls them finds them.
 template <class M, class Obs>
 struct DeferredTable {
@@ -373,10 +383,21 @@ struct DeferredTable {
   decltype(&Deferred<M, Obs>::residual) residual = nullptr;
   decltype(&Deferred<M, Obs>::load_design) load_design = nullptr;
   static DeferredTable here() {
-    using D = Deferred<M, Obs>;
-    return DeferredTable{&D::step, &D::set_monitor, &D::monitor, &D::residual, &D::load_design};
+    DeferredTable t;
+    t.step = &Deferred<M, Obs>::step;
+    fill_deferred_monitor_and_design(t);
+    return t;
   }
 };
+
+template <class M, class Obs>
+void fill_deferred_monitor_and_design(DeferredTable<M, Obs>& table) {
+  using D = Deferred<M, Obs>;
+  table.set_monitor = &D::set_monitor;
+  table.monitor = &D::monitor;
+  table.residual = &D::residual;
+  table.load_design = &D::load_design;
+}
 
 /// The model's deferred operation: the open loop.
 template <class M>
@@ -741,6 +762,14 @@ struct LibraryOf {
 #define PI_ROBUST_ERASED_LOOPS_UNIT(M, Obs)                   \
   template PI_ROBUST_ERASED_CONTINUOUS_SIGNATURE(M, Obs);     \
   template PI_ROBUST_ERASED_SAMPLED_SIGNATURE(M, Obs);
+
+/// A second library as two translation units: the first (its entry, step(), the open loop)
+/// declares what the second instantiates (the monitor's setting, view and residuals, the design
+/// files).
+#define PI_ROBUST_ERASED_DEFERRED_MONITOR_SIGNATURE(M, Obs) \
+  void pi_robust::erased::fill_deferred_monitor_and_design<M, Obs>(pi_robust::erased::DeferredTable<M, Obs>&)
+#define PI_ROBUST_ERASED_EXTERN_DEFERRED(M, Obs) extern template PI_ROBUST_ERASED_DEFERRED_MONITOR_SIGNATURE(M, Obs);
+#define PI_ROBUST_ERASED_DEFERRED_UNIT(M, Obs) template PI_ROBUST_ERASED_DEFERRED_MONITOR_SIGNATURE(M, Obs);
 
 /// Where a library finds the deferred operations (Deferred) of model M and observer kind Obs,
 /// before LibraryOf<M, ...> is used: in itself (HERE; MODEL_HERE for the model's, once per
