@@ -283,7 +283,7 @@ def test_a_header_change_rebuilds_only_the_parts_that_include_it(tmp_path):
     assert last["loops"] != after["loops"] and last["batch_pi"] != after["batch_pi"]
 
 
-def test_the_disturbance_estimate_is_solved_by_loops_where_the_rank_allows():
+def test_the_disturbance_estimate_is_solved_by_loops_where_the_rank_allows(monkeypatch):
     """Eigen's complete orthogonal decomposition costs about 7 s of compile time per unit, so
     generated code solves eta = M E d by pi_robust::least_squares (full column rank),
     min_norm_solve (fewer rows, full row rank) or as zero (M E = 0), after taking out rows and
@@ -299,6 +299,17 @@ def test_the_disturbance_estimate_is_solved_by_loops_where_the_rank_allows():
     # zero rows and columns out first: [[1], [2]] (rank 1, least squares)
     assert codegen._solve_kind(sp.Matrix([[1, 0, 0], [2, 0, 0]])) == ("least_squares", [0, 1], [0])
     assert codegen._solve_kind(sp.Matrix([[1, 0, x], [0, 0, 0], [2, 0, 2 * x]]))[0] == "decomposition"
+    # an entry zero only after simplification is zero: [[1, 0], [2, 0]] once sin^2 + cos^2 - 1 is
+    assert codegen._solve_kind(sp.Matrix([[1, sp.sin(x) ** 2 + sp.cos(x) ** 2 - 1], [2, 0]])) == \
+        ("least_squares", [0, 1], [0])
+    # an entry off zero at the random point needs no simplify; one near zero there still gets it
+    calls = []
+    real_simplify = sp.simplify
+    monkeypatch.setattr(codegen.sp, "simplify", lambda e: calls.append(e) or real_simplify(e))
+    assert not codegen._identically_zero(a * sp.exp(x) - b) and calls == []
+    assert not codegen._identically_zero(1e-30 * a) and len(calls) == 1
+    assert codegen._identically_zero(sp.sin(x) ** 2 + sp.cos(x) ** 2 - 1) and len(calls) == 2
+    assert not codegen._identically_zero(1 / (x - 1) - 1 / (x - 1) + sp.sqrt(-a)) and len(calls) == 2
     general = codegen.generate_header(systems.field_controlled_dc_motor())
     assert "d = least_squares<NY, ND>(ME, eta);" in general and "completeOrthogonal" not in general
     zero = codegen.generate_header(systems.magnetic_levitation())

@@ -38,6 +38,7 @@ import sympy as sp
 from sympy.printing.cxx import CXX17CodePrinter
 
 from . import _core
+from ._cache import cache_dir
 from ._validation import integer, real, vector
 
 __all__ = ["CompilationError", "CompiledModel", "build_jobs", "compile_system", "generate_header", "include_dirs",
@@ -282,6 +283,26 @@ def model_items(system, config: dict) -> dict:
     return _mechanical_items(system, config["mechanical"])
 
 
+def _identically_zero(expr) -> bool:
+    """Whether `expr` is identically zero (in the states and parameters): sympy's simplify decides,
+    unless the expression is off zero at a random point (seeded; evaluated to 30 digits), which
+    shows it is not without simplify (the quadrotor's 4 x 5 disturbance matrix took 20 simplify
+    calls, about 2 s; its 13 zero entries are 0 as written, its 7 others off zero at the point)."""
+    expr = sp.sympify(expr)
+    if expr == 0:
+        return True
+    symbols = sorted(expr.free_symbols, key=str)
+    rng = np.random.default_rng(285)
+    point = {sym: sp.Rational(int(v), 1000) for sym, v in zip(symbols, rng.integers(300, 1700, len(symbols)))}
+    try:
+        value = complex(expr.evalf(30, subs=point))
+    except (TypeError, ValueError, ZeroDivisionError):
+        value = complex("nan")
+    if np.isfinite(value) and abs(value) > 1e-12:
+        return False
+    return sp.simplify(expr) == 0
+
+
 def _solve_kind(matrix: sp.Matrix) -> Tuple[str, List[int], List[int]]:
     """How generated code solves ``matrix x = b`` for the disturbance estimate (least squares, the
     minimum-norm solution where it is underdetermined), as (kind, rows, cols): the rows and the
@@ -294,7 +315,7 @@ def _solve_kind(matrix: sp.Matrix) -> Tuple[str, List[int], List[int]]:
     about 7 s of compile time). The rank is checked numerically at two random points (seeded) of
     the states and parameters."""
     n_rows, n_cols = matrix.shape
-    nonzero = [[sp.simplify(matrix[i, k]) != 0 for k in range(n_cols)] for i in range(n_rows)]
+    nonzero = [[not _identically_zero(matrix[i, k]) for k in range(n_cols)] for i in range(n_rows)]
     rows = [i for i in range(n_rows) if any(nonzero[i])]
     cols = [k for k in range(n_cols) if any(nonzero[i][k] for i in range(n_rows))]
     if not rows:
@@ -1137,14 +1158,6 @@ def _lane_flags() -> List[str]:
     (the whole batch part, both observer kinds at one width, took 48-49 s here); its file name
     holds it, so a cache shared by machines with other vector units builds again."""
     return [f"-DPI_ROBUST_LANE_WIDTH={int(_core.default_lane_width())}"]
-
-
-def cache_dir(path=None) -> Path:
-    """Where builds are cached: `path`, else $PI_ROBUST_CACHE_DIR, else ~/.cache/pi_robust."""
-    if path is not None:
-        return Path(path)
-    env = os.environ.get("PI_ROBUST_CACHE_DIR")
-    return Path(env) if env else Path.home() / ".cache" / "pi_robust"
 
 
 def compile_system(system, *, measured_states=None, reconstruction: str = "auto", structure: str = "auto",

@@ -33,6 +33,8 @@ from typing import Dict, Mapping, Optional, Sequence, Tuple
 import numpy as np
 import sympy as sp
 
+from ._cache import simplified
+
 __all__ = [
     "ControlAffineSystem",
     "DynamicExtension",
@@ -481,7 +483,7 @@ class ControlAffineSystem:
     def _analysis(self):
         """(relative degrees, Gamma simplified, alpha, the output chains), parameters symbolic."""
         degrees, rows, alphas, chains = self._structure
-        return degrees, sp.Matrix([[sp.simplify(e) for e in row] for row in rows]), alphas, chains
+        return degrees, sp.Matrix([[simplified(e) for e in row] for row in rows]), alphas, chains
 
     @cached_property
     def _structure(self):
