@@ -334,7 +334,7 @@ def test_the_watched_samples_are_the_monitors_own_rule(ctrl, fault_free):
     np.testing.assert_array_equal(pr._core.monitor_watched(6, 3, [1]), [False] * 4 + [True] * 2)
     np.testing.assert_array_equal(pr._core.monitor_watched(4, 0), [True] * 4)
     assert pr._core.monitor_watched(0, 2).shape == (0,)
-    # the online monitor counts exactly these samples
+    # the online monitor watches exactly these samples
     det = fdi.Detector(ctrl, "glr").calibrate(fault_free, false_alarm_rate=0.1)
     settings = det.monitor_settings(TS)
     core = ctrl.to_core(TS)
