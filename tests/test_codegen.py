@@ -303,13 +303,15 @@ def test_the_disturbance_estimate_is_solved_by_loops_where_the_rank_allows(monke
     assert codegen._solve_kind(sp.Matrix([[1, sp.sin(x) ** 2 + sp.cos(x) ** 2 - 1], [2, 0]])) == \
         ("least_squares", [0, 1], [0])
     # an entry off zero at the random point needs no simplify; one near zero there still gets it
+    from pi_robust.symbolic import identically_zero
+
     calls = []
     real_simplify = sp.simplify
     monkeypatch.setattr(codegen.sp, "simplify", lambda e: calls.append(e) or real_simplify(e))
-    assert not codegen._identically_zero(a * sp.exp(x) - b) and calls == []
-    assert not codegen._identically_zero(1e-30 * a) and len(calls) == 1
-    assert codegen._identically_zero(sp.sin(x) ** 2 + sp.cos(x) ** 2 - 1) and len(calls) == 2
-    assert not codegen._identically_zero(1 / (x - 1) - 1 / (x - 1) + sp.sqrt(-a)) and len(calls) == 2
+    assert not identically_zero(a * sp.exp(x) - b) and calls == []
+    assert not identically_zero(1e-30 * a) and len(calls) == 1
+    assert identically_zero(sp.sin(x) ** 2 + sp.cos(x) ** 2 - 1) and len(calls) == 2
+    assert not identically_zero(1 / (x - 1) - 1 / (x - 1) + sp.sqrt(-a)) and len(calls) == 2
     general = codegen.generate_header(systems.field_controlled_dc_motor())
     assert "d = least_squares<NY, ND>(ME, eta);" in general and "completeOrthogonal" not in general
     zero = codegen.generate_header(systems.magnetic_levitation())

@@ -424,33 +424,33 @@ def test_the_unicycle_heading_is_reconstructed_by_atan2_on_the_whole_circle():
 
 
 def test_simplifications_are_kept_in_the_cache_and_used_only_when_they_read_back(tmp_path, monkeypatch):
-    """_cache.simplified (the decoupling matrix of every compile): sympy's simplify once per
+    """symbolic.simplified (the decoupling matrix of every compile): sympy's simplify once per
     expression, kept in the cache; a kept result is read back instead of simplifying again, and
     one that does not read back as stored or has another value is computed again; a cache that
     cannot be written still gives the result."""
-    from pi_robust import _cache
+    from pi_robust import symbolic
 
     monkeypatch.setenv("PI_ROBUST_CACHE_DIR", str(tmp_path))
     x, m = sp.Symbol("x", real=True), sp.Symbol("m", positive=True)
     expr = (sp.sin(x) ** 2 + sp.cos(x) ** 2) * m / (m * x)
     want = sp.simplify(expr)
     assert want == 1 / x
-    assert _cache.simplified(expr) == want
+    assert symbolic.simplified(expr) == want
     (entry,) = (tmp_path / "simplify").glob("*.txt")
     assert entry.read_text() == sp.srepr(want)
     with monkeypatch.context() as mp:
-        mp.setattr(_cache.sp, "simplify", lambda e: pytest.fail("simplify called for a kept expression"))
-        kept = _cache.simplified(expr)
+        mp.setattr(symbolic.sp, "simplify", lambda e: pytest.fail("simplify called for a kept expression"))
+        kept = symbolic.simplified(expr)
     assert kept == want and kept.free_symbols == {x} and kept.free_symbols.pop().is_real
     for bad in ("Pow(Symbol('x', real=True), Integer(-1)", "Integer(3)", "Symbol('x')**(-1)"):
         entry.write_text(bad)  # cut short; another value; the same value printed otherwise (reads back differently)
-        assert _cache.simplified(expr) == want and entry.read_text() == sp.srepr(want)
+        assert symbolic.simplified(expr) == want and entry.read_text() == sp.srepr(want)
     # a cache that cannot be written (its path a file): computed, nothing raised
     blocked = tmp_path / "file"
     blocked.write_text("")
     monkeypatch.setenv("PI_ROBUST_CACHE_DIR", str(blocked))
-    assert _cache.simplified(expr) == want
+    assert symbolic.simplified(expr) == want
     # Dummy symbols do not read back as themselves: simplified each time, nothing kept
     monkeypatch.setenv("PI_ROBUST_CACHE_DIR", str(tmp_path / "other"))
     d = sp.Dummy("d")
-    assert _cache.simplified(sp.sin(d) ** 2 + sp.cos(d) ** 2) == 1 and not (tmp_path / "other").exists()
+    assert symbolic.simplified(sp.sin(d) ** 2 + sp.cos(d) ** 2) == 1 and not (tmp_path / "other").exists()

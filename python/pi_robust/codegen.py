@@ -40,6 +40,7 @@ from sympy.printing.cxx import CXX17CodePrinter
 from . import _core
 from ._cache import cache_dir
 from ._validation import integer, real, vector
+from .symbolic import identically_zero
 
 __all__ = ["CompilationError", "CompiledModel", "build_jobs", "compile_system", "generate_header", "include_dirs",
            "model_items"]
@@ -283,26 +284,6 @@ def model_items(system, config: dict) -> dict:
     return _mechanical_items(system, config["mechanical"])
 
 
-def _identically_zero(expr) -> bool:
-    """Whether `expr` is identically zero (in the states and parameters): sympy's simplify decides,
-    unless the expression is off zero at a random point (seeded; evaluated to 30 digits), which
-    shows it is not without simplify (the quadrotor's 4 x 5 disturbance matrix took 20 simplify
-    calls, about 2 s; its 13 zero entries are 0 as written, its 7 others off zero at the point)."""
-    expr = sp.sympify(expr)
-    if expr == 0:
-        return True
-    symbols = sorted(expr.free_symbols, key=str)
-    rng = np.random.default_rng(285)
-    point = {sym: sp.Rational(int(v), 1000) for sym, v in zip(symbols, rng.integers(300, 1700, len(symbols)))}
-    try:
-        value = complex(expr.evalf(30, subs=point))
-    except (TypeError, ValueError, ZeroDivisionError):
-        value = complex("nan")
-    if np.isfinite(value) and abs(value) > 1e-12:
-        return False
-    return sp.simplify(expr) == 0
-
-
 def _solve_kind(matrix: sp.Matrix) -> Tuple[str, List[int], List[int]]:
     """How generated code solves ``matrix x = b`` for the disturbance estimate (least squares, the
     minimum-norm solution where it is underdetermined), as (kind, rows, cols): the rows and the
@@ -315,7 +296,7 @@ def _solve_kind(matrix: sp.Matrix) -> Tuple[str, List[int], List[int]]:
     about 7 s of compile time). The rank is checked numerically at two random points (seeded) of
     the states and parameters."""
     n_rows, n_cols = matrix.shape
-    nonzero = [[not _identically_zero(matrix[i, k]) for k in range(n_cols)] for i in range(n_rows)]
+    nonzero = [[not identically_zero(matrix[i, k]) for k in range(n_cols)] for i in range(n_rows)]
     rows = [i for i in range(n_rows) if any(nonzero[i])]
     cols = [k for k in range(n_cols) if any(nonzero[i][k] for i in range(n_rows))]
     if not rows:

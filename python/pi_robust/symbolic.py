@@ -26,6 +26,7 @@ Matrix([[0.5]])
 from __future__ import annotations
 
 import dataclasses
+import hashlib
 import numbers
 from functools import cached_property
 from typing import Dict, Mapping, Optional, Sequence, Tuple
@@ -33,7 +34,8 @@ from typing import Dict, Mapping, Optional, Sequence, Tuple
 import numpy as np
 import sympy as sp
 
-from ._cache import simplified
+from ._cache import cache_dir
+from ._validation import write_atomic
 
 __all__ = [
     "ControlAffineSystem",
@@ -46,6 +48,79 @@ __all__ = [
 ]
 
 _ZERO_TOL = 1e-10  # |value| / scale under which a numerically evaluated Lie derivative counts as 0
+
+
+def _value_at_random_point(expr, digits: int = 30, symbols=None) -> complex:
+    """`expr` at a seeded random point of `symbols` (default its free symbols; each a rational in
+    [0.3, 1.7), the same point for the same symbols), evaluated to `digits` digits; NaN where it
+    cannot be evaluated there."""
+    expr = sp.sympify(expr)
+    symbols = sorted(expr.free_symbols if symbols is None else symbols, key=str)
+    rng = np.random.default_rng(285)
+    point = {sym: sp.Rational(int(v), 1000) for sym, v in zip(symbols, rng.integers(300, 1700, len(symbols)))}
+    try:
+        return complex(expr.evalf(digits, subs=point))
+    except (TypeError, ValueError, ZeroDivisionError):
+        return complex("nan")
+
+
+def identically_zero(expr) -> bool:
+    """Whether `expr` is identically zero (in the states and parameters): sympy's simplify decides,
+    unless the expression is off zero at a random point (:func:`_value_at_random_point`), which
+    shows it is not without simplify (the quadrotor's 4 x 5 disturbance matrix took 20 simplify
+    calls, about 2 s; its 13 zero entries are 0 as written, its 7 others off zero at the point)."""
+    expr = sp.sympify(expr)
+    if expr == 0:
+        return True
+    value = _value_at_random_point(expr)
+    if np.isfinite(value) and abs(value) > 1e-12:
+        return False
+    return sp.simplify(expr) == 0
+
+
+def simplified(expr) -> sp.Expr:
+    """``sympy.simplify(expr)``, computed once per expression and sympy version and kept in the
+    model cache's ``simplify`` folder (:func:`pi_robust._cache.cache_dir`; a file per expression,
+    named by the hash of the version and ``srepr(expr)``, holding ``srepr`` of the result, written
+    atomically): a compile of a system whose libraries are cached produces its header again to
+    find them, and the decoupling matrix's simplification was the largest part of that (the
+    quadrotor's cached compile 2.2 s, 1.0 s with it kept: bench/README.md). A kept result is used
+    only if it reads back as an expression that prints exactly as stored and has the value of
+    `expr` at a random point (where both can be evaluated there); an entry that does not, or
+    cannot be read, is computed again, and a cache that cannot be written only costs the time.
+    Expressions with ``Dummy`` symbols (which do not read back as themselves) are simplified
+    each time."""
+    expr = sp.sympify(expr)
+    if expr.atoms(sp.Dummy):
+        return sp.simplify(expr)
+    text = sp.srepr(expr)
+    key = hashlib.sha256(f"sympy {sp.__version__}\n{text}".encode()).hexdigest()[:32]
+    path = cache_dir() / "simplify" / f"{key}.txt"
+    try:
+        stored = path.read_text(encoding="utf-8")
+        out = sp.sympify(stored)
+        if sp.srepr(out) == stored and _same_value(expr, out):
+            return out
+    except (OSError, UnicodeDecodeError, ValueError, TypeError, SyntaxError, AttributeError, NameError,
+            sp.SympifyError):
+        pass
+    out = sp.simplify(expr)
+    try:
+        path.parent.mkdir(parents=True, exist_ok=True)
+        write_atomic(path, lambda fh: fh.write(sp.srepr(out)), binary=False)
+    except OSError:
+        pass
+    return out
+
+
+def _same_value(expr, out) -> bool:
+    """Whether `out` has the value of `expr` at a random point of the symbols of both (20 digits,
+    to 1e-9 relative), or either cannot be evaluated there (no evidence against it)."""
+    symbols = expr.free_symbols | out.free_symbols
+    a, b = (_value_at_random_point(e, 20, symbols) for e in (expr, out))
+    if not (np.isfinite(a) and np.isfinite(b)):
+        return True
+    return abs(a - b) <= 1e-9 * max(1.0, abs(a), abs(b))
 
 
 def _bounded_away_from_zero(expr: sp.Expr, states) -> bool:
