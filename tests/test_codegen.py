@@ -307,7 +307,7 @@ def test_the_disturbance_estimate_is_solved_by_loops_where_the_rank_allows(monke
 
     calls = []
     real_simplify = sp.simplify
-    monkeypatch.setattr(codegen.sp, "simplify", lambda e: calls.append(e) or real_simplify(e))
+    monkeypatch.setattr(sp, "simplify", lambda e: calls.append(e) or real_simplify(e))
     assert not identically_zero(a * sp.exp(x) - b) and calls == []
     assert not identically_zero(1e-30 * a) and len(calls) == 1
     assert identically_zero(sp.sin(x) ** 2 + sp.cos(x) ** 2 - 1) and len(calls) == 2
