@@ -72,16 +72,22 @@ def _factories():
 
 
 def _build_all(quiet: bool, announce=None) -> dict:
-    """Every model of _factories (and the batch parts of BATCHED, then the PI-observer libraries'
-    second parts and the Luenberger parts of all), two builds at a time;
+    """Every model of _factories (then the built-in model's batch libraries and the batch parts of
+    BATCHED, then the PI-observer libraries' second parts and the Luenberger parts of all), two
+    builds at a time;
     `announce(name)` is called as each model's build ends (done or failed)."""
     with ThreadPoolExecutor(max_workers=max(1, os.cpu_count() or 1)) as pool:
         futures = {name: pool.submit(f, quiet=quiet) for name, f in _factories().items()}
         if announce is not None:
             for name, fut in futures.items():
                 fut.add_done_callback(lambda _, name=name: announce(name))
-        batches = [pool.submit(lambda fut=futures[name], kinds=kinds: fut.result().prepare_batch(kinds))
-                   for name, kinds in BATCHED.items()]
+        # the built-in model's batch libraries (pip install does not build them; test_batch, test_lanes,
+        # test_fdi and others batch both kinds)
+        from pi_robust import codegen
+
+        batches = [pool.submit(codegen.builtin_batch, kind, quiet=quiet) for kind in ("pi", "luenberger")]
+        batches += [pool.submit(lambda fut=futures[name], kinds=kinds: fut.result().prepare_batch(kinds))
+                    for name, kinds in BATCHED.items()]
         # then the PI-observer libraries' second parts and the Luenberger controllers' parts (built
         # when a test first needs one otherwise: a worker that needs one first builds it, and the
         # pool then finds it built)

@@ -48,6 +48,58 @@ def test_the_batch_is_its_own_part_and_takes_the_loops_types(compiled, monkeypat
         pr._core.simulate_batch_with(batch, [plant._core], [classical], [[]], [[]], [op], [z0], [0], 0.01, 1e-4, 0.0)
 
 
+def test_the_built_in_models_batch_is_a_library_built_when_first_needed(tmp_path, monkeypatch):
+    """pip install compiles no batch: the built-in ThreeMassChain's batch of each observer kind is
+    a library built into the model cache when first needed (codegen.builtin_batch), with all
+    three lane widths, whole (one compiler) or as two translation units (two: the first declares
+    extern the 2- and 4-wide lane loops the second instantiates). Built in two units (here at
+    -O0), it gives what the session's library and the runs alone give, bit for bit, at every
+    width."""
+    with pytest.raises(ValueError, match=r"observer must be one of \['pi', 'luenberger'\], got 'kalman'"):
+        codegen.builtin_batch("kalman")
+    with pytest.raises(ValueError, match="jobs must be an integer >= 1, got 0"):
+        codegen.builtin_batch("pi", jobs=0)
+    blocker = tmp_path / "a_file"
+    blocker.write_text("")
+    with pytest.raises(codegen.CompilationError, match=r"cannot create the model cache .*PI_ROBUST_CACHE_DIR"):
+        codegen.builtin_batch("pi", cache_dir=blocker / "cache")
+    model = "pi_robust::ThreeMassChain"
+    for part, kind in (("batch_pi", "PiObservers"), ("batch_luenberger", "LuenbergerObservers")):
+        whole, first, second = codegen._builtin_batch_sources(part)
+        assert "#include <pi_robust/models/three_mass_chain.hpp>" in whole and "pybind11" not in whole
+        assert f"run_batch<Model, pi_robust::{kind}>" in whole and "pi_robust_batch_library()" in whole
+        assert "NARROW_LANES" not in whole and "PI_ROBUST_LANE_WIDTH" not in whole
+        assert first.replace(f"PI_ROBUST_ERASED_EXTERN_NARROW_LANES({model}, pi_robust::{kind})", "") == whole
+        assert f"PI_ROBUST_ERASED_NARROW_LANES_UNIT({model}, pi_robust::{kind})" in second
+        assert "pi_robust_batch_library" not in second
+    text = (codegen._own_headers()[1] / "erased_batch.hpp").read_text()
+    extern, unit = (text[text.index(f"#define PI_ROBUST_ERASED_{m}(M, Obs)"):].split("\n#define")[0].split("\n\n")[0]
+                    .replace("\\", " ") for m in ("EXTERN_NARROW_LANES", "NARROW_LANES_UNIT"))
+    assert extern.count("extern template") == 2 and " ".join(extern.replace("extern template", "template").split()[2:]) \
+        == " ".join(unit.split()[2:])
+    runs = [Scenario(pr.ThreeMassChain(m=m), pr.paper_controller("pi"), disturbance=[pr.Constant(1.0)] * 3)
+            for m in np.linspace(0.45, 0.55, 9)]
+    settings = dict(t_final=0.05, dt=1e-4, settling_time=0.0, progress=False)
+    session = {lanes: simulate_batch(runs, lanes=lanes, record_every=10, **settings) for lanes in (1, 2, 4, 8)}
+    alone = pr.simulate(runs[4].plant, runs[4].controller, t_final=0.05, dt=1e-4, record_every=10,
+                        disturbance=runs[4].disturbance)
+    np.testing.assert_array_equal(session[1].results[4].x, alone.x)
+    # the session's library is built whole (one compiler per build: conftest); this one in two units
+    monkeypatch.setenv("PI_ROBUST_OPTIMIZATION", "-O0")
+    library = codegen.builtin_batch("pi", cache_dir=tmp_path, jobs=2, quiet=True)
+    (entry,) = tmp_path.glob("*.so")
+    assert entry.name.startswith("_pirobust_threemasschain_batch_pi_")
+    monkeypatch.setattr(codegen, "_header_digest", None)  # loaded once: no second build or hash
+    assert codegen.builtin_batch("pi", cache_dir=tmp_path) is library
+    monkeypatch.setattr(codegen, "builtin_batch", lambda kind: library)  # simulate_batch's library
+    for lanes, expected in session.items():
+        got = simulate_batch(runs, lanes=lanes, record_every=10, **settings)
+        for column in ("max_abs_tracking_error_x1", "max_abs_tracking_error_x3", "max_abs_input_u1"):
+            np.testing.assert_array_equal(got.table[column], expected.table[column])
+        for a, b in zip(got.results, expected.results):
+            np.testing.assert_array_equal(a.x, b.x)
+
+
 def test_a_build_in_another_namespace_per_model_build():
     """The model's C++ types are unique per build (an inline namespace named by the key), so two
     builds of one system (other sensors) can both be loaded with global types."""

@@ -7,7 +7,7 @@ import pytest
 from scipy.linalg import expm
 
 import pi_robust as pr
-from pi_robust import _core
+from pi_robust import _core, codegen
 from pi_robust.design import discretize_observer, extended_chain_matrices, chain_matrices
 
 
@@ -121,8 +121,8 @@ def test_the_sampled_loop_refuses_a_controller_discretized_for_another_sample_ti
     # the batch refuses it before any run starts, naming the run
     z0 = core.initial_observer_state(x0[:3])
     with pytest.raises(ValueError, match=r"run 1: the controller was discretized for a sample time of 0.0002 s"):
-        plant._core_module.simulate_batch([plant._core] * 2, [core] * 2, [dist] * 2, [[], []], [x0] * 2, [z0] * 2,
-                                          [2, 1], 1e-3, 1e-4, 0.0, 0, 1e6, 1)
+        _core.simulate_batch_with(codegen.builtin_batch("pi"), [plant._core] * 2, [core] * 2, [dist] * 2, [[], []],
+                                  [x0] * 2, [z0] * 2, [2, 1], 1e-3, 1e-4, 0.0, 0, 1e6, 1)
     # a discretization given without its sample time is trusted at any rate
     core.set_discretization(*design.discretization(2e-4))
     assert core.sample_time is None and not run(1, 1, 1e6)["diverged"]

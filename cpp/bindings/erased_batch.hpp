@@ -1,8 +1,8 @@
 #pragma once
 // The batch (batch.hpp's simulate_batch, with its lane loops) of one model type and observer kind
-// behind the interface of erased.hpp: a generated model's batch library (one per observer kind,
-// built when a batch first needs it) and the built-in ThreeMassChain's both instantiate
-// run_batch, and _core's bindings call it.
+// behind the interface of erased.hpp: a batch library (one per model and observer kind, built
+// by pi_robust.codegen when a batch first needs it: a generated model's, or the built-in
+// ThreeMassChain's, codegen.builtin_batch) instantiates run_batch, and _core's bindings call it.
 
 #include "erased.hpp"
 
@@ -93,3 +93,17 @@ std::vector<BatchSummary> run_batch(const std::vector<BatchRunSpec>& specs, cons
 }
 
 }  // namespace pi_robust::erased
+
+/// The built-in model's batch library as two translation units, which two compilers build at
+/// once (pi_robust.codegen.builtin_batch): the first (its entry, the runs alone, the 8-wide lane
+/// loops) declares what the second instantiates (the 2- and 4-wide lane loops).
+#define PI_ROBUST_ERASED_LANES_SIGNATURE(M, Obs, W)                                                       \
+  void pi_robust::detail::run_in_lanes<M, Obs, W>(const std::vector<pi_robust::BatchRun<M, Obs>>&,          \
+                                                  const std::vector<std::size_t>&, const pi_robust::BatchOptions&, \
+                                                  std::vector<pi_robust::RunSummary<M>>&)
+#define PI_ROBUST_ERASED_EXTERN_NARROW_LANES(M, Obs)       \
+  extern template PI_ROBUST_ERASED_LANES_SIGNATURE(M, Obs, 2); \
+  extern template PI_ROBUST_ERASED_LANES_SIGNATURE(M, Obs, 4);
+#define PI_ROBUST_ERASED_NARROW_LANES_UNIT(M, Obs)  \
+  template PI_ROBUST_ERASED_LANES_SIGNATURE(M, Obs, 2); \
+  template PI_ROBUST_ERASED_LANES_SIGNATURE(M, Obs, 4);

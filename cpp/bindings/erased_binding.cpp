@@ -1,7 +1,8 @@
 // The Python glue of every model, compiled once: a model, its controllers, the closed loop, the
 // open loop and the batch behind erased.hpp's interface. The built-in ThreeMassChain comes from
 // bind_three_mass_chain.cpp's library, a generated model's from the library pi_robust.codegen
-// builds and loads (ModelLibrary, from the address of its `pi_robust_model_library`).
+// builds and loads (ModelLibrary, from the address of its `pi_robust_model_library`); every
+// model's batch from a batch library codegen builds and loads (BatchLibrary, simulate_batch_with).
 
 #include "common.hpp"
 
@@ -312,7 +313,7 @@ py::dict batch_dict(const BatchLibrary& lib, const std::vector<const AnyModel*>&
 
 }  // namespace
 
-void bind_erased(py::module_& m, const Library& builtin, const BatchLibrary& builtin_batch) {
+void bind_erased(py::module_& m, const Library& builtin) {
   using Vec = Eigen::Ref<const Eigen::VectorXd>;
   using MatRef = Eigen::Ref<const Eigen::MatrixXd>;
 
@@ -533,7 +534,7 @@ void bind_erased(py::module_& m, const Library& builtin, const BatchLibrary& bui
            },
            py::arg("kind"));
 
-  py::class_<BatchLibrary>(m, "BatchLibrary", "A generated model's batch library (pi_robust.codegen loads it).")
+  py::class_<BatchLibrary>(m, "BatchLibrary", "A model's batch library (pi_robust.codegen builds and loads it: a generated model's, the built-in one's).")
       .def(py::init([](std::uintptr_t address) {
              if (address == 0) throw py::value_error("address must be the address of pi_robust_batch_library, got 0");
              auto entry = reinterpret_cast<const BatchLibrary* (*)()>(address);
@@ -612,10 +613,6 @@ void bind_erased(py::module_& m, const Library& builtin, const BatchLibrary& bui
       "in SIMD lanes (0 = the default width, 1 = one at a time; the results are the same). Returns per-run metrics "
       "(rows = runs), per-run error messages (non-empty where the run raised) and, with record_every > 0, each "
       "run's log.");
-  // the built-in model's batch: simulate_batch_with its library, as a generated model's facade does
-  m.attr("three_mass_chain_batch") = py::cast(builtin_batch);
-  m.attr("simulate_batch") =
-      py::module_::import("functools").attr("partial")(m.attr("simulate_batch_with"), m.attr("three_mass_chain_batch"));
 }
 
 }  // namespace pi_robust::bindings

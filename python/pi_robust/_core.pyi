@@ -3,11 +3,10 @@ pi_robust._core: the C++ core (raw bindings; use the pi_robust package instead)
 """
 from __future__ import annotations
 import collections.abc
-import functools
 import numpy
 import numpy.typing
 import typing
-__all__: list[str] = ['BatchLibrary', 'Controller', 'ControllerType', 'InputIntegrators', 'MAX_GLR_WINDOW', 'MAX_NOTCHES', 'Model', 'ModelLibrary', 'Signal', 'Table', 'ThreeMassChain', 'ThreeMassChainLuenbergerController', 'ThreeMassChainPIController', 'chain_observer_derivative', 'chain_observer_update', 'default_lane_width', 'lane_isa', 'max_lane_width', 'monitor_filter', 'monitor_statistics', 'monitor_watched', 'notch_section', 'simulate', 'simulate_batch', 'simulate_batch_with', 'simulate_open_loop', 'three_mass_chain_batch']
+__all__: list[str] = ['BatchLibrary', 'Controller', 'ControllerType', 'InputIntegrators', 'MAX_GLR_WINDOW', 'MAX_NOTCHES', 'Model', 'ModelLibrary', 'Signal', 'Table', 'ThreeMassChain', 'ThreeMassChainLuenbergerController', 'ThreeMassChainPIController', 'chain_observer_derivative', 'chain_observer_update', 'default_lane_width', 'lane_isa', 'max_lane_width', 'monitor_filter', 'monitor_statistics', 'monitor_watched', 'notch_section', 'simulate', 'simulate_batch_with', 'simulate_open_loop']
 class Table:
     def __call__(self, t: typing.SupportsFloat | typing.SupportsIndex) -> float:
         ...
@@ -423,5 +422,3 @@ MAX_NOTCHES: int = 8
 ThreeMassChainLuenbergerController: ControllerType
 ThreeMassChainPIController: ControllerType
 __version__: str = '0.1.0'
-simulate_batch: functools.partial
-three_mass_chain_batch: BatchLibrary

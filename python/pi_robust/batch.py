@@ -27,6 +27,7 @@ True
 
 from __future__ import annotations
 
+import functools
 import math
 import os
 import sys
@@ -38,6 +39,7 @@ from typing import Any, Dict, List, Optional, Sequence
 import numpy as np
 
 from . import _core
+from . import codegen as _codegen
 from . import faults as _faults
 from . import loop as _loop
 from ._validation import integer, multiple_of, real
@@ -218,7 +220,11 @@ def _run_chunk(scenarios: Sequence[Scenario], settings: dict, threads: int, indi
     """
     plant = scenarios[0].plant
     module = getattr(plant, "_core_module", _core)
-    run = getattr(module, "simulate_batch", None)
+    if module is _core:  # the built-in model: its batch library is compiled when a batch first needs it
+        library = _codegen.builtin_batch(scenarios[0].controller.observer)
+        run = functools.partial(_core.simulate_batch_with, library)
+    else:
+        run = getattr(module, "simulate_batch", None)
     if run is None:
         raise TypeError(
             f"simulate_batch: the model {plant!r} has no compiled batch runner (its C++ side "
