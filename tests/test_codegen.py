@@ -100,6 +100,18 @@ def test_the_built_in_models_batch_is_a_library_built_when_first_needed(tmp_path
             np.testing.assert_array_equal(a.x, b.x)
 
 
+def test_the_built_in_models_two_batch_kinds_build_at_once():
+    """One kind's build (its lock held) does not hold up the other kind's."""
+    import threading
+
+    got = []
+    with codegen._BUILTIN_LOCKS["batch_pi"]:
+        other = threading.Thread(target=lambda: got.append(codegen.builtin_batch("luenberger", quiet=True)))
+        other.start()
+        other.join(timeout=300)
+    assert got and isinstance(got[0], pr._core.BatchLibrary)
+
+
 def test_a_build_in_another_namespace_per_model_build():
     """The model's C++ types are unique per build (an inline namespace named by the key), so two
     builds of one system (other sensors) can both be loaded with global types."""

@@ -403,9 +403,18 @@ def simulate_batch(
     RuntimeError
         If a run raised inside the C++ core (e.g. out of memory for its trajectory), naming the
         scenario.
+    pi_robust.codegen.CompilationError
+        If a batch library the scenarios need cannot be built (no C++ compiler, a model cache
+        that cannot be written).
 
     Notes
     -----
+    Every model's batch is a library of its own per observer kind, compiled into the model cache
+    the first time a batch of that model and kind runs (with a progress line on stderr), then
+    reused: a generated model's (:meth:`~pi_robust.codegen.CompiledModel.prepare_batch` builds
+    it earlier) and the built-in ThreeMassChain's (:func:`pi_robust.codegen.builtin_batch`),
+    which ``pip install`` does not compile.
+
     The metrics equal :meth:`SimulationResult.metrics` (with the same `settling_time`) of the
     run simulated with ``record_every=1``: the C++ metrics loop repeats the arithmetic of
     :func:`pi_robust.simulate` step for step (RMS values agree to rounding of the sum).

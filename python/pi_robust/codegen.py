@@ -1378,7 +1378,7 @@ def _writable(out_dir: Path) -> Path:
 
 
 _BUILTIN_BATCHES: Dict[Tuple[str, str], object] = {}
-_BUILTIN_LOCK = threading.Lock()
+_BUILTIN_LOCKS = {part: threading.Lock() for part in _BATCH_OBSERVERS}  # one per kind: both build at once
 
 
 def _builtin_batch_sources(part: str) -> Tuple[str, str, str]:
@@ -1407,9 +1407,10 @@ def builtin_batch(observer: str = "pi", *, cache_dir=None, verbose: bool = False
     """The batch library of the built-in :class:`pi_robust.ThreeMassChain` for an observer kind
     ("pi" or "luenberger"), what :func:`pi_robust.simulate_batch` runs its batches of the
     built-in model with: its lane loops in all three widths (2, 4 and 8, each for its
-    instruction set), compiled into the model cache the first time one is needed (about half a
-    minute here; a second process waits for the first's build), then loaded once per process.
-    `pip install` does not compile it: the two kinds' batches were 40 % of the package's build.
+    instruction set), compiled into the model cache the first time one is needed (here, at -O3:
+    18-20 s with two compilers, 27-36 s with one; a second process waits for the first's build),
+    then loaded once per process. `pip install` does not compile it: the two kinds' batches were
+    40 % of the package's build.
     Call it early to have the build done while a script does other work.
 
     Parameters
@@ -1444,7 +1445,7 @@ def builtin_batch(observer: str = "pi", *, cache_dir=None, verbose: bool = False
                          f"got {observer!r}")
     jobs = build_jobs() if jobs is None else integer(jobs, "jobs", minimum=1)
     folder = globals()["cache_dir"](cache_dir)
-    with _BUILTIN_LOCK:
+    with _BUILTIN_LOCKS[part]:
         if (part, str(folder)) not in _BUILTIN_BATCHES:
             _writable(folder)
             cxx, includes, flags = _compiler(), include_dirs(), _part_flags(part)
