@@ -52,9 +52,9 @@ def test_the_built_in_models_batch_is_a_library_built_when_first_needed(tmp_path
     """pip install compiles no batch: the built-in ThreeMassChain's batch of each observer kind is
     a library built into the model cache when first needed (codegen.builtin_batch), with all
     three lane widths, whole (one compiler) or as two translation units (two: the first declares
-    extern the 2- and 4-wide lane loops the second instantiates). Built in two units (here at
-    -O0), it gives what the session's library and the runs alone give, bit for bit, at every
-    width."""
+    extern the 2- and 4-wide lane loops the second instantiates). Built in two units (at -O0, or
+    -O1 where the session's is at -O0), it gives what the session's library and the runs alone
+    give, bit for bit, at every width."""
     with pytest.raises(ValueError, match=r"observer must be one of \['pi', 'luenberger'\], got 'kalman'"):
         codegen.builtin_batch("kalman")
     with pytest.raises(ValueError, match="jobs must be an integer >= 1, got 0"):
@@ -84,13 +84,16 @@ def test_the_built_in_models_batch_is_a_library_built_when_first_needed(tmp_path
     alone = pr.simulate(runs[4].plant, runs[4].controller, t_final=0.05, dt=1e-4, record_every=10,
                         disturbance=runs[4].disturbance)
     np.testing.assert_array_equal(session[1].results[4].x, alone.x)
-    # the session's library is built whole (one compiler per build: conftest); this one in two units
-    monkeypatch.setenv("PI_ROBUST_OPTIMIZATION", "-O0")
-    library = codegen.builtin_batch("pi", cache_dir=tmp_path, jobs=2, quiet=True)
-    (entry,) = tmp_path.glob("*.so")
-    assert entry.name.startswith("_pirobust_threemasschain_batch_pi_")
-    monkeypatch.setattr(codegen, "_header_digest", None)  # loaded once: no second build or hash
-    assert codegen.builtin_batch("pi", cache_dir=tmp_path) is library
+    # the session's library is built whole (one compiler per build: conftest); this one in two
+    # units, at another optimization: another library of the model cache (kept for the next session)
+    session_library = codegen.builtin_batch("pi")
+    with monkeypatch.context() as m:
+        m.setenv("PI_ROBUST_OPTIMIZATION", "-O0" if codegen.optimization("batch_pi") != "-O0" else "-O1")
+        library = codegen.builtin_batch("pi", jobs=2, quiet=True)
+        assert library is not session_library
+        m.setattr(codegen, "_header_digest", None)  # loaded once: no second build or hash
+        assert codegen.builtin_batch("pi") is library
+    assert codegen.builtin_batch("pi") is session_library
     monkeypatch.setattr(codegen, "builtin_batch", lambda kind: library)  # simulate_batch's library
     for lanes, expected in session.items():
         got = simulate_batch(runs, lanes=lanes, record_every=10, **settings)

@@ -1445,13 +1445,16 @@ def builtin_batch(observer: str = "pi", *, cache_dir=None, verbose: bool = False
                          f"got {observer!r}")
     jobs = build_jobs() if jobs is None else integer(jobs, "jobs", minimum=1)
     folder = globals()["cache_dir"](cache_dir)
+    cxx, flags = _compiler(), _part_flags(part)
+    key = (part, str(folder), tuple(cxx), tuple(flags))
     with _BUILTIN_LOCKS[part]:
-        if (part, str(folder)) not in _BUILTIN_BATCHES:
+        if key not in _BUILTIN_BATCHES:
             _writable(folder)
-            cxx, includes, flags = _compiler(), include_dirs(), _part_flags(part)
+            includes = include_dirs()
             whole, first, second = _builtin_batch_sources(part)
-            digest = "\n".join([whole, _header_digest(*includes[:2], whole), " ".join(cxx), " ".join(flags),
-                                _core.__version__, sys.version])
+            # one library whether built whole or in two units: its key holds all three sources
+            digest = "\n".join([whole, first, second, _header_digest(*includes[:2], whole), " ".join(cxx),
+                                " ".join(flags), _core.__version__, sys.version])
             target = folder / f"_pirobust_threemasschain_{part}_{hashlib.sha256(digest.encode()).hexdigest()[:20]}.so"
             kind = "PI-observer" if part == "batch_pi" else "Luenberger"
             what = f"the batch of its {kind} controllers and its lane loops (2, 4 and 8 wide)"
@@ -1464,8 +1467,8 @@ def builtin_batch(observer: str = "pi", *, cache_dir=None, verbose: bool = False
                 target, target.stem, units, sources, flags, cxx=cxx, includes=includes,
                 what=f"the built-in model 'ThreeMassChain': {what}",
                 failure=f"the built-in model 'ThreeMassChain' ({what})", verbose=verbose, quiet=quiet))
-            _BUILTIN_BATCHES[(part, str(folder))] = _load(target, part)
-        return _BUILTIN_BATCHES[(part, str(folder))]
+            _BUILTIN_BATCHES[key] = _load(target, part)
+        return _BUILTIN_BATCHES[key]
 
 
 class _ModelModule:
