@@ -58,7 +58,7 @@ sys.path.insert(0, str(HERE))
 
 import loops  # noqa: E402
 import pi_robust as pr  # noqa: E402
-from pi_robust import _core  # noqa: E402
+from pi_robust import _core, codegen  # noqa: E402
 from run import _write, busy, fnum, fratio, machine_info, render  # noqa: E402
 
 DT = 1e-4
@@ -578,6 +578,12 @@ def main(argv=None):
             "lanes": {"max": max_w, "default": pr.batch.default_lane_width(),
                       "isa": {str(w): _core.lane_isa(w) for w in (2, 4, 8) if w <= max_w}}}
     problem = loops.Problem()
+    # the built-in model's batch library is compiled the first time (into the model cache), as
+    # numba's function is: built here, before any timing, and its time kept apart
+    say("pi_robust: the built-in model's batch library ...")
+    t0 = time.perf_counter()
+    codegen.builtin_batch("pi")
+    data["pi_robust_batch_build_s"] = time.perf_counter() - t0
     if with_numba:
         say("numba: compiling ...")
         t0 = time.perf_counter()

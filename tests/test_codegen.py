@@ -3,6 +3,7 @@ batch only when a batch of that kind first runs; under a lock that a second proc
 includes; with clear errors for a cache that cannot be written."""
 
 import subprocess
+from pathlib import Path
 import sys
 import textwrap
 import time
@@ -51,10 +52,9 @@ def test_the_batch_is_its_own_part_and_takes_the_loops_types(compiled, monkeypat
 def test_the_built_in_models_batch_is_a_library_built_when_first_needed(tmp_path, monkeypatch):
     """pip install compiles no batch: the built-in ThreeMassChain's batch of each observer kind is
     a library built into the model cache when first needed (codegen.builtin_batch), with all
-    three lane widths, whole (one compiler) or as two translation units (two: the first declares
-    extern the 2- and 4-wide lane loops the second instantiates). Built in two units (at -O0, or
-    -O1 where the session's is at -O0), it gives what the session's library and the runs alone
-    give, bit for bit, at every width."""
+    three lane widths, in two translation units (the first declares extern the 2- and 4-wide lane
+    loops the second instantiates; two compilers at once, or one after the other with one). It
+    gives what the runs alone give, bit for bit, at every width, and is loaded once."""
     with pytest.raises(ValueError, match=r"observer must be one of \['pi', 'luenberger'\], got 'kalman'"):
         codegen.builtin_batch("kalman")
     with pytest.raises(ValueError, match="jobs must be an integer >= 1, got 0"):
@@ -65,13 +65,13 @@ def test_the_built_in_models_batch_is_a_library_built_when_first_needed(tmp_path
         codegen.builtin_batch("pi", cache_dir=blocker / "cache")
     model = "pi_robust::ThreeMassChain"
     for part, kind in (("batch_pi", "PiObservers"), ("batch_luenberger", "LuenbergerObservers")):
-        whole, first, second = codegen._builtin_batch_sources(part)
-        assert "#include <pi_robust/models/three_mass_chain.hpp>" in whole and "pybind11" not in whole
-        assert f"run_batch<Model, pi_robust::{kind}>" in whole and "pi_robust_batch_library()" in whole
-        assert "NARROW_LANES" not in whole and "PI_ROBUST_LANE_WIDTH" not in whole
-        assert first.replace(f"PI_ROBUST_ERASED_EXTERN_NARROW_LANES({model}, pi_robust::{kind})", "") == whole
+        first, second = codegen._builtin_batch_sources(part)
+        assert "#include <pi_robust/models/three_mass_chain.hpp>" in first and "pybind11" not in first
+        assert f"run_batch<Model, pi_robust::{kind}>" in first and "pi_robust_batch_library()" in first
+        assert f"PI_ROBUST_ERASED_EXTERN_NARROW_LANES({model}, pi_robust::{kind})" in first
+        assert "PI_ROBUST_LANE_WIDTH" not in first + second and "NARROW_LANES_UNIT" not in first
         assert f"PI_ROBUST_ERASED_NARROW_LANES_UNIT({model}, pi_robust::{kind})" in second
-        assert "pi_robust_batch_library" not in second
+        assert "pi_robust_batch_library" not in second and "run_batch" not in second
     text = (codegen._own_headers()[1] / "erased_batch.hpp").read_text()
     extern, unit = (text[text.index(f"#define PI_ROBUST_ERASED_{m}(M, Obs)"):].split("\n#define")[0].split("\n\n")[0]
                     .replace("\\", " ") for m in ("EXTERN_NARROW_LANES", "NARROW_LANES_UNIT"))
@@ -79,28 +79,48 @@ def test_the_built_in_models_batch_is_a_library_built_when_first_needed(tmp_path
         == " ".join(unit.split()[2:])
     runs = [Scenario(pr.ThreeMassChain(m=m), pr.paper_controller("pi"), disturbance=[pr.Constant(1.0)] * 3)
             for m in np.linspace(0.45, 0.55, 9)]
+    alone = [pr.simulate(r.plant, r.controller, t_final=0.05, dt=1e-4, record_every=10, disturbance=r.disturbance)
+             for r in runs]
     settings = dict(t_final=0.05, dt=1e-4, settling_time=0.0, progress=False)
-    session = {lanes: simulate_batch(runs, lanes=lanes, record_every=10, **settings) for lanes in (1, 2, 4, 8)}
-    alone = pr.simulate(runs[4].plant, runs[4].controller, t_final=0.05, dt=1e-4, record_every=10,
-                        disturbance=runs[4].disturbance)
-    np.testing.assert_array_equal(session[1].results[4].x, alone.x)
-    # the session's library is built whole (one compiler per build: conftest); this one in two
-    # units, at another optimization: another library of the model cache (kept for the next session)
-    session_library = codegen.builtin_batch("pi")
-    with monkeypatch.context() as m:
-        m.setenv("PI_ROBUST_OPTIMIZATION", "-O0" if codegen.optimization("batch_pi") != "-O0" else "-O1")
-        library = codegen.builtin_batch("pi", jobs=2, quiet=True)
-        assert library is not session_library
-        m.setattr(codegen, "_header_digest", None)  # loaded once: no second build or hash
-        assert codegen.builtin_batch("pi") is library
-    assert codegen.builtin_batch("pi") is session_library
-    monkeypatch.setattr(codegen, "builtin_batch", lambda kind: library)  # simulate_batch's library
-    for lanes, expected in session.items():
-        got = simulate_batch(runs, lanes=lanes, record_every=10, **settings)
-        for column in ("max_abs_tracking_error_x1", "max_abs_tracking_error_x3", "max_abs_input_u1"):
-            np.testing.assert_array_equal(got.table[column], expected.table[column])
-        for a, b in zip(got.results, expected.results):
-            np.testing.assert_array_equal(a.x, b.x)
+    kept = simulate_batch(runs, lanes=1, record_every=10, **settings)  # trajectories kept: every run alone
+    for got, expected in zip(kept.results, alone):
+        np.testing.assert_array_equal(got.x, expected.x)
+        np.testing.assert_array_equal(got.u, expected.u)
+    columns = [c for c in kept.table if c.startswith(("max_abs_", "rms_", "final_"))]
+    for lanes in (2, 4, 8):  # metrics only: the runs in lanes (9 runs: groups of `lanes`, the last alone)
+        out = simulate_batch(runs, lanes=lanes, **settings)
+        assert out.info["lanes"] == lanes and max(out.info["lane_width"]) == lanes
+        for column in columns:
+            np.testing.assert_array_equal(out.table[column], kept.table[column])
+    library = codegen.builtin_batch("pi")
+    monkeypatch.setattr(codegen, "_header_digest", None)  # loaded once: no second build or hash
+    assert codegen.builtin_batch("pi") is library and isinstance(library, pr._core.BatchLibrary)
+
+
+def test_a_library_s_units_run_jobs_at_a_time_and_a_failure_names_its_unit(tmp_path, monkeypatch):
+    """_compile_library runs its units `jobs` at a time (all at once by default); a unit that
+    fails is named by its own source, kept beside the cache, and nothing is left as the target."""
+    batches = []
+
+    def run_all(commands, compiler):
+        batches.append([c[-3] for c in commands])  # each command: ... source -o output
+        return (0, "unit.cpp:1: error: the second unit failed") if len(batches) == 2 else None
+
+    monkeypatch.setattr(codegen, "_run_all", run_all)
+    target = tmp_path / "lib.so"
+    with pytest.raises(codegen.CompilationError, match=r"the library \(test\) did not compile \(source kept at "
+                                                        r".*lib\.failed\.cpp\); compiler said:\n.*second unit failed"):
+        codegen._compile_library(target, "lib", ["first", "second"], ["// one", "// two"], ["-O0", "-shared"],
+                                 cxx=["c++"], includes=codegen.include_dirs(), what="test", failure="the library (test)",
+                                 verbose=False, quiet=True, jobs=1)
+    assert [[Path(b).name for b in batch] for batch in batches] == [["lib_first.cpp"], ["lib_second.cpp"]]
+    assert (tmp_path / "lib.failed.cpp").read_text() == "// two" and not target.exists()
+    batches.clear()
+    with pytest.raises(codegen.CompilationError):
+        codegen._compile_library(target, "lib", ["first", "second"], ["// one", "// two"], ["-O0", "-shared"],
+                                 cxx=["c++"], includes=codegen.include_dirs(), what="test", failure="the library",
+                                 verbose=False, quiet=True)
+    assert [len(batch) for batch in batches] == [2, 1]  # both units at once, then the link (which "failed")
 
 
 def test_the_built_in_models_two_batch_kinds_build_at_once():
