@@ -135,3 +135,15 @@ def test_docs_show_the_floors_the_code_has():
         "docs/architecture.rst's floor table differs from the code's imports: "
         + ", ".join(f"{m}: documented {documented.get(m)}, code {floors.get(m)}"
                     for m in sorted(set(documented) | set(floors)) if documented.get(m) != floors.get(m)))
+
+
+def test_importing_the_package_leaves_sympy_and_the_model_build_unloaded():
+    """`import pi_robust` (about 0.4 s here) does not import sympy and codegen (0.5 s more):
+    they load with the first symbolic model or the first batch of the built-in model."""
+    import subprocess
+    import sys
+
+    code = ("import sys, pi_robust; "
+            "print(sorted(m for m in ('sympy', 'pi_robust.codegen', 'pi_robust.symbolic') if m in sys.modules))")
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
+    assert out.stdout.strip() == "[]", out.stdout

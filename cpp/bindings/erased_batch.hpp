@@ -94,9 +94,9 @@ std::vector<BatchSummary> run_batch(const std::vector<BatchRunSpec>& specs, cons
 
 }  // namespace pi_robust::erased
 
-/// The built-in model's batch library as two translation units, which two compilers build at
-/// once (pi_robust.codegen.builtin_batch): the first (its entry, the runs alone, the 8-wide lane
-/// loops) declares what the second instantiates (the 2- and 4-wide lane loops).
+/// The built-in model's batch library as two translation units (pi_robust.codegen.builtin_batch:
+/// two compilers at once, or one after the other): the first (its entry, the runs alone, the
+/// 8-wide lane loops) declares what the second instantiates (the 2- and 4-wide lane loops).
 #define PI_ROBUST_ERASED_LANES_SIGNATURE(M, Obs, W)                                                       \
   void pi_robust::detail::run_in_lanes<M, Obs, W>(const std::vector<pi_robust::BatchRun<M, Obs>>&,          \
                                                   const std::vector<std::size_t>&, const pi_robust::BatchOptions&, \

@@ -39,7 +39,6 @@ from typing import Any, Dict, List, Optional, Sequence
 import numpy as np
 
 from . import _core
-from . import codegen as _codegen
 from . import faults as _faults
 from . import loop as _loop
 from ._validation import integer, multiple_of, real
@@ -221,7 +220,9 @@ def _run_chunk(scenarios: Sequence[Scenario], settings: dict, threads: int, indi
     plant = scenarios[0].plant
     module = getattr(plant, "_core_module", _core)
     if module is _core:  # the built-in model: its batch library is compiled when a batch first needs it
-        library = _codegen.builtin_batch(scenarios[0].controller.observer)
+        from . import codegen  # here, not at the top: `import pi_robust` does not import sympy
+
+        library = codegen.builtin_batch(scenarios[0].controller.observer)
         run = functools.partial(_core.simulate_batch_with, library)
     else:
         run = getattr(module, "simulate_batch", None)
