@@ -1384,7 +1384,7 @@ def _writable(out_dir: Path) -> Path:
     return out_dir
 
 
-_BUILTIN_BATCHES: Dict[Tuple[str, str], object] = {}
+_BUILTIN_BATCHES: Dict[tuple, object] = {}  # (part, cache folder, compiler, flags) -> the loaded library
 _BUILTIN_LOCKS = {part: threading.Lock() for part in _BATCH_OBSERVERS}  # one per kind: both build at once
 
 
