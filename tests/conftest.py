@@ -81,8 +81,8 @@ def _build_all(quiet: bool, announce=None) -> dict:
         if announce is not None:
             for name, fut in futures.items():
                 fut.add_done_callback(lambda _, name=name: announce(name))
-        # the built-in model's batch libraries (pip install does not build them; test_batch, test_lanes,
-        # test_fdi and others batch both kinds)
+        # the built-in model's batch libraries (pip install does not build them): most batch tests
+        # batch its PI kind, test_batch and test_batch_dask its Luenberger kind too
         from pi_robust import codegen
 
         batches = [pool.submit(codegen.builtin_batch, kind, quiet=quiet) for kind in ("pi", "luenberger")]
