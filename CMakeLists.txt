@@ -118,6 +118,40 @@ if(PI_ROBUST_BUILD_PYTHON)
   install(DIRECTORY cpp/bindings/
           DESTINATION "${PI_ROBUST_INSTALL_INCLUDEDIR}/pi_robust_bindings"
           FILES_MATCHING PATTERN "*.hpp")
+  # The binding templates precompiled (g++ only): a generated model's libraries start with
+  # `#include "erased.hpp"`, and pi_robust.codegen puts this folder first on their include path
+  # when they are built with the flags below (the loops parts' defaults) and the installed headers
+  # are the ones its manifest names; otherwise g++ is not shown it. Measured on a 3-state model's
+  # first library (2026-12-25, g++ 12): 6.3-7.7 s with it against 7.9-9.3 s without, the same
+  # object code byte for byte. These flags are codegen's _FLAGS with the loops parts' -O2
+  # (tests/test_codegen.py fails when the two differ).
+  option(PI_ROBUST_GENERATED_PCH "Precompile the binding templates for generated models (g++)" ON)
+  if(PI_ROBUST_GENERATED_PCH AND CMAKE_CXX_COMPILER_ID STREQUAL "GNU")
+    set(_pi_robust_generated_flags -O2 -std=c++17 -fPIC -fvisibility=hidden -ffp-contract=off -DNDEBUG
+        [=[-DPI_ROBUST_VERSION="gen"]=])
+    list(JOIN _pi_robust_generated_flags " " _pi_robust_generated_flags_line)
+    file(GLOB _pi_robust_headers CONFIGURE_DEPENDS cpp/include/pi_robust/*.hpp cpp/bindings/*.hpp)
+    set(_pi_robust_pch "${CMAKE_CURRENT_BINARY_DIR}/pi_robust_pch")
+    add_custom_command(
+      OUTPUT "${_pi_robust_pch}/erased.hpp.gch" "${_pi_robust_pch}/manifest.txt"
+      COMMAND "${CMAKE_COMMAND}" -E make_directory "${_pi_robust_pch}"
+      COMMAND "${CMAKE_CXX_COMPILER}" ${_pi_robust_generated_flags}
+              "-I${CMAKE_CURRENT_SOURCE_DIR}/cpp/include" "-I${CMAKE_CURRENT_SOURCE_DIR}/cpp/bindings"
+              "-I$<JOIN:$<TARGET_PROPERTY:Eigen3::Eigen,INTERFACE_INCLUDE_DIRECTORIES>,;-I>"
+              -x c++-header "${CMAKE_CURRENT_SOURCE_DIR}/cpp/bindings/erased.hpp"
+              -o "${_pi_robust_pch}/erased.hpp.gch"
+      COMMAND "${CMAKE_COMMAND}" "-DOUT=${_pi_robust_pch}/manifest.txt" "-DSOURCE_DIR=${CMAKE_CURRENT_SOURCE_DIR}"
+              "-DCOMPILER=${CMAKE_CXX_COMPILER_ID} ${CMAKE_CXX_COMPILER_VERSION} ${CMAKE_CXX_COMPILER}"
+              "-DFLAGS=${_pi_robust_generated_flags_line}"
+              -P "${CMAKE_CURRENT_SOURCE_DIR}/cmake/pi_robust_pch_manifest.cmake"
+      DEPENDS ${_pi_robust_headers} "${CMAKE_CURRENT_SOURCE_DIR}/cmake/pi_robust_pch_manifest.cmake"
+      COMMENT "Precompiling the binding templates for generated models"
+      VERBATIM COMMAND_EXPAND_LISTS)
+    add_custom_target(pi_robust_generated_pch ALL
+                      DEPENDS "${_pi_robust_pch}/erased.hpp.gch" "${_pi_robust_pch}/manifest.txt")
+    install(FILES "${_pi_robust_pch}/erased.hpp.gch" "${_pi_robust_pch}/manifest.txt"
+            DESTINATION "${PI_ROBUST_INSTALL_INCLUDEDIR}/pi_robust_pch")
+  endif()
 endif()
 
 if(PI_ROBUST_BUILD_TESTS)

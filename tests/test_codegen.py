@@ -291,6 +291,65 @@ def test_the_optimization_of_each_part_from_the_environment(monkeypatch):
         codegen.optimization("lanes")
 
 
+def test_the_precompiled_binding_templates_serve_a_users_loops_parts(tmp_path, monkeypatch):
+    """`pip install` precompiles erased.hpp (CMakeLists.txt) with the loops parts' default flags:
+    codegen shows it to the compiler for those flags, and g++ uses it (its -H line marks a
+    precompiled header it used with "!"; -Winvalid-pch would say why not). Not shown for the test
+    session's -O1 nor for a batch part's flags: g++ refuses a precompiled header of other macros,
+    and one of another optimization level compiles the headers' functions at its own."""
+    monkeypatch.delenv("PI_ROBUST_OPTIMIZATION", raising=False)
+    cxx = codegen._compiler()
+    if "Free Software Foundation" not in subprocess.run(cxx + ["--version"], capture_output=True, text=True).stdout:
+        pytest.skip(f"the precompiled header is g++'s; the compiler here is {cxx}")
+    flags = codegen._part_flags("loops")
+    shown = codegen._precompiled(flags)
+    assert shown == [f"-I{codegen._PRECOMPILED}"]
+    (tmp_path / "unit.cpp").write_text('// a generated unit starts so\n#include "erased.hpp"\n')
+    includes = [f"-I{d}" for d in (*codegen.include_dirs()[:2], codegen.eigen_include())]
+    run = subprocess.run(cxx + [f for f in flags if f != "-shared"] + ["-Winvalid-pch", "-H", "-fsyntax-only"]
+                         + shown + includes + [str(tmp_path / "unit.cpp")], capture_output=True, text=True)
+    assert run.returncode == 0, run.stderr[-2000:]
+    assert f"! {codegen._PRECOMPILED / 'erased.hpp.gch'}" in run.stderr.splitlines()
+    assert "not used because" not in run.stderr
+    assert codegen._precompiled([*codegen._part_flags("batch_pi"), *codegen._lane_flags()]) == []
+    monkeypatch.setenv("PI_ROBUST_OPTIMIZATION", "-O1")
+    assert codegen._precompiled(codegen._part_flags("loops")) == []
+
+
+def test_a_precompiled_header_of_other_headers_is_not_shown(tmp_path, monkeypatch):
+    """g++ does not check that a precompiled header was built from the headers it stands for:
+    codegen does, against its manifest's SHA-256 of each (a header copied over an install, an
+    editable tree): one header changed, one missing from the manifest, other flags, or no
+    manifest, and the precompiled header is not shown."""
+    import hashlib
+    import shutil
+
+    own, bindings = codegen._own_headers()
+    inc = tmp_path / "include"
+    shutil.copytree(own / "pi_robust", inc / "pi_robust")
+    shutil.copytree(bindings, inc / "bindings")
+    monkeypatch.setattr(codegen, "_own_headers", lambda: (inc, inc / "bindings"))
+    closure = codegen._header_closure(inc, inc / "bindings", '#include "erased.hpp"')
+    assert {"bindings/erased.hpp", "pi_robust/io_linearizing_controller.hpp"} <= {name for name, _ in closure}
+    folder = tmp_path / "pch"
+    folder.mkdir()
+    (folder / "erased.hpp.gch").write_bytes(b"")
+    headers = [f"header {name} {hashlib.sha256(path.read_bytes()).hexdigest()}" for name, path in closure]
+    manifest = folder / "manifest.txt"
+    manifest.write_text("\n".join(["# test", "compiler GNU 0 c++", "flags -O2 -std=c++17 -DX=\"gen\"", *headers]))
+    flags = ["-O2", "-std=c++17", "-shared", "-DX=\"gen\""]
+    assert codegen._precompiled(flags, folder) == [f"-I{folder}"]
+    assert codegen._precompiled(["-O1", "-std=c++17", "-shared", "-DX=\"gen\""], folder) == []
+    manifest.write_text("\n".join(["flags -O2 -std=c++17 -DX=\"gen\"", *headers[1:]]))
+    assert codegen._precompiled(flags, folder) == []
+    manifest.write_text("\n".join(["flags -O2 -std=c++17 -DX=\"gen\"", *headers]))
+    changed = closure[-1][1]
+    changed.write_text(changed.read_text() + "// changed\n")
+    assert codegen._precompiled(flags, folder) == []
+    manifest.unlink()
+    assert codegen._precompiled(flags, folder) == []
+
+
 def test_a_cache_that_cannot_be_created_is_a_clear_error(tmp_path):
     blocker = tmp_path / "a_file"
     blocker.write_text("")

@@ -1068,6 +1068,36 @@ def _header_digest(own: Path, bindings: Path, source: str) -> str:
     return h.hexdigest()
 
 
+#: Where a pip install puts the precompiled erased.hpp and its manifest (CMakeLists.txt).
+_PRECOMPILED = Path(__file__).resolve().parent / "include" / "pi_robust_pch"
+
+
+def _precompiled(flags: List[str], folder: Path = _PRECOMPILED) -> List[str]:
+    """The include flag that shows g++ the installed precompiled erased.hpp, for a part whose
+    source starts with ``#include "erased.hpp"`` compiled with `flags`; [] unless it was built
+    with these flags (CMakeLists.txt precompiles it with the loops parts' defaults) and from the
+    headers installed now. g++ checks the flags, the macros and its own version itself, but not
+    the headers: a precompiled header of other headers would build the model against them. The
+    object code is the same with and without it (compared byte for byte on 2026-12-25)."""
+    manifest = folder / "manifest.txt"
+    if not (folder / "erased.hpp.gch").is_file() or not manifest.is_file():
+        return []
+    built_with, hashes = None, {}
+    for line in manifest.read_text().splitlines():
+        kind, _, rest = line.partition(" ")
+        if kind == "flags":
+            built_with = rest
+        elif kind == "header":
+            name, _, digest = rest.rpartition(" ")
+            hashes[name] = digest
+    if built_with != " ".join(f for f in flags if f != "-shared"):
+        return []
+    for name, path in _header_closure(*_own_headers(), '#include "erased.hpp"'):
+        if hashes.get(name) != hashlib.sha256(path.read_bytes()).hexdigest():
+            return []
+    return [f"-I{folder}"]
+
+
 def include_dirs() -> List[Path]:
     """Header directories a generated model builds against: pi_robust's own (installed with the
     package), its binding templates, pybind11's, Eigen's (cmeel-eigen wheel or the system) and
@@ -1262,7 +1292,7 @@ class _Build:
         _compile_library(target, module_name, units, sources, flags, cxx=self.cxx, includes=self.includes,
                          what=f"model {self.system.name!r}: {what}",
                          failure=f"the generated model {self.system.name!r} ({what})", verbose=self.verbose,
-                         quiet=self.quiet)
+                         quiet=self.quiet, precompiled=part in _LOOPS_OBSERVERS)
 
 
 def _built(target: Path, compile_it) -> None:
@@ -1276,12 +1306,13 @@ def _built(target: Path, compile_it) -> None:
 
 def _compile_library(target: Path, stem: str, units: List[str], sources: List[str], flags: List[str], *,
                      cxx: List[str], includes: List[Path], what: str, failure: str, verbose: bool,
-                     quiet: bool, jobs: Optional[int] = None) -> None:
+                     quiet: bool, jobs: Optional[int] = None, precompiled: bool = False) -> None:
     """Compile the translation units `sources` (named `stem`_`units`) into the shared library
     `target` of the model cache, in a temporary folder beside it and moved there whole (never a
     half-written entry); `jobs` units at a time (default: all at once), then linked. `what` names
     the build in its progress line, `failure` in the CompilationError of a compiler that fails
-    (its source kept beside)."""
+    (its source kept beside). `precompiled`: the sources start with ``#include "erased.hpp"``,
+    which the installed precompiled header may serve (_precompiled)."""
     out_dir = target.parent
     with tempfile.TemporaryDirectory(dir=out_dir) as tmp:
         srcs = []
@@ -1291,6 +1322,8 @@ def _compile_library(target: Path, stem: str, units: List[str], sources: List[st
         tmp_target = Path(tmp) / target.name
         # pi_robust's headers, its binding templates and Eigen: no pybind11, no Python headers
         include_flags = [f"-I{d}" for d in (includes[0], includes[1], eigen_include())]
+        if precompiled:
+            include_flags = _precompiled(flags) + include_flags
         if len(srcs) == 1:
             commands = [[*cxx, *flags, *include_flags, str(srcs[0]), "-o", str(tmp_target)]]
         else:

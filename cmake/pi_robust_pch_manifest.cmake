@@ -1,0 +1,17 @@
+# Writes the manifest of the precompiled erased.hpp (CMakeLists.txt, PI_ROBUST_GENERATED_PCH):
+# the compiler and flags it was built with and the SHA-256 of every header of the package, which
+# pi_robust.codegen compares with the installed headers before it uses it. Run with cmake -P:
+#   -DOUT=<file> -DSOURCE_DIR=<checkout> -DCOMPILER=<id version path> -DFLAGS=<the flags, one line>
+file(GLOB _own RELATIVE "${SOURCE_DIR}/cpp/include" "${SOURCE_DIR}/cpp/include/pi_robust/*.hpp")
+file(GLOB _bindings RELATIVE "${SOURCE_DIR}/cpp/bindings" "${SOURCE_DIR}/cpp/bindings/*.hpp")
+set(_text "# pi_robust: the precompiled erased.hpp of the generated models' libraries, built with\n")
+string(APPEND _text "compiler ${COMPILER}\nflags ${FLAGS}\n")
+foreach(_name IN LISTS _own)
+  file(SHA256 "${SOURCE_DIR}/cpp/include/${_name}" _sha)
+  string(APPEND _text "header ${_name} ${_sha}\n")
+endforeach()
+foreach(_name IN LISTS _bindings)
+  file(SHA256 "${SOURCE_DIR}/cpp/bindings/${_name}" _sha)
+  string(APPEND _text "header bindings/${_name} ${_sha}\n")
+endforeach()
+file(WRITE "${OUT}" "${_text}")
