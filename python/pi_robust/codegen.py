@@ -1246,10 +1246,8 @@ class _Build:
         self.cxx = _compiler()
         self.includes = include_dirs()
         probe = _module_source(system, header, "@MODULE@", "loops")
-        digest = "\n".join([probe, _header_digest(*self.includes[:2], probe), " ".join(self.cxx),
-                            " ".join(_loops_flags()),
-                            _core.__version__, sys.version, sysconfig.get_config_var("EXT_SUFFIX") or ""])
-        self.key = hashlib.sha256(digest.encode()).hexdigest()[:20]
+        self.key = _cache_key([probe], self.cxx, _loops_flags(), self.includes,
+                              extra=[sysconfig.get_config_var("EXT_SUFFIX") or ""])
         self.name = f"_pirobust_{system.name.lower()}_{self.key}"
         self.out_dir = _writable(out_dir)
         self.header_path = out_dir / f"{self.name}.hpp"
@@ -1293,6 +1291,15 @@ class _Build:
                          what=f"model {self.system.name!r}: {what}",
                          failure=f"the generated model {self.system.name!r} ({what})", verbose=self.verbose,
                          quiet=self.quiet, precompiled=part in _LOOPS_OBSERVERS)
+
+
+def _cache_key(sources: Sequence[str], cxx: List[str], flags: List[str], includes: List[Path], *,
+               extra: Sequence[str] = ()) -> str:
+    """A build's key in the model cache: its sources, the package headers the first includes
+    (_header_digest), the compiler, the flags, the package's and Python's versions, and `extra`."""
+    digest = "\n".join([*sources, _header_digest(*includes[:2], sources[0]), " ".join(cxx), " ".join(flags),
+                        _core.__version__, sys.version, *extra])
+    return hashlib.sha256(digest.encode()).hexdigest()[:20]
 
 
 def _built(target: Path, compile_it) -> None:
@@ -1492,9 +1499,7 @@ def builtin_batch(observer: str = "pi", *, cache_dir=None, verbose: bool = False
             _writable(folder)
             includes = include_dirs()
             sources = _builtin_batch_sources(part)
-            digest = "\n".join([*sources, _header_digest(*includes[:2], sources[0]), " ".join(cxx), " ".join(flags),
-                                _core.__version__, sys.version])
-            target = folder / f"_pirobust_threemasschain_{part}_{hashlib.sha256(digest.encode()).hexdigest()[:20]}.so"
+            target = folder / f"_pirobust_threemasschain_{part}_{_cache_key(sources, cxx, flags, includes)}.so"
             kind = "PI-observer" if part == "batch_pi" else "Luenberger"
             what = f"the batch of its {kind} controllers and its lane loops (2, 4 and 8 wide)"
             what += " (2 compilers at once)" if jobs >= 2 else " (2 units, one after the other)"
