@@ -121,10 +121,10 @@ if(PI_ROBUST_BUILD_PYTHON)
   # The binding templates precompiled (g++ only): a generated model's libraries start with
   # `#include "erased.hpp"`, and pi_robust.codegen puts this folder first on their include path
   # when they are built with the flags below (the loops parts' defaults) and the installed headers
-  # are the ones its manifest names; otherwise g++ is not shown it. Measured on a 3-state model's
-  # first library (2026-12-25, g++ 12): 6.3-7.7 s with it against 7.9-9.3 s without, the same
-  # object code byte for byte. These flags are codegen's _FLAGS with the loops parts' -O2
-  # (tests/test_codegen.py fails when the two differ).
+  # and Eigen are the ones its manifest names; otherwise g++ is not shown it. Measured on a 3-state
+  # model's first library (2026-12-25, g++ 12, five rounds in turn): 5.1-6.2 s with it against
+  # 5.7-7.6 s without, the same object code byte for byte. These flags are codegen's _FLAGS with
+  # the loops parts' -O2 (tests/test_codegen.py fails when the two differ).
   option(PI_ROBUST_GENERATED_PCH "Precompile the binding templates for generated models (g++)" ON)
   if(PI_ROBUST_GENERATED_PCH AND CMAKE_CXX_COMPILER_ID STREQUAL "GNU")
     set(_pi_robust_generated_flags -O2 -std=c++17 -fPIC -fvisibility=hidden -ffp-contract=off -DNDEBUG
@@ -143,6 +143,7 @@ if(PI_ROBUST_BUILD_PYTHON)
       COMMAND "${CMAKE_COMMAND}" "-DOUT=${_pi_robust_pch}/manifest.txt" "-DSOURCE_DIR=${CMAKE_CURRENT_SOURCE_DIR}"
               "-DCOMPILER=${CMAKE_CXX_COMPILER_ID} ${CMAKE_CXX_COMPILER_VERSION} ${CMAKE_CXX_COMPILER}"
               "-DFLAGS=${_pi_robust_generated_flags_line}"
+              "-DEIGEN_DIRS=$<JOIN:$<TARGET_PROPERTY:Eigen3::Eigen,INTERFACE_INCLUDE_DIRECTORIES>,|>"
               -P "${CMAKE_CURRENT_SOURCE_DIR}/cmake/pi_robust_pch_manifest.cmake"
       DEPENDS ${_pi_robust_headers} "${CMAKE_CURRENT_SOURCE_DIR}/cmake/pi_robust_pch_manifest.cmake"
       COMMENT "Precompiling the binding templates for generated models"

@@ -319,8 +319,9 @@ def test_the_precompiled_binding_templates_serve_a_users_loops_parts(tmp_path, m
 def test_a_precompiled_header_of_other_headers_is_not_shown(tmp_path, monkeypatch):
     """g++ does not check that a precompiled header was built from the headers it stands for:
     codegen does, against its manifest's SHA-256 of each (a header copied over an install, an
-    editable tree): one header changed, one missing from the manifest, other flags, or no
-    manifest, and the precompiled header is not shown."""
+    editable tree) and Eigen's Macros.h (which holds its version): one header changed, one missing
+    from the manifest, another Eigen, other flags, or no manifest, and the precompiled header is not
+    shown."""
     import hashlib
     import shutil
 
@@ -335,14 +336,19 @@ def test_a_precompiled_header_of_other_headers_is_not_shown(tmp_path, monkeypatc
     folder.mkdir()
     (folder / "erased.hpp.gch").write_bytes(b"")
     headers = [f"header {name} {hashlib.sha256(path.read_bytes()).hexdigest()}" for name, path in closure]
+    macros = codegen.eigen_include() / "Eigen" / "src" / "Core" / "util" / "Macros.h"
+    eigen = f"eigen {hashlib.sha256(macros.read_bytes()).hexdigest()}"
     manifest = folder / "manifest.txt"
-    manifest.write_text("\n".join(["# test", "compiler GNU 0 c++", "flags -O2 -std=c++17 -DX=\"gen\"", *headers]))
+    manifest.write_text("\n".join(["# test", "compiler GNU 0 c++", "flags -O2 -std=c++17 -DX=\"gen\"", eigen,
+                                   *headers]))
     flags = ["-O2", "-std=c++17", "-shared", "-DX=\"gen\""]
     assert codegen._precompiled(flags, folder) == [f"-I{folder}"]
     assert codegen._precompiled(["-O1", "-std=c++17", "-shared", "-DX=\"gen\""], folder) == []
-    manifest.write_text("\n".join(["flags -O2 -std=c++17 -DX=\"gen\"", *headers[1:]]))
+    manifest.write_text("\n".join(["flags -O2 -std=c++17 -DX=\"gen\"", eigen, *headers[1:]]))
     assert codegen._precompiled(flags, folder) == []
-    manifest.write_text("\n".join(["flags -O2 -std=c++17 -DX=\"gen\"", *headers]))
+    manifest.write_text("\n".join(["flags -O2 -std=c++17 -DX=\"gen\"", "eigen " + "0" * 64, *headers]))
+    assert codegen._precompiled(flags, folder) == []
+    manifest.write_text("\n".join(["flags -O2 -std=c++17 -DX=\"gen\"", eigen, *headers]))
     changed = closure[-1][1]
     changed.write_text(changed.read_text() + "// changed\n")
     assert codegen._precompiled(flags, folder) == []

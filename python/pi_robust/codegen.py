@@ -1076,21 +1076,28 @@ def _precompiled(flags: List[str], folder: Path = _PRECOMPILED) -> List[str]:
     """The include flag that shows g++ the installed precompiled erased.hpp, for a part whose
     source starts with ``#include "erased.hpp"`` compiled with `flags`; [] unless it was built
     with these flags (CMakeLists.txt precompiles it with the loops parts' defaults) and from the
-    headers installed now. g++ checks the flags, the macros and its own version itself, but not
-    the headers: a precompiled header of other headers would build the model against them. The
-    object code is the same with and without it (compared byte for byte on 2026-12-25)."""
+    headers and the Eigen found now (eigen_include()). g++ checks the flags, the macros and its
+    own version itself, but not the headers: a precompiled header of other headers (or of the
+    Eigen pip built the package with, where another is installed now) would build the model
+    against them. The object code is the same with and without it (compared byte for byte on
+    2026-12-25)."""
     manifest = folder / "manifest.txt"
     if not (folder / "erased.hpp.gch").is_file() or not manifest.is_file():
         return []
-    built_with, hashes = None, {}
+    built_with, eigen, hashes = None, None, {}
     for line in manifest.read_text().splitlines():
         kind, _, rest = line.partition(" ")
         if kind == "flags":
             built_with = rest
+        elif kind == "eigen":
+            eigen = rest
         elif kind == "header":
             name, _, digest = rest.rpartition(" ")
             hashes[name] = digest
     if built_with != " ".join(f for f in flags if f != "-shared"):
+        return []
+    macros = eigen_include() / "Eigen" / "src" / "Core" / "util" / "Macros.h"
+    if not macros.is_file() or eigen != hashlib.sha256(macros.read_bytes()).hexdigest():
         return []
     for name, path in _header_closure(*_own_headers(), '#include "erased.hpp"'):
         if hashes.get(name) != hashlib.sha256(path.read_bytes()).hexdigest():
