@@ -7,6 +7,7 @@ from pathlib import Path
 import sys
 import textwrap
 import time
+import warnings
 
 import numpy as np
 import pytest
@@ -354,6 +355,40 @@ def test_a_precompiled_header_of_other_headers_is_not_shown(tmp_path, monkeypatc
     assert codegen._precompiled(flags, folder) == []
     manifest.unlink()
     assert codegen._precompiled(flags, folder) == []
+
+
+def test_a_precompiled_header_gxx_cannot_read_falls_back_to_the_headers(tmp_path, monkeypatch):
+    """A precompiled header g++ cannot read (here truncated) fails the compiler, not just the
+    header's use: the build runs again without it, says so in a RuntimeWarning, and the library
+    is built. An error of the source itself is the CompilationError, built once, with no warning."""
+    monkeypatch.delenv("PI_ROBUST_OPTIMIZATION", raising=False)
+    cxx = codegen._compiler()
+    if "Free Software Foundation" not in subprocess.run(cxx + ["--version"], capture_output=True, text=True).stdout:
+        pytest.skip(f"the precompiled header is g++'s; the compiler here is {cxx}")
+    bad = tmp_path / "pch"
+    bad.mkdir()
+    with open(codegen._PRECOMPILED / "erased.hpp.gch", "rb") as whole:
+        (bad / "erased.hpp.gch").write_bytes(whole.read(1 << 20))
+    monkeypatch.setattr(codegen, "_precompiled", lambda flags: [f"-I{bad}"])
+    flags, includes = codegen._part_flags("loops"), codegen.include_dirs()
+    source = ('#include "erased.hpp"\n'
+              'extern "C" __attribute__((visibility("default"))) int pi_robust_probe() { return 7; }\n')
+    target = tmp_path / "probe.so"
+    with pytest.warns(RuntimeWarning, match=r"precompiled header in .*pch failed this build \(.*PCH"):
+        codegen._compile_library(target, "probe", ["only"], [source], flags, cxx=cxx, includes=includes,
+                                 what="a probe", failure="the probe", verbose=False, quiet=True, precompiled=True)
+    import ctypes
+
+    assert ctypes.CDLL(str(target)).pi_robust_probe() == 7
+    monkeypatch.setattr(codegen, "_precompiled", lambda flags: [f"-I{codegen._PRECOMPILED}"])
+    broken = tmp_path / "broken.so"
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        with pytest.raises(codegen.CompilationError, match="the probe did not compile"):
+            codegen._compile_library(broken, "broken", ["only"], [source.replace("return 7;", "return seven;")],
+                                     flags, cxx=cxx, includes=includes, what="a probe", failure="the probe",
+                                     verbose=False, quiet=True, precompiled=True)
+    assert not broken.exists()
 
 
 def test_a_cache_that_cannot_be_created_is_a_clear_error(tmp_path):

@@ -29,6 +29,7 @@ import sysconfig
 import tempfile
 import threading
 import time
+import warnings
 from pathlib import Path
 from collections.abc import Mapping
 from typing import Dict, List, Optional, Sequence, Tuple
@@ -1084,8 +1085,12 @@ def _precompiled(flags: List[str], folder: Path = _PRECOMPILED) -> List[str]:
     manifest = folder / "manifest.txt"
     if not (folder / "erased.hpp.gch").is_file() or not manifest.is_file():
         return []
+    try:
+        text = manifest.read_text()
+    except (OSError, UnicodeDecodeError):  # unreadable: the build goes on without it
+        return []
     built_with, eigen, hashes = None, None, {}
-    for line in manifest.read_text().splitlines():
+    for line in text.splitlines():
         kind, _, rest = line.partition(" ")
         if kind == "flags":
             built_with = rest
@@ -1326,7 +1331,8 @@ def _compile_library(target: Path, stem: str, units: List[str], sources: List[st
     half-written entry); `jobs` units at a time (default: all at once), then linked. `what` names
     the build in its progress line, `failure` in the CompilationError of a compiler that fails
     (its source kept beside). `precompiled`: the sources start with ``#include "erased.hpp"``,
-    which the installed precompiled header may serve (_precompiled)."""
+    which the installed precompiled header may serve (_precompiled); one that g++ cannot read
+    fails the build, which then runs again without it, with a RuntimeWarning."""
     out_dir = target.parent
     with tempfile.TemporaryDirectory(dir=out_dir) as tmp:
         srcs = []
@@ -1336,29 +1342,36 @@ def _compile_library(target: Path, stem: str, units: List[str], sources: List[st
         tmp_target = Path(tmp) / target.name
         # pi_robust's headers, its binding templates and Eigen: no pybind11, no Python headers
         include_flags = [f"-I{d}" for d in (includes[0], includes[1], eigen_include())]
-        if precompiled:
-            include_flags = _precompiled(flags) + include_flags
-        if len(srcs) == 1:
-            commands = [[*cxx, *flags, *include_flags, str(srcs[0]), "-o", str(tmp_target)]]
-        else:
-            compile_flags = [f for f in flags if f != "-shared"]
-            objects = [src.with_suffix(".o") for src in srcs]
-            commands = [[*cxx, *compile_flags, "-c", *include_flags, str(src), "-o", str(obj)]
-                        for src, obj in zip(srcs, objects)]
-        if verbose:
-            for cmd in commands:
-                print(" ".join(shlex.quote(c) for c in cmd), file=sys.stderr)
-        with _Progress(f"compiling {what}", quiet=quiet, where=out_dir):
+        objects = [src.with_suffix(".o") for src in srcs]
+
+        def compile_all(include_flags: List[str]) -> Optional[Tuple[int, str]]:
+            if len(srcs) == 1:
+                commands = [[*cxx, *flags, *include_flags, str(srcs[0]), "-o", str(tmp_target)]]
+            else:
+                compile_flags = [f for f in flags if f != "-shared"]
+                commands = [[*cxx, *compile_flags, "-c", *include_flags, str(src), "-o", str(obj)]
+                            for src, obj in zip(srcs, objects)]
+            if verbose:
+                for cmd in commands:
+                    print(" ".join(shlex.quote(c) for c in cmd), file=sys.stderr)
             step = len(commands) if jobs is None else jobs
-            failed = None
             for first in range(0, len(commands), step):
                 failed = _run_all(commands[first:first + step], cxx[0])
                 if failed is not None:
-                    failed = (first + failed[0], failed[1])
-                    break
-            if failed is None and len(srcs) > 1:
-                link = [*cxx, *flags, *[str(o) for o in objects], "-o", str(tmp_target)]
-                failed = _run_all([link], cxx[0])
+                    return first + failed[0], failed[1]
+            if len(srcs) > 1:
+                return _run_all([[*cxx, *flags, *[str(o) for o in objects], "-o", str(tmp_target)]], cxx[0])
+            return None
+
+        shown = _precompiled(flags) if precompiled else []
+        with _Progress(f"compiling {what}", quiet=quiet, where=out_dir):
+            failed = compile_all(shown + include_flags)
+            if failed is not None and shown and ("PCH" in failed[1] or ".gch" in failed[1]):
+                # a precompiled header g++ cannot read (truncated, say) is an error, not a fallback
+                said = next((ln for ln in failed[1].splitlines() if "PCH" in ln or ".gch" in ln), "")
+                warnings.warn(f"pi_robust: the precompiled header in {shown[0][2:]} failed this build ({said.strip()}); "
+                              f"built without it (reinstall pi_robust to mend it)", RuntimeWarning, stacklevel=2)
+                failed = compile_all(include_flags)
         if failed is not None:
             index, stderr = failed
             source = sources[min(index, len(sources) - 1)]
