@@ -292,6 +292,17 @@ def test_the_optimization_of_each_part_from_the_environment(monkeypatch):
         codegen.optimization("lanes")
 
 
+def _gxx_with_the_installed_precompiled_header():
+    """The compiler, where the package came with a precompiled header: g++ (others have none) and
+    a `pip install` (an editable install runs from the source tree, which holds none); else skip."""
+    cxx = codegen._compiler()
+    if "Free Software Foundation" not in subprocess.run(cxx + ["--version"], capture_output=True, text=True).stdout:
+        pytest.skip(f"the precompiled header is g++'s; the compiler here is {cxx}")
+    if not (Path(codegen.__file__).parent / "include").is_dir():
+        pytest.skip(f"an editable install (pi_robust runs from {Path(codegen.__file__).parent}) has no precompiled header")
+    return cxx
+
+
 def test_the_precompiled_binding_templates_serve_a_users_loops_parts(tmp_path, monkeypatch):
     """`pip install` precompiles erased.hpp (CMakeLists.txt) with the loops parts' default flags:
     codegen shows it to the compiler for those flags, and g++ uses it (its -H line marks a
@@ -299,9 +310,7 @@ def test_the_precompiled_binding_templates_serve_a_users_loops_parts(tmp_path, m
     session's -O1 nor for a batch part's flags: g++ refuses a precompiled header of other macros,
     and one of another optimization level compiles the headers' functions at its own."""
     monkeypatch.delenv("PI_ROBUST_OPTIMIZATION", raising=False)
-    cxx = codegen._compiler()
-    if "Free Software Foundation" not in subprocess.run(cxx + ["--version"], capture_output=True, text=True).stdout:
-        pytest.skip(f"the precompiled header is g++'s; the compiler here is {cxx}")
+    cxx = _gxx_with_the_installed_precompiled_header()
     flags = codegen._part_flags("loops")
     shown = codegen._precompiled(flags)
     assert shown == [f"-I{codegen._PRECOMPILED}"]
@@ -362,9 +371,7 @@ def test_a_precompiled_header_gxx_cannot_read_falls_back_to_the_headers(tmp_path
     header's use: the build runs again without it, says so in a RuntimeWarning, and the library
     is built. An error of the source itself is the CompilationError, built once, with no warning."""
     monkeypatch.delenv("PI_ROBUST_OPTIMIZATION", raising=False)
-    cxx = codegen._compiler()
-    if "Free Software Foundation" not in subprocess.run(cxx + ["--version"], capture_output=True, text=True).stdout:
-        pytest.skip(f"the precompiled header is g++'s; the compiler here is {cxx}")
+    cxx = _gxx_with_the_installed_precompiled_header()
     bad = tmp_path / "pch"
     bad.mkdir()
     with open(codegen._PRECOMPILED / "erased.hpp.gch", "rb") as whole:
