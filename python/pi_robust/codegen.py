@@ -1343,12 +1343,12 @@ def _compile_library(target: Path, stem: str, units: List[str], sources: List[st
         # pi_robust's headers, its binding templates and Eigen: no pybind11, no Python headers
         include_flags = [f"-I{d}" for d in (includes[0], includes[1], eigen_include())]
         objects = [src.with_suffix(".o") for src in srcs]
+        compile_flags = [f for f in flags if f != "-shared"]
 
         def compile_all(include_flags: List[str]) -> Optional[Tuple[int, str]]:
             if len(srcs) == 1:
                 commands = [[*cxx, *flags, *include_flags, str(srcs[0]), "-o", str(tmp_target)]]
             else:
-                compile_flags = [f for f in flags if f != "-shared"]
                 commands = [[*cxx, *compile_flags, "-c", *include_flags, str(src), "-o", str(obj)]
                             for src, obj in zip(srcs, objects)]
             if verbose:
@@ -1366,10 +1366,12 @@ def _compile_library(target: Path, stem: str, units: List[str], sources: List[st
         shown = _precompiled(flags) if precompiled else []
         with _Progress(f"compiling {what}", quiet=quiet, where=out_dir):
             failed = compile_all(shown + include_flags)
-            if failed is not None and shown and ("PCH" in failed[1] or ".gch" in failed[1]):
-                # a precompiled header g++ cannot read (truncated, say) is an error, not a fallback
-                said = next((ln for ln in failed[1].splitlines() if "PCH" in ln or ".gch" in ln), "")
-                warnings.warn(f"pi_robust: the precompiled header in {shown[0][2:]} failed this build ({said.strip()}); "
+            # g++ stops at a precompiled header it cannot read (truncated, say) instead of
+            # falling back to the header: its error line names the PCH
+            said = None if failed is None or not shown else next(
+                (ln.strip() for ln in failed[1].splitlines() if "PCH" in ln or ".gch" in ln), None)
+            if said is not None:
+                warnings.warn(f"pi_robust: the precompiled header in {shown[0][2:]} failed this build ({said}); "
                               f"built without it (reinstall pi_robust to mend it)", RuntimeWarning, stacklevel=2)
                 failed = compile_all(include_flags)
         if failed is not None:
