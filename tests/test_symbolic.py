@@ -442,8 +442,10 @@ def test_simplifications_are_kept_in_the_cache_and_used_only_when_they_read_back
         mp.setattr(symbolic.sp, "simplify", lambda e: pytest.fail("simplify called for a kept expression"))
         kept = symbolic.simplified(expr)
     assert kept == want and kept.free_symbols == {x} and kept.free_symbols.pop().is_real
-    for bad in ("Pow(Symbol('x', real=True), Integer(-1)", "Integer(3)", "Symbol('x')**(-1)"):
-        entry.write_text(bad)  # cut short; another value; the same value printed otherwise (reads back differently)
+    for bad in ("Pow(Symbol('x', real=True), Integer(-1)", "Integer(3)", "Symbol('x')**(-1)", "zoo", "nan"):
+        # cut short; another value; the same value printed otherwise (reads back differently); no
+        # value at the point (complex infinity, not a number: no evidence that it is the same)
+        entry.write_text(bad)
         assert symbolic.simplified(expr) == want and entry.read_text() == sp.srepr(want)
     # a cache that cannot be written (its path a file): computed, nothing raised
     blocked = tmp_path / "file"

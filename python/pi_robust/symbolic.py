@@ -86,10 +86,10 @@ def simplified(expr) -> sp.Expr:
     find them, and the decoupling matrix's simplification was the largest part of that (the
     quadrotor's cached compile 2.2 s, 1.0 s with it kept: bench/README.md). A kept result is used
     only if it reads back as an expression that prints exactly as stored and has the value of
-    `expr` at a random point (where both can be evaluated there); an entry that does not, or
-    cannot be read, is computed again, and a cache that cannot be written only costs the time.
-    Expressions with ``Dummy`` symbols (which do not read back as themselves) are simplified
-    each time."""
+    `expr` at a random point (both evaluated there); an entry that does not, or cannot be read,
+    is computed again (so is every entry of an expression that cannot be evaluated at the point),
+    and a cache that cannot be written only costs the time. Expressions with ``Dummy`` symbols
+    (which do not read back as themselves) are simplified each time."""
     expr = sp.sympify(expr)
     if expr.atoms(sp.Dummy):
         return sp.simplify(expr)
@@ -115,12 +115,12 @@ def simplified(expr) -> sp.Expr:
 
 def _same_value(expr, out) -> bool:
     """Whether `out` has the value of `expr` at a random point of the symbols of both (20 digits,
-    to 1e-9 relative), or either cannot be evaluated there (no evidence against it)."""
+    to 1e-9 relative). Where either cannot be evaluated there, no: a kept simplification is then
+    computed again (it only costs the time), never taken on no evidence (a kept ``zoo`` for
+    ``1/x`` was taken so before)."""
     symbols = expr.free_symbols | out.free_symbols
     a, b = (_value_at_random_point(e, 20, symbols) for e in (expr, out))
-    if not (np.isfinite(a) and np.isfinite(b)):
-        return True
-    return abs(a - b) <= 1e-9 * max(1.0, abs(a), abs(b))
+    return bool(np.isfinite(a) and np.isfinite(b) and abs(a - b) <= 1e-9 * max(1.0, abs(a), abs(b)))
 
 
 def _bounded_away_from_zero(expr: sp.Expr, states) -> bool:
