@@ -633,7 +633,7 @@ class SampledStep:
         # from the operating point (the hover thrust; a unicycle's speed as given to the extension)
         self._default = np.array([plant.operating_point[k] for k, _, _ in chains], dtype=float)
         # the arithmetic per sample is the C++ one (input_integrators.hpp), as load_step runs it
-        self._integrators = sampled_integrators(plant, ts, self._default)
+        self._integrators = _integrators(plant, chains, positions, ts, self._default)
         self.A, self.B, self.C, self.D = (self._integrators.a, self._integrators.b, self._integrators.c,
                                           self._integrators.d)
         self._controller = controller
@@ -731,6 +731,11 @@ def sampled_integrators(plant, sample_time: float, initial, where: str = "to_ste
     their measurement positions, starting at `initial`); for a plant with none, the identity of
     its inputs. ValueError (from `where`) naming measured_states where one is not measured."""
     chains, positions = _extension_measurements(plant, where)
+    return _integrators(plant, chains, positions, sample_time, initial)
+
+
+def _integrators(plant, chains, positions, sample_time: float, initial):
+    """sampled_integrators for the integrators `chains` at `positions` (_extension_measurements)."""
     n_in = len(plant.input_names)
     if not chains:
         return _core.InputIntegrators(n_in)
