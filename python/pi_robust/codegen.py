@@ -1692,8 +1692,12 @@ def _load(path: Path, part: str, deferred=None):
             handle = ctypes.CDLL(key)
         except OSError as exc:
             raise CompilationError(f"the model library {path} does not load ({exc}): delete it to rebuild") from None
-        entry = {"loops_deferred": "pi_robust_deferred_library"}.get(part) or (
-            "pi_robust_model_library" if part in _LOOPS_OBSERVERS else "pi_robust_batch_library")
+        if part == "loops_deferred":
+            entry = "pi_robust_deferred_library"
+        elif part in _LOOPS_OBSERVERS:
+            entry = "pi_robust_model_library"
+        else:
+            entry = "pi_robust_batch_library"
         try:
             address = ctypes.cast(getattr(handle, entry), ctypes.c_void_p).value
         except AttributeError:
