@@ -14,7 +14,12 @@ generated loop's machinery without the C library's sin and cos, which the paper'
 model does not call (the trigonometric chain calls each twice per RK4 stage, in the plant and
 in the law).
 
-Run: python bench/model_size.py [--sizes 3 4 ...] [--repeat N] [--nonlinearity trig|poly]
+With `--paper-model`, instead: the paper's own model generated from its equations
+(`pi_robust.systems.three_mass_chain()`, compiled into an empty cache) against the built-in
+ThreeMassChain, the same design, one process: what the generation costs the loop, apart from
+what a model's own arithmetic costs (the chains' sin and cos).
+
+Run: python bench/model_size.py [--sizes 3 4 ...] [--repeat N] [--nonlinearity trig|poly] [--paper-model]
 """
 
 import argparse
@@ -75,12 +80,32 @@ def first_result(n: int, nonlinearity: str, cache) -> tuple:
     return plant, ctrl, t1 - t0, t2 - t1, t3 - t2
 
 
+def paper_design(plant):
+    return pr.IoLinearizingController(plant, [(-10, -10), (-50,) * 4], observer_bandwidth=500.0, reference=(0.25, 0.3))
+
+
+def measure_paper_model(repeat: int, rounds: int = 7) -> dict:
+    """The generated three-mass chain's and the built-in one's ns per RK4 step (best of `rounds`
+    interleaved rounds of `repeat` runs each, continuous, dt = 1e-4), and their ratio."""
+    from pi_robust import systems
+
+    with tempfile.TemporaryDirectory() as cache:
+        generated = systems.three_mass_chain().compile(cache_dir=cache, quiet=True)
+        built_in = pr.ThreeMassChain()
+        gen_ctrl, ref_ctrl = paper_design(generated), paper_design(built_in)
+        gen, ref = [], []
+        for _ in range(rounds):
+            gen.append(loop_ns(generated, gen_ctrl, repeat))
+            ref.append(loop_ns(built_in, ref_ctrl, repeat))
+    return {"generated_ns": min(gen), "built_in_ns": min(ref), "ratio": min(gen) / min(ref),
+            "round_ratios": [g / r for g, r in zip(gen, ref)]}
+
+
 def measure(n: int, repeat: int, nonlinearity: str = "trig") -> dict:
     with tempfile.TemporaryDirectory() as cache:
         plant, ctrl, system_s, compile_s, simulate_s = first_result(n, nonlinearity, cache)
         paper = pr.ThreeMassChain()
-        paper_ctrl = pr.IoLinearizingController(paper, [(-10, -10), (-50,) * 4], observer_bandwidth=500.0,
-                                                reference=(0.25, 0.3))
+        paper_ctrl = paper_design(paper)
         gen, ref = [], []
         for _ in range(3):  # interleaved: the generated loop and the paper loop in turn
             gen.append(loop_ns(plant, ctrl, repeat, disturbance=DISTURBANCE))
@@ -96,9 +121,17 @@ if __name__ == "__main__":
     parser.add_argument("--repeat", type=int, default=5, help="runs per timing (best is kept)")
     parser.add_argument("--nonlinearity", choices=NONLINEARITIES, default="trig",
                         help="the chain's drift and input gain: sin/cos (default) or polynomial")
+    parser.add_argument("--paper-model", action="store_true",
+                        help="the paper's model generated from its equations against the built-in one instead")
     args = parser.parse_args()
     if any(n < 2 for n in args.sizes) or args.repeat < 1:
         parser.error("--sizes must be >= 2 and --repeat >= 1")
+    if args.paper_model:
+        r = measure_paper_model(args.repeat)
+        print(f"generated three-mass chain {r['generated_ns']:.0f} ns per RK4 step, built-in {r['built_in_ns']:.0f} ns: "
+              f"{r['ratio']:.3f}x (rounds {', '.join(f'{x:.2f}' for x in r['round_ratios'])})")
+        print(json.dumps(r, indent=1))
+        raise SystemExit(0)
     rows = []
     print("| states | system s | codegen + compile s | first simulate s | first result s | loop ns/step | paper ns/step | ratio |")
     print("| --- | --- | --- | --- | --- | --- | --- | --- |")

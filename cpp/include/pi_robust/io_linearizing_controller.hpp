@@ -550,10 +550,14 @@ class IoLinearizingController {
       for (int k = 0; k < NSF; ++k) crossed |= factors(k) * ev.side(k) < 0.0;
     }
     if constexpr (!is_lanes_v<Scalar>) {
+      // solved before the decisions rather than behind `crossed ||`: with the same results, the
+      // generated three-mass chain (one singular factor) ran its loop 5-20 % faster so
+      // (bench/README.md, 2026-12-25); where u is not used it is replaced below
+      const bool invertible = detail::solve_partial_pivot<NY>(gamma, u) >= min_rcond_;
       if (!reconstructed) {
         status |= kReconstructionFailed;
         u = held_u_;
-      } else if (crossed || !(detail::solve_partial_pivot<NY>(gamma, u) >= min_rcond_)) {
+      } else if (crossed || !invertible) {
         status |= kSingularDecoupling;
         u = held_u_;
       } else if (!u.allFinite()) {
