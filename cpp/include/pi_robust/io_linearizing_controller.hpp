@@ -551,7 +551,7 @@ class IoLinearizingController {
     }
     if constexpr (!is_lanes_v<Scalar>) {
       // solved before the decisions rather than behind `crossed ||`: with the same results, the
-      // generated three-mass chain (one singular factor) ran its loop 5-20 % faster so
+      // generated three-mass chain (one singular factor) ran its loop 4-20 % faster so
       // (bench/README.md, 2026-12-25); where u is not used it is replaced below
       const bool invertible = detail::solve_partial_pivot<NY>(gamma, u) >= min_rcond_;
       if (!reconstructed) {
