@@ -81,6 +81,7 @@ def first_result(n: int, nonlinearity: str, cache) -> tuple:
 
 
 def paper_design(plant):
+    """The paper's design (section 5) for the three-mass chain `plant`, built-in or generated."""
     return pr.IoLinearizingController(plant, [(-10, -10), (-50,) * 4], observer_bandwidth=500.0, reference=(0.25, 0.3))
 
 
