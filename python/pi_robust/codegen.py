@@ -351,7 +351,7 @@ def _mechanical_items(system, mech) -> dict:
     d_sym = [sp.Symbol(f"d({k})") for k in range(nd)]
     accel_u = [f_raw[nq + i] + sum(g_raw[nq + i, j] * u_sym[j] for j in range(nu)) for i in range(nq)]
     items["accel"] = [(f"a({i})", raw(accel_u[i])) for i in range(nq)]
-    items["dyn"] = [(f"dx({nq + i})", raw(accel_u[i] + sum(E_a[i, k] * d_sym[k] for k in range(nd))))
+    items["dyn"] = [(f"rate({nq + i})", raw(accel_u[i] + sum(E_a[i, k] * d_sym[k] for k in range(nd))))
                     for i in range(nq)]
     items["gmat"] = [(f"G({i}, {j})", raw(g_raw[nq + i, j])) for i in range(nq) for j in range(nu)]
     items["lin"] = ([(f"alpha({i})", raw(alpha_raw[i])) for i in range(ny)]
@@ -502,8 +502,13 @@ class {name}Tpl {{
   void dynamics(const State& x, const Input& u, const Disturbance& d, State& dx) const noexcept {{
     (void)u;
     (void)d;
-    dx.template head<NQ>() = x.template tail<NQ>();
+    // the rows in a local, dx written once: the three-mass chain's sampled loop (NQ = 3) took
+    // 0.73-0.81x the time of rows written into dx one by one, the two-link arm's 1.06-1.07x, the
+    // same results (bench/README.md, 2026-12-25)
+    State rate;
+    rate.template head<NQ>() = x.template tail<NQ>();
 {dyn}
+    dx = rate;
   }}
 
   /// y_i^(r_i) = alpha_i + Gamma_i u (eq. 3, 4).
