@@ -30,6 +30,7 @@ import time
 import sympy as sp
 
 import pi_robust as pr
+from pi_robust.examples import PAPER
 from pi_robust.symbolic import ControlAffineSystem
 
 
@@ -81,8 +82,10 @@ def first_result(n: int, nonlinearity: str, cache) -> tuple:
 
 
 def paper_design(plant):
-    """The paper's design (section 5) for the three-mass chain `plant`, built-in or generated."""
-    return pr.IoLinearizingController(plant, [(-10, -10), (-50,) * 4], observer_bandwidth=500.0, reference=(0.25, 0.3))
+    """The paper's design (section 5: pi_robust.examples.PAPER) for the three-mass chain `plant`,
+    built-in or generated."""
+    return pr.IoLinearizingController(plant, PAPER["feedback_poles"], observer_bandwidth=PAPER["observer_bandwidth"],
+                                      reference=PAPER["reference"])
 
 
 def measure_paper_model(repeat: int, rounds: int = 7) -> dict:
