@@ -1155,7 +1155,9 @@ _FLAGS = ["-O3", "-std=c++17", "-shared", "-fPIC", "-fvisibility=hidden", "-ffp-
 #: loops are what their speed is). Measured on a 3-state model, 2026-12-22: the generated loop at
 #: -O2 took 0.93-0.94x the paper loop's time per RK4 step, at -O3 0.95-1.01x (two runs each, best
 #: of 7 in one process), and the build 34.5 s instead of 38.0 s. Again on 2026-12-25, five models:
-#: -O3 faster for the generated three-mass chain only (in five of seven runs), the build 7 % longer.
+#: -O3 faster in the continuous loop for the three-mass chain only (five of seven runs), in the
+#: sampled one for it and the trigonometric chain, up to 1.39x slower for the other three; the
+#: build 7 % longer (bench/README.md).
 _LOOPS_OPTIMIZATION = "-O2"
 
 
