@@ -129,18 +129,23 @@ if(PI_ROBUST_BUILD_PYTHON)
   if(PI_ROBUST_GENERATED_PCH AND CMAKE_CXX_COMPILER_ID STREQUAL "GNU")
     set(_pi_robust_generated_flags -O2 -std=c++17 -fPIC -fvisibility=hidden -ffp-contract=off -DNDEBUG
         [=[-DPI_ROBUST_VERSION="gen"]=])
+    list(JOIN _pi_robust_generated_flags " " _pi_robust_generated_flags_line)
     file(GLOB _pi_robust_headers CONFIGURE_DEPENDS cpp/include/pi_robust/*.hpp cpp/bindings/*.hpp)
     set(_pi_robust_pch "${CMAKE_CURRENT_BINARY_DIR}/pi_robust_pch")
-    # python/pi_robust/_precompile.py: the one maker of precompiled headers and their manifests
-    # (codegen.precompile_headers runs it for other flags), standard library only
     add_custom_command(
       OUTPUT "${_pi_robust_pch}/erased.hpp.gch" "${_pi_robust_pch}/manifest.txt"
-      COMMAND "${Python_EXECUTABLE}" "${CMAKE_CURRENT_SOURCE_DIR}/python/pi_robust/_precompile.py"
-              "${_pi_robust_pch}" erased.hpp "${CMAKE_CURRENT_SOURCE_DIR}/cpp/include"
-              "${CMAKE_CURRENT_SOURCE_DIR}/cpp/bindings"
-              "$<JOIN:$<TARGET_PROPERTY:Eigen3::Eigen,INTERFACE_INCLUDE_DIRECTORIES>,|>"
-              "${CMAKE_CXX_COMPILER}" -- ${_pi_robust_generated_flags}
-      DEPENDS ${_pi_robust_headers} "${CMAKE_CURRENT_SOURCE_DIR}/python/pi_robust/_precompile.py"
+      COMMAND "${CMAKE_COMMAND}" -E make_directory "${_pi_robust_pch}"
+      COMMAND "${CMAKE_CXX_COMPILER}" ${_pi_robust_generated_flags}
+              "-I${CMAKE_CURRENT_SOURCE_DIR}/cpp/include" "-I${CMAKE_CURRENT_SOURCE_DIR}/cpp/bindings"
+              "-I$<JOIN:$<TARGET_PROPERTY:Eigen3::Eigen,INTERFACE_INCLUDE_DIRECTORIES>,;-I>"
+              -x c++-header "${CMAKE_CURRENT_SOURCE_DIR}/cpp/bindings/erased.hpp"
+              -o "${_pi_robust_pch}/erased.hpp.gch"
+      COMMAND "${CMAKE_COMMAND}" "-DOUT=${_pi_robust_pch}/manifest.txt" "-DSOURCE_DIR=${CMAKE_CURRENT_SOURCE_DIR}"
+              "-DCOMPILER=${CMAKE_CXX_COMPILER_ID} ${CMAKE_CXX_COMPILER_VERSION} ${CMAKE_CXX_COMPILER}"
+              "-DFLAGS=${_pi_robust_generated_flags_line}"
+              "-DEIGEN_DIRS=$<JOIN:$<TARGET_PROPERTY:Eigen3::Eigen,INTERFACE_INCLUDE_DIRECTORIES>,|>"
+              -P "${CMAKE_CURRENT_SOURCE_DIR}/cmake/pi_robust_pch_manifest.cmake"
+      DEPENDS ${_pi_robust_headers} "${CMAKE_CURRENT_SOURCE_DIR}/cmake/pi_robust_pch_manifest.cmake"
       COMMENT "Precompiling the binding templates for generated models"
       VERBATIM COMMAND_EXPAND_LISTS)
     add_custom_target(pi_robust_generated_pch ALL

@@ -71,36 +71,20 @@ def _factories():
     }
 
 
-def _precompile(part: str, quiet: bool) -> None:
-    """codegen.precompile_headers(part); where it cannot be made (a compiler other than g++), the
-    builds go on without it."""
-    from pi_robust import codegen
-
-    try:
-        codegen.precompile_headers(part, quiet=quiet)
-    except codegen.CompilationError as exc:
-        print(f"conftest: the builds go on without a precompiled header: {exc}", file=sys.stderr, flush=True)
-
-
 def _build_all(quiet: bool, announce=None) -> dict:
-    """The session's precompiled headers, then every model of _factories (then the built-in
-    model's batch libraries and the batch parts of BATCHED, then the PI-observer libraries' second
-    parts and the Luenberger parts of all), two builds at a time;
+    """Every model of _factories (then the built-in model's batch libraries and the batch parts of
+    BATCHED, then the PI-observer libraries' second parts and the Luenberger parts of all), two
+    builds at a time;
     `announce(name)` is called as each model's build ends (done or failed)."""
-    from pi_robust import codegen
-
     with ThreadPoolExecutor(max_workers=max(1, os.cpu_count() or 1)) as pool:
-        # the headers precompiled at the session's flags first (codegen.precompile_headers; the
-        # installed one is the users' -O2): the loops parts' one before any model starts, the
-        # batch parts' one beside it (the first batch build starts later)
-        headers = [pool.submit(_precompile, part, quiet) for part in ("loops", "batch_pi")]
-        headers[0].result()
         futures = {name: pool.submit(f, quiet=quiet) for name, f in _factories().items()}
         if announce is not None:
             for name, fut in futures.items():
                 fut.add_done_callback(lambda _, name=name: announce(name))
         # the built-in model's batch libraries (pip install does not build them): most batch tests
         # batch its PI kind, test_batch and test_batch_dask its Luenberger kind too
+        from pi_robust import codegen
+
         batches = [pool.submit(codegen.builtin_batch, kind, quiet=quiet) for kind in ("pi", "luenberger")]
         batches += [pool.submit(lambda fut=futures[name], kinds=kinds: fut.result().prepare_batch(kinds))
                     for name, kinds in BATCHED.items()]

@@ -13,7 +13,7 @@ import numpy as np
 import pytest
 
 import pi_robust as pr
-from pi_robust import _precompile, codegen, systems
+from pi_robust import codegen, systems
 from pi_robust.batch import Scenario, simulate_batch
 
 
@@ -307,10 +307,8 @@ def test_the_precompiled_binding_templates_serve_a_users_loops_parts(tmp_path, m
     """`pip install` precompiles erased.hpp (CMakeLists.txt) with the loops parts' default flags:
     codegen shows it to the compiler for those flags, and g++ uses it (its -H line marks a
     precompiled header it used with "!"; -Winvalid-pch would say why not). Not shown for the test
-    session's -O1 nor for a batch part's flags (precompile_headers makes those in the model cache):
-    g++ refuses a precompiled header of other macros, and one of another optimization level
-    compiles the headers' functions at its own. Its manifest is the one _precompile writes for
-    the installed headers and these flags."""
+    session's -O1 nor for a batch part's flags: g++ refuses a precompiled header of other macros,
+    and one of another optimization level compiles the headers' functions at its own."""
     monkeypatch.delenv("PI_ROBUST_OPTIMIZATION", raising=False)
     cxx = _gxx_with_the_installed_precompiled_header()
     flags = codegen._part_flags("loops")
@@ -326,12 +324,6 @@ def test_the_precompiled_binding_templates_serve_a_users_loops_parts(tmp_path, m
     assert codegen._precompiled([*codegen._part_flags("batch_pi"), *codegen._lane_flags()]) == []
     monkeypatch.setenv("PI_ROBUST_OPTIMIZATION", "-O1")
     assert codegen._precompiled(codegen._part_flags("loops")) == []
-    own, bindings = codegen._own_headers()
-    written = _precompile.manifest("c++", [f for f in flags if f != "-shared"], "erased.hpp", own, bindings,
-                                   [codegen.eigen_include()]).splitlines()
-    installed = (codegen._PRECOMPILED / "manifest.txt").read_text().splitlines()
-    assert [ln for ln in installed if not ln.startswith("compiler ")] == \
-        [ln for ln in written if not ln.startswith("compiler ")]
 
 
 def test_a_precompiled_header_of_other_headers_is_not_shown(tmp_path, monkeypatch):
@@ -348,7 +340,7 @@ def test_a_precompiled_header_of_other_headers_is_not_shown(tmp_path, monkeypatc
     shutil.copytree(own / "pi_robust", inc / "pi_robust")
     shutil.copytree(bindings, inc / "bindings")
     monkeypatch.setattr(codegen, "_own_headers", lambda: (inc, inc / "bindings"))
-    closure = _precompile.header_closure(inc, inc / "bindings", '#include "erased.hpp"')
+    closure = codegen._header_closure(inc, inc / "bindings", '#include "erased.hpp"')
     assert {"bindings/erased.hpp", "pi_robust/io_linearizing_controller.hpp"} <= {name for name, _ in closure}
     folder = tmp_path / "pch"
     folder.mkdir()
@@ -360,23 +352,18 @@ def test_a_precompiled_header_of_other_headers_is_not_shown(tmp_path, monkeypatc
     manifest.write_text("\n".join(["# test", "compiler GNU 0 c++", "flags -O2 -std=c++17 -DX=\"gen\"", eigen,
                                    *headers]))
     flags = ["-O2", "-std=c++17", "-shared", "-DX=\"gen\""]
-    assert codegen._serves(folder, flags, "erased.hpp")
-    assert not codegen._serves(folder, ["-O1", "-std=c++17", "-shared", "-DX=\"gen\""], "erased.hpp")
-    assert not codegen._serves(folder, flags, "erased_batch.hpp")  # no erased_batch.hpp.gch there
-    # what the maker of every manifest (_precompile, which pip install runs too) writes, the reader takes
-    manifest.write_text(_precompile.manifest("g++", ["-O2", "-std=c++17", "-DX=\"gen\""], "erased.hpp", inc,
-                                             inc / "bindings", [tmp_path / "none", codegen.eigen_include()]))
-    assert codegen._serves(folder, flags, "erased.hpp")
+    assert codegen._precompiled(flags, folder) == [f"-I{folder}"]
+    assert codegen._precompiled(["-O1", "-std=c++17", "-shared", "-DX=\"gen\""], folder) == []
     manifest.write_text("\n".join(["flags -O2 -std=c++17 -DX=\"gen\"", eigen, *headers[1:]]))
-    assert not codegen._serves(folder, flags, "erased.hpp")
+    assert codegen._precompiled(flags, folder) == []
     manifest.write_text("\n".join(["flags -O2 -std=c++17 -DX=\"gen\"", "eigen " + "0" * 64, *headers]))
-    assert not codegen._serves(folder, flags, "erased.hpp")
+    assert codegen._precompiled(flags, folder) == []
     manifest.write_text("\n".join(["flags -O2 -std=c++17 -DX=\"gen\"", eigen, *headers]))
     changed = closure[-1][1]
     changed.write_text(changed.read_text() + "// changed\n")
-    assert not codegen._serves(folder, flags, "erased.hpp")
+    assert codegen._precompiled(flags, folder) == []
     manifest.unlink()
-    assert not codegen._serves(folder, flags, "erased.hpp")
+    assert codegen._precompiled(flags, folder) == []
 
 
 def test_a_precompiled_header_gxx_cannot_read_falls_back_to_the_headers(tmp_path, monkeypatch):
@@ -389,26 +376,25 @@ def test_a_precompiled_header_gxx_cannot_read_falls_back_to_the_headers(tmp_path
     bad.mkdir()
     with open(codegen._PRECOMPILED / "erased.hpp.gch", "rb") as whole:
         (bad / "erased.hpp.gch").write_bytes(whole.read(1 << 20))
-    monkeypatch.setattr(codegen, "_precompiled", lambda *args: [f"-I{bad}"])
+    monkeypatch.setattr(codegen, "_precompiled", lambda flags: [f"-I{bad}"])
     flags, includes = codegen._part_flags("loops"), codegen.include_dirs()
     source = ('#include "erased.hpp"\n'
               'extern "C" __attribute__((visibility("default"))) int pi_robust_probe() { return 7; }\n')
     target = tmp_path / "probe.so"
     with pytest.warns(RuntimeWarning, match=r"precompiled header in .*pch failed this build \(.*PCH"):
         codegen._compile_library(target, "probe", ["only"], [source], flags, cxx=cxx, includes=includes,
-                                 what="a probe", failure="the probe", verbose=False, quiet=True,
-                                 precompiled="erased.hpp")
+                                 what="a probe", failure="the probe", verbose=False, quiet=True, precompiled=True)
     import ctypes
 
     assert ctypes.CDLL(str(target)).pi_robust_probe() == 7
-    monkeypatch.setattr(codegen, "_precompiled", lambda *args: [f"-I{codegen._PRECOMPILED}"])
+    monkeypatch.setattr(codegen, "_precompiled", lambda flags: [f"-I{codegen._PRECOMPILED}"])
     broken = tmp_path / "broken.so"
     with warnings.catch_warnings():
         warnings.simplefilter("error")
         with pytest.raises(codegen.CompilationError, match="the probe did not compile"):
             codegen._compile_library(broken, "broken", ["only"], [source.replace("return 7;", "return seven;")],
                                      flags, cxx=cxx, includes=includes, what="a probe", failure="the probe",
-                                     verbose=False, quiet=True, precompiled="erased.hpp")
+                                     verbose=False, quiet=True, precompiled=True)
     assert not broken.exists()
 
 
@@ -457,77 +443,6 @@ def test_progress_is_reported_unless_quiet(capsys, monkeypatch):
     assert capsys.readouterr().err == ""
 
 
-def test_precompile_headers_serves_the_test_sessions_flags(monkeypatch):
-    """precompile_headers makes, in the model cache, the precompiled erased.hpp of the loops parts
-    and erased_batch.hpp of the batch parts for the flags they are compiled with now (here the
-    session's -O1, which the installed one does not serve): codegen shows each to g++ for those
-    flags only, g++ uses it (its -H line marks a precompiled header it used with "!"), and a
-    second call finds it made (the session's builds made it first: tests/conftest.py)."""
-    monkeypatch.setenv("PI_ROBUST_OPTIMIZATION", "-O1")
-    cxx = _gxx_with_the_installed_precompiled_header()
-    includes = [f"-I{d}" for d in (*codegen.include_dirs()[:2], codegen.eigen_include())]
-    cache = codegen.cache_dir()
-    for part, other in (("loops_luenberger", "batch_luenberger"), ("batch_pi", "loops")):
-        header, flags = codegen._unit_header(part), codegen._build_flags(part)
-        folder = codegen.precompile_headers(part, quiet=True)
-        assert folder.parent == cache and folder != codegen._PRECOMPILED
-        made = (folder / f"{header}.gch").stat().st_mtime_ns
-        assert codegen.precompile_headers(part, quiet=True) == folder
-        assert (folder / f"{header}.gch").stat().st_mtime_ns == made
-        assert codegen._precompiled(flags, header, cache) == [f"-I{folder}"]
-        assert codegen._precompiled(flags, header) == []  # not the installed one: -O1
-        assert codegen._precompiled(codegen._build_flags(other), header, cache) == []
-        unit = folder.parent / f"probe_{part}_{id(folder)}.cpp"
-        unit.write_text(f'#include "{header}"\n')
-        try:
-            run = subprocess.run(cxx + [f for f in flags if f != "-shared"] + ["-Winvalid-pch", "-H", "-fsyntax-only",
-                                 f"-I{folder}", *includes, str(unit)], capture_output=True, text=True)
-        finally:
-            unit.unlink()
-        assert run.returncode == 0, run.stderr[-2000:]
-        assert f"! {folder / (header + '.gch')}" in run.stderr.splitlines()
-    with pytest.raises(ValueError, match=r"part must be one of \('loops', .*got 'lanes'"):
-        codegen.precompile_headers("lanes")
-
-
-def test_precompile_headers_makes_it_again_when_a_header_changes_and_leaves_nothing_half_made(
-        tmp_path, monkeypatch):
-    """On a stand-in for the package's headers (a small erased.hpp, so that g++ precompiles it in
-    a moment): made once into the given cache and shown to the builds of a part with those flags;
-    a changed header makes it not serve, and the next call makes it again; a header that does not
-    compile raises CompilationError with the compiler's error and leaves what was there (whose
-    manifest names the header before: nothing shown) and no temporary file; a compiler other than
-    g++ is refused by name."""
-    _gxx_with_the_installed_precompiled_header()
-    monkeypatch.setenv("PI_ROBUST_OPTIMIZATION", "-O1")
-    own, bindings = tmp_path / "include", tmp_path / "bindings"
-    (own / "pi_robust").mkdir(parents=True)
-    bindings.mkdir()
-    (own / "pi_robust" / "tiny.hpp").write_text("#pragma once\ninline int tiny() { return 1; }\n")
-    (bindings / "erased.hpp").write_text("#pragma once\n#include <pi_robust/tiny.hpp>\n#include <Eigen/Core>\n")
-    monkeypatch.setattr(codegen, "_own_headers", lambda: (own, bindings))
-    cache = tmp_path / "cache"
-    folder = codegen.precompile_headers("loops", cache_dir=cache, quiet=True)
-    flags = codegen._build_flags("loops")
-    assert folder.parent == cache and sorted(p.name for p in folder.iterdir()) == ["erased.hpp.gch", "manifest.txt"]
-    assert "header pi_robust/tiny.hpp " in (folder / "manifest.txt").read_text()
-    assert codegen._precompiled(flags, "erased.hpp", cache) == [f"-I{folder}"]
-    made = (folder / "erased.hpp.gch").stat().st_mtime_ns
-    (own / "pi_robust" / "tiny.hpp").write_text("#pragma once\ninline int tiny() { return 2; }\n")
-    assert codegen._precompiled(flags, "erased.hpp", cache) == []
-    assert codegen.precompile_headers("loops", cache_dir=cache, quiet=True) == folder
-    assert (folder / "erased.hpp.gch").stat().st_mtime_ns != made
-    assert codegen._precompiled(flags, "erased.hpp", cache) == [f"-I{folder}"]
-    (own / "pi_robust" / "tiny.hpp").write_text("#pragma once\ninline int tiny() { return two; }\n")
-    with pytest.raises(codegen.CompilationError, match=r"(?s)precompiling erased.hpp failed .*error: .two. was not declared"):
-        codegen.precompile_headers("loops", cache_dir=cache, quiet=True)
-    assert codegen._precompiled(flags, "erased.hpp", cache) == []
-    assert not any(p.name.endswith(".tmp") for p in folder.iterdir())
-    monkeypatch.setattr(codegen, "_compiler", lambda: [sys.executable, "-c", "print('clang version 15.0.7')"])
-    with pytest.raises(codegen.CompilationError, match=r"precompiled headers are g\+\+'s; the compiler here is .*python"):
-        codegen.precompile_headers("loops", cache_dir=cache, quiet=True)
-
-
 def test_a_header_change_rebuilds_only_the_parts_that_include_it(tmp_path):
     """A part's cache key holds the digest of the package headers it includes (followed through
     their #include lines): editing the lane loops changes the batch's key, not the loops'; editing
@@ -545,8 +460,7 @@ def test_a_header_change_rebuilds_only_the_parts_that_include_it(tmp_path):
     def digests():
         return {part: codegen._header_digest(own_copy, bindings_copy, src) for part, src in sources.items()}
 
-    names = {part: [n for n, _ in _precompile.header_closure(own_copy, bindings_copy, src)]
-             for part, src in sources.items()}
+    names = {part: [n for n, _ in codegen._header_closure(own_copy, bindings_copy, src)] for part, src in sources.items()}
     assert "pi_robust/lane_loops.hpp" not in names["loops"] and "pi_robust/lane_loops.hpp" in names["batch_pi"]
     assert "pi_robust/signals.hpp" in names["loops"] and "bindings/erased_batch.hpp" in names["batch_pi"]
     assert names["batch_pi"] == names["batch_luenberger"]

@@ -38,13 +38,13 @@ import numpy as np
 import sympy as sp
 from sympy.printing.cxx import CXX17CodePrinter
 
-from . import _core, _precompile
+from . import _core
 from ._cache import cache_dir
 from ._validation import integer, real, vector
 from .symbolic import identically_zero
 
 __all__ = ["CompilationError", "CompiledModel", "build_jobs", "builtin_batch", "compile_system", "generate_header",
-           "include_dirs", "model_items", "precompile_headers"]
+           "include_dirs", "model_items"]
 
 _LOADED: Dict[str, object] = {}
 _FACADES: Dict[str, "_ModelModule"] = {}
@@ -1032,13 +1032,43 @@ def _own_headers() -> Tuple[Path, Path]:
     raise CompilationError(f"pi_robust's C++ headers are missing from {own}: reinstall the package")
 
 
+_INCLUDE = re.compile(r'^\s*#\s*include\s*[<"]([^>"]+)[>"]', re.MULTILINE)
+
+
+def _header_closure(own: Path, bindings: Path, source: str) -> List[Tuple[str, Path]]:
+    """The package's own headers `source` includes, directly or through each other, as
+    (name relative to its folder, path): the pi_robust headers and the binding templates, found
+    by following their #include lines (Eigen's, pybind11's and the standard library's are not
+    followed). What a part's cache key depends on, so that a change of a header a part does not
+    include (the lane loops, for the loops part) does not rebuild it."""
+    roots = (("pi_robust", own / "pi_robust"), ("bindings", bindings))
+    seen: Dict[Path, str] = {}
+    todo = [(source, None)]
+    while todo:
+        text, here = todo.pop()
+        for name in _INCLUDE.findall(text):
+            candidates = []
+            if here is not None:
+                candidates.append(here.parent / name)
+            candidates += [own / name, bindings / name]
+            for cand in candidates:
+                if cand.is_file() and any(cand.resolve().is_relative_to(r.resolve()) for _, r in roots):
+                    cand = cand.resolve()
+                    if cand not in seen:
+                        tag, root = next((t, r) for t, r in roots if cand.is_relative_to(r.resolve()))
+                        seen[cand] = f"{tag}/{cand.relative_to(root.resolve()).as_posix()}"
+                        todo.append((cand.read_text(), cand))
+                    break
+    return sorted(((name, path) for path, name in seen.items()), key=lambda item: item[0])
+
+
 def _header_digest(own: Path, bindings: Path, source: str) -> str:
-    """The digest of the package's headers `source` builds against (_precompile.header_closure), by their
+    """The digest of the package's headers `source` builds against (_header_closure), by their
     names relative to their folder: the same for an installed package (bindings inside
     ``include``) and an editable one (the source tree's ``cpp/include`` and ``cpp/bindings``),
     so both reuse one cache."""
     h = hashlib.sha256()
-    for name, path in _precompile.header_closure(own, bindings, source):
+    for name, path in _header_closure(own, bindings, source):
         h.update(f"{name}\0".encode())
         h.update(path.read_bytes())
     return h.hexdigest()
@@ -1048,120 +1078,41 @@ def _header_digest(own: Path, bindings: Path, source: str) -> str:
 _PRECOMPILED = Path(__file__).resolve().parent / "include" / "pi_robust_pch"
 
 
-def _unit_header(part: str) -> str:
-    """The header a part's translation units start with (``#include "<it>"``), which a
-    precompiled header stands for: erased_batch.hpp for the batch parts, erased.hpp for the rest."""
-    return "erased_batch.hpp" if part in _BATCH_OBSERVERS else "erased.hpp"
-
-
-def _serves(folder: Path, flags: List[str], header: str) -> bool:
-    """Whether `folder` holds `header` precompiled with `flags` from the package headers and the
-    Eigen found now (its manifest: _precompile.manifest). g++ checks the flags, the macros and its
+def _precompiled(flags: List[str], folder: Path = _PRECOMPILED) -> List[str]:
+    """The include flag that shows g++ the installed precompiled erased.hpp, for a part whose
+    source starts with ``#include "erased.hpp"`` compiled with `flags`; [] unless it was built
+    with these flags (CMakeLists.txt precompiles it with the loops parts' defaults) and from the
+    headers and the Eigen found now (eigen_include()). g++ checks the flags, the macros and its
     own version itself, but not the headers: a precompiled header of other headers (or of the
     Eigen pip built the package with, where another is installed now) would build the model
-    against them."""
-    listed = folder / "manifest.txt"
-    if not (folder / f"{header}.gch").is_file() or not listed.is_file():
-        return False
+    against them. The object code is the same with and without it (compared byte for byte on
+    2026-12-25)."""
+    manifest = folder / "manifest.txt"
+    if not (folder / "erased.hpp.gch").is_file() or not manifest.is_file():
+        return []
     try:
-        built_with, eigen, hashes = _precompile.read_manifest(listed.read_text())
+        text = manifest.read_text()
     except (OSError, UnicodeDecodeError):  # unreadable: the build goes on without it
-        return False
+        return []
+    built_with, eigen, hashes = None, None, {}
+    for line in text.splitlines():
+        kind, _, rest = line.partition(" ")
+        if kind == "flags":
+            built_with = rest
+        elif kind == "eigen":
+            eigen = rest
+        elif kind == "header":
+            name, _, digest = rest.rpartition(" ")
+            hashes[name] = digest
     if built_with != " ".join(f for f in flags if f != "-shared"):
-        return False
+        return []
     macros = eigen_include() / "Eigen" / "src" / "Core" / "util" / "Macros.h"
     if not macros.is_file() or eigen != hashlib.sha256(macros.read_bytes()).hexdigest():
-        return False
-    return all(hashes.get(name) == hashlib.sha256(path.read_bytes()).hexdigest()
-               for name, path in _precompile.header_closure(*_own_headers(), f'#include "{header}"'))
-
-
-def _precompiled_folder(cache: Path, flags: List[str], header: str, cxx: List[str]) -> Path:
-    """Where precompile_headers keeps `header` precompiled by `cxx` with `flags` in the model
-    cache `cache` (made again in place when the headers or Eigen change)."""
-    key = hashlib.sha256("\n".join([header, " ".join(cxx), " ".join(flags)]).encode()).hexdigest()[:12]
-    return cache / f"_pirobust_pch_{key}"
-
-
-def _precompiled(flags: List[str], header: str = "erased.hpp", cache: Optional[Path] = None,
-                 cxx: Optional[List[str]] = None) -> List[str]:
-    """The include flag that shows g++ a precompiled `header` for a unit that starts with
-    ``#include "<header>"`` and is compiled by `cxx` with `flags`: the installed one (`pip
-    install` precompiles erased.hpp with the loops parts' default flags, CMakeLists.txt), else the
-    one precompile_headers made in the model cache `cache`; [] where none serves (_serves). The
-    object code is the same with and without it (compared byte for byte on 2026-12-25, -O2 and
-    -O1)."""
-    folders = [_PRECOMPILED]
-    if cache is not None:
-        folders.append(_precompiled_folder(cache, flags, header, _compiler() if cxx is None else cxx))
-    return next(([f"-I{folder}"] for folder in folders if _serves(folder, flags, header)), [])
-
-
-def _is_gxx(cxx: List[str]) -> bool:
-    """Whether `cxx` is g++ (the precompiled headers are its format)."""
-    try:
-        said = subprocess.run([*cxx, "--version"], capture_output=True, text=True, timeout=60).stdout
-    except (OSError, subprocess.SubprocessError):
-        return False
-    return "Free Software Foundation" in said
-
-
-def precompile_headers(part: str = "loops", *, cache_dir=None, quiet: bool = False) -> Path:
-    """Precompile the header a generated model's `part` starts with (erased.hpp for the loops
-    parts, erased_batch.hpp for the batch parts; with Eigen) for the flags that part is compiled
-    with now, into the model cache: the later builds of that kind of part with these flags read it
-    instead of parsing the headers again, the same object code in less time (a 5-8 s unit
-    1.1-2.1 s shorter, a 12-15 s batch unit 1.5-3.2 s; -O1, 2026-12-25). `pip install` comes with
-    the loops parts' one for their default flags; this is for other flags ($PI_ROBUST_OPTIMIZATION,
-    the batch parts) and pays off from a few builds on: it costs about one unit's parse (5-8 s
-    here) and about 140 MB in the cache. The test session makes both at its -O1. Made again when
-    the headers, Eigen or the compiler are not those of the one there; a second process waits for
-    the first's.
-
-    Parameters
-    ----------
-    part : str
-        One of :data:`PARTS` ("loops", "loops_deferred" and "loops_luenberger" share one, the
-        batch parts another).
-    cache_dir : path, optional
-        The model cache (default :func:`cache_dir`).
-    quiet : bool
-        Do not report the build's progress (stderr).
-
-    Returns
-    -------
-    pathlib.Path
-        The folder that holds it: the installed one where that serves these flags.
-
-    Raises
-    ------
-    ValueError
-        An unknown part.
-    CompilationError
-        No C++ compiler, one that is not g++ (whose format these are), a cache directory that
-        cannot be written, or the compiler failed.
-    """
-    if part not in PARTS:
-        raise ValueError(f"part must be one of {PARTS}, got {part!r}")
-    header, flags = _unit_header(part), _build_flags(part)
-    if _serves(_PRECOMPILED, flags, header):
-        return _PRECOMPILED
-    cxx = _compiler()
-    if not _is_gxx(cxx):
-        raise CompilationError(f"precompiled headers are g++'s; the compiler here is {' '.join(cxx)} "
-                               f"(set CXX=g++ to use them; builds need none)")
-    folder = _precompiled_folder(_writable(globals()["cache_dir"](cache_dir)), flags, header, cxx)
-    with _CacheLock(folder.with_name(folder.name + ".lock")):
-        if not _serves(folder, flags, header):
-            own, bindings = _own_headers()
-            kind = "batch" if part in _BATCH_OBSERVERS else "loops"
-            with _Progress(f"precompiling {header} and Eigen for the {kind} parts' flags ({' '.join(flags)})",
-                           quiet=quiet, where=folder.parent):
-                try:
-                    _precompile.precompile(cxx, flags, header, own, bindings, [eigen_include()], folder)
-                except (RuntimeError, OSError) as exc:
-                    raise CompilationError(str(exc)) from None
-    return folder
+        return []
+    for name, path in _header_closure(*_own_headers(), '#include "erased.hpp"'):
+        if hashes.get(name) != hashlib.sha256(path.read_bytes()).hexdigest():
+            return []
+    return [f"-I{folder}"]
 
 
 def include_dirs() -> List[Path]:
@@ -1243,12 +1194,6 @@ def _loops_flags() -> List[str]:
     return _part_flags("loops")
 
 
-def _build_flags(part: str) -> List[str]:
-    """The compiler flags a generated model's `part` is built with: its optimization's, and the
-    lane width for a batch part."""
-    return [*_part_flags(part), *([] if part in _LOOPS_OBSERVERS else _lane_flags())]
-
-
 def _lane_flags() -> List[str]:
     """A generated model's batch part compiles the lane loops for one width, this CPU's default
     (the whole batch part, both observer kinds at one width, took 48-49 s here); its file name
@@ -1327,11 +1272,17 @@ class _Build:
         self.out_dir = _writable(out_dir)
         self.header_path = out_dir / f"{self.name}.hpp"
 
+    def _part(self, part: str) -> Tuple[str, List[str]]:
+        """The file name stem and the extra compiler flags of one part."""
+        if part == "loops":
+            return self.name, []
+        return f"{self.name}_{part}", ([] if part in _LOOPS_OBSERVERS else _lane_flags())
+
     def module(self, part: str):
         """The loaded library of `part` (_load), compiled first if the cache does not hold it."""
-        module_name = self.name if part == "loops" else f"{self.name}_{part}"
+        module_name, extra = self._part(part)
         suffix = ".so"  # a plain shared library (no Python module): loaded with ctypes (_load)
-        flags = _build_flags(part)
+        flags = [*_part_flags(part), *extra]
         # in the file name, what the part depends on beyond the loops part's key: its flags (a
         # cache shared by machines with other vector units, another optimization) and its own headers
         tag = ""
@@ -1359,7 +1310,7 @@ class _Build:
         _compile_library(target, module_name, units, sources, flags, cxx=self.cxx, includes=self.includes,
                          what=f"model {self.system.name!r}: {what}",
                          failure=f"the generated model {self.system.name!r} ({what})", verbose=self.verbose,
-                         quiet=self.quiet, precompiled=_unit_header(part))
+                         quiet=self.quiet, precompiled=part in _LOOPS_OBSERVERS)
 
 
 def _cache_key(sources: Sequence[str], cxx: List[str], flags: List[str], includes: List[Path], *,
@@ -1382,15 +1333,14 @@ def _built(target: Path, compile_it) -> None:
 
 def _compile_library(target: Path, stem: str, units: List[str], sources: List[str], flags: List[str], *,
                      cxx: List[str], includes: List[Path], what: str, failure: str, verbose: bool,
-                     quiet: bool, jobs: Optional[int] = None, precompiled: Optional[str] = None) -> None:
+                     quiet: bool, jobs: Optional[int] = None, precompiled: bool = False) -> None:
     """Compile the translation units `sources` (named `stem`_`units`) into the shared library
     `target` of the model cache, in a temporary folder beside it and moved there whole (never a
     half-written entry); `jobs` units at a time (default: all at once), then linked. `what` names
     the build in its progress line, `failure` in the CompilationError of a compiler that fails
-    (its source kept beside). `precompiled`: the header the sources start with
-    (``#include "<it>"``), which a precompiled one may serve (_precompiled: the installed one or
-    the model cache's); one that g++ cannot read fails the build, which then runs again without
-    it, with a RuntimeWarning."""
+    (its source kept beside). `precompiled`: the sources start with ``#include "erased.hpp"``,
+    which the installed precompiled header may serve (_precompiled); one that g++ cannot read
+    fails the build, which then runs again without it, with a RuntimeWarning."""
     out_dir = target.parent
     with tempfile.TemporaryDirectory(dir=out_dir) as tmp:
         srcs = []
@@ -1421,7 +1371,7 @@ def _compile_library(target: Path, stem: str, units: List[str], sources: List[st
                 return _run_all([[*cxx, *flags, *[str(o) for o in objects], "-o", str(tmp_target)]], cxx[0])
             return None
 
-        shown = _precompiled(flags, precompiled, out_dir, cxx) if precompiled else []
+        shown = _precompiled(flags) if precompiled else []
         with _Progress(f"compiling {what}", quiet=quiet, where=out_dir):
             failed = compile_all(shown + include_flags)
             # g++ stops at a precompiled header it cannot read (truncated, say) instead of
@@ -1430,8 +1380,7 @@ def _compile_library(target: Path, stem: str, units: List[str], sources: List[st
                 (ln.strip() for ln in failed[1].splitlines() if "PCH" in ln or ".gch" in ln), None)
             if said is not None:
                 warnings.warn(f"pi_robust: the precompiled header in {shown[0][2:]} failed this build ({said}); "
-                              f"built without it (reinstall pi_robust, or delete that folder, to mend it)",
-                              RuntimeWarning, stacklevel=2)
+                              f"built without it (reinstall pi_robust to mend it)", RuntimeWarning, stacklevel=2)
                 failed = compile_all(include_flags)
         if failed is not None:
             index, stderr = failed
