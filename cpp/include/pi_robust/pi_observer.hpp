@@ -17,6 +17,7 @@
 #include <limits>
 #include <type_traits>
 
+#include "attributes.hpp"
 #include "checks.hpp"
 
 namespace pi_robust {
@@ -38,8 +39,10 @@ inline void chain_observer_derivative(int order, bool integral, const S* gains, 
 template <class S>
 inline void chain_observer_update(int n, const S* phi, int ld, const S* gv, const S* gy, const S* z, const S& v,
                                   const S& y, S* z_next) noexcept {
+  PI_ROBUST_UNROLL
   for (int i = 0; i < n; ++i) {
     S acc = gv[i] * v + gy[i] * y;
+    PI_ROBUST_UNROLL
     for (int j = 0; j < n; ++j) acc += phi[i + j * ld] * z[j];
     z_next[i] = acc;
   }
