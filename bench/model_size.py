@@ -17,9 +17,11 @@ in the law).
 With `--paper-model`, instead: the paper's own model generated from its equations
 (`pi_robust.systems.three_mass_chain()`, compiled into an empty cache) against the built-in
 ThreeMassChain, the same design, one process: what the generation costs the loop, apart from
-what a model's own arithmetic costs (the chains' sin and cos).
+what a model's own arithmetic costs (the chains' sin and cos); with `--sample-time TS` as well,
+the sampled loop (the controller's `step()` every TS) instead of the continuous one.
 
-Run: python bench/model_size.py [--sizes 3 4 ...] [--repeat N] [--nonlinearity trig|poly] [--paper-model]
+Run: python bench/model_size.py [--sizes 3 4 ...] [--repeat N] [--nonlinearity trig|poly]
+     python bench/model_size.py --paper-model [--sample-time TS] [--repeat N]
 """
 
 import argparse
@@ -88,9 +90,10 @@ def paper_design(plant):
                                       reference=PAPER["reference"])
 
 
-def measure_paper_model(repeat: int, rounds: int = 7) -> dict:
+def measure_paper_model(repeat: int, rounds: int = 7, sample_time=None) -> dict:
     """The generated three-mass chain's and the built-in one's ns per RK4 step (best of `rounds`
-    interleaved rounds of `repeat` runs each, continuous, dt = 1e-4), and their ratio."""
+    interleaved rounds of `repeat` runs each, dt = 1e-4, continuous or sampled every
+    `sample_time`), and their ratio."""
     from pi_robust import systems
 
     with tempfile.TemporaryDirectory() as cache:
@@ -99,8 +102,8 @@ def measure_paper_model(repeat: int, rounds: int = 7) -> dict:
         gen_ctrl, ref_ctrl = paper_design(generated), paper_design(built_in)
         gen, ref = [], []
         for _ in range(rounds):
-            gen.append(loop_ns(generated, gen_ctrl, repeat))
-            ref.append(loop_ns(built_in, ref_ctrl, repeat))
+            gen.append(loop_ns(generated, gen_ctrl, repeat, sample_time=sample_time))
+            ref.append(loop_ns(built_in, ref_ctrl, repeat, sample_time=sample_time))
     return {"generated_ns": min(gen), "built_in_ns": min(ref), "ratio": min(gen) / min(ref),
             "round_ratios": [g / r for g, r in zip(gen, ref)]}
 
@@ -125,13 +128,17 @@ if __name__ == "__main__":
     parser.add_argument("--repeat", type=int, default=5, help="runs per timing (best is kept)")
     parser.add_argument("--nonlinearity", choices=NONLINEARITIES, default="trig",
                         help="the chain's drift and input gain: sin/cos (default) or polynomial")
+    parser.add_argument("--sample-time", type=float, default=None,
+                        help="with --paper-model: the sampled loop at this sample time [s] (a multiple of 1e-4)")
     parser.add_argument("--paper-model", action="store_true",
                         help="the paper's model generated from its equations against the built-in one instead")
     args = parser.parse_args()
     if any(n < 2 for n in args.sizes) or args.repeat < 1:
         parser.error("--sizes must be >= 2 and --repeat >= 1")
+    if args.sample_time is not None and (not args.paper_model or not args.sample_time > 0):
+        parser.error(f"--sample-time needs --paper-model and a value > 0, got {args.sample_time}")
     if args.paper_model:
-        r = measure_paper_model(args.repeat)
+        r = measure_paper_model(args.repeat, sample_time=args.sample_time)
         print(f"generated three-mass chain {r['generated_ns']:.0f} ns per RK4 step, built-in {r['built_in_ns']:.0f} ns: "
               f"{r['ratio']:.3f}x (rounds {', '.join(f'{x:.2f}' for x in r['round_ratios'])})")
         print(json.dumps(r, indent=1))
