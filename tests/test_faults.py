@@ -63,7 +63,7 @@ def test_saturated_observer_input_is_the_applied_one(plant):
 
 
 def test_singular_decoupling_is_guarded_and_reported(plant):
-    ctrl = pr.IoLinearizingController(plant, POLES, reference=(0.25, 0.3), min_rcond=2.0)  # rcond <= 1 always
+    ctrl = pr.IoLinearizingController(plant, POLES, reference=(0.25, 0.3), min_rcond=1.0)  # rcond < 1 here
     core = ctrl.to_core(sample_time=1e-4)
     u = core.step([0.0, 0.0, 0.0])
     np.testing.assert_array_equal(u, [0.0, 0.0])  # the previous (initial) input is held
@@ -94,7 +94,7 @@ def test_measurement_noise_is_reproducible(plant):
     [
         ({"measurement_noise": 1e-3}, "need the sampled mode"),
         ({"dropouts": [(0.0, 0.1, 0)]}, "need the sampled mode"),
-        ({"sample_time": 1e-4, "measurement_noise": -1.0}, "measurement_noise must be finite and >= 0"),
+        ({"sample_time": 1e-4, "measurement_noise": -1.0}, "measurement_noise must be >= 0, got -1.0"),
         ({"sample_time": 1e-4, "dropouts": [(0.1, 0.0, 0)]}, r"dropouts\[0\] must have start < end"),
         ({"sample_time": 1e-4, "dropouts": [(0.0, 0.1, 3)]}, r"dropouts\[0\] must have start < end and channel"),
         ({"sample_time": 1e-4, "dropouts": [(0.0, 0.1)]}, r"dropouts\[0\] must be \(start, end, channel\)"),

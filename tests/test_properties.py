@@ -262,14 +262,16 @@ def _controller():
 
 @st.composite
 def valid_run(draw):
-    """A short run that must work: t_final a multiple of dt; sampled runs recorded once a sample."""
+    """A short run that must work: t_final a multiple of dt, at least one record interval (and so
+    one sample) long; sampled runs recorded once a sample."""
     dt = draw(st.sampled_from([1e-4, 5e-5, 2e-4]))
     per_sample = draw(st.sampled_from([None, 1, 2, 5]))
+    record_every = per_sample or draw(st.integers(1, 50))
     return {
-        "t_final": draw(st.integers(1, 200)) * dt,
+        "t_final": draw(st.integers(record_every, 200)) * dt,
         "dt": dt,
         "sample_time": None if per_sample is None else per_sample * dt,
-        "record_every": per_sample or draw(st.integers(1, 50)),
+        "record_every": record_every,
         "x0": draw(st.one_of(st.none(), st.lists(st.floats(-0.05, 0.05), min_size=6, max_size=6))),
         "disturbance": draw(st.one_of(st.none(), st.lists(st.floats(-50, 50), min_size=3, max_size=3))),
     }

@@ -131,3 +131,87 @@ def test_write_atomic_replaces_completely_or_not_at_all(tmp_path):
 
     v.write_atomic(tmp_path / "g.bin", by_path, use_path=True)
     assert (tmp_path / "g.bin").read_bytes() == b"\x00\x01"
+
+
+# ---- the loop's and the controller's arguments, each checked at the call ----
+
+_P, _C = pr.ThreeMassChain(), pr.paper_controller()
+_POLES = [(-10, -10), (-50,) * 4]
+
+
+def _sampled(**kw):
+    return pr.simulate(_P, _C, t_final=0.01, dt=1e-4, **{"sample_time": 1e-4, **kw})
+
+
+@pytest.mark.parametrize("call, error, match", [
+    (lambda: pr.IoLinearizingController(pr.ThreeMassChain, _POLES), TypeError,
+     r"^plant must be a model instance \(e\.g\. pi_robust\.ThreeMassChain\(\)\), got the class ThreeMassChain$"),
+    (lambda: pr.IoLinearizingController(None, _POLES), TypeError, r"^plant must be a pi_robust model .*got None$"),
+    (lambda: pr.IoLinearizingController(_P, _POLES, min_rcond=1.5), ValueError, r"^min_rcond must lie in \[0, 1\]"),
+    (lambda: pr.IoLinearizingController(_P, _POLES, input_limits=[(True, 10), (-10, 10)]), TypeError,
+     r"^input_limits must .*bool"),
+    (lambda: pr.IoLinearizingController(_P, _POLES, input_limits=[("a", 10), (-10, 10)]), TypeError,
+     r"^input_limits must"),
+    (lambda: _C.reference_signals("ab"), TypeError, r"^initial_output must"),
+    (lambda: _C.reference_signals([np.nan, 0.3]), ValueError, r"^initial_output must be finite, got nan at index 0$"),
+    (lambda: _C.reference_signals([0.0] * 3), ValueError, r"^initial_output must have 2 entries, got 3$"),
+    (lambda: _sampled(measurement_noise=True), TypeError, r"^measurement_noise must be .* got True of type bool$"),
+    (lambda: _sampled(measurement_noise="a"), TypeError, r"^measurement_noise must be .* got 'a' of type str$"),
+    (lambda: _sampled(measurement_noise=-1e-3), ValueError, r"^measurement_noise must be >= 0, got -0\.001$"),
+    (lambda: _sampled(measurement_noise=[1e-3, -1e-3, 0.0]), ValueError, r"^measurement_noise must be >= 0"),
+    (lambda: _sampled(measurement_noise=1e-3, noise_seed=2**64), ValueError,
+     r"^noise_seed must be an integer in \[0, 18446744073709551615\], got 18446744073709551616$"),
+    (lambda: _sampled(dropouts=0.05), TypeError, r"^dropouts must be a sequence of \(start, end, channel\) tuples, "
+                                                 r"got 0\.05$"),
+    (lambda: _sampled(dropouts="a"), TypeError, r"^dropouts must be a sequence"),
+    (lambda: _sampled(dropouts=[(-1.0, 0.005, 0)]), ValueError, r"^dropouts\[0\] start must be >= 0, got -1\.0$"),
+    (lambda: pr.simulate(_P, _C, t_final=0.01, dt=1e-4, record_every=101), ValueError,
+     r"^record_every must be at most the run's number of steps \(100"),
+    (lambda: pr.simulate(_P, _C, t_final=0.01, dt=1e-4, sample_time=0.02), ValueError,
+     r"^sample_time must be at most t_final = 0\.01 .*got 0\.02$"),
+    (lambda: pr.simulate_open_loop(None, t_final=0.01, dt=1e-4), TypeError, r"^plant must be a pi_robust model"),
+    (lambda: pr.simulate_open_loop(pr.ThreeMassChain, t_final=0.01, dt=1e-4), TypeError,
+     r"^plant must be a model instance"),
+    (lambda: pr.design.integrator_chains(None, 2), TypeError,
+     r"^integrators must be a sequence of \(input index, derivative order\) pairs, got None$"),
+    (lambda: pr.design.observer_poles([True, 1.0]), TypeError, r"^gains must .*bool"),
+    (lambda: pr.design.chain_closed_loop_matrix([1.0, False]), TypeError, r"^gains must .*bool"),
+    (lambda: _C.with_reference([True, 0.0]), TypeError, r"^reference must .*bool"),
+])
+def test_loop_and_controller_arguments_are_refused_at_the_call(call, error, match):
+    with pytest.raises(error, match=match):
+        call()
+
+
+def test_a_symbolic_system_given_to_the_open_loop_is_told_to_compile():
+    from pi_robust import systems
+
+    with pytest.raises(TypeError, match=r"got ControlAffineSystem: call its \.compile\(\) first$"):
+        pr.simulate_open_loop(systems.damped_two_mass(), t_final=0.01, dt=1e-4)
+
+
+def test_the_boundaries_of_the_new_checks_are_accepted():
+    # record_every = the number of steps keeps both ends; sample_time = t_final samples at t = 0 only
+    assert pr.simulate(_P, _C, t_final=0.01, dt=1e-4, record_every=100).t.tolist() == [0.0, 0.01]
+    assert pr.simulate(_P, _C, t_final=0.01, dt=1e-4, sample_time=0.01).t[-1] == pytest.approx(0.01)
+    # a dropout starting at 0, the largest seed, a 0-d noise level and infinite input limits
+    assert _sampled(dropouts=[(0.0, 0.005, 0)], measurement_noise=np.array(1e-3), noise_seed=2**64 - 1).x.shape == (6, 101)
+    lim = pr.IoLinearizingController(_P, _POLES, input_limits=[(-np.inf, 10), (-10, np.inf)]).input_limits
+    assert lim.tolist() == [[-np.inf, 10.0], [-10.0, np.inf]]
+    # the noise of a scalar is the same on every measurement as the list of that value
+    a = _sampled(measurement_noise=1e-3, noise_seed=3)
+    b = _sampled(measurement_noise=[1e-3] * 3, noise_seed=3)
+    np.testing.assert_array_equal(a.x, b.x)
+
+
+def test_dynamics_not_finite_at_the_initial_state_is_refused_before_the_loop(compiled):
+    plant = compiled["quadruple_tank"]  # sqrt(2 g h) of every level: no real derivative below an empty tank
+    ctrl = pr.IoLinearizingController(plant, [(-0.05,), (-0.05,)], observer_bandwidth=0.5,
+                                      reference=plant.operating_point[:2])
+    x0 = np.array(plant.default_state, dtype=float)
+    x0[2] = -1.0  # h3, which drives h1 and itself
+    with pytest.raises(ValueError, match=r"^x0: the plant's dynamics f\(x0\) \+ g\(x0\) u are not finite at the "
+                                         r"initial state x0 = \[.*\] \(the derivatives of h1, h3\)"):
+        pr.simulate(plant, ctrl, t_final=1.0, dt=0.01, x0=x0)
+    # from the operating point the run goes on
+    assert np.all(np.isfinite(pr.simulate(plant, ctrl, t_final=1.0, dt=0.01).x))

@@ -130,6 +130,11 @@ def real_array(value: Any, name: str) -> np.ndarray:
         raise ValueError(f"{name} must be a rectangular array of real numbers, got {_short(value)} ({exc})") from None
     kind = arr.dtype.kind
     if kind in "iuf":
+        if isinstance(value, (list, tuple)):  # numpy takes a bool among numbers as 0 or 1
+            where = _bool_entry(value)
+            if where is not None:
+                raise TypeError(f"{name} must hold real numbers, not bools, got the bool {where[1]!r} at index "
+                                f"{where[0]}")
         return arr.astype(float, copy=False)
     if kind == "c":
         raise TypeError(f"{name} must be an array of real numbers (not complex), got {_short(value)}")
@@ -144,6 +149,24 @@ def real_array(value: Any, name: str) -> np.ndarray:
             pass
     what = "a 1-D array of real numbers" if arr.ndim == 1 else "real numbers"
     raise TypeError(f"{name} must be {what}, got {_short(value)} of dtype {arr.dtype}")
+
+
+_SUSPECT = frozenset({bool, np.bool_, list, tuple, np.ndarray})  # entry types _bool_entry must look into
+
+
+def _bool_entry(value: Any, prefix: tuple = ()) -> Optional[tuple]:
+    """(index, entry) of the first bool in a nested list/tuple (or bool array inside it), else None."""
+    if _SUSPECT.isdisjoint(map(type, value)):  # one C-level pass; the loop below only runs when needed
+        return None
+    for i, item in enumerate(value):
+        index = prefix + (i,)
+        if isinstance(item, (bool, np.bool_)) or (isinstance(item, np.ndarray) and item.dtype.kind == "b"):
+            return (index[0] if len(index) == 1 else index), item
+        if isinstance(item, (list, tuple)):
+            found = _bool_entry(item, index)
+            if found is not None:
+                return found
+    return None
 
 
 def vector(value: Any, name: str, size: Optional[int] = None, *, readonly: bool = False) -> np.ndarray:
@@ -202,7 +225,7 @@ def multiple_of(value: float, step: float, value_name: str, step_name: str, *, r
 
 
 def write_atomic(path: Union[str, os.PathLike], writer: Callable[[Any], None], *, binary: bool = True,
-                 use_path: bool = False) -> Path:
+                 use_path: bool = False, name: str = "path") -> Path:
     """Write ``path`` through a temporary file in its directory, renamed over it when complete.
 
     Parameters
@@ -218,11 +241,23 @@ def write_atomic(path: Union[str, os.PathLike], writer: Callable[[Any], None], *
         Open the file in binary (``"wb"``) or text mode (``"w"``, UTF-8) for ``writer``.
     use_path : bool, default False
         See ``writer``.
+    name : str, default "path"
+        The argument's name in the error messages.
 
     Returns
     -------
     pathlib.Path
         ``path``.
+
+    Raises
+    ------
+    TypeError
+        If `path` is not a str or os.PathLike.
+    FileNotFoundError
+        If the directory of `path` does not exist (``NotADirectoryError`` if it is a file,
+        ``IsADirectoryError`` if `path` itself is a directory); the message names `path`.
+    OSError
+        If the file cannot be created (e.g. ``PermissionError``), naming `path`, or from `writer`.
 
     Notes
     -----
@@ -230,14 +265,26 @@ def write_atomic(path: Union[str, os.PathLike], writer: Callable[[Any], None], *
     flushed to disk before the rename; if anything fails, the temporary file is removed and
     ``path`` is untouched.
     """
+    if not isinstance(path, (str, os.PathLike)):
+        raise TypeError(f"{name} must be a str or os.PathLike, got {_short(path)} of type {type(path).__name__}")
     dest = Path(os.fspath(path))
     directory = dest.parent
+    if not directory.is_dir():
+        if directory.exists():
+            raise NotADirectoryError(f"{name} {str(path)!r}: {str(directory)!r} is not a directory")
+        raise FileNotFoundError(f"{name} {str(path)!r}: the directory {str(directory)!r} does not exist "
+                                "(create it first)")
+    if dest.is_dir():
+        raise IsADirectoryError(f"{name} {str(path)!r} is a directory; give a file name")
     while True:
         tmp = directory / f".{dest.name}.{secrets.token_hex(6)}.tmp"
         try:
             fd = os.open(tmp, os.O_WRONLY | os.O_CREAT | os.O_EXCL, 0o666)  # umask decides the mode
         except FileExistsError:  # pragma: no cover - astronomically rare
             continue
+        except OSError as exc:  # e.g. no write permission: name the destination, not the temporary file
+            raise type(exc)(exc.errno, f"{name} {str(path)!r}: cannot create a file in {str(directory)!r}: "
+                                       f"{exc.strerror}") from None
         break
     try:
         if use_path:

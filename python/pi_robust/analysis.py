@@ -32,7 +32,7 @@ from typing import Optional, Sequence, Tuple
 import numpy as np
 import scipy.linalg
 
-from ._validation import integer, real, vector
+from ._validation import integer, is_real_scalar, multiple_of, real, vector
 from .batch import Scenario, simulate_batch
 from .controller import require_controller
 from .examples import PAPER, paper_controller, paper_disturbance
@@ -641,8 +641,9 @@ def closed_loop_linearization(plant, controller, *, sample_time=None, operating_
         plant at t_k + tau, and u_{k-1} acts until then. The state is augmented by u_{k-1}:
         x_{k+1} = Phi x_k + Gamma_0 u_k + Gamma_1 u_{k-1} with Gamma_0 = int_0^{Ts - tau} e^{As} ds B
         and Gamma_1 = e^{A (Ts - tau)} int_0^tau e^{As} ds B. tau = Ts is a one-sample delay.
-    disturbance : sequence of float, optional
-        Constant disturbance per channel (default zero); it moves the equilibrium.
+    disturbance : sequence of float or pi_robust.Constant, optional
+        Constant disturbance per channel (default zero); it moves the equilibrium. Any other
+        signal (a Sine, a Step) is a TypeError naming its index.
     input_gain : array_like (n_inputs,), optional
         Factor on each input of the true plant (actuator gain mismatch), default ones. Only the
         analysis can apply it (the simulated loop cannot).
@@ -975,9 +976,11 @@ def _scan_points(nominal, end, count):
     return nominal + (end - nominal) * s
 
 
-def _bracket(bracket, kind, nominal):
+def _bracket(bracket, kind, nominal, plant=None, key=None):
     """The search range (low, high) checked; default (nominal / 100, 100 nominal), (0.01, 100)
-    for an input gain."""
+    for an input gain. A given bracket of a model parameter must hold values the model takes
+    (`plant` builds one at each end: its own check of the parameter's range)."""
+    given = bracket is not None
     if bracket is None:
         bracket = (0.01, 100.0) if kind == "input_gain" else (
             (nominal / 100.0, nominal * 100.0) if nominal > 0 else (nominal - 1.0, nominal + 1.0) if nominal == 0
@@ -989,7 +992,21 @@ def _bracket(bracket, kind, nominal):
     b_lo, b_hi = real(b_lo, "bracket[0]"), real(b_hi, "bracket[1]")
     if not b_lo < nominal < b_hi:
         raise ValueError(f"bracket must satisfy low < nominal ({nominal!r}) < high, got {bracket!r}")
+    if given and kind == "parameter" and plant is not None:
+        for end, value in (("low", b_lo), ("high", b_hi)):
+            try:
+                _with_parameter(plant, key, value)
+            except ValueError as exc:
+                raise ValueError(f"bracket: the model refuses {key} = {value!r} (its {end} end): {exc}") from None
     return b_lo, b_hi
+
+
+def _search_options(rtol, scan):
+    """The interval searches' `rtol` in (0, 1) and `scan`, an integer >= 2, checked."""
+    rtol = real(rtol, "rtol")
+    if not 0.0 < rtol < 1.0:
+        raise ValueError(f"rtol must be in (0, 1), got {rtol!r}")
+    return rtol, integer(scan, "scan", minimum=2)
 
 
 def stability_interval(controller, parameter, *, plant=None, sample_time=None, input_delay=0.0, bracket=None,
@@ -1020,12 +1037,14 @@ def stability_interval(controller, parameter, *, plant=None, sample_time=None, i
         Computation delay of the sampled loop [s].
     bracket : (float, float), optional
         Search range (low < nominal < high); default (nominal / 100, 100 nominal), or (0.01, 100)
-        for an input gain. Values the model refuses raise its ValueError.
+        for an input gain. For a model parameter both ends must be values the model takes (its
+        own range check, e.g. m > 0), else ValueError naming bracket.
     rtol : float, default 1e-3
-        Relative tolerance of each boundary.
+        Relative tolerance of each boundary, in (0, 1).
     scan : int, default 16
-        Points per side before the bisection; a narrower unstable pocket between them is missed.
-    disturbance : sequence of float, optional
+        Points per side before the bisection (>= 2); a narrower unstable pocket between them is
+        missed.
+    disturbance : sequence of float or pi_robust.Constant, optional
         Constant disturbances of the equilibrium (default zero).
 
     Returns
@@ -1050,9 +1069,8 @@ def stability_interval(controller, parameter, *, plant=None, sample_time=None, i
     if sample_time is not None:
         sample_time = real(sample_time, "sample_time", positive=True)
     delay = _delay(input_delay, sample_time)
-    rtol = real(rtol, "rtol", positive=True)
-    scan = integer(scan, "scan", minimum=1)
-    b_lo, b_hi = _bracket(bracket, kind, nominal)
+    rtol, scan = _search_options(rtol, scan)
+    b_lo, b_hi = _bracket(bracket, kind, nominal, base, key)
     d = _disturbance(base, disturbance)
     reference = _constant_reference(controller)
 
@@ -1225,6 +1243,9 @@ class DesignReport:
         if self.scenario_intervals:
             lines.append(f"  scenario: {self.scenario}")
             lines += ["  " + row for row in _interval_table(self.scenario_intervals)]
+        elif self.scenario:
+            lines.append(f"  scenario: {self.scenario}")
+            lines.append("  no scenario interval could be found (see the notes below)")
         lines.append("")
         state = ", ".join(f"{v:.4g}" for v in self.max_condition_state)
         lines.append(f"largest condition number of Gamma on {self.region}: {self.max_condition:.4g} at x = ({state})")
@@ -1271,11 +1292,13 @@ def scenario_interval(scenario, parameter, *, t_final, dt, settling_time=None, t
         ``float("inf")``: a run holds unless it diverges.
     bracket : (float, float), optional
         Search range (low < nominal < high); default (nominal / 100, 100 nominal), (0.01, 100)
-        for an input gain.
+        for an input gain. For a model parameter both ends must be values the model takes (its
+        own range check, e.g. m > 0), else ValueError naming bracket.
     rtol : float, default 1e-3
-        Relative width each end is narrowed to.
+        Relative width each end is narrowed to, in (0, 1).
     scan : int, default 16
-        Points per side before the narrowing; a narrower failing pocket between them is missed.
+        Points per side before the narrowing (>= 2); a narrower failing pocket between them is
+        missed.
     threads : int, optional
         C++ threads (default all cores).
 
@@ -1305,10 +1328,10 @@ def scenario_interval(scenario, parameter, *, t_final, dt, settling_time=None, t
     settling_time = 0.5 * t_final if settling_time is None else real(settling_time, "settling_time", nonnegative=True)
     base = scenario.plant
     kind, key, nominal = _parse_parameter(base, parameter)
-    b_lo, b_hi = _bracket(bracket, kind, nominal)
-    rtol = real(rtol, "rtol", positive=True)
-    scan = integer(scan, "scan", minimum=1)
+    b_lo, b_hi = _bracket(bracket, kind, nominal, base, key)
+    rtol, scan = _search_options(rtol, scan)
     outputs = list(base.output_names)
+    tol = None if tolerance is None else _tolerance(tolerance, len(outputs))
 
     def variant(value):
         if kind == "input_gain":
@@ -1328,10 +1351,6 @@ def scenario_interval(scenario, parameter, *, t_final, dt, settling_time=None, t
     if tolerance is None:
         tol = 10.0 * np.maximum(err0[0], 1e-12)
     else:
-        tol = np.broadcast_to(np.asarray(tolerance, dtype=float), (len(outputs),)) if np.ndim(tolerance) == 0 \
-            else vector(tolerance, "tolerance", len(outputs))
-        if np.any(~(tol > 0)):
-            raise ValueError(f"tolerance must be > 0 (inf allowed), got {np.asarray(tolerance).tolist()}")
         if np.any(err0[0] > tol):
             raise ValueError(f"scenario: the tracking error at the nominal {parameter!r} = {nominal!r} "
                              f"({err0[0].tolist()}) already exceeds the tolerance {tol.tolist()}")
@@ -1381,6 +1400,21 @@ def scenario_interval(scenario, parameter, *, t_final, dt, settling_time=None, t
                              kind="scenario")
 
 
+def _tolerance(tolerance, n: int) -> np.ndarray:
+    """scenario_interval's `tolerance` as n values > 0: one real number (inf allowed) or n finite
+    ones."""
+    if is_real_scalar(tolerance):
+        tol = np.full(n, float(tolerance))
+    elif isinstance(tolerance, (list, tuple, np.ndarray)):
+        tol = vector(tolerance, "tolerance", n)
+    else:
+        raise TypeError(f"tolerance must be a real number > 0 (inf allowed) or {n} of them (one per output), got "
+                        f"{tolerance!r} of type {type(tolerance).__name__}")
+    if np.any(~(tol > 0)):
+        raise ValueError(f"tolerance must be > 0 (inf allowed), got {np.asarray(tolerance).tolist()}")
+    return tol
+
+
 def _interval_table(intervals) -> list:
     """The intervals as aligned rows: parameter, nominal, low, why, high, why."""
     rows = [("parameter", "nominal", "low", "ends because", "high", "ends because")]
@@ -1409,7 +1443,7 @@ def design_report(controller, plant=None, sample_time=None, *, input_delay=0.0, 
         Analyse the sampled loop at this sample time (default continuous).
     input_delay : float, default 0
         Computation delay of the sampled loop [s].
-    disturbance : sequence of float, optional
+    disturbance : sequence of float or pi_robust.Constant, optional
         Constant disturbances of the equilibrium (default zero).
     t_final : float, optional
         Length [s] of the simulated run from rest whose states make the operating region for the
@@ -1418,15 +1452,39 @@ def design_report(controller, plant=None, sample_time=None, *, input_delay=0.0, 
         A run to simulate: the report then gives, next to each local interval, the interval over
         which this scenario holds (:func:`scenario_interval`, default tolerance).
     scenario_t_final, scenario_dt : float
-        The scenario's length and RK4 step [s] (needed with `scenario`).
+        The scenario's length and RK4 step [s] (needed with `scenario`): finite, > 0,
+        `scenario_t_final` an integer multiple of `scenario_dt`; checked at the call.
     scenario_settling_time : float, optional
-        Where its tracking is judged from [s]; default half of `scenario_t_final`.
+        Where its tracking is judged from [s], in [0, scenario_t_final]; default half of
+        `scenario_t_final`.
 
     Returns
     -------
     DesignReport
+        A parameter whose scenario interval cannot be found (e.g. the run diverges at the nominal
+        plant) has none in ``scenario_intervals``; the reason is in ``notes``, and the printout
+        says when the scenario gave no interval at all.
+
+    Raises
+    ------
+    TypeError, ValueError
+        For an argument of the wrong type or out of range (the message names it), a scenario
+        without its `scenario_t_final` and `scenario_dt`.
     """
     plant = _check_plant(plant, controller)
+    if scenario is not None:
+        if not isinstance(scenario, Scenario):
+            raise TypeError(f"scenario must be a pi_robust.batch.Scenario or None, got {type(scenario).__name__}")
+        if scenario_t_final is None or scenario_dt is None:
+            raise ValueError("scenario needs scenario_t_final and scenario_dt (the run's length and RK4 step)")
+        scenario_dt = real(scenario_dt, "scenario_dt", positive=True)
+        scenario_t_final = real(scenario_t_final, "scenario_t_final", positive=True)
+        multiple_of(scenario_t_final, scenario_dt, "scenario_t_final", "scenario_dt")
+        if scenario_settling_time is not None:
+            scenario_settling_time = real(scenario_settling_time, "scenario_settling_time", nonnegative=True)
+            if scenario_settling_time > scenario_t_final:
+                raise ValueError(f"scenario_settling_time must lie in [0, scenario_t_final = {scenario_t_final!r}], "
+                                 f"got {scenario_settling_time!r}")
     if sample_time is not None:
         sample_time = real(sample_time, "sample_time", positive=True)
     delay = _delay(input_delay, sample_time)
@@ -1461,8 +1519,6 @@ def design_report(controller, plant=None, sample_time=None, *, input_delay=0.0, 
             notes.append(f"interval of {target!r}: {exc}")
     scenario_intervals, described = [], ""
     if scenario is not None:
-        if scenario_t_final is None or scenario_dt is None:
-            raise ValueError("scenario needs scenario_t_final and scenario_dt (the run's length and RK4 step)")
         settle = 0.5 * scenario_t_final if scenario_settling_time is None else scenario_settling_time
         for target in targets:
             try:
@@ -1507,8 +1563,16 @@ def design_report(controller, plant=None, sample_time=None, *, input_delay=0.0, 
 def main_analyze(argv: Optional[Sequence[str]] = None) -> int:
     """``pi-robust analyze``: print the design report of the paper's design (section 5).
 
-    Returns the exit status (0, or 2 with the error on stderr for bad arguments).
+    Returns the exit status (0, or 2 with the error on stderr for bad arguments). `argv` is
+    the list of command-line arguments (default ``sys.argv[1:]``); anything but a sequence of
+    str (a bare str, a number) is a TypeError.
     """
+    if argv is not None:
+        if isinstance(argv, (str, bytes)) or not isinstance(argv, Sequence):
+            raise TypeError(f"argv must be a sequence of str (e.g. ['--no-scenario']) or None, got {argv!r}")
+        for i, a in enumerate(argv):
+            if not isinstance(a, str):
+                raise TypeError(f"argv must be a sequence of str, got {a!r} of type {type(a).__name__} at index {i}")
     parser = argparse.ArgumentParser(
         prog="pi-robust analyze",
         description="Stability analysis of the paper's design: poles, largest stable sample time, "

@@ -331,7 +331,7 @@ def simulate_batch(
     *,
     t_final: float,
     dt: float,
-    settling_time: float = 1.0,
+    settling_time: Optional[float] = None,
     record_every: Optional[int] = None,
     threads: Optional[int] = None,
     client=None,
@@ -357,9 +357,10 @@ def simulate_batch(
         Simulated time [s] of every run, a positive integer multiple of `dt`.
     dt : float
         RK4 step [s].
-    settling_time : float, default 1.0
+    settling_time : float, optional
         Start [s] of the window ``t >= settling_time`` of the tracking-error metrics, in
-        ``[0, t_final]``.
+        ``[0, t_final]``. Default None: half the run, ``t_final / 2``, as
+        :meth:`SimulationResult.metrics` takes by default (1.0 for ``t_final=2.0``).
     record_every : int, optional
         None (default) keeps no trajectory (``results`` all None); an int records every run like
         ``simulate(..., record_every=record_every)`` and returns its SimulationResult. Costs one
@@ -416,8 +417,8 @@ def simulate_batch(
     it earlier) and the built-in ThreeMassChain's (:func:`pi_robust.codegen.builtin_batch`),
     which ``pip install`` does not compile.
 
-    The metrics equal :meth:`SimulationResult.metrics` (with the same `settling_time`) of the
-    run simulated with ``record_every=1``: the C++ metrics loop repeats the arithmetic of
+    The metrics equal :meth:`SimulationResult.metrics` (with the same `settling_time`, or both
+    defaults) of the run simulated with ``record_every=1``: the C++ metrics loop repeats the arithmetic of
     :func:`pi_robust.simulate` step for step (RMS values agree to rounding of the sum).
 
     Examples
@@ -446,7 +447,8 @@ def simulate_batch(
             multiple_of(s.sample_time, dt, f"scenarios[{i}].sample_time", "dt")
             _loop.delay_steps(s.input_delay, dt, 1 << 62, f"scenarios[{i}].input_delay")
         _faults.lower(s.faults, s.plant, t_final, f"scenarios[{i}].faults")
-    settling_time = real(settling_time, "settling_time", nonnegative=True)
+    settling_time = 0.5 * t_final if settling_time is None else real(settling_time, "settling_time",
+                                                                      nonnegative=True)
     if settling_time > t_final:
         raise ValueError(f"settling_time must lie in [0, t_final = {t_final!r}], got {settling_time!r}")
     threads = _optional_int(threads, "threads")

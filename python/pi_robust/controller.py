@@ -113,7 +113,7 @@ class IoLinearizingController:
         Actuator limits per input. u is clipped to them and the observers are driven by the input
         really applied (v = Gamma u_sat + alpha): anti-windup, so the disturbance estimates do
         not integrate the saturation deficit. Default unlimited.
-    min_rcond : float, default 1e-12
+    min_rcond : float in [0, 1], default 1e-12
         The law divides by Gamma(x^); where the pivot ratio min|U_ii| / max|U_ii| of its LU
         factorization (a cheap estimate of the reciprocal condition number) falls below this the
         controller holds its previous input and flags it, and :func:`pi_robust.simulate` stops
@@ -156,9 +156,7 @@ class IoLinearizingController:
         min_rcond: float = 1e-12,
         measured_states=None,
     ) -> None:
-        cores = getattr(plant, "_core_controllers", None)
-        if cores is None:
-            raise TypeError(f"plant must be a pi_robust model (e.g. pi_robust.ThreeMassChain), got {type(plant).__name__}")
+        require_model(plant)
         if measured_states is not None:
             if isinstance(measured_states, str):
                 measured_states = [measured_states]
@@ -258,12 +256,11 @@ class IoLinearizingController:
         self._reference = ref
         self._shaper = None if reference_shaper is None else real(reference_shaper, "reference_shaper", positive=True)
         self._min_rcond = real(min_rcond, "min_rcond", nonnegative=True)
+        if self._min_rcond > 1.0:  # the pivot ratio is at most 1: every evaluation would be refused
+            raise ValueError(f"min_rcond must lie in [0, 1] (a reciprocal condition number), got {self._min_rcond!r}")
         self._limits = None
         if input_limits is not None:
-            try:
-                lim = np.array(input_limits, dtype=float)
-            except (TypeError, ValueError):
-                raise ValueError(f"input_limits must be a sequence of (low, high) per input, got {input_limits!r}") from None
+            lim = np.array(real_array(input_limits, "input_limits"), dtype=float)
             if lim.shape != (plant.n_inputs, 2):
                 raise ValueError(f"input_limits must hold one (low, high) pair per input ({plant.n_inputs}), "
                                  f"got shape {lim.shape}")
@@ -308,10 +305,10 @@ class IoLinearizingController:
         initial output y0 (`initial_output`, default the reference itself: no transition) and
         every raw step a shaped one of the same height and time.
         """
-        if self._shaper is None:
-            return None if self._reference_signals is None else list(self._reference_signals)
         y0 = self._reference if initial_output is None else vector(initial_output, "initial_output",
                                                                    self._plant.n_outputs)
+        if self._shaper is None:
+            return None if self._reference_signals is None else list(self._reference_signals)
         cmds = self._reference_signals or tuple(Constant(float(r)) for r in self._reference)
         out = []
         for i, (cmd, r) in enumerate(zip(cmds, self._plant.relative_degree)):
@@ -464,11 +461,8 @@ class IoLinearizingController:
         Such a plant must measure its integrators (ValueError naming ``measured_states``
         otherwise), as for :meth:`to_step`.
         """
-        from pathlib import Path
-
         from ._validation import write_atomic
 
-        path = Path(path)
         ts = real(sample_time, "sample_time", positive=True)
         phi, gv, gy = self.discretization(ts)
         name = getattr(getattr(self._plant, "system", None), "name", type(self._plant).__name__)
@@ -494,8 +488,7 @@ class IoLinearizingController:
         if settings is not None:
             lines += monitor_lines(settings)
         lines += extension
-        write_atomic(path, lambda fh: fh.write("\n".join(lines) + "\n"), binary=False)
-        return path
+        return write_atomic(path, lambda fh: fh.write("\n".join(lines) + "\n"), binary=False)
 
     def export_c(self, directory, sample_time: float, *, precision: str = "double", prefix: str = "pi_ctrl"):
         """Write this design's sampled step at `sample_time` as dependency-free C99 for a
@@ -575,6 +568,23 @@ class IoLinearizingController:
             + ("" if self._form == "zoh" else f"observer_form={self._form!r}, ")
             + f"observer_bandwidth={self._bandwidth!r}, reference={self._reference.tolist()!r})"
         )
+
+
+def require_model(plant, name: str = "plant"):
+    """`plant` if it is a model the C++ loops run (an instance of the built-in
+    :class:`~pi_robust.ThreeMassChain` or a compiled model); a TypeError naming `name` otherwise."""
+    if isinstance(plant, type):
+        raise TypeError(f"{name} must be a model instance (e.g. pi_robust.{plant.__name__}()), got the class "
+                        f"{plant.__name__}")
+    if getattr(plant, "_core_controllers", None) is None or getattr(plant, "_core_module", None) is None:
+        hint = ": call its .compile() first" if callable(getattr(plant, "compile", None)) else ""
+        raise TypeError(f"{name} must be a pi_robust model (pi_robust.ThreeMassChain() or a compiled model), got "
+                        f"{_type_name(plant)}{hint}")
+    return plant
+
+
+def _type_name(value) -> str:
+    return "None" if value is None else type(value).__name__
 
 
 def require_controller(controller, name: str = "controller") -> "IoLinearizingController":
@@ -774,8 +784,11 @@ def load_design(path) -> dict:
     a square matrix, ``gv``, ``gy``, ``parameters``, ...). Raises FileNotFoundError for a missing
     file and ValueError for a malformed one or one written by a newer pi_robust.
     """
+    import os
     from pathlib import Path
 
+    if not isinstance(path, (str, os.PathLike)):
+        raise TypeError(f"path must be a str or os.PathLike, got {path!r}")
     tokens = Path(path).read_text().split()
     if len(tokens) < 2 or tokens[0] != "pi_robust-design":
         raise ValueError(f"{path}: not a pi_robust design file")

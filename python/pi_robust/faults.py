@@ -7,14 +7,18 @@ every RK4 stage and every sample (an onset is not rounded to the step grid).
 
 - ``ActuatorBias(input, value, time)``: u_j + value reaches the plant;
 - ``ActuatorGain(input, factor, time)``: factor * u_j reaches the plant (loss of effectiveness:
-  factor < 1; 0.7 is a 30 % loss);
+  factor < 1; 0.7 is a 30 % loss; 0 a dead actuator). Any finite factor is taken: a negative one
+  reverses the input's sign (reversed wiring), as ``analysis``'s ``("input_gain", j)`` studies;
 - ``SensorBias(output, value, time)``: the measured signal reads y_i + value;
 - ``SensorDrift(output, rate, time)``: the measured signal reads y_i + rate (t - time);
 - ``ParameterChange(name, value, time)``: the plant's parameter `name` jumps to `value` (a cracked
   spring, a lost mass); several accumulate in time order.
 
 `input` is an input index or name (``plant.input_names``); `output` an index or name of a
-measured signal (``plant.measurement_names``: the sensor vector the controller reads).
+measured signal (``plant.measurement_names``: the sensor vector the controller reads). Its type
+(a non-empty str or an integer >= 0), the value's and the onset's (a finite real number, time >= 0)
+are checked when the fault is built; the name or index itself against the plant by
+:func:`pi_robust.simulate` and :class:`pi_robust.batch.Scenario`.
 
 Examples
 --------
@@ -75,7 +79,8 @@ class ActuatorBias(Fault):
 
 @dataclass(frozen=True)
 class ActuatorGain(Fault):
-    """factor * u_j reaches the plant from `time` [s] on (loss of effectiveness: factor < 1)."""
+    """factor * u_j reaches the plant from `time` [s] on (loss of effectiveness: factor < 1; any
+    finite factor, a negative one a reversed sign)."""
 
     input: Index
     factor: float
@@ -120,6 +125,8 @@ class ParameterChange(Fault):
     def __post_init__(self):
         if not isinstance(self.name, str):
             raise TypeError(f"ParameterChange: name must be a parameter name (str), got {self.name!r}")
+        if not self.name:
+            raise ValueError("ParameterChange: name must be a parameter name (plant.parameters), got the empty str ''")
         _check_common(self, "value")
 
 
@@ -127,9 +134,21 @@ def _check_common(fault, value_field: str) -> None:
     cls = type(fault).__name__
     object.__setattr__(fault, value_field, real(getattr(fault, value_field), f"{cls}: {value_field}"))
     object.__setattr__(fault, "time", real(fault.time, f"{cls}: time", nonnegative=True))
-    target = getattr(fault, "input", getattr(fault, "output", None))
-    if target is not None and not isinstance(target, str):
-        integer(target, f"{cls}: {'input' if hasattr(fault, 'input') else 'output'}", minimum=0)
+    field = "input" if hasattr(fault, "input") else "output" if hasattr(fault, "output") else None
+    if field is None:
+        return
+    target = getattr(fault, field)
+    what = ("an input name (str, plant.input_names) or index" if field == "input" else
+            "a measured signal's name (str, plant.measurement_names) or index")
+    if isinstance(target, str):
+        if not target:
+            raise ValueError(f"{cls}: {field} must be {what}, got the empty str ''")
+        return
+    try:
+        integer(target, f"{cls}: {field}", minimum=0)
+    except TypeError:
+        raise TypeError(f"{cls}: {field} must be {what} (an integer >= 0), got {target!r} "
+                        f"of type {type(target).__name__}") from None
 
 
 def describe(fault: Fault, plant) -> str:

@@ -156,6 +156,11 @@ COLLINEARITY = 0.9
 #: The smallest threshold: a statistic that was 0 in every fault-free run alarms when positive.
 _TINY = 1e-300
 
+#: The relative tolerance within which a sample time passed to :meth:`Detector.monitor_settings`
+#: (and settings, design_lines, notch_sections) is the calibration's: float32 rounding (a
+#: relative 6e-8 at most) of the same period passes, a different period does not.
+_SAMPLE_TIME_RTOL = 1e-6
+
 @dataclass(frozen=True)
 class Alarm:
     """One alarm episode: residual channel `channel` above its threshold from `time` [s] on,
@@ -518,8 +523,15 @@ class Detector:
         has one: a list of ``(b, a)`` coefficient arrays, H(z) = (b0 + b1 z^-1 + b2 z^-2) / (1 +
         a1 z^-1 + a2 z^-2), as ``scipy.signal.lfilter`` takes them, in the order the cascade runs
         them (computed by the C++ monitor's own function). Empty with ``baseline="run"`` (the
-        declared frequencies are the baseline's, not notched)."""
-        ts = real(sample_time, "sample_time", positive=True)
+        declared frequencies are the baseline's, not notched).
+
+        Before calibration any `sample_time` > 0 is taken (to design the stage); once calibrated,
+        only the residual sample period of the calibration runs (ValueError otherwise, as
+        :meth:`monitor_settings` raises; a float32 of it is taken as that period)."""
+        if self.calibrated:
+            ts = self._calibrated_sample_time(sample_time, online=False)
+        else:
+            ts = real(sample_time, "sample_time", positive=True)
         theta = self._notch_theta(ts, "notch_sections")
         out = {}
         if self._baseline == "run":
@@ -565,8 +577,7 @@ class Detector:
     # ---- residuals ----------------------------------------------------------------------
 
     def _check_result(self, result, where: str = "result") -> None:
-        if not isinstance(result, SimulationResult):
-            raise TypeError(f"{where} must be a pi_robust.SimulationResult, got {type(result).__name__}")
+        _require_result(result, where)
         plant = self._controller.plant
         info = result.info
         same = (info.get("plant", {}).get("type") == type(plant).__name__
@@ -590,6 +601,7 @@ class Detector:
     def _sampling(result) -> Tuple[float, bool, slice]:
         """The residual sample period of a run, whether it is sampled, and the rows that are
         samples."""
+        _require_result(result, "result")
         info = result.info
         dt, every, ts = info["dt"], info["record_every"], info.get("sample_time")
         if ts is None:
@@ -854,19 +866,29 @@ class Detector:
 
     # ---- online ---------------------------------------------------------------------------
 
+    def _calibrated_sample_time(self, sample_time, online: bool = True) -> float:
+        """The calibration's residual sample period, if `sample_time` is it (to 1e-6 relative,
+        _SAMPLE_TIME_RTOL: a float32 of it is the same period); else ValueError. `online`: the
+        calibration must also be on sampled runs (the online monitor runs in the sampled
+        controller's step). The one check of every method that takes a sample time."""
+        ts = real(sample_time, "sample_time", positive=True)
+        if (online and not self._sampled) or not math.isclose(ts, self._period, rel_tol=_SAMPLE_TIME_RTOL):
+            raise ValueError(
+                f"sample_time: the detector was calibrated on "
+                f"{'sampled runs' if self._sampled else 'continuous-time runs'} with period {self._period!r} s; the "
+                f"online monitor needs a calibration on runs sampled every {ts!r} s (the statistics depend on it)")
+        return self._period
+
     def monitor_settings(self, sample_time: float) -> MonitorSettings:
         """The online monitor of a sampled controller at `sample_time`: what ``simulate(...,
         monitor=detector)``, a :class:`~pi_robust.batch.Scenario` and a design file carry.
 
         Raises ValueError if the detector is not calibrated, or was calibrated for another
-        sample time (or on continuous-time runs)."""
+        sample time (or on continuous-time runs). A sample time within 1e-6 (relative) of the
+        calibration's (``np.float32(1e-4)`` for 1e-4) is that sample time: the settings carry the
+        calibration's."""
         self._require_calibrated()
-        ts = real(sample_time, "sample_time", positive=True)
-        if not self._sampled or not math.isclose(ts, self._period, rel_tol=1e-9):
-            raise ValueError(
-                f"sample_time: the detector was calibrated on "
-                f"{'sampled runs' if self._sampled else 'continuous-time runs'} with period {self._period!r} s; the "
-                f"online monitor needs a calibration on runs sampled every {ts!r} s (the statistics depend on it)")
+        ts = self._calibrated_sample_time(sample_time)
         plant = self._controller.plant
         self._notch_theta(ts, "monitor_settings")
         return MonitorSettings(self._kind, self._mean, self._scale, self._threshold, self._drift, self._window,
@@ -897,19 +919,38 @@ class Detector:
             Also run the signature test (:meth:`isolate`) after the first alarm, and name the
             isolated fault (``report.fault``).
         min_r2 : float, default 0.5
-            The fraction of the departure a signature must explain to be named the fault.
+            The fraction of the departure a signature must explain to be named the fault, in
+            [0, 1].
         margin : float, default 0.01
-            The R^2 lead the best signature needs over the next one.
+            The R^2 lead the best signature needs over the next one, in [0, 1) (R^2 lies in
+            [0, 1]: a margin of 1 would tie every candidate).
         candidates : sequence of str, optional
             The fault families the signature test considers (see :meth:`isolate`).
         collinearity : float, default COLLINEARITY (0.9)
             The squared cosine from which two signatures count as collinear in the run: such
-            candidates are tied (ambiguous), whatever their R^2 (see :meth:`isolate`).
+            candidates are tied (ambiguous), whatever their R^2 (see :meth:`isolate`); in (0, 1]
+            (0 would tie every candidate).
+
+        Raises
+        ------
+        TypeError
+            `result` is not one SimulationResult (a BatchResult: pass one of its ``results``);
+            `isolate` is not a bool; an option of the wrong type.
+        ValueError
+            An uncalibrated detector, a run of another design or sampled otherwise than the
+            calibration runs, an option out of its range, empty `candidates`.
         """
         self._require_calibrated()
         self._check_sampling(result)
         if fault_time is not None:
             fault_time = real(fault_time, "fault_time", nonnegative=True)
+        isolate = boolean(isolate, "isolate")
+        min_r2 = real(min_r2, "min_r2")
+        if not 0.0 <= min_r2 <= 1.0:
+            raise ValueError(f"min_r2 must be a fraction of the departure in [0, 1], got {min_r2!r}")
+        margin, collinearity = _margin_and_collinearity(margin, collinearity)
+        if candidates is not None:
+            candidates = _names(candidates, "candidates", "fault family names (e.g. ['ActuatorBias'])")
         t, r, restarts = self._residuals(result)
         s = self._statistics(r, self._period, restarts=restarts)
         over = s > self._threshold[:, None]
@@ -935,13 +976,11 @@ class Detector:
         sensor = None if c < self._nd else self._coords[c - self._nd]
         iso, fault, step = None, None, None
         if isolate:
-            min_r2 = real(min_r2, "min_r2")
             if np.count_nonzero(np.asarray(result.t) >= detection - 1e-12) >= 2:
                 iso = self.isolate(result, after=detection, margin=margin, candidates=candidates,
                                    collinearity=collinearity)
             else:  # an alarm at the run's last sample: nothing after it to fit a signature to
-                iso = Isolation((), real(margin, "margin", nonnegative=True), (), (),
-                                real(collinearity, "collinearity", nonnegative=True))
+                iso = Isolation((), margin, (), (), collinearity)
             explained = bool(iso.candidates) and iso.candidates[0][1] >= min_r2
             if sensor is not None:
                 step = self._step_test(r[c], k, restarts, self._period)
@@ -982,14 +1021,23 @@ class Detector:
         signatures are not collinear over the window: squared cosine (in the same weighted inner
         product) below `collinearity`; otherwise both are in :attr:`Isolation.tied` and the
         result is ambiguous (a bias and a mass change that shift d^ alike in this run are never
-        told apart by which fits 1 % better).
+        told apart by which fits 1 % better). `margin` lies in [0, 1), `collinearity` in (0, 1];
+        `parameters` and `candidates`, if given, are non-empty sequences of names (not a str).
         """
         self._require_calibrated()
         self._check_result(result)
         after = real(after, "after", nonnegative=True)
         window = real(window, "window", positive=True)
         points = integer(points, "points", minimum=2)
+        if parameters is not None:
+            parameters = _names(parameters, "parameters", "parameter names (e.g. ['m', 'k'])")
+        if candidates is not None:
+            candidates = _names(candidates, "candidates", "fault family names (e.g. ['ActuatorBias'])")
+        margin, collinearity = _margin_and_collinearity(margin, collinearity)
         t = np.asarray(result.t)
+        if t[-1] < after - 1e-12:
+            raise ValueError(f"result: the run ends at {float(t[-1])!r} s, before after = {after!r} s: give an after "
+                             "within the run (e.g. the detection time)")
         sel = np.flatnonzero((t >= after - 1e-12) & (t <= after + window + 1e-12))
         if sel.size < 2:
             raise ValueError(f"after: no samples of the run in [{after!r}, {after + window!r}]")
@@ -1004,10 +1052,6 @@ class Detector:
         for c in chosen:
             if c not in families:
                 raise ValueError(f"candidates: unknown fault family {c!r}; valid: {list(families)}")
-        margin = real(margin, "margin", nonnegative=True)
-        collinearity = real(collinearity, "collinearity", nonnegative=True)
-        if collinearity > 1.0:
-            raise ValueError(f"collinearity must be a squared cosine in [0, 1], got {collinearity!r}")
         for p in names:
             if p not in params:
                 raise ValueError(f"parameters: the plant has no parameter {p!r}; valid: {sorted(params)}")
@@ -1093,6 +1137,37 @@ class Detector:
         """The design-file lines of the monitor (format version 3, with a notch stage 4; see
         design_io.hpp)."""
         return monitor_lines(self.monitor_settings(sample_time))
+
+
+def _require_result(result, where: str) -> None:
+    """TypeError unless `result` is one SimulationResult (naming `where`)."""
+    if isinstance(result, BatchResult):
+        raise TypeError(f"{where} must be one pi_robust.SimulationResult, got a BatchResult: pass one of its runs, "
+                        f"batch.results[i] (simulate_batch with record_every keeps them)")
+    if not isinstance(result, SimulationResult):
+        raise TypeError(f"{where} must be a pi_robust.SimulationResult, got {type(result).__name__}")
+
+
+def _names(value, name: str, what: str) -> Tuple:
+    """`value` as a non-empty tuple: TypeError for a str or a non-sequence, ValueError if empty
+    (the entries are checked by the caller)."""
+    if isinstance(value, (str, bytes)) or not isinstance(value, (Sequence, np.ndarray, set, frozenset)):
+        raise TypeError(f"{name} must be a sequence of {what}, got {value!r}")
+    out = tuple(value)
+    if not out:
+        raise ValueError(f"{name} must not be empty (None: all), got {value!r}")
+    return out
+
+
+def _margin_and_collinearity(margin, collinearity) -> Tuple[float, float]:
+    """The signature test's `margin` in [0, 1) and `collinearity` in (0, 1], checked."""
+    margin = real(margin, "margin")
+    if not 0.0 <= margin < 1.0:
+        raise ValueError(f"margin must be an R^2 lead in [0, 1), got {margin!r}")
+    collinearity = real(collinearity, "collinearity")
+    if not 0.0 < collinearity <= 1.0:
+        raise ValueError(f"collinearity must be a squared cosine in (0, 1], got {collinearity!r}")
+    return margin, collinearity
 
 
 def _with_monitor(scenario, detector):

@@ -47,6 +47,9 @@ def check_times(t_final, dt, sample_time, record_every, rows=64, round_to_step=F
     if round_to_step:
         t_final = steps * dt
     record_every = integer(record_every, "record_every", minimum=1)
+    if record_every > steps:
+        raise ValueError(f"record_every must be at most the run's number of steps ({steps}: the log would hold t = 0 "
+                         f"only), got {record_every}")
     size = (steps // record_every + 1) * rows * 8
     if size > MAX_LOG_BYTES:
         raise ValueError(
@@ -57,6 +60,9 @@ def check_times(t_final, dt, sample_time, record_every, rows=64, round_to_step=F
     if sample_time is not None:
         sample_time = real(sample_time, "sample_time", positive=True)
         sample_every = multiple_of(sample_time, dt, "sample_time", "dt")
+        if sample_every > steps:
+            raise ValueError(f"sample_time must be at most t_final = {t_final!r} (the controller would sample once, "
+                             f"at t = 0), got {sample_time!r}")
     return t_final, dt, steps, sample_time, sample_every, record_every
 
 
@@ -71,22 +77,27 @@ def check_noise(measurement_noise, n: int, name: str = "measurement_noise") -> l
     """The noise standard deviation per measured signal (a scalar is broadcast); [] for none."""
     if measurement_noise is None or (isinstance(measurement_noise, tuple) and not measurement_noise):
         return []
-    noise = np.broadcast_to(np.asarray(measurement_noise, dtype=float), (n,)) if np.ndim(measurement_noise) == 0 \
-        else vector(measurement_noise, name, n)
-    if np.any(~np.isfinite(noise)) or np.any(noise < 0):
-        raise ValueError(f"{name} must be finite and >= 0, got {np.asarray(noise).tolist()}")
+    if isinstance(measurement_noise, (str, bytes)) or np.ndim(measurement_noise) == 0:
+        return [real(measurement_noise, name, nonnegative=True)] * n
+    noise = vector(measurement_noise, name, n)
+    if np.any(noise < 0):
+        raise ValueError(f"{name} must be >= 0, got {noise.tolist()}")
     return [float(v) for v in noise]
 
 
 def check_dropouts(dropouts, n: int, name: str = "dropouts") -> list:
     """The dropouts as (start, end, channel) tuples, each checked."""
+    if dropouts is None:
+        return []
+    if isinstance(dropouts, (str, bytes)) or not hasattr(dropouts, "__iter__"):
+        raise TypeError(f"{name} must be a sequence of (start, end, channel) tuples, got {dropouts!r}")
     drops = []
-    for k, item in enumerate(dropouts or ()):
+    for k, item in enumerate(dropouts):
         try:
             start, end, channel = item
         except (TypeError, ValueError):
             raise ValueError(f"{name}[{k}] must be (start, end, channel), got {item!r}") from None
-        start, end = real(start, f"{name}[{k}] start"), real(end, f"{name}[{k}] end")
+        start, end = real(start, f"{name}[{k}] start", nonnegative=True), real(end, f"{name}[{k}] end")
         channel = integer(channel, f"{name}[{k}] channel", minimum=0)
         if channel >= n or end <= start:
             raise ValueError(f"{name}[{k}] must have start < end and channel in [0, {n}), got {item!r}")
@@ -166,7 +177,7 @@ class Loop:
             raise ValueError(f"{where}input_delay must be between 0 and one sample (sample_time = "
                              f"{sample_time!r}), got {delay!r}")
         noise = tuple(check_noise(measurement_noise, plant.n_measurements, f"{where}measurement_noise"))
-        seed = integer(noise_seed, f"{where}noise_seed", minimum=0)
+        seed = integer(noise_seed, f"{where}noise_seed", minimum=0, maximum=2**64 - 1)
         drops = tuple(check_dropouts(dropouts, plant.n_measurements, f"{where}dropouts"))
         if (noise or drops) and sample_time is None:
             raise ValueError(f"{where}measurement_noise and dropouts need the sampled mode: give sample_time")
@@ -237,7 +248,8 @@ def _integrators(loop: Loop, x0: np.ndarray, where: str) -> Optional[tuple]:
 
 def check_start(loop: Loop, core) -> None:
     """What can be known before the loop: the law at the initial state (the observers at rest
-    at the first measurement) must reconstruct the state, and Gamma must be regular there."""
+    at the first measurement) must reconstruct the state, Gamma must be regular there, and the
+    plant's dynamics and the law's input finite."""
     x0 = np.asarray(loop.x0)
     y0 = loop.plant.measure(x0)
     ev = core.law(y0, core.initial_observer_state(y0))
@@ -254,6 +266,16 @@ def check_start(loop: Loop, core) -> None:
                 f"x0: the decoupling matrix Gamma(x^) is singular at the initial state x0 = "
                 f"{np.round(x0, 9).tolist()} (singular values {sv.tolist()}): the linearizing law is undefined "
                 "there; start from another state")
+    xdot = loop.plant.dynamics(x0, np.zeros(loop.plant.n_inputs))
+    if not np.all(np.isfinite(xdot)):
+        bad = [name for name, v in zip(loop.plant.state_names, xdot) if not np.isfinite(v)]
+        raise ValueError(
+            f"x0: the plant's dynamics f(x0) + g(x0) u are not finite at the initial state x0 = "
+            f"{np.round(x0, 9).tolist()} (the derivatives of {', '.join(map(str, bad))}): start from another state")
+    if ev["status"] & STATUS_BITS["non_finite_input"]:
+        raise ValueError(
+            f"x0: the linearizing law's input is not finite at the initial state x0 = {np.round(x0, 9).tolist()} "
+            "(alpha(x^) or Gamma(x^) not finite there): start from another state")
 
 
 def alarm(log) -> dict:

@@ -131,13 +131,17 @@ def resolve(monitor, controller, sample_time, where: str = "") -> MonitorSetting
     """The settings of `monitor` (a calibrated :class:`pi_robust.fdi.Detector`, or its
     :class:`MonitorSettings`) for `controller` sampled at `sample_time`.
 
-    Raises TypeError for anything else, ValueError for the continuous-time mode, a detector made
-    for another model or observer, or one calibrated for another sample time. `where` prefixes
-    the messages ("Scenario: ").
+    Raises TypeError for anything else or a `controller` that is not an
+    IoLinearizingController, ValueError for the continuous-time mode, a detector that is not
+    calibrated, made for another model or observer, or calibrated for another sample time.
+    `where` prefixes the messages ("Scenario: ").
     """
     if not isinstance(monitor, MonitorSettings) and not callable(getattr(monitor, "monitor_settings", None)):
         raise TypeError(f"{where}monitor must be a calibrated pi_robust.fdi.Detector or None, got "
                         f"{type(monitor).__name__}")
+    if not (hasattr(controller, "observer") and hasattr(controller, "plant") and hasattr(controller, "discretization")):
+        # controller.require_controller's wording; this module is below controller (which imports it)
+        raise TypeError(f"{where}controller must be a pi_robust.IoLinearizingController, got {type(controller).__name__}")
     if sample_time is None:
         raise ValueError(f"{where}monitor: the online fault monitor runs in the controller's step, i.e. in the sampled "
                          "mode: give sample_time (a continuous-time run is evaluated offline with "
@@ -148,7 +152,12 @@ def resolve(monitor, controller, sample_time, where: str = "") -> MonitorSetting
             raise ValueError(f"{where}monitor: the settings are for sample_time {settings.sample_time!r} s, the loop "
                              f"samples every {sample_time!r} s (the statistics depend on it)")
     else:
-        settings = monitor.monitor_settings(sample_time)
+        try:
+            settings = monitor.monitor_settings(sample_time)
+        except ValueError as exc:
+            if getattr(monitor, "calibrated", True):
+                raise
+            raise ValueError(f"{where}monitor: {exc}") from None  # "monitor: this detector is not calibrated ..."
     if settings.observer != controller.observer or \
             settings.model is not getattr(controller.plant, "_core_module", None):
         raise ValueError(f"{where}monitor: the detector was made for another model or observer than this controller's")

@@ -361,7 +361,13 @@ class SimulationResult:
         list of str
             ``x_hat``, ``d_hat`` rows are labelled ``"x1 estimate [m]"`` and so on, ``reference``
             rows ``"x1 reference [m]"``.
+
+        Raises
+        ------
+        TypeError, ValueError
+            If `field` is not one of the array fields.
         """
+        field = self._check_field(field)
         suffix = {"x_hat": " estimate", "d_hat": " estimate", "reference": " reference"}.get(field, "")
         return [f"{n}{suffix} [{u}]" if u else f"{n}{suffix}"
                 for n, u in zip(self.names(field), self.units(field))]
@@ -389,7 +395,7 @@ class SimulationResult:
         ImportError
             If pandas is not installed (``pip install "pi_robust[pandas]"``).
         TypeError, ValueError
-            If `fields` is not a sequence of field names, or names a field twice.
+            If `fields` is not a sequence of field names, is empty, or names a field twice.
         """
         try:
             import pandas as pd
@@ -402,6 +408,9 @@ class SimulationResult:
             if isinstance(fields, (str, bytes)) or not hasattr(fields, "__iter__"):
                 raise TypeError(f"fields must be a sequence of field names (e.g. ['x', 'u']), got {fields!r}")
             chosen = [self._check_field(f) for f in fields]
+            if not chosen:
+                raise ValueError(f"fields must name at least one field, of {list(_ARRAY_FIELDS)}, got {fields!r}; "
+                                 "pass None for all of them")
             if len(set(chosen)) != len(chosen):
                 raise ValueError(f"fields must name each field once, got {list(chosen)!r}")
         columns, blocks, units = [], [], {}
@@ -600,16 +609,21 @@ class SimulationResult:
         data go to a temporary file in the same directory that is then
         renamed over ``path`` with :func:`os.replace`, so a crash never
         leaves a half-written file at ``path``.
+
+        Raises
+        ------
+        TypeError
+            If `path` is not a str or os.PathLike.
+        FileNotFoundError
+            If the directory of `path` does not exist (the message names `path`).
         """
-        dest = Path(os.fspath(path))
         payload: dict[str, np.ndarray] = {"t": self.t}
         for name in _ARRAY_FIELDS:
             payload[name] = getattr(self, name)
         payload["info"] = np.array(_info_to_json(self.info))
         payload["format_version"] = np.array(FORMAT_VERSION, dtype=np.int64)
 
-        write_atomic(dest, lambda fh: np.savez(fh, **payload))
-        return dest
+        return write_atomic(path, lambda fh: np.savez(fh, **payload))
 
     @classmethod
     def load(cls, path: str | os.PathLike) -> SimulationResult:

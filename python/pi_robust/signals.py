@@ -27,6 +27,7 @@ product of two signals is not of the form above and raises ``TypeError``.
 
 from __future__ import annotations
 
+import math
 import numbers
 from collections.abc import Iterable, Mapping
 from typing import Any
@@ -34,7 +35,7 @@ from typing import Any
 import numpy as np
 
 from . import _core
-from ._validation import is_real_scalar, real, vector
+from ._validation import integer, is_real_scalar, real, vector
 
 __all__ = [
     "Step",
@@ -74,6 +75,10 @@ def _array_repr(arr: np.ndarray) -> str:
 
 
 def _as_time(t: Any) -> np.ndarray:
+    if isinstance(t, float):  # the common case: one time (a Python float or np.float64)
+        if not math.isfinite(t):
+            raise ValueError(f"t must be finite, got {t!r}")
+        return np.asarray(t)
     if isinstance(t, (bool, np.bool_)):
         raise TypeError(f"t must be real numbers, got {t!r}")
     arr = np.asarray(t)
@@ -82,6 +87,13 @@ def _as_time(t: Any) -> np.ndarray:
             f"t must be a real number or an array of real numbers, got "
             f"dtype {arr.dtype} ({_short(t)})"
         )
+    if arr.dtype.kind == "f":  # integers are finite
+        finite = np.isfinite(arr)
+        if not finite.all():
+            if arr.ndim == 0:
+                raise ValueError(f"t must be finite, got {float(arr)!r}")
+            i = int(np.flatnonzero(~finite.ravel())[0])
+            raise ValueError(f"t must be finite, got {float(arr.ravel()[i])!r} at (flat) index {i}")
     return arr.astype(np.float64, copy=False)
 
 
@@ -121,6 +133,13 @@ class Signal:
             the same shape as ``t``. A value beyond the double range (terms near
             1.8e308 that add up past it) is +-inf, as in IEEE arithmetic, without a
             RuntimeWarning; a simulation driven by it stops as diverged.
+
+        Raises
+        ------
+        TypeError
+            If ``t`` is not real (a bool, a string, complex).
+        ValueError
+            If ``t`` (or an entry of it) is NaN or infinite.
         """
         tt = _as_time(t)
         with np.errstate(over="ignore"):
@@ -222,6 +241,9 @@ class Signal:
     def __mul__(self, other: Any) -> Signal:
         if _is_real_scalar(other):
             return self._scaled(_real(other, "Signal * factor: factor"))
+        if isinstance(other, Signal):
+            raise TypeError(f"Signal * factor: a Signal can be multiplied by a real number only (signals "
+                            f"combine with +, - and scaling), got {type(self).__name__} * {type(other).__name__}")
         return NotImplemented
 
     def __rmul__(self, other: Any) -> Signal:
@@ -230,6 +252,9 @@ class Signal:
         return NotImplemented
 
     def __truediv__(self, other: Any) -> Signal:
+        if isinstance(other, Signal):
+            raise TypeError(f"Signal / divisor: a Signal can be divided by a real number only, got "
+                            f"{type(self).__name__} / {type(other).__name__}")
         if _is_real_scalar(other):
             divisor = _real(other, "Signal / divisor: divisor")
             if divisor == 0.0:
@@ -474,7 +499,9 @@ class Step(Signal):
     ----------
     height : float
     time : float, default 0.0
-        The step happens at ``t = time`` (the value is `height` from then on).
+        The step happens at ``t = time`` (the value is `height` from then on). Any finite time:
+        a raw step at ``time <= 0`` is `height` throughout a run (which starts at t = 0); a shaped
+        step at ``time < 0`` is a transition already under way at t = 0.
     omega : float, optional
         With `omega` the step is passed through the set-point shaper omega^n / (s + omega)^n:
         ``height * [1 - exp(-tau) sum_{j<n} tau^j / j!]``, tau = omega (t - time), which with its
@@ -504,9 +531,7 @@ class Step(Signal):
             self._omega = _real(omega, "Step: omega")
             if self._omega <= 0:
                 raise ValueError(f"Step: omega must be > 0, got {self._omega!r}")
-            if isinstance(order, bool) or not isinstance(order, (int, np.integer)) or not 1 <= order <= 12:
-                raise ValueError(f"Step: order must be an integer in [1, 12], got {order!r}")
-            self._order = int(order)
+            self._order = integer(order, "Step: order", minimum=1, maximum=12)
 
     height = property(lambda self: self._height, doc="Height of the step.")
     time = property(lambda self: self._time, doc="When the step happens [s].")
@@ -567,6 +592,9 @@ def as_signal(obj: Any, name: str) -> Signal:
     ValueError
         If ``obj`` is a non-finite number.
     """
+    if not isinstance(name, str):
+        raise TypeError(f"as_signal: name must be a str (the argument's name), got {_short(name)} "
+                        f"of type {type(name).__name__}")
     if isinstance(obj, Signal):
         return obj
     if _is_real_scalar(obj):
@@ -603,6 +631,9 @@ def as_signals(obj: Any, count: int, name: str) -> list[Signal]:
     ValueError
         If the length differs from ``count``.
     """
+    if not isinstance(name, str):
+        raise TypeError(f"as_signals: name must be a str (the argument's name), got {_short(name)} "
+                        f"of type {type(name).__name__}")
     if (type(obj) is list or type(obj) is tuple) and type(count) is int and len(obj) == count >= 0 \
             and all(isinstance(item, Signal) for item in obj):
         return list(obj)  # the common case: already signals

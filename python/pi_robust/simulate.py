@@ -9,7 +9,7 @@ import numpy as np
 
 from . import loop as _loop
 from ._validation import real, vector
-from .controller import IoLinearizingController
+from .controller import IoLinearizingController, require_model
 from .result import SimulationResult
 from .signals import as_signals
 
@@ -178,6 +178,7 @@ def simulate_open_loop(plant, *, t_final: float, dt: float, input=None, disturba
     Returns ``(t, x)`` with ``x`` shaped (states, times). Raises :class:`SimulationDiverged` (with
     ``result=None``) if the state leaves `max_abs_state`.
     """
+    require_model(plant)
     t_final, dt, _, _, _, record_every = _loop.check_times(t_final, dt, None, record_every)
     max_abs_state = real(max_abs_state, "max_abs_state", positive=True)
     inputs = as_signals(input, plant.n_inputs, "input")

@@ -35,7 +35,7 @@ import numpy as np
 import sympy as sp
 
 from ._cache import cache_dir
-from ._validation import write_atomic
+from ._validation import _short, integer, is_real_scalar, real, real_array, vector, write_atomic
 
 __all__ = [
     "ControlAffineSystem",
@@ -155,16 +155,75 @@ def _symbol_list(items, name) -> Tuple[sp.Symbol, ...]:
     return out
 
 
-def _matrix(value, shape, name) -> sp.Matrix:
+_NON_FINITE = (sp.nan, sp.zoo, sp.oo, -sp.oo)
+
+
+def _bad_entry(value, name):
+    """(label, entry) of the first entry of the nested sequence `value` that sympy cannot take,
+    or None: for the message of :func:`_matrix`."""
+    rows = value.tolist() if isinstance(value, np.ndarray) else value
+    if not isinstance(rows, (list, tuple)):
+        return None
+    for i, row in enumerate(rows):
+        for j, item in (enumerate(row) if isinstance(row, (list, tuple)) else [(None, row)]):
+            try:
+                sp.sympify(item, strict=True)
+            except (sp.SympifyError, TypeError, ValueError, SyntaxError):
+                if not isinstance(item, str):  # (a string is parsed by sp.Matrix: its failure is its own)
+                    return (f"{name}[{i}]" if j is None else f"{name}[{i}, {j}]"), item
+    return None
+
+
+def _check_entries(mat, name, vector_like: bool) -> None:
+    """Every entry of `mat` a sympy expression (TypeError otherwise: None, a Boolean, ...) and
+    free of nan, zoo and infinities (ValueError), named ``name[i]`` (a vector) or ``name[i, j]``."""
+    cols = mat.shape[1]
+    for k, entry in enumerate(mat):
+        label = f"{name}[{k}]" if vector_like else f"{name}[{k // cols}, {k % cols}]"
+        if not isinstance(entry, sp.Expr):
+            raise TypeError(f"{label} must be a sympy expression or a number, got {_short(entry)} "
+                            f"of type {type(entry).__name__}")
+        if entry.has(*_NON_FINITE):
+            raise ValueError(f"{label} must be a finite expression, got {entry}")
+
+
+def _matrix(value, shape, name, what: str = "", vector_like: Optional[bool] = None) -> sp.Matrix:
+    """`value` as a sympy Matrix of `shape` (a row for a column vector is transposed; ``shape[1]``
+    None: any number of columns, the caller checks them), its entries checked by
+    :func:`_check_entries` (named ``name[i]`` if `vector_like`, default ``shape[1] == 1``, else
+    ``name[i, j]``). `what` is added to a wrong shape's message."""
+    vector_like = shape[1] == 1 if vector_like is None else vector_like
+    kind = "a vector" if vector_like else "a matrix"
+    if value is None or isinstance(value, (str, bytes)) or not isinstance(value, (Sequence, sp.MatrixBase, np.ndarray)):
+        raise TypeError(f"{name} must be {kind} of sympy expressions{what}, got {_short(value)}")
+    bad = None if isinstance(value, sp.MatrixBase) else _bad_entry(value, name)
+    if bad is not None:  # (None, which sp.Matrix keeps as an entry, included)
+        raise TypeError(f"{bad[0]} must be a sympy expression or a number, got {_short(bad[1])} "
+                        f"of type {type(bad[1]).__name__}")
     try:
         mat = sp.Matrix(value)
     except (TypeError, ValueError, sp.SympifyError) as exc:
-        raise TypeError(f"{name} must be a matrix of sympy expressions ({exc})") from None
+        raise TypeError(f"{name} must be {kind} of sympy expressions{what} ({exc})") from None
     if shape[1] == 1 and mat.shape == (1, shape[0]):
         mat = mat.T
-    if mat.shape != shape:
-        raise ValueError(f"{name} must have shape {shape}, got {mat.shape}")
+    if shape[1] is not None and mat.shape != shape:
+        raise ValueError(f"{name} must have shape {shape}{what}, got {mat.shape}")
+    _check_entries(mat, name, vector_like)
     return mat
+
+
+def _name_tuple(value, name) -> Tuple[str, ...]:
+    """`value`, a sequence of str (not a str itself), as a tuple (TypeError otherwise)."""
+    if isinstance(value, (str, bytes)):
+        raise TypeError(f"{name} must be a sequence of str, got the str {value!r}")
+    try:
+        out = tuple(value)
+    except TypeError:
+        raise TypeError(f"{name} must be a sequence of str, got {_short(value)}") from None
+    for k, item in enumerate(out):
+        if not isinstance(item, str):
+            raise TypeError(f"{name}[{k}] must be a str, got {_short(item)} of type {type(item).__name__}")
+    return out
 
 
 @dataclasses.dataclass(frozen=True)
@@ -386,7 +445,8 @@ class ControlAffineSystem:
         Constant matrix through which the unknown inputs d enter (may contain parameters).
         Default: the identity in the velocity rows of a mechanical system, otherwise identity.
     params : mapping Symbol or str -> float, optional
-        Numeric values of every parameter symbol in f, g, h, E.
+        Numeric values of every parameter symbol in f, g, h, E, and of no other symbol (a name
+        that appears in none of them is refused: a misspelt parameter).
     name : str, optional
         A C++-identifier-like name for generated code (default "Model").
     disturbance_names : sequence of str, optional
@@ -400,9 +460,18 @@ class ControlAffineSystem:
 
     Raises
     ------
-    TypeError, ValueError
-        For malformed input: wrong shapes, unknown free symbols, parameters without a finite
-        value, more outputs than inputs (the method needs l = m).
+    TypeError
+        For an entry of f, g, h or E that is not a sympy expression or number (named: ``f[0]``),
+        an E that is not a matrix, params that are not a mapping or a parameter value that is
+        not a real number, disturbance_names that are not a sequence of str.
+    ValueError
+        For malformed input: wrong shapes, a nan or infinite entry of f, g, h or E, unknown free
+        symbols, parameters without a finite value or that appear in no equation, not as many
+        outputs as inputs (the method needs l = m). The relative degree is not computed here:
+        an output whose relative degree is not defined raises from :attr:`relative_degree` (and
+        everything that needs it); a Gamma singular at every state (a vector relative degree
+        that is not defined, the cure :meth:`dynamic_extension`) or at the operating point
+        raises from :meth:`check_operating_point`, :meth:`reconstruction` and :meth:`compile`.
     """
 
     def __init__(self, states, inputs, f, g, h, *, E=None, params=None, name: str = "Model",
@@ -410,9 +479,11 @@ class ControlAffineSystem:
         self.states = _symbol_list(states, "states")
         self.inputs = _symbol_list(inputs, "inputs")
         n, l = len(self.states), len(self.inputs)
-        self.f = _matrix(f, (n, 1), "f")
-        self.g = _matrix(g, (n, l), "g")
-        h_list = list(h) if not isinstance(h, sp.MatrixBase) else list(h)
+        self.f = _matrix(f, (n, 1), "f", f" (one entry per state: len(states) = {n})")
+        self.g = _matrix(g, (n, l), "g", f" ({n} states x {l} inputs)", vector_like=False)
+        if h is None or isinstance(h, (str, bytes)) or not isinstance(h, (Sequence, sp.MatrixBase, np.ndarray)):
+            raise TypeError(f"h must be a sequence of output expressions, got {_short(h)}")
+        h_list = list(h)
         if not h_list:
             raise ValueError("h must hold at least one output")
         self.h = _matrix(h_list, (len(h_list), 1), "h")
@@ -428,7 +499,7 @@ class ControlAffineSystem:
             )
         if E is None:
             E = sp.eye(n)
-        self.E = sp.Matrix(E)
+        self.E = _matrix(E, (n, None), "E", f" ({n} rows, one per state; a column per unknown input)")
         if self.E.shape[0] != n:
             raise ValueError(f"E must have {n} rows (one per state), got shape {self.E.shape}")
         if not isinstance(name, str) or not name.isidentifier():
@@ -436,13 +507,18 @@ class ControlAffineSystem:
         self.name = name
 
         values: Dict[sp.Symbol, float] = {}
-        for key, value in dict(params or {}).items():
+        if params is None:
+            params = {}
+        if not isinstance(params, Mapping):
+            raise TypeError(f"params must be a mapping {{Symbol or name: value}}, got {_short(params)}")
+        for key, value in params.items():
             sym = sp.Symbol(key) if isinstance(key, str) else key
             if not isinstance(sym, sp.Symbol):
                 raise TypeError(f"params keys must be sympy Symbols or names, got {key!r}")
-            if isinstance(value, bool) or not isinstance(value, numbers.Real) or not np.isfinite(float(value)):
-                raise ValueError(f"params[{sym}] must be a finite real number, got {value!r}")
-            values[sym] = float(value)
+            try:  # (TypeError for a non-number, from real)
+                values[sym] = real(value, f"params[{sym}]")
+            except ValueError:
+                raise ValueError(f"params[{sym}] must be a finite real number, got {value!r}") from None
         self.params = values
         allowed = set(self.states) | set(values)
         for label, expr in (("f", self.f), ("g", self.g), ("h", self.h), ("E", self.E)):
@@ -457,8 +533,16 @@ class ControlAffineSystem:
                 )
         if self.E.free_symbols - set(values):
             raise ValueError("E must be constant: it may contain parameters but not states")
-        self.disturbance_names = tuple(disturbance_names) if disturbance_names is not None else tuple(
-            f"d{j + 1}" for j in range(self.E.shape[1]))
+        used = self.f.free_symbols | self.g.free_symbols | self.h.free_symbols | self.E.free_symbols
+        unused = [str(s) for s in values if s not in used]
+        if unused:
+            known = sorted(str(s) for s in used - set(self.states))
+            raise ValueError(
+                f"params: {', '.join(map(repr, unused))} appear{'s' if len(unused) == 1 else ''} in none of the "
+                "model's equations (f, g, h, E), "
+                + (f"whose parameters are {known}" if known else "which have no parameters") + " (a misspelt name?)")
+        self.disturbance_names = _name_tuple(disturbance_names, "disturbance_names") \
+            if disturbance_names is not None else tuple(f"d{j + 1}" for j in range(self.E.shape[1]))
         if len(self.disturbance_names) != self.E.shape[1]:
             raise ValueError(f"disturbance_names must have {self.E.shape[1]} entries")
         self.operating_point = self._state_vector(operating_point, "operating_point")
@@ -479,14 +563,13 @@ class ControlAffineSystem:
                 if sym not in self.states:
                     raise ValueError(f"{name}: {key!r} is not a state of this system; states are "
                                      f"{[str(x) for x in self.states]}")
-                if isinstance(v, bool) or not isinstance(v, numbers.Real) or not np.isfinite(float(v)):
-                    raise ValueError(f"{name}[{key}] must be a finite real number, got {v!r}")
-                out[self.states.index(sym)] = float(v)
+                out[self.states.index(sym)] = real(v, f"{name}[{key}]")
             return out
         try:
-            arr = np.asarray(value, dtype=float)
+            arr = np.array(real_array(value, name), dtype=float)
         except (TypeError, ValueError):
-            raise TypeError(f"{name} must be a mapping state -> value or {n} numbers, got {value!r}") from None
+            raise TypeError(f"{name} must be a mapping state -> value or {n} real numbers, "
+                            f"got {_short(value)}") from None
         if arr.shape != (n,):
             raise ValueError(f"{name} must have {n} entries (one per state), got shape {arr.shape}")
         if not np.all(np.isfinite(arr)):
@@ -531,9 +614,16 @@ class ControlAffineSystem:
     def lie_derivative(self, phi, field) -> sp.Expr:
         """L_field phi = (d phi / d x) field (kept per system: the analysis, input_reach and the
         code generation ask for the same ones)."""
+        if not isinstance(phi, sp.Expr):
+            if not is_real_scalar(phi):
+                raise TypeError(f"phi must be a sympy expression (a scalar function of the states), got {_short(phi)} "
+                                f"of type {type(phi).__name__}")
+            phi = sp.sympify(phi)
+        n = self.n_states
+        if not (isinstance(field, sp.MatrixBase) and field.shape == (n, 1)):
+            field = _matrix(field, (n, 1), "field", f" (a vector field: one entry per state, n_states = {n})")
         memo = self.__dict__.setdefault("_lie_memo", {})
-        field = sp.Matrix(field)
-        key = (sp.sympify(phi), tuple(field))
+        key = (phi, tuple(field))
         out = memo.get(key)
         if out is None:
             x = sp.Matrix(self.states)
@@ -647,7 +737,9 @@ class ControlAffineSystem:
         return self._analysis[2].subs(self.params)
 
     def output_chain(self, i: int) -> Tuple[sp.Expr, ...]:
-        """(h_i, L_f h_i, ..., L_f^{r_i - 1} h_i): the transformed states of output i (eq. 6)."""
+        """(h_i, L_f h_i, ..., L_f^{r_i - 1} h_i): the transformed states of output i (eq. 6);
+        `i` an integer in [0, n_outputs)."""
+        i = integer(i, "i", minimum=0, maximum=self.n_outputs - 1)
         return tuple(e.subs(self.params) for e in self._analysis[3][i])
 
     @cached_property
@@ -673,8 +765,18 @@ class ControlAffineSystem:
 
     # ---- numeric evaluation ----------------------------------------------------------------
     def lambdify(self, expr):
-        """A numpy function of the state vector for an expression of this system."""
-        return sp.lambdify([self.states], sp.sympify(expr).subs(self.params), "numpy")
+        """A numpy function of the state vector for an expression of this system (a sympy
+        expression or Matrix, or a string sympy parses as one)."""
+        what = "a sympy expression or Matrix in the states"
+        if expr is None or isinstance(expr, (bool, np.bool_)):
+            raise TypeError(f"expr must be {what}, got {expr!r}")
+        try:
+            parsed = sp.sympify(expr)
+        except (sp.SympifyError, TypeError, ValueError, SyntaxError):
+            raise TypeError(f"expr must be {what}, got {_short(expr)} of type {type(expr).__name__}") from None
+        if not isinstance(parsed, (sp.Basic, sp.MatrixBase)):
+            raise TypeError(f"expr must be {what}, got {_short(expr)} of type {type(expr).__name__}")
+        return sp.lambdify([self.states], parsed.subs(self.params), "numpy")
 
     def check_operating_point(self, x0=None) -> np.ndarray:
         """Gamma at the operating point `x0`, checked for singularity.
@@ -682,7 +784,7 @@ class ControlAffineSystem:
         Parameters
         ----------
         x0 : array_like (n,), optional
-            Default the system's `operating_point` (the origin unless given).
+            n finite real numbers; default the system's `operating_point` (the origin unless given).
 
         Returns
         -------
@@ -690,12 +792,17 @@ class ControlAffineSystem:
 
         Raises
         ------
+        TypeError
+            If `x0` is not an array of real numbers.
         ValueError
-            If Gamma is singular there (the linearizing law is undefined).
+            If `x0` does not have n finite entries; if f, g or h (before the relative degree is
+            computed), Gamma or alpha is not finite there (the entry named: ``f[1] = -1/x1`` at
+            x1 = 0); if Gamma is singular there (the linearizing law is undefined); or if the
+            relative degree of an output is not defined (from :attr:`relative_degree`).
         """
-        x0 = self.operating_point if x0 is None else np.asarray(x0, dtype=float)
-        if x0.shape != (self.n_states,):
-            raise ValueError(f"x0 must have {self.n_states} entries, got shape {x0.shape}")
+        x0 = self.operating_point if x0 is None else vector(x0, "x0", self.n_states)
+        for label, mat in (("f", self.f), ("g", self.g), ("h", self.h)):
+            self._require_finite(label, mat, x0, label != "g")
         with np.errstate(all="ignore"):
                 gamma = np.array(self.lambdify(self.decoupling_matrix)(x0), dtype=float).reshape(self.n_outputs, -1)
         if not np.all(np.isfinite(gamma)):
@@ -718,7 +825,37 @@ class ControlAffineSystem:
                 f"(states {[str(v) for v in self.states]}; singular values {s.tolist()}): the linearizing law "
                 f"u = Gamma^-1 (v - alpha) is undefined there" + self._singularity_hint(x0)
             )
+        self._require_finite("alpha", self.alpha, x0, True)
         return gamma
+
+    def _require_finite(self, label, mat, x0, vector_like: bool) -> None:
+        """ValueError naming the first entry of `mat` (parameters symbolic or substituted) that is
+        not finite at the operating point `x0`, with its value there (sympy's, e.g. ``zoo``)."""
+        try:
+            values = self._numeric(mat, x0).reshape(mat.shape)
+        except (NameError, TypeError, ValueError):  # a function numpy lacks (besselj): sympy evaluates it
+            point = {sym: sp.Float(float(v)) for sym, v in zip(self.states, x0)}
+
+            def real_value(entry) -> float:  # nan unless a finite real number
+                v = sp.N(sp.sympify(entry).subs(self.params).xreplace(point))
+                return float(v) if v.is_real and v.is_finite else np.nan
+
+            values = np.array([[real_value(mat[i, j]) for j in range(mat.shape[1])] for i in range(mat.shape[0])])
+        bad = np.argwhere(~np.isfinite(values))
+        if not bad.size:
+            return
+        i, j = (int(k) for k in bad[0])
+        entry = sp.sympify(mat[i, j]).subs(self.params)
+        point = {sym: sp.Float(float(v)) for sym, v in zip(self.states, x0)}
+        try:
+            value = entry.xreplace(point)
+        except (TypeError, ValueError, ZeroDivisionError):  # pragma: no cover - sympy evaluates or keeps it
+            value = values[i, j]
+        at = ", ".join(f"{sym} = {x0[k]:g}" for k, sym in enumerate(self.states) if sym in entry.free_symbols)
+        name = f"{label}[{i}]" if vector_like else f"{label}[{i}, {j}]"
+        raise ValueError(f"{name} = {entry} is not finite at the operating point x0 = {x0.tolist()}"
+                         f"{f' ({at})' if at else ''}: it is {value} there; choose an operating point inside "
+                         "the model's domain")
 
     def _singularity_hint(self, x0) -> str:
         """Where Gamma is singular (det Gamma, when small enough to show), which states leave the
@@ -849,7 +986,7 @@ class ControlAffineSystem:
         Parameters
         ----------
         max_steps : int, optional
-            At most this many steps (default n).
+            At most this many steps, an integer >= 1 (default n).
         operating_point : mapping name -> float, optional
             Values for the extended system's operating point, by state name: the plant's states
             (the others keep the plant's `operating_point`) and/or the integrators (the delayed
@@ -869,9 +1006,9 @@ class ControlAffineSystem:
             input to delay, or if `max_steps` steps do not define it: no extension of this kind
             helps. If `operating_point` names neither a plant state nor an integrator, gives a
             value that is not a finite real number, or a point where the extended Gamma is
-            singular or not finite.
+            singular or not finite. If `max_steps` is below 1.
         TypeError
-            If `operating_point` is not a mapping.
+            If `operating_point` is not a mapping, or `max_steps` not an integer.
 
         Examples
         --------
@@ -883,9 +1020,7 @@ class ControlAffineSystem:
         >>> [str(s) for s in ext.system.states], ext.system.operating_point.tolist()
         (['x', 'y', 'th', 'v'], [0.0, 0.0, 0.0, 1.0])
         """
-        limit = self.n_states if max_steps is None else int(max_steps)
-        if limit < 1:
-            raise ValueError(f"max_steps must be >= 1, got {max_steps!r}")
+        limit = self.n_states if max_steps is None else integer(max_steps, "max_steps", minimum=1)
         if self._generic_rank() == self.n_outputs:  # input_reach().defined, without its table
             raise ValueError(f"{self.name}: the vector relative degree {self.relative_degree} is defined already: "
                              "no dynamic extension is needed")
@@ -997,29 +1132,56 @@ class ControlAffineSystem:
         ----------
         box : mapping state -> (low, high), or array_like (n, 2)
             The region; states missing from a mapping are held at 0.
+            Each (low, high) a pair of finite real numbers with low <= high (low = high holds
+            that state at one value).
         samples : int
-            Number of uniformly random samples (plus the box's center).
+            Number of uniformly random samples (plus the box's center), >= 1.
+        seed : int
+            Seed (>= 0) of the random samples.
         condition_limit : float
-            Condition numbers above this count as ill-conditioned.
+            Condition numbers above this (a finite real number > 0) count as ill-conditioned.
         min_singular_value : float
-            Smallest singular values below this count as ill-conditioned too (default 0: off).
+            Smallest singular values below this (a finite real number >= 0) count as
+            ill-conditioned too (default 0: off).
+
+        Raises
+        ------
+        TypeError, ValueError
+            For an argument that is not as described (named in the message).
         """
         n = self.n_states
         bounds = np.zeros((n, 2))
+        pair_text = "a (low, high) pair of finite real numbers"
         if isinstance(box, Mapping):
             for key, rng_ in box.items():
                 sym = sp.Symbol(key) if isinstance(key, str) else key
                 if sym not in self.states:
                     raise ValueError(f"box: {key!r} is not a state of this system")
-                bounds[self.states.index(sym)] = rng_
+                label = f"box[{key!r}]"
+                if isinstance(rng_, (str, bytes)) or rng_ is None:
+                    raise TypeError(f"{label} must be {pair_text}, got {_short(rng_)}")
+                if is_real_scalar(rng_):
+                    raise ValueError(f"{label} must be {pair_text}, got the single number {_short(rng_)}")
+                pair = np.array(real_array(rng_, label), dtype=float)
+                if pair.shape != (2,):
+                    raise ValueError(f"{label} must be {pair_text}, got shape {pair.shape}")
+                bounds[self.states.index(sym)] = pair
         else:
-            bounds = np.asarray(box, dtype=float)
+            if isinstance(box, (str, bytes)) or box is None:
+                raise TypeError(f"box must be a mapping state -> (low, high) or {n} (low, high) pairs of real numbers, "
+                                f"got {_short(box)}")
+            bounds = np.array(real_array(box, "box"), dtype=float)
             if bounds.shape != (n, 2):
-                raise ValueError(f"box must be a mapping or an array of shape ({n}, 2), got {bounds.shape}")
-        if not np.all(np.isfinite(bounds)) or np.any(bounds[:, 0] > bounds[:, 1]):
-            raise ValueError("box bounds must be finite with low <= high")
-        if isinstance(samples, bool) or not isinstance(samples, numbers.Integral) or samples < 1:
-            raise ValueError(f"samples must be an integer >= 1, got {samples!r}")
+                raise ValueError(f"box must be a mapping state -> (low, high) or {n} (low, high) pairs (an array of "
+                                 f"shape ({n}, 2), one row per state), got shape {bounds.shape}")
+        for k, (low, high) in enumerate(bounds):
+            if not (np.isfinite(low) and np.isfinite(high)) or low > high:
+                raise ValueError(f"box bounds must be finite with low <= high, got ({float(low)!r}, {float(high)!r}) "
+                                 f"for the state {self.states[k]}")
+        samples = integer(samples, "samples", minimum=1)
+        seed = integer(seed, "seed", minimum=0)
+        condition_limit = real(condition_limit, "condition_limit", positive=True)
+        min_singular_value = real(min_singular_value, "min_singular_value", nonnegative=True)
         rng = np.random.default_rng(seed)
         pts = np.vstack([bounds.mean(axis=1), rng.uniform(bounds[:, 0], bounds[:, 1], size=(samples, n))])
         fn = self.lambdify(self.decoupling_matrix)
@@ -1072,11 +1234,22 @@ class ControlAffineSystem:
     def _state_indices(self, names, what) -> Tuple[int, ...]:
         if names is None:
             return ()
-        if isinstance(names, (str, sp.Symbol)):
+        if isinstance(names, (str, bytes)):
+            raise TypeError(f"{what} must be a sequence of state names, got the str {names!r} "
+                            f"(one state: [{names!r}])")
+        if isinstance(names, sp.Symbol):
             names = [names]
+        try:
+            names = list(names)
+        except TypeError:
+            raise TypeError(f"{what} must be a sequence of state names (or symbols), got {_short(names)} "
+                            f"of type {type(names).__name__}") from None
         out = []
         for item in names:
-            if isinstance(item, numbers.Integral) and not isinstance(item, bool) and 0 <= item < self.n_states:
+            if not isinstance(item, (str, sp.Symbol, numbers.Integral)) or isinstance(item, (bool, np.bool_)):
+                raise TypeError(f"{what} must hold state names (or symbols), got {_short(item)} "
+                                f"of type {type(item).__name__}")
+            if isinstance(item, numbers.Integral) and 0 <= item < self.n_states:
                 item = self.states[int(item)]
             sym = sp.Symbol(item) if isinstance(item, str) else item
             if not isinstance(sym, sp.Symbol) or sym not in self.states:
@@ -1107,13 +1280,16 @@ class ControlAffineSystem:
         Parameters
         ----------
         measured_states : sequence of state symbols or names, optional
-            States the sensors give besides the outputs (a coil current, a tank level).
+            States the sensors give besides the outputs (a coil current, a tank level); a list
+            even for one (``["i"]``: a bare str is a TypeError). None: none.
         method : {"auto", "closed form", "newton"}
             "auto" tries the closed form (sympy, equation by equation) and falls back to Newton's
             method; "newton" skips the closed form; "closed form" raises if there is none.
 
         Raises
         ------
+        TypeError
+            `measured_states` not a sequence of state names.
         ValueError
             An unknown or repeated measured state; chain equations that do not determine the
             state (singular Jacobian at the operating point); integrated zero dynamics that are
@@ -1394,7 +1570,8 @@ class ControlAffineSystem:
         ----------
         measured_states : sequence of states, optional
             States the sensors give besides the outputs (a coil current, a tank level): used
-            directly in the reconstruction and the law.
+            directly in the reconstruction and the law. A list even for one (a bare str is a
+            TypeError); None: none.
         reconstruction : {"auto", "closed form", "newton"}
             How x^ = Phi^-1(...) is computed in C++ (see :meth:`reconstruction`).
         structure : {"auto", "mechanical", "general"}
@@ -1403,6 +1580,10 @@ class ControlAffineSystem:
             general class of eq. 1.
         jobs : int, optional
             Compilers the build runs at once (default: 2 on a machine with two cores or more).
+
+        cache_dir : str or os.PathLike, optional
+            Where builds are kept (default :func:`pi_robust._cache.cache_dir`).
+        verbose, quiet : bool
 
         See :mod:`pi_robust.codegen` (:func:`~pi_robust.codegen.compile_system`).
         """
@@ -1450,14 +1631,15 @@ def mechanical_system(q, qdot, accelerations, inputs, outputs, *, input_matrix=N
             raise ValueError("accelerations must be affine in the inputs (G may not depend on u)")
         a0 = acc.subs({u: 0 for u in inputs_t})
     else:
-        G = _matrix(input_matrix, (len(q), len(inputs_t)), "input_matrix")
+        G = _matrix(input_matrix, (len(q), len(inputs_t)), "input_matrix", vector_like=False)
         a0 = acc
     outs = _symbol_list(outputs, "outputs")
     for o in outs:
         if o not in q:
             raise ValueError(f"outputs must be displacements from q, got {o}")
     nq = len(q)
-    Ea = sp.eye(nq) if disturbance_matrix is None else sp.Matrix(disturbance_matrix)
+    Ea = sp.eye(nq) if disturbance_matrix is None else _matrix(disturbance_matrix, (nq, None), "disturbance_matrix",
+                                                                 f" (len(q) = {nq} rows, one per displacement)")
     if Ea.shape[0] != nq:
         raise ValueError(f"disturbance_matrix must have {nq} rows, got shape {Ea.shape}")
     f = sp.Matrix([*qdot, *a0])

@@ -2,24 +2,45 @@
 paper's example and systems it never saw, mechanical (eq. 19-22) and of the general class of
 eq. 1 (electro-mechanical, process, relative degree 1). Each returns an analysed
 :class:`~pi_robust.symbolic.ControlAffineSystem`; ``.compile()`` gives a plant for the C++ loop.
+
+Every physical keyword is checked at the call and named in the message by its keyword: a
+``TypeError`` for what is not a real number (a bool, a str, None; a 0-d numpy array is one), a
+``ValueError`` for a non-finite value or one of the wrong sign. Masses, lengths, inertias,
+stiffnesses, resistances, inductances, areas and the gap must be > 0; a friction or a cubic
+stiffness coefficient may be 0; a builder's docstring names the keywords of any sign (a damping,
+a speed, a gain whose sign is a model).
 """
 
 from __future__ import annotations
 
 import math
-import numbers
 
+import numpy as np
 import sympy as sp
 
+from ._validation import _short, real
 from .symbolic import ControlAffineSystem, mechanical_system
 
 __all__ = ["damped_two_mass", "field_controlled_dc_motor", "flexible_joint_arm", "magnetic_levitation",
            "quadrotor", "quadruple_tank", "three_mass_chain", "two_link_manipulator", "unicycle"]
 
 
+def _numbers(value, name: str, size: int, what: str) -> list:
+    """`value` as `size` finite real numbers > 0, each checked by :func:`real` with its index
+    (``inertia[1]``): a bool among floats is refused, which a float array would hide."""
+    if isinstance(value, (str, bytes, bool, np.bool_)) or value is None:
+        raise TypeError(f"{name} must be {size} real numbers > 0 {what}, got {_short(value)}")
+    items = np.asarray(value, dtype=object) if not isinstance(value, np.ndarray) else value
+    if items.shape != (size,):
+        raise ValueError(f"{name} must be {size} real numbers > 0 {what}, got {_short(value)}")
+    return [real(item, f"{name}[{k}]", positive=True) for k, item in enumerate(items)]
+
+
 def three_mass_chain(m: float = 0.5, k: float = 217.0, kp: float = 63.5) -> ControlAffineSystem:
     """The paper's plant (eq. 23), described symbolically: the cross-check of the general path
-    against the hand-written :class:`pi_robust.ThreeMassChain`."""
+    against the hand-written :class:`pi_robust.ThreeMassChain`. As there, m > 0, k > 0 and
+    kp >= 0."""
+    m, k, kp = real(m, "m", positive=True), real(k, "k", positive=True), real(kp, "kp", nonnegative=True)
     x1, x2, x3, w1, w2, w3, u1, u2 = sp.symbols("x1 x2 x3 x1' x2' x3' u1 u2")
     M, K, KP = sp.symbols("m k kp")
     acc = [
@@ -39,7 +60,14 @@ def flexible_joint_arm(inertia_link: float = 0.031, inertia_motor: float = 0.004
     ``I q1'' + MgL sin q1 + K (q1 - q2) = d1``, ``J q2'' - K (q1 - q2) = u + d2``; both angles
     measured, the link angle q1 controlled. r = n = 4: no zero dynamics; the motor velocity q2'
     comes from an extra observer. Disturbance torques d1 (link), d2 (motor).
+
+    The inertias and the stiffness must be > 0; `mgl` (M g L) may have any sign (0: an arm in a
+    horizontal plane; negative: the angle measured from the upright).
     """
+    inertia_link = real(inertia_link, "inertia_link", positive=True)
+    inertia_motor = real(inertia_motor, "inertia_motor", positive=True)
+    stiffness = real(stiffness, "stiffness", positive=True)
+    mgl = real(mgl, "mgl")
     q1, q2, w1, w2, u = sp.symbols("q1 q2 q1' q2' u")
     I, J, K, MGL = sp.symbols("I J K MgL")
     acc = [(-MGL * sp.sin(q1) - K * (q1 - q2)) / I, (K * (q1 - q2) + u) / J]
@@ -57,7 +85,15 @@ def two_link_manipulator(m1: float = 1.0, m2: float = 0.8, l1: float = 0.5, lc1:
     ``M(q) q'' + C(q, q') q' + G(q) = tau + d``, i.e. q'' = M^-1 (tau + d - C q' - G): the
     decoupling matrix is M(q)^-1 and the disturbance torques enter every channel through M^-1,
     here taken as acceleration disturbances (E_a = I) so the mechanical class of eq. 19 applies.
+
+    The masses m1, m2, the length l1 and the centroidal inertias i1, i2 must be > 0, `gravity`
+    >= 0 (0: the arm in a horizontal plane); lc1, lc2, the signed distances of the links' centres
+    of mass from their joints, may have any sign (a counterweighted link).
     """
+    m1, m2, l1 = real(m1, "m1", positive=True), real(m2, "m2", positive=True), real(l1, "l1", positive=True)
+    lc1, lc2 = real(lc1, "lc1"), real(lc2, "lc2")
+    i1, i2 = real(i1, "i1", positive=True), real(i2, "i2", positive=True)
+    gravity = real(gravity, "gravity", nonnegative=True)
     q1, q2, w1, w2, t1, t2 = sp.symbols("q1 q2 q1' q2' tau1 tau2")
     M1, M2, L1, LC1, LC2, I1, I2, G = sp.symbols("m1 m2 l1 lc1 lc2 I1 I2 g")
     a = M1 * LC1**2 + M2 * (L1**2 + LC2**2) + I1 + I2
@@ -85,7 +121,13 @@ def damped_two_mass(m1: float = 1.0, m2: float = 0.5, k1: float = 40.0, k: float
     ``m2 x2'' = k (x1 - x2) + c (x1' - x2') - kp (x2 - x1)^3 + d2``.
     With x1 held at 0 the zero dynamics are m2 x2'' = -k x2 - c x2' - kp x2^3: linearized,
     eigenvalues the roots of m2 s^2 + c s + k.
+
+    The masses and the stiffnesses k1, k must be > 0, the cubic coefficient kp >= 0; the damping
+    c may have any sign (0: critical zero dynamics; negative, an active element: unstable ones).
     """
+    m1, m2 = real(m1, "m1", positive=True), real(m2, "m2", positive=True)
+    k1, k = real(k1, "k1", positive=True), real(k, "k", positive=True)
+    c, kp = real(c, "c"), real(kp, "kp", nonnegative=True)
     x1, x2, w1, w2, u = sp.symbols("x1 x2 x1' x2' u")
     M1, M2, K1, K, C, KP = sp.symbols("m1 m2 k1 k c kp")
     acc = [(-K1 * x1 - K * (x1 - x2) - C * (w1 - w2) + u) / M1,
@@ -106,8 +148,13 @@ def magnetic_levitation(mass: float = 0.05, gravity: float = 9.81, force_constan
     (y, y', y'') = (y, v, g - k i^2 / (m y^2)) has the closed-form inverse
     i = y sqrt(m (g - y'') / k) (the branch i > 0). `gap` sets the operating point: the ball at
     rest at y = gap with the current that holds it, i0 = gap sqrt(m g / k). The unknown input d
-    is a force on the ball [N].
+    is a force on the ball [N]. Every keyword must be > 0.
     """
+    mass, gravity = real(mass, "mass", positive=True), real(gravity, "gravity", positive=True)
+    force_constant = real(force_constant, "force_constant", positive=True)
+    resistance = real(resistance, "resistance", positive=True)
+    inductance = real(inductance, "inductance", positive=True)
+    gap = real(gap, "gap", positive=True)
     y, v, i, u = sp.symbols("y v i u")
     m, g, k, R, L = sp.symbols("m g k R L")
     i0 = gap * math.sqrt(mass * gravity / force_constant)
@@ -138,12 +185,19 @@ def quadruple_tank(pump_voltages=(3.0, 3.0), **overrides) -> ControlAffineSystem
     controller integrates. d1, d2 are unknown inflows into the lower tanks [cm^3/s]. The
     operating point is the equilibrium for the pump voltages `pump_voltages` [V] (3 V each:
     h close to the paper's P-, 12.3, 12.8, 1.6, 1.4 cm).
+
+    `pump_voltages` must be 2 real numbers > 0; every parameter > 0, the valve settings gamma1,
+    gamma2 in (0, 1).
     """
+    v1, v2 = _numbers(pump_voltages, "pump_voltages", 2, "(v1, v2) [V]")
     p = dict(QUADRUPLE_TANK)
     for key, value in overrides.items():
         if key not in p:
             raise ValueError(f"unknown quadruple-tank parameter {key!r}; valid: {sorted(p)}")
-        p[key] = float(value)
+        p[key] = real(value, key, positive=True)
+        if key.startswith("gamma") and not p[key] < 1.0:
+            raise ValueError(f"{key} must be in (0, 1) (the fraction of the pump's flow into a lower tank), "
+                             f"got {p[key]!r}")
     h = sp.symbols("h1 h2 h3 h4")
     v = sp.symbols("v1 v2")
     P = {name: sp.Symbol(name) for name in p}
@@ -154,9 +208,6 @@ def quadruple_tank(pump_voltages=(3.0, 3.0), **overrides) -> ControlAffineSystem
     G = [[P["gamma1"] * P["k1"] / A[0], 0], [0, P["gamma2"] * P["k2"] / A[1]],
          [0, (1 - P["gamma2"]) * P["k2"] / A[2]], [(1 - P["gamma1"]) * P["k1"] / A[3], 0]]
     # the equilibrium for the pump voltages: outflow = inflow in every tank
-    v1, v2 = (float(x) for x in pump_voltages)
-    if v1 <= 0 or v2 <= 0:
-        raise ValueError(f"pump_voltages must be > 0, got {pump_voltages!r}")
     flow3 = (1 - p["gamma2"]) * p["k2"] * v2
     flow4 = (1 - p["gamma1"]) * p["k1"] * v1
     flow1 = p["gamma1"] * p["k1"] * v1 + flow3
@@ -184,7 +235,19 @@ def field_controlled_dc_motor(armature_resistance: float = 1.0, armature_inducta
     armature-current sensor replaces (compile with ``measured_states=["i_a"]``). Operating point:
     the equilibrium at speed `speed` on the branch of the larger armature current, where the
     zero dynamics are stable (i_a^2 > b w^2 / R_a).
+
+    Resistances, inductances, the armature voltage, the motor constant and the inertia must be
+    > 0, the friction >= 0; the speed may have any sign.
     """
+    armature_resistance = real(armature_resistance, "armature_resistance", positive=True)
+    armature_inductance = real(armature_inductance, "armature_inductance", positive=True)
+    armature_voltage = real(armature_voltage, "armature_voltage", positive=True)
+    field_resistance = real(field_resistance, "field_resistance", positive=True)
+    field_inductance = real(field_inductance, "field_inductance", positive=True)
+    motor_constant = real(motor_constant, "motor_constant", positive=True)
+    inertia = real(inertia, "inertia", positive=True)
+    friction = real(friction, "friction", nonnegative=True)
+    speed = real(speed, "speed")
     i_f, i_a, w, u = sp.symbols("i_f i_a w u")
     Ra, La, Va, Rf, Lf, c, J, b = sp.symbols("R_a L_a V_a R_f L_f c J b")
     disc = armature_voltage**2 - 4 * armature_resistance * friction * speed**2
@@ -216,7 +279,11 @@ def quadrotor(mass: float = 0.5, gravity: float = 9.81, inertia=(4.9e-3, 4.9e-3,
     thrust: relative degree (4, 4, 4, 2), r = n = 14, no zero dynamics, the integrators starting
     at the hover thrust m g. The unknown inputs are a force on the body (wind, [N]) and the roll
     and pitch torques [N m] (an off-centre payload).
+
+    `mass` and `gravity` must be > 0, `inertia` 3 numbers > 0 (Ix, Iy, Iz).
     """
+    mass, gravity = real(mass, "mass", positive=True), real(gravity, "gravity", positive=True)
+    inertia = _numbers(inertia, "inertia", 3, "(Ix, Iy, Iz)")
     X, Y, Z, vx, vy, vz, ph, th, ps, p, q, r = sp.symbols("X Y Z vx vy vz phi theta psi p q r")
     T, tx, ty, tz = sp.symbols("T tau_x tau_y tau_z")
     m, g, Ix, Iy, Iz = sp.symbols("m g Ix Iy Iz")
@@ -262,12 +329,14 @@ def unicycle(heading_gain: float = 1.0) -> ControlAffineSystem:
 
     Raises
     ------
+    TypeError
+        If `heading_gain` is not a real number (a bool, a str).
     ValueError
-        If `heading_gain` is not a finite non-zero real number (at 0 the turn rate never
-        reaches the outputs).
+        If `heading_gain` is not finite or is 0 (at 0 the turn rate never reaches the outputs);
+        a negative gain (wheels that turn it the other way) is a model like any other.
     """
-    if isinstance(heading_gain, bool) or not isinstance(heading_gain, numbers.Real) or \
-            not math.isfinite(heading_gain) or heading_gain == 0:
+    heading_gain = real(heading_gain, "heading_gain")
+    if heading_gain == 0:
         raise ValueError(f"heading_gain must be a finite non-zero real number, got {heading_gain!r}")
     x, y, th, v, w, kw = sp.symbols("x y th v w k_w")
     return ControlAffineSystem([x, y, th], [v, w], [0, 0, 0], [[sp.cos(th), 0], [sp.sin(th), 0], [0, kw]], [x, y],
