@@ -339,9 +339,13 @@ def main(argv=None) -> None:
     parser.add_argument("--markdown", action="store_true", help="print the table in Markdown")
     parser.add_argument("--float32", action="store_true",
                         help="instead: the float32 error of the paper's controller against sample time and bandwidth")
+    parser.add_argument("--t-final", type=float, default=0.04,
+                        help="with --float32: the length of the recorded run [s] (default 0.04)")
     args = parser.parse_args(argv)
+    if not args.t_final > 0:
+        parser.error(f"--t-final must be > 0, got {args.t_final}")
     if args.float32:
-        print(json.dumps(float32_scan(), indent=1))
+        print(json.dumps(float32_scan(t_final=args.t_final), indent=1))
         return
     rows = figures(args.samples)
     print(markdown(rows) if args.markdown else json.dumps(rows, indent=1))

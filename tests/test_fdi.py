@@ -255,7 +255,7 @@ def test_online_monitor_alarms_when_offline_evaluation_does(ctrl, fault_free):
     with pytest.raises(ValueError, match="the settings are for sample_time 0.0001 s, the loop samples every 0.0002"):
         pr.simulate(pr.ThreeMassChain(), ctrl, t_final=T_FINAL, dt=1e-4, sample_time=2e-4, disturbance=D,
                     monitor=settings)
-    with pytest.raises(ValueError, match="made for another model or observer"):
+    with pytest.raises(ValueError, match="made for the 'pi' observer, this controller runs the 'luenberger' one"):
         pr.simulate(pr.ThreeMassChain(), pr.paper_controller("luenberger"), t_final=T_FINAL, dt=1e-4, sample_time=TS,
                     disturbance=D, monitor=settings)
     with pytest.raises(TypeError, match="monitor must be a calibrated pi_robust.fdi.Detector or None, got dict"):
@@ -502,7 +502,7 @@ def test_detector_refuses_what_it_was_not_made_for(ctrl, fault_free):
     with pytest.raises(ValueError, match="'luenberger' observer"):
         det.evaluate(other)
     continuous = pr.simulate(pr.ThreeMassChain(), ctrl, t_final=T_FINAL, dt=1e-4, disturbance=D)
-    with pytest.raises(ValueError, match="calibrated on sampled every 0.0001 s.*continuous-time"):
+    with pytest.raises(ValueError, match="calibrated on runs sampled every 0.0001 s, this run is one of continuous-time"):
         det.evaluate(continuous)
     with pytest.raises(ValueError, match="monitor: .*sampled mode"):
         pr.simulate(pr.ThreeMassChain(), ctrl, t_final=T_FINAL, dt=1e-4, disturbance=D, monitor=det)

@@ -177,6 +177,8 @@ def _sampled(**kw):
     (lambda: pr.design.observer_poles([True, 1.0]), TypeError, r"^gains must .*bool"),
     (lambda: pr.design.chain_closed_loop_matrix([1.0, False]), TypeError, r"^gains must .*bool"),
     (lambda: _C.with_reference([True, 0.0]), TypeError, r"^reference must .*bool"),
+    (lambda: pr.IoLinearizingController(_P, _POLES, measured_states="x2"), TypeError,
+     r"^measured_states must be a sequence of state names, got the str 'x2' \(one state: \['x2'\]\)$"),
 ])
 def test_loop_and_controller_arguments_are_refused_at_the_call(call, error, match):
     with pytest.raises(error, match=match):

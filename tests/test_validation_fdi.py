@@ -238,3 +238,43 @@ def test_closed_loop_linearization_disturbance_takes_constants_only(ctrl):
     by_signal = analysis.closed_loop_linearization(None, ctrl, disturbance=[pr.Constant(1.0)] * 3)
     by_number = analysis.closed_loop_linearization(None, ctrl, disturbance=[1.0] * 3)
     np.testing.assert_array_equal(by_signal.operating_point, by_number.operating_point)
+
+
+# ---- another design of the same model, a fault time or a run outside what the detector watches ----
+
+@pytest.mark.parametrize("other, differ", [
+    (lambda: pr.paper_controller(observer_bandwidth=300.0), "observer_gains"),
+    (lambda: pr.IoLinearizingController(pr.ThreeMassChain(m=0.6), [(-10, -10), (-50,) * 4], observer_bandwidth=500.0,
+                                        reference=(0.25, 0.3)), "nominal_model"),
+    (lambda: pr.IoLinearizingController(pr.ThreeMassChain(), [(-10, -10), (-50,) * 4], observer_bandwidth=500.0,
+                                        observer_form="current", reference=(0.25, 0.3)), "observer_form"),
+    (lambda: pr.IoLinearizingController(pr.ThreeMassChain(), [(-20, -20), (-50,) * 4], observer_bandwidth=500.0,
+                                        reference=(0.25, 0.3)), "feedback_gains"),
+])
+def test_a_run_or_controller_of_another_design_of_the_model_is_refused(det, other, differ):
+    ctrl = other()
+    run = pr.simulate(pr.ThreeMassChain(), ctrl, t_final=0.05, dt=TS, sample_time=TS, disturbance=D)
+    with pytest.raises(ValueError, match=rf"^result is a run of another design of this model: its .*{differ}"):
+        det.evaluate(run)
+    with pytest.raises(ValueError, match=rf"monitor: the detector was calibrated for another design of this model: "
+                                         rf"its .*{differ}"):
+        pr.simulate(pr.ThreeMassChain(), ctrl, t_final=0.05, dt=TS, sample_time=TS, disturbance=D, monitor=det)
+
+
+def test_another_reference_is_the_same_design(det, ctrl, tmp_path):
+    # the reference is not part of what the statistics are calibrated for (a set-point change is a use)
+    run = pr.simulate(pr.ThreeMassChain(), ctrl.with_reference([0.2, 0.3]), t_final=0.05, dt=TS, sample_time=TS,
+                      disturbance=D)
+    assert det.evaluate(run).detected in (True, False)
+    saved = pr.SimulationResult.load(run.save(tmp_path / "r.npz"))
+    assert det.evaluate(saved) == det.evaluate(run)  # the design read back from a file compares equal
+
+
+def test_a_fault_time_beyond_the_run_or_a_run_ending_before_the_watch_is_refused(det, faulty):
+    with pytest.raises(ValueError, match=r"^fault_time must lie within the run \(it ends at 0\.05 s\), got 3\.0$"):
+        det.evaluate(faulty, fault_time=3.0)
+    assert det.evaluate(faulty, fault_time=0.02).delay is not None
+    short = pr.simulate(pr.ThreeMassChain(), det.controller, t_final=0.005, dt=TS, sample_time=TS, disturbance=D)
+    with pytest.raises(ValueError, match=r"^result: the run ends at 0\.005 s, before the detector watches \(from "
+                                         r"0\.01 s"):
+        det.evaluate(short)

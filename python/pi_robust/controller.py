@@ -158,8 +158,9 @@ class IoLinearizingController:
     ) -> None:
         require_model(plant)
         if measured_states is not None:
-            if isinstance(measured_states, str):
-                measured_states = [measured_states]
+            if isinstance(measured_states, (str, bytes)):  # as compile() and reconstruction() say
+                raise TypeError(f"measured_states must be a sequence of state names, got the str "
+                                f"{measured_states!r} (one state: [{measured_states!r}])")
             try:
                 wanted = tuple(str(m) for m in measured_states)
             except TypeError:

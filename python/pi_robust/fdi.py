@@ -63,7 +63,7 @@ from ._validation import boolean, integer, is_real_scalar, real
 from .batch import BatchResult, Scenario, simulate_batch
 from .controller import IoLinearizingController, monitor_lines, require_controller
 from .faults import _with_parameters
-from .monitoring import DETECTORS, MonitorSettings
+from .monitoring import DETECTORS, MonitorSettings, design_differences, design_fingerprint
 from .result import SimulationResult
 
 __all__ = ["Detector", "FdiReport", "Alarm", "Isolation", "DETECTORS", "SETTLING_FRACTION", "design_settling_time",
@@ -596,6 +596,12 @@ class Detector:
         if result.z.shape[0] != self._controller._core_type.NZ:
             raise ValueError(f"{where} has {result.z.shape[0]} observer states, this detector's design "
                              f"{self._controller._core_type.NZ}: a run of another design")
+        ran = info.get("controller")
+        if isinstance(ran, Mapping):  # (a result saved before the design was recorded: not checked)
+            differ = design_differences(design_fingerprint(ran), design_fingerprint(self._controller.describe()))
+            if differ:
+                raise ValueError(f"{where} is a run of another design of this model: its {', '.join(differ)} differ "
+                                 "from this detector's controller (calibrate a detector for that design)")
 
     @staticmethod
     def _sampling(result) -> Tuple[float, bool, slice]:
@@ -686,9 +692,9 @@ class Detector:
     def _check_sampling(self, result, where: str = "result") -> None:
         period, sampled, _ = self._sampling(result)
         if sampled != self._sampled or not math.isclose(period, self._period, rel_tol=1e-9):
-            what = lambda s, p: f"{'sampled' if s else 'continuous-time runs recorded'} every {p!r} s"
+            what = lambda s, p: f"{'runs sampled' if s else 'continuous-time runs recorded'} every {p!r} s"
             raise ValueError(f"{where}: the detector was calibrated on {what(self._sampled, self._period)}, this run "
-                             f"is {what(sampled, period)}: the statistics depend on the sample period")
+                             f"is one of {what(sampled, period)}: the statistics depend on the sample period")
 
     # ---- calibration ----------------------------------------------------------------------
 
@@ -823,6 +829,11 @@ class Detector:
                     getattr(s.plant, "_core_module", None) is not self._controller.plant._core_module:
                 raise ValueError(f"fault_free_runs[{i}] is a scenario of another model or observer than this "
                                  "detector's")
+            differ = design_differences(design_fingerprint(s.controller.describe()),
+                                        design_fingerprint(self._controller.describe()))
+            if differ:
+                raise ValueError(f"fault_free_runs[{i}] is a scenario of another design of this model: its "
+                                 f"{', '.join(differ)} differ from this detector's controller")
         n = len(self._names)
 
         def run(mean, scale, notch=True):
@@ -894,7 +905,8 @@ class Detector:
         return MonitorSettings(self._kind, self._mean, self._scale, self._threshold, self._drift, self._window,
                                self._start_sample(ts), ts, self._controller.observer, self._names,
                                getattr(plant, "_core_module", None), self._notch, self._notch_quality,
-                               self._baseline_samples(ts), self._baseline_memory(ts))
+                               self._baseline_samples(ts), self._baseline_memory(ts),
+                               design_fingerprint(self._controller.describe()))
 
     def settings(self, sample_time: float) -> dict:
         """The monitor settings for a sampled controller at `sample_time` as a dict: kind, mean,
@@ -942,8 +954,16 @@ class Detector:
         """
         self._require_calibrated()
         self._check_sampling(result)
+        end = float(np.asarray(result.t)[-1])
         if fault_time is not None:
             fault_time = real(fault_time, "fault_time", nonnegative=True)
+            if fault_time > end + 1e-12:
+                raise ValueError(f"fault_time must lie within the run (it ends at {end!r} s), got {fault_time!r}")
+        watched = self._settling + (self._learning_time if self._baseline == "run" else 0.0)
+        if end < watched - 1e-12:
+            raise ValueError(f"result: the run ends at {end!r} s, before the detector watches (from {watched!r} s: "
+                             "its settling time" + (" and the baseline's learning" if self._baseline == "run" else "")
+                             + "): simulate longer")
         isolate = boolean(isolate, "isolate")
         min_r2 = real(min_r2, "min_r2")
         if not 0.0 <= min_r2 <= 1.0:

@@ -12,9 +12,10 @@ calibrates a detector.
 
 from __future__ import annotations
 
+import json
 import math
 from dataclasses import dataclass, field
-from typing import Any, Tuple
+from typing import Any, Dict, List, Tuple
 
 import numpy as np
 
@@ -61,6 +62,9 @@ class MonitorSettings:
     baseline_memory : float
         With the baseline: > 0 its memory in samples (it keeps adapting, and baseline_samples is
         its warm-up); 0: fitted over baseline_samples and frozen.
+    design : dict, optional
+        The parts of the design the statistics depend on (:func:`design_fingerprint`); a
+        controller that differs in any is refused. None: not checked.
     """
 
     kind: str
@@ -78,6 +82,7 @@ class MonitorSettings:
     notch_quality: float = 1.0
     baseline_samples: int = 0
     baseline_memory: float = 0.0
+    design: Any = field(repr=False, default=None)
 
     def __post_init__(self) -> None:
         if self.kind not in DETECTORS:
@@ -127,6 +132,24 @@ class MonitorSettings:
                          self.baseline_memory)
 
 
+#: The parts of a design (``IoLinearizingController.describe()``) a residual's statistics depend
+#: on: a run or a controller that differs in any of them is another design for a fault detector.
+#: (The reference, the shaper, input limits and min_rcond are not among them.)
+DESIGN_KEYS = ("observer", "observer_form", "feedback_gains", "observer_gains", "nominal_model")
+
+
+def design_fingerprint(description) -> Dict[str, Any]:
+    """The entries of a design description (``controller.describe()``, or a result's
+    ``info["controller"]``) named by DESIGN_KEYS, as JSON types (lists), so that a description
+    read back from a saved result compares equal to the live one."""
+    return {key: json.loads(json.dumps(description.get(key))) for key in DESIGN_KEYS}
+
+
+def design_differences(a, b) -> List[str]:
+    """The DESIGN_KEYS in which the fingerprints `a` and `b` differ."""
+    return [key for key in DESIGN_KEYS if a.get(key) != b.get(key)]
+
+
 def resolve(monitor, controller, sample_time, where: str = "") -> MonitorSettings:
     """The settings of `monitor` (a calibrated :class:`pi_robust.fdi.Detector`, or its
     :class:`MonitorSettings`) for `controller` sampled at `sample_time`.
@@ -158,7 +181,15 @@ def resolve(monitor, controller, sample_time, where: str = "") -> MonitorSetting
             if getattr(monitor, "calibrated", True):
                 raise
             raise ValueError(f"{where}monitor: {exc}") from None  # "monitor: this detector is not calibrated ..."
-    if settings.observer != controller.observer or \
-            settings.model is not getattr(controller.plant, "_core_module", None):
-        raise ValueError(f"{where}monitor: the detector was made for another model or observer than this controller's")
+    if settings.model is not getattr(controller.plant, "_core_module", None):
+        raise ValueError(f"{where}monitor: the detector was made for another model than this controller's "
+                         f"({type(controller.plant).__name__})")
+    if settings.observer != controller.observer:
+        raise ValueError(f"{where}monitor: the detector was made for the {settings.observer!r} observer, this "
+                         f"controller runs the {controller.observer!r} one")
+    if settings.design is not None:
+        differ = design_differences(settings.design, design_fingerprint(controller.describe()))
+        if differ:
+            raise ValueError(f"{where}monitor: the detector was calibrated for another design of this model: its "
+                             f"{', '.join(differ)} differ from this controller's (calibrate a detector for it)")
     return settings
