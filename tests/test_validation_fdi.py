@@ -265,9 +265,10 @@ def test_another_reference_is_the_same_design(det, ctrl, tmp_path):
     # the reference is not part of what the statistics are calibrated for (a set-point change is a use)
     run = pr.simulate(pr.ThreeMassChain(), ctrl.with_reference([0.2, 0.3]), t_final=0.05, dt=TS, sample_time=TS,
                       disturbance=D)
-    assert det.evaluate(run).detected in (True, False)
+    report = det.evaluate(run)  # accepted (another design raises, above)
+    assert report.detection_time is None or report.detection_time >= det.settling_time
     saved = pr.SimulationResult.load(run.save(tmp_path / "r.npz"))
-    assert det.evaluate(saved) == det.evaluate(run)  # the design read back from a file compares equal
+    assert det.evaluate(saved) == report  # the design read back from a file compares equal
 
 
 def test_a_fault_time_beyond_the_run_or_a_run_ending_before_the_watch_is_refused(det, faulty):

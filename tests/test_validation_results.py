@@ -62,7 +62,7 @@ def test_save_to_a_missing_directory_names_the_path(result, tmp_path):
 
 @pytest.mark.parametrize("path", [None, 5, b"r.npz", ["r.npz"]])
 def test_save_path_of_wrong_type(result, path):
-    with pytest.raises(TypeError, match=r"path must be a str or os\.PathLike"):
+    with pytest.raises(TypeError, match=r"path must be a path \(str or os\.PathLike\)"):
         result.save(path)
 
 
@@ -86,8 +86,8 @@ def test_write_atomic_destination_checks(tmp_path):
         V.write_atomic(afile / "b.txt", lambda fh: fh.write("y"), binary=False)
     with pytest.raises(IsADirectoryError, match=r"path '.*' is a directory"):
         V.write_atomic(tmp_path, lambda fh: fh.write("y"), binary=False)
-    with pytest.raises(TypeError, match=r"design_file must be a str or os\.PathLike, got None"):
-        V.write_atomic(None, lambda fh: None, name="design_file")
+    with pytest.raises(TypeError, match=r"^path must be a path \(str or os\.PathLike\), got None of type NoneType$"):
+        V.write_atomic(None, lambda fh: None)
     assert sorted(p.name for p in tmp_path.iterdir()) == ["a.txt"]  # no temporary file left
 
 

@@ -404,8 +404,8 @@ def test_measured_states_accepts_names_symbols_and_indices(d2m):
     ({"verbose": 2}, TypeError, "^verbose must be True or False, got 2"),
     ({"quiet": "yes"}, TypeError, "^quiet must be True or False"),
     ({"quiet": 1}, TypeError, "^quiet must be True or False"),
-    ({"cache_dir": 5}, TypeError, r"^cache_dir must be a str or os.PathLike \(a directory\), got 5"),
-    ({"cache_dir": ["a"]}, TypeError, "^cache_dir must be a str or os.PathLike"),
+    ({"cache_dir": 5}, TypeError, r"^cache_dir must be a path \(str or os.PathLike\) \(a directory\), got 5"),
+    ({"cache_dir": ["a"]}, TypeError, r"^cache_dir must be a path \(str or os.PathLike\)"),
 ])
 def test_compile_flags_and_cache_dir(d2m, kw, exc, match):
     with pytest.raises(exc, match=match):

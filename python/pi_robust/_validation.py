@@ -38,6 +38,8 @@ __all__ = [
     "real_array",
     "vector",
     "multiple_of",
+    "iterable",
+    "path_like",
     "write_atomic",
 ]
 
@@ -224,8 +226,25 @@ def multiple_of(value: float, step: float, value_name: str, step_name: str, *, r
     return n
 
 
+def iterable(value: Any, name: str, what: str) -> Any:
+    """``value`` if it is an iterable other than a str (a list, tuple, array, generator, ...);
+    else TypeError naming it: "`name` must be a sequence of `what`"."""
+    if isinstance(value, (str, bytes)) or not hasattr(value, "__iter__"):
+        raise TypeError(f"{name} must be a sequence of {what}, got {value!r}")
+    return value
+
+
+def path_like(value: Any, name: str, what: str = "") -> Union[str, os.PathLike]:
+    """``value`` if it is a str or os.PathLike; else TypeError naming it (`what` is added to
+    the message, e.g. " (a directory)")."""
+    if not isinstance(value, (str, os.PathLike)):
+        raise TypeError(f"{name} must be a path (str or os.PathLike){what}, got {_short(value)} "
+                        f"of type {type(value).__name__}")
+    return value
+
+
 def write_atomic(path: Union[str, os.PathLike], writer: Callable[[Any], None], *, binary: bool = True,
-                 use_path: bool = False, name: str = "path") -> Path:
+                 use_path: bool = False) -> Path:
     """Write ``path`` through a temporary file in its directory, renamed over it when complete.
 
     Parameters
@@ -241,8 +260,6 @@ def write_atomic(path: Union[str, os.PathLike], writer: Callable[[Any], None], *
         Open the file in binary (``"wb"``) or text mode (``"w"``, UTF-8) for ``writer``.
     use_path : bool, default False
         See ``writer``.
-    name : str, default "path"
-        The argument's name in the error messages.
 
     Returns
     -------
@@ -265,9 +282,8 @@ def write_atomic(path: Union[str, os.PathLike], writer: Callable[[Any], None], *
     flushed to disk before the rename; if anything fails, the temporary file is removed and
     ``path`` is untouched.
     """
-    if not isinstance(path, (str, os.PathLike)):
-        raise TypeError(f"{name} must be a str or os.PathLike, got {_short(path)} of type {type(path).__name__}")
-    dest = Path(os.fspath(path))
+    name = "path"
+    dest = Path(os.fspath(path_like(path, name)))
     directory = dest.parent
     if not directory.is_dir():
         if directory.exists():

@@ -5,13 +5,12 @@ from __future__ import annotations
 
 import argparse
 import json
-import os
 import shutil
 import sys
 from pathlib import Path
 from typing import Optional, Sequence
 
-from ._validation import multiple_of, real, write_atomic
+from ._validation import multiple_of, path_like, real, write_atomic
 
 __all__ = ["main", "run_paper"]
 
@@ -53,9 +52,7 @@ def run_paper(out, *, sample_time: Optional[float] = None, observer_bandwidth: O
     from .examples import PAPER, paper_example
     from .plotting import plot_disturbances, plot_estimation, plot_tracking
 
-    if not isinstance(out, (str, os.PathLike)):
-        raise TypeError(f"out must be a path (str or os.PathLike), got {out!r} of type {type(out).__name__}")
-    out = Path(out)
+    out = Path(path_like(out, "out"))
     round_to_step = bool(round_to_step)
     requested = None
     if t_final is not None:

@@ -40,7 +40,7 @@ from sympy.printing.cxx import CXX17CodePrinter
 
 from . import _core
 from ._cache import cache_dir
-from ._validation import boolean, integer, real, vector
+from ._validation import boolean, integer, path_like, real, vector
 from .symbolic import identically_zero
 
 __all__ = ["CompilationError", "CompiledModel", "build_jobs", "builtin_batch", "compile_system", "generate_header",
@@ -1245,9 +1245,8 @@ def compile_system(system, *, measured_states=None, reconstruction: str = "auto"
         generated code did not compile.
     """
     verbose, quiet = boolean(verbose, "verbose"), boolean(quiet, "quiet")
-    if cache_dir is not None and not isinstance(cache_dir, (str, os.PathLike)):
-        raise TypeError(f"cache_dir must be a str or os.PathLike (a directory), got {cache_dir!r} "
-                        f"of type {type(cache_dir).__name__}")
+    if cache_dir is not None:
+        path_like(cache_dir, "cache_dir", " (a directory)")
     config = model_config(system, measured_states=measured_states, reconstruction=reconstruction,
                           structure=structure)
     jobs = build_jobs() if jobs is None else integer(jobs, "jobs", minimum=1)

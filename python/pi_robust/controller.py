@@ -11,7 +11,7 @@ import numpy as np
 from scipy.linalg import block_diag
 
 from . import _core, design, monitoring
-from ._validation import real, real_array, vector
+from ._validation import path_like, real, real_array, vector
 from .signals import Constant, Signal, Step, Sum, as_signals
 
 __all__ = ["DESIGN_FORMAT_VERSION", "IoLinearizingController", "OBSERVERS", "OBSERVER_FORMS", "OBSERVER_KINDS",
@@ -580,12 +580,8 @@ def require_model(plant, name: str = "plant"):
     if getattr(plant, "_core_controllers", None) is None or getattr(plant, "_core_module", None) is None:
         hint = ": call its .compile() first" if callable(getattr(plant, "compile", None)) else ""
         raise TypeError(f"{name} must be a pi_robust model (pi_robust.ThreeMassChain() or a compiled model), got "
-                        f"{_type_name(plant)}{hint}")
+                        f"{'None' if plant is None else type(plant).__name__}{hint}")
     return plant
-
-
-def _type_name(value) -> str:
-    return "None" if value is None else type(value).__name__
 
 
 def require_controller(controller, name: str = "controller") -> "IoLinearizingController":
@@ -785,12 +781,9 @@ def load_design(path) -> dict:
     a square matrix, ``gv``, ``gy``, ``parameters``, ...). Raises FileNotFoundError for a missing
     file and ValueError for a malformed one or one written by a newer pi_robust.
     """
-    import os
     from pathlib import Path
 
-    if not isinstance(path, (str, os.PathLike)):
-        raise TypeError(f"path must be a str or os.PathLike, got {path!r}")
-    tokens = Path(path).read_text().split()
+    tokens = Path(path_like(path, "path")).read_text().split()
     if len(tokens) < 2 or tokens[0] != "pi_robust-design":
         raise ValueError(f"{path}: not a pi_robust design file")
     try:

@@ -33,7 +33,7 @@ import math
 import numpy as np
 import scipy.linalg
 
-from ._validation import boolean, integer, real, real_array
+from ._validation import boolean, integer, iterable, real, real_array
 
 __all__ = [
     "chain_matrices",
@@ -416,10 +416,8 @@ def _chains(integrators, n_inputs):
     d/dt (xi, v) = M (xi, v) with v constant; rows[j] the entry of (xi, v) that is plant input j
     (its chain's first state for a delayed input, v_j for an undelayed one)."""
     n_in = integer(n_inputs, "n_inputs", minimum=1)
-    if isinstance(integrators, (str, bytes)) or not hasattr(integrators, "__iter__"):
-        raise TypeError(f"integrators must be a sequence of (input index, derivative order) pairs, got {integrators!r}")
     pairs = []
-    for i, item in enumerate(integrators):
+    for i, item in enumerate(iterable(integrators, "integrators", "(input index, derivative order) pairs")):
         try:
             j, k = item
         except (TypeError, ValueError):

@@ -48,7 +48,7 @@ from sympy.codegen.ast import float32, real as sympy_real
 from sympy.printing.c import C99CodePrinter
 
 from . import codegen
-from ._validation import integer, real, write_atomic
+from ._validation import integer, path_like, real, write_atomic
 
 __all__ = ["PRECISIONS", "FLOAT32_TOLERANCE", "export_c", "float32_observer_error"]
 
@@ -478,9 +478,7 @@ def export_c(controller, directory, sample_time, *, precision: str = "double", p
     if not isinstance(precision, str) or precision not in PRECISIONS:
         raise ValueError(f"precision must be one of {PRECISIONS}, got {precision!r}")
     prefix = _check_name(prefix)
-    if not isinstance(directory, (str, os.PathLike)):
-        raise TypeError(f"directory must be a path (str or os.PathLike), got {type(directory).__name__}")
-    directory = Path(directory)
+    directory = Path(path_like(directory, "directory"))
     if not directory.is_dir():
         raise ValueError(f"directory must be an existing directory, got {str(directory)!r}"
                          + (" (a file)" if directory.exists() else " (it does not exist)"))

@@ -59,7 +59,7 @@ from typing import Dict, List, Optional, Sequence, Tuple
 import numpy as np
 
 from . import _core
-from ._validation import boolean, integer, is_real_scalar, real
+from ._validation import boolean, integer, is_real_scalar, iterable, real
 from .batch import BatchResult, Scenario, simulate_batch
 from .controller import IoLinearizingController, monitor_lines, require_controller
 from .faults import _with_parameters
@@ -353,6 +353,7 @@ class Detector:
         if kind not in DETECTORS:
             raise ValueError(f"kind must be one of {sorted(DETECTORS)}, got {kind!r}")
         self._controller = controller
+        self._design = design_fingerprint(controller.describe())  # what its statistics depend on
         self._kind = kind
         self._drift = real(drift, "drift", nonnegative=True)
         self._window = integer(window, "window", minimum=1)
@@ -598,7 +599,7 @@ class Detector:
                              f"{self._controller._core_type.NZ}: a run of another design")
         ran = info.get("controller")
         if isinstance(ran, Mapping):  # (a result saved before the design was recorded: not checked)
-            differ = design_differences(design_fingerprint(ran), design_fingerprint(self._controller.describe()))
+            differ = design_differences(design_fingerprint(ran), self._design)
             if differ:
                 raise ValueError(f"{where} is a run of another design of this model: its {', '.join(differ)} differ "
                                  "from this detector's controller (calibrate a detector for that design)")
@@ -829,8 +830,7 @@ class Detector:
                     getattr(s.plant, "_core_module", None) is not self._controller.plant._core_module:
                 raise ValueError(f"fault_free_runs[{i}] is a scenario of another model or observer than this "
                                  "detector's")
-            differ = design_differences(design_fingerprint(s.controller.describe()),
-                                        design_fingerprint(self._controller.describe()))
+            differ = design_differences(design_fingerprint(s.controller.describe()), self._design)
             if differ:
                 raise ValueError(f"fault_free_runs[{i}] is a scenario of another design of this model: its "
                                  f"{', '.join(differ)} differ from this detector's controller")
@@ -906,7 +906,7 @@ class Detector:
                                self._start_sample(ts), ts, self._controller.observer, self._names,
                                getattr(plant, "_core_module", None), self._notch, self._notch_quality,
                                self._baseline_samples(ts), self._baseline_memory(ts),
-                               design_fingerprint(self._controller.describe()))
+                               self._design)
 
     def settings(self, sample_time: float) -> dict:
         """The monitor settings for a sampled controller at `sample_time` as a dict: kind, mean,
@@ -1171,9 +1171,7 @@ def _require_result(result, where: str) -> None:
 def _names(value, name: str, what: str) -> Tuple:
     """`value` as a non-empty tuple: TypeError for a str or a non-sequence, ValueError if empty
     (the entries are checked by the caller)."""
-    if isinstance(value, (str, bytes)) or not isinstance(value, (Sequence, np.ndarray, set, frozenset)):
-        raise TypeError(f"{name} must be a sequence of {what}, got {value!r}")
-    out = tuple(value)
+    out = tuple(iterable(value, name, what))
     if not out:
         raise ValueError(f"{name} must not be empty (None: all), got {value!r}")
     return out

@@ -18,7 +18,7 @@ import numpy as np
 
 from . import faults as _faults
 from . import monitoring
-from ._validation import integer, multiple_of, real, vector
+from ._validation import integer, iterable, multiple_of, real, vector
 from .controller import IoLinearizingController, require_controller, sampled_integrators
 from .result import SimulationResult
 from .signals import as_signals
@@ -89,10 +89,8 @@ def check_dropouts(dropouts, n: int, name: str = "dropouts") -> list:
     """The dropouts as (start, end, channel) tuples, each checked."""
     if dropouts is None:
         return []
-    if isinstance(dropouts, (str, bytes)) or not hasattr(dropouts, "__iter__"):
-        raise TypeError(f"{name} must be a sequence of (start, end, channel) tuples, got {dropouts!r}")
     drops = []
-    for k, item in enumerate(dropouts):
+    for k, item in enumerate(iterable(dropouts, name, "(start, end, channel) tuples")):
         try:
             start, end, channel = item
         except (TypeError, ValueError):

@@ -19,7 +19,7 @@ from typing import Any
 
 import numpy as np
 
-from ._validation import real, real_array, write_atomic
+from ._validation import iterable, real, real_array, write_atomic
 
 __all__ = ["SimulationResult", "FORMAT_VERSION"]
 
@@ -405,9 +405,7 @@ class SimulationResult:
         if fields is None:
             chosen = list(_ARRAY_FIELDS)
         else:
-            if isinstance(fields, (str, bytes)) or not hasattr(fields, "__iter__"):
-                raise TypeError(f"fields must be a sequence of field names (e.g. ['x', 'u']), got {fields!r}")
-            chosen = [self._check_field(f) for f in fields]
+            chosen = [self._check_field(f) for f in iterable(fields, "fields", "field names (e.g. ['x', 'u'])")]
             if not chosen:
                 raise ValueError(f"fields must name at least one field, of {list(_ARRAY_FIELDS)}, got {fields!r}; "
                                  "pass None for all of them")

@@ -196,8 +196,10 @@ def _matrix(value, shape, name, what: str = "", vector_like: Optional[bool] = No
     kind = "a vector" if vector_like else "a matrix"
     if value is None or isinstance(value, (str, bytes)) or not isinstance(value, (Sequence, sp.MatrixBase, np.ndarray)):
         raise TypeError(f"{name} must be {kind} of sympy expressions{what}, got {_short(value)}")
+    # before sp.Matrix: it keeps None and other non-expressions only through a path sympy has
+    # deprecated since 1.9 (a SymPyDeprecationWarning, an error in the tests)
     bad = None if isinstance(value, sp.MatrixBase) else _bad_entry(value, name)
-    if bad is not None:  # (None, which sp.Matrix keeps as an entry, included)
+    if bad is not None:
         raise TypeError(f"{bad[0]} must be a sympy expression or a number, got {_short(bad[1])} "
                         f"of type {type(bad[1]).__name__}")
     try:
