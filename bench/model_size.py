@@ -20,7 +20,15 @@ ThreeMassChain, the same design, one process: what the generation costs the loop
 what a model's own arithmetic costs (the chains' sin and cos); with `--sample-time TS` as well,
 the sampled loop (the controller's `step()` every TS) instead of the continuous one.
 
+With `--system NAME`, instead of the chains: one system of `pi_robust.systems` built with its
+defaults (`magnetic_levitation`, the 3-state system issue 26 measured its 0.92x on), the same
+stages and the same loop comparison, the loop held at the output of its operating point (feedback
+poles -30, observers at 300 rad/s) under `--disturbance A` (A sin 3t on every disturbance channel,
+default 0.01 in the system's units: for the magnetic levitation a force of 2 % of the ball's
+weight), from an empty cache of its own; with `--sample-time TS`, both loops sampled every TS.
+
 Run: python bench/model_size.py [--sizes 3 4 ...] [--repeat N] [--nonlinearity trig|poly]
+     python bench/model_size.py --system NAME [--disturbance A] [--sample-time TS] [--repeat N]
      python bench/model_size.py --paper-model [--sample-time TS] [--repeat N]
 """
 
@@ -56,6 +64,23 @@ def chain_system(n: int, nonlinearity: str = "trig") -> ControlAffineSystem:
                                operating_point=[0.0] * n)
 
 
+def system_names() -> list:
+    """The builders of `pi_robust.systems` (the functions it defines, not those it imports)."""
+    from pi_robust import systems
+
+    return sorted(n for n, f in vars(systems).items() if not n.startswith("_") and callable(f)
+                  and getattr(f, "__module__", "") == systems.__name__ and not isinstance(f, type))
+
+
+def named_system(name: str) -> ControlAffineSystem:
+    """The system `pi_robust.systems.<name>()`, built with its defaults."""
+    from pi_robust import systems
+
+    if name not in system_names():
+        raise ValueError(f"system must be one of {', '.join(system_names())}, got {name!r}")
+    return getattr(systems, name)()
+
+
 def loop_ns(plant, ctrl, repeat: int, t_final: float = 1.0, dt: float = 1e-4, **kw) -> float:
     steps = round(t_final / dt)
     best = float("inf")
@@ -66,21 +91,35 @@ def loop_ns(plant, ctrl, repeat: int, t_final: float = 1.0, dt: float = 1e-4, **
     return 1e9 * best / steps
 
 
-def first_result(n: int, nonlinearity: str, cache) -> tuple:
-    """The chain of n states from its equations to a first `simulate` (0.5 s), built into the
-    model cache `cache`: (plant, controller, seconds of the system, of compile(), of the design
-    and the simulate)."""
+def held_design(system: ControlAffineSystem, plant, amplitude: float) -> tuple:
+    """A named system's design for the loop comparison: feedback poles -30 and observers at
+    300 rad/s, the reference held at the output of the operating point, and its disturbance
+    (amplitude sin 3t on every channel): (controller, disturbance)."""
+    held = tuple(float(v) for v in plant.output(plant.operating_point))
+    ctrl = pr.IoLinearizingController(plant, [(-30.0,) * r for r in system.relative_degree],
+                                      observer_bandwidth=300.0, reference=held)
+    return ctrl, [pr.Sine(amplitude, 3.0)] * system.n_disturbances
+
+
+def first_result(n: int, nonlinearity: str, cache, system=None, amplitude: float = 0.01) -> tuple:
+    """The chain of n states (or `system`, a name of pi_robust.systems) from its equations to a
+    first `simulate` (0.5 s), built into the model cache `cache`: (plant, controller, its
+    disturbance, seconds of the system, of compile(), of the design and the simulate)."""
     t0 = time.perf_counter()
-    system = chain_system(n, nonlinearity)
+    symbolic = chain_system(n, nonlinearity) if system is None else named_system(system)
     t1 = time.perf_counter()
-    plant = system.compile(cache_dir=cache, quiet=True)
+    plant = symbolic.compile(cache_dir=cache, quiet=True)
     t2 = time.perf_counter()
-    # held at the operating point against a sinusoidal disturbance: every size runs the
-    # same way (a set-point step kicks the high orders' gains, 20^n, out of the state bound)
-    ctrl = pr.IoLinearizingController(plant, [(-20.0,) * n], observer_bandwidth=200.0, reference=(0.0,))
-    pr.simulate(plant, ctrl, t_final=0.5, dt=1e-4, disturbance=DISTURBANCE)
+    if system is None:
+        # held at the operating point against a sinusoidal disturbance: every size runs the
+        # same way (a set-point step kicks the high orders' gains, 20^n, out of the state bound)
+        ctrl = pr.IoLinearizingController(plant, [(-20.0,) * n], observer_bandwidth=200.0, reference=(0.0,))
+        disturbance = DISTURBANCE
+    else:
+        ctrl, disturbance = held_design(symbolic, plant, amplitude)
+    pr.simulate(plant, ctrl, t_final=0.5, dt=1e-4, disturbance=disturbance)
     t3 = time.perf_counter()
-    return plant, ctrl, t1 - t0, t2 - t1, t3 - t2
+    return plant, ctrl, disturbance, t1 - t0, t2 - t1, t3 - t2
 
 
 def paper_design(plant):
@@ -108,16 +147,19 @@ def measure_paper_model(repeat: int, rounds: int = 7, sample_time=None) -> dict:
             "round_ratios": [g / r for g, r in zip(gen, ref)]}
 
 
-def measure(n: int, repeat: int, nonlinearity: str = "trig") -> dict:
+def measure(n: int, repeat: int, nonlinearity: str = "trig", system=None, amplitude: float = 0.01,
+            sample_time=None) -> dict:
     with tempfile.TemporaryDirectory() as cache:
-        plant, ctrl, system_s, compile_s, simulate_s = first_result(n, nonlinearity, cache)
+        plant, ctrl, disturbance, system_s, compile_s, simulate_s = first_result(n, nonlinearity, cache, system,
+                                                                                 amplitude)
         paper = pr.ThreeMassChain()
         paper_ctrl = paper_design(paper)
         gen, ref = [], []
         for _ in range(3):  # interleaved: the generated loop and the paper loop in turn
-            gen.append(loop_ns(plant, ctrl, repeat, disturbance=DISTURBANCE))
-            ref.append(loop_ns(paper, paper_ctrl, repeat))
-    return {"states": n, "system_s": system_s, "compile_s": compile_s, "first_simulate_s": simulate_s,
+            gen.append(loop_ns(plant, ctrl, repeat, disturbance=disturbance, sample_time=sample_time))
+            ref.append(loop_ns(paper, paper_ctrl, repeat, sample_time=sample_time))
+    return {"states": plant.n_states, "system": system or f"{nonlinearity} chain", "system_s": system_s,
+            "compile_s": compile_s, "first_simulate_s": simulate_s,
             "first_result_s": system_s + compile_s + simulate_s, "loop_ns": min(gen), "paper_loop_ns": min(ref),
             "ratio": min(gen) / min(ref)}
 
@@ -129,14 +171,25 @@ if __name__ == "__main__":
     parser.add_argument("--nonlinearity", choices=NONLINEARITIES, default="trig",
                         help="the chain's drift and input gain: sin/cos (default) or polynomial")
     parser.add_argument("--sample-time", type=float, default=None,
-                        help="with --paper-model: the sampled loop at this sample time [s] (a multiple of 1e-4)")
+                        help="with --paper-model or --system: the sampled loops at this sample time [s] "
+                             "(a multiple of 1e-4; the paper's design is stable up to 0.246 ms)")
+    parser.add_argument("--system", default=None,
+                        help="a system of pi_robust.systems by name (e.g. magnetic_levitation) instead of the chains")
+    parser.add_argument("--disturbance", type=float, default=0.01,
+                        help="with --system: the amplitude of the sinusoidal disturbance on every channel")
     parser.add_argument("--paper-model", action="store_true",
                         help="the paper's model generated from its equations against the built-in one instead")
     args = parser.parse_args()
     if any(n < 2 for n in args.sizes) or args.repeat < 1:
         parser.error("--sizes must be >= 2 and --repeat >= 1")
-    if args.sample_time is not None and (not args.paper_model or not args.sample_time > 0):
-        parser.error(f"--sample-time needs --paper-model and a value > 0, got {args.sample_time}")
+    if args.sample_time is not None and (not (args.paper_model or args.system) or not args.sample_time > 0):
+        parser.error(f"--sample-time needs --paper-model or --system and a value > 0, got {args.sample_time}")
+    if args.system is not None:
+        if args.paper_model:
+            parser.error("--system and --paper-model are two different comparisons: give one")
+        if args.system not in system_names():
+            parser.error(f"--system must be one of {', '.join(system_names())}, got {args.system!r}")
+        args.sizes = [None]
     if args.paper_model:
         r = measure_paper_model(args.repeat, sample_time=args.sample_time)
         print(f"generated three-mass chain {r['generated_ns']:.0f} ns per RK4 step, built-in {r['built_in_ns']:.0f} ns: "
@@ -147,9 +200,9 @@ if __name__ == "__main__":
     print("| states | system s | codegen + compile s | first simulate s | first result s | loop ns/step | paper ns/step | ratio |")
     print("| --- | --- | --- | --- | --- | --- | --- | --- |")
     for n in args.sizes:
-        r = measure(n, args.repeat, args.nonlinearity)
+        r = measure(n, args.repeat, args.nonlinearity, args.system, args.disturbance, args.sample_time)
         rows.append(r)
-        print(f"| {n} | {r['system_s']:.2f} | {r['compile_s']:.1f} | {r['first_simulate_s']:.2f} | "
+        print(f"| {r['states']} | {r['system_s']:.2f} | {r['compile_s']:.1f} | {r['first_simulate_s']:.2f} | "
               f"{r['first_result_s']:.1f} | {r['loop_ns']:.0f} | {r['paper_loop_ns']:.0f} | {r['ratio']:.2f} |",
               flush=True)
     print(json.dumps(rows, indent=1))
