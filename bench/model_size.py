@@ -25,9 +25,11 @@ defaults (`magnetic_levitation`, the 3-state system issue 26 measured its 0.92x 
 stages and the same loop comparison, the loop held at the output of its operating point (feedback
 poles -30, observers at 300 rad/s) under `--disturbance A` (A sin 3t on every disturbance channel,
 default 0.01 in the system's units: for the magnetic levitation a force of 2 % of the ball's
-weight), from an empty cache of its own; with `--sample-time TS`, both loops sampled every TS.
+weight), from an empty cache of its own. With `--sample-time TS` (the chains, `--system` and
+`--paper-model` alike), the loops compared are the sampled ones, the controller's `step()` every
+TS, instead of the continuous ones.
 
-Run: python bench/model_size.py [--sizes 3 4 ...] [--repeat N] [--nonlinearity trig|poly]
+Run: python bench/model_size.py [--sizes 3 4 ...] [--repeat N] [--nonlinearity trig|poly] [--sample-time TS]
      python bench/model_size.py --system NAME [--disturbance A] [--sample-time TS] [--repeat N]
      python bench/model_size.py --paper-model [--sample-time TS] [--repeat N]
 """
@@ -171,7 +173,7 @@ if __name__ == "__main__":
     parser.add_argument("--nonlinearity", choices=NONLINEARITIES, default="trig",
                         help="the chain's drift and input gain: sin/cos (default) or polynomial")
     parser.add_argument("--sample-time", type=float, default=None,
-                        help="with --paper-model or --system: the sampled loops at this sample time [s] "
+                        help="the sampled loops at this sample time [s] instead of the continuous ones "
                              "(a multiple of 1e-4; the paper's design is stable up to 0.246 ms)")
     parser.add_argument("--system", default=None,
                         help="a system of pi_robust.systems by name (e.g. magnetic_levitation) instead of the chains")
@@ -182,8 +184,8 @@ if __name__ == "__main__":
     args = parser.parse_args()
     if any(n < 2 for n in args.sizes) or args.repeat < 1:
         parser.error("--sizes must be >= 2 and --repeat >= 1")
-    if args.sample_time is not None and (not (args.paper_model or args.system) or not args.sample_time > 0):
-        parser.error(f"--sample-time needs --paper-model or --system and a value > 0, got {args.sample_time}")
+    if args.sample_time is not None and not args.sample_time > 0:
+        parser.error(f"--sample-time must be > 0, got {args.sample_time}")
     if args.system is not None:
         if args.paper_model:
             parser.error("--system and --paper-model are two different comparisons: give one")

@@ -204,6 +204,38 @@ def test_a_reference_signal_the_step_does_not_generate_is_said(tmp_path, kw, wha
     assert "reference[" in h.read_text()
 
 
+@pytest.mark.parametrize("precision", ["double", "float"])
+def test_missing_samples_are_counted_up_to_a_cap_not_overflowed(tmp_path, precision):
+    """consecutive_missing is a long (32 bits on a Cortex-M: 2.5 days of missing samples at
+    10 kHz): it stops at 2^31 - 1, as the C++ count does, and a good sample resets it."""
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", RuntimeWarning)  # the float32 warning has its own test
+        paper().export_c(tmp_path, TS, precision=precision, prefix="ctl")
+    (tmp_path / "main.c").write_text(
+        '#include <math.h>\n#include <stdio.h>\n#include "ctl.h"\n'
+        "int main(void) {\n"
+        "  ctl_state s; ctl_real y[CTL_NM] = {0.0f, 0.0f, 0.0f}, u[CTL_NU]; int k;\n"
+        "  ctl_init(&s); ctl_reset(&s, y);\n"
+        "  s.consecutive_missing = 2147483645L;\n"
+        "  y[1] = (ctl_real)NAN;\n"
+        "  for (k = 0; k < 4; ++k) {\n"
+        "    unsigned status = ctl_step(&s, y, u);\n"
+        '    printf("%ld %u\\n", s.consecutive_missing, status & CTL_MEASUREMENT_MISSING);\n'
+        "  }\n"
+        "  y[1] = 0.0f;\n"
+        "  ctl_step(&s, y, u);\n"
+        '  printf("%ld\\n", s.consecutive_missing);\n'
+        "  return 0;\n}\n")
+    exe = tmp_path / "count"
+    subprocess.run([HOST_CC, *C_FLAGS, "-ftrapv", "-o", str(exe), str(tmp_path / "main.c"), str(tmp_path / "ctl.c"),
+                    "-lm"], check=True, capture_output=True)
+    lines = subprocess.run([str(exe)], check=True, capture_output=True, text=True).stdout.split("\n")
+    counts = [int(line.split()[0]) for line in lines[:4]]
+    assert counts == [2147483646, 2147483647, 2147483647, 2147483647]
+    assert all(int(line.split()[1]) != 0 for line in lines[:4])  # each sample still reported missing
+    assert lines[4] == "0"
+
+
 def test_the_sampled_loop_hands_its_controller_the_whole_reference_state(tmp_path):
     """The sampled `simulate` with a shaped set-point gives the controller, at each sample, the
     reference's values and every derivative up to r_i (x3's up to the fourth): the exported C

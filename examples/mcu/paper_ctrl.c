@@ -4,7 +4,7 @@
 
 #include <math.h>
 
-#if PAPER_CTRL_EXPORT_ID != 0xCAB59685UL
+#if PAPER_CTRL_EXPORT_ID != 0x2AABA618UL
 #error "paper_ctrl.h and paper_ctrl.c come from different exports: export them again"
 #endif
 
@@ -222,7 +222,8 @@ unsigned paper_ctrl_step(paper_ctrl_state* s, const T y[NM], T u[NU]) {
 
   status = law(s, y_used, s->z, s->reference);
   if (missing) status |= PAPER_CTRL_MEASUREMENT_MISSING;
-  s->consecutive_missing = missing ? s->consecutive_missing + 1 : 0;
+  if (!missing) s->consecutive_missing = 0;
+  else if (s->consecutive_missing < 2147483647L) ++s->consecutive_missing;  /* 2^31 - 1: the least LONG_MAX */
   {
     const T* z = s->z;
     const T* w = s->w;

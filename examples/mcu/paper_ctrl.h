@@ -18,7 +18,7 @@ typedef float paper_ctrl_real;
 #define PAPER_CTRL_NR 8  /* reference state: per output y_ref, y_ref', ..., y_ref^(r_i) */
 #define PAPER_CTRL_NO 3  /* observers (output chains, then extra velocity observers) */
 #define PAPER_CTRL_SAMPLE_TIME 0.0001  /* [s]: call paper_ctrl_step at this period */
-#define PAPER_CTRL_EXPORT_ID 0xCAB59685UL  /* the export this header belongs to (paper_ctrl.c checks it) */
+#define PAPER_CTRL_EXPORT_ID 0x2AABA618UL  /* the export this header belongs to (paper_ctrl.c checks it) */
 
 /* Status bits paper_ctrl_step returns (pi_robust::ControlStatus; 0 = nominal). */
 #define PAPER_CTRL_MEASUREMENT_MISSING 1u
@@ -35,7 +35,7 @@ typedef struct {
   paper_ctrl_real held_y[PAPER_CTRL_NM];     /* the last measurement used (a missing one is held) */
   paper_ctrl_real reference[PAPER_CTRL_NR];  /* the reference state; write it before a step to track */
   unsigned status;               /* the last status bits */
-  long consecutive_missing;      /* samples in a row with a missing measurement */
+  long consecutive_missing;      /* samples in a row with a missing measurement, at most 2^31 - 1 */
 } paper_ctrl_state;
 
 /* The controller as constructed: z = 0, u = 0, the design's constant reference. */

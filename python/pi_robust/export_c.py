@@ -710,7 +710,7 @@ typedef struct {{
   {P}_real held_y[{U}_NM];     /* the last measurement used (a missing one is held) */
   {P}_real reference[{U}_NR];  /* the reference state; write it before a step to track */
   unsigned status;               /* the last status bits */
-  long consecutive_missing;      /* samples in a row with a missing measurement */{side_field}
+  long consecutive_missing;      /* samples in a row with a missing measurement, at most 2^31 - 1 */{side_field}
 }} {P}_state;
 
 /* The controller as constructed: z = 0, u = 0, the design's constant reference. */
@@ -868,7 +868,8 @@ unsigned {P}_step({P}_state* s, const T y[NM], T u[NU]) {{
 {chr(10).join(correction)}
   status = law(s, y_used, s->z, s->reference);
   if (missing) status |= {U}_MEASUREMENT_MISSING;
-  s->consecutive_missing = missing ? s->consecutive_missing + 1 : 0;
+  if (!missing) s->consecutive_missing = 0;
+  else if (s->consecutive_missing < 2147483647L) ++s->consecutive_missing;  /* 2^31 - 1: the least LONG_MAX */
   {{
     const T* z = s->z;
     const T* w = s->w;

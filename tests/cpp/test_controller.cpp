@@ -239,9 +239,35 @@ void configuration_checked() {
   PR_CHECK(u.allFinite() && c.observer_state().allFinite());
 }
 
+/// A missing sample counts, a good one resets the count, and the count stops at
+/// kMaxConsecutiveMissing instead of overflowing (a long of 32 bits after 2.5 days at 10 kHz).
+void missing_count_saturates() {
+  using pi_robust::detail::kMaxConsecutiveMissing;
+  using pi_robust::detail::next_missing_count;
+  static_assert(kMaxConsecutiveMissing == 2147483647L, "the least LONG_MAX C and C++ allow");
+  static_assert(next_missing_count(0, true) == 1 && next_missing_count(41, true) == 42, "a missing sample counts");
+  static_assert(next_missing_count(41, false) == 0, "a good sample resets the count");
+  static_assert(next_missing_count(kMaxConsecutiveMissing - 1, true) == kMaxConsecutiveMissing, "up to the cap");
+  static_assert(next_missing_count(kMaxConsecutiveMissing, true) == kMaxConsecutiveMissing, "and no further");
+  PR_CHECK(next_missing_count(kMaxConsecutiveMissing, false) == 0);
+  // through step(): the paper's controller, a NaN sample twice, then a good one
+  using Ctrl = pi_robust::IoLinearizingController<ThreeMassChain, pi_robust::PiObservers>;
+  Ctrl c(ThreeMassChain(), Ctrl::ObserverState::Constant(3.0), Ctrl::FeedbackGains::Constant(2.0),
+         Ctrl::Output(0.25, 0.3));
+  c.set_discretization(Ctrl::ObserverMatrix::Identity(), Ctrl::ObserverState::Zero(), Ctrl::ObserverState::Zero(), 1e-4);
+  const double nan = std::numeric_limits<double>::quiet_NaN();
+  c.reset(Eigen::Vector3d(0.1, 0.2, 0.3));
+  c.step(Eigen::Vector3d(nan, 0.2, 0.3));
+  c.step(Eigen::Vector3d(0.1, nan, 0.3));
+  PR_CHECK(c.consecutive_missing() == 2 && (c.last_evaluation().status & pi_robust::kMeasurementMissing) != 0);
+  c.step(Eigen::Vector3d(0.1, 0.2, 0.3));
+  PR_CHECK(c.consecutive_missing() == 0 && (c.last_evaluation().status & pi_robust::kMeasurementMissing) == 0);
+}
+
 }  // namespace
 
 int main() {
+  missing_count_saturates();
   check_controller<true>();
   check_controller<false>();
   configuration_checked<true>();

@@ -235,6 +235,14 @@ template <int W>
 struct CountFor<Lanes<W>> {
   using type = std::array<long, static_cast<std::size_t>(W)>;
 };
+/// Where the count of missing samples stops: 2^31 - 1, the least LONG_MAX C and C++ allow (the
+/// C export counts in a long too, 32 bits on a Cortex-M), reached after 2.5 days of missing
+/// samples at 10 kHz; the count stays there instead of overflowing.
+inline constexpr long kMaxConsecutiveMissing = 2147483647L;
+/// The count after a sample: one more (up to kMaxConsecutiveMissing) if it was missing, else 0.
+constexpr long next_missing_count(long count, bool missing) noexcept {
+  return missing ? (count < kMaxConsecutiveMissing ? count + 1 : kMaxConsecutiveMissing) : 0;
+}
 }  // namespace detail
 
 /// The IO-linearizing controller with observers, templated on the model (a type of the concept
@@ -772,9 +780,10 @@ class IoLinearizingController {
     last_.status |= flag(missing, kMeasurementMissing);
     if constexpr (is_lanes_v<Scalar>) {
       for (int l = 0; l < lane_width_v<Scalar>; ++l)
-        detail::at(consecutive_missing_, l) = lane(missing, l) ? detail::at(consecutive_missing_, l) + 1 : 0;
+        detail::at(consecutive_missing_, l) =
+            detail::next_missing_count(detail::at(consecutive_missing_, l), lane(missing, l));
     } else {
-      consecutive_missing_ = missing ? consecutive_missing_ + 1 : 0;
+      consecutive_missing_ = detail::next_missing_count(consecutive_missing_, missing);
     }
     monitor_step(y, y_used);
     if (discretized_) {
@@ -788,7 +797,8 @@ class IoLinearizingController {
     return last_.u;
   }
 
-  /// Samples in a row with a missing measurement (for Scalar = Lanes<W>, one per lane).
+  /// Samples in a row with a missing measurement (for Scalar = Lanes<W>, one per lane), at most
+  /// detail::kMaxConsecutiveMissing.
   const typename detail::CountFor<Scalar>::type& consecutive_missing() const noexcept { return consecutive_missing_; }
 
   /// What the last `step` computed (x^, observer inputs, u).
