@@ -1,10 +1,10 @@
 """The package's floors run one way: no import cycle among the modules of pi_robust, counting
 the imports inside functions too, and docs/architecture.rst shows the floors the code has.
 
-Three convenience methods reach upward, each allowed only as a one-line delegation to the module
+Four convenience methods reach upward, each allowed only as a one-line delegation to the module
 that owns the work (the method's body: the import, then ``return`` of one call):
-``IoLinearizingController.report`` (analysis), ``IoLinearizingController.export_c`` (export_c)
-and ``ControlAffineSystem.compile`` (codegen).
+``IoLinearizingController.report`` (analysis), ``IoLinearizingController.export_c`` and
+``.export_design`` (export_c) and ``ControlAffineSystem.compile`` (codegen).
 """
 
 import ast
@@ -18,10 +18,10 @@ import pi_robust
 PACKAGE = Path(pi_robust.__file__).resolve().parent
 DOC = Path(__file__).resolve().parents[1] / "docs" / "architecture.rst"
 
-#: (importer, imported) -> the method that may hold that import, as a one-line delegation.
-DELEGATIONS = {("controller", "analysis"): "IoLinearizingController.report",
-               ("controller", "export_c"): "IoLinearizingController.export_c",
-               ("symbolic", "codegen"): "ControlAffineSystem.compile"}
+#: (importer, imported) -> the methods that may hold that import, each as a one-line delegation.
+DELEGATIONS = {("controller", "analysis"): {"IoLinearizingController.report"},
+               ("controller", "export_c"): {"IoLinearizingController.export_c", "IoLinearizingController.export_design"},
+               ("symbolic", "codegen"): {"ControlAffineSystem.compile"}}
 
 
 def _modules():
@@ -105,12 +105,13 @@ def test_upward_imports_are_one_line_delegations():
     _, delegations = _graph(trees)
     for (importer, target), where in delegations.items():
         allowed = DELEGATIONS[(importer, target)]
-        assert where == {allowed}, f"{importer} imports {target} in {sorted(where)}; only {allowed} may"
-        body = _function(trees[importer], allowed).body
-        if isinstance(body[0], ast.Expr) and isinstance(body[0].value, ast.Constant):
-            body = body[1:]  # the docstring
-        assert len(body) == 2 and isinstance(body[0], ast.ImportFrom) and isinstance(body[1], ast.Return) \
-            and isinstance(body[1].value, ast.Call), f"{allowed} must only import {target} and return one call"
+        assert where <= allowed, f"{importer} imports {target} in {sorted(where)}; only {sorted(allowed)} may"
+        for method in sorted(where):
+            body = _function(trees[importer], method).body
+            if isinstance(body[0], ast.Expr) and isinstance(body[0].value, ast.Constant):
+                body = body[1:]  # the docstring
+            assert len(body) == 2 and isinstance(body[0], ast.ImportFrom) and isinstance(body[1], ast.Return) \
+                and isinstance(body[1].value, ast.Call), f"{method} must only import {target} and return one call"
 
 
 def test_the_detector_checks_catch_a_cycle():

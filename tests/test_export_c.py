@@ -3,6 +3,7 @@ step on the host (double to 1e-12, float32 within its measured bound) and, cross
 Cortex-M4F with PyPI's ziglang, in the unicorn emulator against the host build of the same file."""
 
 import ctypes
+import re
 import shutil
 import subprocess
 import warnings
@@ -182,15 +183,19 @@ def test_float32_warning_names_the_observer_and_the_figure(tmp_path):
     chain's observer loses 9.9e-3 (ZOH) / 3.8e-3 (current) of its estimates' scale at 500 rad/s,
     0.29 / 0.19 at 1500 rad/s (above the 1e-2 tolerance in both forms, the ZOH form more)."""
     zoh = pr.paper_controller("pi", observer_bandwidth=1500.0)
-    with pytest.warns(RuntimeWarning, match=r"observer 1 \(x3, zoh form\) loses [0-9.e+-]+ of its estimates"):
+    with pytest.warns(RuntimeWarning) as record:
         zoh.export_c(tmp_path, 1e-3, precision="float")
+    messages = [str(w.message) for w in record]
+    # the float32 figure, and (observers at 1500 rad/s sampled every 1e-3 s) the loop's instability
+    assert len(messages) == 2 and re.search(r"observer 1 \(x3, zoh form\) loses [0-9.e+-]+ of its estimates",
+                                            messages[0]) and "is unstable" in messages[1], messages
     figures = {e["name"]: e["error"] for e in ec.float32_observer_error(zoh, 1e-3)}
     assert figures["x3"] > ec.FLOAT32_TOLERANCE
     current = pr.paper_controller("pi", observer_bandwidth=1500.0, observer_form="current")
     assert max(e["error"] for e in ec.float32_observer_error(current, 1e-3)) < figures["x3"]
-    with warnings.catch_warnings():
-        warnings.simplefilter("error")
-        zoh.export_c(tmp_path, 1e-3, precision="double")  # double: no warning
+    with pytest.warns(RuntimeWarning) as record:
+        zoh.export_c(tmp_path, 1e-3, precision="double")  # double: no float32 warning, the instability still
+    assert ["is unstable" in str(w.message) for w in record] == [True]
 
 
 @pytest.mark.parametrize("kw, what", [({"reference": (0.25, 0.3), "reference_shaper": 15.0}, "reference_shaper=15 rad/s"),
@@ -314,6 +319,57 @@ def test_a_model_with_sin_and_cos_runs_on_the_target_with_compiler_rt(tmp_path, 
     emu_u, emu_status = mcu.Emulator(mcu.Target(tmp_path, "arm", precision)).run(ys, 1)
     np.testing.assert_array_equal(emu_status, host_status)
     assert relative_error(emu_u, host_u) <= (1e-6 if precision == "float" else 1e-12)
+
+
+@pytest.mark.parametrize("export", ["export_c", "export_design"])
+def test_an_export_at_an_unstable_sample_time_warns_and_writes(tmp_path, export):
+    """Both exports check the sampled loop on the design's model (analysis.sampled_loop_stability):
+    the paper's design at 500 rad/s is stable at 2e-4 s and unstable at 3e-4 s and 1e-3 s (its
+    largest stable sample time is 0.246 ms, docs/user_guide/analysis.rst)."""
+    from pi_robust import analysis
+
+    ctrl = paper(input_limits=None)
+    write = (lambda ts, d: ctrl.export_c(d, ts)) if export == "export_c" else \
+        (lambda ts, d: ctrl.export_design(d / "design.txt", ts))
+    for ts, radius in ((3e-4, 1.0016928851831284), (1e-3, 1.1222202207425855)):
+        lin, linear_part = analysis.sampled_loop_stability(ctrl, ts)
+        assert not lin.stable and not linear_part and lin.spectral_radius == pytest.approx(radius, rel=1e-6)
+        folder = tmp_path / f"{ts:g}"
+        folder.mkdir()
+        with pytest.warns(RuntimeWarning, match=rf"{export}: at sample_time = {ts!r} s the sampled loop on the "
+                                                rf"design's model, linearized at its equilibrium, is unstable "
+                                                rf"\(spectral radius {lin.spectral_radius:.6g} > 1\)"):
+            write(ts, folder)
+        assert sorted(p.name for p in folder.iterdir()) == (["pi_ctrl.c", "pi_ctrl.h"] if export == "export_c"
+                                                            else ["design.txt"])  # written all the same
+    lin, _ = analysis.sampled_loop_stability(ctrl, 2e-4)
+    assert lin.stable and lin.spectral_radius < 1.0
+    folder = tmp_path / "stable"
+    folder.mkdir()
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")  # nothing to say at a stable sample time
+        write(2e-4, folder)
+
+
+def test_a_design_the_analysis_does_not_cover_is_written_without_the_check(tmp_path):
+    """The paper's design with Luenberger observers in the current form is outside the sampled
+    analysis (sampled_loop_stability raises, naming why), so its export says nothing of stability;
+    the PI design in the ZOH form at the same sample time is inside, unstable, and warns (in the
+    current form it is stable there: spectral radius 0.9905)."""
+    from pi_robust import analysis
+
+    luenberger = paper(observer="luenberger", form="current", input_limits=None)
+    with pytest.raises(ValueError, match="the sampled analysis of the current observer form covers PI-observers"):
+        analysis.sampled_loop_stability(luenberger, 1e-3)
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        luenberger.export_design(tmp_path / "design.txt", 1e-3)
+    assert (tmp_path / "design.txt").exists()
+    with pytest.warns(RuntimeWarning, match="export_design: at sample_time = 0.001 s .* is unstable"):
+        paper(input_limits=None).export_design(tmp_path / "pi.txt", 1e-3)
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        paper(form="current", input_limits=None).export_design(tmp_path / "pi_current.txt", 1e-3)
 
 
 # ---- bad input ------------------------------------------------------------------------------------

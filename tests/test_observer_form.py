@@ -237,7 +237,7 @@ def test_batch_scenarios_carry_the_delay():
 
 def test_design_file_carries_the_form_and_its_gain(tmp_path):
     ctrl = controller()
-    path = ctrl.export_design(tmp_path / "d.txt", sample_time=1e-3)
+    path = ctrl.export_design(tmp_path / "d.txt", sample_time=1e-3)  # the current form is stable there
     back = pr.load_design(path)
     # a design without a monitor notch stage keeps version 3 (4, the newest, only with one)
     assert back["version"] == 3 < pr.controller.DESIGN_FORMAT_VERSION and back["observer_form"] == "current"
@@ -252,7 +252,8 @@ def test_design_file_carries_the_form_and_its_gain(tmp_path):
     ours.reset(np.zeros(3))
     np.testing.assert_array_equal(loaded.step(y), ours.step(y))
     zoh = tmp_path / "zoh.txt"
-    controller("zoh").export_design(zoh, sample_time=1e-3)
+    with pytest.warns(RuntimeWarning, match=r"is unstable \(spectral radius 1.12222 > 1\)"):
+        controller("zoh").export_design(zoh, sample_time=1e-3)  # the ZOH form is not; written all the same
     assert pr.load_design(zoh)["observer_form"] == "zoh" and "correction" not in pr.load_design(zoh)
     assert not _core.ThreeMassChainPIController.load_design(str(zoh), plant._core).current_form
     bad = tmp_path / "bad.txt"

@@ -52,6 +52,7 @@ __all__ = [
     "main_analyze",
     "scenario_interval",
     "max_stable_sample_time",
+    "sampled_loop_stability",
     "stability_interval",
 ]
 
@@ -781,6 +782,29 @@ def _check_chain_law(loop, u_y, u_z):
 def _fastest_rate(controller) -> float:
     return max([abs(complex(p)) for ps in controller.feedback_poles for p in ps]
                + [float(np.max(np.abs(p))) for p in controller.observer_poles()])
+
+
+def sampled_loop_stability(controller, sample_time, *, input_delay=0.0):
+    """Whether `controller`'s sampled loop at `sample_time` is stable on its own model, as
+    :func:`design_report` reads it: ``(linearization, linear_part)``, the loop on the nominal model
+    (no disturbance) linearized at its equilibrium (:func:`closed_loop_linearization`), or, where
+    it has none (a trajectory reference, no regular equilibrium), the design's linear part
+    (:func:`chain_linearization`, then ``linear_part`` is True). ``linearization.stable`` and
+    ``.spectral_radius`` say it. The exports (``export_design``, ``export_c``) warn from it; about
+    6 ms for the paper's loop. Raises ValueError, with both reasons, when neither applies (no
+    regular equilibrium, and extra velocity observers, which the linear part does not cover)."""
+    require_controller(controller)
+    ts = real(sample_time, "sample_time", positive=True)
+    delay = _delay(input_delay, ts)
+    try:
+        return closed_loop_linearization(None, controller, sample_time=ts, input_delay=delay), False
+    except NoEquilibrium as exc:
+        why = str(exc)
+    try:
+        return chain_linearization(controller, sample_time=ts, input_delay=delay), True
+    except ValueError as exc:
+        raise ValueError(f"the loop has no equilibrium to linearize about ({why}), and the design's linear part "
+                         f"cannot stand for it ({exc})") from None
 
 
 def max_stable_sample_time(plant, controller, *, upper=None, rtol=1e-3, input_delay=0.0, disturbance=None,

@@ -462,34 +462,9 @@ class IoLinearizingController:
         Such a plant must measure its integrators (ValueError naming ``measured_states``
         otherwise), as for :meth:`to_step`.
         """
-        from ._validation import write_atomic
+        from .export_c import export_design
 
-        ts = real(sample_time, "sample_time", positive=True)
-        phi, gv, gy = self.discretization(ts)
-        name = getattr(getattr(self._plant, "system", None), "name", type(self._plant).__name__)
-
-        line = design_line
-        settings = None if monitor is None else monitoring.resolve(monitor, self, ts)
-        extension = []
-        if _extension_measurements(self._plant, "export_design")[0]:
-            extension = SampledStep(self, ts).design_lines()
-        version = 6 if settings is not None and settings.has_baseline else 5 if extension else \
-            4 if settings is not None and settings.has_notch else 3
-
-        lines = [f"pi_robust-design {version}", f"model {name}", f"observer {self._observer}",
-                 f"sample_time {ts!r}", line("parameters", list(self._plant.parameters.values())),
-                 line("observer_gains", np.concatenate(self._observer_gains)),
-                 line("feedback_gains", np.concatenate(self._feedback_gains)), line("reference", self._reference),
-                 f"observer_form {self._form}",
-                 line("phi", phi), line("gv", gv), line("gy", gy), line("min_rcond", [self._min_rcond])]
-        if self._form == "current":
-            lines.append(line("correction", self.correction(ts)))
-        if self._limits is not None:
-            lines += [line("u_min", self._limits[:, 0]), line("u_max", self._limits[:, 1])]
-        if settings is not None:
-            lines += monitor_lines(settings)
-        lines += extension
-        return write_atomic(path, lambda fh: fh.write("\n".join(lines) + "\n"), binary=False)
+        return export_design(self, path, sample_time, monitor=monitor)
 
     def export_c(self, directory, sample_time: float, *, precision: str = "double", prefix: str = "pi_ctrl"):
         """Write this design's sampled step at `sample_time` as dependency-free C99 for a

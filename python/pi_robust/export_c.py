@@ -31,6 +31,14 @@ firmware gives the plant's measurements and gets the plant's inputs::
     unsigned P_plant_step(P_plant_state* s, const T y[], T u[]);   /* the plant's u_k, status bits */
 
 (``s->controller`` is the extended system's ``P_state``, ``s->xi`` the integrators.)
+
+The design file C++'s ``pi_robust::load_controller`` reads is written here too
+(:func:`export_design`, behind :meth:`pi_robust.IoLinearizingController.export_design`). Both
+exports warn (RuntimeWarning) at a sample time where the sampled loop is unstable on the design's
+model (:func:`pi_robust.analysis.sampled_loop_stability`), and write the files all the same; a
+design that analysis does not cover (Luenberger observers in the current form, zero dynamics the
+controller integrates, a loop with no regular equilibrium and extra velocity observers) is
+written without the check.
 """
 
 from __future__ import annotations
@@ -47,10 +55,11 @@ import sympy as sp
 from sympy.codegen.ast import float32, real as sympy_real
 from sympy.printing.c import C99CodePrinter
 
-from . import codegen
+from . import codegen, monitoring
 from ._validation import integer, path_like, real, write_atomic
+from .analysis import sampled_loop_stability
 
-__all__ = ["PRECISIONS", "FLOAT32_TOLERANCE", "export_c", "float32_observer_error"]
+__all__ = ["PRECISIONS", "FLOAT32_TOLERANCE", "export_c", "export_design", "float32_observer_error"]
 
 #: The precisions of the exported arithmetic.
 PRECISIONS = ("double", "float")
@@ -469,7 +478,9 @@ def export_c(controller, directory, sample_time, *, precision: str = "double", p
     RuntimeWarning
         In float, an observer that loses more than FLOAT32_TOLERANCE to float32 rounding; a design
         whose reference is a signal (a reference_shaper, a Step or Sine command), which the
-        exported step, like the C++ step, does not generate: the firmware writes ``s->reference``.
+        exported step, like the C++ step, does not generate: the firmware writes ``s->reference``;
+        a sample time at which the sampled loop is unstable on the design's model
+        (:func:`pi_robust.analysis.sampled_loop_stability`; the files are written all the same).
     """
     from .controller import require_controller
 
@@ -492,11 +503,70 @@ def export_c(controller, directory, sample_time, *, precision: str = "double", p
     _warn_reference_signals(controller)
     if single:
         _warn_float32(controller, ts)
+    _warn_unstable(controller, ts, "export_c")
     header, source = _render(controller, ts, model, lit, prefix, single)
     h_path, c_path = directory / f"{prefix}.h", directory / f"{prefix}.c"
     write_atomic(h_path, lambda fh: fh.write(header), binary=False)
     write_atomic(c_path, lambda fh: fh.write(source), binary=False)
     return h_path, c_path
+
+
+def export_design(controller, path, sample_time, *, monitor=None):
+    """Write `controller`'s design at `sample_time` as the text file that C++'s
+    ``pi_robust::load_controller`` reads (:meth:`pi_robust.IoLinearizingController.export_design`
+    says what it holds and raises), atomically. Returns the path. Warns (RuntimeWarning) at a
+    sample time where the sampled loop is unstable on the design's model, as :func:`export_c`."""
+    from .controller import SampledStep, design_line, monitor_lines, require_controller
+
+    require_controller(controller)
+    ts = real(sample_time, "sample_time", positive=True)
+    phi, gv, gy = controller.discretization(ts)
+    plant = controller.plant
+    name = getattr(getattr(plant, "system", None), "name", type(plant).__name__)
+    line = design_line
+    settings = None if monitor is None else monitoring.resolve(monitor, controller, ts)
+    extension = []
+    if controller._extension_layout("export_design")[0]:
+        extension = SampledStep(controller, ts).design_lines()
+    version = 6 if settings is not None and settings.has_baseline else 5 if extension else \
+        4 if settings is not None and settings.has_notch else 3
+    lines = [f"pi_robust-design {version}", f"model {name}", f"observer {controller.observer}",
+             f"sample_time {ts!r}", line("parameters", list(plant.parameters.values())),
+             line("observer_gains", np.concatenate(controller.observer_gains)),
+             line("feedback_gains", np.concatenate(controller.feedback_gains)), line("reference", controller.reference),
+             f"observer_form {controller.observer_form}",
+             line("phi", phi), line("gv", gv), line("gy", gy), line("min_rcond", [controller.min_rcond])]
+    if controller.observer_form == "current":
+        lines.append(line("correction", controller.correction(ts)))
+    limits = controller.input_limits
+    if limits is not None:
+        lines += [line("u_min", limits[:, 0]), line("u_max", limits[:, 1])]
+    if settings is not None:
+        lines += monitor_lines(settings)
+    lines += extension
+    _warn_unstable(controller, ts, "export_design")
+    return write_atomic(path, lambda fh: fh.write("\n".join(lines) + "\n"), binary=False)
+
+
+def _warn_unstable(controller, ts: float, where: str) -> None:
+    """An export at a sample time where the sampled loop is unstable on the design's model is
+    written, and said: the controller it holds would not hold the plant. A design the analysis
+    does not cover (sampled_loop_stability raises: Luenberger observers in the current form,
+    zero dynamics the controller integrates, no regular equilibrium beside extra velocity
+    observers) is written without the check, as controller.report would not give one either."""
+    try:
+        lin, linear_part = sampled_loop_stability(controller, ts)
+    except ValueError:
+        return
+    if lin.stable:
+        return
+    what = ("the design's linear part (the loop has no equilibrium to linearize about)" if linear_part
+            else "the sampled loop on the design's model, linearized at its equilibrium,")
+    warnings.warn(
+        f"{where}: at sample_time = {ts!r} s {what} is unstable (spectral radius {lin.spectral_radius:.6g} > 1): "
+        f"the exported controller would not hold the plant. Written all the same; "
+        f"controller.report(sample_time=...) states the largest stable sample time",
+        RuntimeWarning, stacklevel=3)
 
 
 def _warn_reference_signals(controller) -> None:
