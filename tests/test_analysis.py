@@ -551,6 +551,29 @@ def test_the_report_of_a_loop_with_no_equilibrium_analyses_its_linear_part_and_s
     assert "no equilibrium of the closed loop near" in at_rest.report().no_equilibrium
 
 
+def test_a_loop_neither_analysis_covers_is_refused_with_both_reasons():
+    """The paper's Luenberger design held at (0.2, 0.1) with |u1| <= 60 saturates u1 at its
+    equilibrium (no regular equilibrium), and its extra velocity observer keeps the linear part
+    from standing in: the report and sampled_loop_stability say both, not only the second."""
+    ctrl = pr.IoLinearizingController(pr.ThreeMassChain(), [(-10, -10), (-50,) * 4], observer="luenberger",
+                                      observer_form="current", observer_bandwidth=400.0, reference=(0.2, 0.1),
+                                      input_limits=[(-60.0, 60.0), (-1500.0, 1500.0)])
+    both = (r"the loop has no equilibrium to linearize about \(the law is not smooth at the operating point "
+            r"\(controller status 2: .*saturation.*\), and the design's linear part cannot stand for it "
+            r"\(controller: the chain analysis covers observers on the output chains only; this plant has extra "
+            r"velocity observers on \[1\]\)")
+    with pytest.raises(ValueError, match=both):
+        ctrl.report(sample_time=2e-4)
+    with pytest.raises(ValueError, match=both):
+        analysis.sampled_loop_stability(ctrl, 2e-4)
+    # without the limit it has an equilibrium, and both analyses run
+    free = pr.IoLinearizingController(pr.ThreeMassChain(), [(-10, -10), (-50,) * 4], observer="luenberger",
+                                      observer_bandwidth=400.0, reference=(0.2, 0.1))
+    lin, linear_part = analysis.sampled_loop_stability(free, 2e-4)
+    assert not linear_part and lin.sample_time == 2e-4 and lin.spectral_radius < 1.0
+    assert free.report(sample_time=2e-4).linearization.spectral_radius == pytest.approx(lin.spectral_radius)
+
+
 def test_the_linear_part_s_arguments_are_checked_and_its_law_against_the_cpp_code(compiled):
     """Bad arguments are refused by name; the paper's design (extra velocity observers, not on a
     chain) is outside the chain analysis and says so; a law of another structure than v = -K e - d^

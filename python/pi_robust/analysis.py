@@ -795,13 +795,20 @@ def sampled_loop_stability(controller, sample_time, *, input_delay=0.0):
     regular equilibrium, and extra velocity observers, which the linear part does not cover)."""
     require_controller(controller)
     ts = real(sample_time, "sample_time", positive=True)
-    delay = _delay(input_delay, ts)
+    lin, why = _equilibrium_or_linear_part(None, controller, ts, _delay(input_delay, ts), None)
+    return lin, bool(why)
+
+
+def _equilibrium_or_linear_part(plant, controller, sample_time, delay, disturbance):
+    """The loop linearized at its equilibrium and "", or, where it has none, the design's linear
+    part and why not; ValueError with both reasons where the linear part cannot stand for it."""
     try:
-        return closed_loop_linearization(None, controller, sample_time=ts, input_delay=delay), False
-    except NoEquilibrium as exc:
+        return closed_loop_linearization(plant, controller, sample_time=sample_time, input_delay=delay,
+                                         disturbance=disturbance), ""
+    except NoEquilibrium as exc:  # a trajectory, or no (regular) equilibrium: the design's linear part
         why = str(exc)
     try:
-        return chain_linearization(controller, sample_time=ts, input_delay=delay), True
+        return chain_linearization(controller, sample_time=sample_time, input_delay=delay), why
     except ValueError as exc:
         raise ValueError(f"the loop has no equilibrium to linearize about ({why}), and the design's linear part "
                          f"cannot stand for it ({exc})") from None
@@ -1514,13 +1521,7 @@ def design_report(controller, plant=None, sample_time=None, *, input_delay=0.0, 
     delay = _delay(input_delay, sample_time)
     notes = []
     d = _disturbance(plant, disturbance)
-    try:
-        lin = closed_loop_linearization(plant, controller, sample_time=sample_time, input_delay=delay,
-                                        disturbance=disturbance)
-        why = ""
-    except NoEquilibrium as exc:  # a trajectory, or no (regular) equilibrium: the design's linear part
-        why = str(exc)
-        lin = chain_linearization(controller, sample_time=sample_time, input_delay=delay)
+    lin, why = _equilibrium_or_linear_part(plant, controller, sample_time, delay, disturbance)
     linear_part = bool(why)
     if linear_part:
         cont = lin if sample_time is None else chain_linearization(controller)
