@@ -32,8 +32,9 @@ def main(states: int = 3, nonlinearity: str = "trig", system=None) -> dict:
     with tempfile.TemporaryDirectory() as cache:
         plant, _, _, system_s, compile_s, simulate_s = first_result(states, nonlinearity, cache, system)
         done = time.perf_counter()
-    return {"states": plant.n_states, "system": system or f"{nonlinearity} chain", "import_s": IMPORTED - START, "system_s": system_s,
-            "compile_s": compile_s, "design_and_simulate_s": simulate_s, "first_result_s": done - START}
+    return {"states": plant.n_states, "system": system or f"{nonlinearity} chain", "import_s": IMPORTED - START,
+            "system_s": system_s, "compile_s": compile_s, "design_and_simulate_s": simulate_s,
+            "first_result_s": done - START}
 
 
 if __name__ == "__main__":

@@ -36,6 +36,7 @@ Run: python bench/model_size.py [--sizes 3 4 ...] [--repeat N] [--nonlinearity t
 
 import argparse
 import json
+import math
 import tempfile
 import time
 
@@ -177,8 +178,9 @@ if __name__ == "__main__":
                              "(a multiple of 1e-4; the paper's design is stable up to 0.246 ms)")
     parser.add_argument("--system", default=None,
                         help="a system of pi_robust.systems by name (e.g. magnetic_levitation) instead of the chains")
-    parser.add_argument("--disturbance", type=float, default=0.01,
-                        help="with --system: the amplitude of the sinusoidal disturbance on every channel")
+    parser.add_argument("--disturbance", type=float, default=None,
+                        help="with --system: the amplitude of the sinusoidal disturbance on every channel "
+                             "(default 0.01)")
     parser.add_argument("--paper-model", action="store_true",
                         help="the paper's model generated from its equations against the built-in one instead")
     args = parser.parse_args()
@@ -192,6 +194,12 @@ if __name__ == "__main__":
         if args.system not in system_names():
             parser.error(f"--system must be one of {', '.join(system_names())}, got {args.system!r}")
         args.sizes = [None]
+    elif args.disturbance is not None:
+        parser.error("--disturbance goes with --system (the chains run their own, 0.5 sin 3t)")
+    if args.disturbance is None:
+        args.disturbance = 0.01
+    elif not math.isfinite(args.disturbance):
+        parser.error(f"--disturbance must be finite, got {args.disturbance}")
     if args.paper_model:
         r = measure_paper_model(args.repeat, sample_time=args.sample_time)
         print(f"generated three-mass chain {r['generated_ns']:.0f} ns per RK4 step, built-in {r['built_in_ns']:.0f} ns: "
