@@ -63,7 +63,33 @@ def test_design_file_errors(tmp_path):
         _core.ThreeMassChainPIController.load_design(str(truncated), plant._core)
     with pytest.raises(ValueError, match="cannot open"):
         _core.ThreeMassChainPIController.load_design(str(tmp_path / "missing.txt"), plant._core)
+    # a design for another model of the same sizes (a copy of the file under another model name)
+    other = tmp_path / "other.txt"
+    other.write_text(text.replace("model ThreeMassChain\n", "model ThreeMassChainStiff\n"))
+    assert "model ThreeMassChainStiff" in other.read_text()
+    with pytest.raises(ValueError, match="written for model 'ThreeMassChainStiff', this model is 'ThreeMassChain'"):
+        _core.ThreeMassChainPIController.load_design(str(other), plant._core)
     assert not list(tmp_path.glob(".*.tmp"))  # the atomic write left nothing behind
+
+
+def test_a_generated_model_refuses_the_design_of_another_model(compiled, tmp_path):
+    """The closed-form and the Newton magnetic levitation are the same equations under two names,
+    with the same sizes: a design file names its model, and each generated model (its header's
+    `model_name`) loads its own and refuses the other's."""
+    closed, newton = compiled["magnetic_levitation"], compiled["magnetic_levitation_newton"]
+    designs = {}
+    for plant in (closed, newton):
+        ctrl = pr.IoLinearizingController(plant, [(-40.0,) * 3], observer_bandwidth=400.0, reference=[0.012])
+        designs[plant.system.name] = (ctrl, ctrl.export_design(tmp_path / f"{plant.system.name}.txt", 1e-4))
+    for plant, other in ((closed, newton), (newton, closed)):
+        ctrl, own = designs[plant.system.name]
+        assert f'model_name = "{plant.system.name}"' in Path(plant.header_path).read_text()
+        loaded = ctrl._core_type.load_design(str(own), plant._core)
+        y = np.array([0.0101])
+        np.testing.assert_array_equal(loaded.step(y), ctrl.to_core(sample_time=1e-4).step(y))
+        with pytest.raises(ValueError, match=f"written for model '{other.system.name}', "
+                                             f"this model is '{plant.system.name}'"):
+            ctrl._core_type.load_design(str(designs[other.system.name][1]), plant._core)
 
 
 def test_installed_headers_and_cmake_package():

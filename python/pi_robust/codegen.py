@@ -440,6 +440,7 @@ template <class S>
 class {name}Tpl {{
  public:
   using Scalar = S;
+  static constexpr const char* model_name = "{name}";  // a design file's 'model' line (design_io.hpp)
   static constexpr int NQ = {nq};
   static constexpr int NX = {nx};
   static constexpr int NU = {nu};
@@ -723,6 +724,7 @@ template <class S>
 class {name}Tpl {{
  public:
   using Scalar = S;
+  static constexpr const char* model_name = "{name}";  // a design file's 'model' line (design_io.hpp)
   static constexpr int NX = {n};
   static constexpr int NU = {nu};
   static constexpr int NY = {ny};

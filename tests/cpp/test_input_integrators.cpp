@@ -158,6 +158,11 @@ void a_file_whose_extension_does_not_fit_is_refused() {
   PR_CHECK(fails(paper_design(5, std::string(ext).replace(ext.find("positions 1 2"), 13, "positions 1 -1")),
                  "extension_positions must be integers >= 0"));
   PR_CHECK(fails(paper_design(7, kExtension), "format version 7 was written by a newer pi_robust"));
+  // a file for another model (a model type that names itself, as the built-in one does)
+  static_assert(pi_robust::detail::has_model_name<ThreeMassChain>::value, "the built-in model names itself");
+  std::string other = paper_design(4, "");
+  other.replace(other.find("model ThreeMassChain"), 20, "model MagneticLevitation");
+  PR_CHECK(fails(other, "written for model 'MagneticLevitation', this model is 'ThreeMassChain'"));
 }
 
 }  // namespace

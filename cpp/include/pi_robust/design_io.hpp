@@ -3,7 +3,8 @@
 // ZOH discretization, references, limits) runs unchanged in a C++ loop.
 //
 //   pi_robust-design <version>
-//   model <name>
+//   model <name>                   the model it was designed for (load_controller checks it
+//                                  against Model::model_name where the model type has one)
 //   observer pi|luenberger
 //   sample_time <Ts>
 //   <key> <count> <values...>      for parameters, observer_gains, feedback_gains, reference,
@@ -39,6 +40,7 @@
 #include <sstream>
 #include <stdexcept>
 #include <string>
+#include <type_traits>
 #include <vector>
 
 #include "input_integrators.hpp"
@@ -131,10 +133,25 @@ inline DesignFile read_design(const std::string& path) {
   return read_design(in);
 }
 
-/// The controller of a design file for `model` (whose parameters the file does not change).
+namespace detail {
+/// Whether a model type names itself (`static constexpr const char* model_name`, as the built-in
+/// and the generated models do): then a design file's `model` line must be that name.
+template <class M, class = void>
+struct has_model_name : std::false_type {};
+template <class M>
+struct has_model_name<M, std::void_t<decltype(M::model_name)>> : std::true_type {};
+}  // namespace detail
+
+/// The controller of a design file for `model` (whose parameters the file does not change). A
+/// model type that names itself (`Model::model_name`) refuses a file written for another model.
 template <class Model, class Observers = PiObservers>
 IoLinearizingController<Model, Observers> load_controller(const DesignFile& f, const Model& model) {
   using C = IoLinearizingController<Model, Observers>;
+  if constexpr (detail::has_model_name<Model>::value) {
+    if (f.model != Model::model_name)
+      throw std::runtime_error("design file: written for model '" + f.model + "', this model is '" +
+                               std::string(Model::model_name) + "'");
+  }
   const std::string kind = Observers::name;
   if (f.observer != kind)
     throw std::runtime_error("design file: observer '" + f.observer + "', this controller type is '" + kind + "'");

@@ -37,6 +37,8 @@
 //                                               (kSingularDecoupling), as discrete evaluations can step
 //                                               over a singular surface (the quadrotor's T = 0, where
 //                                               det Gamma ~ T^2 keeps its sign); NSF = 0 if absent
+//             model_name                        static constexpr const char*: the name design files
+//                                               record (design_io.hpp refuses a file for another)
 //
 // Models are immutable after construction (parameters, constants); everything per run lives in
 // the controller and the loop.

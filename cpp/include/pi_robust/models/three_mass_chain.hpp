@@ -31,6 +31,7 @@ class ThreeMassChainTpl {
 
  public:
   using Scalar = S;
+  static constexpr const char* model_name = "ThreeMassChain";  // a design file's 'model' line (design_io.hpp)
   template <class T>
   using Rebind = ThreeMassChainTpl<T>;
   static constexpr int NQ = 3;
