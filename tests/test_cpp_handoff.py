@@ -17,6 +17,13 @@ POLES = [(-10, -10), (-50,) * 4]
 EXAMPLES = Path(__file__).resolve().parent.parent / "examples"
 
 
+def edited(text: str, old: str, new: str) -> str:
+    """A design file edited by hand: `old` replaced by `new` and, as the loaders' message says to,
+    the checksum line deleted (else the checksum refuses the file before the check under test)."""
+    assert old in text
+    return re.sub(r"^checksum 1 \d+\n", "", text.replace(old, new), count=1, flags=re.M)
+
+
 @pytest.mark.parametrize("observer", ["pi", "luenberger"])
 def test_design_file_round_trip_through_the_cpp_loader(tmp_path, observer):
     plant = pr.ThreeMassChain()
@@ -58,18 +65,63 @@ def test_design_file_errors(tmp_path):
     with pytest.raises(ValueError, match="observer 'pi', this controller type is 'luenberger'"):
         _core.ThreeMassChainLuenbergerController.load_design(str(path), plant._core)
     truncated = tmp_path / "short.txt"
-    truncated.write_text(path.read_text().replace("observer_gains 11", "observer_gains 10"))
+    truncated.write_text(edited(path.read_text(), "observer_gains 11", "observer_gains 10"))
     with pytest.raises(ValueError, match="observer_gains"):
         _core.ThreeMassChainPIController.load_design(str(truncated), plant._core)
     with pytest.raises(ValueError, match="cannot open"):
         _core.ThreeMassChainPIController.load_design(str(tmp_path / "missing.txt"), plant._core)
     # a design for another model of the same sizes (a copy of the file under another model name)
     other = tmp_path / "other.txt"
-    other.write_text(text.replace("model ThreeMassChain\n", "model ThreeMassChainStiff\n"))
+    other.write_text(edited(text, "model ThreeMassChain\n", "model ThreeMassChainStiff\n"))
     assert "model ThreeMassChainStiff" in other.read_text()
     with pytest.raises(ValueError, match="written for model 'ThreeMassChainStiff', this model is 'ThreeMassChain'"):
         _core.ThreeMassChainPIController.load_design(str(other), plant._core)
     assert not list(tmp_path.glob(".*.tmp"))  # the atomic write left nothing behind
+
+
+def test_a_design_file_cut_short_or_changed_is_refused_by_both_loaders(tmp_path):
+    """The checksum after the header (zlib's CRC-32 of every later token) catches a copy cut
+    anywhere after it, inside a number or between lines, and a changed value; a file without the
+    entry (as written before) loads unchecked; whitespace may change (a CRLF copy)."""
+    import zlib
+
+    plant = pr.ThreeMassChain()
+    ctrl = pr.IoLinearizingController(plant, POLES, reference=(0.25, 0.3), input_limits=[(-100, 100), (-900, 900)])
+    path = ctrl.export_design(tmp_path / "design.txt", sample_time=1e-4)
+    text = path.read_text()
+    header, checksum, *rest = text.splitlines()
+    assert checksum == f"checksum 1 {zlib.crc32(' '.join(' '.join(rest).split()).encode())}"
+
+    def loads(content):
+        f = tmp_path / "x.txt"
+        f.write_text(content)
+        results = []
+        for load in (lambda: pr.load_design(f), lambda: _core.ThreeMassChainPIController.load_design(str(f), plant._core)):
+            try:
+                load()
+                results.append(True)
+            except ValueError as exc:
+                assert "do not match its checksum" in str(exc) and "delete its checksum line" in str(exc), str(exc)
+                results.append(False)
+        assert results[0] == results[1], results  # both loaders agree
+        return results[0]
+
+    assert loads(text)
+    assert loads(text.replace("\n", "\r\n")) and loads(text.replace(" ", "  "))  # whitespace only
+    last = rest[-1]  # u_max: cut inside its last number, a line and more lost
+    assert not loads(text[:-2])
+    assert not loads(text[: text.index(last)])
+    assert not loads(text[: text.index("phi ")])
+    assert not loads(text.replace("min_rcond 1 1e-12", "min_rcond 1 1e-11"))  # a changed value
+    unchecked = "\n".join([header, *rest]) + "\n"
+    assert loads(unchecked)  # a file from before the checksum: read as it always was
+    assert pr.load_design(path)["min_rcond"][0] == 1e-12 and "checksum" not in pr.load_design(path)
+    bad = tmp_path / "bad.txt"
+    bad.write_text(text.replace(checksum, "checksum 2 1 2"))
+    with pytest.raises(ValueError, match="'checksum' must hold one value"):
+        pr.load_design(bad)
+    with pytest.raises(ValueError, match="'checksum' must hold one value"):
+        _core.ThreeMassChainPIController.load_design(str(bad), plant._core)
 
 
 def test_a_generated_model_refuses_the_design_of_another_model(compiled, tmp_path):

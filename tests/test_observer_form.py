@@ -1,6 +1,8 @@
 """Issue 12, the rest: the discrete-time current observer form (designed in discrete time), the
 computation delay of the sampled loop, and the analysis of both against simulation."""
 
+import re
+
 import numpy as np
 import pytest
 import scipy.linalg
@@ -257,7 +259,9 @@ def test_design_file_carries_the_form_and_its_gain(tmp_path):
     assert pr.load_design(zoh)["observer_form"] == "zoh" and "correction" not in pr.load_design(zoh)
     assert not _core.ThreeMassChainPIController.load_design(str(zoh), plant._core).current_form
     bad = tmp_path / "bad.txt"
-    bad.write_text(path.read_text().replace("observer_form current", "observer_form zoh"))
+    # edited by hand, its checksum line deleted (else the checksum refuses it first)
+    bad.write_text(re.sub(r"^checksum 1 \d+\n", "", path.read_text().replace("observer_form current", "observer_form zoh"),
+                          count=1, flags=re.M))
     with pytest.raises(ValueError, match="correction"):
         _core.ThreeMassChainPIController.load_design(str(bad), plant._core)
 

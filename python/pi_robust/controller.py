@@ -4,6 +4,7 @@ and executed in C++."""
 from __future__ import annotations
 
 import numbers
+import zlib
 from dataclasses import dataclass
 from typing import Callable, Optional, Sequence, Tuple
 
@@ -53,7 +54,9 @@ OBSERVER_FORMS = ("zoh", "current")
 # (written only for a monitor with declared disturbance frequencies, so that an older reader
 # refuses the file rather than run the monitor without the filter its thresholds assume); 5: a
 # dynamic extension's integrators (written only for such a design, which load_step runs); 6: the
-# monitor's baseline learned in the run (written only when it is on)
+# monitor's baseline learned in the run (written only when it is on). The `checksum` entry after
+# the header (any version) needs no new one: a reader without the check takes it for a vector it
+# does not use, so older readers still load the file.
 DESIGN_FORMAT_VERSION = 6
 
 #: Default observer bandwidth as a multiple of the fastest feedback pole's magnitude.
@@ -725,6 +728,17 @@ def _integrators(plant, chains, positions, sample_time: float, initial):
     return _core.InputIntegrators(A, B, C, D, list(positions), np.asarray(initial, dtype=float))
 
 
+def design_checksum(tokens) -> int:
+    """The checksum of a design file's entries after its header: the CRC-32 (zlib's, as
+    ``pi_robust::design_crc32``) of their whitespace-separated tokens joined by single spaces."""
+    return zlib.crc32(" ".join(tokens).encode("utf-8"))
+
+
+def design_checksum_line(lines) -> str:
+    """The ``checksum 1 <crc>`` entry that follows the header, for the entries `lines` after it."""
+    return f"checksum 1 {design_checksum(' '.join(lines).split())}"
+
+
 def design_line(key: str, values) -> str:
     """One vector entry of a design file: ``<key> <count> <values...>`` (exact reprs; inf allowed)."""
     values = np.asarray(values, dtype=float).ravel()
@@ -754,7 +768,9 @@ def load_design(path) -> dict:
     Returns a dict with ``version``, ``model``, ``observer``, ``sample_time`` and one float array
     per vector entry (``observer_gains``, ``feedback_gains``, ``reference``, ``phi`` reshaped to
     a square matrix, ``gv``, ``gy``, ``parameters``, ...). Raises FileNotFoundError for a missing
-    file and ValueError for a malformed one or one written by a newer pi_robust.
+    file and ValueError for a malformed one, one written by a newer pi_robust, or one whose
+    ``checksum`` entry (written after the header since 2026-12-25) does not match what follows it:
+    cut short or changed (a file without the entry is read unchecked, as before).
     """
     from pathlib import Path
 
@@ -770,6 +786,17 @@ def load_design(path) -> dict:
                          f"(this one reads up to {DESIGN_FORMAT_VERSION})")
     out: dict = {"version": version}
     i = 2
+    if len(tokens) > 2 and tokens[2] == "checksum":  # written since 2026-12-25: a cut or changed file is refused
+        if len(tokens) < 5 or tokens[3] != "1":
+            raise ValueError(f"{path}: 'checksum' must hold one value")
+        try:
+            want = float(tokens[4])
+        except ValueError:
+            want = None
+        if want != design_checksum(tokens[5:]):
+            raise ValueError(f"{path}: its contents do not match its checksum: the file was cut short or changed after "
+                             f"it was written (export it again; to load a file edited by hand, delete its checksum line)")
+        i = 5
     try:
         while i < len(tokens):
             key = tokens[i]

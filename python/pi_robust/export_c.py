@@ -516,7 +516,7 @@ def export_design(controller, path, sample_time, *, monitor=None):
     ``pi_robust::load_controller`` reads (:meth:`pi_robust.IoLinearizingController.export_design`
     says what it holds and raises), atomically. Returns the path. Warns (RuntimeWarning) at a
     sample time where the sampled loop is unstable on the design's model, as :func:`export_c`."""
-    from .controller import SampledStep, design_line, monitor_lines, require_controller
+    from .controller import SampledStep, design_checksum_line, design_line, monitor_lines, require_controller
 
     require_controller(controller)
     ts = real(sample_time, "sample_time", positive=True)
@@ -544,6 +544,7 @@ def export_design(controller, path, sample_time, *, monitor=None):
     if settings is not None:
         lines += monitor_lines(settings)
     lines += extension
+    lines.insert(1, design_checksum_line(lines[1:]))
     _warn_unstable(controller, ts, "export_design")
     return write_atomic(path, lambda fh: fh.write("\n".join(lines) + "\n"), binary=False)
 

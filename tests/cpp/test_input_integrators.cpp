@@ -158,6 +158,17 @@ void a_file_whose_extension_does_not_fit_is_refused() {
   PR_CHECK(fails(paper_design(5, std::string(ext).replace(ext.find("positions 1 2"), 13, "positions 1 -1")),
                  "extension_positions must be integers >= 0"));
   PR_CHECK(fails(paper_design(7, kExtension), "format version 7 was written by a newer pi_robust"));
+  // the checksum: CRC-32's check value, then a file whose entry does not match what follows it
+  PR_CHECK(pi_robust::design_crc32("123456789") == 0xCBF43926u && pi_robust::design_crc32("") == 0u);
+  std::string plain = paper_design(4, "");
+  const std::size_t eol = plain.find('\n') + 1;
+  std::string body = plain.substr(eol), tokens, token;
+  std::istringstream words(body);
+  while (words >> token) tokens += (tokens.empty() ? "" : " ") + token;
+  const std::string sum = "checksum 1 " + std::to_string(pi_robust::design_crc32(tokens)) + "\n";
+  std::istringstream good(plain.substr(0, eol) + sum + body);
+  pi_robust::load_step<ThreeMassChain, pi_robust::PiObservers>(pi_robust::read_design(good), ThreeMassChain());
+  PR_CHECK(fails(plain.substr(0, eol) + sum + body.substr(0, body.size() - 3), "do not match its checksum"));
   // a file for another model (a model type that names itself, as the built-in one does)
   static_assert(pi_robust::detail::has_model_name<ThreeMassChain>::value, "the built-in model names itself");
   std::string other = paper_design(4, "");

@@ -3,6 +3,9 @@
 // ZOH discretization, references, limits) runs unchanged in a C++ loop.
 //
 //   pi_robust-design <version>
+//   checksum 1 <crc>               (optional, written since 2026-12-25; any version) the CRC-32
+//                                  (zlib's) of every later token joined by single spaces: a file
+//                                  cut short or changed after it was written is refused
 //   model <name>                   the model it was designed for (load_controller checks it
 //                                  against Model::model_name where the model type has one)
 //   observer pi|luenberger
@@ -34,8 +37,10 @@
 
 #include <cctype>
 #include <cmath>
+#include <cstdint>
 #include <cstdlib>
 #include <fstream>
+#include <iterator>
 #include <map>
 #include <sstream>
 #include <stdexcept>
@@ -77,7 +82,41 @@ struct DesignFile {
   }
 };
 
-inline DesignFile read_design(std::istream& in) {
+/// CRC-32 (IEEE 802.3's polynomial, as zlib.crc32) of `data`: a design file's checksum.
+inline std::uint32_t design_crc32(const std::string& data) noexcept {
+  std::uint32_t c = 0xFFFFFFFFu;
+  for (const char ch : data) {
+    c ^= static_cast<std::uint32_t>(static_cast<unsigned char>(ch));
+    for (int k = 0; k < 8; ++k) c = (c >> 1) ^ (0xEDB88320u & (0u - (c & 1u)));
+  }
+  return c ^ 0xFFFFFFFFu;
+}
+
+namespace detail {
+/// A `checksum 1 <crc>` entry right after the header must match the tokens after it (a reader
+/// without this check takes the entry for a vector it does not use, so older readers still load
+/// the file).
+inline void check_design_checksum(const std::string& text) {
+  std::istringstream tokens(text);
+  std::string magic, version, key;
+  if (!(tokens >> magic >> version >> key) || key != "checksum") return;
+  std::string count, value, token, rest;
+  if (!(tokens >> count >> value) || count != "1")
+    throw std::runtime_error("design file: 'checksum' must hold one value");
+  while (tokens >> token) rest += (rest.empty() ? "" : " ") + token;
+  char* end = nullptr;
+  const double want = std::strtod(value.c_str(), &end);
+  if (end == value.c_str() || *end != '\0' || want != static_cast<double>(design_crc32(rest)))
+    throw std::runtime_error(
+        "design file: its contents do not match its checksum: the file was cut short or changed after it was "
+        "written (export it again; to load a file edited by hand, delete its checksum line)");
+}
+}  // namespace detail
+
+inline DesignFile read_design(std::istream& source) {
+  const std::string text((std::istreambuf_iterator<char>(source)), std::istreambuf_iterator<char>());
+  detail::check_design_checksum(text);
+  std::istringstream in(text);
   DesignFile f;
   std::string magic;
   if (!(in >> magic >> f.version) || magic != "pi_robust-design")
