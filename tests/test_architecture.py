@@ -103,9 +103,10 @@ def test_no_import_cycle():
 def test_upward_imports_are_one_line_delegations():
     trees = _modules()
     _, delegations = _graph(trees)
+    assert set(delegations) == set(DELEGATIONS), f"the delegations are {sorted(delegations)}"
     for (importer, target), where in delegations.items():
         allowed = DELEGATIONS[(importer, target)]
-        assert where <= allowed, f"{importer} imports {target} in {sorted(where)}; only {sorted(allowed)} may"
+        assert where == allowed, f"{importer} imports {target} in {sorted(where)}; {sorted(allowed)} do, and only they"
         for method in sorted(where):
             body = _function(trees[importer], method).body
             if isinstance(body[0], ast.Expr) and isinstance(body[0].value, ast.Constant):

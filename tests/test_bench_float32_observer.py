@@ -64,7 +64,7 @@ def test_float32_loses_and_quantization_is_a_sensor(bench, recorded):
     scale = np.abs(cpp).max(axis=0)
     f32 = bench.relative_errors(bank.run(ys, ws, np.float32, "direct"), cpp, bank.chains)
     # float32 keeps 24 bits: more than rounding of double, far less than the estimates themselves
-    assert all(1e-8 < e < 1e-2 for e in f32), f32
+    assert len(f32) == 3 and all(1e-8 < e < 1e-2 for e in f32), f32
     # the double bank fed positions on a grid of q metres: the error shrinks with q
     errs = []
     for bits in (12, 16, 20):

@@ -73,7 +73,7 @@ def test_design_file_errors(tmp_path):
     # a design for another model of the same sizes (a copy of the file under another model name)
     other = tmp_path / "other.txt"
     other.write_text(edited(text, "model ThreeMassChain\n", "model ThreeMassChainStiff\n"))
-    assert "model ThreeMassChainStiff" in other.read_text()
+    assert pr.load_design(other)["model"] == "ThreeMassChainStiff"  # the Python reader takes it
     with pytest.raises(ValueError, match="written for model 'ThreeMassChainStiff', this model is 'ThreeMassChain'"):
         _core.ThreeMassChainPIController.load_design(str(other), plant._core)
     assert not list(tmp_path.glob(".*.tmp"))  # the atomic write left nothing behind

@@ -239,6 +239,14 @@ def test_missing_samples_are_counted_up_to_a_cap_not_overflowed(tmp_path, precis
     assert counts == [2147483646, 2147483647, 2147483647, 2147483647]
     assert all(int(line.split()[1]) != 0 for line in lines[:4])  # each sample still reported missing
     assert lines[4] == "0"
+    # the C++ step counts the same sequence alike: one per missing sample, 0 after a good one
+    core = paper().to_core(TS)
+    core.reset(np.zeros(3))
+    counts = []
+    for y in [[0.0, np.nan, 0.0]] * 4 + [[0.0, 0.0, 0.0]]:
+        core.step(np.array(y))
+        counts.append(core.consecutive_missing)
+    assert counts == [1, 2, 3, 4, 0]
 
 
 def test_the_sampled_loop_hands_its_controller_the_whole_reference_state(tmp_path):
@@ -344,6 +352,9 @@ def test_an_export_at_an_unstable_sample_time_warns_and_writes(tmp_path, export)
                                                             else ["design.txt"])  # written all the same
     lin, _ = analysis.sampled_loop_stability(ctrl, 2e-4)
     assert lin.stable and lin.spectral_radius < 1.0
+    # the boundary the docs give, 0.246 ms, between the two
+    assert analysis.sampled_loop_stability(ctrl, 2.45e-4)[0].stable
+    assert not analysis.sampled_loop_stability(ctrl, 2.47e-4)[0].stable
     folder = tmp_path / "stable"
     folder.mkdir()
     with warnings.catch_warnings():
@@ -367,9 +378,12 @@ def test_a_design_the_analysis_does_not_cover_is_written_without_the_check(tmp_p
     assert (tmp_path / "design.txt").exists()
     with pytest.warns(RuntimeWarning, match="export_design: at sample_time = 0.001 s .* is unstable"):
         paper(input_limits=None).export_design(tmp_path / "pi.txt", 1e-3)
+    current = paper(form="current", input_limits=None)
+    lin, _ = analysis.sampled_loop_stability(current, 1e-3)
+    assert lin.stable and lin.spectral_radius == pytest.approx(0.9905, abs=1e-4)
     with warnings.catch_warnings():
         warnings.simplefilter("error")
-        paper(form="current", input_limits=None).export_design(tmp_path / "pi_current.txt", 1e-3)
+        current.export_design(tmp_path / "pi_current.txt", 1e-3)
 
 
 # ---- bad input ------------------------------------------------------------------------------------

@@ -1,8 +1,6 @@
 """Issue 12, the rest: the discrete-time current observer form (designed in discrete time), the
 computation delay of the sampled loop, and the analysis of both against simulation."""
 
-import re
-
 import numpy as np
 import pytest
 import scipy.linalg
@@ -10,6 +8,7 @@ import scipy.linalg
 import pi_robust as pr
 from pi_robust import _core, analysis, design
 from pi_robust.batch import Scenario, simulate_batch
+from test_cpp_handoff import edited  # a design file edited by hand, its checksum line deleted
 
 POLES = [(-10, -10), (-50,) * 4]
 PAPER_D = [pr.Constant(5.0), pr.Sine(10.0, 5.0), pr.Sine(20.0, 10.0)]
@@ -259,9 +258,7 @@ def test_design_file_carries_the_form_and_its_gain(tmp_path):
     assert pr.load_design(zoh)["observer_form"] == "zoh" and "correction" not in pr.load_design(zoh)
     assert not _core.ThreeMassChainPIController.load_design(str(zoh), plant._core).current_form
     bad = tmp_path / "bad.txt"
-    # edited by hand, its checksum line deleted (else the checksum refuses it first)
-    bad.write_text(re.sub(r"^checksum 1 \d+\n", "", path.read_text().replace("observer_form current", "observer_form zoh"),
-                          count=1, flags=re.M))
+    bad.write_text(edited(path.read_text(), "observer_form current", "observer_form zoh"))
     with pytest.raises(ValueError, match="correction"):
         _core.ThreeMassChainPIController.load_design(str(bad), plant._core)
 

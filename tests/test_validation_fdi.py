@@ -127,8 +127,8 @@ def test_a_float32_of_the_calibration_sample_time_is_that_sample_time(det, metho
     elif method == "design_lines":
         assert a == b
     else:
-        assert a.keys() == b.keys() and all(np.array_equal(x, y) for k in a for s, t in zip(a[k], b[k])
-                                            for x, y in zip(s, t))
+        assert a.keys() == b.keys() and all(len(a[k]) == len(b[k]) for k in a)
+        assert all(np.array_equal(x, y) for k in a for s, t in zip(a[k], b[k]) for x, y in zip(s, t))
     with pytest.raises(ValueError, match=r"sample_time: the detector was calibrated on sampled runs"):
         getattr(det, method)(TS * (1 + 1e-5))
 
@@ -266,7 +266,12 @@ def test_another_reference_is_the_same_design(det, ctrl, tmp_path):
     run = pr.simulate(pr.ThreeMassChain(), ctrl.with_reference([0.2, 0.3]), t_final=0.05, dt=TS, sample_time=TS,
                       disturbance=D)
     report = det.evaluate(run)  # accepted (another design raises, above)
-    assert report.detection_time is None or report.detection_time >= det.settling_time
+    # accepted, not fitted: the statistics were calibrated on the nominal set-point's transient, and
+    # this (two-run, 50 %) detector alarms on the other one soon after its watch opens at 0.01 s,
+    # where the run at the nominal reference does not alarm
+    assert report.detected and report.detection_time == pytest.approx(0.0178, abs=TS)
+    nominal = pr.simulate(pr.ThreeMassChain(), ctrl, t_final=0.05, dt=TS, sample_time=TS, disturbance=D)
+    assert not det.evaluate(nominal).detected
     saved = pr.SimulationResult.load(run.save(tmp_path / "r.npz"))
     assert det.evaluate(saved) == report  # the design read back from a file compares equal
 

@@ -188,7 +188,7 @@ def test_fault_targets_accepted():
 def test_real_array_rejects_bools_among_numbers(value, where):
     with pytest.raises(TypeError, match=f"gains must hold real numbers, not bools, got the bool .*{where}"):
         V.real_array(value, "gains")
-    with pytest.raises(TypeError, match="reference must"):
+    with pytest.raises(TypeError, match=f"reference must hold real numbers, not bools, got the bool .*{where}"):
         V.vector(value, "reference")
 
 

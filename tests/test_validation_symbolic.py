@@ -303,7 +303,7 @@ def test_f_infinite_at_the_operating_point_is_refused_by_check_operating_point_a
     ([X2, -X1], [[0], [1]], [X1 + sp.log(X2)], r"^h\[0\] = x1 \+ log\(x2\) is not finite at the operating point"),
     ([X2, -X1 + sp.sqrt(X1) * X2], [[0], [1]], [X1], None),  # finite at the origin
 ])
-def test_g_h_and_alpha_infinite_at_the_operating_point(f, g, h, match):
+def test_g_and_h_infinite_at_the_operating_point(f, g, h, match):
     system = ControlAffineSystem([X1, X2], [U], f, g, h)
     if match is None:
         assert system.check_operating_point()[0, 0] == 1.0

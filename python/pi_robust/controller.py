@@ -464,6 +464,12 @@ class IoLinearizingController:
         C++ step from the plant's measurements to the plant's inputs, the integrators inside.
         Such a plant must measure its integrators (ValueError naming ``measured_states``
         otherwise), as for :meth:`to_step`.
+
+        The file names its model (C++ models that name themselves, the built-in and every
+        generated one, refuse a file for another) and carries a checksum after its header (both
+        loaders refuse a copy cut short or changed). At a sample time where the sampled loop is
+        unstable on this design's model the file is written and a RuntimeWarning says so
+        (:func:`pi_robust.export_c.export_design`).
         """
         from .export_c import export_design
 

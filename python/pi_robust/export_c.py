@@ -522,7 +522,6 @@ def export_design(controller, path, sample_time, *, monitor=None):
     ts = real(sample_time, "sample_time", positive=True)
     phi, gv, gy = controller.discretization(ts)
     plant = controller.plant
-    name = getattr(getattr(plant, "system", None), "name", type(plant).__name__)
     line = design_line
     settings = None if monitor is None else monitoring.resolve(monitor, controller, ts)
     extension = []
@@ -530,7 +529,7 @@ def export_design(controller, path, sample_time, *, monitor=None):
         extension = SampledStep(controller, ts).design_lines()
     version = 6 if settings is not None and settings.has_baseline else 5 if extension else \
         4 if settings is not None and settings.has_notch else 3
-    lines = [f"pi_robust-design {version}", f"model {name}", f"observer {controller.observer}",
+    lines = [f"pi_robust-design {version}", f"model {_model_name(plant)}", f"observer {controller.observer}",
              f"sample_time {ts!r}", line("parameters", list(plant.parameters.values())),
              line("observer_gains", np.concatenate(controller.observer_gains)),
              line("feedback_gains", np.concatenate(controller.feedback_gains)), line("reference", controller.reference),
@@ -547,6 +546,12 @@ def export_design(controller, path, sample_time, *, monitor=None):
     lines.insert(1, design_checksum_line(lines[1:]))
     _warn_unstable(controller, ts, "export_design")
     return write_atomic(path, lambda fh: fh.write("\n".join(lines) + "\n"), binary=False)
+
+
+def _model_name(plant) -> str:
+    """The model's name, as a design file's `model` line and the C++ model's `model_name` give it:
+    the sympy model's for a compiled one, the class's for the built-in."""
+    return getattr(getattr(plant, "system", None), "name", type(plant).__name__)
 
 
 def _warn_unstable(controller, ts: float, where: str) -> None:
@@ -741,8 +746,7 @@ static void zero_dynamics_stage(const T y[NM], const T chains[NC], const T zeta[
     else:
         init_xhat = [f"  for (i = 0; i < NX; ++i) s->x_hat[i] = {zero};"]
     reference_init = [f"  s->reference[{i}] = {lit(v)};" for i, v in enumerate(ref)]
-    model_name = getattr(getattr(controller.plant, "system", None), "name", type(controller.plant).__name__)
-    desc = (f"model {model_name}, {controller.observer} observers ({controller.observer_form} form), "
+    desc = (f"model {_model_name(controller.plant)}, {controller.observer} observers ({controller.observer_form} form), "
             f"sample time {ts!r} s, {real_type}")
     guard = f"{U}_H"
     math_note = "@MATH@"  # filled in from the source below

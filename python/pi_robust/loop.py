@@ -77,7 +77,7 @@ def check_noise(measurement_noise, n: int, name: str = "measurement_noise") -> l
     """The noise standard deviation per measured signal (a scalar is broadcast); [] for none."""
     if measurement_noise is None or (isinstance(measurement_noise, tuple) and not measurement_noise):
         return []
-    if isinstance(measurement_noise, (str, bytes)) or np.ndim(measurement_noise) == 0:
+    if np.ndim(measurement_noise) == 0:  # a number, or anything real() refuses by name (a str too)
         return [real(measurement_noise, name, nonnegative=True)] * n
     noise = vector(measurement_noise, name, n)
     if np.any(noise < 0):

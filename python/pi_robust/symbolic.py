@@ -833,10 +833,10 @@ class ControlAffineSystem:
     def _require_finite(self, label, mat, x0, vector_like: bool) -> None:
         """ValueError naming the first entry of `mat` (parameters symbolic or substituted) that is
         not finite at the operating point `x0`, with its value there (sympy's, e.g. ``zoo``)."""
+        point = {sym: sp.Float(float(v)) for sym, v in zip(self.states, x0)}
         try:
             values = self._numeric(mat, x0).reshape(mat.shape)
         except (NameError, TypeError, ValueError):  # a function numpy lacks (besselj): sympy evaluates it
-            point = {sym: sp.Float(float(v)) for sym, v in zip(self.states, x0)}
 
             def real_value(entry) -> float:  # nan unless a finite real number
                 v = sp.N(sp.sympify(entry).subs(self.params).xreplace(point))
@@ -848,7 +848,6 @@ class ControlAffineSystem:
             return
         i, j = (int(k) for k in bad[0])
         entry = sp.sympify(mat[i, j]).subs(self.params)
-        point = {sym: sp.Float(float(v)) for sym, v in zip(self.states, x0)}
         try:
             value = entry.xreplace(point)
         except (TypeError, ValueError, ZeroDivisionError):  # pragma: no cover - sympy evaluates or keeps it

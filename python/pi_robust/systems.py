@@ -27,7 +27,7 @@ __all__ = ["damped_two_mass", "field_controlled_dc_motor", "flexible_joint_arm",
 
 def _numbers(value, name: str, size: int, what: str) -> list:
     """`value` as `size` finite real numbers > 0, each checked by :func:`real` with its index
-    (``inertia[1]``): a bool among floats is refused, which a float array would hide."""
+    (``inertia[1]``), so a bad entry is named by its place in the builder's keyword."""
     if isinstance(value, (str, bytes, bool, np.bool_)) or value is None:
         raise TypeError(f"{name} must be {size} real numbers > 0 {what}, got {_short(value)}")
     items = np.asarray(value, dtype=object) if not isinstance(value, np.ndarray) else value
