@@ -117,6 +117,21 @@ def test_notch_sections_refuses_a_sample_time_it_was_not_calibrated_on(det, ctrl
     assert set(fdi.Detector(ctrl, disturbance_frequencies=[5.0]).notch_sections(1e-3)) == set(det.channel_names)
 
 
+def test_the_settings_a_detector_hands_out_run_where_the_detector_does(det, ctrl):
+    """A loop sampled at the float32 of the calibration period takes the detector (above) and so
+    the settings it hands out for that period: one tolerance, monitoring.SAMPLE_TIME_RTOL."""
+    from pi_robust import monitoring
+
+    ts32 = float(np.float32(TS))
+    assert ts32 != TS and monitoring.resolve(det, ctrl, ts32).sample_time == TS
+    settings = det.monitor_settings(ts32)
+    assert monitoring.resolve(settings, ctrl, ts32) is settings
+    assert monitoring.resolve(settings, ctrl, TS) is settings
+    with pytest.raises(ValueError, match=r"^monitor: the settings are for sample_time 0\.0001 s, the loop samples "
+                                         r"every 0\.0002 s"):
+        monitoring.resolve(settings, ctrl, 2 * TS)
+
+
 @pytest.mark.parametrize("method", ["monitor_settings", "settings", "design_lines", "notch_sections"])
 def test_a_float32_of_the_calibration_sample_time_is_that_sample_time(det, method):
     a, b = getattr(det, method)(np.float32(TS)), getattr(det, method)(TS)

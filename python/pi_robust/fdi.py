@@ -63,7 +63,7 @@ from ._validation import boolean, integer, is_real_scalar, iterable, real
 from .batch import BatchResult, Scenario, simulate_batch
 from .controller import IoLinearizingController, monitor_lines, require_controller
 from .faults import _with_parameters
-from .monitoring import DETECTORS, MonitorSettings, design_differences, design_fingerprint
+from .monitoring import DETECTORS, SAMPLE_TIME_RTOL, MonitorSettings, design_differences, design_fingerprint
 from .result import SimulationResult
 
 __all__ = ["Detector", "FdiReport", "Alarm", "Isolation", "DETECTORS", "SETTLING_FRACTION", "design_settling_time",
@@ -156,10 +156,6 @@ COLLINEARITY = 0.9
 #: The smallest threshold: a statistic that was 0 in every fault-free run alarms when positive.
 _TINY = 1e-300
 
-#: The relative tolerance within which a sample time passed to :meth:`Detector.monitor_settings`
-#: (and settings, design_lines, notch_sections) is the calibration's: float32 rounding (a
-#: relative 6e-8 at most) of the same period passes, a different period does not.
-_SAMPLE_TIME_RTOL = 1e-6
 
 @dataclass(frozen=True)
 class Alarm:
@@ -879,11 +875,12 @@ class Detector:
 
     def _calibrated_sample_time(self, sample_time, online: bool = True) -> float:
         """The calibration's residual sample period, if `sample_time` is it (to 1e-6 relative,
-        _SAMPLE_TIME_RTOL: a float32 of it is the same period); else ValueError. `online`: the
-        calibration must also be on sampled runs (the online monitor runs in the sampled
-        controller's step). The one check of every method that takes a sample time."""
+        monitoring.SAMPLE_TIME_RTOL: a float32 of it is the same period, as monitoring.resolve
+        takes the settings handed out here); else ValueError. `online`: the calibration must also
+        be on sampled runs (the online monitor runs in the sampled controller's step). The check
+        of every Detector method that takes a sample time."""
         ts = real(sample_time, "sample_time", positive=True)
-        if (online and not self._sampled) or not math.isclose(ts, self._period, rel_tol=_SAMPLE_TIME_RTOL):
+        if (online and not self._sampled) or not math.isclose(ts, self._period, rel_tol=SAMPLE_TIME_RTOL):
             raise ValueError(
                 f"sample_time: the detector was calibrated on "
                 f"{'sampled runs' if self._sampled else 'continuous-time runs'} with period {self._period!r} s; the "

@@ -25,6 +25,12 @@ __all__ = ["MonitorSettings", "DETECTORS", "resolve"]
 DETECTORS = {"threshold": 0, "cusum": 1, "glr": 2}
 
 
+#: The relative tolerance within which a loop's sample time is the one a monitor was calibrated
+#: for: float32 rounding (a relative 6e-8 at most) of the same period passes, a different period
+#: does not. The one tolerance of :func:`resolve` and of pi_robust.fdi.Detector's sample-time check.
+SAMPLE_TIME_RTOL = 1e-6
+
+
 @dataclass(frozen=True, eq=False)
 class MonitorSettings:
     """A calibrated monitor for one controller design at one sample time.
@@ -171,7 +177,7 @@ def resolve(monitor, controller, sample_time, where: str = "") -> MonitorSetting
                          "detector.evaluate(result))")
     if isinstance(monitor, MonitorSettings):
         settings = monitor
-        if not math.isclose(sample_time, settings.sample_time, rel_tol=1e-9):
+        if not math.isclose(sample_time, settings.sample_time, rel_tol=SAMPLE_TIME_RTOL):
             raise ValueError(f"{where}monitor: the settings are for sample_time {settings.sample_time!r} s, the loop "
                              f"samples every {sample_time!r} s (the statistics depend on it)")
     else:
